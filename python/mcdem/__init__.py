@@ -1,0 +1,1 @@
+"""mcdem: multi-contact discrete element engine for strongly deformed soft spheres."""

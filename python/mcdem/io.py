@@ -1,0 +1,176 @@
+"""Readers and writers for LAMMPS/LIGGGHTS data and dump files (``atom_style sphere``).
+
+Only the subset that granular work needs: the ``Atoms`` section of a data file with the
+``atom_style sphere`` column order ``id type diameter density x y z`` (optionally followed by
+three image flags), and text dump files with columns ``id type radius x y z vx vy vz``.
+
+All quantities are SI: lengths [m], densities [kg/m^3].
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["LammpsData", "read_lammps_data", "write_lammps_data", "write_lammps_dump"]
+
+
+@dataclass(frozen=True)
+class LammpsData:
+    """Content of a LAMMPS ``atom_style sphere`` data file, sorted by atom id.
+
+    Attributes:
+        ids: (N,) int64 atom ids as written in the file.
+        types: (N,) int64 atom types.
+        radii: (N,) float64 radii [m] (half the file's diameter column).
+        densities: (N,) float64 densities [kg/m^3].
+        positions: (N, 3) float64 positions [m].
+        box_lower: (3,) float64 ``xlo ylo zlo`` [m].
+        box_upper: (3,) float64 ``xhi yhi zhi`` [m].
+    """
+
+    ids: np.ndarray
+    types: np.ndarray
+    radii: np.ndarray
+    densities: np.ndarray
+    positions: np.ndarray
+    box_lower: np.ndarray
+    box_upper: np.ndarray
+
+    @property
+    def n(self) -> int:
+        return int(self.ids.shape[0])
+
+    @property
+    def masses(self) -> np.ndarray:
+        """(N,) masses [kg] from radius and density."""
+        return self.densities * (4.0 / 3.0) * np.pi * self.radii**3
+
+
+_BOUNDS = re.compile(r"^\s*(\S+)\s+(\S+)\s+([xyz])lo\s+([xyz])hi")
+
+
+def read_lammps_data(path: str | Path) -> LammpsData:
+    """Read a LAMMPS/LIGGGHTS data file with ``atom_style sphere`` atoms.
+
+    Raises:
+        ValueError: naming the line when the file is malformed (wrong column count,
+            non-positive diameter or density, non-finite coordinates, atom count mismatch).
+    """
+    path = Path(path)
+    lines = path.read_text().splitlines()
+    n_atoms = None
+    lower = np.zeros(3)
+    upper = np.zeros(3)
+    atoms_at = None
+    for k, line in enumerate(lines):
+        s = line.split("#")[0].strip()
+        if not s:
+            continue
+        if s.endswith("atoms") and n_atoms is None and len(s.split()) == 2:
+            n_atoms = int(s.split()[0])
+            continue
+        m = _BOUNDS.match(s)
+        if m:
+            axis = "xyz".index(m.group(3))
+            lower[axis], upper[axis] = float(m.group(1)), float(m.group(2))
+            continue
+        if s.split()[0] == "Atoms":
+            atoms_at = k
+            break
+    if n_atoms is None or atoms_at is None:
+        raise ValueError(f"{path}: not a LAMMPS data file (no 'N atoms' header or no Atoms section)")
+    rows = []
+    k = atoms_at + 1
+    while k < len(lines) and len(rows) < n_atoms:
+        s = lines[k].split("#")[0].strip()
+        k += 1
+        if not s:
+            continue
+        parts = s.split()
+        if len(parts) not in (7, 10):
+            raise ValueError(
+                f"{path}:{k}: expected 7 columns 'id type diameter density x y z' "
+                f"(atom_style sphere), got {len(parts)}"
+            )
+        rows.append([float(p) for p in parts[:7]])
+    if len(rows) != n_atoms:
+        raise ValueError(f"{path}: header says {n_atoms} atoms, Atoms section has {len(rows)}")
+    a = np.asarray(rows)
+    order = np.argsort(a[:, 0], kind="stable")
+    a = a[order]
+    ids = a[:, 0].astype(np.int64)
+    if np.unique(ids).size != ids.size:
+        raise ValueError(f"{path}: duplicate atom ids")
+    diam, dens, pos = a[:, 2], a[:, 3], a[:, 4:7]
+    bad = np.flatnonzero(~(diam > 0))
+    if bad.size:
+        raise ValueError(f"{path}: atom id {ids[bad[0]]} has non-positive diameter {diam[bad[0]]}")
+    bad = np.flatnonzero(~(dens > 0))
+    if bad.size:
+        raise ValueError(f"{path}: atom id {ids[bad[0]]} has non-positive density {dens[bad[0]]}")
+    bad = np.flatnonzero(~np.isfinite(pos).all(axis=1))
+    if bad.size:
+        raise ValueError(f"{path}: atom id {ids[bad[0]]} has non-finite position")
+    return LammpsData(
+        ids=ids,
+        types=a[:, 1].astype(np.int64),
+        radii=0.5 * diam,
+        densities=dens.copy(),
+        positions=np.ascontiguousarray(pos),
+        box_lower=lower,
+        box_upper=upper,
+    )
+
+
+def write_lammps_data(
+    path: str | Path,
+    positions: np.ndarray,
+    radii: np.ndarray,
+    densities: np.ndarray | float,
+    box_lower,
+    box_upper,
+    types: np.ndarray | None = None,
+) -> None:
+    """Write an ``atom_style sphere`` data file (ids 1..N) readable by LAMMPS and by
+    :func:`read_lammps_data`."""
+    positions = np.asarray(positions, dtype=float)
+    n = positions.shape[0]
+    radii = np.broadcast_to(np.asarray(radii, dtype=float), (n,))
+    densities = np.broadcast_to(np.asarray(densities, dtype=float), (n,))
+    types = np.ones(n, dtype=np.int64) if types is None else np.asarray(types, dtype=np.int64)
+    n_types = int(types.max()) if n else 1
+    out = ["LAMMPS data file written by mcdem", "", f"{n} atoms", f"{n_types} atom types", ""]
+    for ax in range(3):
+        c = "xyz"[ax]
+        out.append(f"{box_lower[ax]:.17g} {box_upper[ax]:.17g} {c}lo {c}hi")
+    out += ["", "Atoms # sphere", ""]
+    for k in range(n):
+        x, y, z = positions[k]
+        out.append(
+            f"{k + 1} {types[k]} {2 * radii[k]:.17g} {densities[k]:.17g} {x:.17g} {y:.17g} {z:.17g}"
+        )
+    Path(path).write_text("\n".join(out) + "\n")
+
+
+def write_lammps_dump(path: str | Path, step: int, positions, radii, velocities, box_lower,
+                      box_upper, append: bool = False) -> None:
+    """Append (or write) one snapshot in LAMMPS text dump format
+    (``ITEM: ATOMS id type radius x y z vx vy vz``), readable by OVITO and LAMMPS tools."""
+    positions = np.asarray(positions, dtype=float)
+    n = positions.shape[0]
+    head = [
+        "ITEM: TIMESTEP", str(int(step)), "ITEM: NUMBER OF ATOMS", str(n),
+        "ITEM: BOX BOUNDS pp pp pp",
+    ]
+    head += [f"{box_lower[a]:.17g} {box_upper[a]:.17g}" for a in range(3)]
+    head.append("ITEM: ATOMS id type radius x y z vx vy vz")
+    body = np.column_stack([
+        np.arange(1, n + 1), np.ones(n), np.asarray(radii), positions, np.asarray(velocities)
+    ])
+    with open(path, "a" if append else "w") as fh:
+        fh.write("\n".join(head) + "\n")
+        np.savetxt(fh, body, fmt=["%d", "%d"] + ["%.17g"] * 7)
