@@ -138,6 +138,7 @@ class SolverOptions:
     max_list_rebuilds: int = 4
     fire_max_steps: int = 20000
     fire_sweeps: int = 2
+    fire_rtol: float = 1e-3  # first FIRE pass stops at this relative residual, then Newton
 
 
 @dataclass(frozen=True)
@@ -577,7 +578,7 @@ class NonlocalSolver:
         x = x0
         prev = forces_guess
         its = gms = fire_steps = 0
-        relaxed = False
+        relaxed = 0
         for _rebuild in range(o.max_list_rebuilds + 2):
             C = _Contacts(self, x, box)
             F0 = self._guess_forces(C, x, prev)
@@ -586,11 +587,11 @@ class NonlocalSolver:
                 z, R, g, it, gm = self._solve_fixed_list(C, x, z)
             except _StepFailed as e:
                 Cb, zb, Rb = e.state
-                if e.divergence or relaxed:
+                if e.divergence or relaxed >= 2:
                     raise self._lost(step, box, Cb, Rb, e.reason) from None
-                # globalisation fallback: FIRE relaxation, then Newton again
-                relaxed = True
-                x, Fr, nfire = self._fire(x, box, prev, step)
+                # globalisation fallback: FIRE relaxation (loose, then tight), then Newton again
+                relaxed += 1
+                x, Fr, nfire = self._fire(x, box, prev, step, o.fire_rtol if relaxed == 1 else 0.0)
                 fire_steps += nfire
                 prev = Fr
                 continue
@@ -613,7 +614,7 @@ class NonlocalSolver:
         return replace(self._state(C, g, box, its, float(np.abs(R).max(initial=0.0)), gms),
                        fire_steps=fire_steps)
 
-    def _fire(self, x, box, prev, step):
+    def _fire(self, x, box, prev, step, fire_rtol):
         """FIRE relaxation (Bitzek et al. 2006) of the force balance, forces from the
         nonlocal law by fixed-point sweeps warm-started along the trajectory (as in an
         explicit MC-DEM).  Used when Newton stagnates far from equilibrium (e.g. an
@@ -654,7 +655,7 @@ class NonlocalSolver:
                 Rx[:, a] -= np.bincount(C.pj[: C.n_pair], weights=f[: C.n_pair, a], minlength=self.n)
             Rx /= fs
             tol = max(o.rtol * F.max(initial=0.0) / fs, o.atol_force)
-            if max(np.abs(Rx).max(), np.abs(RF).max() / fs) <= 100 * tol:
+            if max(np.abs(Rx).max(), np.abs(RF).max() / fs) <= max(fire_rtol * F.max(initial=0.0) / fs, 100 * tol):
                 break
             if dt is None:
                 fp = 1.5 * C.khertz * np.sqrt(np.maximum(deff, 0.01 * C.rmin))
@@ -714,7 +715,9 @@ class NonlocalSolver:
                                float(np.abs(R).max()), reason)
 
     def _state(self, C, g, box, its, res, gms):
-        F = g["F"]
+        # report the contact law evaluated at the converged effective overlaps: within the
+        # tolerance of the force unknowns, exactly >= 0 and exactly 0 on open contacts
+        F = C.khertz * np.maximum(g["deff"], 0.0) ** 1.5
         npair = C.n_pair
         active = F > 0
         wall_forces = np.zeros(6)
