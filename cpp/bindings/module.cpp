@@ -1,0 +1,343 @@
+// pybind11 bindings: the only file that includes pybind11. Arrays cross without copies:
+// state views are numpy arrays over engine memory whose base is the Simulation object
+// (keeping it alive); arrays whose content is an invariant of the engine are read-only.
+#include <pybind11/eval.h>
+#include <pybind11/numpy.h>
+#include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
+
+#include "mcdem/multicontact.hpp"
+#include "mcdem/observables.hpp"
+#include "mcdem/parallel.hpp"
+#include "mcdem/simulation.hpp"
+
+namespace py = pybind11;
+using namespace mcdem;
+
+namespace {
+
+using CArray = py::array_t<double, py::array::c_style>;
+
+template <class T>
+py::array view(std::vector<T>& v, std::vector<py::ssize_t> shape, py::handle owner,
+               bool writeable) {
+    std::vector<py::ssize_t> strides(shape.size());
+    py::ssize_t s = sizeof(T);
+    for (int k = static_cast<int>(shape.size()) - 1; k >= 0; --k) {
+        strides[k] = s;
+        s *= shape[k];
+    }
+    py::array a(py::dtype::of<T>(), shape, strides, v.data(), owner);
+    if (!writeable) py::detail::array_proxy(a.ptr())->flags &= ~py::detail::npy_api::NPY_ARRAY_WRITEABLE_;
+    return a;
+}
+
+template <class T>
+py::array copy_of(const std::vector<T>& v, std::vector<py::ssize_t> shape) {
+    py::array_t<T> a(shape);
+    std::copy(v.begin(), v.end(), a.mutable_data());
+    return a;
+}
+
+Vec3 vec3(const std::array<double, 3>& a) { return Vec3(a[0], a[1], a[2]); }
+std::array<double, 3> arr3(const Vec3& v) { return {v[0], v[1], v[2]}; }
+
+py::array mat3(const Mat3& m) {
+    py::array_t<double> a({3, 3});
+    for (int r = 0; r < 3; ++r)
+        for (int c = 0; c < 3; ++c) a.mutable_at(r, c) = m(r, c);
+    return a;
+}
+
+void check_rows(const CArray& a, py::ssize_t n, const char* name) {
+    if (a.ndim() != 2 || a.shape(0) != n || a.shape(1) != 3)
+        throw InputError(std::string(name) + ": expected shape (" + std::to_string(n) + ", 3)");
+}
+
+template <class T>
+void restore(std::vector<T>& dst, const py::array_t<T, py::array::c_style | py::array::forcecast>& src) {
+    dst.assign(src.data(), src.data() + src.size());
+}
+
+}  // namespace
+
+PYBIND11_MODULE(_core, m) {
+    m.doc() = "mcdem compiled engine (internal; use the mcdem package)";
+
+    static py::exception<InputError> input_error(m, "InputError", PyExc_ValueError);
+    static py::object sim_error_type;
+    {
+        py::object builtins = py::module_::import("builtins");
+        py::dict ns;
+        py::exec(R"(
+class SimulationError(RuntimeError):
+    """A numerical failure during a run (NaN, overlap past the guard, multi-contact runaway).
+
+    Attributes: step (int), particles (tuple of particle indices; a wall is -(w+1)), kind (str).
+    """
+    def __init__(self, message, step=-1, particles=(), kind=""):
+        super().__init__(message)
+        self.step = step
+        self.particles = tuple(particles)
+        self.kind = kind
+)", ns, ns);
+        sim_error_type = ns["SimulationError"];
+        sim_error_type.attr("__module__") = "mcdem";
+        m.attr("SimulationError") = sim_error_type;
+    }
+    py::register_exception_translator([](std::exception_ptr p) {
+        try {
+            if (p) std::rethrow_exception(p);
+        } catch (const SimulationError& e) {
+            py::tuple parts = py::make_tuple(e.particle_a, e.particle_b);
+            py::object inst = sim_error_type(e.what(), e.step, parts, e.kind);
+            PyErr_SetObject(sim_error_type.ptr(), inst.ptr());
+        } catch (const InputError& e) {
+            PyErr_SetString(input_error.ptr(), e.what());
+        }
+    });
+
+    py::enum_<NormalLawKind>(m, "NormalLaw").value("hooke", NormalLawKind::hooke).value("hertz", NormalLawKind::hertz);
+    py::enum_<MCMode>(m, "MCMode").value("explicit", MCMode::explicit_lag).value("implicit", MCMode::implicit);
+    py::enum_<MprScope>(m, "MprScope").value("sum", MprScope::sum).value("term", MprScope::term);
+    py::enum_<MprSide>(m, "MprSide").value("per_side", MprSide::per_side).value("combined", MprSide::combined);
+    py::enum_<MprSign>(m, "MprSign").value("signed", MprSign::signed_value).value("absolute", MprSign::absolute);
+    py::enum_<MprAction>(m, "MprAction").value("fallback", MprAction::fallback).value("cap", MprAction::cap);
+
+    py::class_<Material>(m, "Material")
+        .def(py::init<>())
+        .def_readwrite("youngs_modulus", &Material::youngs_modulus)
+        .def_readwrite("poisson_ratio", &Material::poisson_ratio)
+        .def_readwrite("density", &Material::density);
+
+    py::class_<ContactModelParams>(m, "ContactModelParams")
+        .def(py::init<>())
+        .def_readwrite("normal", &ContactModelParams::normal)
+        .def_readwrite("hooke_stiffness", &ContactModelParams::hooke_stiffness)
+        .def_readwrite("kt_ratio", &ContactModelParams::kt_ratio)
+        .def_readwrite("restitution", &ContactModelParams::restitution)
+        .def_readwrite("friction", &ContactModelParams::friction)
+        .def_readwrite("tangential_damping", &ContactModelParams::tangential_damping);
+
+    py::class_<MultiContactParams>(m, "MultiContactParams")
+        .def(py::init<>())
+        .def_readwrite("enabled", &MultiContactParams::enabled)
+        .def_readwrite("gamma", &MultiContactParams::gamma)
+        .def_readwrite("mode", &MultiContactParams::mode)
+        .def_readwrite("mpr", &MultiContactParams::mpr)
+        .def_readwrite("scope", &MultiContactParams::scope)
+        .def_readwrite("side", &MultiContactParams::side)
+        .def_readwrite("sign", &MultiContactParams::sign)
+        .def_readwrite("action", &MultiContactParams::action)
+        .def_readwrite("tolerance", &MultiContactParams::tolerance)
+        .def_readwrite("max_iterations", &MultiContactParams::max_iterations)
+        .def_readwrite("relaxation", &MultiContactParams::relaxation)
+        .def_readwrite("runaway_ratio", &MultiContactParams::runaway_ratio);
+
+    py::class_<Box>(m, "Box")
+        .def(py::init<>())
+        .def_property("lower", [](const Box& b) { return arr3(b.lower); }, [](Box& b, std::array<double, 3> v) { b.lower = vec3(v); })
+        .def_property("upper", [](const Box& b) { return arr3(b.upper); }, [](Box& b, std::array<double, 3> v) { b.upper = vec3(v); })
+        .def_property("periodic", [](const Box& b) { return std::array<bool, 3>{b.periodic[0], b.periodic[1], b.periodic[2]}; },
+                      [](Box& b, std::array<bool, 3> v) { for (int a = 0; a < 3; ++a) b.periodic[a] = v[a]; })
+        .def_readwrite("shear_rate", &Box::shear_rate)
+        .def_readwrite("shear_offset", &Box::shear_offset)
+        .def("minimum_image", [](const Box& b, std::array<double, 3> d, std::array<double, 3> dv) {
+            Vec3 dd = vec3(d), vv = vec3(dv);
+            b.minimum_image(dd, vv);
+            return py::make_tuple(arr3(dd), arr3(vv));
+        })
+        .def("wrap", [](const Box& b, std::array<double, 3> x, std::array<double, 3> v) {
+            b.wrap(x.data(), v.data());
+            return py::make_tuple(x, v);
+        });
+
+    m.def("damping_ratio_from_restitution", &damping_ratio_from_restitution, py::arg("law"), py::arg("restitution"));
+    m.def("restitution_from_damping_ratio", &restitution_from_damping_ratio, py::arg("law"), py::arg("zeta"));
+    m.def("boussinesq_influence", [](std::array<double, 3> nk, std::array<double, 3> nc, std::array<double, 3> xk,
+                                     std::array<double, 3> xc, double a_k, double E, double nu, double gamma) {
+        return boussinesq_influence(vec3(nk), vec3(nc), vec3(xk), vec3(xc), a_k, E, nu, gamma);
+    }, py::arg("n_k"), py::arg("n_c"), py::arg("x_k"), py::arg("x_c"), py::arg("a_k"), py::arg("youngs_modulus"),
+       py::arg("poisson_ratio"), py::arg("gamma"));
+    m.def("set_num_threads", &parallel::set_num_threads);
+    m.def("get_max_threads", &parallel::max_threads);
+
+    py::class_<Simulation>(m, "Simulation")
+        .def(py::init<const Box&, const ContactModelParams&, const MultiContactParams&, double>())
+        .def("add_material", &Simulation::add_material)
+        .def("add_particles", [](Simulation& s, const CArray& x, const CArray& r, py::object v, py::object w,
+                                 py::object rho, int material, py::object ids) {
+            const py::ssize_t n = r.size();
+            check_rows(x, n, "positions");
+            const double* vp = nullptr;
+            const double* wp = nullptr;
+            const double* rp = nullptr;
+            const std::int64_t* ip = nullptr;
+            CArray va, wa, ra;
+            py::array_t<std::int64_t, py::array::c_style> ia;
+            if (!v.is_none()) { va = v.cast<CArray>(); check_rows(va, n, "velocities"); vp = va.data(); }
+            if (!w.is_none()) { wa = w.cast<CArray>(); check_rows(wa, n, "angular_velocities"); wp = wa.data(); }
+            if (!rho.is_none()) { ra = rho.cast<CArray>(); if (ra.size() != n) throw InputError("densities: wrong length"); rp = ra.data(); }
+            if (!ids.is_none()) { ia = ids.cast<py::array_t<std::int64_t, py::array::c_style>>(); if (ia.size() != n) throw InputError("ids: wrong length"); ip = ia.data(); }
+            s.add_particles(static_cast<Index>(n), x.data(), r.data(), vp, wp, rp, material, ip);
+        }, py::arg("positions").noconvert(), py::arg("radii").noconvert(), py::arg("velocities") = py::none(),
+           py::arg("angular_velocities") = py::none(), py::arg("densities") = py::none(), py::arg("material") = 0,
+           py::arg("ids") = py::none())
+        .def("add_wall", [](Simulation& s, std::array<double, 3> p, std::array<double, 3> n, std::array<double, 3> v, int mat) {
+            return s.add_wall(vec3(p), vec3(n), vec3(v), mat);
+        })
+        .def("set_wall_velocity", [](Simulation& s, int w, std::array<double, 3> v) { s.set_wall_velocity(w, vec3(v)); })
+        .def("set_wall_point", [](Simulation& s, int w, std::array<double, 3> p) { s.set_wall_point(w, vec3(p)); })
+        .def("wall_point", [](const Simulation& s, int w) { return arr3(s.walls().at(w).point); })
+        .def("wall_normal", [](const Simulation& s, int w) { return arr3(s.walls().at(w).normal); })
+        .def("wall_velocity", [](const Simulation& s, int w) { return arr3(s.walls().at(w).velocity); })
+        .def("wall_material", [](const Simulation& s, int w) { return s.walls().at(w).material; })
+        .def_property_readonly("n_walls", [](const Simulation& s) { return s.walls().size(); })
+        .def_property_readonly("n_particles", [](const Simulation& s) { return s.particles().size(); })
+        .def_property("gravity", [](const Simulation& s) { return arr3(s.gravity()); },
+                      [](Simulation& s, std::array<double, 3> g) { s.set_gravity(vec3(g)); })
+        .def_property("dt", &Simulation::dt, &Simulation::set_dt)
+        .def_property("skin", &Simulation::skin, &Simulation::set_skin)
+        .def_property("max_overlap_ratio", &Simulation::max_overlap_ratio, &Simulation::set_max_overlap_ratio)
+        .def_property_readonly("time", &Simulation::time)
+        .def_property_readonly("step", &Simulation::step_count)
+        .def_property_readonly("zeta", &Simulation::zeta)
+        .def_property_readonly("box", &Simulation::box)
+        .def_property_readonly("model", &Simulation::model)
+        .def_property_readonly("multicontact", &Simulation::multicontact)
+        .def("set_box", &Simulation::set_box)
+        .def("set_model", &Simulation::set_model)
+        .def("set_time", &Simulation::set_time)
+        .def("set_radii", [](Simulation& s, const CArray& r) {
+            if (r.size() != s.particles().size()) throw InputError("radii: wrong length");
+            s.set_radii(r.data());
+        }, py::arg("radii").noconvert())
+        .def("mark_moved", &Simulation::mark_moved)
+        .def("set_masses", [](Simulation& s, const CArray& m) {
+            if (m.size() != s.particles().size()) throw InputError("masses: wrong length");
+            s.set_masses(m.data());
+        }, py::arg("masses").noconvert())
+        .def_property("background_damping", &Simulation::background_damping, &Simulation::set_background_damping)
+        .def("run", &Simulation::run, py::call_guard<py::gil_scoped_release>())
+        .def("evaluate_forces", &Simulation::evaluate_forces, py::call_guard<py::gil_scoped_release>())
+        .def("wall_forces", [](const Simulation& s) {
+            return copy_of(s.wall_forces(), {static_cast<py::ssize_t>(s.walls().size()), 3});
+        })
+        // zero-copy views (base = the Simulation object)
+        .def("view", [](py::object self, const std::string& name) -> py::array {
+            Simulation& s = self.cast<Simulation&>();
+            Particles& p = s.particles();
+            const py::ssize_t n = p.size();
+            if (name == "positions") return view(p.x, {n, 3}, self, false);
+            if (name == "velocities") return view(p.v, {n, 3}, self, true);
+            if (name == "angular_velocities") return view(p.omega, {n, 3}, self, true);
+            if (name == "forces") return view(p.f, {n, 3}, self, false);
+            if (name == "torques") return view(p.torque, {n, 3}, self, false);
+            if (name == "radii") return view(p.radius, {n}, self, false);
+            if (name == "masses") return view(p.mass, {n}, self, false);
+            if (name == "ids") return view(p.id, {n}, self, false);
+            if (name == "material_index") return view(p.material, {n}, self, false);
+            if (name == "positions_writeable") return view(p.x, {n, 3}, self, true);
+            throw InputError("unknown state array '" + name + "'");
+        })
+        .def("observables", [](const Simulation& s) {
+            const Observables o = compute_observables(s);
+            py::dict d;
+            d["virial_contact"] = mat3(o.virial_contact);
+            d["virial_kinetic"] = mat3(o.virial_kinetic);
+            d["kinetic_energy"] = o.kinetic_energy;
+            d["rotational_energy"] = o.rotational_energy;
+            d["normal_energy"] = o.normal_energy;
+            d["tangential_energy"] = o.tangential_energy;
+            d["gravity_energy"] = o.gravity_energy;
+            d["n_pair_contacts"] = o.n_pair_contacts;
+            d["n_wall_contacts"] = o.n_wall_contacts;
+            d["max_overlap_ratio"] = o.max_overlap_ratio;
+            return d;
+        })
+        .def("contacts", [](const Simulation& s) {
+            const ContactTable t = contact_table(s);
+            const py::ssize_t c = t.i.size();
+            py::dict d;
+            d["i"] = copy_of(t.i, {c});
+            d["j"] = copy_of(t.j, {c});
+            d["force"] = copy_of(t.force, {c, 3});
+            d["branch"] = copy_of(t.branch, {c, 3});
+            d["normal"] = copy_of(t.normal, {c, 3});
+            d["overlap"] = copy_of(t.overlap, {c});
+            d["correction"] = copy_of(t.correction, {c});
+            return d;
+        })
+        .def("diagnostics", [](const Simulation& s) {
+            const Diagnostics& g = s.diagnostics();
+            py::dict d;
+            d["max_overlap_ratio"] = g.max_overlap_ratio;
+            d["overlap_pair"] = py::make_tuple(g.overlap_a, g.overlap_b);
+            d["max_omega_dt"] = g.max_omega_dt;
+            d["stiff_pair"] = py::make_tuple(g.stiff_a, g.stiff_b);
+            d["max_mc_ratio"] = g.max_mc_ratio;
+            d["mc_particle"] = g.mc_particle;
+            d["n_switched"] = g.n_switched;
+            d["implicit_residual"] = g.implicit_residual;
+            d["implicit_iterations"] = g.implicit_iterations;
+            d["n_pairs"] = s.neighbors().n_pairs();
+            d["n_builds"] = s.neighbors().n_builds;
+            return d;
+        })
+        // checkpoint support: everything needed for a bit-identical continuation
+        .def("restart_state", [](Simulation& s) {
+            const NeighborList& nl = s.neighbors();
+            const py::ssize_t n = s.particles().size(), np = nl.n_pairs();
+            const py::ssize_t nwc = n * static_cast<py::ssize_t>(s.walls().size());
+            py::dict d;
+            d["forces"] = copy_of(s.particles().f, {n, 3});
+            d["torques"] = copy_of(s.particles().torque, {n, 3});
+            d["nl_offsets"] = copy_of(nl.offsets, {static_cast<py::ssize_t>(nl.offsets.size())});
+            d["nl_j"] = copy_of(nl.j, {np});
+            d["nl_disp"] = copy_of(nl.disp, {static_cast<py::ssize_t>(nl.disp.size())});
+            d["nl_time_since_build"] = nl.time_since_build;
+            d["nl_r_cut_max"] = nl.r_cut_max;
+            d["nl_n_builds"] = nl.n_builds;
+            d["pair_fn"] = copy_of(s.pair_fn(), {np});
+            d["pair_history"] = copy_of(s.pair_history(), {static_cast<py::ssize_t>(s.pair_history().size())});
+            d["wall_fn"] = copy_of(s.wall_fn(), {nwc});
+            d["wall_history"] = copy_of(s.wall_history(), {static_cast<py::ssize_t>(s.wall_history().size())});
+            d["pair_force"] = copy_of(s.pair_force(), {np, 3});
+            d["wall_force"] = copy_of(s.wall_contact_force(), {nwc, 3});
+            d["pair_correction"] = copy_of(s.pair_correction(), {static_cast<py::ssize_t>(s.pair_correction().size())});
+            d["wall_correction"] = copy_of(s.wall_correction(), {static_cast<py::ssize_t>(s.wall_correction().size())});
+            d["shear_offset"] = s.box().shear_offset;
+            d["forces_valid"] = s.forces_valid();
+            return d;
+        })
+        .def("set_restart_state", [](Simulation& s, py::dict d) {
+            using DA = py::array_t<double, py::array::c_style | py::array::forcecast>;
+            using IA = py::array_t<Index, py::array::c_style | py::array::forcecast>;
+            Particles& p = s.particles();
+            restore(p.f, d["forces"].cast<DA>());
+            restore(p.torque, d["torques"].cast<DA>());
+            NeighborList& nl = s.neighbors_mutable();
+            restore(nl.offsets, d["nl_offsets"].cast<IA>());
+            restore(nl.j, d["nl_j"].cast<IA>());
+            nl.i.resize(nl.j.size());
+            for (Index k = 0; k + 1 < static_cast<Index>(nl.offsets.size()); ++k)
+                for (Index q = nl.offsets[k]; q < nl.offsets[k + 1]; ++q) nl.i[q] = k;
+            nl.build_transpose(p.size());
+            restore(nl.disp, d["nl_disp"].cast<DA>());
+            nl.time_since_build = d["nl_time_since_build"].cast<double>();
+            nl.r_cut_max = d["nl_r_cut_max"].cast<double>();
+            nl.n_builds = d["nl_n_builds"].cast<std::int64_t>();
+            nl.dirty = false;
+            s.box_mutable().shear_offset = d["shear_offset"].cast<double>();
+            s.rebuild_arrays_for_restart();
+            restore(s.pair_fn_mutable(), d["pair_fn"].cast<DA>());
+            restore(s.pair_history(), d["pair_history"].cast<DA>());
+            restore(s.wall_fn_mutable(), d["wall_fn"].cast<DA>());
+            restore(s.wall_history(), d["wall_history"].cast<DA>());
+            restore(s.pair_force_mutable(), d["pair_force"].cast<DA>());
+            restore(s.wall_force_mutable(), d["wall_force"].cast<DA>());
+            restore(s.pair_correction_mutable(), d["pair_correction"].cast<DA>());
+            restore(s.wall_correction_mutable(), d["wall_correction"].cast<DA>());
+            s.set_forces_valid(d["forces_valid"].cast<bool>());
+        });
+}

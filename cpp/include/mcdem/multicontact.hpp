@@ -1,0 +1,111 @@
+// mcdem/multicontact.hpp — the multi-contact (MC) correction: Boussinesq kernel, options of
+// the standard model (Brodu, Dijksman & Behringer, Phys. Rev. E 91 (2015) 032201) and of the
+// advanced model with the MPR switch (Ghods, Poorsolhjouy, Gonzalez & Radl, Powder Technol.
+// 401 (2022) 117288).
+//
+// Every contact c of particle i sees an effective overlap increased by the normal surface
+// displacement that the OTHER contacts k of i cause at c (a point load on a half-space,
+// Boussinesq 1885; Johnson 1985 §3.2):
+//
+//   delta_{k->c} = -gamma (1+nu) F_k / (2 pi E d_kc) * [ (n_k·u_kc)(n_c·u_kc)
+//                   + (3-4 nu) n_k·n_c - (1-2 nu) ((n_k + u_kc)·n_c) / (1 + n_k·u_kc) ]
+//
+//   n_k, n_c  unit normals pointing INTO particle i (direction of the compressive load) [-]
+//   u_kc      unit vector from contact point k to contact point c [-]
+//   d_kc      distance between the contact points [m]
+//   E, nu     Young's modulus [Pa] and Poisson ratio of particle i (not effective values)
+//   F_k       normal force magnitude at contact k [N];   gamma  empirical prefactor [-]
+//
+// The pair (i, j) then uses  delta_eff = delta + w_i(c) + w_j(c),  w_i(c) = sum_{k != c}
+// delta^{(i)}_{k->c}; walls are contacts of the particle and get their own correction.
+// Contact points: the middle of the overlap lens (particle–particle), the wall plane
+// (particle–wall).
+//
+// Degenerate geometry, handled explicitly:
+//   * d_kc -> 0: the point load is spread over contact k's Hertz patch, so the kernel is
+//     evaluated at d = max(d_kc, a_k) with a_k = sqrt(R*_k delta_k) the patch radius (inside a
+//     Hertz patch the true displacement is finite, of the order of the point-load value at
+//     d ~ a_k). If also a_k = 0 the contact carries no force and contributes nothing.
+//   * 1 + n_k·u_kc -> 0 (c "behind" k, outside the body — impossible for points on a convex
+//     surface, where n_k·u_kc >= 0): the denominator is floored at kMinDenominator = 0.5.
+//   * nu = 0.5: the last term vanishes identically (its coefficient is computed exactly).
+//   * zero-force contacts (F_k <= 0) contribute nothing and cost nothing.
+//
+// Closed form on a sphere (both contacts on the surface at angle theta, s = sin(theta/2)):
+//   delta_{k->c} = -gamma (1+nu) F_k B / (4 pi E R s),  B = 2-2nu + 2(1-2nu)s - (7-8nu)s^2.
+#pragma once
+
+#include "mcdem/types.hpp"
+
+#include <cmath>
+#include <limits>
+#include <string>
+
+namespace mcdem {
+
+enum class MCMode { explicit_lag, implicit };    // F_k from the last step, or a fixed point
+enum class MprScope { sum, term };               // test the summed correction, or each term
+enum class MprSide { per_side, combined };       // each particle's side, or both sides together
+enum class MprSign { signed_value, absolute };   // compare w, or |w|, with delta_max
+enum class MprAction { fallback, cap };          // drop the correction, or clip it at delta_max
+
+struct MultiContactParams {
+    bool enabled = false;
+    double gamma = 1.0;                 // prefactor [-]
+    MCMode mode = MCMode::explicit_lag;
+    // Advanced MC: delta_max = mpr * r_i. Infinity = standard MC (no switch).
+    double mpr = std::numeric_limits<double>::infinity();
+    MprScope scope = MprScope::sum;
+    MprSide side = MprSide::per_side;
+    MprSign sign = MprSign::signed_value;
+    MprAction action = MprAction::fallback;
+    double tolerance = 1e-10;           // implicit: max |dF| / max F [-]
+    int max_iterations = 200;           // implicit: Jacobi iterations per step
+    double relaxation = 1.0;            // implicit: under-relaxation of the Jacobi update
+    double runaway_ratio = 0.25;        // stop when any |w| / r exceeds this [-]
+
+    bool advanced() const { return std::isfinite(mpr); }
+
+    void validate() const {
+        if (!enabled) return;
+        if (!(gamma >= 0.0) || !std::isfinite(gamma))
+            throw InputError("multicontact: gamma must be finite and >= 0, got " +
+                             std::to_string(gamma));
+        if (!(mpr > 0.0)) throw InputError("multicontact: mpr must be > 0 (inf = standard MC)");
+        if (!(tolerance > 0.0)) throw InputError("multicontact: tolerance must be > 0");
+        if (max_iterations < 1) throw InputError("multicontact: max_iterations must be >= 1");
+        if (!(relaxation > 0.0 && relaxation <= 1.0))
+            throw InputError("multicontact: relaxation must be in (0, 1]");
+        if (!(runaway_ratio > 0.0)) throw InputError("multicontact: runaway_ratio must be > 0");
+    }
+};
+
+constexpr double kMinDenominator = 0.5;
+
+// delta_{k->c} / F_k [m/N]: Boussinesq kernel of the formula above. x_k, x_c are the contact
+// points (any common origin); a_k is contact k's patch radius (regularisation of d -> 0).
+inline double boussinesq_influence(const Vec3& n_k, const Vec3& n_c, const Vec3& x_k,
+                                   const Vec3& x_c, double a_k, double youngs_modulus,
+                                   double poisson_ratio, double gamma) {
+    const Vec3 dvec = x_c - x_k;
+    const double d_true = dvec.norm();
+    const double d = std::max(d_true, a_k);
+    if (!(d > 0.0)) return 0.0;
+    // direction: the true one where defined; for coincident points any tangent direction
+    // gives the same patch-averaged value to leading order, we use the true one if > 0.
+    Vec3 u;
+    if (d_true > 0.0) {
+        u = dvec / d_true;
+    } else {
+        // coincident contact points: pick a unit vector orthogonal to n_k
+        const Vec3 t = std::abs(n_k[0]) < 0.9 ? Vec3::UnitX() : Vec3::UnitY();
+        u = (t - t.dot(n_k) * n_k).normalized();
+    }
+    const double nu = poisson_ratio;
+    const double a = n_k.dot(u), b = n_c.dot(u), c = n_k.dot(n_c);
+    const double denom = std::max(1.0 + a, kMinDenominator);
+    const double bracket = a * b + (3.0 - 4.0 * nu) * c - (1.0 - 2.0 * nu) * (c + b) / denom;
+    return -gamma * (1.0 + nu) / (2.0 * M_PI * youngs_modulus * d) * bracket;
+}
+
+}  // namespace mcdem

@@ -1,0 +1,67 @@
+// mcdem/parallel.hpp — thin OpenMP wrappers (the engine also builds without OpenMP) and
+// thread-count-independent reductions.
+//
+// Determinism rule of the engine: every parallel loop writes only to its own index, and
+// every floating-point sum over particles or contacts is taken in fixed blocks of
+// kBlock items whose partial sums are added in block order — so the result is bit-identical
+// for any number of threads.
+#pragma once
+
+#include <algorithm>
+#include <cstdint>
+#include <vector>
+#ifdef _OPENMP
+#include <omp.h>
+#endif
+
+namespace mcdem::parallel {
+
+inline int max_threads() {
+#ifdef _OPENMP
+    return omp_get_max_threads();
+#else
+    return 1;
+#endif
+}
+inline int thread_id() {
+#ifdef _OPENMP
+    return omp_get_thread_num();
+#else
+    return 0;
+#endif
+}
+inline int team_size() {
+#ifdef _OPENMP
+    return omp_get_num_threads();
+#else
+    return 1;
+#endif
+}
+inline void set_num_threads(int n) {
+#ifdef _OPENMP
+    omp_set_num_threads(n);
+#else
+    (void)n;
+#endif
+}
+
+constexpr std::int64_t kBlock = 1024;
+
+// Deterministic sum of W-component values value(k, out[W]) over k in [0, n).
+template <int W, class F>
+void block_sum(std::int64_t n, F&& value, double* result) {
+    const std::int64_t n_blocks = (n + kBlock - 1) / kBlock;
+    std::vector<double> partial(static_cast<std::size_t>(n_blocks) * W, 0.0);
+#pragma omp parallel for schedule(static)
+    for (std::int64_t b = 0; b < n_blocks; ++b) {
+        double acc[W] = {};
+        const std::int64_t end = std::min<std::int64_t>(n, (b + 1) * kBlock);
+        for (std::int64_t k = b * kBlock; k < end; ++k) value(k, acc);
+        for (int c = 0; c < W; ++c) partial[b * W + c] = acc[c];
+    }
+    for (int c = 0; c < W; ++c) result[c] = 0.0;
+    for (std::int64_t b = 0; b < n_blocks; ++b)
+        for (int c = 0; c < W; ++c) result[c] += partial[b * W + c];
+}
+
+}  // namespace mcdem::parallel

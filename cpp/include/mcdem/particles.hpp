@@ -1,0 +1,58 @@
+// mcdem/particles.hpp — structure-of-arrays particle state.
+//
+// Hot fields are touched by every step; warm ones by the force loop only; cold ones never by
+// the step. All (N x 3) arrays are flat row-major std::vector<double> of length 3N so that
+// Python gets zero-copy (N, 3) float64 views. Index order is the user's insertion order and
+// never changes (no silent re-sorting), so a view row k is always particle k.
+#pragma once
+
+#include "mcdem/types.hpp"
+
+#include <cstdint>
+#include <vector>
+
+namespace mcdem {
+
+struct Particles {
+    // hot — (N x 3)
+    std::vector<double> x;            // positions [m]
+    std::vector<double> v;            // velocities [m/s]
+    std::vector<double> omega;        // angular velocities [rad/s]
+    std::vector<double> f;            // total force of the last evaluation [N]
+    std::vector<double> torque;       // total torque of the last evaluation [N m]
+    // warm — (N)
+    std::vector<double> radius;       // [m]
+    std::vector<double> mass;         // [kg]
+    std::vector<double> inv_mass;     // [1/kg]
+    std::vector<double> inv_inertia;  // 1/I, I = (2/5) m r^2 (solid sphere) [1/(kg m^2)]
+    std::vector<std::int32_t> material;  // index into the material table
+    // cold — (N)
+    std::vector<std::int64_t> id;     // user id (LAMMPS atom id or 0..N-1)
+
+    Index size() const { return static_cast<Index>(radius.size()); }
+
+    void resize(Index n) {
+        x.resize(3 * n, 0.0);
+        v.resize(3 * n, 0.0);
+        omega.resize(3 * n, 0.0);
+        f.resize(3 * n, 0.0);
+        torque.resize(3 * n, 0.0);
+        radius.resize(n, 0.0);
+        mass.resize(n, 0.0);
+        inv_mass.resize(n, 0.0);
+        inv_inertia.resize(n, 0.0);
+        material.resize(n, 0);
+        id.resize(n, 0);
+    }
+};
+
+// A planar wall / platen: the half-space (x - point)·normal < 0 is solid. It is a contact
+// partner of infinite mass and radius and goes through the same contact kernel as a particle.
+struct Wall {
+    Vec3 point = Vec3::Zero();     // a point of the plane [m] (moves with `velocity`)
+    Vec3 normal = Vec3::UnitZ();   // unit normal pointing into the domain [-]
+    Vec3 velocity = Vec3::Zero();  // prescribed translation velocity [m/s]
+    std::int32_t material = -1;    // material index, -1 = rigid
+};
+
+}  // namespace mcdem

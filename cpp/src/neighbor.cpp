@@ -1,0 +1,263 @@
+#include "mcdem/neighbor.hpp"
+
+#include "mcdem/parallel.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <string>
+
+namespace mcdem {
+
+namespace {
+
+struct Grid {
+    Vec3 lo;
+    Vec3 h;
+    int nc[3];
+    bool periodic[3];
+    int cell_coord(double x, int a) const {
+        int c = static_cast<int>(std::floor((x - lo[a]) / h[a]));
+        return std::clamp(c, 0, nc[a] - 1);
+    }
+    int flat(int cx, int cy, int cz) const { return (cz * nc[1] + cy) * nc[0] + cx; }
+};
+
+Grid make_grid(const Particles& p, const Box& box, double r_cut) {
+    Grid g;
+    const Index n = p.size();
+    for (int a = 0; a < 3; ++a) {
+        g.periodic[a] = box.periodic[a];
+        double lo, hi;
+        if (box.periodic[a]) {
+            lo = box.lower[a];
+            hi = box.upper[a];
+            if (hi - lo < 2.0 * r_cut)
+                throw InputError("box: periodic length along axis " + std::string(1, "xyz"[a]) +
+                                 " (" + std::to_string(hi - lo) +
+                                 " m) is shorter than twice the interaction cutoff (" +
+                                 std::to_string(2.0 * r_cut) + " m = 2 (2 r_max + skin))");
+        } else {
+            lo = std::numeric_limits<double>::max();
+            hi = -lo;
+            for (Index k = 0; k < n; ++k) {
+                lo = std::min(lo, p.x[3 * k + a]);
+                hi = std::max(hi, p.x[3 * k + a]);
+            }
+            if (n == 0) lo = hi = 0.0;
+            hi += 1e-12 * (1.0 + std::abs(hi));
+        }
+        const double ext = std::max(hi - lo, 1e-300);
+        g.nc[a] = std::max(1, static_cast<int>(std::floor(ext / r_cut)));
+        g.lo[a] = lo;
+        g.h[a] = ext / g.nc[a];
+    }
+    // Bound the cell count for dilute open systems (a particle far away must not allocate
+    // a huge grid): coarsen open axes first, then all.
+    const double max_cells = std::max<double>(1024.0, 4.0 * n);
+    while (static_cast<double>(g.nc[0]) * g.nc[1] * g.nc[2] > max_cells) {
+        int worst = 0;
+        for (int a = 1; a < 3; ++a)
+            if (g.nc[a] > g.nc[worst]) worst = a;
+        const double ext = g.h[worst] * g.nc[worst];
+        g.nc[worst] = std::max(1, g.nc[worst] / 2);
+        g.h[worst] = ext / g.nc[worst];
+    }
+    return g;
+}
+
+// Append the cell-x indices covering [x - r, x + r] (periodic wrap) to `out`.
+inline void x_range(const Grid& g, double x, double r, int* out, int& m) {
+    const int a = static_cast<int>(std::floor((x - r - g.lo[0]) / g.h[0]));
+    const int b = static_cast<int>(std::floor((x + r - g.lo[0]) / g.h[0]));
+    for (int c = a; c <= b; ++c) {
+        int cc = c;
+        if (g.periodic[0]) {
+            cc %= g.nc[0];
+            if (cc < 0) cc += g.nc[0];
+        } else if (cc < 0 || cc >= g.nc[0]) {
+            continue;
+        }
+        out[m++] = cc;
+    }
+}
+
+}  // namespace
+
+void NeighborList::build(const Particles& p, const Box& box, const std::vector<PairField>& fields) {
+    const Index n = p.size();
+    double r_max = 0.0;
+    for (Index k = 0; k < n; ++k) r_max = std::max(r_max, p.radius[k]);
+    const double r_cut = 2.0 * r_max + skin;
+    r_cut_max = r_cut;
+    const Grid g = make_grid(p, box, r_cut);
+    const int n_cells = g.nc[0] * g.nc[1] * g.nc[2];
+
+    // Counting sort of particles into cells (serial, stable: ascending particle index).
+    std::vector<int> cell_of(n);
+    std::vector<Index> cell_start(n_cells + 1, 0), cell_members(n);
+    for (Index k = 0; k < n; ++k) {
+        const int c = g.flat(g.cell_coord(p.x[3 * k], 0), g.cell_coord(p.x[3 * k + 1], 1),
+                             g.cell_coord(p.x[3 * k + 2], 2));
+        cell_of[k] = c;
+        ++cell_start[c + 1];
+    }
+    for (int c = 0; c < n_cells; ++c) cell_start[c + 1] += cell_start[c];
+    {
+        std::vector<Index> fill(cell_start.begin(), cell_start.end() - 1);
+        for (Index k = 0; k < n; ++k) cell_members[fill[cell_of[k]]++] = k;
+    }
+
+    // Old list, kept for the history transfer.
+    std::vector<Index> old_offsets, old_j;
+    old_offsets.swap(offsets);
+    old_j.swap(j);
+    std::vector<std::vector<double>> old_data(fields.size());
+    for (std::size_t f = 0; f < fields.size(); ++f) old_data[f].swap(*fields[f].data);
+
+    offsets.assign(n + 1, 0);
+    const int n_threads = parallel::max_threads();
+    std::vector<std::vector<Index>> js(n_threads);
+    const bool le = box.periodic[1] && box.sheared();
+
+#pragma omp parallel num_threads(n_threads)
+    {
+        const int t = parallel::thread_id();
+        const int nt = parallel::team_size();
+        const Index begin = static_cast<Index>((static_cast<std::int64_t>(n) * t) / nt);
+        const Index end = static_cast<Index>((static_cast<std::int64_t>(n) * (t + 1)) / nt);
+        std::vector<Index>& out = js[t];
+        std::vector<int> cells;
+        cells.reserve(64);
+        std::vector<Index> row;
+        for (Index i = begin; i < end; ++i) {
+            const Vec3 xi = row3(p.x.data(), i);
+            const int cx = g.cell_coord(xi[0], 0), cy = g.cell_coord(xi[1], 1),
+                      cz = g.cell_coord(xi[2], 2);
+            cells.clear();
+            for (int dz = -1; dz <= 1; ++dz) {
+                int z = cz + dz;
+                if (g.periodic[2]) z = (z + g.nc[2]) % g.nc[2];
+                else if (z < 0 || z >= g.nc[2]) continue;
+                for (int dy = -1; dy <= 1; ++dy) {
+                    int y = cy + dy;
+                    double shift = 0.0;
+                    if (g.periodic[1]) {
+                        if (y < 0) { y += g.nc[1]; shift = -box.shear_offset; }
+                        else if (y >= g.nc[1]) { y -= g.nc[1]; shift = box.shear_offset; }
+                    } else if (y < 0 || y >= g.nc[1]) {
+                        continue;
+                    }
+                    int xs[8];
+                    int m = 0;
+                    if (le && shift != 0.0) {
+                        // images across y are displaced by `shift` in x
+                        x_range(g, xi[0] - shift, r_cut, xs, m);
+                    } else {
+                        for (int dx = -1; dx <= 1; ++dx) {
+                            int x = cx + dx;
+                            if (g.periodic[0]) x = (x + g.nc[0]) % g.nc[0];
+                            else if (x < 0 || x >= g.nc[0]) continue;
+                            xs[m++] = x;
+                        }
+                    }
+                    for (int q = 0; q < m; ++q) cells.push_back(g.flat(xs[q], y, z));
+                }
+            }
+            std::sort(cells.begin(), cells.end());
+            cells.erase(std::unique(cells.begin(), cells.end()), cells.end());
+            row.clear();
+            const double ri = p.radius[i];
+            for (const int c : cells) {
+                for (Index q = cell_start[c]; q < cell_start[c + 1]; ++q) {
+                    const Index jj = cell_members[q];
+                    if (jj <= i) continue;
+                    Vec3 d = xi - row3(p.x.data(), jj);
+                    box.minimum_image(d);
+                    const double rc = ri + p.radius[jj] + skin;
+                    if (d.squaredNorm() < rc * rc) row.push_back(jj);
+                }
+            }
+            std::sort(row.begin(), row.end());
+            offsets[i + 1] = static_cast<Index>(row.size());
+            out.insert(out.end(), row.begin(), row.end());
+        }
+    }
+    for (Index k = 0; k < n; ++k) offsets[k + 1] += offsets[k];
+    j.resize(offsets[n]);
+    {
+        Index pos = 0;
+        for (int t = 0; t < n_threads; ++t) {
+            std::copy(js[t].begin(), js[t].end(), j.begin() + pos);
+            pos += static_cast<Index>(js[t].size());
+        }
+    }
+    i.resize(j.size());
+#pragma omp parallel for schedule(static)
+    for (Index k = 0; k < n; ++k)
+        for (Index q = offsets[k]; q < offsets[k + 1]; ++q) i[q] = k;
+
+    // History transfer by (i, j) key: merge of sorted rows.
+    const Index n_old = old_offsets.empty() ? 0 : static_cast<Index>(old_offsets.size()) - 1;
+    for (std::size_t f = 0; f < fields.size(); ++f) {
+        const int w = fields[f].width;
+        std::vector<double>& nd = *fields[f].data;
+        const std::vector<double>& od = old_data[f];
+        nd.assign(static_cast<std::size_t>(j.size()) * w, 0.0);
+        if (od.empty() || n_old == 0) continue;
+#pragma omp parallel for schedule(static)
+        for (Index k = 0; k < std::min(n, n_old); ++k) {
+            Index a = old_offsets[k];
+            const Index a_end = old_offsets[k + 1];
+            for (Index q = offsets[k]; q < offsets[k + 1] && a < a_end; ++q) {
+                while (a < a_end && old_j[a] < j[q]) ++a;
+                if (a < a_end && old_j[a] == j[q])
+                    for (int c = 0; c < w; ++c) nd[q * w + c] = od[a * w + c];
+            }
+        }
+    }
+
+    build_transpose(n);
+    disp.assign(3 * static_cast<std::size_t>(n), 0.0);
+    time_since_build = 0.0;
+    dirty = false;
+    ++n_builds;
+}
+
+void NeighborList::build_transpose(Index n) {
+    t_offsets.assign(n + 1, 0);
+    for (const Index jj : j) ++t_offsets[jj + 1];
+    for (Index k = 0; k < n; ++k) t_offsets[k + 1] += t_offsets[k];
+    t_pairs.resize(j.size());
+    std::vector<Index> fill(t_offsets.begin(), t_offsets.end() - 1);
+    for (Index q = 0; q < static_cast<Index>(j.size()); ++q) t_pairs[fill[j[q]]++] = q;
+}
+
+void NeighborList::accumulate(const Particles& p, const Box& box, double dt) {
+    const Index n = p.size();
+    const bool le = box.sheared();
+#pragma omp parallel for schedule(static)
+    for (Index k = 0; k < n; ++k) {
+        double vx = p.v[3 * k];
+        if (le) vx -= box.stream_velocity(p.x[3 * k + 1]);
+        disp[3 * k] += vx * dt;
+        disp[3 * k + 1] += p.v[3 * k + 1] * dt;
+        disp[3 * k + 2] += p.v[3 * k + 2] * dt;
+    }
+    time_since_build += dt;
+}
+
+bool NeighborList::needs_rebuild(const Box& box) const {
+    if (dirty) return true;
+    const Index n = static_cast<Index>(disp.size() / 3);
+    double d2 = 0.0;
+#pragma omp parallel for schedule(static) reduction(max : d2)
+    for (Index k = 0; k < n; ++k) {
+        const double s = disp[3 * k] * disp[3 * k] + disp[3 * k + 1] * disp[3 * k + 1] +
+                         disp[3 * k + 2] * disp[3 * k + 2];
+        d2 = std::max(d2, s);
+    }
+    const double shear = std::abs(box.shear_rate) * r_cut_max * time_since_build;
+    return 2.0 * std::sqrt(d2) + shear >= skin;
+}
+
+}  // namespace mcdem

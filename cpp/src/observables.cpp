@@ -1,0 +1,154 @@
+#include "mcdem/observables.hpp"
+
+#include "mcdem/parallel.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+namespace mcdem {
+
+namespace {
+template <class Law>
+Observables observe(const Simulation& sim, const Law& law) {
+    Observables o;
+    const Particles& p = sim.particles();
+    const Box& box = sim.box();
+    const NeighborList& nl = sim.neighbors();
+    const Index n = p.size(), np = nl.n_pairs();
+    const bool fr = sim.model().has_friction(), mc = sim.multicontact().enabled;
+    const double ktr = sim.model().kt_ratio;
+    const std::vector<double>& pf = sim.pair_force();
+    const std::vector<double>& corr = sim.pair_correction();
+    const Simulation& s = sim;
+    // pairs: 9 virial + normal energy + tangential energy + count + max overlap (as sum? no)
+    constexpr int W = 12;
+    double acc[W];
+    std::vector<double> ov_max_blocks;
+    parallel::block_sum<W>(np, [&](std::int64_t q, double* a) {
+        if (q >= np || nl.offsets.empty()) return;
+        const Simulation::PairGeom g = s.pair_geometry(static_cast<Index>(q));
+        const double dl = g.delta + (mc ? corr[2 * q] + corr[2 * q + 1] : 0.0);
+        if (!(dl > 0.0)) return;
+        const Vec3 f = row3(pf.data(), static_cast<Index>(q));
+        for (int r = 0; r < 3; ++r)
+            for (int c = 0; c < 3; ++c) a[3 * r + c] += g.d[r] * f[c];
+        const Index i = nl.i[q], j = nl.j[q];
+        const double r_eff = p.radius[i] * p.radius[j] / (p.radius[i] + p.radius[j]);
+        const PairMaterial m = s.pair_material(i, j);
+        a[9] += law.energy(m, r_eff, dl);
+        if (fr) {
+            const double kt = law.tangential_stiffness(m, r_eff, dl, ktr);
+            const Vec3 xi = row3(s.pair_history().data(), static_cast<Index>(q));
+            a[10] += 0.5 * kt * xi.squaredNorm();
+        }
+        a[11] += 1.0;
+    }, acc);
+    for (int r = 0; r < 3; ++r)
+        for (int c = 0; c < 3; ++c) o.virial_contact(r, c) = acc[3 * r + c];
+    o.normal_energy = acc[9];
+    o.tangential_energy = acc[10];
+    o.n_pair_contacts = static_cast<std::int64_t>(acc[11]);
+
+    // particles: kinetic virial + energies + wall contacts
+    const int nw = static_cast<int>(sim.walls().size());
+    const std::vector<double>& wf = sim.wall_contact_force();
+    const std::vector<double>& wc = sim.wall_correction();
+    const Vec3 g = sim.gravity();
+    constexpr int WP = 9 + 9 + 6;
+    double accp[WP];
+    parallel::block_sum<WP>(n, [&](std::int64_t kk, double* a) {
+        const Index k = static_cast<Index>(kk);
+        Vec3 v = row3(p.v.data(), k);
+        const Vec3 x = row3(p.x.data(), k);
+        v[0] -= box.stream_velocity(x[1]);
+        const double m = p.mass[k];
+        for (int r = 0; r < 3; ++r)
+            for (int c = 0; c < 3; ++c) a[3 * r + c] += m * v[r] * v[c];
+        a[18] += 0.5 * m * v.squaredNorm();
+        a[19] += 0.5 / p.inv_inertia[k] * row3(p.omega.data(), k).squaredNorm();
+        a[20] += -m * g.dot(x);
+        for (int w = 0; w < nw; ++w) {
+            const std::size_t s2 = static_cast<std::size_t>(k) * nw + w;
+            const Wall& wl = sim.walls()[w];
+            const double h = (x - wl.point).dot(wl.normal);
+            const double dl = p.radius[k] - h + (mc ? wc[s2] : 0.0);
+            if (!(dl > 0.0)) continue;
+            const Vec3 f = row3(wf.data(), static_cast<Index>(s2));
+            const Vec3 l = h * wl.normal;
+            for (int r = 0; r < 3; ++r)
+                for (int c = 0; c < 3; ++c) a[9 + 3 * r + c] += l[r] * f[c];
+            const PairMaterial pm = s.wall_material(k, w);
+            a[21] += law.energy(pm, p.radius[k], dl);
+            if (fr) {
+                const double kt = law.tangential_stiffness(pm, p.radius[k], dl, ktr);
+                const Vec3 xi = row3(s.wall_history().data(), static_cast<Index>(s2));
+                a[22] += 0.5 * kt * xi.squaredNorm();
+            }
+            a[23] += 1.0;
+        }
+    }, accp);
+    for (int r = 0; r < 3; ++r)
+        for (int c = 0; c < 3; ++c) {
+            o.virial_kinetic(r, c) = accp[3 * r + c];
+            o.virial_contact(r, c) += accp[9 + 3 * r + c];
+        }
+    o.kinetic_energy = accp[18];
+    o.rotational_energy = accp[19];
+    o.gravity_energy = accp[20];
+    o.normal_energy += accp[21];
+    o.tangential_energy += accp[22];
+    o.n_wall_contacts = static_cast<std::int64_t>(accp[23]);
+    o.max_overlap_ratio = sim.diagnostics().max_overlap_ratio;
+    return o;
+}
+}  // namespace
+
+Observables compute_observables(const Simulation& sim) {
+    if (sim.model().normal == NormalLawKind::hertz) return observe(sim, HertzLaw{});
+    return observe(sim, HookeLaw{sim.model().hooke_stiffness});
+}
+
+ContactTable contact_table(const Simulation& sim) {
+    ContactTable t;
+    const Particles& p = sim.particles();
+    const NeighborList& nl = sim.neighbors();
+    const bool mc = sim.multicontact().enabled;
+    const std::vector<double>& corr = sim.pair_correction();
+    for (Index q = 0; q < nl.n_pairs(); ++q) {
+        const Simulation::PairGeom g = sim.pair_geometry(q);
+        const double c = mc ? corr[2 * q] + corr[2 * q + 1] : 0.0;
+        if (!(g.delta + c > 0.0)) continue;
+        t.i.push_back(nl.i[q]);
+        t.j.push_back(nl.j[q]);
+        for (int a = 0; a < 3; ++a) {
+            t.force.push_back(sim.pair_force()[3 * q + a]);
+            t.branch.push_back(g.d[a]);
+            t.normal.push_back(g.n[a]);
+        }
+        t.overlap.push_back(g.delta);
+        t.correction.push_back(c);
+    }
+    const int nw = static_cast<int>(sim.walls().size());
+    for (Index k = 0; k < p.size(); ++k) {
+        const Vec3 x = row3(p.x.data(), k);
+        for (int w = 0; w < nw; ++w) {
+            const std::size_t s = static_cast<std::size_t>(k) * nw + w;
+            const Wall& wl = sim.walls()[w];
+            const double h = (x - wl.point).dot(wl.normal);
+            const double c = mc ? sim.wall_correction()[s] : 0.0;
+            if (!(p.radius[k] - h + c > 0.0)) continue;
+            t.i.push_back(k);
+            t.j.push_back(-(w + 1));
+            for (int a = 0; a < 3; ++a) {
+                t.force.push_back(sim.wall_contact_force()[3 * s + a]);
+                t.branch.push_back(h * wl.normal[a]);
+                t.normal.push_back(wl.normal[a]);
+            }
+            t.overlap.push_back(p.radius[k] - h);
+            t.correction.push_back(c);
+        }
+    }
+    return t;
+}
+
+}  // namespace mcdem

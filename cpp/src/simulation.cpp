@@ -1,0 +1,573 @@
+#include "mcdem/simulation.hpp"
+
+#include "mcdem/parallel.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <sstream>
+
+namespace mcdem {
+
+namespace {
+std::string fmt(double x) {
+    std::ostringstream s;
+    s.precision(6);
+    s << x;
+    return s.str();
+}
+
+// Deterministic argmax candidate: larger value wins, ties -> smaller index.
+struct ArgMax {
+    double value = 0.0;
+    Index a = -1, b = -1;
+    void offer(double v, Index aa, Index bb) {
+        if (v > value || (v == value && aa >= 0 && (a < 0 || aa < a))) {
+            value = v;
+            a = aa;
+            b = bb;
+        }
+    }
+    void merge(const ArgMax& o) { offer(o.value, o.a, o.b); }
+};
+}  // namespace
+
+Simulation::Simulation(const Box& box, const ContactModelParams& model,
+                       const MultiContactParams& mc, double dt)
+    : box_(box), model_(model), mc_(mc) {
+    model_.validate();
+    mc_.validate();
+    set_dt(dt);
+    zeta_ = damping_ratio_from_restitution(model_.normal, model_.restitution);
+    nl_.skin = 0.0;
+}
+
+void Simulation::set_dt(double dt) {
+    if (!(dt > 0.0) || !std::isfinite(dt))
+        throw InputError("dt must be finite and > 0, got " + fmt(dt));
+    dt_ = dt;
+}
+
+void Simulation::set_skin(double skin) {
+    if (!(skin >= 0.0) || !std::isfinite(skin))
+        throw InputError("skin must be finite and >= 0, got " + fmt(skin));
+    nl_.skin = skin;
+    nl_.dirty = true;
+}
+
+void Simulation::set_box(const Box& b) {
+    box_ = b;
+    nl_.dirty = true;
+    forces_valid_ = false;
+}
+
+void Simulation::set_model(const ContactModelParams& m, const MultiContactParams& mc) {
+    m.validate();
+    mc.validate();
+    const bool hist_change = m.has_friction() != model_.has_friction();
+    model_ = m;
+    mc_ = mc;
+    zeta_ = damping_ratio_from_restitution(model_.normal, model_.restitution);
+    if (hist_change) nl_.dirty = true;
+    resize_pair_arrays();
+    forces_valid_ = false;
+}
+
+int Simulation::add_material(const Material& m) {
+    m.validate("material " + std::to_string(materials_.size()));
+    materials_.push_back(m);
+    refresh_tables();
+    return static_cast<int>(materials_.size()) - 1;
+}
+
+void Simulation::refresh_tables() {
+    const std::size_t nm = materials_.size(), nw = walls_.size();
+    pair_mat_.resize(nm * nm);
+    for (std::size_t a = 0; a < nm; ++a)
+        for (std::size_t b = 0; b < nm; ++b) pair_mat_[a * nm + b] = mix(materials_[a], materials_[b]);
+    wall_mat_.resize(nm * nw);
+    for (std::size_t a = 0; a < nm; ++a)
+        for (std::size_t w = 0; w < nw; ++w)
+            wall_mat_[a * nw + w] = walls_[w].material < 0
+                                        ? mix_rigid(materials_[a])
+                                        : mix(materials_[a], materials_[walls_[w].material]);
+}
+
+void Simulation::add_particles(Index n, const double* x, const double* r, const double* v,
+                               const double* omega, const double* density, int material,
+                               const std::int64_t* ids) {
+    if (material < 0 || material >= static_cast<int>(materials_.size()))
+        throw InputError("add_particles: unknown material index " + std::to_string(material));
+    const Index n0 = p_.size();
+    for (Index k = 0; k < n; ++k) {
+        if (!(r[k] > 0.0) || !std::isfinite(r[k]))
+            throw InputError("particle " + std::to_string(n0 + k) + ": radius must be finite and > 0, got " + fmt(r[k]));
+        for (int a = 0; a < 3; ++a) {
+            if (!std::isfinite(x[3 * k + a]))
+                throw InputError("particle " + std::to_string(n0 + k) + ": non-finite position");
+            if (v && !std::isfinite(v[3 * k + a]))
+                throw InputError("particle " + std::to_string(n0 + k) + ": non-finite velocity");
+            if (omega && !std::isfinite(omega[3 * k + a]))
+                throw InputError("particle " + std::to_string(n0 + k) + ": non-finite angular velocity");
+        }
+        const double rho = density ? density[k] : materials_[material].density;
+        if (!(rho > 0.0) || !std::isfinite(rho))
+            throw InputError("particle " + std::to_string(n0 + k) + ": density must be finite and > 0, got " + fmt(rho));
+    }
+    p_.resize(n0 + n);
+    for (Index k = 0; k < n; ++k) {
+        const Index q = n0 + k;
+        for (int a = 0; a < 3; ++a) {
+            p_.x[3 * q + a] = x[3 * k + a];
+            p_.v[3 * q + a] = v ? v[3 * k + a] : 0.0;
+            p_.omega[3 * q + a] = omega ? omega[3 * k + a] : 0.0;
+        }
+        const double rho = density ? density[k] : materials_[material].density;
+        p_.radius[q] = r[k];
+        p_.mass[q] = rho * (4.0 / 3.0) * M_PI * r[k] * r[k] * r[k];
+        p_.inv_mass[q] = 1.0 / p_.mass[q];
+        p_.inv_inertia[q] = 1.0 / (0.4 * p_.mass[q] * r[k] * r[k]);
+        p_.material[q] = material;
+        p_.id[q] = ids ? ids[k] : q;
+        box_.wrap(&p_.x[3 * q], &p_.v[3 * q]);
+    }
+    // per (particle, wall) arrays grow with the particles
+    resize_pair_arrays();
+    nl_.dirty = true;
+    forces_valid_ = false;
+}
+
+int Simulation::add_wall(const Vec3& point, const Vec3& normal, const Vec3& velocity,
+                         int material) {
+    const int w = static_cast<int>(walls_.size());
+    const std::string who = "wall " + std::to_string(w);
+    if (!point.allFinite() || !normal.allFinite() || !velocity.allFinite())
+        throw InputError(who + ": non-finite point, normal or velocity");
+    if (!(normal.norm() > 0.0)) throw InputError(who + ": normal must be non-zero");
+    if (material >= static_cast<int>(materials_.size()))
+        throw InputError(who + ": unknown material index " + std::to_string(material));
+    Wall wl{point, normal.normalized(), velocity, material};
+    // reject a wall that cuts deeper than a radius into any particle
+    for (Index k = 0; k < p_.size(); ++k) {
+        const double h = (row3(p_.x.data(), k) - wl.point).dot(wl.normal);
+        if (h < 0.0)
+            throw InputError(who + ": particle " + std::to_string(k) + " (id " +
+                             std::to_string(p_.id[k]) + ") lies behind the wall (distance " +
+                             fmt(h) + " m)");
+    }
+    // Remap per-(particle, wall) arrays from W to W+1 walls.
+    const std::size_t n = p_.size(), nw = walls_.size();
+    auto remap = [&](std::vector<double>& a, int width) {
+        if (a.empty()) return;
+        std::vector<double> b(n * (nw + 1) * width, 0.0);
+        for (std::size_t k = 0; k < n; ++k)
+            for (std::size_t q = 0; q < nw; ++q)
+                for (int c = 0; c < width; ++c)
+                    b[(k * (nw + 1) + q) * width + c] = a[(k * nw + q) * width + c];
+        a.swap(b);
+    };
+    remap(wall_force_, 3);
+    remap(wall_fn_, 1);
+    remap(wall_history_, 3);
+    remap(wall_corr_, 1);
+    walls_.push_back(wl);
+    refresh_tables();
+    resize_pair_arrays();
+    forces_valid_ = false;
+    return w;
+}
+
+void Simulation::set_wall_velocity(int w, const Vec3& v) {
+    if (w < 0 || w >= static_cast<int>(walls_.size()))
+        throw InputError("unknown wall " + std::to_string(w));
+    if (!v.allFinite()) throw InputError("wall " + std::to_string(w) + ": non-finite velocity");
+    walls_[w].velocity = v;
+}
+
+void Simulation::set_wall_point(int w, const Vec3& pt) {
+    if (w < 0 || w >= static_cast<int>(walls_.size()))
+        throw InputError("unknown wall " + std::to_string(w));
+    if (!pt.allFinite()) throw InputError("wall " + std::to_string(w) + ": non-finite point");
+    walls_[w].point = pt;
+    forces_valid_ = false;
+}
+
+void Simulation::set_radii(const double* r) {
+    for (Index k = 0; k < p_.size(); ++k)
+        if (!(r[k] > 0.0) || !std::isfinite(r[k]))
+            throw InputError("particle " + std::to_string(k) + ": radius must be finite and > 0");
+    for (Index k = 0; k < p_.size(); ++k) {
+        const double rho = p_.mass[k] / ((4.0 / 3.0) * M_PI * std::pow(p_.radius[k], 3));
+        p_.radius[k] = r[k];
+        p_.mass[k] = rho * (4.0 / 3.0) * M_PI * r[k] * r[k] * r[k];
+        p_.inv_mass[k] = 1.0 / p_.mass[k];
+        p_.inv_inertia[k] = 1.0 / (0.4 * p_.mass[k] * r[k] * r[k]);
+    }
+    nl_.dirty = true;
+    forces_valid_ = false;
+}
+
+void Simulation::set_masses(const double* m) {
+    for (Index k = 0; k < p_.size(); ++k)
+        if (!(m[k] > 0.0) || !std::isfinite(m[k]))
+            throw InputError("particle " + std::to_string(k) + ": mass must be finite and > 0");
+    for (Index k = 0; k < p_.size(); ++k) {
+        p_.mass[k] = m[k];
+        p_.inv_mass[k] = 1.0 / m[k];
+        p_.inv_inertia[k] = 1.0 / (0.4 * m[k] * p_.radius[k] * p_.radius[k]);
+    }
+}
+
+void Simulation::set_background_damping(double eta) {
+    if (!(eta >= 0.0) || !std::isfinite(eta))
+        throw InputError("background_damping must be finite and >= 0, got " + fmt(eta));
+    drag_ = eta;
+}
+
+void Simulation::mark_moved() {
+    for (Index k = 0; k < p_.size(); ++k) {
+        for (int a = 0; a < 3; ++a)
+            if (!std::isfinite(p_.x[3 * k + a]))
+                throw InputError("particle " + std::to_string(k) + ": non-finite position");
+        box_.wrap(&p_.x[3 * k], &p_.v[3 * k]);
+    }
+    nl_.dirty = true;
+    forces_valid_ = false;
+}
+
+std::vector<PairField> Simulation::pair_fields() {
+    std::vector<PairField> f;
+    if (model_.has_friction()) f.push_back({&pair_history_, 3});
+    if (mc_.enabled) f.push_back({&pair_fn_, 1});
+    return f;
+}
+
+void Simulation::resize_pair_arrays() {
+    const std::size_t np = nl_.n_pairs();
+    const std::size_t nwc = static_cast<std::size_t>(p_.size()) * walls_.size();
+    pair_force_.resize(3 * np, 0.0);
+    pair_fn_.resize(np, 0.0);
+    if (model_.has_friction()) {
+        pair_history_.resize(3 * np, 0.0);
+        pair_torque_.resize(6 * np, 0.0);
+        wall_history_.resize(3 * nwc, 0.0);
+    } else {
+        std::vector<double>().swap(pair_history_);
+        std::vector<double>().swap(pair_torque_);
+        std::vector<double>().swap(wall_history_);
+    }
+    if (mc_.enabled) {
+        pair_corr_.resize(2 * np, 0.0);
+        pair_geo_.resize(5 * np, 0.0);
+        wall_corr_.resize(nwc, 0.0);
+    } else {
+        std::vector<double>().swap(pair_corr_);
+        std::vector<double>().swap(pair_geo_);
+        std::vector<double>().swap(wall_corr_);
+    }
+    wall_force_.resize(3 * nwc, 0.0);
+    wall_fn_.resize(nwc, 0.0);
+}
+
+void Simulation::rebuild_neighbors() {
+    if (p_.size() == 0) return;
+    nl_.build(p_, box_, pair_fields());
+    resize_pair_arrays();
+}
+
+Simulation::PairGeom Simulation::pair_geometry(Index q) const {
+    const Index i = nl_.i[q], j = nl_.j[q];
+    PairGeom g;
+    g.d = row3(p_.x.data(), i) - row3(p_.x.data(), j);
+    g.dv = row3(p_.v.data(), i) - row3(p_.v.data(), j);
+    box_.minimum_image(g.d, g.dv);
+    g.dist = g.d.norm();
+    g.delta = p_.radius[i] + p_.radius[j] - g.dist;
+    g.n = g.dist > 0.0 ? Vec3(g.d / g.dist) : Vec3(Vec3::UnitZ());
+    return g;
+}
+
+// ---- the step --------------------------------------------------------------------------
+
+void Simulation::kick(double half_dt) {
+    const Index n = p_.size();
+#pragma omp parallel for schedule(static)
+    for (Index k = 0; k < n; ++k) {
+        const double a = half_dt * p_.inv_mass[k], b = half_dt * p_.inv_inertia[k];
+        for (int c = 0; c < 3; ++c) {
+            p_.v[3 * k + c] += a * p_.f[3 * k + c];
+            p_.omega[3 * k + c] += b * p_.torque[3 * k + c];
+        }
+    }
+}
+
+void Simulation::drift() {
+    const Index n = p_.size();
+    box_.advance(dt_);
+    const Box& box = box_;
+#pragma omp parallel for schedule(static)
+    for (Index k = 0; k < n; ++k) {
+        for (int c = 0; c < 3; ++c) p_.x[3 * k + c] += dt_ * p_.v[3 * k + c];
+        box.wrap(&p_.x[3 * k], &p_.v[3 * k]);
+    }
+    for (Wall& w : walls_) w.point += dt_ * w.velocity;
+}
+
+void Simulation::step() {
+    if (!forces_valid_) evaluate_forces();
+    kick(0.5 * dt_);
+    drift();
+    time_ += dt_;
+    ++step_;
+    nl_.accumulate(p_, box_, dt_);
+    evaluate(true);
+    kick(0.5 * dt_);
+    check_guards();
+}
+
+void Simulation::run(std::int64_t n_steps) {
+    if (n_steps < 0) throw InputError("run: n_steps must be >= 0");
+    for (std::int64_t s = 0; s < n_steps; ++s) step();
+}
+
+void Simulation::check_guards() {
+    // non-finite state: first offending particle (deterministic: smallest index)
+    const Index n = p_.size();
+    Index bad = n;
+#pragma omp parallel for schedule(static) reduction(min : bad)
+    for (Index k = 0; k < n; ++k) {
+        bool ok = true;
+        for (int c = 0; c < 3; ++c)
+            ok = ok && std::isfinite(p_.x[3 * k + c]) && std::isfinite(p_.v[3 * k + c]) &&
+                 std::isfinite(p_.omega[3 * k + c]);
+        if (!ok) bad = std::min(bad, k);
+    }
+    if (bad < n)
+        throw SimulationError("non-finite position/velocity of particle " + std::to_string(bad) +
+                                  " (id " + std::to_string(p_.id[bad]) + ") at step " +
+                                  std::to_string(step_) + "; reduce dt or check the input",
+                              step_, bad, -1, "nan");
+    if (diag_.max_overlap_ratio > max_overlap_ratio_) {
+        const Index a = diag_.overlap_a, b = diag_.overlap_b;
+        const std::string other = b >= 0 ? "particle " + std::to_string(b) + " (id " + std::to_string(p_.id[b]) + ")"
+                                         : "wall " + std::to_string(-b - 1);
+        throw SimulationError("overlap/radius " + fmt(diag_.max_overlap_ratio) +
+                                  " exceeds the guard " + fmt(max_overlap_ratio_) +
+                                  " between particle " + std::to_string(a) + " (id " +
+                                  std::to_string(p_.id[a]) + ") and " + other + " at step " +
+                                  std::to_string(step_),
+                              step_, a, b, "overlap");
+    }
+}
+
+void Simulation::evaluate(bool update_history) {
+    const Index n = p_.size();
+    if (n == 0) return;
+    if (materials_.empty()) throw InputError("no material defined");
+    if (nl_.needs_rebuild(box_)) rebuild_neighbors();
+    diag_.max_overlap_ratio = 0.0;
+    diag_.overlap_a = diag_.overlap_b = -1;
+    diag_.max_omega_dt = 0.0;
+    diag_.stiff_a = diag_.stiff_b = -1;
+    auto run_law = [&](const auto& law) {
+        using Law = std::decay_t<decltype(law)>;
+        const bool fr = model_.has_friction();
+        if (mc_.enabled) {
+            multicontact_stage(law);
+            if (fr) { pair_stage<Law, true, true>(law, update_history); gather_stage<Law, true, true>(law, update_history); }
+            else { pair_stage<Law, false, true>(law, update_history); gather_stage<Law, false, true>(law, update_history); }
+        } else {
+            if (fr) { pair_stage<Law, true, false>(law, update_history); gather_stage<Law, true, false>(law, update_history); }
+            else { pair_stage<Law, false, false>(law, update_history); gather_stage<Law, false, false>(law, update_history); }
+        }
+    };
+    if (model_.normal == NormalLawKind::hertz) run_law(HertzLaw{});
+    else run_law(HookeLaw{model_.hooke_stiffness});
+}
+
+template <class Law, bool Friction, bool MC>
+void Simulation::pair_stage(const Law& law, bool update_history) {
+    const Index n = p_.size();
+    const double zeta = zeta_, mu = model_.friction, ktr = model_.kt_ratio,
+                 tdamp = model_.tangential_damping, dt = dt_;
+    const double* X = p_.x.data();
+    const double* V = p_.v.data();
+    const double* W = p_.omega.data();
+    const int nth = parallel::max_threads();
+    std::vector<ArgMax> ov(nth), st(nth);
+#pragma omp parallel num_threads(nth)
+    {
+        ArgMax my_ov, my_st;
+#pragma omp for schedule(dynamic, 64)
+        for (Index i = 0; i < n; ++i) {
+            const double ri = p_.radius[i], mi = p_.mass[i];
+            const Vec3 xi = row3(X, i), vi = row3(V, i), wi = row3(W, i);
+            for (Index q = nl_.offsets[i]; q < nl_.offsets[i + 1]; ++q) {
+                const Index j = nl_.j[q];
+                const double rj = p_.radius[j];
+                Vec3 d = xi - row3(X, j);
+                Vec3 dv = vi - row3(V, j);
+                box_.minimum_image(d, dv);
+                const double dist2 = d.squaredNorm();
+                const double rsum = ri + rj;
+                double corr = 0.0;
+                if constexpr (MC) corr = pair_corr_[2 * q] + pair_corr_[2 * q + 1];
+                // quick reject: no geometric contact and no correction that could close it
+                if (dist2 >= rsum * rsum && !(MC && corr > 0.0)) {
+                    pair_force_[3 * q] = pair_force_[3 * q + 1] = pair_force_[3 * q + 2] = 0.0;
+                    pair_fn_[q] = 0.0;
+                    if constexpr (Friction) {
+                        if (update_history) pair_history_[3 * q] = pair_history_[3 * q + 1] = pair_history_[3 * q + 2] = 0.0;
+                        for (int c = 0; c < 6; ++c) pair_torque_[6 * q + c] = 0.0;
+                    }
+                    continue;
+                }
+                const double dist = std::sqrt(dist2);
+                const double delta = rsum - dist;
+                const double delta_law = delta + corr;
+                if (!(delta_law > 0.0) || !(dist > 0.0)) {
+                    pair_force_[3 * q] = pair_force_[3 * q + 1] = pair_force_[3 * q + 2] = 0.0;
+                    pair_fn_[q] = 0.0;
+                    if constexpr (Friction) {
+                        if (update_history) pair_history_[3 * q] = pair_history_[3 * q + 1] = pair_history_[3 * q + 2] = 0.0;
+                        for (int c = 0; c < 6; ++c) pair_torque_[6 * q + c] = 0.0;
+                    }
+                    if (!(dist > 0.0)) my_ov.offer(std::numeric_limits<double>::infinity(), i, j);
+                    continue;
+                }
+                ContactState cs;
+                cs.n = d / dist;
+                cs.delta = delta_law;
+                const double li = ri - 0.5 * delta, lj = rj - 0.5 * delta;
+                cs.v_rel = dv;
+                if constexpr (Friction) cs.v_rel -= (li * wi + lj * row3(W, j)).cross(cs.n);
+                cs.r_eff = ri * rj / rsum;
+                const double mj = p_.mass[j];
+                cs.m_eff = mi * mj / (mi + mj);
+                cs.mat = pair_mat_[p_.material[i] * materials_.size() + p_.material[j]];
+                Vec3 xi_h;
+                Vec3* hist = nullptr;
+                if constexpr (Friction) {
+                    xi_h = row3(pair_history_.data(), q);
+                    hist = &xi_h;
+                }
+                const ContactResult r = contact_force<Law, Friction>(law, cs, zeta, mu, ktr, tdamp, hist, dt);
+                row3(pair_force_.data(), q) = r.force;
+                pair_fn_[q] = r.fn;
+                if constexpr (Friction) {
+                    if (update_history) row3(pair_history_.data(), q) = xi_h;
+                    const Vec3 nxf = cs.n.cross(r.force);
+                    row3(pair_torque_.data(), 2 * q) = -li * nxf;
+                    row3(pair_torque_.data(), 2 * q + 1) = -lj * nxf;
+                }
+                my_ov.offer(delta / std::min(ri, rj), i, j);
+                my_st.offer(dt * std::sqrt(r.stiffness / cs.m_eff), i, j);
+            }
+        }
+        ov[parallel::thread_id()] = my_ov;
+        st[parallel::thread_id()] = my_st;
+    }
+    ArgMax o, s;
+    for (int t = 0; t < nth; ++t) { o.merge(ov[t]); s.merge(st[t]); }
+    diag_.max_overlap_ratio = o.value; diag_.overlap_a = o.a; diag_.overlap_b = o.b;
+    diag_.max_omega_dt = s.value; diag_.stiff_a = s.a; diag_.stiff_b = s.b;
+}
+
+template <class Law, bool Friction, bool MC>
+void Simulation::gather_stage(const Law& law, bool update_history) {
+    const Index n = p_.size();
+    const int nw = static_cast<int>(walls_.size());
+    const double zeta = zeta_, mu = model_.friction, ktr = model_.kt_ratio,
+                 tdamp = model_.tangential_damping, dt = dt_;
+    const int nth = parallel::max_threads();
+    std::vector<ArgMax> ov(nth), st(nth);
+#pragma omp parallel num_threads(nth)
+    {
+        ArgMax my_ov, my_st;
+#pragma omp for schedule(static)
+        for (Index k = 0; k < n; ++k) {
+            const double mk = p_.mass[k], rk = p_.radius[k];
+            Vec3 f = mk * gravity_;
+            Vec3 t = Vec3::Zero();
+            for (Index q = nl_.offsets[k]; q < nl_.offsets[k + 1]; ++q) {
+                f += row3(pair_force_.data(), q);
+                if constexpr (Friction) t += row3(pair_torque_.data(), 2 * q);
+            }
+            for (Index s = nl_.t_offsets[k]; s < nl_.t_offsets[k + 1]; ++s) {
+                const Index q = nl_.t_pairs[s];
+                f -= row3(pair_force_.data(), q);
+                if constexpr (Friction) t += row3(pair_torque_.data(), 2 * q + 1);
+            }
+            const Vec3 xk = row3(p_.x.data(), k), vk = row3(p_.v.data(), k);
+            for (int w = 0; w < nw; ++w) {
+                const std::size_t s = static_cast<std::size_t>(k) * nw + w;
+                const Wall& wl = walls_[w];
+                const double h = (xk - wl.point).dot(wl.normal);
+                const double delta = rk - h;
+                double corr = 0.0;
+                if constexpr (MC) corr = wall_corr_[s];
+                if (!(delta + corr > 0.0)) {
+                    wall_force_[3 * s] = wall_force_[3 * s + 1] = wall_force_[3 * s + 2] = 0.0;
+                    wall_fn_[s] = 0.0;
+                    if constexpr (Friction) if (update_history) wall_history_[3 * s] = wall_history_[3 * s + 1] = wall_history_[3 * s + 2] = 0.0;
+                    continue;
+                }
+                ContactState cs;
+                cs.n = wl.normal;
+                cs.delta = delta + corr;
+                cs.v_rel = vk - wl.velocity;
+                if constexpr (Friction) cs.v_rel -= (h * row3(p_.omega.data(), k)).cross(cs.n);
+                cs.r_eff = rk;
+                cs.m_eff = mk;
+                cs.mat = wall_mat_[p_.material[k] * nw + w];
+                Vec3 xi_h;
+                Vec3* hist = nullptr;
+                if constexpr (Friction) {
+                    xi_h = row3(wall_history_.data(), s);
+                    hist = &xi_h;
+                }
+                const ContactResult r = contact_force<Law, Friction>(law, cs, zeta, mu, ktr, tdamp, hist, dt);
+                row3(wall_force_.data(), s) = r.force;
+                wall_fn_[s] = r.fn;
+                f += r.force;
+                if constexpr (Friction) {
+                    if (update_history) row3(wall_history_.data(), s) = xi_h;
+                    t += -h * cs.n.cross(r.force);
+                }
+                my_ov.offer(delta / rk, k, -(w + 1));
+                my_st.offer(dt * std::sqrt(r.stiffness / cs.m_eff), k, -(w + 1));
+            }
+            if (drag_ > 0.0) {
+                Vec3 vp = vk;  // peculiar velocity (drag must not fight an imposed shear)
+                vp[0] -= box_.stream_velocity(xk[1]);
+                f -= (mk * drag_) * vp;
+                t -= (drag_ / p_.inv_inertia[k]) * row3(p_.omega.data(), k);
+            }
+            row3(p_.f.data(), k) = f;
+            row3(p_.torque.data(), k) = t;
+        }
+        ov[parallel::thread_id()] = my_ov;
+        st[parallel::thread_id()] = my_st;
+    }
+    ArgMax o{diag_.max_overlap_ratio, diag_.overlap_a, diag_.overlap_b};
+    ArgMax s{diag_.max_omega_dt, diag_.stiff_a, diag_.stiff_b};
+    for (int t = 0; t < nth; ++t) { o.merge(ov[t]); s.merge(st[t]); }
+    diag_.max_overlap_ratio = o.value; diag_.overlap_a = o.a; diag_.overlap_b = o.b;
+    diag_.max_omega_dt = s.value; diag_.stiff_a = s.a; diag_.stiff_b = s.b;
+}
+
+std::vector<double> Simulation::wall_forces() const {
+    const int nw = static_cast<int>(walls_.size());
+    std::vector<double> out(3 * nw, 0.0);
+    const std::int64_t n = p_.size();
+    for (int w = 0; w < nw; ++w) {
+        double acc[3];
+        parallel::block_sum<3>(n, [&](std::int64_t k, double* a) {
+            const std::size_t s = static_cast<std::size_t>(k) * nw + w;
+            for (int c = 0; c < 3; ++c) a[c] -= wall_force_[3 * s + c];
+        }, acc);
+        for (int c = 0; c < 3; ++c) out[3 * w + c] = acc[c];
+    }
+    return out;
+}
+
+}  // namespace mcdem

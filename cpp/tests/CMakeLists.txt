@@ -1,0 +1,7 @@
+add_executable(test_kernels test_kernels.cpp)
+target_link_libraries(test_kernels PRIVATE mcdem_core)
+add_test(NAME kernels COMMAND test_kernels)
+
+add_executable(test_engine test_engine.cpp)
+target_link_libraries(test_engine PRIVATE mcdem_core)
+add_test(NAME engine COMMAND test_engine)

@@ -1,0 +1,25 @@
+"""Error and warning types of mcdem.
+
+* :class:`InputError` (a ``ValueError``): bad input, naming the offending particle, wall or
+  parameter. Raised before anything runs; nothing is silently clipped.
+* :class:`InputTypeError` (an ``InputError`` and a ``TypeError``): wrong array dtype.
+* :class:`SimulationError` (a ``RuntimeError``): a numerical failure during a run — a
+  non-finite state, an overlap past the guard, a multi-contact runaway. It carries ``step``,
+  ``particles`` (indices; a wall ``w`` appears as ``-(w + 1)``) and ``kind``.
+* :class:`TimestepWarning`: the time step resolves a contact with fewer than ~20 steps per
+  oscillation period.
+"""
+
+from __future__ import annotations
+
+from ._core import InputError, SimulationError
+
+__all__ = ["InputError", "InputTypeError", "SimulationError", "TimestepWarning"]
+
+
+class InputTypeError(InputError, TypeError):
+    """An input array has the wrong dtype (e.g. complex, object or string)."""
+
+
+class TimestepWarning(UserWarning):
+    """dt resolves a contact oscillation with too few steps (see ``Simulation.run``)."""
