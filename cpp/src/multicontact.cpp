@@ -149,6 +149,8 @@ void Simulation::mc_aggregate(const double* fn_pair, const double* fn_wall) {
     const bool adv = mc.advanced();
     const bool combined = adv && mc.side == MprSide::combined;
     const double gamma = mc.gamma;
+    // depth of the contact point below the undeformed surface, per unit overlap
+    const double lens = mc.contact_points == MCContactPoints::lens ? 1.0 : 0.0;
     auto exceeds = [&](double w, double dmax) {
         return mc.sign == MprSign::absolute ? std::abs(w) > dmax : w > dmax;
     };
@@ -181,7 +183,7 @@ void Simulation::mc_aggregate(const double* fn_pair, const double* fn_wall) {
                 const Vec3 nq(g[0], g[1], g[2]);
                 const double rj = p_.radius[nl_.j[q]];
                 const double r_eff = rk * rj / (rk + rj);
-                inc.push_back({nq, -(rk - 0.5 * delta) * nq, f,
+                inc.push_back({nq, -(rk - 0.5 * lens * delta) * nq, f,
                                std::sqrt(r_eff * std::max(delta, 0.0)), &pair_corr_[2 * q], true});
             }
             for (Index s = nl_.t_offsets[k]; s < nl_.t_offsets[k + 1]; ++s) {
@@ -194,7 +196,7 @@ void Simulation::mc_aggregate(const double* fn_pair, const double* fn_wall) {
                 const Vec3 nq(g[0], g[1], g[2]);
                 const double ri = p_.radius[nl_.i[q]];
                 const double r_eff = rk * ri / (rk + ri);
-                inc.push_back({-nq, (rk - 0.5 * delta) * nq, f,
+                inc.push_back({-nq, (rk - 0.5 * lens * delta) * nq, f,
                                std::sqrt(r_eff * std::max(delta, 0.0)), &pair_corr_[2 * q + 1], true});
             }
             const Vec3 xk = row3(p_.x.data(), k);
@@ -206,7 +208,7 @@ void Simulation::mc_aggregate(const double* fn_pair, const double* fn_wall) {
                 const double f = std::max(fn_wall[s], 0.0);
                 wall_corr_[s] = 0.0;
                 if (!(delta > 0.0) && !(f > 0.0)) continue;
-                inc.push_back({wl.normal, -h * wl.normal, f, std::sqrt(rk * std::max(delta, 0.0)),
+                inc.push_back({wl.normal, -(rk - lens * delta) * wl.normal, f, std::sqrt(rk * std::max(delta, 0.0)),
                                &wall_corr_[s], true});
             }
             const std::size_t m = inc.size();

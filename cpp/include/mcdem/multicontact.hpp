@@ -18,8 +18,14 @@
 //
 // The pair (i, j) then uses  delta_eff = delta + w_i(c) + w_j(c),  w_i(c) = sum_{k != c}
 // delta^{(i)}_{k->c}; walls are contacts of the particle and get their own correction.
-// Contact points: the middle of the overlap lens (particle–particle), the wall plane
-// (particle–wall).
+// Contact points (MCContactPoints): `lens` (default) puts them at the middle of the overlap
+// lens (particle–particle: r_i - delta/2 from the centre along the normal) or on the wall plane
+// (particle–wall: r_i - delta), i.e. on the deformed surface; `surface` puts them on the
+// UNDEFORMED sphere surface (r_i from the centre), the convention of the closed form above and of
+// the nonlocal reference's single-sphere targets (mcdem.reference NonlocalSolver,
+// contact_points="surface"). The two differ by O(delta/R) in d_kc: for one sphere between two
+// platens at delta/R = 0.1 (nu = 0.5, gamma = 1) the quasi-static force is 0.07342 E R^2 (lens)
+// against 0.07113 E R^2 (surface), at 0.2: 0.2600 against 0.2282.
 //
 // Degenerate geometry, handled explicitly:
 //   * d_kc -> 0: the point load is spread over contact k's Hertz patch, so the kernel is
@@ -48,6 +54,7 @@ enum class MprScope { sum, term };               // test the summed correction, 
 enum class MprSide { per_side, combined };       // each particle's side, or both sides together
 enum class MprSign { signed_value, absolute };   // compare w, or |w|, with delta_max
 enum class MprAction { fallback, cap };          // drop the correction, or clip it at delta_max
+enum class MCContactPoints { lens, surface };    // deformed (lens middle / wall) or undeformed
 
 struct MultiContactParams {
     bool enabled = false;
@@ -59,6 +66,7 @@ struct MultiContactParams {
     MprSide side = MprSide::per_side;
     MprSign sign = MprSign::signed_value;
     MprAction action = MprAction::fallback;
+    MCContactPoints contact_points = MCContactPoints::lens;
     double tolerance = 1e-10;           // implicit: max |dF| / max F [-]
     int max_iterations = 200;           // implicit: Jacobi iterations per step
     double relaxation = 1.0;            // implicit: under-relaxation of the Jacobi update
