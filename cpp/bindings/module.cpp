@@ -103,6 +103,7 @@ class SimulationError(RuntimeError):
     py::enum_<MprSide>(m, "MprSide").value("per_side", MprSide::per_side).value("combined", MprSide::combined);
     py::enum_<MprSign>(m, "MprSign").value("signed", MprSign::signed_value).value("absolute", MprSign::absolute);
     py::enum_<MprAction>(m, "MprAction").value("fallback", MprAction::fallback).value("cap", MprAction::cap);
+    py::enum_<MCContactPoints>(m, "MCContactPoints").value("lens", MCContactPoints::lens).value("surface", MCContactPoints::surface);
 
     py::class_<Material>(m, "Material")
         .def(py::init<>())
@@ -129,6 +130,7 @@ class SimulationError(RuntimeError):
         .def_readwrite("side", &MultiContactParams::side)
         .def_readwrite("sign", &MultiContactParams::sign)
         .def_readwrite("action", &MultiContactParams::action)
+        .def_readwrite("contact_points", &MultiContactParams::contact_points)
         .def_readwrite("tolerance", &MultiContactParams::tolerance)
         .def_readwrite("max_iterations", &MultiContactParams::max_iterations)
         .def_readwrite("relaxation", &MultiContactParams::relaxation)

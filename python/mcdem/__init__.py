@@ -7,7 +7,7 @@
 
 from . import parallel
 from .box import Box
-from .contact import (ContactModel, Hertz, Hooke, MCMode, MprAction, MprScope, MprSide,
+from .contact import (ContactModel, Hertz, Hooke, MCContactPoints, MCMode, MprAction, MprScope, MprSide,
                       MprSign, MultiContact)
 from .errors import InputError, InputTypeError, SimulationError, TimestepWarning
 from .materials import Material, effective_modulus, effective_shear_modulus
@@ -16,7 +16,7 @@ from .simulation import Simulation, State, hertz_collision_time, rayleigh_time
 __version__ = "0.1.0"
 
 __all__ = [
-    "Box", "ContactModel", "Hertz", "Hooke", "MCMode", "MprAction", "MprScope", "MprSide",
+    "Box", "ContactModel", "Hertz", "Hooke", "MCContactPoints", "MCMode", "MprAction", "MprScope", "MprSide",
     "MprSign", "MultiContact", "InputError", "InputTypeError", "SimulationError",
     "TimestepWarning", "Material", "effective_modulus", "effective_shear_modulus", "Simulation",
     "State", "hertz_collision_time", "rayleigh_time", "parallel",

@@ -29,6 +29,7 @@ __all__ = [
     "MprSide",
     "MprSign",
     "MprAction",
+    "MCContactPoints",
     "MultiContact",
     "ContactModel",
 ]
@@ -94,6 +95,13 @@ class MprAction(enum.Enum):
     CAP = "cap"            #: the correction is clipped at +-delta_max
 
 
+class MCContactPoints(enum.Enum):
+    """Where the contact points of the multi-contact kernel sit (see ``multicontact.hpp``)."""
+
+    LENS = "lens"        #: middle of the overlap lens / on the wall plane (default)
+    SURFACE = "surface"  #: on the undeformed sphere surface (closed-form / reference targets)
+
+
 def _enum(cls, value, name):
     if isinstance(value, cls):
         return value
@@ -119,6 +127,8 @@ class MultiContact:
         mpr: MPR = delta_max / r_i [-]; ``None`` = standard MC (no switch).
         scope, side, sign, action: how the switch is applied (see the enums); defaults:
             on the signed sum, per particle side, falling back to the pairwise law.
+        contact_points: ``"lens"`` (deformed surface: lens middle, wall plane; default) or
+            ``"surface"`` (undeformed sphere surface), or :class:`MCContactPoints`.
         tolerance: implicit mode: max |dF| / max F at convergence [-].
         max_iterations: implicit mode: Jacobi iterations per step before a
             :class:`~mcdem.SimulationError` is raised.
@@ -138,6 +148,7 @@ class MultiContact:
     side: MprSide | str = MprSide.PER_SIDE
     sign: MprSign | str = MprSign.SIGNED
     action: MprAction | str = MprAction.FALLBACK
+    contact_points: MCContactPoints | str = MCContactPoints.LENS
     tolerance: float = 1e-10
     max_iterations: int = 200
     relaxation: float = 1.0
@@ -149,6 +160,8 @@ class MultiContact:
         object.__setattr__(self, "side", _enum(MprSide, self.side, "side"))
         object.__setattr__(self, "sign", _enum(MprSign, self.sign, "sign"))
         object.__setattr__(self, "action", _enum(MprAction, self.action, "action"))
+        object.__setattr__(self, "contact_points",
+                           _enum(MCContactPoints, self.contact_points, "contact_points"))
         if not (math.isfinite(self.gamma) and self.gamma >= 0):
             raise InputError(f"MultiContact.gamma must be finite and >= 0, got {self.gamma}")
         if self.mpr is not None and not (math.isfinite(self.mpr) and self.mpr > 0):
@@ -177,6 +190,7 @@ class MultiContact:
         p.side = getattr(_core.MprSide, self.side.value)
         p.sign = getattr(_core.MprSign, self.sign.value)
         p.action = getattr(_core.MprAction, self.action.value)
+        p.contact_points = getattr(_core.MCContactPoints, self.contact_points.value)
         p.tolerance = self.tolerance
         p.max_iterations = int(self.max_iterations)
         p.relaxation = self.relaxation
@@ -255,6 +269,7 @@ class ContactModel:
             d["multicontact"] = {
                 "gamma": mc.gamma, "mode": mc.mode.value, "mpr": mc.mpr, "scope": mc.scope.value,
                 "side": mc.side.value, "sign": mc.sign.value, "action": mc.action.value,
+                "contact_points": mc.contact_points.value,
                 "tolerance": mc.tolerance, "max_iterations": int(mc.max_iterations),
                 "relaxation": mc.relaxation, "runaway_ratio": mc.runaway_ratio,
             }
