@@ -1,0 +1,225 @@
+"""Loading protocols: the uniaxial (piston) compression of a packing in a rigid box.
+
+The protocol is reusable code: the CLI (:mod:`mcdem.compress`), the calibration and the
+verification against the nonlocal reference all call :func:`uniaxial_compression` on a scene
+built by :func:`compression_scene`.
+
+Stress measure and solid fraction (shared with ``mcdem.reference``, so that DEM and
+reference curves compare point by point):
+    phi   = sum_i (4/3) pi r_i^3 / (L_x L_y h),   h = z_piston - z_bottom
+    sigma = F_z(piston) / (L_x L_y)   [Pa], compression positive
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .box import Box
+from .contact import ContactModel
+from .errors import InputError
+from .materials import Material, effective_modulus
+from .simulation import Simulation
+
+__all__ = ["CompressionScene", "CompressionResult", "compression_scene", "uniaxial_compression",
+           "hertz_dt"]
+
+
+@dataclass
+class CompressionScene:
+    """A packing between six walls: x-, x+, y-, y+, bottom (z = 0) and the piston (top)."""
+
+    sim: Simulation
+    area: float            # L_x L_y [m^2]
+    bottom: int            # wall index of the bottom plate
+    piston: int            # wall index of the piston
+    particle_volume: float  # sum (4/3) pi r^3 [m^3]
+
+    @property
+    def height(self) -> float:
+        return float(self.sim.wall_point(self.piston)[2] - self.sim.wall_point(self.bottom)[2])
+
+    @property
+    def phi(self) -> float:
+        return self.particle_volume / (self.area * self.height)
+
+
+def hertz_dt(radius: float, density: float, material: Material, overlap_ratio: float = 0.15,
+             steps_per_period: float = 50.0) -> float:
+    """Time step resolving the stiffest expected Hertz contact with ``steps_per_period``
+    steps per oscillation period: S = 2 E* sqrt(R* delta), delta = overlap_ratio R*,
+    omega = sqrt(S/m*), dt = 2 pi / (omega steps_per_period). Equal spheres of ``radius``."""
+    m = density * 4.0 / 3.0 * math.pi * radius**3
+    r_eff, m_eff = 0.5 * radius, 0.5 * m
+    e_eff = effective_modulus(material, material)
+    s = 2.0 * e_eff * math.sqrt(r_eff * overlap_ratio * r_eff)
+    return 2.0 * math.pi / (math.sqrt(s / m_eff) * steps_per_period)
+
+
+def compression_scene(positions, radii, lengths_xy, piston_height: float, material: Material,
+                      model: ContactModel, dt: float, densities=None, gravity=(0.0, 0.0, 0.0),
+                      wall_material: Material | None = None, max_overlap_ratio: float = 0.6,
+                      force_dt: bool = False) -> CompressionScene:
+    """Build the rigid (or ``wall_material``) box [0, L_x] x [0, L_y] x [0, piston_height]
+    around a packing. Wall order: x-, x+, y-, y+, bottom, piston."""
+    lx, ly = float(lengths_xy[0]), float(lengths_xy[1])
+    if not (lx > 0 and ly > 0 and piston_height > 0):
+        raise InputError("compression_scene: box lengths and piston height must be > 0")
+    x = np.asarray(positions, float)
+    r = np.asarray(radii, float)
+    margin = float(np.max(r))
+    box = Box(lower=(-margin, -margin, -margin), upper=(lx + margin, ly + margin, piston_height + margin))
+    sim = Simulation(box, model, dt, gravity=gravity, max_overlap_ratio=max_overlap_ratio,
+                     force_dt=force_dt)
+    sim.add_wall((0, 0, 0), (1, 0, 0), material=wall_material)
+    sim.add_wall((lx, 0, 0), (-1, 0, 0), material=wall_material)
+    sim.add_wall((0, 0, 0), (0, 1, 0), material=wall_material)
+    sim.add_wall((0, ly, 0), (0, -1, 0), material=wall_material)
+    bottom = sim.add_wall((0, 0, 0), (0, 0, 1), material=wall_material)
+    piston = sim.add_wall((0, 0, piston_height), (0, 0, -1), material=wall_material)
+    sim.add_particles(x, r, material, densities=densities)
+    vol = float(np.sum(4.0 / 3.0 * np.pi * r**3))
+    return CompressionScene(sim, lx * ly, bottom, piston, vol)
+
+
+@dataclass
+class CompressionResult:
+    """The stress–phi curve of a compression (one row per sample)."""
+
+    model: str
+    phi: np.ndarray            # solid fraction [-]
+    stress: np.ndarray         # piston stress F_z / A [Pa]
+    stress_bottom: np.ndarray  # bottom-plate stress [Pa]
+    pressure: np.ndarray       # mean stress tr(sigma)/3 over the box volume A h [Pa]
+    height: np.ndarray         # piston height [m]
+    coordination: np.ndarray   # particle–particle Z [-]
+    max_overlap: np.ndarray    # max overlap / radius [-]
+    max_correction: np.ndarray  # max multi-contact correction / radius [-]
+    time: np.ndarray           # [s]
+    info: dict = field(default_factory=dict)
+
+    _COLUMNS = ("phi", "stress", "stress_bottom", "pressure", "height", "coordination",
+                "max_overlap", "max_correction", "time")
+
+    def to_csv(self, path: str | Path) -> None:
+        with open(path, "w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow([f"# mcdem compression, model={self.model}, " + json.dumps(self.info)])
+            w.writerow(self._COLUMNS)
+            for k in range(len(self.phi)):
+                w.writerow([f"{getattr(self, c)[k]:.10g}" for c in self._COLUMNS])
+
+    def to_hdf5(self, path: str | Path, group: str | None = None) -> None:
+        import h5py
+
+        with h5py.File(path, "a") as f:
+            g = f.require_group(group or self.model)
+            for c in self._COLUMNS:
+                if c in g:
+                    del g[c]
+                g[c] = getattr(self, c)
+            g.attrs["info"] = json.dumps(self.info)
+
+    def at_phi(self, phi_grid) -> np.ndarray:
+        """Piston stress interpolated on a phi grid (NaN outside the sampled range)."""
+        return np.interp(phi_grid, self.phi, self.stress, left=np.nan, right=np.nan)
+
+    def summary(self) -> dict:
+        return {"model": self.model, "n_samples": int(len(self.phi)),
+                "phi_start": float(self.phi[0]), "phi_end": float(self.phi[-1]),
+                "stress_end": float(self.stress[-1]), "coordination_end": float(self.coordination[-1]),
+                "max_overlap_end": float(self.max_overlap[-1]), **self.info}
+
+
+def _sample(scene: CompressionScene) -> dict:
+    sim = scene.sim
+    fw = sim.wall_forces()
+    vol = scene.area * scene.height
+    obs = sim.observables(volume=vol)
+    d = sim.diagnostics()
+    return {
+        "phi": scene.phi,
+        "stress": fw[scene.piston][2] / scene.area,
+        "stress_bottom": -fw[scene.bottom][2] / scene.area,
+        "pressure": obs["pressure"],
+        "height": scene.height,
+        "coordination": obs["coordination"],
+        "max_overlap": d["max_overlap_ratio"],
+        "max_correction": d["max_mc_ratio"],
+        "time": sim.time,
+    }
+
+
+def uniaxial_compression(scene: CompressionScene, end_phi: float | None = None,
+                         end_height: float | None = None, speed: float = 0.002,
+                         samples: int = 60, hold_steps: int = 0, settle_steps: int = 0,
+                         progress: bool = False, model_name: str = "",
+                         checkpoint: str | Path | None = None) -> CompressionResult:
+    """Move the piston down at ``speed`` [m/s] from its current height to ``end_height``
+    (or the height of ``end_phi``), sampling ``samples`` points evenly in height. After each
+    increment the piston is optionally held for ``hold_steps`` (relaxation; the sample is
+    taken after the hold). ``settle_steps`` runs first with the piston at rest.
+
+    Returns a :class:`CompressionResult`. A :class:`~mcdem.SimulationError` (runaway,
+    overlap guard) propagates; with ``checkpoint`` the last good state is on disk.
+    """
+    sim = scene.sim
+    h0 = scene.height
+    if end_height is None:
+        if end_phi is None:
+            raise InputError("uniaxial_compression: give end_phi or end_height")
+        end_height = scene.particle_volume / (scene.area * end_phi)
+    if not (0 < end_height < h0):
+        raise InputError(f"uniaxial_compression: end height {end_height:.6g} m must be below "
+                         f"the start height {h0:.6g} m")
+    if not (speed > 0):
+        raise InputError(f"uniaxial_compression: speed must be > 0, got {speed}")
+    if samples < 1:
+        raise InputError("uniaxial_compression: samples must be >= 1")
+    t0 = time.perf_counter()
+    step0 = sim.step
+    if settle_steps:
+        sim.run(int(settle_steps))
+    rows = [_sample(scene)]
+    stroke = h0 - end_height
+    total_steps = int(math.ceil(stroke / (speed * sim.dt)))
+    per_sample = max(1, total_steps // samples)
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=total_steps + samples * hold_steps, unit="step", desc=model_name or "compress",
+                   dynamic_ncols=True)
+    z_bottom = sim.wall_point(scene.bottom)[2]
+    done = 0
+    while done < total_steps:
+        k = min(per_sample, total_steps - done)
+        # exact end height: the last increment's speed is adjusted, never overshoots
+        h_target = h0 - stroke * (done + k) / total_steps
+        v = (scene.height - h_target) / (k * sim.dt)
+        sim.set_wall_velocity(scene.piston, (0.0, 0.0, -v))
+        sim.run(k)
+        done += k
+        sim.set_wall_velocity(scene.piston, (0.0, 0.0, 0.0))
+        p = sim.wall_point(scene.piston)
+        sim.set_wall_point(scene.piston, (p[0], p[1], z_bottom + h_target))
+        if hold_steps:
+            sim.run(int(hold_steps))
+        rows.append(_sample(scene))
+        if bar is not None:
+            bar.update(k + hold_steps)
+            bar.set_postfix(phi=f"{rows[-1]['phi']:.4f}", stress=f"{rows[-1]['stress']:.3g} Pa")
+        if checkpoint is not None:
+            sim.save(checkpoint)
+    if bar is not None:
+        bar.close()
+    cols = {c: np.array([r[c] for r in rows]) for c in rows[0]}
+    info = {"n": sim.state.n, "dt": sim.dt, "speed": speed, "steps": int(sim.step - step0),
+            "hold_steps": int(hold_steps), "wall_time_s": time.perf_counter() - t0}
+    return CompressionResult(model=model_name, info=info, **cols)
