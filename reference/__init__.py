@@ -29,10 +29,12 @@ __all__ = [
 ]
 
 try:  # single-sphere FEM + finite-sphere kernel (scikit-fem)
-    from .compression import *  # noqa: F401,F403
-    from .compression import __all__ as _fem_all
+    from .compression import CompressionResult as SphereCompressionResult  # noqa: F401
+    from .compression import Mode as CompressionMode  # noqa: F401
+    from .compression import compression_mesh, default_refinement, sphere_compression  # noqa: F401
 
-    __all__ += list(_fem_all)
+    __all__ += ["SphereCompressionResult", "CompressionMode", "compression_mesh",
+                "default_refinement", "sphere_compression"]
 except ImportError:  # pragma: no cover - module not written yet
     pass
 try:
