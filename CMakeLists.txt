@@ -32,4 +32,9 @@ endif()
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(OpenMP REQUIRED COMPONENTS CXX)
 
+# enable_testing() must be called in the top-level directory, or `ctest` run in the build
+# root finds no tests (it only reads the root CTestTestfile.cmake).
+if(BUILD_TESTING)
+  enable_testing()
+endif()
 add_subdirectory(cpp)
