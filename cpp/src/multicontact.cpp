@@ -11,15 +11,23 @@
 namespace mcdem {
 
 namespace {
-// One contact of a particle, seen from that particle.
+// One contact of a particle, seen from that particle (per-thread scratch, reused).
 struct Incident {
     Vec3 n;         // inward unit normal
     Vec3 cp;        // contact point relative to the particle centre [m]
-    double force;   // source normal force (>= 0) [N]
-    double a;       // contact patch radius [m]
+    double src;     // -gamma (1+nu) F / (2 pi E) of this contact as a source (0: no force) [m]
+    double a;       // contact patch radius (regularises d -> 0) [m]
+    double w;       // accumulated correction of this contact as a target [m]
     double* slot;   // where this side's correction goes
-    bool target;    // receives a correction
 };
+
+// Boussinesq bracket  (n_k.u)(n_c.u) + (3-4nu) n_k.n_c - (1-2nu)(n_k.n_c + n_c.u)/(1 + n_k.u)
+// with the denominator floored (see multicontact.hpp); the last term is skipped when k2 = 0.
+inline double bracket(double a, double b, double c, double k1, double k2) {
+    double v = a * b + k1 * c;
+    if (k2 != 0.0) v -= k2 * (c + b) / std::max(1.0 + a, kMinDenominator);
+    return v;
+}
 }  // namespace
 
 template <class Law>
@@ -173,60 +181,79 @@ void Simulation::mc_aggregate(const double* fn_pair, const double* fn_wall) {
         for (Index k = 0; k < n; ++k) {
             const double rk = p_.radius[k];
             const Material& matk = materials_[p_.material[k]];
+            const double nu = matk.poisson_ratio;
+            const double pre = -gamma * (1.0 + nu) / (2.0 * M_PI * matk.youngs_modulus);
+            const double k1 = 3.0 - 4.0 * nu, k2 = 1.0 - 2.0 * nu;
             inc.clear();
+            // only real contacts (overlap or force) enter; the slots of the others are zeroed
+            auto add = [&](const Vec3& nq, double depth, double delta, double f, double r_eff,
+                           double* slot) {
+                *slot = 0.0;
+                if (!(delta > 0.0) && !(f > 0.0)) return;
+                inc.push_back({nq, -depth * nq, f > 0.0 ? pre * f : 0.0,
+                               std::sqrt(r_eff * std::max(delta, 0.0)), 0.0, slot});
+            };
             for (Index q = nl_.offsets[k]; q < nl_.offsets[k + 1]; ++q) {
                 const double* g = &pair_geo_[5 * q];
-                const double delta = g[3];
-                const double f = std::max(fn_pair[q], 0.0);
-                pair_corr_[2 * q] = 0.0;
-                if (!(delta > 0.0) && !(f > 0.0)) continue;
-                const Vec3 nq(g[0], g[1], g[2]);
                 const double rj = p_.radius[nl_.j[q]];
-                const double r_eff = rk * rj / (rk + rj);
-                inc.push_back({nq, -(rk - 0.5 * lens * delta) * nq, f,
-                               std::sqrt(r_eff * std::max(delta, 0.0)), &pair_corr_[2 * q], true});
+                add(Vec3(g[0], g[1], g[2]), rk - 0.5 * lens * g[3], g[3], fn_pair[q],
+                    rk * rj / (rk + rj), &pair_corr_[2 * q]);
             }
             for (Index s = nl_.t_offsets[k]; s < nl_.t_offsets[k + 1]; ++s) {
                 const Index q = nl_.t_pairs[s];
                 const double* g = &pair_geo_[5 * q];
-                const double delta = g[3];
-                const double f = std::max(fn_pair[q], 0.0);
-                pair_corr_[2 * q + 1] = 0.0;
-                if (!(delta > 0.0) && !(f > 0.0)) continue;
-                const Vec3 nq(g[0], g[1], g[2]);
                 const double ri = p_.radius[nl_.i[q]];
-                const double r_eff = rk * ri / (rk + ri);
-                inc.push_back({-nq, (rk - 0.5 * lens * delta) * nq, f,
-                               std::sqrt(r_eff * std::max(delta, 0.0)), &pair_corr_[2 * q + 1], true});
+                add(Vec3(-g[0], -g[1], -g[2]), rk - 0.5 * lens * g[3], g[3], fn_pair[q],
+                    rk * ri / (rk + ri), &pair_corr_[2 * q + 1]);
             }
             const Vec3 xk = row3(p_.x.data(), k);
             for (int w = 0; w < nw; ++w) {
                 const std::size_t s = static_cast<std::size_t>(k) * nw + w;
                 const Wall& wl = walls_[w];
-                const double h = (xk - wl.point).dot(wl.normal);
-                const double delta = rk - h;
-                const double f = std::max(fn_wall[s], 0.0);
-                wall_corr_[s] = 0.0;
-                if (!(delta > 0.0) && !(f > 0.0)) continue;
-                inc.push_back({wl.normal, -(rk - lens * delta) * wl.normal, f, std::sqrt(rk * std::max(delta, 0.0)),
-                               &wall_corr_[s], true});
+                const double delta = rk - (xk - wl.point).dot(wl.normal);
+                add(wl.normal, rk - lens * delta, delta, fn_wall[s], rk, &wall_corr_[s]);
             }
             const std::size_t m = inc.size();
             if (m < 2) continue;
             const double dmax = adv ? mc.mpr * rk : 0.0;
-            for (std::size_t c = 0; c < m; ++c) {
-                double w = 0.0;
-                for (std::size_t s = 0; s < m; ++s) {
-                    if (s == c || !(inc[s].force > 0.0)) continue;
-                    double term = inc[s].force * boussinesq_influence(
-                        inc[s].n, inc[c].n, inc[s].cp, inc[c].cp, inc[s].a,
-                        matk.youngs_modulus, matk.poisson_ratio, gamma);
-                    if (adv && mc.scope == MprScope::term && exceeds(term, dmax)) {
-                        term = limit(term, dmax);
-                        ++my_sw;
+            const bool per_term = adv && mc.scope == MprScope::term;
+            auto clip_term = [&](double t) {
+                if (per_term && exceeds(t, dmax)) { ++my_sw; return limit(t, dmax); }
+                return t;
+            };
+            // each unordered pair once: d, u and n_k.n_c are shared by k->c and c->k
+            // (u_ck = -u_kc, so n_c.u_ck = -n_c.u_kc and n_k.u_ck = -n_k.u_kc). Target c
+            // receives its terms in ascending source order (deterministic).
+            for (std::size_t c = 1; c < m; ++c) {
+                Incident& C = inc[c];
+                for (std::size_t s = 0; s < c; ++s) {
+                    Incident& S = inc[s];
+                    if (S.src == 0.0 && C.src == 0.0) continue;
+                    const Vec3 dv = C.cp - S.cp;
+                    const double d = dv.norm();
+                    if (!(d > 0.0)) {  // coincident points: the kernel's own tangent choice
+                        if (S.src != 0.0)
+                            C.w += clip_term(S.src / pre * boussinesq_influence(
+                                S.n, C.n, S.cp, C.cp, S.a, matk.youngs_modulus, nu, gamma));
+                        if (C.src != 0.0)
+                            S.w += clip_term(C.src / pre * boussinesq_influence(
+                                C.n, S.n, C.cp, S.cp, C.a, matk.youngs_modulus, nu, gamma));
+                        continue;
                     }
-                    w += term;
+                    const double inv_d = 1.0 / d;
+                    const Vec3 u = dv * inv_d;
+                    const double a = S.n.dot(u), b = C.n.dot(u), cc = S.n.dot(C.n);
+                    // 1/max(d, a_patch): the regularised distance (patch radius of the source)
+                    if (S.src != 0.0)
+                        C.w += clip_term(S.src * bracket(a, b, cc, k1, k2) *
+                                         (d >= S.a ? inv_d : 1.0 / S.a));
+                    if (C.src != 0.0)
+                        S.w += clip_term(C.src * bracket(-b, -a, cc, k1, k2) *
+                                         (d >= C.a ? inv_d : 1.0 / C.a));
                 }
+            }
+            for (std::size_t c = 0; c < m; ++c) {
+                double w = inc[c].w;
                 if (adv && mc.scope == MprScope::sum && !combined && exceeds(w, dmax)) {
                     w = limit(w, dmax);
                     ++my_sw;

@@ -35,7 +35,13 @@
 //   * 1 + n_k·u_kc -> 0 (c "behind" k, outside the body — impossible for points on a convex
 //     surface, where n_k·u_kc >= 0): the denominator is floored at kMinDenominator = 0.5.
 //   * nu = 0.5: the last term vanishes identically (its coefficient is computed exactly).
-//   * zero-force contacts (F_k <= 0) contribute nothing and cost nothing.
+//   * zero-force contacts (F_k <= 0) contribute nothing and cost nothing. A contact enters the
+//     aggregation (as a target) only while it is real: geometric overlap delta > 0 or a
+//     positive force in the source forces (so a contact held open by the correction alone
+//     stays in); neighbour-list pairs that are merely within the skin cost nothing.
+//
+// Cost (mc_aggregate): per particle with m real contacts, m(m-1)/2 kernel geometries (d, u,
+// n_k.n_c are shared by k->c and c->k), one sqrt and one or two divisions each, no allocation.
 //
 // Closed form on a sphere (both contacts on the surface at angle theta, s = sin(theta/2)):
 //   delta_{k->c} = -gamma (1+nu) F_k B / (4 pi E R s),  B = 2-2nu + 2(1-2nu)s - (7-8nu)s^2.
