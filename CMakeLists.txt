@@ -1,7 +1,8 @@
 cmake_minimum_required(VERSION 3.18)
-project(${SKBUILD_PROJECT_NAME} VERSION ${SKBUILD_PROJECT_VERSION} LANGUAGES CXX)
-if(NOT SKBUILD_PROJECT_NAME)
-  project(mcdem LANGUAGES CXX)
+if(DEFINED SKBUILD_PROJECT_NAME)
+  project(${SKBUILD_PROJECT_NAME} VERSION ${SKBUILD_PROJECT_VERSION} LANGUAGES CXX)
+else()
+  project(mcdem VERSION 0.1.0 LANGUAGES CXX)  # standalone build (ctest)
 endif()
 
 option(BUILD_TESTING "Build the C++ unit tests (ctest)" ON)

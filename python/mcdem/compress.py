@@ -132,7 +132,8 @@ def run(args) -> int:
                                    speed=PUBLISHED["speed"] if pub else args.speed,
                                    samples=args.samples, hold_steps=args.hold_steps,
                                    progress=progress, model_name=name,
-                                   checkpoint=args.out / f"checkpoint_{name}.h5")
+                                   checkpoint=args.out / f"checkpoint_{name}.h5",
+                                   on_failure="truncate")
         res.to_csv(args.out / f"compress_{name}.csv")
         res.to_hdf5(args.out / "compress.h5", group=name)
         results.append(res)
@@ -161,6 +162,9 @@ def print_table(results) -> None:
     for r in results:
         print(f"{r.model}: {r.info['steps']} steps of dt = {r.info['dt']:.3g} s in "
               f"{r.info['wall_time_s']:.1f} s wall time")
+        if "failure" in r.info:
+            f = r.info["failure"]
+            print(f"{r.model}: STOPPED at phi = {f['phi']:.4f} ({f['kind']}): {f['message']}")
 
 
 def plot_curves(results, path: Path, reference=None) -> None:
@@ -171,7 +175,10 @@ def plot_curves(results, path: Path, reference=None) -> None:
 
     fig, ax = plt.subplots(figsize=(6, 4.2))
     for r in results:
-        ax.plot(r.phi, r.stress, label=r.model, lw=1.6)
+        line, = ax.plot(r.phi, r.stress, label=r.model, lw=1.6)
+        if "failure" in r.info:
+            ax.plot(r.phi[-1], r.stress[-1], "x", color=line.get_color(), ms=9,
+                    label=f"{r.model}: {r.info['failure']['kind']} stop")
     if reference is not None:
         ax.plot(reference[0], reference[1], "k--", label="nonlocal reference")
     ax.set_xlabel(r"solid fraction $\phi$")

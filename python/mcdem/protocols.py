@@ -23,7 +23,7 @@ import numpy as np
 
 from .box import Box
 from .contact import ContactModel
-from .errors import InputError
+from .errors import InputError, SimulationError
 from .materials import Material, effective_modulus
 from .simulation import Simulation
 
@@ -160,15 +160,20 @@ def uniaxial_compression(scene: CompressionScene, end_phi: float | None = None,
                          end_height: float | None = None, speed: float = 0.002,
                          samples: int = 60, hold_steps: int = 0, settle_steps: int = 0,
                          progress: bool = False, model_name: str = "",
-                         checkpoint: str | Path | None = None) -> CompressionResult:
+                         checkpoint: str | Path | None = None,
+                         on_failure: str = "raise") -> CompressionResult:
     """Move the piston down at ``speed`` [m/s] from its current height to ``end_height``
     (or the height of ``end_phi``), sampling ``samples`` points evenly in height. After each
     increment the piston is optionally held for ``hold_steps`` (relaxation; the sample is
     taken after the hold). ``settle_steps`` runs first with the piston at rest.
 
     Returns a :class:`CompressionResult`. A :class:`~mcdem.SimulationError` (runaway,
-    overlap guard) propagates; with ``checkpoint`` the last good state is on disk.
+    overlap guard) propagates (``on_failure="raise"``), or ends the curve at the last good
+    sample with the diagnosis in ``info["failure"]`` (``on_failure="truncate"``); with
+    ``checkpoint`` the last good state is on disk either way.
     """
+    if on_failure not in ("raise", "truncate"):
+        raise InputError(f"on_failure must be 'raise' or 'truncate', got {on_failure!r}")
     sim = scene.sim
     h0 = scene.height
     if end_height is None:
@@ -198,13 +203,21 @@ def uniaxial_compression(scene: CompressionScene, end_phi: float | None = None,
                    dynamic_ncols=True)
     z_bottom = sim.wall_point(scene.bottom)[2]
     done = 0
+    failure = None
     while done < total_steps:
         k = min(per_sample, total_steps - done)
         # exact end height: the last increment's speed is adjusted, never overshoots
         h_target = h0 - stroke * (done + k) / total_steps
         v = (scene.height - h_target) / (k * sim.dt)
         sim.set_wall_velocity(scene.piston, (0.0, 0.0, -v))
-        sim.run(k)
+        try:
+            sim.run(k)
+        except SimulationError as exc:
+            if on_failure == "raise":
+                raise
+            failure = {"message": str(exc), "step": exc.step, "kind": exc.kind,
+                       "particles": list(exc.particles), "phi": rows[-1]["phi"]}
+            break
         done += k
         sim.set_wall_velocity(scene.piston, (0.0, 0.0, 0.0))
         p = sim.wall_point(scene.piston)
@@ -222,4 +235,6 @@ def uniaxial_compression(scene: CompressionScene, end_phi: float | None = None,
     cols = {c: np.array([r[c] for r in rows]) for c in rows[0]}
     info = {"n": sim.state.n, "dt": sim.dt, "speed": speed, "steps": int(sim.step - step0),
             "hold_steps": int(hold_steps), "wall_time_s": time.perf_counter() - t0}
+    if failure is not None:
+        info["failure"] = failure
     return CompressionResult(model=model_name, info=info, **cols)
