@@ -1,0 +1,112 @@
+"""The shear protocol of mcdem.shear: statistics, steady state, resume, CLI."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from mcdem.shear import (ShearParams, blocking_error, ratio_mean, run_shear, shear_timestep,
+                         steady_state_reached)
+
+
+def _ar1(n, rho, seed=0):
+    rng = np.random.default_rng(seed)
+    e = rng.normal(size=n)
+    x = np.empty(n)
+    x[0] = e[0] / math.sqrt(1 - rho**2)
+    for k in range(1, n):
+        x[k] = rho * x[k - 1] + e[k]
+    return x
+
+
+def test_blocking_error_of_correlated_series():
+    """AR(1) with rho = 0.9: the exact standard error of the mean is
+    sqrt((1+rho)/(1-rho)) sigma / sqrt(n), 4.36x the naive one; blocking recovers it."""
+    rho, n = 0.9, 2**16
+    x = _ar1(n, rho)
+    sigma = 1.0 / math.sqrt(1 - rho**2)
+    exact = sigma * math.sqrt((1 + rho) / (1 - rho) / n)
+    err, levels = blocking_error(x)
+    assert levels >= 6
+    assert err == pytest.approx(exact, rel=0.25)
+    assert err > 3 * np.std(x) / math.sqrt(n)
+
+
+def test_ratio_error_and_steady_criterion():
+    rng = np.random.default_rng(1)
+    p = 1.0 + 0.01 * rng.normal(size=4000)
+    tau = 0.4 * p + 0.002 * rng.normal(size=4000)
+    mu, err = ratio_mean(tau, p)
+    assert mu == pytest.approx(0.4, abs=4 * err) and err < 1e-3
+    ok, _ = steady_state_reached(p[:2000], p[2000:], rtol=0.05)
+    assert ok
+    ok, _ = steady_state_reached(p[:2000], p[2000:] + 0.01, rtol=0.05)
+    assert not ok
+
+
+def test_timestep_rule_resolves_contacts():
+    """dt = t_c / 50 at the expected overlap; denser packings get smaller steps."""
+    a = shear_timestep(ShearParams(phi=0.65, shear_rate_star=1e-3))
+    b = shear_timestep(ShearParams(phi=0.9, shear_rate_star=1e-3))
+    assert b < a
+    assert shear_timestep(ShearParams(phi=0.65, shear_rate_star=1e-3, model="hooke")) == \
+        pytest.approx(math.pi * math.sqrt(0.5 * math.pi / 6) / 50)
+
+
+TINY = dict(phi=0.7, shear_rate_star=0.02, n=200, pre_strain=0.2, window_strain=0.1,
+            max_transient_strain=0.2, sample_strain=0.3, samples_per_strain=50)
+
+
+def test_resume_from_checkpoint_is_bit_identical(tmp_path):
+    p = ShearParams(**TINY)
+    ref = run_shear(p, tmp_path / "a", checkpoint_strain=0.1)
+
+    class Stop(Exception):
+        pass
+
+    def stop(strain, phase, sample):
+        if strain > 0.37:
+            raise Stop
+
+    with pytest.raises(Stop):
+        run_shear(p, tmp_path / "b", checkpoint_strain=0.1, log=stop)
+    assert not (tmp_path / "b" / "summary.json").exists()
+    res = run_shear(p, tmp_path / "b", checkpoint_strain=0.1)
+    assert res["resumed"]
+    import h5py
+
+    with h5py.File(tmp_path / "a" / "series.h5") as fa, h5py.File(tmp_path / "b" / "series.h5") as fb:
+        for k in ("strain", "p", "tau", "Z"):
+            np.testing.assert_array_equal(fa[k][...], fb[k][...])
+    for k in ("p_star", "tau_star", "mu_eff", "Z", "Z_nr"):
+        assert res[k] == ref[k]
+    # a finished run is not recomputed; other parameters in the same directory are refused
+    again = run_shear(p, tmp_path / "a")
+    assert again["p_star"] == ref["p_star"]
+    from mcdem.errors import InputError
+
+    with pytest.raises(InputError, match="other parameters"):
+        run_shear(ShearParams(**{**TINY, "phi": 0.75}), tmp_path / "a")
+
+
+def test_summary_physics_and_cli(tmp_path, capsys):
+    """End to end through ``mcdem shear --json``: positive p and tau, mu_eff in a sane
+    range, Z above the frictional isostatic 4 at phi = 0.7 > phi_J."""
+    from mcdem.cli import main
+
+    rc = main(["shear", "--phi", "0.7", "--shear-rate-star", "0.02", "--n", "200",
+               "--pre-strain", "0.2", "--window-strain", "0.1", "--max-transient-strain", "0.2",
+               "--strain", "0.3", "--samples-per-strain", "50", "--out", str(tmp_path / "c"),
+               "--json", "--no-progress"])
+    assert rc == 0
+    s = json.loads(capsys.readouterr().out)
+    assert s["p_star"] > 0 and s["tau_star"] > 0
+    assert 0.05 < s["mu_eff"] < 1.0
+    assert s["Z"] > 4.0 and s["Z_nr"] >= s["Z"] - 1e-12
+    assert s["p_k_star"] < s["p_star"]
+    assert s["inertial_number"] > 0 and s["n_samples"] >= 10
+    for k in ("p_star", "p_k_star", "tau_star", "mu_eff", "Z", "Z_nr", "T_star"):
+        assert s[k + "_err"] >= 0
