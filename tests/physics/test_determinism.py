@@ -1,0 +1,94 @@
+"""Determinism: thread count and restarts do not change answers (bit-identical state).
+
+* 1 vs 2 engine threads on a 2,000-particle frictional periodic box: positions,
+  velocities, spins, forces, torques and the contact history compare equal byte for byte.
+* Restart: run A for n steps, save, run m more; load the checkpoint, run m: every state
+  array and the contact history are identical (friction, walls and a moving platen).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import mcdem
+
+MAT = mcdem.Material(youngs_modulus=1.0e6, poisson_ratio=0.3, density=1000.0)
+FIELDS = ("positions", "velocities", "angular_velocities", "forces", "torques")
+
+
+def dense_box(n: int = 2000, seed: int = 42) -> mcdem.Simulation:
+    rng = np.random.default_rng(seed)
+    m, a = 13, 0.019
+    box = mcdem.Box(lower=(0, 0, 0), upper=(m * a,) * 3, periodic=(True, True, True))
+    sim = mcdem.Simulation(box, mcdem.ContactModel(restitution=0.5, friction=0.5), dt=1e-4, skin=3e-4)
+    x = (np.indices((m, m, m)).reshape(3, -1).T[:n] + 0.5) * a + rng.uniform(-0.02, 0.02, (n, 3)) * a
+    r = 0.5 * a * (1.02 + 0.02 * rng.uniform(-1, 1, n))
+    sim.add_particles(x, r, MAT, velocities=rng.uniform(-0.2, 0.2, (n, 3)),
+                      angular_velocities=rng.uniform(-20, 20, (n, 3)))
+    return sim
+
+
+def final_state(threads: int, steps: int = 60) -> dict:
+    with mcdem.parallel.num_threads(threads):
+        assert mcdem.parallel.get_num_threads() == threads
+        sim = dense_box()
+        sim.run(steps)
+        out = sim.state.snapshot()
+        rs = sim._core.restart_state()
+        out["pair_history"] = rs["pair_history"]
+        out["n_builds"] = sim.diagnostics()["n_builds"]
+        out["n_contacts"] = sim.observables()["n_contacts"]
+    return out
+
+
+def test_one_vs_two_threads_bit_identical():
+    a, b = final_state(1), final_state(2)
+    assert a["n_contacts"] > 1000 and a["n_builds"] > 1
+    assert np.abs(a["pair_history"]).max() > 0
+    for k in (*FIELDS, "pair_history"):
+        assert a[k].dtype == b[k].dtype and a[k].shape == b[k].shape
+        assert a[k].tobytes() == b[k].tobytes(), k
+
+
+def platen_box() -> mcdem.Simulation:
+    rng = np.random.default_rng(5)
+    r0 = 0.005
+    box = mcdem.Box(lower=(0, 0, 0), upper=(0.04, 0.04, 0.06), periodic=(True, True, False))
+    sim = mcdem.Simulation(box, mcdem.ContactModel(restitution=0.6, friction=0.4), dt=2e-5,
+                           gravity=(0, 0, -9.81))
+    sim.add_wall(point=(0, 0, 0), normal=(0, 0, 1))
+    sim.add_wall(point=(0, 0, 0.0403), normal=(0, 0, -1), velocity=(0, 0, -0.15))  # moving platen
+    g = (np.indices((4, 4, 4)).reshape(3, -1).T + 0.5) * 0.01
+    sim.add_particles(g + rng.uniform(-5e-4, 5e-4, g.shape), r0 * rng.uniform(0.9, 1.0, len(g)), MAT,
+                      velocities=rng.uniform(-0.1, 0.1, g.shape))
+    return sim
+
+
+def _full(sim):
+    d = sim.state.snapshot()
+    rs = sim._core.restart_state()
+    for k in ("pair_history", "wall_history", "pair_force", "wall_force", "nl_j"):
+        d[k] = rs[k]
+    d["wall_points"] = np.array([sim.wall_point(k) for k in range(sim.n_walls)])
+    d["time"] = np.array(sim.time)
+    return d
+
+
+def test_restart_bit_identical(tmp_path):
+    n, m = 300, 300
+    a = platen_box()
+    a.run(n)
+    path = tmp_path / "a.h5"
+    a.save(path)
+    a.run(m)
+    b = mcdem.Simulation.load(path)
+    assert b.step == n
+    b.run(m)
+    fa, fb = _full(a), _full(b)
+    assert a.observables()["n_wall_contacts"] > 0 and np.abs(fa["wall_history"]).max() > 0
+    assert np.abs(fa["pair_history"]).max() > 0
+    assert np.linalg.norm(a.wall_forces()[1]) > 0  # the platen is pressing
+    for k in fa:
+        assert np.array_equal(fa[k], fb[k]), k
+    assert a.step == b.step == n + m
