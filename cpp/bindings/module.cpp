@@ -220,6 +220,7 @@ class SimulationError(RuntimeError):
             s.set_masses(m.data());
         }, py::arg("masses").noconvert())
         .def_property("background_damping", &Simulation::background_damping, &Simulation::set_background_damping)
+        .def_property_readonly("forces_valid", &Simulation::forces_valid)
         .def("run", &Simulation::run, py::call_guard<py::gil_scoped_release>())
         .def("evaluate_forces", &Simulation::evaluate_forces, py::call_guard<py::gil_scoped_release>())
         .def("wall_forces", [](const Simulation& s) {

@@ -427,6 +427,14 @@ class Simulation:
                 f"{self.dt * 0.3 / d['max_omega_dt']:.3g} s", TimestepWarning, stacklevel=3)
             self._warned_dt = True
 
+    def _ensure_forces(self) -> None:
+        # Observables read the contact forces of the last evaluation; before the first step
+        # (or after positions were edited) there is none, and the elastic energy, stress and
+        # contacts would silently describe no (or a stale) contact set. Evaluating here is
+        # exactly what the next step would do first, so trajectories are unchanged.
+        if not self._core.forces_valid:
+            self._core.evaluate_forces()
+
     def evaluate_forces(self) -> None:
         """Evaluate forces at the current state (history is not advanced)."""
         self._core.evaluate_forces()
@@ -444,6 +452,7 @@ class Simulation:
         """Active contacts (copies): ``i``, ``j`` (a wall w is ``-(w+1)``), ``force`` on i
         (C, 3) [N], ``branch`` (C, 3) [m] (x_i - x_j, or centre minus contact point for a
         wall), ``normal`` (C, 3), ``overlap`` (C,) [m], ``correction`` (C,) [m]."""
+        self._ensure_forces()
         return self._core.contacts()
 
     def observables(self, volume: float | None = None, rattler_min_contacts: int | None = None) -> dict:
@@ -463,6 +472,7 @@ class Simulation:
         (normal + tangential springs), ``gravity_energy``, ``total_energy`` [J],
         ``max_overlap_ratio``, ``volume``.
         """
+        self._ensure_forces()
         o = self._core.observables()
         n = max(1, self.state.n)
         vol = self.box.volume if volume is None else float(volume)
