@@ -37,7 +37,6 @@ def energy_deviation(dt_fraction: float, n_steps: int, seed: int) -> np.ndarray:
     dt = dt_fraction * mcdem.hertz_collision_time(0.49 * A, MAT, 3.0)
     sim = mcdem.Simulation(box, mcdem.ContactModel(restitution=1.0, friction=0.0), dt=dt)
     sim.add_particles(x, r, MAT, velocities=v)
-    sim.evaluate_forces()  # so that the initial elastic energy is counted
     e0 = sim.observables()["total_energy"]
     n_samples = 500
     out = np.empty(n_samples)

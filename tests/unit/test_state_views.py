@@ -84,3 +84,19 @@ def test_set_positions_and_edit(sim):
     with pytest.raises(mcdem.InputError, match="particle 0"):
         with sim.state.edit() as s:
             s.positions[0, 1] = np.nan
+
+
+def test_observables_before_first_step_count_initial_contacts():
+    # regression: observables()/contacts() before any step used to see no contacts (no force
+    # evaluation yet), reporting zero elastic energy for an overlapping initial state
+    s = mcdem.Simulation(mcdem.Box(lower=(-1, -1, -1), upper=(1, 1, 1)), mcdem.ContactModel(), dt=1e-6)
+    s.add_particles([[0, 0, 0], [0.019, 0, 0]], [0.01, 0.01], MAT)
+    o = s.observables()
+    assert o["n_contacts"] == 1 and o["elastic_energy"] > 0
+    assert len(s.contacts()["i"]) == 1
+    e0 = o["total_energy"]
+    s.run(200)  # elastic (e = 1): the energy is conserved from the true initial value
+    assert s.observables()["total_energy"] == pytest.approx(e0, rel=1e-3)
+    # after editing positions the contact set is re-evaluated, not stale
+    s.state.set_positions([[0, 0, 0], [0.5, 0, 0]])
+    assert s.observables()["n_contacts"] == 0
