@@ -119,7 +119,7 @@ void NeighborList::build(const Particles& p, const Box& box, const std::vector<P
     std::vector<std::vector<Index>> js(n_threads);
     const bool le = box.periodic[1] && box.sheared();
 
-#pragma omp parallel num_threads(n_threads)
+#pragma omp parallel num_threads(n_threads) if (n >= parallel::kParallelMin)
     {
         const int t = parallel::thread_id();
         const int nt = parallel::team_size();
@@ -192,7 +192,7 @@ void NeighborList::build(const Particles& p, const Box& box, const std::vector<P
         }
     }
     i.resize(j.size());
-#pragma omp parallel for schedule(static)
+#pragma omp parallel for schedule(static) if (n >= parallel::kParallelMin)
     for (Index k = 0; k < n; ++k)
         for (Index q = offsets[k]; q < offsets[k + 1]; ++q) i[q] = k;
 
@@ -204,7 +204,7 @@ void NeighborList::build(const Particles& p, const Box& box, const std::vector<P
         const std::vector<double>& od = old_data[f];
         nd.assign(static_cast<std::size_t>(j.size()) * w, 0.0);
         if (od.empty() || n_old == 0) continue;
-#pragma omp parallel for schedule(static)
+#pragma omp parallel for schedule(static) if (n >= parallel::kParallelMin)
         for (Index k = 0; k < std::min(n, n_old); ++k) {
             Index a = old_offsets[k];
             const Index a_end = old_offsets[k + 1];
@@ -235,7 +235,7 @@ void NeighborList::build_transpose(Index n) {
 void NeighborList::accumulate(const Particles& p, const Box& box, double dt) {
     const Index n = p.size();
     const bool le = box.sheared();
-#pragma omp parallel for schedule(static)
+#pragma omp parallel for schedule(static) if (n >= parallel::kParallelMin)
     for (Index k = 0; k < n; ++k) {
         double vx = p.v[3 * k];
         if (le) vx -= box.stream_velocity(p.x[3 * k + 1]);
@@ -250,7 +250,7 @@ bool NeighborList::needs_rebuild(const Box& box) const {
     if (dirty) return true;
     const Index n = static_cast<Index>(disp.size() / 3);
     double d2 = 0.0;
-#pragma omp parallel for schedule(static) reduction(max : d2)
+#pragma omp parallel for schedule(static) reduction(max : d2) if (n >= parallel::kParallelMin)
     for (Index k = 0; k < n; ++k) {
         const double s = disp[3 * k] * disp[3 * k] + disp[3 * k + 1] * disp[3 * k + 1] +
                          disp[3 * k + 2] * disp[3 * k + 2];

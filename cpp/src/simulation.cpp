@@ -290,7 +290,7 @@ Simulation::PairGeom Simulation::pair_geometry(Index q) const {
 
 void Simulation::kick(double half_dt) {
     const Index n = p_.size();
-#pragma omp parallel for schedule(static)
+#pragma omp parallel for schedule(static) if (n >= parallel::kParallelMin)
     for (Index k = 0; k < n; ++k) {
         const double a = half_dt * p_.inv_mass[k], b = half_dt * p_.inv_inertia[k];
         for (int c = 0; c < 3; ++c) {
@@ -304,7 +304,7 @@ void Simulation::drift() {
     const Index n = p_.size();
     box_.advance(dt_);
     const Box& box = box_;
-#pragma omp parallel for schedule(static)
+#pragma omp parallel for schedule(static) if (n >= parallel::kParallelMin)
     for (Index k = 0; k < n; ++k) {
         for (int c = 0; c < 3; ++c) p_.x[3 * k + c] += dt_ * p_.v[3 * k + c];
         box.wrap(&p_.x[3 * k], &p_.v[3 * k]);
@@ -333,7 +333,7 @@ void Simulation::check_guards() {
     // non-finite state: first offending particle (deterministic: smallest index)
     const Index n = p_.size();
     Index bad = n;
-#pragma omp parallel for schedule(static) reduction(min : bad)
+#pragma omp parallel for schedule(static) reduction(min : bad) if (n >= parallel::kParallelMin)
     for (Index k = 0; k < n; ++k) {
         bool ok = true;
         for (int c = 0; c < 3; ++c)
@@ -394,7 +394,7 @@ void Simulation::pair_stage(const Law& law, bool update_history) {
     const double* W = p_.omega.data();
     const int nth = parallel::max_threads();
     std::vector<ArgMax> ov(nth), st(nth);
-#pragma omp parallel num_threads(nth)
+#pragma omp parallel num_threads(nth) if (n >= parallel::kParallelMin)
     {
         ArgMax my_ov, my_st;
 #pragma omp for schedule(dynamic, 64)
@@ -480,7 +480,7 @@ void Simulation::gather_stage(const Law& law, bool update_history) {
                  tdamp = model_.tangential_damping, dt = dt_;
     const int nth = parallel::max_threads();
     std::vector<ArgMax> ov(nth), st(nth);
-#pragma omp parallel num_threads(nth)
+#pragma omp parallel num_threads(nth) if (n >= parallel::kParallelMin)
     {
         ArgMax my_ov, my_st;
 #pragma omp for schedule(static)

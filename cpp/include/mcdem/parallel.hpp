@@ -47,12 +47,17 @@ inline void set_num_threads(int n) {
 
 constexpr std::int64_t kBlock = 1024;
 
+// Loops over fewer items than this run on one thread: below it the fork/join cost of an
+// OpenMP region exceeds the work (a 32-particle implicit multi-contact step ran 10x slower
+// on 2 busy cores). Results do not depend on it (determinism rule above).
+constexpr std::int64_t kParallelMin = 2048;
+
 // Deterministic sum of W-component values value(k, out[W]) over k in [0, n).
 template <int W, class F>
 void block_sum(std::int64_t n, F&& value, double* result) {
     const std::int64_t n_blocks = (n + kBlock - 1) / kBlock;
     std::vector<double> partial(static_cast<std::size_t>(n_blocks) * W, 0.0);
-#pragma omp parallel for schedule(static)
+#pragma omp parallel for schedule(static) if (n >= kParallelMin)
     for (std::int64_t b = 0; b < n_blocks; ++b) {
         double acc[W] = {};
         const std::int64_t end = std::min<std::int64_t>(n, (b + 1) * kBlock);
