@@ -110,3 +110,6 @@ def test_summary_physics_and_cli(tmp_path, capsys):
     assert s["inertial_number"] > 0 and s["n_samples"] >= 10
     for k in ("p_star", "p_k_star", "tau_star", "mu_eff", "Z", "Z_nr", "T_star"):
         assert s[k + "_err"] >= 0
+    # frictional: the contact stress is not symmetric contact by contact, but its
+    # antisymmetric part is the mean particle spin-up torque, zero in steady flow (noise)
+    assert abs(s["sigma_xy_asym"]) < 4 * s["sigma_xy_asym_err"] + 0.01 * s["tau_star"]
