@@ -34,7 +34,7 @@ template <class Law>
 void Simulation::multicontact_stage(const Law& law) {
     const Index np = nl_.n_pairs();
     // geometry of every pair: n (3), delta (1), v_n (1)
-#pragma omp parallel for schedule(static)
+#pragma omp parallel for schedule(static) if (np >= parallel::kParallelMin)
     for (Index q = 0; q < np; ++q) {
         const PairGeom g = pair_geometry(q);
         double* o = &pair_geo_[5 * q];
@@ -99,7 +99,7 @@ double Simulation::mc_normal_forces(const Law& law, double* fn_pair, double* fn_
     const int nw = static_cast<int>(walls_.size());
     const double zeta = zeta_;
     double fmax = 0.0;
-#pragma omp parallel for schedule(static) reduction(max : fmax)
+#pragma omp parallel for schedule(static) reduction(max : fmax) if (np >= parallel::kParallelMin)
     for (Index q = 0; q < np; ++q) {
         const Index i = nl_.i[q], j = nl_.j[q];
         const double* g = &pair_geo_[5 * q];
@@ -116,7 +116,7 @@ double Simulation::mc_normal_forces(const Law& law, double* fn_pair, double* fn_
         fn_pair[q] = f;
         fmax = std::max(fmax, std::abs(f));
     }
-#pragma omp parallel for schedule(static) reduction(max : fmax)
+#pragma omp parallel for schedule(static) reduction(max : fmax) if (n >= parallel::kParallelMin)
     for (Index k = 0; k < n; ++k) {
         const Vec3 xk = row3(p_.x.data(), k), vk = row3(p_.v.data(), k);
         for (int w = 0; w < nw; ++w) {
@@ -170,7 +170,7 @@ void Simulation::mc_aggregate(const double* fn_pair, const double* fn_wall) {
     std::vector<double> mx(nth, 0.0);
     std::vector<Index> mx_k(nth, -1);
     std::vector<std::int64_t> switched(nth, 0);
-#pragma omp parallel num_threads(nth)
+#pragma omp parallel num_threads(nth) if (n >= parallel::kParallelMin)
     {
         std::vector<Incident> inc;
         inc.reserve(64);
@@ -268,7 +268,7 @@ void Simulation::mc_aggregate(const double* fn_pair, const double* fn_wall) {
     }
     if (combined && mc.scope == MprScope::sum) {
         std::int64_t sw = 0;
-#pragma omp parallel for schedule(static) reduction(+ : sw)
+#pragma omp parallel for schedule(static) reduction(+ : sw) if (np >= parallel::kParallelMin)
         for (Index q = 0; q < np; ++q) {
             const double dmax = mc.mpr * std::min(p_.radius[nl_.i[q]], p_.radius[nl_.j[q]]);
             const double w = pair_corr_[2 * q] + pair_corr_[2 * q + 1];

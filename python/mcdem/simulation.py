@@ -42,7 +42,6 @@ def hertz_collision_time(radius: float, material: Material, velocity: float) -> 
     ``velocity``: t_c = 2.868 (m*^2 / (R* E*^2 v))^(1/5) [s] (Johnson 1985 §11.4)."""
     m = material.density * 4.0 / 3.0 * math.pi * radius**3
     m_eff, r_eff = 0.5 * m, 0.5 * radius
-    e_eff = 0.5 * effective_modulus(material, material) * 2.0  # E* of the pair
     e_eff = effective_modulus(material, material)
     return 2.868265699 * (m_eff**2 / (r_eff * e_eff**2 * velocity)) ** 0.2
 
