@@ -113,3 +113,16 @@ def test_summary_physics_and_cli(tmp_path, capsys):
     # frictional: the contact stress is not symmetric contact by contact, but its
     # antisymmetric part is the mean particle spin-up torque, zero in steady flow (noise)
     assert abs(s["sigma_xy_asym"]) < 4 * s["sigma_xy_asym_err"] + 0.01 * s["tau_star"]
+
+
+@pytest.mark.parametrize("model", ["mc", "amc", "hooke"])
+def test_other_models_run(model):
+    """The multi-contact and Hooke variants run through the same protocol (kept apart from
+    the Hertz tests so that a failure of the MC model never hides them)."""
+    base = dict(TINY, pre_strain=0.1, window_strain=0.05, max_transient_strain=0.1,
+                sample_strain=0.1)
+    s = run_shear(ShearParams(**base, model=model))
+    h = run_shear(ShearParams(**base, model="hertz"))
+    assert s["p_star"] > 0 and s["Z"] > 4
+    if model in ("mc", "amc"):
+        assert s["p_star"] > h["p_star"]  # the MC correction stiffens crowded particles
