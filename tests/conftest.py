@@ -31,3 +31,15 @@ def hydrogel_path() -> Path:
     if not HYDROGEL.exists():
         pytest.skip("../shared/data/hydrogel514 is not available")
     return HYDROGEL
+
+
+@pytest.fixture(autouse=True)
+def _one_engine_thread():
+    """Tests run the engine on one thread: the machine running the suite is small and
+    shared, and OpenMP barriers on an oversubscribed machine cost far more than they save on
+    systems of tens of particles. Results do not depend on the thread count; the
+    determinism tests set 1 and 2 threads explicitly inside this."""
+    import mcdem
+
+    with mcdem.parallel.num_threads(1):
+        yield

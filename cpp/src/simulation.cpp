@@ -394,6 +394,15 @@ void Simulation::pair_stage(const Law& law, bool update_history) {
     const double* W = p_.omega.data();
     const int nth = parallel::max_threads();
     std::vector<ArgMax> ov(nth), st(nth);
+    // a pair not in contact: no force, no torque, history reset
+    auto open_pair = [&](Index q) {
+        pair_force_[3 * q] = pair_force_[3 * q + 1] = pair_force_[3 * q + 2] = 0.0;
+        pair_fn_[q] = 0.0;
+        if constexpr (Friction) {
+            if (update_history) pair_history_[3 * q] = pair_history_[3 * q + 1] = pair_history_[3 * q + 2] = 0.0;
+            for (int c = 0; c < 6; ++c) pair_torque_[6 * q + c] = 0.0;
+        }
+    };
 #pragma omp parallel num_threads(nth) if (n >= parallel::kParallelMin)
     {
         ArgMax my_ov, my_st;
@@ -413,24 +422,14 @@ void Simulation::pair_stage(const Law& law, bool update_history) {
                 if constexpr (MC) corr = pair_corr_[2 * q] + pair_corr_[2 * q + 1];
                 // quick reject: no geometric contact and no correction that could close it
                 if (dist2 >= rsum * rsum && !(MC && corr > 0.0)) {
-                    pair_force_[3 * q] = pair_force_[3 * q + 1] = pair_force_[3 * q + 2] = 0.0;
-                    pair_fn_[q] = 0.0;
-                    if constexpr (Friction) {
-                        if (update_history) pair_history_[3 * q] = pair_history_[3 * q + 1] = pair_history_[3 * q + 2] = 0.0;
-                        for (int c = 0; c < 6; ++c) pair_torque_[6 * q + c] = 0.0;
-                    }
+                    open_pair(q);
                     continue;
                 }
                 const double dist = std::sqrt(dist2);
                 const double delta = rsum - dist;
                 const double delta_law = delta + corr;
                 if (!(delta_law > 0.0) || !(dist > 0.0)) {
-                    pair_force_[3 * q] = pair_force_[3 * q + 1] = pair_force_[3 * q + 2] = 0.0;
-                    pair_fn_[q] = 0.0;
-                    if constexpr (Friction) {
-                        if (update_history) pair_history_[3 * q] = pair_history_[3 * q + 1] = pair_history_[3 * q + 2] = 0.0;
-                        for (int c = 0; c < 6; ++c) pair_torque_[6 * q + c] = 0.0;
-                    }
+                    open_pair(q);
                     if (!(dist > 0.0)) my_ov.offer(std::numeric_limits<double>::infinity(), i, j);
                     continue;
                 }
