@@ -174,8 +174,9 @@ def plot_curves(results, path: Path, reference=None) -> None:
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(6, 4.2))
-    for r in results:
-        line, = ax.plot(r.phi, r.stress, label=r.model, lw=1.6)
+    styles = ("-", "--", ":", "-.")
+    for k, r in enumerate(results):  # distinct dashes: identical curves stay visible
+        line, = ax.plot(r.phi, r.stress, styles[k % len(styles)], label=r.model, lw=1.8)
         if "failure" in r.info:
             ax.plot(r.phi[-1], r.stress[-1], "x", color=line.get_color(), ms=9,
                     label=f"{r.model}: {r.info['failure']['kind']} stop")
