@@ -15,7 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["LammpsData", "read_lammps_data", "write_lammps_data", "write_lammps_dump"]
+__all__ = ["LammpsData", "read_lammps_data", "write_lammps_data", "write_lammps_dump",
+           "DumpFrame", "read_lammps_dump"]
 
 
 @dataclass(frozen=True)
@@ -174,3 +175,72 @@ def write_lammps_dump(path: str | Path, step: int, positions, radii, velocities,
     with open(path, "a" if append else "w") as fh:
         fh.write("\n".join(head) + "\n")
         np.savetxt(fh, body, fmt=["%d", "%d"] + ["%.17g"] * 7)
+
+
+@dataclass(frozen=True)
+class DumpFrame:
+    """One snapshot of a LAMMPS text dump.
+
+    Attributes:
+        step: the TIMESTEP. box_lower, box_upper: (3,) [m].
+        columns: dict of per-atom arrays keyed by the dump's column names (``id``, ``type``,
+            ``radius``, ``x``, ``y``, ``z``, ``vx``, ...), sorted by ``id`` when present.
+    """
+
+    step: int
+    box_lower: np.ndarray
+    box_upper: np.ndarray
+    columns: dict
+
+    @property
+    def positions(self) -> np.ndarray:
+        """(N, 3) from the ``x y z`` columns (or ``xu yu zu``)."""
+        for names in (("x", "y", "z"), ("xu", "yu", "zu")):
+            if all(c in self.columns for c in names):
+                return np.column_stack([self.columns[c] for c in names])
+        raise KeyError("dump has no x y z columns")
+
+
+def read_lammps_dump(path: str | Path) -> list[DumpFrame]:
+    """Read every snapshot of a LAMMPS text dump (``dump custom`` / ``atom`` layouts, as
+    written by :func:`write_lammps_dump` or LAMMPS/LIGGGHTS).
+
+    Raises:
+        ValueError: naming the line when a section is truncated or malformed.
+    """
+    path = Path(path)
+    lines = path.read_text().splitlines()
+    frames: list[DumpFrame] = []
+    k = 0
+    while k < len(lines):
+        if not lines[k].startswith("ITEM: TIMESTEP"):
+            k += 1
+            continue
+        try:
+            step = int(lines[k + 1].split()[0])
+            if not lines[k + 2].startswith("ITEM: NUMBER OF ATOMS"):
+                raise ValueError("expected 'ITEM: NUMBER OF ATOMS'")
+            n = int(lines[k + 3].split()[0])
+            if not lines[k + 4].startswith("ITEM: BOX BOUNDS"):
+                raise ValueError("expected 'ITEM: BOX BOUNDS'")
+            bounds = np.array([[float(v) for v in lines[k + 5 + a].split()[:2]] for a in range(3)])
+            head = lines[k + 8]
+            if not head.startswith("ITEM: ATOMS"):
+                raise ValueError("expected 'ITEM: ATOMS'")
+            names = head.split()[2:]
+            rows = lines[k + 9:k + 9 + n]
+            if len(rows) != n:
+                raise ValueError(f"snapshot has {len(rows)} of {n} atom lines")
+            data = np.array([[float(v) for v in r.split()] for r in rows]).reshape(n, len(names))
+        except (IndexError, ValueError) as exc:
+            raise ValueError(f"{path}:{k + 1}: malformed dump snapshot: {exc}") from None
+        cols = {c: data[:, q] for q, c in enumerate(names)}
+        if "id" in cols:
+            order = np.argsort(cols["id"], kind="stable")
+            cols = {c: v[order] for c, v in cols.items()}
+            cols["id"] = cols["id"].astype(np.int64)
+        if "type" in cols:
+            cols["type"] = cols["type"].astype(np.int64)
+        frames.append(DumpFrame(step, bounds[:, 0].copy(), bounds[:, 1].copy(), cols))
+        k += 9 + n
+    return frames
