@@ -180,6 +180,17 @@ class MultiContact:
         """True for the advanced model (an MPR switch is set)."""
         return self.mpr is not None
 
+    @classmethod
+    def calibrated(cls, poisson_ratio: float, mode: MCMode | str = MCMode.EXPLICIT,
+                   path=None) -> "MultiContact":
+        """The advanced model with gamma(nu) and MPR(nu) of the stored calibration
+        (``mcdem calibrate``; ``mcdem/data/calibration.json`` unless ``path``). The fitted
+        particle-modulus scale E_fit/E comes with
+        :func:`mcdem.calibrate.calibrated_multicontact`, which returns ``(model, e_scale)``."""
+        from .calibrate import calibrated_multicontact
+
+        return calibrated_multicontact(poisson_ratio, mode=mode, path=path)[0]
+
     def _to_core(self) -> _core.MultiContactParams:
         p = _core.MultiContactParams()
         p.enabled = True

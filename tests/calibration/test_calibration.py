@@ -1,0 +1,103 @@
+"""The calibration protocol on a tiny case: cache, resume, JSON schema, stored fit."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+import mcdem
+from mcdem import calibrate
+
+
+def test_second_call_recomputes_nothing(tiny):
+    spec, out, first = tiny
+    assert first["provenance"]["evaluations_computed"] > 0
+    again = calibrate.run_calibration(spec, out, scheduler="inline", progress=False, plots=False)
+    assert again["provenance"]["evaluations_computed"] == 0
+    assert again["provenance"]["evaluations_cached"] == first["provenance"]["evaluations_computed"] \
+        + first["provenance"]["evaluations_cached"]
+    assert again["per_nu"][-1]["nrmse"] == first["per_nu"][-1]["nrmse"]
+
+
+def test_interrupted_run_resumes(tiny, tmp_path):
+    """Delete some cache files (an interrupted run) and a torn one: only those are redone."""
+    spec, out, first = tiny
+    import shutil
+
+    shutil.copytree(out / "cache", tmp_path / "cache")
+    files = sorted((tmp_path / "cache" / "dem").glob("*.json"))
+    files[0].unlink()
+    files[1].write_text("{")  # torn write
+    res = calibrate.run_calibration(spec, tmp_path, scheduler="inline", progress=False, plots=False)
+    assert res["provenance"]["evaluations_computed"] == 2
+    assert res["per_nu"][-1]["nrmse"] == pytest.approx(first["per_nu"][-1]["nrmse"])
+
+
+def test_calibrated_not_worse_than_uncalibrated(tiny):
+    _, _, res = tiny
+    for row in res["per_nu"]:
+        assert row["nrmse"]["amc_calibrated"] <= row["nrmse"]["amc"] + 1e-15
+        assert row["n_points"]["amc_calibrated"] == 3
+        assert set(row["nrmse"]) == {"hertz", "mc", "amc", "amc_calibrated"}
+    # identical physics (half-space reference): the fit finds gamma ~ 1, E ~ E
+    assert res["kernel"] == "halfspace"
+    for row in res["per_nu"]:
+        assert abs(row["e_scale"] - 1.0) < 0.05
+
+
+def test_quick_json_schema_via_cli(tmp_path, capsys, tiny_kw):
+    """``mcdem calibrate --quick --json`` on the tiny block (embedded LocalCluster)."""
+    from mcdem.cli import main
+
+    rc = main(["calibrate", "--quick", "--json", "--packing", tiny_kw["packing"], "--poisson", "0.3,0.5",
+               "--n-phi", "3", "--speed", str(tiny_kw["speed"]), "--kernel", "halfspace",
+               "--out", str(tmp_path), "--no-plots"])
+    assert rc == 0
+    d = json.loads(capsys.readouterr().out)
+    assert set(d["nrmse"]) >= {"hertz", "mc", "amc", "amc_calibrated"}
+    assert all(isinstance(v, float) for v in d["nrmse"].values())
+    for key in ("gamma_fit", "E_fit"):
+        assert isinstance(d[key]["slope"], float) and isinstance(d[key]["intercept"], float)
+    assert d["nrmse_nu"] == 0.5
+    stored = json.loads((tmp_path / "calibration.json").read_text())
+    assert stored["schema"] == calibrate.SCHEMA and len(stored["per_nu"]) == 2
+    assert stored["provenance"]["packing_sha"]
+
+
+def _fake_calibration(path):
+    d = {"schema": calibrate.SCHEMA, "mode": "explicit", "spec": {"mpr_bounds": [0.01, 0.3]},
+         "per_nu": [{"poisson": 0.3}, {"poisson": 0.5}],
+         "gamma_fit": {"slope": -1.0, "intercept": 1.5}, "E_fit": {"slope": 2.0, "intercept": 0.1},
+         "mpr_fit": {"slope": 0.0, "intercept": 0.08}}
+    path.write_text(json.dumps(d))
+
+
+def test_multicontact_calibrated_returns_stored_values(tmp_path):
+    f = tmp_path / "cal.json"
+    _fake_calibration(f)
+    mc = mcdem.MultiContact.calibrated(0.4, path=f)
+    assert isinstance(mc, mcdem.MultiContact) and mc.advanced
+    assert mc.gamma == pytest.approx(1.1) and mc.mpr == pytest.approx(0.08)
+    model, e_scale = calibrate.calibrated_multicontact(0.4, mode="explicit", path=f)
+    assert model == mc and e_scale == pytest.approx(0.9)
+    with pytest.warns(UserWarning, match="outside the calibrated range"):
+        mcdem.MultiContact.calibrated(0.1, path=f)
+    with pytest.raises(mcdem.InputError):
+        mcdem.MultiContact.calibrated(0.6, path=f)
+
+
+def test_package_calibration_is_consistent():
+    """The shipped fit: MultiContact.calibrated reproduces its linear fits."""
+    if not calibrate.DATA_PATH.is_file():
+        pytest.skip("no stored calibration yet")
+    d = json.loads(calibrate.DATA_PATH.read_text())
+    for row in d["per_nu"]:
+        nu = row["poisson"]
+        mc, e = calibrate.calibrated_multicontact(nu, mode=d["mode"])
+        assert mc.gamma == pytest.approx(d["gamma_fit"]["slope"] * nu + d["gamma_fit"]["intercept"])
+        assert e == pytest.approx(d["E_fit"]["slope"] * nu + d["E_fit"]["intercept"])
+        lo, hi = d["spec"]["mpr_bounds"]
+        assert mc.mpr == pytest.approx(np.clip(d["mpr_fit"]["slope"] * nu + d["mpr_fit"]["intercept"], lo, hi))
+    assert d["provenance"]["packing"] == "hydrogel514"
