@@ -1,0 +1,125 @@
+#!/usr/bin/env python
+"""LAMMPS side of ``engine_bench.py``: the same periodic Hertz + friction box in LAMMPS.
+
+Runs under the python of a separate venv holding the PyPI ``lammps`` wheel (never a project
+dependency)::
+
+    python3 -m venv /tmp/lmp && /tmp/lmp/bin/pip install "lammps[mpi]"
+    /tmp/lmp/bin/python benchmarks/lammps_granular.py --data packing.data --dt 1e-5 --skin 1e-4 \\
+        --steps 1000 --ranks 1
+
+It uses only the standard library: it writes a LAMMPS input, runs the wheel's ``lmp``
+executable (under the wheel's ``mpiexec`` for ``--ranks`` > 1: the granular pair style has no
+OpenMP variant, so LAMMPS' parallelism here is MPI) and parses the ``Loop time`` and
+``Neighbor list builds`` lines. Prints one JSON line.
+
+Model: ``pair_style granular`` with ``hertz/material E e nu`` (e is the restitution because of
+``damping tsuji``), ``tangential mindlin NULL 1.0 mu`` (k_t = 8 G* a from the material,
+tangential damping ratio 1), no rolling/twisting resistance; ``fix nve/sphere``; ``neighbor
+SKIN bin`` with ``neigh_modify delay 0 every 1 check yes`` (rebuild when an atom moved more
+than skin/2: the same rule as mcdem's 2 d_max >= skin).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import json
+import os
+import re
+import statistics
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+INPUT = """\
+units           si
+atom_style      sphere
+atom_modify     map array
+boundary        p p p
+comm_modify     vel yes
+read_data       {data}
+pair_style      granular
+pair_coeff      * * hertz/material {E!r} {e!r} {nu!r} tangential mindlin NULL 1.0 {mu!r} damping tsuji
+neighbor        {skin!r} bin
+neigh_modify    delay 0 every 1 check yes
+fix             integrate all nve/sphere
+timestep        {dt!r}
+thermo          0
+thermo_modify   lost error
+run             {warmup}
+{runs}
+"""
+
+LOOP = re.compile(r"Loop time of (\S+) on (\d+) procs for (\d+) steps with (\d+) atoms")
+BUILDS = re.compile(r"Neighbor list builds = (\d+)")
+
+
+def lammps_paths() -> tuple[Path, Path, Path]:
+    """(lmp executable, mpiexec, the venv's lib dir holding libmpi) of this python's venv."""
+    spec = importlib.util.find_spec("lammps")
+    if spec is None or not spec.submodule_search_locations:
+        raise SystemExit("the `lammps` package is not installed in this python")
+    pkg = Path(list(spec.submodule_search_locations)[0])
+    lmp = pkg / "lmp"
+    venv = Path(sys.prefix)
+    return lmp, venv / "bin" / "mpiexec", venv / "lib"
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--data", required=True, help="atom_style sphere data file (with Velocities)")
+    ap.add_argument("--dt", type=float, required=True)
+    ap.add_argument("--skin", type=float, required=True)
+    ap.add_argument("--steps", type=int, required=True, help="steps per timed run")
+    ap.add_argument("--warmup", type=int, default=100)
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--ranks", type=int, default=1, help="MPI ranks (1 = no mpiexec)")
+    ap.add_argument("--youngs", type=float, required=True)
+    ap.add_argument("--poisson", type=float, required=True)
+    ap.add_argument("--restitution", type=float, required=True)
+    ap.add_argument("--friction", type=float, required=True)
+    ap.add_argument("--keep-log", default=None, help="copy the LAMMPS log here")
+    a = ap.parse_args(argv)
+
+    lmp, mpiexec, lib = lammps_paths()
+    env = dict(os.environ)
+    env["LD_LIBRARY_PATH"] = f"{lib}:{env.get('LD_LIBRARY_PATH', '')}"  # libmpi.so.12 of the mpich wheel
+    env["OMP_NUM_THREADS"] = "1"
+    with tempfile.TemporaryDirectory(prefix="lmp_gran_") as tmp:
+        inp = Path(tmp) / "in.granular"
+        log = Path(tmp) / "log.lammps"
+        inp.write_text(INPUT.format(data=a.data, E=a.youngs, e=a.restitution, nu=a.poisson,
+                                    mu=a.friction, skin=a.skin, dt=a.dt, warmup=a.warmup,
+                                    runs="\n".join(f"run             {a.steps}" for _ in range(a.repeats))))
+        cmd = [str(lmp), "-in", str(inp), "-log", str(log), "-screen", "none"]
+        if a.ranks > 1:
+            cmd = [str(mpiexec), "-n", str(a.ranks)] + cmd
+        res = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=tmp)
+        text = log.read_text() if log.exists() else ""
+        if a.keep_log:
+            Path(a.keep_log).write_text(text)
+        if res.returncode != 0:
+            err = [ln for ln in text.splitlines() if "ERROR" in ln] or [res.stderr[-1000:]]
+            print(err[-1], file=sys.stderr)
+            return 1
+    loops = LOOP.findall(text)
+    builds = [int(b) for b in BUILDS.findall(text)]
+    if len(loops) != a.repeats + 1 or len(builds) != a.repeats + 1:
+        print("could not parse the LAMMPS log", file=sys.stderr)
+        return 1
+    timed = loops[1:]
+    n_atoms = int(timed[0][3])
+    rates = [n_atoms * int(s) / float(t) for t, _, s, _ in timed]
+    print(json.dumps({
+        "engine": "lammps", "ranks": a.ranks, "n": n_atoms, "steps": a.steps,
+        "rates": rates, "median": statistics.median(rates),
+        "builds_per_1000": 1000.0 * sum(builds[1:]) / (a.steps * a.repeats),
+        "warmup_builds": builds[0],
+    }))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
