@@ -153,7 +153,7 @@ def make_client(spec: CampaignSpec, scheduler: str | None = None, jobqueue: str 
         cluster.scale(jobs=nw)
         return Client(cluster), cluster
     cluster = LocalCluster(n_workers=nw, threads_per_worker=1, processes=True,
-                           dashboard_address=None, silence_logs=logging.ERROR,
+                           dashboard_address=":0", silence_logs=logging.ERROR,
                            env={"OMP_NUM_THREADS": "1"})
     return Client(cluster), cluster
 
