@@ -6,41 +6,113 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
+#include <limits>
 #include <sstream>
+#include <vector>
 
 namespace mcdem {
 
 namespace {
-// One contact of a particle, seen from that particle (per-thread scratch, reused).
-struct Incident {
-    Vec3 n;         // inward unit normal
-    Vec3 cp;        // contact point relative to the particle centre [m]
-    double src;     // -gamma (1+nu) F / (2 pi E) of this contact as a source (0: no force) [m]
-    double a;       // contact patch radius (regularises d -> 0) [m]
-    double w;       // accumulated correction of this contact as a target [m]
-    double* slot;   // where this side's correction goes
+// The real contacts of one particle, seen from that particle, in SoA (per-thread scratch,
+// reused): the O(m^2) kernel loop streams contiguous arrays and vectorises.
+struct Row {
+    std::size_t m = 0, cap = 0;
+    std::vector<double> nx, ny, nz;   // inward unit normal
+    std::vector<double> px, py, pz;   // contact point relative to the particle centre [m]
+    std::vector<double> a, inva;      // contact patch radius (regularises d -> 0), 1/a [m, 1/m]
+    std::vector<double> src;          // -gamma (1+nu) F / (2 pi E) as a source (0: no force) [m]
+    std::vector<double> w;            // accumulated correction as a target [m]
+    std::vector<double> tf;           // scratch: the terms of one target
+    std::vector<std::int64_t> f;      // force index (pair q, or P + wall slot)
+    std::vector<double*> slot;        // where this side's correction goes
+    std::vector<char> pos;            // geometric overlap > 0
+    void grow() {
+        cap = 2 * cap + 16;
+        for (auto* v : {&nx, &ny, &nz, &px, &py, &pz, &a, &inva, &src, &w, &tf}) v->resize(cap);
+        f.resize(cap); slot.resize(cap); pos.resize(cap);
+    }
 };
 
-// Boussinesq bracket  (n_k.u)(n_c.u) + (3-4nu) n_k.n_c - (1-2nu)(n_k.n_c + n_c.u)/(1 + n_k.u)
-// with the denominator floored (see multicontact.hpp); the last term is skipped when k2 = 0.
-inline double bracket(double a, double b, double c, double k1, double k2) {
-    double v = a * b + k1 * c;
-    if (k2 != 0.0) v -= k2 * (c + b) / std::max(1.0 + a, kMinDenominator);
-    return v;
+// Every unordered pair (s < c) of the row once: d, u and n_s.n_c are shared by s->c and c->s
+// (u_cs = -u_sc). Store = false: w[c] += src[s] K(s->c) and w[s] += src[c] K(c->s) (w zeroed
+// here). Store = true: K(s->c) src[s] -> kmat[c*m + s] (kmat zero diagonal). Branch-free:
+// zero-force sources multiply by 0, the patch regularisation 1/max(d, a) = min(1/d, 1/a)
+// (exact: correctly rounded division is monotone). Returns false when two contact points
+// coincide (d = 0): the caller then takes the scalar path for this particle.
+template <bool K2, bool Store>
+bool row_kernels(Row& R, double k1, double k2, double* __restrict kmat) {
+    const std::size_t m = R.m;
+    const double* __restrict nx = R.nx.data(); const double* __restrict ny = R.ny.data();
+    const double* __restrict nz = R.nz.data(); const double* __restrict px = R.px.data();
+    const double* __restrict py = R.py.data(); const double* __restrict pz = R.pz.data();
+    const double* __restrict inva = R.inva.data(); const double* __restrict src = R.src.data();
+    double* __restrict w = R.w.data();
+    if (!Store) for (std::size_t c = 0; c < m; ++c) w[c] = 0.0;
+    else kmat[0] = 0.0;
+    double d2min = std::numeric_limits<double>::infinity();
+    double* __restrict tfw = R.tf.data();  // terms s -> c of one target (summed in order)
+    for (std::size_t c = 1; c < m; ++c) {
+        const double cx = px[c], cy = py[c], cz = pz[c], ncx = nx[c], ncy = ny[c], ncz = nz[c];
+        const double srcc = src[c], invac = inva[c];
+        double* __restrict krow = Store ? kmat + c * m : tfw;
+        double dmin = d2min;
+#pragma omp simd reduction(min : dmin)
+        for (std::size_t s = 0; s < c; ++s) {
+            const double dx = cx - px[s], dy = cy - py[s], dz = cz - pz[s];
+            const double d2 = dx * dx + dy * dy + dz * dz;
+            dmin = std::min(dmin, d2);
+            const double inv_d = 1.0 / std::sqrt(d2);
+            const double a = (nx[s] * dx + ny[s] * dy + nz[s] * dz) * inv_d;  // n_s.u_sc
+            const double b = (ncx * dx + ncy * dy + ncz * dz) * inv_d;        // n_c.u_sc
+            const double cc = nx[s] * ncx + ny[s] * ncy + nz[s] * ncz;
+            double bf = a * b + k1 * cc, bb = bf;
+            if constexpr (K2) {
+                bf -= k2 * (cc + b) / std::max(1.0 + a, kMinDenominator);
+                bb -= k2 * (cc - a) / std::max(1.0 - b, kMinDenominator);
+            }
+            krow[s] = src[s] * bf * std::min(inv_d, inva[s]);
+            const double tb = srcc * bb * std::min(inv_d, invac);
+            if constexpr (Store) kmat[s * m + c] = tb;
+            else w[s] += tb;
+        }
+        d2min = dmin;
+        if constexpr (Store) {
+            krow[c] = 0.0;
+        } else {
+            double wc = 0.0;
+            for (std::size_t s = 0; s < c; ++s) wc += tfw[s];
+            w[c] = wc;
+        }
+    }
+    return d2min > 0.0;
 }
 }  // namespace
 
 template <class Law>
 void Simulation::multicontact_stage(const Law& law) {
     const Index np = nl_.n_pairs();
-    // geometry of every pair: n (3), delta (1), v_n (1)
-#pragma omp parallel for schedule(static) if (np >= parallel::kParallelMin)
-    for (Index q = 0; q < np; ++q) {
-        const PairGeom g = pair_geometry(q);
-        double* o = &pair_geo_[5 * q];
-        o[0] = g.n[0]; o[1] = g.n[1]; o[2] = g.n[2];
-        o[3] = g.delta;
-        o[4] = g.dv.dot(g.n);
+    const Index n = p_.size();
+    // geometry of every pair: n (3), delta (1), v_n (1); per particle over its CSR row (x_i,
+    // v_i loaded once; same arithmetic as pair_geometry)
+    const double* X = p_.x.data();
+    const double* V = p_.v.data();
+#pragma omp parallel for schedule(static) if (n >= parallel::kParallelMin)
+    for (Index i = 0; i < n; ++i) {
+        const Vec3 xi = row3(X, i), vi = row3(V, i);
+        const double ri = p_.radius[i];
+        for (Index q = nl_.offsets[i]; q < nl_.offsets[i + 1]; ++q) {
+            const Index j = nl_.j[q];
+            Vec3 d = xi - row3(X, j);
+            Vec3 dv = vi - row3(V, j);
+            box_.minimum_image(d, dv);
+            const double dist = d.norm();
+            const Vec3 nn = dist > 0.0 ? Vec3(d / dist) : Vec3(Vec3::UnitZ());
+            double* o = &pair_geo_[5 * q];
+            o[0] = nn[0]; o[1] = nn[1]; o[2] = nn[2];
+            o[3] = ri + p_.radius[j] - dist;
+            o[4] = dv.dot(nn);
+        }
     }
     if (mc_.mode == MCMode::explicit_lag) {
         mc_aggregate(pair_fn_.data(), wall_fn_.data());
@@ -56,8 +128,10 @@ void Simulation::multicontact_stage(const Law& law) {
     double res = 0.0;
     Index worst = -1;
     int it = 0;
+    // the geometry is fixed within the step: the kernels are evaluated once (build) and every
+    // iteration is a per-particle mat-vec (apply)
     for (; it < mc_.max_iterations; ++it) {
-        mc_aggregate(f_it, f_it + np);
+        mc_aggregate(f_it, f_it + np, it == 0 ? MCPass::build : MCPass::apply);
         const double fmax = mc_normal_forces(law, f_new, f_new + np, worst);
         double dmax = 0.0;
         for (std::size_t q = 0; q < np + nwc; ++q) dmax = std::max(dmax, std::abs(f_new[q] - f_it[q]));
@@ -88,7 +162,7 @@ void Simulation::multicontact_stage(const Law& law) {
         s << ". Use the advanced model (MultiContact(mpr=...)), a smaller load step, or relaxation < 1.";
         throw SimulationError(s.str(), step_, a, b, "multicontact");
     }
-    mc_aggregate(f_it, f_it + np);
+    mc_aggregate(f_it, f_it + np, MCPass::apply);
 }
 
 template <class Law>
@@ -149,13 +223,14 @@ double Simulation::mc_normal_forces(const Law& law, double* fn_pair, double* fn_
     return fmax;
 }
 
-void Simulation::mc_aggregate(const double* fn_pair, const double* fn_wall) {
+void Simulation::mc_aggregate(const double* fn_pair, const double* fn_wall, MCPass pass) {
     const Index n = p_.size();
     const Index np = nl_.n_pairs();
     const int nw = static_cast<int>(walls_.size());
     const MultiContactParams mc = mc_;
     const bool adv = mc.advanced();
     const bool combined = adv && mc.side == MprSide::combined;
+    const bool per_term = adv && mc.scope == MprScope::term;
     const double gamma = mc.gamma;
     // depth of the contact point below the undeformed surface, per unit overlap
     const double lens = mc.contact_points == MCContactPoints::lens ? 1.0 : 0.0;
@@ -166,14 +241,86 @@ void Simulation::mc_aggregate(const double* fn_pair, const double* fn_wall) {
         if (mc.action == MprAction::fallback) return 0.0;
         return w > 0.0 ? dmax : -dmax;
     };
+    auto force = [&](std::int64_t f) { return f < np ? fn_pair[f] : fn_wall[f - np]; };
+    // gather the real contacts of particle k into R: geometric overlap delta > 0 or a
+    // positive source force (a contact held open by the correction alone stays in); the
+    // slots of all its neighbour pairs and walls are zeroed
+    auto gather = [&](Index k, double pre, Row& R) {
+        const double rk = p_.radius[k];
+        R.m = 0;
+        auto add = [&](double nx, double ny, double nz, double depth, double delta, double f,
+                       double r_eff, double* slot, std::int64_t fi) {
+            *slot = 0.0;
+            if (!(delta > 0.0) && !(f > 0.0)) return;
+            if (R.m == R.cap) R.grow();
+            const std::size_t c = R.m++;
+            R.nx[c] = nx; R.ny[c] = ny; R.nz[c] = nz;
+            R.px[c] = -depth * nx; R.py[c] = -depth * ny; R.pz[c] = -depth * nz;
+            R.a[c] = std::sqrt(r_eff * std::max(delta, 0.0));
+            R.inva[c] = 1.0 / R.a[c];  // +inf for a point contact: min(1/d, 1/a) = 1/d
+            R.src[c] = f > 0.0 ? pre * f : 0.0;
+            R.f[c] = fi; R.slot[c] = slot; R.pos[c] = delta > 0.0;
+        };
+        for (Index q = nl_.offsets[k]; q < nl_.offsets[k + 1]; ++q) {
+            const double* g = &pair_geo_[5 * q];
+            const double rj = p_.radius[nl_.j[q]];
+            add(g[0], g[1], g[2], rk - 0.5 * lens * g[3], g[3], fn_pair[q], rk * rj / (rk + rj),
+                &pair_corr_[2 * q], q);
+        }
+        for (Index s = nl_.t_offsets[k]; s < nl_.t_offsets[k + 1]; ++s) {
+            const Index q = nl_.t_pairs[s];
+            const double* g = &pair_geo_[5 * q];
+            const double ri = p_.radius[nl_.i[q]];
+            add(-g[0], -g[1], -g[2], rk - 0.5 * lens * g[3], g[3], fn_pair[q], rk * ri / (rk + ri),
+                &pair_corr_[2 * q + 1], q);
+        }
+        const Vec3 xk = row3(p_.x.data(), k);
+        for (int w = 0; w < nw; ++w) {
+            const std::size_t s = static_cast<std::size_t>(k) * nw + w;
+            const Wall& wl = walls_[w];
+            const double delta = rk - (xk - wl.point).dot(wl.normal);
+            add(wl.normal[0], wl.normal[1], wl.normal[2], rk - lens * delta, delta, fn_wall[s], rk,
+                &wall_corr_[s], np + static_cast<std::int64_t>(s));
+        }
+    };
+    // kernel K(s -> c) per unit source force, scalar (coincident points: the kernel's own
+    // tangent choice; see boussinesq_influence)
+    auto kernel = [&](const Row& R, std::size_t s, std::size_t c, double E, double nu) {
+        return boussinesq_influence(Vec3(R.nx[s], R.ny[s], R.nz[s]), Vec3(R.nx[c], R.ny[c], R.nz[c]),
+                                    Vec3(R.px[s], R.py[s], R.pz[s]), Vec3(R.px[c], R.py[c], R.pz[c]),
+                                    R.a[s], E, nu, gamma);
+    };
+    if (pass == MCPass::build) {
+        // count the real contacts per particle, then the row and matrix offsets (serial prefix
+        // sums: the layout is a pure function of the state)
+        mc_row_.assign(n + 1, 0);
+        mc_kofs_.assign(n + 1, 0);
+#pragma omp parallel if (n >= parallel::kParallelMin)
+        {
+            Row R;
+#pragma omp for schedule(static)
+            for (Index k = 0; k < n; ++k) {
+                gather(k, 0.0, R);
+                mc_row_[k + 1] = R.m >= 2 ? static_cast<std::int64_t>(R.m) : 0;
+            }
+        }
+        for (Index k = 0; k < n; ++k) {
+            const std::int64_t m = mc_row_[k + 1];
+            mc_kofs_[k + 1] = mc_kofs_[k] + m * m;
+            mc_row_[k + 1] += mc_row_[k];
+        }
+        mc_inc_f_.resize(mc_row_[n]);
+        mc_inc_slot_.resize(mc_row_[n]);
+        mc_inc_pos_.resize(mc_row_[n]);
+        mc_k_.resize(mc_kofs_[n]);
+    }
     const int nth = parallel::max_threads();
     std::vector<double> mx(nth, 0.0);
     std::vector<Index> mx_k(nth, -1);
     std::vector<std::int64_t> switched(nth, 0);
 #pragma omp parallel num_threads(nth) if (n >= parallel::kParallelMin)
     {
-        std::vector<Incident> inc;
-        inc.reserve(64);
+        Row R;
         double my_mx = 0.0;
         Index my_k = -1;
         std::int64_t my_sw = 0;
@@ -181,85 +328,110 @@ void Simulation::mc_aggregate(const double* fn_pair, const double* fn_wall) {
         for (Index k = 0; k < n; ++k) {
             const double rk = p_.radius[k];
             const Material& matk = materials_[p_.material[k]];
-            const double nu = matk.poisson_ratio;
-            const double pre = -gamma * (1.0 + nu) / (2.0 * M_PI * matk.youngs_modulus);
+            const double nu = matk.poisson_ratio, E = matk.youngs_modulus;
+            const double pre = -gamma * (1.0 + nu) / (2.0 * M_PI * E);
             const double k1 = 3.0 - 4.0 * nu, k2 = 1.0 - 2.0 * nu;
-            inc.clear();
-            // only real contacts (overlap or force) enter; the slots of the others are zeroed
-            auto add = [&](const Vec3& nq, double depth, double delta, double f, double r_eff,
-                           double* slot) {
-                *slot = 0.0;
-                if (!(delta > 0.0) && !(f > 0.0)) return;
-                inc.push_back({nq, -depth * nq, f > 0.0 ? pre * f : 0.0,
-                               std::sqrt(r_eff * std::max(delta, 0.0)), 0.0, slot});
-            };
-            for (Index q = nl_.offsets[k]; q < nl_.offsets[k + 1]; ++q) {
-                const double* g = &pair_geo_[5 * q];
-                const double rj = p_.radius[nl_.j[q]];
-                add(Vec3(g[0], g[1], g[2]), rk - 0.5 * lens * g[3], g[3], fn_pair[q],
-                    rk * rj / (rk + rj), &pair_corr_[2 * q]);
-            }
-            for (Index s = nl_.t_offsets[k]; s < nl_.t_offsets[k + 1]; ++s) {
-                const Index q = nl_.t_pairs[s];
-                const double* g = &pair_geo_[5 * q];
-                const double ri = p_.radius[nl_.i[q]];
-                add(Vec3(-g[0], -g[1], -g[2]), rk - 0.5 * lens * g[3], g[3], fn_pair[q],
-                    rk * ri / (rk + ri), &pair_corr_[2 * q + 1]);
-            }
-            const Vec3 xk = row3(p_.x.data(), k);
-            for (int w = 0; w < nw; ++w) {
-                const std::size_t s = static_cast<std::size_t>(k) * nw + w;
-                const Wall& wl = walls_[w];
-                const double delta = rk - (xk - wl.point).dot(wl.normal);
-                add(wl.normal, rk - lens * delta, delta, fn_wall[s], rk, &wall_corr_[s]);
-            }
-            const std::size_t m = inc.size();
-            if (m < 2) continue;
             const double dmax = adv ? mc.mpr * rk : 0.0;
-            const bool per_term = adv && mc.scope == MprScope::term;
             auto clip_term = [&](double t) {
                 if (per_term && exceeds(t, dmax)) { ++my_sw; return limit(t, dmax); }
                 return t;
             };
-            // each unordered pair once: d, u and n_k.n_c are shared by k->c and c->k
-            // (u_ck = -u_kc, so n_c.u_ck = -n_c.u_kc and n_k.u_ck = -n_k.u_kc). Target c
-            // receives its terms in ascending source order (deterministic).
-            for (std::size_t c = 1; c < m; ++c) {
-                Incident& C = inc[c];
-                for (std::size_t s = 0; s < c; ++s) {
-                    Incident& S = inc[s];
-                    if (S.src == 0.0 && C.src == 0.0) continue;
-                    const Vec3 dv = C.cp - S.cp;
-                    const double d = dv.norm();
-                    if (!(d > 0.0)) {  // coincident points: the kernel's own tangent choice
-                        if (S.src != 0.0)
-                            C.w += clip_term(S.src / pre * boussinesq_influence(
-                                S.n, C.n, S.cp, C.cp, S.a, matk.youngs_modulus, nu, gamma));
-                        if (C.src != 0.0)
-                            S.w += clip_term(C.src / pre * boussinesq_influence(
-                                C.n, S.n, C.cp, S.cp, C.a, matk.youngs_modulus, nu, gamma));
-                        continue;
+            std::size_t m;
+            double* w;
+            double** slot;
+            if (pass == MCPass::apply) {
+                // cached row: w_c = sum_s K(s -> c) F_s over positive F_s (targets: real contacts)
+                const std::int64_t r0 = mc_row_[k];
+                m = static_cast<std::size_t>(mc_row_[k + 1] - r0);
+                if (m < 2) continue;
+                if (m > R.cap) { while (R.cap < m) R.grow(); }
+                const std::int64_t* fi = &mc_inc_f_[r0];
+                double* __restrict src = R.src.data();
+                for (std::size_t c = 0; c < m; ++c) {
+                    const double f = force(fi[c]);
+                    src[c] = f > 0.0 ? f : 0.0;
+                }
+                w = R.w.data();
+                const double* K = &mc_k_[mc_kofs_[k]];
+                for (std::size_t c = 0; c < m; ++c) {
+                    double wc = 0.0;
+                    const double* kr = K + c * m;
+                    if (per_term) {
+                        for (std::size_t s = 0; s < m; ++s)
+                            if (s != c && src[s] != 0.0) wc += clip_term(kr[s] * src[s]);
+                    } else {
+#pragma omp simd reduction(+ : wc)
+                        for (std::size_t s = 0; s < m; ++s) wc += kr[s] * src[s];
                     }
-                    const double inv_d = 1.0 / d;
-                    const Vec3 u = dv * inv_d;
-                    const double a = S.n.dot(u), b = C.n.dot(u), cc = S.n.dot(C.n);
-                    // 1/max(d, a_patch): the regularised distance (patch radius of the source)
-                    if (S.src != 0.0)
-                        C.w += clip_term(S.src * bracket(a, b, cc, k1, k2) *
-                                         (d >= S.a ? inv_d : 1.0 / S.a));
-                    if (C.src != 0.0)
-                        S.w += clip_term(C.src * bracket(-b, -a, cc, k1, k2) *
-                                         (d >= C.a ? inv_d : 1.0 / C.a));
+                    w[c] = (mc_inc_pos_[r0 + c] || src[c] > 0.0) ? wc : 0.0;
+                }
+                slot = &mc_inc_slot_[r0];
+                // a contact that dropped out (no overlap, no force) keeps a zero correction
+                for (std::size_t c = 0; c < m; ++c)
+                    if (!(mc_inc_pos_[r0 + c] || src[c] > 0.0)) *slot[c] = 0.0;
+            } else {
+                gather(k, pre, R);
+                m = R.m;
+                if (m < 2) continue;
+                w = R.w.data();
+                slot = R.slot.data();
+                if (pass == MCPass::build) {
+                    const std::int64_t r0 = mc_row_[k];
+                    double* K = &mc_k_[mc_kofs_[k]];
+                    for (std::size_t c = 0; c < m; ++c) {
+                        mc_inc_f_[r0 + c] = R.f[c];
+                        mc_inc_slot_[r0 + c] = R.slot[c];
+                        mc_inc_pos_[r0 + c] = R.pos[c];
+                    }
+                    // kernels per unit force: sources all = pre
+                    for (std::size_t c = 0; c < m; ++c) R.src[c] = pre;
+                    const bool ok = k2 != 0.0 ? row_kernels<true, true>(R, k1, k2, K)
+                                              : row_kernels<false, true>(R, k1, k2, K);
+                    if (!ok)
+                        for (std::size_t c = 0; c < m; ++c)
+                            for (std::size_t s = 0; s < m; ++s)
+                                K[c * m + s] = s == c ? 0.0 : kernel(R, s, c, E, nu);
+                    for (std::size_t c = 0; c < m; ++c) {
+                        const double f = force(R.f[c]);
+                        R.src[c] = f > 0.0 ? f : 0.0;
+                    }
+                    for (std::size_t c = 0; c < m; ++c) {
+                        double wc = 0.0;
+                        const double* kr = K + c * m;
+                        if (per_term) {
+                            for (std::size_t s = 0; s < m; ++s)
+                                if (s != c && R.src[s] != 0.0) wc += clip_term(kr[s] * R.src[s]);
+                        } else {
+#pragma omp simd reduction(+ : wc)
+                            for (std::size_t s = 0; s < m; ++s) wc += kr[s] * R.src[s];
+                        }
+                        w[c] = wc;  // all gathered contacts are real now
+                    }
+                } else {
+                    const bool ok = per_term ? false
+                                  : k2 != 0.0 ? row_kernels<true, false>(R, k1, k2, nullptr)
+                                              : row_kernels<false, false>(R, k1, k2, nullptr);
+                    if (!ok) {
+                        // scalar path: per-term MPR switch, or coincident contact points.
+                        // Target c receives its terms in ascending source order.
+                        for (std::size_t c = 0; c < m; ++c) w[c] = 0.0;
+                        for (std::size_t c = 1; c < m; ++c)
+                            for (std::size_t s = 0; s < c; ++s) {
+                                if (R.src[s] != 0.0) w[c] += clip_term(R.src[s] / pre * kernel(R, s, c, E, nu));
+                                if (R.src[c] != 0.0) w[s] += clip_term(R.src[c] / pre * kernel(R, c, s, E, nu));
+                            }
+                    }
                 }
             }
             for (std::size_t c = 0; c < m; ++c) {
-                double w = inc[c].w;
-                if (adv && mc.scope == MprScope::sum && !combined && exceeds(w, dmax)) {
-                    w = limit(w, dmax);
+                if (pass == MCPass::apply && !(mc_inc_pos_[mc_row_[k] + c] || R.src[c] > 0.0)) continue;
+                double wc = w[c];
+                if (adv && mc.scope == MprScope::sum && !combined && exceeds(wc, dmax)) {
+                    wc = limit(wc, dmax);
                     ++my_sw;
                 }
-                *inc[c].slot = w;
-                if (w / rk > my_mx) { my_mx = w / rk; my_k = k; }
+                *slot[c] = wc;
+                if (wc / rk > my_mx) { my_mx = wc / rk; my_k = k; }
             }
         }
         mx[parallel::thread_id()] = my_mx;

@@ -61,6 +61,9 @@ enum class MprSide { per_side, combined };       // each particle's side, or bot
 enum class MprSign { signed_value, absolute };   // compare w, or |w|, with delta_max
 enum class MprAction { fallback, cap };          // drop the correction, or clip it at delta_max
 enum class MCContactPoints { lens, surface };    // deformed (lens middle / wall) or undeformed
+// One aggregation pass: evaluate the kernels (direct), also cache them for the step (build,
+// implicit mode: the geometry is fixed over the Jacobi iterations), or use the cache (apply).
+enum class MCPass { direct, build, apply };
 
 struct MultiContactParams {
     bool enabled = false;

@@ -144,7 +144,8 @@ private:
     template <class Law>
     void multicontact_stage(const Law& law);
     // One aggregation pass: corrections from source forces fn_pair (P), fn_wall (N*W).
-    void mc_aggregate(const double* fn_pair, const double* fn_wall);
+    // pass (multicontact.hpp): direct, or build / apply the per-step kernel cache (implicit).
+    void mc_aggregate(const double* fn_pair, const double* fn_wall, MCPass pass = MCPass::direct);
     template <class Law>
     double mc_normal_forces(const Law& law, double* fn_pair, double* fn_wall, Index& worst) const;
     template <class Law, bool Friction, bool MC>
@@ -190,6 +191,13 @@ private:
     std::vector<double> wall_history_;  // (N*W x 3) [m]                        (friction only)
     std::vector<double> wall_corr_;     // (N*W) MC correction [m]
     std::vector<double> mc_scratch_;    // implicit MC: iterate forces (P + N*W) [N]
+    // implicit MC kernel cache of one step (multicontact.cpp): per particle with >= 2 real
+    // contacts, its contacts (force index, correction slot, overlap > 0) and kernel matrix
+    std::vector<std::int64_t> mc_row_, mc_kofs_;  // (N + 1) offsets into the two below
+    std::vector<std::int64_t> mc_inc_f_;          // q < P: pair, P + k*W + w: wall
+    std::vector<double*> mc_inc_slot_;
+    std::vector<char> mc_inc_pos_;
+    std::vector<double> mc_k_;                    // row c of particle k: K(s -> c) [m/N]
 
 };
 
