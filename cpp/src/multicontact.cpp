@@ -93,7 +93,7 @@ template <class Law>
 void Simulation::multicontact_stage(const Law& law) {
     const Index np = nl_.n_pairs();
     const Index n = p_.size();
-    // geometry of every pair: n (3), delta (1), v_n (1); per particle over its CSR row (x_i,
+    // geometry of every pair: n (3), delta, v_n, dv (3), dist (reused by pair_stage); per particle over its CSR row (x_i,
     // v_i loaded once; same arithmetic as pair_geometry)
     const double* X = p_.x.data();
     const double* V = p_.v.data();
@@ -108,10 +108,12 @@ void Simulation::multicontact_stage(const Law& law) {
             box_.minimum_image(d, dv);
             const double dist = d.norm();
             const Vec3 nn = dist > 0.0 ? Vec3(d / dist) : Vec3(Vec3::UnitZ());
-            double* o = &pair_geo_[5 * q];
+            double* o = &pair_geo_[kMcGeo * q];
             o[0] = nn[0]; o[1] = nn[1]; o[2] = nn[2];
             o[3] = ri + p_.radius[j] - dist;
             o[4] = dv.dot(nn);
+            o[5] = dv[0]; o[6] = dv[1]; o[7] = dv[2];
+            o[8] = dist;
         }
     }
     if (mc_.mode == MCMode::explicit_lag) {
@@ -176,7 +178,7 @@ double Simulation::mc_normal_forces(const Law& law, double* fn_pair, double* fn_
 #pragma omp parallel for schedule(static) reduction(max : fmax) if (np >= parallel::kParallelMin)
     for (Index q = 0; q < np; ++q) {
         const Index i = nl_.i[q], j = nl_.j[q];
-        const double* g = &pair_geo_[5 * q];
+        const double* g = &pair_geo_[kMcGeo * q];
         const double de = g[3] + pair_corr_[2 * q] + pair_corr_[2 * q + 1];
         double f = 0.0;
         if (de > 0.0) {
@@ -262,14 +264,14 @@ void Simulation::mc_aggregate(const double* fn_pair, const double* fn_wall, MCPa
             R.f[c] = fi; R.slot[c] = slot; R.pos[c] = delta > 0.0;
         };
         for (Index q = nl_.offsets[k]; q < nl_.offsets[k + 1]; ++q) {
-            const double* g = &pair_geo_[5 * q];
+            const double* g = &pair_geo_[kMcGeo * q];
             const double rj = p_.radius[nl_.j[q]];
             add(g[0], g[1], g[2], rk - 0.5 * lens * g[3], g[3], fn_pair[q], rk * rj / (rk + rj),
                 &pair_corr_[2 * q], q);
         }
         for (Index s = nl_.t_offsets[k]; s < nl_.t_offsets[k + 1]; ++s) {
             const Index q = nl_.t_pairs[s];
-            const double* g = &pair_geo_[5 * q];
+            const double* g = &pair_geo_[kMcGeo * q];
             const double ri = p_.radius[nl_.i[q]];
             add(-g[0], -g[1], -g[2], rk - 0.5 * lens * g[3], g[3], fn_pair[q], rk * ri / (rk + ri),
                 &pair_corr_[2 * q + 1], q);

@@ -257,7 +257,7 @@ void Simulation::resize_pair_arrays() {
     }
     if (mc_.enabled) {
         pair_corr_.resize(2 * np, 0.0);
-        pair_geo_.resize(5 * np, 0.0);
+        pair_geo_.resize(kMcGeo * np, 0.0);
         wall_corr_.resize(nwc, 0.0);
     } else {
         std::vector<double>().swap(pair_corr_);
@@ -413,19 +413,32 @@ void Simulation::pair_stage(const Law& law, bool update_history) {
             for (Index q = nl_.offsets[i]; q < nl_.offsets[i + 1]; ++q) {
                 const Index j = nl_.j[q];
                 const double rj = p_.radius[j];
-                Vec3 d = xi - row3(X, j);
-                Vec3 dv = vi - row3(V, j);
-                box_.minimum_image(d, dv);
-                const double dist2 = d.squaredNorm();
                 const double rsum = ri + rj;
+                Vec3 d, dv;
+                double dist;
                 double corr = 0.0;
-                if constexpr (MC) corr = pair_corr_[2 * q] + pair_corr_[2 * q + 1];
-                // quick reject: no geometric contact and no correction that could close it
-                if (dist2 >= rsum * rsum && !(MC && corr > 0.0)) {
-                    open_pair(q);
-                    continue;
+                if constexpr (MC) {
+                    // the multi-contact stage computed this geometry already (same state)
+                    const double* g = &pair_geo_[kMcGeo * q];
+                    corr = pair_corr_[2 * q] + pair_corr_[2 * q + 1];
+                    dist = g[8];
+                    if (!(rsum - dist > 0.0) && !(corr > 0.0)) {
+                        open_pair(q);
+                        continue;
+                    }
+                    dv = Vec3(g[5], g[6], g[7]);
+                } else {
+                    d = xi - row3(X, j);
+                    dv = vi - row3(V, j);
+                    box_.minimum_image(d, dv);
+                    const double dist2 = d.squaredNorm();
+                    // quick reject: no geometric contact
+                    if (dist2 >= rsum * rsum) {
+                        open_pair(q);
+                        continue;
+                    }
+                    dist = std::sqrt(dist2);
                 }
-                const double dist = std::sqrt(dist2);
                 const double delta = rsum - dist;
                 const double delta_law = delta + corr;
                 if (!(delta_law > 0.0) || !(dist > 0.0)) {
@@ -434,7 +447,8 @@ void Simulation::pair_stage(const Law& law, bool update_history) {
                     continue;
                 }
                 ContactState cs;
-                cs.n = d / dist;
+                if constexpr (MC) cs.n = Vec3(pair_geo_[kMcGeo * q], pair_geo_[kMcGeo * q + 1], pair_geo_[kMcGeo * q + 2]);
+                else cs.n = d / dist;
                 cs.delta = delta_law;
                 const double li = ri - 0.5 * delta, lj = rj - 0.5 * delta;
                 cs.v_rel = dv;

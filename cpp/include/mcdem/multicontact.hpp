@@ -99,6 +99,10 @@ struct MultiContactParams {
 
 constexpr double kMinDenominator = 0.5;
 
+// Per-pair geometry of the MC stage (Simulation::pair_geo_), reused by the pair forces:
+// n (3), delta, v_n, dv (3), dist.
+constexpr int kMcGeo = 9;
+
 // delta_{k->c} / F_k [m/N]: Boussinesq kernel of the formula above. x_k, x_c are the contact
 // points (any common origin); a_k is contact k's patch radius (regularisation of d -> 0).
 inline double boussinesq_influence(const Vec3& n_k, const Vec3& n_c, const Vec3& x_k,
