@@ -24,15 +24,24 @@ one smooth nonlinear system ``R(x, F) = 0`` with
 
 (``f`` is C^1 at zero overlap, so the unilateral active set is handled by the ``max``
 inside ``f`` and may change freely between iterations).  It is solved by a
-**Newton-Krylov** method: GMRES on the exact Jacobian-vector product (forward difference
-of ``R``, which contains the geometric dependence of the kernel) preconditioned by a
-sparse LU of the analytic Jacobian without that dependence,
+**Newton-Krylov** method: GMRES on the Jacobian-vector product (analytic for plain Hertz,
+where the analytic Jacobian below is exact; a forward difference of ``R`` with a kernel,
+which adds the geometric dependence of the kernel) preconditioned by a block LU of the
+analytic Jacobian without that dependence,
 
-    [ sum F dn/dx      N            ]
-    [ -diag(f') d delta/dx   I - diag(f') K ],
+    [ A = sum F dn/dx        B = N        ]
+    [ Cb = -diag(f') d delta/dx   D = I - diag(f') K ],
 
-globalised by a **Levenberg-Marquardt shift** ``mu I`` on the position block and an
-Armijo backtracking line search on ``|R|^2``.  Positions and forces are scaled by the mean
+in which the force unknowns are eliminated: ``S = A - mu I - B diag(D)^-1 Cb`` is the
+3N x 3N stiffness-like Schur complement (sparsity of the contact graph; exact for plain
+Hertz, ``D = I``), factorised by SuperLU with a minimum-degree ordering on ``S^T + S``;
+the nonlocal off-diagonal of ``D`` is applied by Jacobi sweeps in the back-substitution.
+The factor is reused across Newton iterations and load steps (its size does not depend on
+the contact list) and refreshed when GMRES needs more than ``refactor_gmres`` iterations
+or a step fails.  Globalisation: a **Levenberg-Marquardt shift** ``-mu I`` on the position
+block (the force balance Jacobian is negative semi-definite, so the shift moves its
+eigenvalues away from zero and tends to the force direction, a descent direction of the
+elastic energy) and an Armijo backtracking line search on ``|R|^2``.  Positions and forces are scaled by the mean
 radius ``l`` and by ``E l^2``.
 
 Rattlers (particles with fewer than four force-bearing contacts, or none) make the
@@ -139,6 +148,10 @@ class SolverOptions:
     fire_max_steps: int = 20000
     fire_sweeps: int = 2
     fire_rtol: float = 1e-3  # first FIRE pass stops at this relative residual, then Newton
+    ordering: str = "MMD_AT_PLUS_A"  # SuperLU column ordering of the 3N x 3N Schur complement
+    mu_jump: float = 1e-4  # first LM shift after a failed step, x median |diag| of the Schur complement
+    refactor_gmres: int = 12  # refresh the (reused) LU when GMRES needs more iterations
+    d_sweeps: int = 2  # Jacobi sweeps on the nonlocal contact block inside the preconditioner
 
 
 @dataclass(frozen=True)
@@ -395,6 +408,9 @@ class NonlocalSolver:
         self.fscale = float(self.E.mean() * self.ell**2)
         self.skin = self.options.skin * self.ell
         self.n = n
+        self._lu_cache = None  # (SuperLU of the shifted Schur complement, shift), reused
+        self._refactor = True
+        self.stats = dict(factorizations=0, gmres=0, nnz_S=0, nnz_LU=0)
 
     # -- residual --------------------------------------------------------------------
     def _residual(self, C: _Contacts, x0, z, full=False):
@@ -418,44 +434,98 @@ class NonlocalSolver:
         return R
 
     def _jacobian0(self, C: _Contacts, g):
-        """Scaled analytic Jacobian without the geometric dependence of the kernel."""
+        """Blocks of the scaled analytic Jacobian without the geometric dependence of the
+        kernel: ``(A, B, Cb, D)`` = (d R_x/d x, d R_x/d F, d R_F/d x, d R_F/d F), CSR."""
         n, m, npair = self.n, C.m, C.n_pair
         F, nrm, deff = g["F"], g["n"], g["deff"]
         fp = 1.5 * C.khertz * np.sqrt(np.maximum(deff, 0.0))
-        rows, cols, vals = [], [], []
         i, j = C.pi, C.pj[:npair]
-        # J_xF: rows 3p+a, col 3n+c: +n (i side), -n (j side); scaled: *1
-        for a in range(3):
-            rows += [3 * i + a, 3 * j + a]
-            cols += [3 * n + np.arange(m), 3 * n + np.arange(npair)]
-            vals += [nrm[:, a], -nrm[:npair, a]]
-        # J_Fx: row 3n+c, cols 3p+a: f' * n_side (i side +n, j side -n); scale ell/fscale
+        ar = np.arange(m)
+        # B = J_xF: rows 3p+a, col c: +n (i side), -n (j side)
+        rows = np.concatenate([(3 * i[:, None] + np.arange(3)).ravel(),
+                               (3 * j[:, None] + np.arange(3)).ravel()])
+        cols = np.concatenate([np.repeat(ar, 3), np.repeat(ar[:npair], 3)])
+        vals = np.concatenate([nrm.ravel(), -nrm[:npair].ravel()])
+        B = sp.csr_matrix((vals, (rows, cols)), shape=(3 * n, m))
+        # Cb = J_Fx: row c, cols 3p+a: f' * n_side, scaled by ell/fscale
         sc = self.ell / self.fscale
-        for a in range(3):
-            rows += [3 * n + np.arange(m), 3 * n + np.arange(npair)]
-            cols += [3 * i + a, 3 * j + a]
-            vals += [sc * fp * nrm[:, a], -sc * fp[:npair] * nrm[:npair, a]]
-        # J_xx: geometric stiffness of pair contacts P = F (I - n n^T)/d
+        vals_c = np.concatenate([(sc * fp[:, None] * nrm).ravel(),
+                                 -(sc * fp[:npair, None] * nrm[:npair]).ravel()])
+        Cb = sp.csr_matrix((vals_c, (cols, rows)), shape=(m, 3 * n))
+        # A = J_xx: geometric stiffness of pair contacts P = F (I - n n^T)/d
         if npair:
             nn = nrm[:npair]
             P = (F[:npair] / g["dist"])[:, None, None] * (np.eye(3)[None] - nn[:, :, None] * nn[:, None, :])
-            P = P * (self.ell / self.fscale)
-            ii, jj = i[:npair], j
-            for a in range(3):
-                for b in range(3):
-                    v = P[:, a, b]
-                    rows += [3 * ii + a, 3 * ii + a, 3 * jj + a, 3 * jj + a]
-                    cols += [3 * ii + b, 3 * jj + b, 3 * ii + b, 3 * jj + b]
-                    vals += [v, -v, -v, v]
-        J = sp.coo_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
-                          shape=(3 * n + m, 3 * n + m)).tocsr()
-        # J_FF = I - diag(f') K
-        K = C.kmatrix(g["kv"]) if g["kv"].size or np.any(C.self_K) else None
-        JFF = sp.identity(m, format="csr")
-        if K is not None:
-            JFF = JFF - sp.diags(fp) @ K
-        J = J + sp.block_diag([sp.csr_matrix((3 * n, 3 * n)), JFF], format="csr")
-        return J
+            P = (P * sc).reshape(npair, 9)
+            a_, b_ = np.divmod(np.arange(9), 3)
+            ri = (3 * i[:npair, None] + a_).ravel()
+            rj = (3 * j[:, None] + a_).ravel()
+            ci = (3 * i[:npair, None] + b_).ravel()
+            cj = (3 * j[:, None] + b_).ravel()
+            pv = P.ravel()
+            A = sp.csr_matrix((np.concatenate([pv, -pv, -pv, pv]),
+                               (np.concatenate([ri, ri, rj, rj]), np.concatenate([ci, cj, ci, cj]))),
+                              shape=(3 * n, 3 * n))
+        else:
+            A = sp.csr_matrix((3 * n, 3 * n))
+        # D = J_FF = I - diag(f') K
+        D = sp.identity(m, format="csr")
+        if g["kv"].size or np.any(C.self_K):
+            D = (D - sp.diags(fp) @ C.kmatrix(g["kv"])).tocsr()
+        return A, B, Cb, D
+
+    def _schur(self, blocks):
+        """``S0 = A - B diag(D)^-1 Cb`` (3N x 3N, CSC): the position-block Schur complement
+        with the force unknowns eliminated through the diagonal of ``D`` (exact for plain
+        Hertz, where ``D = I``)."""
+        A, B, Cb, D = blocks
+        return (A - B @ sp.diags(1.0 / D.diagonal()) @ Cb).tocsc()
+
+    def _factor(self, S0, mu):
+        """Sparse LU of the shifted Schur complement ``S0 - mu I`` (symmetric pattern:
+        minimum degree on A^T + A, diagonal pivots preferred)."""
+        S = (S0 - sp.diags(np.full(S0.shape[0], mu))).tocsc()
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", sp.SparseEfficiencyWarning)
+            lu = spla.splu(S, permc_spec=self.options.ordering, diag_pivot_thresh=0.01,
+                           options=dict(SymmetricMode=True))
+        self.stats["factorizations"] += 1
+        self.stats["nnz_S"] = S.nnz
+        self.stats["nnz_LU"] = lu.L.nnz + lu.U.nnz
+        return lu
+
+    def _preconditioner(self, blocks, lu):
+        """Block-LU preconditioner of the shifted Jacobian [[A - mu I, B], [Cb, D]].
+
+        ``lu`` factorises ``S = A - mu I - B diag(D)^-1 Cb`` (:meth:`_factor`), possibly
+        from an earlier Newton iteration or load step (its size, 3N, does not depend on
+        the contact list): GMRES corrects for a stale factor, and a factor is refreshed
+        when GMRES needs more than ``options.refactor_gmres`` iterations or a step fails.
+        The off-diagonal part of ``D`` (the nonlocal coupling of the contacts of one
+        particle) is applied by ``options.d_sweeps`` Jacobi sweeps in the block
+        back-substitution."""
+        A, B, Cb, D = blocks
+        n3 = A.shape[0]
+        dinv = 1.0 / D.diagonal()
+        Doff = (D - sp.diags(D.diagonal())).tocsr()
+        Doff.eliminate_zeros()
+        nsweep = self.options.d_sweeps if Doff.nnz else 0
+
+        def dsolve(rF):
+            # D^-1 rF by Jacobi sweeps on D = diag + off
+            y = dinv * rF
+            for _ in range(nsweep):
+                y = dinv * (rF - Doff @ y)
+            return y
+
+        def solve(r):
+            rx, rF = r[:n3], r[n3:]
+            t = dsolve(rF)
+            yx = lu.solve(rx - B @ t)
+            yF = dsolve(rF - Cb @ yx)
+            return np.concatenate([yx, yF])
+
+        return solve
 
     # -- one equilibrium ---------------------------------------------------------------
     def _solve_fixed_list(self, C: _Contacts, x0, z):
@@ -468,7 +538,6 @@ class NonlocalSolver:
             return max(o.rtol * float(g["F"].max(initial=0.0)) / self.fscale, o.atol_force)
 
         mu = o.mu_initial
-        Dx = np.concatenate([np.ones(3 * n), np.zeros(m)])
         it = 0
         gm_total = 0
         best = (np.abs(R).max(), z, R)
@@ -503,30 +572,45 @@ class NonlocalSolver:
             eta = min(eta, o.gmres_rtol_max)
             rprev = r2
             it += 1
-            J0 = self._jacobian0(C, g)
+            blocks = self._jacobian0(C, g)
+            S0 = None
             phi0 = 0.5 * float(R @ R)
             accepted = False
             while mu <= o.mu_max:
-                A0 = (J0 + sp.diags(mu * Dx)).tocsc()
-                try:
-                    with warnings.catch_warnings():
-                        warnings.simplefilter("ignore", sp.SparseEfficiencyWarning)
-                        lu = spla.splu(A0, permc_spec="COLAMD")
-                except RuntimeError:  # exactly singular
-                    mu = max(mu * 100, 1e-8)
-                    continue
-                rnorm = np.linalg.norm(R)
+                cache = self._lu_cache
+                fresh = self._refactor or cache is None or abs(cache[1] - mu) > 1e-3 * cache[2]
+                if fresh:
+                    if S0 is None:
+                        S0 = self._schur(blocks)
+                        kscale = float(np.median(np.abs(S0.diagonal()))) if n else 1.0
+                    try:
+                        lu = self._factor(S0, mu)
+                    except RuntimeError:  # exactly singular
+                        mu = max(mu * 100, 1e-3 * kscale)
+                        continue
+                    self._lu_cache = cache = (lu, mu, kscale)
+                    self._refactor = False
+                psolve = self._preconditioner(blocks, cache[0])
                 hfd = np.sqrt(np.finfo(float).eps) * (1.0 + np.linalg.norm(z))
+                if self.kernel is None:
+                    # plain Hertz: the analytic Jacobian is exact
+                    Ab, Bb, Cbb, Db = blocks
 
-                def matvec(v, z=z, R=R, mu=mu):
-                    nv = np.linalg.norm(v)
-                    if nv == 0:
-                        return np.zeros_like(v)
-                    h = hfd / nv
-                    return (self._residual(C, x0, z + h * v) - R) / h + mu * Dx * v
+                    def matvec(v, mu=mu, Ab=Ab, Bb=Bb, Cbb=Cbb, Db=Db):
+                        vx, vF = v[: 3 * n], v[3 * n:]
+                        return np.concatenate([Ab @ vx - mu * vx + Bb @ vF, Cbb @ vx + Db @ vF])
+                else:
+                    def matvec(v, z=z, R=R, mu=mu):
+                        nv = np.linalg.norm(v)
+                        if nv == 0:
+                            return np.zeros_like(v)
+                        h = hfd / nv
+                        out = (self._residual(C, x0, z + h * v) - R) / h
+                        out[: 3 * n] -= mu * v[: 3 * n]
+                        return out
 
                 A = spla.LinearOperator((N, N), matvec=matvec, dtype=float)
-                M = spla.LinearOperator((N, N), matvec=lu.solve, dtype=float)
+                M = spla.LinearOperator((N, N), matvec=psolve, dtype=float)
                 count = [0]
 
                 def cb(_):
@@ -536,8 +620,13 @@ class NonlocalSolver:
                                      maxiter=max(1, o.gmres_maxiter // 40), callback=cb,
                                      callback_type="pr_norm")
                 gm_total += count[0]
+                self.stats["gmres"] += count[0]
+                if count[0] > o.refactor_gmres or info != 0:
+                    self._refactor = True
+                    if info != 0 and not fresh:
+                        continue  # retry with a fresh factor at the same shift
                 if not np.all(np.isfinite(p)):
-                    p = -lu.solve(R)
+                    p = -psolve(R)
                 # Armijo backtracking on 0.5 |R|^2 (direction of descent up to the GMRES error)
                 alpha = 1.0
                 while alpha >= 1.0 / 64:
@@ -555,8 +644,13 @@ class NonlocalSolver:
                 if accepted:
                     mu = max(mu / 10.0, o.mu_initial) if alpha == 1.0 else mu
                     break
-                mu = max(mu * 10.0, 1e-8)
-                del rnorm
+                if not fresh:
+                    self._refactor = True  # first retry with a fresh factor
+                    continue
+                if S0 is None:
+                    S0 = self._schur(blocks)
+                    kscale = float(np.median(np.abs(S0.diagonal()))) if n else 1.0
+                mu = max(mu * 10.0, o.mu_jump * kscale)
             if not accepted:
                 raise _StepFailed("stagnation: no descent step even with the largest "
                                   "Levenberg-Marquardt shift (no equilibrium nearby)", (C, best[1], best[2]))
