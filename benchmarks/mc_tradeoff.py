@@ -7,7 +7,10 @@
       2x2x2 (default 2500 -> 20,000 spheres; --n-tile 250 for a quick run).
 2. Error of explicit/implicit MC against the implicit quasi-static single-sphere answer
    (x = 0.1, nu = 0.5) as a function of dt, platen speed and fixed-point tolerance.
-Writes benchmarks/out/mc_tradeoff.{json,png} and prints a table.
+3. (--stability) stability map: a periodic box compressed affinely from a random packing at
+   phi = 0.6 to phi = 0.9 (steps of d_phi with relaxation) per mode and dt/t_c; where a mode
+   fails, the engine must stop with a SimulationError (never NaN).
+Writes benchmarks/out/mc_tradeoff.{json,png} (and mc_stability.{json,png}) and prints tables.
 """
 from __future__ import annotations
 
@@ -35,6 +38,7 @@ def cached(name, make):
 MODELS = {
     "hertz": None,
     "mc_std_explicit": mcdem.MultiContact(),
+    "mc_std_implicit": mcdem.MultiContact(mode="implicit", tolerance=1e-6),
     "mc_adv_explicit": mcdem.MultiContact(mpr=0.1, action="cap"),
     "mc_adv_implicit": mcdem.MultiContact(mpr=0.1, action="cap", mode="implicit", tolerance=1e-6),
 }
@@ -66,18 +70,98 @@ def box514(mc):
     return sim
 
 
-def periodic(n_tile):
+def periodic(n_tile, tiles=2):
     x, r, U = cached(f"periodic_{n_tile}_075", lambda: mcdem.packing.periodic_packing(n_tile, 0.75, seed=1))
     L = U[0]
-    sh = np.array([[i, j, k] for i in range(2) for j in range(2) for k in range(2)]) * L
-    X = (x[None] + sh[:, None]).reshape(-1, 3); Rr = np.tile(r, 8)
+    sh = np.array([[i, j, k] for i in range(tiles) for j in range(tiles) for k in range(tiles)]) * L
+    X = (x[None] + sh[:, None]).reshape(-1, 3); Rr = np.tile(r, tiles ** 3)
 
     def make(mc):
-        sim = mcdem.Simulation(mcdem.Box((0, 0, 0), (2 * L,) * 3, (True,) * 3),
+        sim = mcdem.Simulation(mcdem.Box((0, 0, 0), (tiles * L,) * 3, (True,) * 3),
                                mcdem.ContactModel(restitution=0.5, multicontact=mc), dt=0.02, force_dt=True)
         sim.add_particles(X, Rr, mcdem.Material(1.0, 0.5, 1.0)); sim.run(2)
         return sim
     return make, len(Rr)
+
+
+STAB_MODES = {
+    "hertz": None,
+    "std_explicit": mcdem.MultiContact(),
+    "std_implicit": mcdem.MultiContact(mode="implicit", tolerance=1e-6),
+    "adv_explicit_fallback": mcdem.MultiContact(mpr=0.1),
+    "adv_explicit_cap": mcdem.MultiContact(mpr=0.1, action="cap"),
+    "adv_implicit_cap": mcdem.MultiContact(mpr=0.1, action="cap", mode="implicit", tolerance=1e-6),
+}
+MAT = mcdem.Material(1.0, 0.5, 1.0)   # E = 1, nu = 0.5, rho = 1; diameter 1
+
+
+def contact_time(delta_over_r=0.01, r=0.5, mat=MAT):
+    """t_c used for dt/t_c: half period pi sqrt(m*/S_n) of an equal-sphere Hertz contact at
+    delta/R = 0.01 (S_n = 2 E* sqrt(R* delta); ~7.4 for E = 1, rho = 1, d = 1, nu = 0.5)."""
+    e_star = mat.youngs_modulus / (2 * (1 - mat.poisson_ratio ** 2))
+    m_star = 0.5 * mat.density * 4 / 3 * np.pi * r ** 3
+    s_n = 2 * e_star * np.sqrt(0.5 * r * delta_over_r * r)
+    return np.pi * np.sqrt(m_star / s_n)
+
+
+def compress(mc, dt_over_tc, n=200, phi0=0.6, phi1=0.9, dphi=0.01, relax_tc=2.0, seed=3):
+    """Affine compression of a periodic random packing from phi0 to phi1 in steps of dphi, each
+    followed by relax_tc contact times of relaxation. Returns phi reached, the outcome ('ok',
+    or the SimulationError kind, or 'nan' if a non-finite state ever escaped) and the largest
+    multi-contact correction / r seen."""
+    pk = mcdem.packing.periodic_packing(n, phi0, seed=seed)
+    tc = contact_time()
+    sim = mcdem.Simulation(mcdem.Box((0, 0, 0), tuple(pk.upper), (True,) * 3),
+                           mcdem.ContactModel(restitution=0.3, multicontact=mc),
+                           dt=dt_over_tc * tc, force_dt=True, background_damping=0.02 / tc)
+    sim.add_particles(pk.positions, pk.radii, MAT)
+    vol = 4 / 3 * np.pi * np.sum(pk.radii ** 3)
+    L0 = pk.upper[0]
+    steps = max(int(round(relax_tc / dt_over_tc)), 2)
+    phi, out, mx, fmax = phi0, "ok", 0.0, 0.0
+    import warnings
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        while phi < phi1 - 1e-9:
+            target = min(phi + dphi, phi1)
+            L = (vol / target) ** (1 / 3)
+            try:
+                sim.set_box(mcdem.Box((0, 0, 0), (L,) * 3, (True,) * 3), scale_positions=True)
+                for _ in range(steps):
+                    sim.run(1)
+                    d = sim.diagnostics()
+                    mx = max(mx, d.get("max_mc_ratio", 0.0))
+                f = sim.state.forces
+                if not np.all(np.isfinite(f)) or not np.all(np.isfinite(sim.state.positions)):
+                    out = "nan"; break
+                fmax = max(fmax, float(np.abs(f).max()))
+            except mcdem.SimulationError as e:
+                out = e.kind; break
+            phi = target
+    return {"phi_reached": round(phi, 4), "outcome": out, "max_mc_ratio": mx, "max_force": fmax,
+            "L_ratio": L0 / sim.box.lengths[0]}
+
+
+def stability(dts=(0.01, 0.02, 0.05, 0.1, 0.2, 0.3), n=200):
+    rows = []
+    for name, mc in STAB_MODES.items():
+        for r in dts:
+            t0 = time.perf_counter(); res = compress(mc, r, n=n); res.update(mode=name, dt_over_tc=r,
+                                                                               time_s=time.perf_counter() - t0)
+            rows.append(res); print(f"{name:22s} dt/tc={r:5.2f} phi={res['phi_reached']:.3f} {res['outcome']:12s} "
+                                    f"max w/r={res['max_mc_ratio']:.3f} ({res['time_s']:.1f} s)", flush=True)
+    (OUT / "mc_stability.json").write_text(json.dumps(rows, indent=1))
+    import matplotlib; matplotlib.use("Agg"); import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for k, name in enumerate(STAB_MODES):
+        rr = [r for r in rows if r["mode"] == name]
+        x = np.array([r["dt_over_tc"] for r in rr]) * (1 + 0.04 * (k - 2.5))
+        ax.plot(x, [r["phi_reached"] for r in rr], "o-", label=name)
+        for xx, r in zip(x, rr):
+            if r["outcome"] != "ok": ax.annotate(r["outcome"][:5], (xx, r["phi_reached"]), fontsize=6)
+    ax.set_xscale("log"); ax.set_xlabel("dt / t_c"); ax.set_ylabel("phi reached (target 0.9)")
+    ax.legend(fontsize=7); fig.tight_layout(); fig.savefig(OUT / "mc_stability.png", dpi=120)
+    return rows
 
 
 def single_sphere_error(mode, speed, dt, tol=1e-10):
@@ -94,14 +178,20 @@ def single_sphere_error(mode, speed, dt, tol=1e-10):
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--n-tile", type=int, default=2500, help="periodic packing size, tiled 2x2x2")
+    ap.add_argument("--n-tile", type=int, default=2500, help="periodic packing size, tiled --tiles^3")
+    ap.add_argument("--tiles", type=int, default=2, help="tiles per axis (--n-tile 160 --tiles 5: 20,000)")
     ap.add_argument("--repeats", type=int, default=5); ap.add_argument("--steps", type=int, default=10)
+    ap.add_argument("--stability", action="store_true", help="only the stability sweep (part 3)")
+    ap.add_argument("--no-single", action="store_true", help="skip the single-sphere error study")
     a = ap.parse_args()
+    OUT.mkdir(exist_ok=True)
+    if a.stability:
+        stability(); return
     res = {"box514": cost(box514, a.repeats, a.steps)}
-    make, n = periodic(a.n_tile)
+    make, n = periodic(a.n_tile, a.tiles)
     res[f"periodic_{n}_phi075"] = cost(make, a.repeats, a.steps)
     err = []
-    for mode in ("explicit", "implicit"):
+    for mode in (() if a.no_single else ("explicit", "implicit")):
         for speed in (2e-4, 1e-3, 5e-3):
             for dt in (0.02, 0.05, 0.2):
                 for tol in ((1e-10,) if mode == "explicit" else (1e-4, 1e-10)):
