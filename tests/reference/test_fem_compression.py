@@ -1,0 +1,103 @@
+"""Physics checks of the single-sphere FEM (reference/compression.py).
+
+Hertz: each platen contact of the two-platen sphere is a Hertz contact with R* = R,
+E* = E/(1 - nu^2) and overlap d, F_H = (4/3) E* sqrt(R) d^(3/2).  The finite sphere is
+stiffer than Hertz by a relative amount ~ c sqrt(d/R) (the opposite contact and the
+finite size, cf. the multi-contact kernel), so Hertz is a limit d -> 0, not a value at
+d = 0.01.
+"""
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from mcdem.reference.compression import Mode, sphere_compression
+
+
+def hertz(d, nu):
+    return 4.0 / 3.0 / (1.0 - nu ** 2) * np.asarray(d) ** 1.5
+
+
+@pytest.mark.parametrize("bad, match", [
+    (dict(mode="triaxial"), "triaxial"),
+    (dict(poisson_ratio=0.51), "0.51"),
+    (dict(poisson_ratio=-0.1), "-0.1"),
+    (dict(poisson_ratio=float("nan")), "nan"),
+    (dict(displacements=[0.01, -0.02]), "-0.02"),
+    (dict(displacements=[0.02, 0.01]), "0.01"),
+    (dict(displacements=[0.01, float("inf")]), "inf"),
+    (dict(displacements=[]), "non-empty"),
+    (dict(refinement=-1), "-1"),
+    (dict(refinement=1.5), "1.5"),
+])
+def test_bad_input_names_the_value(bad, match):
+    args = dict(mode="simple", poisson_ratio=0.3, displacements=[0.01], refinement=0)
+    args.update(bad)
+    with pytest.raises(ValueError, match=match):
+        sphere_compression(**args)
+
+
+def test_result_is_frozen_and_enum_mode_accepted():
+    r = sphere_compression(Mode.SIMPLE, 0.3, [0.02], refinement=0)
+    assert r.mode == "simple" and r.refinement == 0 and r.n_dofs > 0
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        r.force = None
+
+
+def test_hertz_limit_with_sqrt_d_finite_size_correction():
+    d = np.array([1e-4, 1e-3, 1e-2])
+    r = sphere_compression("simple", 0.5, d, refinement=2)
+    dev = r.force / hertz(d, 0.5) - 1.0
+    assert np.all(dev > 0)                      # finite sphere is stiffer
+    assert dev[0] < 0.006                       # Hertz recovered as d -> 0
+    c = dev / np.sqrt(d)                        # deviation ~ c sqrt(d): c nearly constant
+    assert np.ptp(c) < 0.15 * c.mean()
+    assert 0.3 < c.mean() < 0.45
+    # Hertz contact radius a = sqrt(R d)
+    np.testing.assert_allclose(r.contact_radius / np.sqrt(d), 1.0, atol=0.12)
+
+
+@pytest.mark.parametrize("mode", ["simple", "die"])
+def test_force_monotone_and_no_locking(mode):
+    d = [0.01, 0.03, 0.1]
+    f = {nu: sphere_compression(mode, nu, d, refinement=1).force
+         for nu in (0.3, 0.45, 0.49, 0.5)}
+    for nu, fn in f.items():
+        assert np.all(np.isfinite(fn)) and np.all(np.diff(fn) > 0), nu
+        # locking would make nu -> 0.5 grossly too stiff; F/F_H stays near 1 at small d
+        assert 1.0 < fn[0] / hertz(0.01, nu) < 1.08, nu
+    # continuous in nu up to 0.5: F(0.49) -> F(0.5) like (1 - nu^2)^-1
+    np.testing.assert_allclose(f[0.49] / f[0.5], (1 - 0.5 ** 2) / (1 - 0.49 ** 2), rtol=0.01)
+
+
+def test_mesh_convergence_simple():
+    d = [0.01, 0.05, 0.1]
+    f = [sphere_compression("simple", 0.5, d, refinement=L).force for L in (0, 1, 2)]
+    e0 = np.abs(f[0] / f[2] - 1).max()
+    e1 = np.abs(f[1] / f[2] - 1).max()
+    assert e1 < 0.02 and e1 < e0
+
+
+def test_die_stiffer_than_simple_and_wall_loaded():
+    d = [0.02, 0.05, 0.1]
+    s = sphere_compression("simple", 0.4, d, refinement=1)
+    w = sphere_compression("die", 0.4, d, refinement=1)
+    assert np.all(w.force > s.force)
+    assert np.all(np.diff(w.lateral_force) > 0) and np.all(w.lateral_force > 0)
+    assert np.all(s.lateral_force == 0)
+    # nu = 0: no lateral expansion to first order, die ~ simple
+    s0 = sphere_compression("simple", 0.0, [0.02], refinement=1)
+    w0 = sphere_compression("die", 0.0, [0.02], refinement=1)
+    assert abs(w0.force[0] / s0.force[0] - 1) < 0.01
+
+
+@pytest.mark.validate
+@pytest.mark.parametrize("mode", ["simple", "die"])
+def test_default_refinement_within_one_percent(mode):
+    d = [0.01, 0.05, 0.1, 0.2]
+    for nu in (0.3, 0.5):
+        f = sphere_compression(mode, nu, d).force
+        ref = sphere_compression(mode, nu, d, refinement=5).force
+        assert np.abs(f / ref - 1).max() < 0.01
