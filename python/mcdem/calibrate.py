@@ -303,6 +303,17 @@ def dem_task(params: dict, packing: dict, phi_grid, cache_file: str) -> dict:
     (hertz | mc | amc), gamma, mpr, e_scale, poisson, dt, speed, ... ; the stress is
     returned on ``phi_grid`` (NaN past a truncated end)."""
     os.environ.setdefault("OMP_NUM_THREADS", "1")
+    try:
+        return _dem_run(params, packing, phi_grid, cache_file)
+    except Exception as exc:  # noqa: BLE001 - reported in the row, not cached (a rerun retries)
+        import traceback
+
+        return {"kind": "dem", "params": params, "stress": [float("nan")] * len(phi_grid),
+                "failure": {"kind": "error", "message": f"{type(exc).__name__}: {exc}",
+                            "traceback": traceback.format_exc()}, "max_correction": None}
+
+
+def _dem_run(params: dict, packing: dict, phi_grid, cache_file: str) -> dict:
     from . import parallel
     from .contact import ContactModel, MultiContact
     from .materials import Material
@@ -406,15 +417,42 @@ class _Done:
 
 # ----------------------------------------------------------------------------- calibration
 
+_CODE_HASHES: dict = {}
+
+
+def code_hash(kind: str) -> str:
+    """A hash of the code an evaluation runs, part of its cache key (a solver or engine
+    change must not be answered from the cache): ``reference`` (half-space path: solver,
+    kernels, protocol, packing), ``reference-sphere`` (every reference source: the sphere
+    kernel rests on the FEM), ``dem`` (the compiled engine and the Python protocol)."""
+    if kind not in _CODE_HASHES:
+        h = hashlib.sha256()
+        if kind.startswith("reference"):
+            from . import reference
+
+            d = Path(reference.__file__).parent
+            files = sorted(d.glob("*.py")) if kind == "reference-sphere" else [
+                d / f for f in ("nonlocal_solver.py", "kernels.py", "compress_packing.py", "packing.py")]
+        else:
+            from . import _core, protocols
+
+            files = [Path(_core.__file__), Path(protocols.__file__)]
+        for f in files:
+            h.update(f.name.encode() + f.read_bytes())
+        _CODE_HASHES[kind] = h.hexdigest()[:16]
+    return _CODE_HASHES[kind]
+
+
 def _ref_params(spec: CalibrationSpec, nu: float, sha: str, heights) -> dict:
-    return {"kind": "reference", "packing": sha, "heights": [float(h) for h in heights],
+    code = code_hash("reference-sphere" if spec.kernel == "sphere" else "reference")
+    return {"kind": "reference", "code": code, "packing": sha, "heights": [float(h) for h in heights],
             "youngs_modulus": spec.youngs_modulus, "poisson": float(nu), "kernel": spec.kernel,
             "contact_points": spec.contact_points}
 
 
 def _dem_params(spec: CalibrationSpec, nu: float, sha: str, heights, dt: float, model: str,
                 gamma=None, mpr=None, e_scale=1.0) -> dict:
-    return {"kind": "dem", "packing": sha, "heights": [float(h) for h in heights], "model": model,
+    return {"kind": "dem", "code": code_hash("dem"), "packing": sha, "heights": [float(h) for h in heights], "model": model,
             "gamma": None if gamma is None else float(gamma),
             "mpr": None if mpr is None else float(mpr), "e_scale": float(e_scale),
             "youngs_modulus": spec.youngs_modulus, "poisson": float(nu), "density": spec.density,
@@ -499,6 +537,9 @@ def _calibrate_nu(spec, nu, ev: Evaluator, ctx: dict, ref: dict, futures: dict) 
         for (g, m), f in zip(grid, futs):
             record(f.result(), g, m)
         ok = [e for e in evals if np.isfinite(e["nrmse"])]
+        if len(ok) < 3:
+            raise InputError(f"calibrate: nu = {nu}: fewer than 3 finite evaluations "
+                             f"({[e['failure'] for e in evals]}); reference lost: {ref.get('lost')}")
         g_opt, m_opt, sinfo = _quadratic_surface([e["gamma"] for e in ok], [e["mpr"] for e in ok],
                                                  [e["nrmse"] ** 2 for e in ok], spec.gamma_bounds,
                                                  spec.mpr_bounds)
@@ -535,6 +576,8 @@ def _calibrate_nu(spec, nu, ev: Evaluator, ctx: dict, ref: dict, futures: dict) 
         s_opt = best["e_scale"]
     # candidates actually run: surrogate optimum, best evaluation with its E, the default
     best_eval = min(ok, key=lambda e: e["nrmse"])
+    if not np.isfinite(s_opt):
+        k_opt, s_opt = {"gamma": best_eval["gamma"], "mpr": best_eval["mpr"]}, best_eval["e_scale"]
     cands = [("optimum", k_opt["gamma"], k_opt["mpr"], s_opt),
              ("best_evaluation", best_eval["gamma"], best_eval["mpr"], best_eval["e_scale"])]
     futs = [ev.submit(dp("amc", gamma=g, mpr=m, e_scale=s), list(phi)) for _, g, m, s in cands]
@@ -660,8 +703,8 @@ def run_calibration(spec: CalibrationSpec, out: str | Path, scheduler: str | Non
         "kernel": kernel,
         "per_nu": rows,
         **fits,
-        "nrmse": dict(rows[-1]["nrmse"]) if rows else {},
-        "nrmse_nu": nus[-1],
+        "nrmse": dict(rows[int(np.argmax(nus))]["nrmse"]),
+        "nrmse_nu": max(nus),
     }
     (out / "calibration.json").write_text(json.dumps(_clean(result), indent=1, default=_jsonable))
     if plots:

@@ -47,9 +47,17 @@ def test_calibrated_not_worse_than_uncalibrated(tiny):
         assert abs(row["e_scale"] - 1.0) < 0.05
 
 
-def test_quick_json_schema_via_cli(tmp_path, capsys, tiny_kw):
-    """``mcdem calibrate --quick --json`` on the tiny block (embedded LocalCluster)."""
+def test_quick_json_schema_via_cli(tmp_path, capsys, tiny, tiny_kw):
+    """``mcdem calibrate --quick --json`` on the tiny block (embedded LocalCluster). The
+    cache of the session's tiny run is reused but for two files (a reference and a DEM run),
+    which the dask workers recompute."""
+    import shutil
+
     from mcdem.cli import main
+
+    shutil.copytree(tiny[1] / "cache", tmp_path / "cache")
+    sorted((tmp_path / "cache" / "dem").glob("*.json"))[0].unlink()
+    sorted((tmp_path / "cache" / "reference").glob("*.json"))[0].unlink()
 
     rc = main(["calibrate", "--quick", "--json", "--packing", tiny_kw["packing"], "--poisson", "0.3,0.5",
                "--n-phi", "3", "--speed", str(tiny_kw["speed"]), "--kernel", "halfspace",
@@ -64,6 +72,7 @@ def test_quick_json_schema_via_cli(tmp_path, capsys, tiny_kw):
     stored = json.loads((tmp_path / "calibration.json").read_text())
     assert stored["schema"] == calibrate.SCHEMA and len(stored["per_nu"]) == 2
     assert stored["provenance"]["packing_sha"]
+    assert d["evaluations_computed"] == 2
 
 
 def _fake_calibration(path):
