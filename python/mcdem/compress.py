@@ -38,6 +38,10 @@ def add_parser(sub) -> None:
                    help="multi-contact force lag (mc, amc)")
     p.add_argument("--gamma", type=float, default=1.0, help="multi-contact prefactor gamma")
     p.add_argument("--mpr", type=float, default=0.1, help="MPR = delta_max / r of the amc model")
+    p.add_argument("--mpr-action", default="fallback", choices=("fallback", "cap"),
+                   help="amc: past delta_max fall back to the pairwise law (the paper's switch, "
+                        "default) or clip the correction at delta_max (smoother; reaches phi = 0.9, "
+                        "see benchmarks/README_mc.md)")
     p.add_argument("--calibrated", action="store_true",
                    help="amc: gamma, E and MPR from the stored calibration (mcdem calibrate)")
     p.add_argument("--friction", type=float, default=0.0, help="Coulomb friction mu")
@@ -77,7 +81,7 @@ def model_for(name: str, args) -> tuple[ContactModel, Material | None]:
             mc, e_scale = calibrated_multicontact(args.poisson, mode=args.mode)
             mat = Material(args.youngs_modulus * e_scale, args.poisson, args.density)
         else:
-            mc = MultiContact(gamma=args.gamma, mode=args.mode, mpr=args.mpr)
+            mc = MultiContact(gamma=args.gamma, mode=args.mode, mpr=args.mpr, action=args.mpr_action)
     else:
         raise SystemExit(f"mcdem compress: unknown model {name!r} (hertz, mc, amc)")
     return ContactModel(normal=Hertz(), restitution=args.restitution, friction=args.friction,
