@@ -10,7 +10,10 @@ Modes (each platen moves ``d`` towards the centre):
   touches the undeformed equator (radial gap 1 - r - u_r >= 0).  Axisymmetric.
 * ``"hydrostatic"``: six platens x, y, z = +-(1 - d).  3D octant x, y, z >= 0 with
   three symmetry planes (u_i = 0 on x_i = 0) -- the model is exact, cubic symmetry is
-  not imposed further.
+  not imposed further.  STATUS: implemented but not yet verified -- the condensed
+  compliance needs one 3D back-substitution per contact candidate (L=0: 29,084 dofs,
+  1,068 candidates) and did not finish within the session on a loaded 2-core box;
+  no test covers it and its default refinement is not yet calibrated.
 
 Unilateral frictionless contact, node-to-rigid-plane on every P2 surface node (vertex
 and edge midpoint), with the gap measured from the exact sphere surface
