@@ -38,8 +38,9 @@ try:  # single-sphere FEM + finite-sphere kernel (scikit-fem)
 except ImportError:  # pragma: no cover - module not written yet
     pass
 try:
+    from .influence import boussinesq_sphere, influence_function  # noqa: F401
     from .sphere_kernel import SphereKernel  # noqa: F401
 
-    __all__.append("SphereKernel")
+    __all__ += ["SphereKernel", "boussinesq_sphere", "influence_function"]
 except ImportError:  # pragma: no cover
     pass
