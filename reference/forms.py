@@ -37,7 +37,7 @@ def _eps(u, x, axi):
     """Strain components as a list of (i, j, value) plus the trace."""
     g = u.grad
     if axi:
-        err, ezz, ett = g[0][0], g[1][1], u.value[0] / x[0]
+        err, ezz, ett = g[0][0], g[1][1], u[0] / x[0]
         erz = 0.5 * (g[0][1] + g[1][0])
         return (err, ezz, ett), (erz,), err + ezz + ett
     diag = (g[0][0], g[1][1], g[2][2])

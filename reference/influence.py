@@ -54,7 +54,7 @@ def influence_mesh(kappa=0.08, rho_min=2e-5, hmax=0.12):
 
 @LinearForm
 def _unit_body_force_z(v, w):
-    return v.value[1] * w.x[0]
+    return v[1] * w.x[0]
 
 
 def influence_function(poisson_ratio, kappa=0.08, rho_min=2e-5):
