@@ -212,7 +212,7 @@ def make_kernel(name: str, nu: float):
         return reference.HalfSpaceKernel(1.0)
     from .reference.sphere_kernel import SphereKernel
 
-    return SphereKernel(poisson_ratio=nu)
+    return SphereKernel(1.0)  # gamma = 1: the elastic response itself (nu comes per call)
 
 
 # ----------------------------------------------------------------------------- packing
@@ -511,10 +511,13 @@ def _quadratic_surface(g, m, y, bounds_g, bounds_m) -> tuple[float, float, dict]
 def _calibrate_nu(spec, nu, ev: Evaluator, ctx: dict, ref: dict, futures: dict) -> dict:
     """The fit of one nu (runs in a client thread; blocks on its own futures only)."""
     heights, dt, sha = ctx["heights"], ctx["dt"][nu], ctx["sha"]
-    ref = ref.result()
     phi = np.asarray(ctx["phi"], float)
-    sref = np.asarray(ref["stress"], float)
     dp = lambda model, **kw: _dem_params(spec, nu, sha, heights, dt, model, **kw)  # noqa: E731
+    if spec.optimizer == "surface":  # the grid does not need the reference: submit it first
+        grid = [(g, m) for g in spec.gamma_grid for m in spec.mpr_grid]
+        grid_futs = [ev.submit(dp("amc", gamma=g, mpr=m), list(phi)) for g, m in grid]
+    ref = ref.result()
+    sref = np.asarray(ref["stress"], float)
     base = {k: f.result() for k, f in futures.items()}
     row = {"poisson": nu, "phi": phi.tolist(), "reference": sref.tolist(),
            "reference_lost": ref.get("lost"), "curves": {}, "nrmse": {}, "n_points": {},
@@ -532,9 +535,7 @@ def _calibrate_nu(spec, nu, ev: Evaluator, ctx: dict, ref: dict, futures: dict) 
         return e
 
     if spec.optimizer == "surface":
-        grid = [(g, m) for g in spec.gamma_grid for m in spec.mpr_grid]
-        futs = [ev.submit(dp("amc", gamma=g, mpr=m), list(phi)) for g, m in grid]
-        for (g, m), f in zip(grid, futs):
+        for (g, m), f in zip(grid, grid_futs):
             record(f.result(), g, m)
         ok = [e for e in evals if np.isfinite(e["nrmse"])]
         if len(ok) < 3:
