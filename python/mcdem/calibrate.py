@@ -596,10 +596,14 @@ def _calibrate_nu(spec, nu, ev: Evaluator, ctx: dict, ref: dict, futures: dict) 
     win = min(fin, key=lambda t: t["nrmse"]) if fin else tried[-1]
     # the MPR switch acts only where a correction exceeds MPR r: if it never did, the data
     # bound MPR from below only (any value above max_correction gives the same curve)
+    # (the run with MPR = max(fitted, default) is then bitwise the same run): store that value,
+    # so the calibrated model keeps the default switch beyond the calibrated phi range
     mca = win.get("max_correction")
-    row["mpr_active"] = bool(mca is not None and mca > win["mpr"])
+    row["mpr_active"] = bool(mca is None or mca > 0.9 * win["mpr"])  # sampled: 10 % margin
     row["max_correction"] = mca
-    row.update(gamma=win["gamma"], mpr=win["mpr"], e_scale=win["e_scale"], chosen=win["candidate"],
+    row["mpr_fitted"] = win["mpr"]
+    mpr = win["mpr"] if row["mpr_active"] else max(win["mpr"], spec.mpr0)
+    row.update(gamma=win["gamma"], mpr=mpr, e_scale=win["e_scale"], chosen=win["candidate"],
                candidates=[{k: v for k, v in t.items() if k != "stress"} for t in tried],
                evaluations=evals, n_evaluations=len(evals) + len(cands))
     row["curves"]["amc_calibrated"] = win["stress"]
