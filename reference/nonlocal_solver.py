@@ -650,7 +650,7 @@ class NonlocalSolver:
                 if S0 is None:
                     S0 = self._schur(blocks)
                     kscale = float(np.median(np.abs(S0.diagonal()))) if n else 1.0
-                mu = max(mu * 10.0, o.mu_jump * kscale)
+                mu = max(mu * 100.0, o.mu_jump * kscale)
             if not accepted:
                 raise _StepFailed("stagnation: no descent step even with the largest "
                                   "Levenberg-Marquardt shift (no equilibrium nearby)", (C, best[1], best[2]))
