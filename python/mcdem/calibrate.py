@@ -277,7 +277,7 @@ def _write_json(path: Path, obj) -> None:
     os.replace(tmp, path)
 
 
-def reference_task(params: dict, packing: dict, cache_file: str) -> dict:
+def reference_task(params: dict, packing: dict, cache_file: str, code: str | None = None) -> dict:
     """The nonlocal reference curve of one nu (a dask task; writes its cache file)."""
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     from .reference import ReferenceBox, compress_packing
@@ -290,7 +290,7 @@ def reference_task(params: dict, packing: dict, cache_file: str) -> dict:
                            params["youngs_modulus"], params["poisson"],
                            make_kernel(params["kernel"], params["poisson"]), heights,
                            contact_points=params["contact_points"], on_lost="stop")
-    out = {"kind": "reference", "params": params, "phi": ref.phi.tolist(),
+    out = {"kind": "reference", "params": params, "code": code, "phi": ref.phi.tolist(),
            "stress": ref.stress.tolist(), "lost": ref.lost, "lost_step": ref.lost_step,
            "kernel": ref.kernel, "seconds": ref.seconds.tolist(),
            "wall_time_s": time.perf_counter() - t0}
@@ -298,13 +298,13 @@ def reference_task(params: dict, packing: dict, cache_file: str) -> dict:
     return out
 
 
-def dem_task(params: dict, packing: dict, phi_grid, cache_file: str) -> dict:
+def dem_task(params: dict, packing: dict, phi_grid, cache_file: str, code: str | None = None) -> dict:
     """One DEM compression (a dask task; writes its cache file). ``params``: model
     (hertz | mc | amc), gamma, mpr, e_scale, poisson, dt, speed, ... ; the stress is
     returned on ``phi_grid`` (NaN past a truncated end)."""
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     try:
-        return _dem_run(params, packing, phi_grid, cache_file)
+        return _dem_run(params, packing, phi_grid, cache_file, code)
     except Exception as exc:  # noqa: BLE001 - reported in the row, not cached (a rerun retries)
         import traceback
 
@@ -313,7 +313,7 @@ def dem_task(params: dict, packing: dict, phi_grid, cache_file: str) -> dict:
                             "traceback": traceback.format_exc()}, "max_correction": None}
 
 
-def _dem_run(params: dict, packing: dict, phi_grid, cache_file: str) -> dict:
+def _dem_run(params: dict, packing: dict, phi_grid, cache_file: str, code) -> dict:
     from . import parallel
     from .contact import ContactModel, MultiContact
     from .materials import Material
@@ -341,7 +341,7 @@ def _dem_run(params: dict, packing: dict, phi_grid, cache_file: str) -> dict:
                                    on_failure="truncate")
     s = res.at_phi(np.asarray(phi_grid, float))
     s[0] = res.stress[0]
-    out = {"kind": "dem", "params": params, "stress": s.tolist(), "phi_raw": res.phi.tolist(),
+    out = {"kind": "dem", "params": params, "code": code, "stress": s.tolist(), "phi_raw": res.phi.tolist(),
            "stress_raw": res.stress.tolist(), "max_correction": float(np.max(res.max_correction)),
            "max_overlap": float(np.max(res.max_overlap)), "failure": res.info.get("failure"),
            "steps": res.info["steps"], "wall_time_s": time.perf_counter() - t0}
@@ -355,8 +355,11 @@ class Evaluator:
     """Submits reference and DEM evaluations to dask (or runs them inline), each cached in
     ``cache_dir`` under the stable hash of its parameters; counts what was computed."""
 
-    def __init__(self, cache_dir: Path, packing: dict, client=None, bar=None):
+    def __init__(self, cache_dir: Path, packing: dict, client=None, bar=None,
+                 recompute_stale: bool = False):
         self.cache_dir = Path(cache_dir)
+        self.recompute_stale = recompute_stale
+        self.stale = 0
         self.packing = packing
         self.client = client
         self.bar = bar
@@ -388,6 +391,12 @@ class Evaluator:
     def submit(self, params: dict, *args):
         """A future-like object with ``.result()`` (a cached result when there is one)."""
         hit = self.lookup(params)
+        code = code_hash(_code_kind(params))
+        if hit is not None and hit.get("code") != code:
+            if self.recompute_stale:
+                hit = None
+            else:
+                self.stale += 1
         if hit is not None:
             self.cached += 1
             if self.bar is not None:
@@ -397,11 +406,11 @@ class Evaluator:
         fn = reference_task if params["kind"] == "reference" else dem_task
         f = str(self._file(params))
         if self.client is None:
-            out = fn(params, self._pk_payload, *args, f)
+            out = fn(params, self._pk_payload, *args, f, code)
             if self.bar is not None:
                 self.bar.update(1)
             return _Done(out)
-        fut = self.client.submit(fn, params, self._packing_arg(), *args, f, pure=False)
+        fut = self.client.submit(fn, params, self._packing_arg(), *args, f, code, pure=False)
         if self.bar is not None:
             fut.add_done_callback(lambda _f: self.bar.update(1))
         return fut
@@ -420,9 +429,18 @@ class _Done:
 _CODE_HASHES: dict = {}
 
 
+def _code_kind(params: dict) -> str:
+    if params["kind"] == "dem":
+        return "dem"
+    return "reference-sphere" if params.get("kernel") == "sphere" else "reference"
+
+
 def code_hash(kind: str) -> str:
-    """A hash of the code an evaluation runs, part of its cache key (a solver or engine
-    change must not be answered from the cache): ``reference`` (half-space path: solver,
+    """A hash of the code an evaluation runs, stored with its result (not part of the key:
+    in a tree where the engine and the solver are rebuilt often, a key on the code would
+    make every rebuild discard the cache). Results of other code versions are used and
+    counted as ``evaluations_stale``; ``--recompute-stale`` recomputes them.
+    ``reference`` (half-space path: solver,
     kernels, protocol, packing), ``reference-sphere`` (every reference source: the sphere
     kernel rests on the FEM), ``dem`` (the compiled engine and the Python protocol)."""
     if kind not in _CODE_HASHES:
@@ -444,15 +462,14 @@ def code_hash(kind: str) -> str:
 
 
 def _ref_params(spec: CalibrationSpec, nu: float, sha: str, heights) -> dict:
-    code = code_hash("reference-sphere" if spec.kernel == "sphere" else "reference")
-    return {"kind": "reference", "code": code, "packing": sha, "heights": [float(h) for h in heights],
+    return {"kind": "reference", "packing": sha, "heights": [float(h) for h in heights],
             "youngs_modulus": spec.youngs_modulus, "poisson": float(nu), "kernel": spec.kernel,
             "contact_points": spec.contact_points}
 
 
 def _dem_params(spec: CalibrationSpec, nu: float, sha: str, heights, dt: float, model: str,
                 gamma=None, mpr=None, e_scale=1.0) -> dict:
-    return {"kind": "dem", "code": code_hash("dem"), "packing": sha, "heights": [float(h) for h in heights], "model": model,
+    return {"kind": "dem", "packing": sha, "heights": [float(h) for h in heights], "model": model,
             "gamma": None if gamma is None else float(gamma),
             "mpr": None if mpr is None else float(mpr), "e_scale": float(e_scale),
             "youngs_modulus": spec.youngs_modulus, "poisson": float(nu), "density": spec.density,
@@ -643,7 +660,8 @@ def make_client(scheduler: str | None, n_workers: int = 2):
 
 
 def run_calibration(spec: CalibrationSpec, out: str | Path, scheduler: str | None = None,
-                    n_workers: int = 2, progress: bool = True, plots: bool = True) -> dict:
+                    n_workers: int = 2, progress: bool = True, plots: bool = True,
+                    recompute_stale: bool = False) -> dict:
     """Run (or resume) a calibration; writes ``OUT/calibration.json`` (+ PNGs) and returns
     its content."""
     t0 = time.perf_counter()
@@ -664,7 +682,7 @@ def run_calibration(spec: CalibrationSpec, out: str | Path, scheduler: str | Non
         bar = tqdm(total=total, unit="eval", desc="calibrate", dynamic_ncols=True)
     client, cluster = make_client(scheduler, n_workers)
     try:
-        ev = Evaluator(out / "cache", pk, client, bar)
+        ev = Evaluator(out / "cache", pk, client, bar, recompute_stale)
         refs = {nu: ev.submit(_ref_params(spec, nu, pk["sha"], pk["heights"])) for nu in nus}
         phi = pk["phi"].tolist()  # the reference phi grid (same definition), known up front
         base_futs = {}
@@ -700,7 +718,10 @@ def run_calibration(spec: CalibrationSpec, out: str | Path, scheduler: str | Non
                        "command": " ".join(sys.argv), "packing": spec.packing,
                        "packing_sha": pk["sha"], "n_particles": int(pk["radii"].size),
                        "wall_time_s": wall, "evaluations_computed": ev.computed,
-                       "evaluations_cached": ev.cached, "reference_cpu_s": ref_wall,
+                       "evaluations_cached": ev.cached, "evaluations_stale": ev.stale,
+                       "code": {k: code_hash(k) for k in ("dem", _code_kind({"kind": "reference",
+                                                                               "kernel": kernel}))},
+                       "reference_cpu_s": ref_wall,
                        "dt": {str(k): v for k, v in ctx["dt"].items()},
                        "scheduler": scheduler or f"LocalCluster({n_workers}x1)"},
         "spec": asdict(spec),
@@ -895,6 +916,8 @@ def add_parser(sub) -> None:
     p.add_argument("--out", type=Path, default=Path("out/calibrate"), help="output + cache folder")
     p.add_argument("--store", action="store_true",
                    help=f"also write the fit to the package ({DATA_PATH.name}, used by MultiContact.calibrated)")
+    p.add_argument("--recompute-stale", action="store_true",
+                   help="recompute cached evaluations made by another engine/solver version")
     p.add_argument("--json", action="store_true", help="print a JSON summary instead of the table")
     p.add_argument("--no-progress", action="store_true")
     p.add_argument("--no-plots", action="store_true")
@@ -924,7 +947,8 @@ def summary(result: dict) -> dict:
            "table": table_rows(result),
            "wall_time_s": result["provenance"]["wall_time_s"],
            "evaluations_computed": result["provenance"]["evaluations_computed"],
-           "evaluations_cached": result["provenance"]["evaluations_cached"]}
+           "evaluations_cached": result["provenance"]["evaluations_cached"],
+           "evaluations_stale": result["provenance"].get("evaluations_stale", 0)}
     for name in ("gamma_fit", "E_fit", "mpr_fit"):
         if name in result:
             out[name] = result[name]
@@ -937,7 +961,8 @@ def run(args) -> int:
         if args.json:
             warnings.simplefilter("ignore")
         result = run_calibration(spec, args.out, scheduler=args.scheduler, n_workers=args.workers,
-                                 progress=not (args.no_progress or args.json), plots=not args.no_plots)
+                                 progress=not (args.no_progress or args.json), plots=not args.no_plots,
+                                 recompute_stale=args.recompute_stale)
     if args.store:
         DATA_PATH.parent.mkdir(parents=True, exist_ok=True)
         DATA_PATH.write_text((Path(args.out) / "calibration.json").read_text())
