@@ -110,3 +110,19 @@ def test_package_calibration_is_consistent():
         lo, hi = d["spec"]["mpr_bounds"]
         assert mc.mpr == pytest.approx(np.clip(d["mpr_fit"]["slope"] * nu + d["mpr_fit"]["intercept"], lo, hi))
     assert d["provenance"]["packing"] == "hydrogel514"
+
+
+def test_results_of_other_code_versions_are_counted_and_recomputable(tiny, tmp_path):
+    import shutil
+
+    spec, out, first = tiny
+    shutil.copytree(out / "cache", tmp_path / "cache")
+    f = sorted((tmp_path / "cache" / "dem").glob("*.json"))[0]
+    d = json.loads(f.read_text())
+    d["code"] = "older-engine"
+    f.write_text(json.dumps(d))
+    res = calibrate.run_calibration(spec, tmp_path, scheduler="inline", progress=False, plots=False)
+    assert res["provenance"]["evaluations_computed"] == 0 and res["provenance"]["evaluations_stale"] == 1
+    res = calibrate.run_calibration(spec, tmp_path, scheduler="inline", progress=False, plots=False,
+                                    recompute_stale=True)
+    assert res["provenance"]["evaluations_computed"] == 1 and res["provenance"]["evaluations_stale"] == 0
