@@ -7,7 +7,9 @@
       2x2x2 (default 2500 -> 20,000 spheres; --n-tile 250 for a quick run).
 2. Error of explicit/implicit MC against the implicit quasi-static single-sphere answer
    (x = 0.1, nu = 0.5) as a function of dt, platen speed and fixed-point tolerance.
-3. (--stability) stability map: a periodic box compressed affinely from a random packing at
+3. (--refresh) kernel_refresh = K of explicit standard MC: CPU time per step / Hertz at
+   N = 2000 and 20,000 and the error vs K = 1 (514-sphere compression, single sphere).
+4. (--stability) stability map: a periodic box compressed affinely from a random packing at
    phi = 0.6 to phi = 0.9 (steps of d_phi with relaxation) per mode and dt/t_c; where a mode
    fails, the engine must stop with a SimulationError (never NaN).
 Writes benchmarks/out/mc_tradeoff.{json,png} (and mc_stability.{json,png}) and prints tables.
@@ -176,6 +178,110 @@ def single_sphere_error(mode, speed, dt, tol=1e-10):
     return abs(np.linalg.norm(sim.wall_forces()[1]) / (R * R) / target - 1), el
 
 
+# ---- kernel_refresh K (explicit standard MC): cost and error vs K = 1 --------------------
+KS = (1, 2, 5, 10, 20)
+
+
+def refresh_cost(make, repeats, steps, ks=KS):
+    """CPU time per step (time.process_time; OMP_NUM_THREADS=1 expected) of Hertz and explicit
+    standard MC with kernel_refresh = K, interleaved in one loop; steps is a multiple of
+    max(ks) so that every repeat covers whole refresh periods."""
+    names = ["hertz"] + [f"K{k}" for k in ks]
+    sims = {"hertz": make(None)}
+    for k in ks:
+        sims[f"K{k}"] = make(mcdem.MultiContact(kernel_refresh=k))
+    t = {k: [] for k in names}
+    for _ in range(repeats):
+        for k in names:
+            t0 = time.process_time(); sims[k].run(steps); t[k].append((time.process_time() - t0) / steps)
+    med = {k: float(np.median(v)) for k, v in t.items()}
+    return {k: {"ms_per_step": 1e3 * v, "ratio_to_hertz": v / med["hertz"]} for k, v in med.items()}
+
+
+def compress514(K, end_phi=0.7, speed=0.002, samples=20, shadow=True, perturb=0.0):
+    """The 514-sphere compression (mcdem compress defaults: hydrogel E = 23.3 kPa, nu = 0.5,
+    e = 0.5, frictionless rigid box, piston at 2 mm/s, dt = hertz_dt) from phi = 0.58 to
+    end_phi with explicit standard MC and kernel_refresh = K. Returns the curve and, with
+    shadow, the instantaneous per-contact correction error of the cached kernels: one more step
+    at the most stale phase (step % K == K - 1) from a checkpoint, once with K and once with
+    the exact kernels (K = 1), same sources and positions."""
+    import tempfile
+    from mcdem.protocols import compression_scene, hertz_dt, uniaxial_compression
+    from mcdem.compress import BOX_XY
+    x, r, U = cached("box514", lambda: mcdem.packing.box_packing(514, 0.58, BOX_XY, 0.0215, 0.0012))
+    mat = mcdem.Material(23.3e3, 0.5, 1000.0)
+    model = mcdem.ContactModel(restitution=0.5, multicontact=mcdem.MultiContact(kernel_refresh=K))
+    x = np.array(x); x[0, 0] += perturb  # perturb > 0: chaos floor of the comparison
+    scene = compression_scene(x, r, BOX_XY, float(U[2]), mat, model, hertz_dt(float(np.min(r)), 1000.0, mat))
+    res = uniaxial_compression(scene, end_phi=end_phi, speed=speed, samples=samples)
+    out = {"phi": res.phi.tolist(), "stress": res.stress.tolist(), "pressure": res.pressure.tolist()}
+    if shadow:
+        sim = scene.sim
+        while sim.step % K != (K - 2) % K:
+            sim.run(1)
+        with tempfile.TemporaryDirectory() as d:
+            sim.save(f"{d}/c.h5")
+            a = mcdem.Simulation.load(f"{d}/c.h5"); b = mcdem.Simulation.load(f"{d}/c.h5")
+        st = b._core.restart_state()
+        b.set_model(mcdem.ContactModel(restitution=0.5, multicontact=mcdem.MultiContact()))
+        b._core.set_restart_state(st)  # keeps the sources (last forces) and forces_valid
+        a.run(1); b.run(1)
+        ca, cb = a.contacts()["correction"], b.contacts()["correction"]
+        scale = np.abs(cb).max()
+        out["corr_err_max"] = float(np.abs(ca - cb).max() / scale)
+        out["corr_err_rms"] = float(np.sqrt(np.mean((ca - cb) ** 2)) / np.sqrt(np.mean(cb ** 2)))
+        out["shadow_step"] = int(a.step)
+    return out
+
+
+def single_sphere_refresh(K, contact_points="surface", x_end=0.1, speed=2e-4, dt=0.05):
+    """Single sphere between two platens (nu = 0.5, gamma = 1) compressed to x = x_end at the
+    platen speed of the quasi-static study; returns the platen force / (E R^2)."""
+    R = 0.5
+    mc = mcdem.MultiContact(contact_points=contact_points, kernel_refresh=K)
+    sim = mcdem.Simulation(mcdem.Box((-2,) * 3, (2,) * 3), mcdem.ContactModel(restitution=0.5, multicontact=mc),
+                           dt=dt, force_dt=True)
+    sim.add_particles([[0, 0, 0]], [R], mcdem.Material(1.0, 0.5, 1.0))
+    sim.add_wall((0, 0, -R), (0, 0, 1), velocity=(0, 0, speed)); sim.add_wall((0, 0, R), (0, 0, -1), velocity=(0, 0, -speed))
+    sim.run(int(round(x_end * R / speed / dt)))
+    return float(np.linalg.norm(sim.wall_forces()[1]) / (R * R))
+
+
+def refresh_study(a):
+    res = {"cost": {}, "compress514": {}, "single_sphere": {}}
+    for n_tile, tiles in ((250, 2), (160, 5)):
+        make, n = periodic(n_tile, tiles)
+        steps = 20 if n <= 5000 else 20
+        res["cost"][n] = refresh_cost(make, a.repeats, steps)
+        print(f"N={n}: " + "  ".join(f"{k} {v['ms_per_step']:.3f} ms ({v['ratio_to_hertz']:.2f}x)"
+                                      for k, v in res["cost"][n].items()), flush=True)
+    for K in KS:
+        t0 = time.process_time(); c = compress514(K); c["cpu_s"] = time.process_time() - t0
+        res["compress514"][K] = c
+    # floor: K = 1 with particle 0 moved by 1e-12 m (trajectory divergence of the dynamic packing)
+    res["compress514"]["floor"] = compress514(1, shadow=False, perturb=1e-12)
+    ref = res["compress514"][1]
+    s1, p1 = np.array(ref["stress"]), np.array(ref["pressure"])
+    for K in KS + ("floor",):
+        c = res["compress514"][K]
+        c.setdefault("corr_err_max", 0.0); c.setdefault("corr_err_rms", 0.0); c.setdefault("cpu_s", 0.0)
+        s, p = np.array(c["stress"]), np.array(c["pressure"])
+        c["stress_err_end"] = float(abs(s[-1] / s1[-1] - 1)); c["pressure_err_end"] = float(abs(p[-1] / p1[-1] - 1))
+        c["stress_err_curve"] = float(np.max(np.abs(s - s1)) / abs(s1[-1]))
+        c["pressure_err_curve"] = float(np.max(np.abs(p - p1)) / abs(p1[-1]))
+        print(f"514 K={K}: sigma_end {s[-1]:.5g} Pa (err {c['stress_err_end']:.2e}, curve {c['stress_err_curve']:.2e}) "
+              f"p_end {p[-1]:.5g} (err {c['pressure_err_end']:.2e}, curve {c['pressure_err_curve']:.2e}) "
+              f"corr max {c['corr_err_max']:.2e} rms {c['corr_err_rms']:.2e}  cpu {c['cpu_s']:.1f} s", flush=True)
+    for cp in ("surface", "lens"):
+        f1 = single_sphere_refresh(1, cp)
+        for K in KS:
+            f = single_sphere_refresh(K, cp)
+            res["single_sphere"][f"{cp}_K{K}"] = {"force": f, "rel_err_vs_K1": abs(f / f1 - 1)}
+            print(f"single sphere {cp} K={K:2d}: F/(E R^2) = {f:.6f} (vs K=1: {abs(f / f1 - 1):.2e})", flush=True)
+    (OUT / "mc_refresh.json").write_text(json.dumps(res, indent=1))
+    return res
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--n-tile", type=int, default=2500, help="periodic packing size, tiled --tiles^3")
@@ -183,8 +289,12 @@ def main():
     ap.add_argument("--repeats", type=int, default=5); ap.add_argument("--steps", type=int, default=10)
     ap.add_argument("--stability", action="store_true", help="only the stability sweep (part 3)")
     ap.add_argument("--no-single", action="store_true", help="skip the single-sphere error study")
+    ap.add_argument("--refresh", action="store_true",
+                    help="only the kernel_refresh study (cost at N = 2000 and 20,000, error vs K = 1)")
     a = ap.parse_args()
     OUT.mkdir(exist_ok=True)
+    if a.refresh:
+        refresh_study(a); return
     if a.stability:
         stability(); return
     res = {"box514": cost(box514, a.repeats, a.steps)}

@@ -134,7 +134,8 @@ class SimulationError(RuntimeError):
         .def_readwrite("tolerance", &MultiContactParams::tolerance)
         .def_readwrite("max_iterations", &MultiContactParams::max_iterations)
         .def_readwrite("relaxation", &MultiContactParams::relaxation)
-        .def_readwrite("runaway_ratio", &MultiContactParams::runaway_ratio);
+        .def_readwrite("runaway_ratio", &MultiContactParams::runaway_ratio)
+        .def_readwrite("kernel_refresh", &MultiContactParams::kernel_refresh);
 
     py::class_<Box>(m, "Box")
         .def(py::init<>())
@@ -311,6 +312,23 @@ class SimulationError(RuntimeError):
             d["wall_correction"] = copy_of(s.wall_correction(), {static_cast<py::ssize_t>(s.wall_correction().size())});
             d["shear_offset"] = s.box().shear_offset;
             d["forces_valid"] = s.forces_valid();
+            // explicit MC kernel cache across steps (kernel_refresh > 1), flattened
+            const MCKernelCache& C = s.mc_kernel_cache();
+            if (C.valid) {
+                std::vector<std::int64_t> sig = {C.n_builds, C.n, C.n_pairs, C.n_walls, C.contact_points};
+                std::vector<std::int64_t> mlen, ff;
+                std::vector<double> kk;
+                for (std::size_t k = 0; k < C.f.size(); ++k) {
+                    mlen.push_back(static_cast<std::int64_t>(C.f[k].size()));
+                    ff.insert(ff.end(), C.f[k].begin(), C.f[k].end());
+                    kk.insert(kk.end(), C.k[k].begin(), C.k[k].end());
+                }
+                d["mc_kcache_sig"] = copy_of(sig, {static_cast<py::ssize_t>(sig.size())});
+                d["mc_kcache_gamma"] = copy_of(std::vector<double>{C.gamma}, {1});
+                d["mc_kcache_m"] = copy_of(mlen, {static_cast<py::ssize_t>(mlen.size())});
+                d["mc_kcache_f"] = copy_of(ff, {static_cast<py::ssize_t>(ff.size())});
+                d["mc_kcache_k"] = copy_of(kk, {static_cast<py::ssize_t>(kk.size())});
+            }
             return d;
         })
         .def("set_restart_state", [](Simulation& s, py::dict d) {
@@ -342,5 +360,35 @@ class SimulationError(RuntimeError):
             restore(s.pair_correction_mutable(), d["pair_correction"].cast<DA>());
             restore(s.wall_correction_mutable(), d["wall_correction"].cast<DA>());
             s.set_forces_valid(d["forces_valid"].cast<bool>());
+            MCKernelCache& C = s.mc_kernel_cache();
+            C = MCKernelCache{};
+            if (d.contains("mc_kcache_sig")) {
+                using LA = py::array_t<std::int64_t, py::array::c_style | py::array::forcecast>;
+                std::vector<std::int64_t> sig, mlen, ff;
+                std::vector<double> gam, kk;
+                restore(sig, d["mc_kcache_sig"].cast<LA>());
+                restore(gam, d["mc_kcache_gamma"].cast<DA>());
+                restore(mlen, d["mc_kcache_m"].cast<LA>());
+                restore(ff, d["mc_kcache_f"].cast<LA>());
+                restore(kk, d["mc_kcache_k"].cast<DA>());
+                if (sig.size() != 5 || gam.size() != 1)
+                    throw InputError("restart state: malformed multi-contact kernel cache");
+                C.n_builds = sig[0]; C.n = sig[1]; C.n_pairs = sig[2]; C.n_walls = sig[3];
+                C.contact_points = static_cast<int>(sig[4]);
+                C.gamma = gam[0];
+                C.f.resize(mlen.size());
+                C.k.resize(mlen.size());
+                std::size_t of = 0, ok = 0;
+                for (std::size_t k = 0; k < mlen.size(); ++k) {
+                    const std::size_t m = static_cast<std::size_t>(mlen[k]);
+                    if (of + m > ff.size() || ok + m * m > kk.size())
+                        throw InputError("restart state: malformed multi-contact kernel cache");
+                    C.f[k].assign(ff.begin() + of, ff.begin() + of + m);
+                    C.k[k].assign(kk.begin() + ok, kk.begin() + ok + m * m);
+                    of += m;
+                    ok += m * m;
+                }
+                C.valid = true;
+            }
         });
 }

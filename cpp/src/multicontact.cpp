@@ -247,7 +247,9 @@ void Simulation::mc_aggregate(const double* fn_pair, const double* fn_wall, MCPa
     // gather the real contacts of particle k into R: geometric overlap delta > 0 or a
     // positive source force (a contact held open by the correction alone stays in); the
     // slots of all its neighbour pairs and walls are zeroed
-    auto gather = [&](Index k, double pre, Row& R) {
+    // kgeom = false: the kernel geometry (normals, points, patch radii) is not needed (cached
+    // kernel matrix), only the contact list, the sources and the slots
+    auto gather = [&](Index k, double pre, Row& R, bool kgeom = true) {
         const double rk = p_.radius[k];
         R.m = 0;
         auto add = [&](double nx, double ny, double nz, double depth, double delta, double f,
@@ -256,10 +258,12 @@ void Simulation::mc_aggregate(const double* fn_pair, const double* fn_wall, MCPa
             if (!(delta > 0.0) && !(f > 0.0)) return;
             if (R.m == R.cap) R.grow();
             const std::size_t c = R.m++;
-            R.nx[c] = nx; R.ny[c] = ny; R.nz[c] = nz;
-            R.px[c] = -depth * nx; R.py[c] = -depth * ny; R.pz[c] = -depth * nz;
-            R.a[c] = std::sqrt(r_eff * std::max(delta, 0.0));
-            R.inva[c] = 1.0 / R.a[c];  // +inf for a point contact: min(1/d, 1/a) = 1/d
+            if (kgeom) {
+                R.nx[c] = nx; R.ny[c] = ny; R.nz[c] = nz;
+                R.px[c] = -depth * nx; R.py[c] = -depth * ny; R.pz[c] = -depth * nz;
+                R.a[c] = std::sqrt(r_eff * std::max(delta, 0.0));
+                R.inva[c] = 1.0 / R.a[c];  // +inf for a point contact: min(1/d, 1/a) = 1/d
+            }
             R.src[c] = f > 0.0 ? pre * f : 0.0;
             R.f[c] = fi; R.slot[c] = slot; R.pos[c] = delta > 0.0;
         };
@@ -316,6 +320,28 @@ void Simulation::mc_aggregate(const double* fn_pair, const double* fn_wall, MCPa
         mc_inc_pos_.resize(mc_row_[n]);
         mc_k_.resize(mc_kofs_[n]);
     }
+    // explicit mode with kernel_refresh > 1: kernel matrices kept across steps (see
+    // MCKernelCache). All rows are rebuilt when the cache does not belong to this neighbour
+    // list / these sizes / this gamma, or when step % K == 0 (a pure function of the step, so
+    // a restarted run refreshes at the same steps); a row is rebuilt at once when its contact
+    // list changed.
+    const bool xcache = pass == MCPass::direct && mc.kernel_refresh > 1 &&
+                        mc.mode == MCMode::explicit_lag;
+    bool refresh_all = false;
+    if (xcache) {
+        MCKernelCache& C = mc_kcache_;
+        const bool match = C.valid && C.n_builds == nl_.n_builds && C.n == n && C.n_pairs == np &&
+                           C.n_walls == nw && C.gamma == gamma &&
+                           C.contact_points == static_cast<int>(mc.contact_points);
+        refresh_all = !match || step_ % mc.kernel_refresh == 0;
+        if (!match) {
+            C.f.assign(n, {});
+            C.k.assign(n, {});
+            C.n_builds = nl_.n_builds; C.n = n; C.n_pairs = np; C.n_walls = nw;
+            C.gamma = gamma; C.contact_points = static_cast<int>(mc.contact_points);
+        }
+        C.valid = true;
+    }
     const int nth = parallel::max_threads();
     std::vector<double> mx(nth, 0.0);
     std::vector<Index> mx_k(nth, -1);
@@ -341,7 +367,47 @@ void Simulation::mc_aggregate(const double* fn_pair, const double* fn_wall, MCPa
             std::size_t m;
             double* w;
             double** slot;
-            if (pass == MCPass::apply) {
+            if (xcache) {
+                gather(k, pre, R, refresh_all);
+                m = R.m;
+                std::vector<std::int64_t>& cf = mc_kcache_.f[k];
+                std::vector<double>& ck = mc_kcache_.k[k];
+                if (m < 2) { cf.clear(); ck.clear(); continue; }
+                const bool same = !refresh_all && cf.size() == m &&
+                                  std::equal(cf.begin(), cf.end(), R.f.begin());
+                if (!same) {
+                    if (!refresh_all) gather(k, pre, R, true);  // contact set changed
+                    cf.assign(R.f.begin(), R.f.begin() + m);
+                    ck.resize(m * m);
+                    for (std::size_t c = 0; c < m; ++c) R.src[c] = pre;  // per unit force
+                    const bool ok = k2 != 0.0 ? row_kernels<true, true>(R, k1, k2, ck.data())
+                                              : row_kernels<false, true>(R, k1, k2, ck.data());
+                    if (!ok)
+                        for (std::size_t c = 0; c < m; ++c)
+                            for (std::size_t s = 0; s < m; ++s)
+                                ck[c * m + s] = s == c ? 0.0 : kernel(R, s, c, E, nu);
+                }
+                double* __restrict src = R.src.data();
+                for (std::size_t c = 0; c < m; ++c) {
+                    const double f = force(R.f[c]);
+                    src[c] = f > 0.0 ? f : 0.0;
+                }
+                w = R.w.data();
+                const double* K = ck.data();
+                for (std::size_t c = 0; c < m; ++c) {
+                    double wc = 0.0;
+                    const double* kr = K + c * m;
+                    if (per_term) {
+                        for (std::size_t s = 0; s < m; ++s)
+                            if (s != c && src[s] != 0.0) wc += clip_term(kr[s] * src[s]);
+                    } else {
+#pragma omp simd reduction(+ : wc)
+                        for (std::size_t s = 0; s < m; ++s) wc += kr[s] * src[s];
+                    }
+                    w[c] = wc;  // all gathered contacts are real (targets)
+                }
+                slot = R.slot.data();
+            } else if (pass == MCPass::apply) {
                 // cached row: w_c = sum_s K(s -> c) F_s over positive F_s (targets: real contacts)
                 const std::int64_t r0 = mc_row_[k];
                 m = static_cast<std::size_t>(mc_row_[k + 1] - r0);

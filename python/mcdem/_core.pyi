@@ -55,6 +55,7 @@ class MultiContactParams:
     max_iterations: int
     relaxation: float
     runaway_ratio: float
+    kernel_refresh: int
 
 class Box:
     lower: list[float]

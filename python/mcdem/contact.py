@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import enum
 import math
+import numbers
 from dataclasses import dataclass, field
 
 from . import _core
@@ -135,6 +136,11 @@ class MultiContact:
         relaxation: implicit mode: under-relaxation factor in (0, 1].
         runaway_ratio: any correction above this fraction of the radius stops the run with
             a diagnosis (the explicit fixed point has no solution) [-].
+        kernel_refresh: explicit mode: recompute each particle's kernel matrix every this
+            many steps (and at once when its contact set changes or the neighbour list is
+            rebuilt); in between the cached matrix is applied to the current forces. 1 (the
+            default) = every step, exact; larger is faster and approximate (see
+            ``benchmarks/README_mc.md`` for the measured cost and error per value).
 
     Example:
         >>> MultiContact(gamma=1.0, mpr=0.1).advanced
@@ -153,6 +159,7 @@ class MultiContact:
     max_iterations: int = 200
     relaxation: float = 1.0
     runaway_ratio: float = 0.25
+    kernel_refresh: int = 1
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "mode", _enum(MCMode, self.mode, "mode"))
@@ -174,6 +181,13 @@ class MultiContact:
             raise InputError(f"MultiContact.relaxation must be in (0, 1], got {self.relaxation}")
         if not (self.runaway_ratio > 0):
             raise InputError(f"MultiContact.runaway_ratio must be > 0, got {self.runaway_ratio}")
+        kr = self.kernel_refresh
+        if isinstance(kr, bool) or not isinstance(kr, numbers.Integral) or kr < 1:
+            raise InputError(f"MultiContact.kernel_refresh must be an integer >= 1, got {kr!r}")
+        object.__setattr__(self, "kernel_refresh", int(kr))
+        if self.kernel_refresh > 1 and self.mode is not MCMode.EXPLICIT:
+            raise InputError("MultiContact.kernel_refresh > 1 needs mode='explicit' (the implicit "
+                             "mode builds its kernel matrices once per step)")
 
     @property
     def advanced(self) -> bool:
@@ -206,6 +220,7 @@ class MultiContact:
         p.max_iterations = int(self.max_iterations)
         p.relaxation = self.relaxation
         p.runaway_ratio = self.runaway_ratio
+        p.kernel_refresh = int(self.kernel_refresh)
         return p
 
 
@@ -283,6 +298,7 @@ class ContactModel:
                 "contact_points": mc.contact_points.value,
                 "tolerance": mc.tolerance, "max_iterations": int(mc.max_iterations),
                 "relaxation": mc.relaxation, "runaway_ratio": mc.runaway_ratio,
+                "kernel_refresh": int(mc.kernel_refresh),
             }
         return d
 

@@ -50,8 +50,10 @@
 #include "mcdem/types.hpp"
 
 #include <cmath>
+#include <cstdint>
 #include <limits>
 #include <string>
+#include <vector>
 
 namespace mcdem {
 
@@ -80,6 +82,11 @@ struct MultiContactParams {
     int max_iterations = 200;           // implicit: Jacobi iterations per step
     double relaxation = 1.0;            // implicit: under-relaxation of the Jacobi update
     double runaway_ratio = 0.25;        // stop when any |w| / r exceeds this [-]
+    // Explicit mode: each particle's kernel matrix K(s -> c) is kept across steps and
+    // recomputed at steps with step % kernel_refresh == 0, at once when the particle's set of
+    // real contacts changes, and after a neighbour-list rebuild; in between the stage is a
+    // per-particle mat-vec with the cached matrix. 1 = recompute every step (exact).
+    int kernel_refresh = 1;
 
     bool advanced() const { return std::isfinite(mpr); }
 
@@ -94,10 +101,31 @@ struct MultiContactParams {
         if (!(relaxation > 0.0 && relaxation <= 1.0))
             throw InputError("multicontact: relaxation must be in (0, 1]");
         if (!(runaway_ratio > 0.0)) throw InputError("multicontact: runaway_ratio must be > 0");
+        if (kernel_refresh < 1)
+            throw InputError("multicontact: kernel_refresh must be >= 1, got " +
+                             std::to_string(kernel_refresh));
+        if (kernel_refresh > 1 && mode != MCMode::explicit_lag)
+            throw InputError("multicontact: kernel_refresh > 1 needs the explicit mode (the "
+                             "implicit mode builds its kernel cache once per step)");
     }
 };
 
 constexpr double kMinDenominator = 0.5;
+
+// Explicit-mode kernel cache across steps (MultiContactParams::kernel_refresh > 1), per
+// particle: the force indices of its real contacts when the matrix was built (q < P: pair,
+// P + k*W + w: wall) and the matrix K(s -> c) per unit source force, row c, m x m, zero
+// diagonal [m/N]. Valid only for the neighbour list, sizes and kernel parameters of `sig`
+// (a rebuild renumbers the pairs); part of the checkpoint (restart_state) so that a restarted
+// run refreshes at the same steps with the same matrices.
+struct MCKernelCache {
+    bool valid = false;
+    std::int64_t n_builds = -1, n = -1, n_pairs = -1, n_walls = -1;
+    double gamma = 0.0;
+    int contact_points = -1;
+    std::vector<std::vector<std::int64_t>> f;
+    std::vector<std::vector<double>> k;
+};
 
 // Per-pair geometry of the MC stage (Simulation::pair_geo_), reused by the pair forces:
 // n (3), delta, v_n, dv (3), dist.

@@ -116,6 +116,8 @@ public:
     std::vector<double>& pair_correction_mutable() { return pair_corr_; }
     std::vector<double>& wall_correction_mutable() { return wall_corr_; }
     const std::vector<double>& wall_correction() const { return wall_corr_; }      // (N*W)
+    // explicit MC kernel cache across steps (kernel_refresh > 1; checkpointed)
+    MCKernelCache& mc_kernel_cache() { return mc_kcache_; }
 
     // Force of the particles on each wall, summed deterministically: (W x 3) [N].
     std::vector<double> wall_forces() const;
@@ -198,6 +200,7 @@ private:
     std::vector<double*> mc_inc_slot_;
     std::vector<char> mc_inc_pos_;
     std::vector<double> mc_k_;                    // row c of particle k: K(s -> c) [m/N]
+    MCKernelCache mc_kcache_;                     // explicit mode, across steps (kernel_refresh)
 
 };
 
