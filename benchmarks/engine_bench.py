@@ -25,9 +25,7 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
-import shutil
 import statistics
 import subprocess
 import sys
@@ -265,7 +263,7 @@ def run_lammps(lmp_python: str, n: int, ranks: list[int], repeats: int, steps: i
 # ---- driver -------------------------------------------------------------------------------
 
 def default_steps(n: int, work: float) -> int:
-    return max(100, int(round(work / n)))
+    return max(50, int(round(work / n)))
 
 
 def main(argv=None) -> int:
@@ -273,10 +271,10 @@ def main(argv=None) -> int:
     ap.add_argument("--sizes", default="2000,20000,200000", help="comma-separated N (default: %(default)s)")
     ap.add_argument("--threads", default="1,2", help="thread counts (default: %(default)s)")
     ap.add_argument("--repeats", type=int, default=3, help="timed repeats per thread count (>= 3 for a median)")
-    ap.add_argument("--work", type=float, default=2e7,
-                    help="atom-steps per timed repeat: steps = max(100, work / N) (default: %(default)g)")
+    ap.add_argument("--work", type=float, default=1e7,
+                    help="atom-steps per timed repeat: steps = max(50, work / N) (default: %(default)g)")
     ap.add_argument("--steps", type=int, default=None, help="timed steps per repeat (overrides --work)")
-    ap.add_argument("--warmup", type=int, default=None, help="warm-up steps (default: max(100, steps / 4))")
+    ap.add_argument("--warmup", type=int, default=None, help="warm-up steps (default: max(50, steps / 4))")
     ap.add_argument("--shear", nargs="?", const=SHEAR_STRAIN_PER_STEP, type=float, default=None,
                     metavar="G_DT", help="also run the Lees–Edwards sheared variant with shear_rate * dt = "
                                          f"G_DT (default {SHEAR_STRAIN_PER_STEP:g})")
@@ -297,7 +295,7 @@ def main(argv=None) -> int:
 
     if a.worker is not None:
         steps = a.steps or default_steps(a.worker, a.work)
-        warm = a.warmup if a.warmup is not None else max(100, steps // 4)
+        warm = a.warmup if a.warmup is not None else max(50, steps // 4)
         res = worker(a.worker, threads, a.repeats, steps, warm, a.worker_shear, a.seed, a.order)
         print(json.dumps(res))
         return 0
@@ -318,7 +316,7 @@ def main(argv=None) -> int:
     variants = [(0.0, o) for o in orders] + ([(a.shear, orders[0])] if a.shear is not None else [])
     for n in sizes:
         steps = a.steps or default_steps(n, a.work)
-        warm = a.warmup if a.warmup is not None else max(100, steps // 4)
+        warm = a.warmup if a.warmup is not None else max(50, steps // 4)
         for sh, order in variants:
             cmd = [sys.executable, __file__, "--worker", str(n), "--worker-shear", repr(sh), "--order", order,
                    "--threads", a.threads, "--repeats", str(a.repeats), "--steps", str(steps),
