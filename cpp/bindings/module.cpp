@@ -345,6 +345,7 @@ class SimulationError(RuntimeError):
                 for (Index q = nl.offsets[k]; q < nl.offsets[k + 1]; ++q) nl.i[q] = k;
             nl.build_transpose(p.size());
             restore(nl.disp, d["nl_disp"].cast<DA>());
+            nl.recompute_max_disp();
             nl.time_since_build = d["nl_time_since_build"].cast<double>();
             nl.r_cut_max = d["nl_r_cut_max"].cast<double>();
             nl.n_builds = d["nl_n_builds"].cast<std::int64_t>();

@@ -218,6 +218,7 @@ void NeighborList::build(const Particles& p, const Box& box, const std::vector<P
 
     build_transpose(n);
     disp.assign(3 * static_cast<std::size_t>(n), 0.0);
+    max_disp2 = 0.0;
     time_since_build = 0.0;
     dirty = false;
     ++n_builds;
@@ -232,32 +233,10 @@ void NeighborList::build_transpose(Index n) {
     for (Index q = 0; q < static_cast<Index>(j.size()); ++q) t_pairs[fill[j[q]]++] = q;
 }
 
-void NeighborList::accumulate(const Particles& p, const Box& box, double dt) {
-    const Index n = p.size();
-    const bool le = box.sheared();
-#pragma omp parallel for schedule(static) if (n >= parallel::kParallelMin)
-    for (Index k = 0; k < n; ++k) {
-        double vx = p.v[3 * k];
-        if (le) vx -= box.stream_velocity(p.x[3 * k + 1]);
-        disp[3 * k] += vx * dt;
-        disp[3 * k + 1] += p.v[3 * k + 1] * dt;
-        disp[3 * k + 2] += p.v[3 * k + 2] * dt;
-    }
-    time_since_build += dt;
-}
-
 bool NeighborList::needs_rebuild(const Box& box) const {
     if (dirty) return true;
-    const Index n = static_cast<Index>(disp.size() / 3);
-    double d2 = 0.0;
-#pragma omp parallel for schedule(static) reduction(max : d2) if (n >= parallel::kParallelMin)
-    for (Index k = 0; k < n; ++k) {
-        const double s = disp[3 * k] * disp[3 * k] + disp[3 * k + 1] * disp[3 * k + 1] +
-                         disp[3 * k + 2] * disp[3 * k + 2];
-        d2 = std::max(d2, s);
-    }
     const double shear = std::abs(box.shear_rate) * r_cut_max * time_since_build;
-    return 2.0 * std::sqrt(d2) + shear >= skin;
+    return 2.0 * std::sqrt(max_disp2) + shear >= skin;
 }
 
 }  // namespace mcdem

@@ -288,40 +288,57 @@ Simulation::PairGeom Simulation::pair_geometry(Index q) const {
 
 // ---- the step --------------------------------------------------------------------------
 
-void Simulation::kick(double half_dt) {
+// First half of velocity Verlet fused into one pass per particle (one OpenMP region instead
+// of three): kick, drift, wrap, and the neighbour list's displacement bookkeeping.
+void Simulation::kick_drift() {
     const Index n = p_.size();
-#pragma omp parallel for schedule(static) if (n >= parallel::kParallelMin)
+    const double half_dt = 0.5 * dt_, dt = dt_;
+    box_.advance(dt_);
+    const Box& box = box_;
+    double d2 = 0.0;
+#pragma omp parallel for schedule(static) reduction(max : d2) if (n >= parallel::kParallelMin)
     for (Index k = 0; k < n; ++k) {
         const double a = half_dt * p_.inv_mass[k], b = half_dt * p_.inv_inertia[k];
         for (int c = 0; c < 3; ++c) {
             p_.v[3 * k + c] += a * p_.f[3 * k + c];
             p_.omega[3 * k + c] += b * p_.torque[3 * k + c];
         }
+        for (int c = 0; c < 3; ++c) p_.x[3 * k + c] += dt * p_.v[3 * k + c];
+        box.wrap(&p_.x[3 * k], &p_.v[3 * k]);
+        d2 = std::max(d2, nl_.accumulate_one(p_, box, dt, k));
     }
+    nl_.max_disp2 = std::max(nl_.max_disp2, d2);
+    nl_.time_since_build += dt;
+    for (Wall& w : walls_) w.point += dt_ * w.velocity;
 }
 
-void Simulation::drift() {
+// Second half kick fused with the non-finite guard; returns the first bad particle or n.
+Index Simulation::kick_check() {
     const Index n = p_.size();
-    box_.advance(dt_);
-    const Box& box = box_;
-#pragma omp parallel for schedule(static) if (n >= parallel::kParallelMin)
+    const double half_dt = 0.5 * dt_;
+    Index bad = n;
+#pragma omp parallel for schedule(static) reduction(min : bad) if (n >= parallel::kParallelMin)
     for (Index k = 0; k < n; ++k) {
-        for (int c = 0; c < 3; ++c) p_.x[3 * k + c] += dt_ * p_.v[3 * k + c];
-        box.wrap(&p_.x[3 * k], &p_.v[3 * k]);
+        const double a = half_dt * p_.inv_mass[k], b = half_dt * p_.inv_inertia[k];
+        bool ok = true;
+        for (int c = 0; c < 3; ++c) {
+            p_.v[3 * k + c] += a * p_.f[3 * k + c];
+            p_.omega[3 * k + c] += b * p_.torque[3 * k + c];
+            ok = ok && std::isfinite(p_.x[3 * k + c]) && std::isfinite(p_.v[3 * k + c]) &&
+                 std::isfinite(p_.omega[3 * k + c]);
+        }
+        if (!ok) bad = std::min(bad, k);
     }
-    for (Wall& w : walls_) w.point += dt_ * w.velocity;
+    return bad;
 }
 
 void Simulation::step() {
     if (!forces_valid_) evaluate_forces();
-    kick(0.5 * dt_);
-    drift();
+    kick_drift();
     time_ += dt_;
     ++step_;
-    nl_.accumulate(p_, box_, dt_);
     evaluate(true);
-    kick(0.5 * dt_);
-    check_guards();
+    check_guards(kick_check());
 }
 
 void Simulation::run(std::int64_t n_steps) {
@@ -329,18 +346,9 @@ void Simulation::run(std::int64_t n_steps) {
     for (std::int64_t s = 0; s < n_steps; ++s) step();
 }
 
-void Simulation::check_guards() {
+void Simulation::check_guards(Index bad) {
     // non-finite state: first offending particle (deterministic: smallest index)
     const Index n = p_.size();
-    Index bad = n;
-#pragma omp parallel for schedule(static) reduction(min : bad) if (n >= parallel::kParallelMin)
-    for (Index k = 0; k < n; ++k) {
-        bool ok = true;
-        for (int c = 0; c < 3; ++c)
-            ok = ok && std::isfinite(p_.x[3 * k + c]) && std::isfinite(p_.v[3 * k + c]) &&
-                 std::isfinite(p_.omega[3 * k + c]);
-        if (!ok) bad = std::min(bad, k);
-    }
     if (bad < n)
         throw SimulationError("non-finite position/velocity of particle " + std::to_string(bad) +
                                   " (id " + std::to_string(p_.id[bad]) + ") at step " +

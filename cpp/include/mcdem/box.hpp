@@ -40,7 +40,9 @@ struct Box {
     void minimum_image(Vec3& d, Vec3& dv) const {
         if (periodic[1]) {
             const double ly = upper[1] - lower[1];
-            const double ky = std::nearbyint(d[1] / ly);
+            // the common case |d| <= L/2 needs no rounding call (nearbyint is a libm call
+            // without SSE4.1; ~3 per pair per step)
+            const double ky = std::abs(d[1]) > 0.5 * ly ? std::nearbyint(d[1] / ly) : 0.0;
             if (ky != 0.0) {
                 d[1] -= ky * ly;
                 d[0] -= ky * shear_offset;
@@ -50,7 +52,7 @@ struct Box {
         for (int a : {0, 2}) {
             if (!periodic[a]) continue;
             const double l = upper[a] - lower[a];
-            d[a] -= l * std::nearbyint(d[a] / l);
+            if (std::abs(d[a]) > 0.5 * l) d[a] -= l * std::nearbyint(d[a] / l);
         }
     }
     void minimum_image(Vec3& d) const { Vec3 dv = Vec3::Zero(); minimum_image(d, dv); }

@@ -13,6 +13,7 @@
 #include "mcdem/box.hpp"
 #include "mcdem/particles.hpp"
 
+#include <algorithm>
 #include <vector>
 
 namespace mcdem {
@@ -44,11 +45,30 @@ struct NeighborList {
     // Rebuild from scratch, carrying `fields` over by (i, j) key.
     void build(const Particles& p, const Box& box, const std::vector<PairField>& fields);
 
+    double max_disp2 = 0.0;            // largest |disp|^2, kept current by accumulate [m^2]
+
     // True when the list may have missed a pair (see the rebuild rule above).
     bool needs_rebuild(const Box& box) const;
 
-    // Accumulate this step's peculiar displacement (v - stream) dt of every particle.
-    void accumulate(const Particles& p, const Box& box, double dt);
+    // Recompute max_disp2 from disp (after restoring a checkpoint).
+    void recompute_max_disp() {
+        max_disp2 = 0.0;
+        for (std::size_t k = 0; k + 2 < disp.size(); k += 3)
+            max_disp2 = std::max(max_disp2, disp[k] * disp[k] + disp[k + 1] * disp[k + 1] +
+                                                disp[k + 2] * disp[k + 2]);
+    }
+
+    // Add particle k's peculiar displacement (v - stream) dt of this step; returns the new
+    // |disp_k|^2 (the step loop fuses this into its drift pass and reduces the maximum).
+    double accumulate_one(const Particles& p, const Box& box, double dt, Index k) {
+        double vx = p.v[3 * k];
+        if (box.sheared()) vx -= box.stream_velocity(p.x[3 * k + 1]);
+        double* d = &disp[3 * k];
+        d[0] += vx * dt;
+        d[1] += p.v[3 * k + 1] * dt;
+        d[2] += p.v[3 * k + 2] * dt;
+        return d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+    }
 
     // Rebuild the transpose from (offsets, j).
     void build_transpose(Index n);

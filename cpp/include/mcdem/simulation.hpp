@@ -4,12 +4,14 @@
 // writes only its own indices (no atomics; bit-identical for any thread count):
 //   1. kick    v += dt/2 F/m,  omega += dt/2 T/I                      (per particle)
 //   2. drift   x += dt v; walls move; Lees–Edwards offset advances; wrap into the box
+//      (1 and 2 are one fused pass, which also does the list's displacement bookkeeping)
 //   3. refresh neighbour list if the skin may be exceeded (history carried by (i, j) key)
 //   4. geometry + multi-contact aggregation (only when a multi-contact model is on)
 //   5. pair forces                                                     (per pair)
 //   6. gather  F_k = m_k g + sum over incident pairs in fixed CSR order + wall contacts
 //   7. kick    v += dt/2 F/m,  omega += dt/2 T/I
-//   8. guards  non-finite state, overlap past the threshold -> SimulationError
+//   8. guards  non-finite state (checked in the pass of 7), overlap past the threshold
+//      -> SimulationError
 // The force evaluation of a fresh (or restored-without-forces) state does not advance the
 // tangential history (as LAMMPS `setup`).
 #pragma once
@@ -154,11 +156,11 @@ private:
     void pair_stage(const Law& law, bool update_history);
     template <class Law, bool Friction, bool MC>
     void gather_stage(const Law& law, bool update_history);
-    void kick(double half_dt);
-    void drift();
+    void kick_drift();
+    Index kick_check();
     void refresh_tables();
     void resize_pair_arrays();
-    void check_guards();
+    void check_guards(Index first_non_finite);
 
     Particles p_;
     Box box_;
