@@ -61,7 +61,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"mcdem: error: {exc}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
-        print("mcdem: interrupted (checkpoints written so far are kept)",
+        print("mcdem: interrupted (checkpoints written so far are kept; compress --resume continues)",
               file=sys.stderr)
         return 130
     return int(rc or 0)

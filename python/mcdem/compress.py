@@ -63,6 +63,8 @@ def add_parser(sub) -> None:
                    help="with --packing: the hydrogel experiment's published parameters")
     p.add_argument("--out", type=Path, default=Path("out/compress"), help="output folder")
     p.add_argument("--json", action="store_true", help="print a JSON summary instead of the table")
+    p.add_argument("--resume", action="store_true",
+                   help="continue interrupted runs from their checkpoints in --out")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
@@ -137,7 +139,7 @@ def run(args) -> int:
                                    samples=args.samples, hold_steps=args.hold_steps,
                                    progress=progress, model_name=name,
                                    checkpoint=args.out / f"checkpoint_{name}.h5",
-                                   on_failure="truncate")
+                                   on_failure="truncate", resume=args.resume)
         res.to_csv(args.out / f"compress_{name}.csv")
         res.to_hdf5(args.out / "compress.h5", group=name)
         results.append(res)

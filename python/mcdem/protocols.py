@@ -161,7 +161,8 @@ def uniaxial_compression(scene: CompressionScene, end_phi: float | None = None,
                          samples: int = 60, hold_steps: int = 0, settle_steps: int = 0,
                          progress: bool = False, model_name: str = "",
                          checkpoint: str | Path | None = None,
-                         on_failure: str = "raise") -> CompressionResult:
+                         on_failure: str = "raise", resume: bool = False,
+                         max_increments: int | None = None) -> CompressionResult:
     """Move the piston down at ``speed`` [m/s] from its current height to ``end_height``
     (or the height of ``end_phi``), sampling ``samples`` points evenly in height. After each
     increment the piston is optionally held for ``hold_steps`` (relaxation; the sample is
@@ -171,6 +172,12 @@ def uniaxial_compression(scene: CompressionScene, end_phi: float | None = None,
     overlap guard) propagates (``on_failure="raise"``), or ends the curve at the last good
     sample with the diagnosis in ``info["failure"]`` (``on_failure="truncate"``); with
     ``checkpoint`` the last good state is on disk either way.
+
+    Interruption and resume: with ``checkpoint`` the state is saved after every sample,
+    together with ``<checkpoint>.progress.json`` (the plan and the curve so far). Calling
+    again with ``resume=True`` and the same scene set-up and arguments continues from there,
+    bit-identically. ``max_increments`` ends this call after that many increments (a
+    batch-job time slice); the result then has ``info["complete"] = False``.
     """
     if on_failure not in ("raise", "truncate"):
         raise InputError(f"on_failure must be 'raise' or 'truncate', got {on_failure!r}")
@@ -188,23 +195,46 @@ def uniaxial_compression(scene: CompressionScene, end_phi: float | None = None,
     if samples < 1:
         raise InputError("uniaxial_compression: samples must be >= 1")
     t0 = time.perf_counter()
-    step0 = sim.step
-    if settle_steps:
-        sim.run(int(settle_steps))
-    rows = [_sample(scene)]
     stroke = h0 - end_height
     total_steps = int(math.ceil(stroke / (speed * sim.dt)))
     per_sample = max(1, total_steps // samples)
+    plan = {"h0": h0, "end_height": end_height, "speed": speed, "samples": samples,
+            "hold_steps": int(hold_steps), "settle_steps": int(settle_steps), "dt": sim.dt,
+            "n": sim.state.n, "total_steps": total_steps}
+    progress_file = None if checkpoint is None else Path(str(checkpoint) + ".progress.json")
+    wall_before = 0.0
+    if resume and progress_file is not None and progress_file.exists() and Path(checkpoint).exists():
+        saved = json.loads(progress_file.read_text())
+        if saved["plan"] != plan:
+            raise InputError(f"resume: {checkpoint} belongs to a different compression "
+                             f"(saved plan {saved['plan']}, requested {plan})")
+        from .simulation import Simulation
+
+        sim = Simulation.load(checkpoint)
+        if sim.step != saved["sim_step"]:
+            raise InputError(f"resume: {checkpoint} (step {sim.step}) and {progress_file} (step "
+                             f"{saved['sim_step']}) are out of step; rerun without resume")
+        scene.sim = sim
+        rows, done, step0, wall_before = saved["rows"], saved["done"], saved["step0"], saved["wall_time_s"]
+    else:
+        step0 = sim.step
+        if settle_steps:
+            sim.run(int(settle_steps))
+        rows = [_sample(scene)]
+        done = 0
     bar = None
     if progress:
         from tqdm.auto import tqdm
 
         bar = tqdm(total=total_steps + samples * hold_steps, unit="step", desc=model_name or "compress",
-                   dynamic_ncols=True)
+                   dynamic_ncols=True, initial=done)
     z_bottom = sim.wall_point(scene.bottom)[2]
-    done = 0
     failure = None
+    increments = 0
     while done < total_steps:
+        if max_increments is not None and increments >= max_increments:
+            break
+        increments += 1
         k = min(per_sample, total_steps - done)
         # exact end height: the last increment's speed is adjusted, never overshoots
         h_target = h0 - stroke * (done + k) / total_steps
@@ -230,11 +260,17 @@ def uniaxial_compression(scene: CompressionScene, end_phi: float | None = None,
             bar.set_postfix(phi=f"{rows[-1]['phi']:.4f}", stress=f"{rows[-1]['stress']:.3g} Pa")
         if checkpoint is not None:
             sim.save(checkpoint)
+            tmp = progress_file.with_suffix(".tmp")
+            tmp.write_text(json.dumps({"plan": plan, "done": done, "rows": rows, "step0": step0,
+                                       "sim_step": sim.step,
+                                       "wall_time_s": wall_before + time.perf_counter() - t0}))
+            tmp.replace(progress_file)
     if bar is not None:
         bar.close()
     cols = {c: np.array([r[c] for r in rows]) for c in rows[0]}
     info = {"n": sim.state.n, "dt": sim.dt, "speed": speed, "steps": int(sim.step - step0),
-            "hold_steps": int(hold_steps), "wall_time_s": time.perf_counter() - t0}
+            "hold_steps": int(hold_steps), "wall_time_s": wall_before + time.perf_counter() - t0,
+            "complete": done >= total_steps}
     if failure is not None:
         info["failure"] = failure
     return CompressionResult(model=model_name, info=info, **cols)
