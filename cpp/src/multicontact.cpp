@@ -364,6 +364,18 @@ void Simulation::mc_aggregate(const double* fn_pair, const double* fn_wall, MCPa
                 if (per_term && exceeds(t, dmax)) { ++my_sw; return limit(t, dmax); }
                 return t;
             };
+            // w_c = sum_s K(s -> c) F_s for one cached kernel row kr = K[c, :] (diagonal is 0)
+            auto row_dot = [&](const double* kr, const double* src, std::size_t m, std::size_t c) {
+                double wc = 0.0;
+                if (per_term) {
+                    for (std::size_t s = 0; s < m; ++s)
+                        if (s != c && src[s] != 0.0) wc += clip_term(kr[s] * src[s]);
+                } else {
+#pragma omp simd reduction(+ : wc)
+                    for (std::size_t s = 0; s < m; ++s) wc += kr[s] * src[s];
+                }
+                return wc;
+            };
             std::size_t m;
             double* w;
             double** slot;
@@ -394,18 +406,8 @@ void Simulation::mc_aggregate(const double* fn_pair, const double* fn_wall, MCPa
                 }
                 w = R.w.data();
                 const double* K = ck.data();
-                for (std::size_t c = 0; c < m; ++c) {
-                    double wc = 0.0;
-                    const double* kr = K + c * m;
-                    if (per_term) {
-                        for (std::size_t s = 0; s < m; ++s)
-                            if (s != c && src[s] != 0.0) wc += clip_term(kr[s] * src[s]);
-                    } else {
-#pragma omp simd reduction(+ : wc)
-                        for (std::size_t s = 0; s < m; ++s) wc += kr[s] * src[s];
-                    }
-                    w[c] = wc;  // all gathered contacts are real (targets)
-                }
+                for (std::size_t c = 0; c < m; ++c)
+                    w[c] = row_dot(K + c * m, src, m, c);  // all gathered contacts are real (targets)
                 slot = R.slot.data();
             } else if (pass == MCPass::apply) {
                 // cached row: w_c = sum_s K(s -> c) F_s over positive F_s (targets: real contacts)
@@ -421,18 +423,8 @@ void Simulation::mc_aggregate(const double* fn_pair, const double* fn_wall, MCPa
                 }
                 w = R.w.data();
                 const double* K = &mc_k_[mc_kofs_[k]];
-                for (std::size_t c = 0; c < m; ++c) {
-                    double wc = 0.0;
-                    const double* kr = K + c * m;
-                    if (per_term) {
-                        for (std::size_t s = 0; s < m; ++s)
-                            if (s != c && src[s] != 0.0) wc += clip_term(kr[s] * src[s]);
-                    } else {
-#pragma omp simd reduction(+ : wc)
-                        for (std::size_t s = 0; s < m; ++s) wc += kr[s] * src[s];
-                    }
-                    w[c] = (mc_inc_pos_[r0 + c] || src[c] > 0.0) ? wc : 0.0;
-                }
+                for (std::size_t c = 0; c < m; ++c)
+                    w[c] = (mc_inc_pos_[r0 + c] || src[c] > 0.0) ? row_dot(K + c * m, src, m, c) : 0.0;
                 slot = &mc_inc_slot_[r0];
                 // a contact that dropped out (no overlap, no force) keeps a zero correction
                 for (std::size_t c = 0; c < m; ++c)
@@ -463,18 +455,8 @@ void Simulation::mc_aggregate(const double* fn_pair, const double* fn_wall, MCPa
                         const double f = force(R.f[c]);
                         R.src[c] = f > 0.0 ? f : 0.0;
                     }
-                    for (std::size_t c = 0; c < m; ++c) {
-                        double wc = 0.0;
-                        const double* kr = K + c * m;
-                        if (per_term) {
-                            for (std::size_t s = 0; s < m; ++s)
-                                if (s != c && R.src[s] != 0.0) wc += clip_term(kr[s] * R.src[s]);
-                        } else {
-#pragma omp simd reduction(+ : wc)
-                            for (std::size_t s = 0; s < m; ++s) wc += kr[s] * R.src[s];
-                        }
-                        w[c] = wc;  // all gathered contacts are real now
-                    }
+                    for (std::size_t c = 0; c < m; ++c)
+                        w[c] = row_dot(K + c * m, R.src.data(), m, c);  // all gathered contacts are real now
                 } else {
                     const bool ok = per_term ? false
                                   : k2 != 0.0 ? row_kernels<true, false>(R, k1, k2, nullptr)
