@@ -36,6 +36,8 @@ from pathlib import Path
 import numpy as np
 
 HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+from lammps_granular import find_lammps_python  # noqa: E402
 CACHE = HERE / ".cache"
 
 # The scene (SI units): soft 1 mm spheres, 10% diameter dispersion.
@@ -211,17 +213,6 @@ def worker(n: int, threads: list[int], repeats: int, steps: int, warmup: int, sh
 
 
 # ---- LAMMPS -------------------------------------------------------------------------------
-
-def find_lammps_python(arg: str | None) -> str | None:
-    cand = [arg] if arg else [os.environ.get("MCDEM_LAMMPS_PYTHON"), "/tmp/lmp/bin/python"]
-    for c in cand:
-        if c and Path(c).exists():
-            ok = subprocess.run([c, "-c", "import importlib.util as u; assert u.find_spec('lammps')"],
-                                capture_output=True)
-            if ok.returncode == 0:
-                return c
-    return None
-
 
 def write_lammps_input_data(path: Path, n: int, seed: int, shear: float) -> dict:
     from mcdem.io import write_lammps_data

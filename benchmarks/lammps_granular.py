@@ -33,6 +33,21 @@ import sys
 import tempfile
 from pathlib import Path
 
+
+def find_lammps_python(arg: str | None = None, include_current: bool = False) -> str | None:
+    """A Python interpreter that can import ``lammps``, or None: ``arg`` if given, else (with
+    ``include_current``) this interpreter, ``$MCDEM_LAMMPS_PYTHON`` and ``/tmp/lmp/bin/python``."""
+    if arg is None and include_current and importlib.util.find_spec("lammps") is not None:
+        return sys.executable
+    cand = [arg] if arg else [os.environ.get("MCDEM_LAMMPS_PYTHON"), "/tmp/lmp/bin/python"]
+    for c in cand:
+        if c and Path(c).exists():
+            ok = subprocess.run([c, "-c", "import importlib.util as u; assert u.find_spec('lammps')"],
+                                capture_output=True)
+            if ok.returncode == 0:
+                return c
+    return None
+
 INPUT = """\
 units           si
 atom_style      sphere

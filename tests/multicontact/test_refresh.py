@@ -15,25 +15,16 @@ import pytest
 
 import mcdem
 import mcdem.packing
+from test_aggregation import jittered_fcc
 
 HERE = Path(__file__).parent
 REF = HERE / "data" / "mc_k1_reference.npz"
 MAT = mcdem.Material(1.0, 0.5, 1.0)
 
 
-def jittered_fcc(nc, phi, jitter=0.02, seed=0):
-    g = np.random.default_rng(seed)
-    base = np.array([[0, 0, 0], [0.5, 0.5, 0], [0.5, 0, 0.5], [0, 0.5, 0.5]])
-    cells = np.array([[i, j, k] for i in range(nc) for j in range(nc) for k in range(nc)])
-    frac = (cells[:, None, :] + base[None]).reshape(-1, 3) / nc
-    r = 0.5 * g.uniform(0.95, 1.05, len(frac))
-    L = (np.sum(4 / 3 * np.pi * r**3) / phi) ** (1 / 3)
-    x = (frac + g.normal(scale=jitter / L, size=frac.shape)) % 1.0 * L
-    return x, r, L
-
-
 def dense_sim(mc, nc=2, phi=0.74, friction=0.3, walls=False):
-    x, r, L = jittered_fcc(nc, phi)
+    pk = jittered_fcc(nc, phi, jitter=0.02)
+    x, r, L = pk.positions, pk.radii, pk.upper[0]
     box = mcdem.Box((0, 0, 0), (L,) * 3, (not walls,) * 3 if walls else (True,) * 3)
     sim = mcdem.Simulation(box, mcdem.ContactModel(restitution=0.5, friction=friction, multicontact=mc),
                            dt=0.02, force_dt=True)

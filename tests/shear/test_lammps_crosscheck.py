@@ -39,10 +39,8 @@ low in Z): the mapping matters at this resolution.
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import math
-import os
 import subprocess
 import sys
 from pathlib import Path
@@ -66,15 +64,10 @@ Z_ATOL = 0.05
 
 def lammps_python() -> str | None:
     """A python that can run ``benchmarks/lammps_shear.py`` with LAMMPS, or None."""
-    if importlib.util.find_spec("lammps") is not None:
-        return sys.executable
-    for c in (os.environ.get("MCDEM_LAMMPS_PYTHON"), "/tmp/lmp/bin/python"):
-        if c and Path(c).exists():
-            ok = subprocess.run([c, "-c", "import importlib.util as u; assert u.find_spec('lammps')"],
-                                capture_output=True)
-            if ok.returncode == 0:
-                return c
-    return None
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
+    from lammps_granular import find_lammps_python
+
+    return find_lammps_python(include_current=True)
 
 
 def tsuji_alpha(e: float) -> float:
