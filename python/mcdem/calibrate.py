@@ -33,8 +33,25 @@ The fit (per nu) of the advanced model: gamma, an effective E = e_scale * E and 
   (verification run, best grid point re-run with its E, and the uncalibrated default), so
   calibrated AMC never has a larger NRMSE than uncalibrated AMC.
 
+* **Ensembles.** The compression of a few hundred spheres is chaotic: rearrangements
+  differ between runs that differ by round-off, so one DEM curve carries a run-to-run
+  scatter that is not inertia (holding the piston before each sample does not remove it).
+  Measured on hydrogel514, nu = 0.5, phi 0.587 -> 0.68, 0.004 m/s: dt changed by 1e-4
+  (relative) moves the stress at phi = 0.68 by 3.7 % (s.d. of 6 runs), the fitted E by
+  +-3 % and the NRMSE between 0.003 and 0.015 -- more than the gamma signal between grid
+  points, which made gamma and E look unidentifiable. Each DEM evaluation is therefore the
+  mean of ``replicas`` runs (default 8; run k > 0 starts from the packing with a seeded
+  ``replica_jitter`` = 1e-6 mean radii perturbation of the positions; each replica is its
+  own cached task), which makes NRMSE(gamma) smooth (8 replicas: 0.018, 0.010, 0.005,
+  0.013, 0.043 at gamma 0.5 ... 1.5 in the case above). The per-nu standard errors of
+  gamma and E come from a paired bootstrap over the replicas (surface refitted per
+  resample, ``bootstrap`` = 200) and weight the linear fits.
+* ``hold_steps`` > 0 switches to a stepwise protocol (sample at each reference height
+  after a hold with the piston at rest).
+
 Then gamma(nu), e_scale(nu) (= E_fit/E) and MPR(nu) are fitted as straight lines with
-standard errors and R^2 (:func:`linear_fit`), stored in ``calibration.json`` (package copy:
+standard errors and R^2 (:func:`linear_fit`; weighted by the per-nu standard errors when
+there are replicas), stored in ``calibration.json`` (package copy:
 ``mcdem/data/calibration.json``, used by :meth:`mcdem.MultiContact.calibrated` and
 ``mcdem compress --model amc --calibrated``).
 
@@ -75,15 +92,25 @@ HYDROGEL_Z0 = 0.1676430125  # initial piston height of the measured packing [m]
 
 # ----------------------------------------------------------------------------- statistics
 
-def linear_fit(x, y) -> dict:
-    """Ordinary least squares y = a x + b with standard errors and R^2.
+def linear_fit(x, y, sigma=None) -> dict:
+    """Least squares y = a x + b with standard errors and R^2.
 
     Returns ``{"slope", "intercept", "slope_se", "intercept_se", "r2", "n"}``; the standard
     errors use the residual variance s^2 = SSR / (n - 2) (NaN for n = 2, where the line
     interpolates), R^2 = 1 - SSR/SST (1 when y is constant and fitted exactly).
+
+    With ``sigma`` (the standard error of each y, all finite and > 0): weighted least
+    squares, weights 1/sigma^2; the covariance (X^T W X)^-1 is scaled by the reduced
+    chi^2 when that exceeds 1 (scatter beyond the stated errors widens the errors, never
+    narrows them), R^2 is the weighted one; ``chi2_red`` is added.
     """
     x, y = np.asarray(x, float), np.asarray(y, float)
     ok = np.isfinite(x) & np.isfinite(y)
+    if sigma is not None:
+        sg = np.array([np.nan if v is None else v for v in sigma], float)
+        ok &= np.isfinite(sg) & (sg > 0)
+        if ok.sum() >= 3 and np.ptp(x[ok]) > 0:
+            return _weighted_linear_fit(x[ok], y[ok], sg[ok])
     x, y = x[ok], y[ok]
     n = x.size
     if n < 2 or np.ptp(x) == 0:
@@ -102,6 +129,23 @@ def linear_fit(x, y) -> dict:
         a_se = b_se = float("nan")
     r2 = 1.0 - ssr / sst if sst > 0 else 1.0
     return {"slope": a, "intercept": b, "slope_se": a_se, "intercept_se": b_se, "r2": r2, "n": n}
+
+
+def _weighted_linear_fit(x, y, sigma) -> dict:
+    w = 1.0 / sigma**2
+    X = np.stack([x, np.ones_like(x)], -1)
+    cov = np.linalg.inv(X.T @ (w[:, None] * X))
+    a, b = cov @ (X.T @ (w * y))
+    res = y - (a * x + b)
+    n = x.size
+    chi2_red = float(np.sum(w * res**2) / (n - 2))
+    cov = cov * max(1.0, chi2_red)
+    ym = float(np.sum(w * y) / np.sum(w))
+    sst = float(np.sum(w * (y - ym) ** 2))
+    r2 = 1.0 - float(np.sum(w * res**2)) / sst if sst > 0 else 1.0
+    return {"slope": float(a), "intercept": float(b), "slope_se": float(math.sqrt(cov[0, 0])),
+            "intercept_se": float(math.sqrt(cov[1, 1])), "r2": r2, "n": int(n),
+            "chi2_red": chi2_red, "weighted": True}
 
 
 def optimal_scale(model, reference) -> float:
@@ -154,7 +198,12 @@ class CalibrationSpec:
     contact_points: str = "lens"
     speed: float = 0.002              # piston speed [m/s]
     steps_per_period: float = 50.0    # dt = hertz_dt(r_min, rho, E, nu, 15 % overlap, this)
-    samples_per_step: int = 4         # DEM samples per reference load step
+    samples_per_step: int = 4         # DEM samples per reference load step (hold_steps = 0)
+    hold_steps: int = 0               # > 0: quasi-static DEM, sampled at the reference heights
+                                      # after a hold of this many steps (piston at rest)
+    replicas: int = 8                 # DEM runs per evaluation (ensemble mean, see module doc)
+    replica_jitter: float = 1e-6      # position perturbation of replicas 1.. [mean radii]
+    bootstrap: int = 200              # resamples of the replicas for the per-nu uncertainty
     settle_steps: int = 2000
     restitution: float = 0.3
     mode: str = "explicit"            # MC force lag of the calibrated models
@@ -178,12 +227,17 @@ class CalibrationSpec:
             raise InputError(f"kernel must be 'sphere' or 'halfspace', got {self.kernel!r}")
         if not (self.speed > 0 and self.steps_per_period > 0):
             raise InputError("speed and steps_per_period must be > 0")
+        if self.replicas < 1 or self.bootstrap < 0:
+            raise InputError(f"replicas must be >= 1 and bootstrap >= 0, got {self.replicas}, "
+                             f"{self.bootstrap}")
+        if not (0.0 < self.replica_jitter < 1e-2):
+            raise InputError(f"replica_jitter must be in (0, 1e-2) mean radii, got {self.replica_jitter}")
 
     @classmethod
     def quick(cls, **kw) -> "CalibrationSpec":
         """The reduced calibration: 2 nu values, 5 load steps, a 4x faster piston, a 3x2 grid."""
         base = dict(poisson=(0.3, 0.5), n_phi=5, phi_end=0.68, speed=0.008, settle_steps=1000,
-                    gamma_grid=(0.7, 1.0, 1.3), mpr_grid=(0.03, 0.1), max_evals=15)
+                    gamma_grid=(0.7, 1.0, 1.3), mpr_grid=(0.03, 0.1), max_evals=15, replicas=4)
         base.update(kw)
         return cls(**base)
 
@@ -332,15 +386,28 @@ def _dem_run(params: dict, packing: dict, phi_grid, cache_file: str, code) -> di
     model = ContactModel(restitution=p["restitution"], friction=0.0, multicontact=mc)
     mat = Material(p["youngs_modulus"] * p["e_scale"], p["poisson"], p["density"])
     heights = np.asarray(packing["heights"], float)
+    x = np.asarray(packing["positions"], float)
+    radii = np.asarray(packing["radii"], float)
+    if p.get("replica"):   # ensemble member k: a seeded sub-micron jitter of the positions
+        rng = np.random.default_rng([int(p["replica"]), 20261214])
+        x = x + p["replica_jitter"] * float(radii.mean()) * rng.standard_normal(x.shape)
     with parallel.num_threads(1):
-        scene = compression_scene(np.asarray(packing["positions"]), np.asarray(packing["radii"]),
+        scene = compression_scene(x, radii,
                                   packing["lengths_xy"], heights[0], mat, model, p["dt"])
-        res = uniaxial_compression(scene, end_height=float(heights[-1]), speed=p["speed"],
-                                   samples=p["samples_per_step"] * (len(heights) - 1),
-                                   settle_steps=p["settle_steps"], model_name=p["model"],
-                                   on_failure="truncate")
-    s = res.at_phi(np.asarray(phi_grid, float))
-    s[0] = res.stress[0]
+        hold = int(p.get("hold_steps", 0))
+        if hold:   # quasi-static: one sample at each reference height, after the hold
+            res = uniaxial_compression(scene, speed=p["speed"], sample_heights=heights[1:],
+                                       hold_steps=hold, settle_steps=p["settle_steps"],
+                                       model_name=p["model"], on_failure="truncate")
+            s = np.full(len(heights), np.nan)
+            s[: res.stress.size] = res.stress
+        else:
+            res = uniaxial_compression(scene, end_height=float(heights[-1]), speed=p["speed"],
+                                       samples=p["samples_per_step"] * (len(heights) - 1),
+                                       settle_steps=p["settle_steps"], model_name=p["model"],
+                                       on_failure="truncate")
+            s = res.at_phi(np.asarray(phi_grid, float))
+            s[0] = res.stress[0]
     out = {"kind": "dem", "params": params, "code": code, "stress": s.tolist(), "phi_raw": res.phi.tolist(),
            "stress_raw": res.stress.tolist(), "max_correction": float(np.max(res.max_correction)),
            "max_overlap": float(np.max(res.max_overlap)), "failure": res.info.get("failure"),
@@ -389,7 +456,19 @@ class Evaluator:
         return None
 
     def submit(self, params: dict, *args):
-        """A future-like object with ``.result()`` (a cached result when there is one)."""
+        """A future-like object with ``.result()`` (a cached result when there is one).
+        A DEM evaluation with ``replicas`` > 1 fans out into one cached task per replica
+        (replica 0 is the unperturbed run) and its result is the ensemble mean."""
+        if params["kind"] == "dem" and params.get("replicas", 1) > 1:
+            base = {k: v for k, v in params.items() if k not in ("replicas", "replica_jitter")}
+            members = [self._submit_one(base, *args)]
+            members += [self._submit_one({**base, "replica": k,
+                                          "replica_jitter": params["replica_jitter"]}, *args)
+                        for k in range(1, params["replicas"])]
+            return _Ensemble(members)
+        return self._submit_one(params, *args)
+
+    def _submit_one(self, params: dict, *args):
         hit = self.lookup(params)
         code = code_hash(_code_kind(params))
         if hit is not None and hit.get("code") != code:
@@ -422,6 +501,32 @@ class _Done:
 
     def result(self):
         return self.value
+
+
+class _Ensemble:
+    """The mean of several DEM replicas: ``stress`` is the per-point mean over the
+    replicas that reached the point, ``stress_replicas`` the members (NaN where one stopped),
+    ``stress_sem`` the standard error of the mean; a failure of any member is reported."""
+
+    def __init__(self, members):
+        self.members = members
+
+    def result(self):
+        rs = [m.result() for m in self.members]
+        S = np.array([r["stress"] for r in rs], float)
+        n = np.sum(np.isfinite(S), axis=0)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            mean = np.where(n > 0, np.nansum(S, axis=0) / np.maximum(n, 1), np.nan)
+            sem = np.where(n > 1, np.nanstd(S, axis=0, ddof=1) / np.sqrt(np.maximum(n, 1)), np.nan) \
+                if len(rs) > 1 else np.full(S.shape[1], np.nan)
+        fails = [r.get("failure") for r in rs if r.get("failure")]
+        return {"kind": "dem", "params": rs[0]["params"], "stress": mean.tolist(),
+                "stress_replicas": S.tolist(), "stress_sem": sem.tolist(),
+                "replicas": len(rs), "failure": fails[0] if fails else None,
+                "failures": len(fails),
+                "max_correction": max(r.get("max_correction", float("nan")) for r in rs),
+                "max_overlap": max(r.get("max_overlap", float("nan")) for r in rs),
+                "wall_time_s": sum(r.get("wall_time_s", 0.0) for r in rs)}
 
 
 # ----------------------------------------------------------------------------- calibration
@@ -475,7 +580,10 @@ def _dem_params(spec: CalibrationSpec, nu: float, sha: str, heights, dt: float, 
             "youngs_modulus": spec.youngs_modulus, "poisson": float(nu), "density": spec.density,
             "dt": float(dt), "speed": spec.speed, "samples_per_step": spec.samples_per_step,
             "settle_steps": spec.settle_steps, "restitution": spec.restitution,
-            "mode": spec.mode if model != "hertz" else None}
+            "mode": spec.mode if model != "hertz" else None,
+            **({"hold_steps": int(spec.hold_steps)} if spec.hold_steps else {}),
+            **({"replicas": int(spec.replicas), "replica_jitter": float(spec.replica_jitter)}
+               if spec.replicas > 1 else {})}
 
 
 def _nrmse(stress, ref) -> tuple[float, int]:
@@ -545,10 +653,13 @@ def _calibrate_nu(spec, nu, ev: Evaluator, ctx: dict, ref: dict, futures: dict) 
         row["failure"][k] = r.get("failure")
     evals = []
 
+    replica_curves = []
+
     def record(r, gamma, mpr):
         s, e = _best_scaled(r["stress"], sref)
         evals.append({"gamma": gamma, "mpr": mpr, "e_scale": s, "nrmse": e,
                       "nrmse_unscaled": _nrmse(r["stress"], sref)[0], "failure": r.get("failure")})
+        replica_curves.append(r.get("stress_replicas"))
         return e
 
     if spec.optimizer == "surface":
@@ -567,6 +678,7 @@ def _calibrate_nu(spec, nu, ev: Evaluator, ctx: dict, ref: dict, futures: dict) 
         cs, *_ = np.linalg.lstsq(A, [e["e_scale"] for e in ok], rcond=None)
         s_opt = float(cs @ [1.0, g_opt, math.log(m_opt)])
         row["surface"] = sinfo
+        row.update(_bootstrap_optimum(spec, evals, replica_curves, sref, nu))
     else:
         from scipy.optimize import minimize
 
@@ -636,6 +748,47 @@ class _Budget(Exception):
     pass
 
 
+def _bootstrap_optimum(spec, evals, replica_curves, sref, nu) -> dict:
+    """Per-nu uncertainty of the response-surface optimum: the replicas of every grid point
+    are resampled with replacement (paired: replica k of every grid point started from the
+    same perturbed packing), the ensemble means, their optimal E scales and NRMSE, the
+    surface and its optimum are recomputed; the standard deviations over ``spec.bootstrap``
+    resamples are the standard errors of gamma, e_scale (and log MPR)."""
+    ok = [k for k, e in enumerate(evals) if np.isfinite(e["nrmse"]) and replica_curves[k] is not None]
+    if spec.bootstrap < 2 or len(ok) < 3:
+        return {"gamma_se": None, "e_scale_se": None, "mpr_log_se": None, "bootstrap": 0}
+    S = [np.asarray(replica_curves[k], float) for k in ok]
+    m = S[0].shape[0]
+    g = np.array([evals[k]["gamma"] for k in ok])
+    lm = np.log([evals[k]["mpr"] for k in ok])
+    rng = np.random.default_rng([int(round(1000 * nu)), 7])
+    A = np.stack([np.ones(len(ok)), g, lm], -1)
+    out = []
+    for _ in range(spec.bootstrap):
+        idx = rng.integers(0, m, m)
+        sc, y = [], []
+        for Sk in S:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)
+                mean = np.nanmean(Sk[idx], axis=0)
+            s_, e_ = _best_scaled(mean, sref)
+            sc.append(s_)
+            y.append(e_ ** 2)
+        y = np.asarray(y)
+        if not np.all(np.isfinite(y)):
+            continue
+        gb, mb, _ = _quadratic_surface(g, np.exp(lm), y, spec.gamma_bounds, spec.mpr_bounds)
+        cs, *_ = np.linalg.lstsq(A, np.asarray(sc), rcond=None)
+        out.append((gb, float(cs @ [1.0, gb, math.log(mb)]), math.log(mb)))
+    if len(out) < 2:
+        return {"gamma_se": None, "e_scale_se": None, "mpr_log_se": None, "bootstrap": len(out)}
+    o = np.asarray(out)
+    sd = o.std(axis=0, ddof=1)
+    return {"gamma_se": float(sd[0]), "e_scale_se": float(sd[1]), "mpr_log_se": float(sd[2]),
+            "bootstrap": len(out),
+            "gamma_boot_range": [float(np.percentile(o[:, 0], 5)), float(np.percentile(o[:, 0], 95))]}
+
+
 def _git_commit() -> str | None:
     try:
         return subprocess.run(["git", "rev-parse", "HEAD"], cwd=Path(__file__).parent,
@@ -674,7 +827,7 @@ def run_calibration(spec: CalibrationSpec, out: str | Path, scheduler: str | Non
     ctx = {"heights": pk["heights"], "sha": pk["sha"], "phi": pk["phi"],
            "dt": {nu: _dem_dt(spec, pk["radii"], nu) for nu in nus}}
     n_grid = len(spec.gamma_grid) * len(spec.mpr_grid) if spec.optimizer == "surface" else spec.max_evals
-    total = len(nus) * (1 + 3 + n_grid + 2)
+    total = len(nus) * (1 + (3 + n_grid + 2) * spec.replicas)
     bar = None
     if progress:
         from tqdm.auto import tqdm
@@ -705,8 +858,10 @@ def run_calibration(spec: CalibrationSpec, out: str | Path, scheduler: str | Non
             cluster.close()
     fits = {}
     if len(nus) >= 2:
-        fits = {"gamma_fit": linear_fit(nus, [r["gamma"] for r in rows]),
-                "E_fit": linear_fit(nus, [r["e_scale"] for r in rows]),
+        fits = {"gamma_fit": linear_fit(nus, [r["gamma"] for r in rows],
+                                        [r.get("gamma_se") for r in rows] if spec.replicas > 1 else None),
+                "E_fit": linear_fit(nus, [r["e_scale"] for r in rows],
+                                    [r.get("e_scale_se") for r in rows] if spec.replicas > 1 else None),
                 "mpr_fit": linear_fit(nus, [r["mpr"] for r in rows])}
     wall = time.perf_counter() - t0
     ref_wall = sum(r.get("wall_time_s", 0.0) for r in ref_res.values())
@@ -802,18 +957,20 @@ def table_rows(result: dict) -> list[dict]:
     return [{"poisson": r["poisson"], **{f"nrmse_{k}": r["nrmse"].get(k)
                                          for k in ("hertz", "mc", "amc", "amc_calibrated")},
              "gamma": r["gamma"], "e_scale": r["e_scale"], "mpr": r["mpr"],
+             "gamma_se": r.get("gamma_se"), "e_scale_se": r.get("e_scale_se"),
              "n_evaluations": r["n_evaluations"], "points": r["n_points"].get("mc")}
             for r in result["per_nu"]]
 
 
 def format_table(result: dict) -> str:
     f = lambda v, w=8, p=4: f"{v:{w}.{p}f}" if v is not None else f"{'-':>{w}}"  # noqa: E731
-    lines = [f"{'nu':>5} {'Hertz':>8} {'MC':>8} {'AMC':>8} {'AMC cal':>8} {'gamma':>7} "
-             f"{'E/E0':>7} {'MPR':>7} {'evals':>5}  (NRMSE; MC over its points)"]
+    lines = [f"{'nu':>5} {'Hertz':>8} {'MC':>8} {'AMC':>8} {'AMC cal':>8} {'gamma':>7} {'+-':>6} "
+             f"{'E/E0':>7} {'+-':>6} {'MPR':>7} {'evals':>5}  (NRMSE; MC over its points)"]
     for t, r in zip(table_rows(result), result["per_nu"]):
         lines.append(f"{t['poisson']:5.3f} {f(t['nrmse_hertz'])} {f(t['nrmse_mc'])} "
                      f"{f(t['nrmse_amc'])} {f(t['nrmse_amc_calibrated'])} {f(t['gamma'], 7, 3)} "
-                     f"{f(t['e_scale'], 7, 3)} {f(t['mpr'], 7, 3)} {t['n_evaluations']:5d}  "
+                     f"{f(t['gamma_se'], 6, 3)} {f(t['e_scale'], 7, 3)} {f(t['e_scale_se'], 6, 3)} "
+                     f"{f(t['mpr'], 7, 3)} {t['n_evaluations']:5d}  "
                      f"{t['points']}/{len(r['phi'])}" + (" MC stopped" if r["failure"].get("mc") else ""))
     for name in ("gamma_fit", "E_fit", "mpr_fit"):
         if name in result:
@@ -907,6 +1064,12 @@ def add_parser(sub) -> None:
     p.add_argument("--steps-per-period", type=float, default=None,
                    help="DEM dt: steps per period of a contact at 15%% overlap (default 50)")
     p.add_argument("--mode", choices=("explicit", "implicit"), default="explicit")
+    p.add_argument("--replicas", type=int, default=None,
+                   help="DEM runs per evaluation, averaged (default 8, --quick 4; 1 = single run)")
+    p.add_argument("--hold-steps", type=int, default=None,
+                   help="quasi-static DEM: sample at the reference heights after a hold of N steps")
+    p.add_argument("--bootstrap", type=int, default=None,
+                   help="replica resamples for the per-nu uncertainty (default 200)")
     p.add_argument("--optimizer", choices=("surface", "scipy"), default=None)
     p.add_argument("--gamma-grid", default=None, help="comma-separated gamma values (surface)")
     p.add_argument("--mpr-grid", default=None, help="comma-separated MPR values (surface)")
@@ -934,7 +1097,7 @@ def spec_from_args(args) -> CalibrationSpec:
         if getattr(args, name):
             kw[name] = _floats(getattr(args, name))
     for name in ("packing", "packing_path", "phi_end", "n_phi", "speed", "steps_per_period",
-                 "optimizer"):
+                 "optimizer", "replicas", "hold_steps", "bootstrap"):
         if getattr(args, name) is not None:
             kw[name] = getattr(args, name)
     return CalibrationSpec.quick(**kw) if args.quick else CalibrationSpec(**kw)

@@ -162,7 +162,8 @@ def uniaxial_compression(scene: CompressionScene, end_phi: float | None = None,
                          progress: bool = False, model_name: str = "",
                          checkpoint: str | Path | None = None,
                          on_failure: str = "raise", resume: bool = False,
-                         max_increments: int | None = None) -> CompressionResult:
+                         max_increments: int | None = None,
+                         sample_heights=None) -> CompressionResult:
     """Move the piston down at ``speed`` [m/s] from its current height to ``end_height``
     (or the height of ``end_phi``), sampling ``samples`` points evenly in height. After each
     increment the piston is optionally held for ``hold_steps`` (relaxation; the sample is
@@ -178,11 +179,24 @@ def uniaxial_compression(scene: CompressionScene, end_phi: float | None = None,
     again with ``resume=True`` and the same scene set-up and arguments continues from there,
     bit-identically. ``max_increments`` ends this call after that many increments (a
     batch-job time slice); the result then has ``info["complete"] = False``.
+
+    ``sample_heights``: explicit piston heights of the samples (strictly decreasing, below
+    the start height; the last one is the end height, ``end_phi``/``end_height``/``samples``
+    are then not used). Each increment runs ``ceil(dh / (speed dt))`` steps at the speed
+    that lands exactly on its height (the quasi-static protocol of the calibration: sample
+    at the reference solver's load steps, after a ``hold_steps`` relaxation each).
     """
     if on_failure not in ("raise", "truncate"):
         raise InputError(f"on_failure must be 'raise' or 'truncate', got {on_failure!r}")
     sim = scene.sim
     h0 = scene.height
+    if sample_heights is not None:
+        hs = np.asarray(sample_heights, dtype=float).reshape(-1)
+        if hs.size == 0 or not np.all(np.isfinite(hs)) or np.any(np.diff(hs) >= 0) \
+                or not (0 < hs[-1]) or not (hs[0] < h0):
+            raise InputError(f"uniaxial_compression: sample_heights must be finite, strictly "
+                             f"decreasing, in (0, {h0:.6g}) m; got {hs.tolist()}")
+        end_height, samples = float(hs[-1]), int(hs.size)
     if end_height is None:
         if end_phi is None:
             raise InputError("uniaxial_compression: give end_phi or end_height")
@@ -196,11 +210,19 @@ def uniaxial_compression(scene: CompressionScene, end_phi: float | None = None,
         raise InputError("uniaxial_compression: samples must be >= 1")
     t0 = time.perf_counter()
     stroke = h0 - end_height
-    total_steps = int(math.ceil(stroke / (speed * sim.dt)))
-    per_sample = max(1, total_steps // samples)
+    if sample_heights is None:
+        total_steps = int(math.ceil(stroke / (speed * sim.dt)))
+        per_sample = max(1, total_steps // samples)
+        cum = None
+    else:
+        dh = -np.diff(np.concatenate([[h0], hs]))
+        cum = np.cumsum(np.maximum(1, np.ceil(dh / (speed * sim.dt)).astype(np.int64)))
+        total_steps = int(cum[-1])
     plan = {"h0": h0, "end_height": end_height, "speed": speed, "samples": samples,
             "hold_steps": int(hold_steps), "settle_steps": int(settle_steps), "dt": sim.dt,
             "n": sim.state.n, "total_steps": total_steps}
+    if sample_heights is not None:
+        plan["sample_heights"] = hs.tolist()
     progress_file = None if checkpoint is None else Path(str(checkpoint) + ".progress.json")
     wall_before = 0.0
     if resume and progress_file is not None and progress_file.exists() and Path(checkpoint).exists():
@@ -235,9 +257,13 @@ def uniaxial_compression(scene: CompressionScene, end_phi: float | None = None,
         if max_increments is not None and increments >= max_increments:
             break
         increments += 1
-        k = min(per_sample, total_steps - done)
-        # exact end height: the last increment's speed is adjusted, never overshoots
-        h_target = h0 - stroke * (done + k) / total_steps
+        if cum is None:
+            k = min(per_sample, total_steps - done)
+            # exact end height: the last increment's speed is adjusted, never overshoots
+            h_target = h0 - stroke * (done + k) / total_steps
+        else:
+            i = int(np.searchsorted(cum, done, side="right"))
+            k, h_target = int(cum[i] - done), float(hs[i])
         v = (scene.height - h_target) / (k * sim.dt)
         sim.set_wall_velocity(scene.piston, (0.0, 0.0, -v))
         try:

@@ -126,3 +126,25 @@ def test_results_of_other_code_versions_are_counted_and_recomputable(tiny, tmp_p
     res = calibrate.run_calibration(spec, tmp_path, scheduler="inline", progress=False, plots=False,
                                     recompute_stale=True)
     assert res["provenance"]["evaluations_computed"] == 1 and res["provenance"]["evaluations_stale"] == 0
+
+
+def test_replicas_are_distinct_runs_and_give_an_uncertainty(tiny):
+    """Each DEM evaluation is an ensemble (quick: 4 replicas from jittered positions): the
+    members differ (the compression is chaotic at the 1e-6 r jitter), the curve is their mean,
+    and the bootstrap gives a finite per-nu standard error that enters the weighted fits."""
+    spec, out, res = tiny
+    assert spec.replicas == 4
+    files = list((out / "cache" / "dem").glob("*.json"))
+    runs = [json.loads(f.read_text()) for f in files]
+    members = [r for r in runs if r["params"].get("replica")]
+    assert len(members) == 3 * (len(runs) // 4)
+    by_key = {}
+    for r in runs:
+        key = json.dumps({k: v for k, v in r["params"].items() if k not in ("replica", "replica_jitter")},
+                         sort_keys=True)
+        by_key.setdefault(key, []).append(np.asarray(r["stress"], float))
+    assert all(len(v) == 4 for v in by_key.values())
+    assert any(not np.array_equal(v[0], v[1]) for v in by_key.values())
+    for row in res["per_nu"]:
+        assert row["gamma_se"] is not None and row["gamma_se"] >= 0
+        assert row["e_scale_se"] is not None and row["e_scale_se"] >= 0

@@ -47,3 +47,22 @@ def test_optimal_scale_is_least_squares():
 def test_stable_hash_ignores_key_order_and_sees_values():
     assert stable_hash({"a": 1.0, "b": [1, 2]}) == stable_hash({"b": [1, 2], "a": 1.0})
     assert stable_hash({"a": 0.1}) != stable_hash({"a": 0.1000000001})
+
+
+def test_weighted_linear_fit_matches_polyfit_and_widens_with_scatter():
+    x = np.array([0.3, 0.35, 0.4, 0.45, 0.49, 0.5])
+    sig = np.array([0.01, 0.02, 0.01, 0.05, 0.02, 0.01])
+    rng = np.random.default_rng(5)
+    y = 0.4 + 1.1 * x + rng.normal(0, 1, x.size) * sig
+    f = linear_fit(x, y, sig)
+    coef, cov = np.polyfit(x, y, 1, w=1 / sig, cov="unscaled")
+    assert (f["slope"], f["intercept"]) == pytest.approx(tuple(coef), rel=1e-10)
+    scale = max(1.0, f["chi2_red"])
+    assert f["slope_se"] == pytest.approx(np.sqrt(cov[0, 0] * scale), rel=1e-8)
+    assert f["intercept_se"] == pytest.approx(np.sqrt(cov[1, 1] * scale), rel=1e-8)
+    # ten times the scatter at the same stated errors: chi2 grows, so do the errors
+    g = linear_fit(x, 0.4 + 1.1 * x + 10 * (y - 0.4 - 1.1 * x), sig)
+    assert g["chi2_red"] > 1 and g["slope_se"] > f["slope_se"]
+    # a missing error (None/NaN) drops that point from the weighted fit
+    h = linear_fit(x, y, [None, *sig[1:]])
+    assert h["n"] == 5

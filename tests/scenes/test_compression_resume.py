@@ -34,3 +34,25 @@ def test_resume_is_bit_identical(tmp_path):
     sc, _ = _scene()
     with pytest.raises(InputError, match="different compression"):
         uniaxial_compression(sc, end_height=0.9 * h0, checkpoint=ck, resume=True, **kw)
+
+
+def test_sample_heights_are_hit_exactly_and_resume(tmp_path):
+    """Explicit sample heights (the calibration's quasi-static protocol): the piston stands at
+    each height when the sample is taken (after the hold); resume works on that plan too."""
+    sc, h0 = _scene()
+    hs = h0 * np.array([0.99, 0.975, 0.95])
+    kw = dict(speed=0.01, sample_heights=hs, hold_steps=50, settle_steps=100)
+    full = uniaxial_compression(sc, **kw)
+    assert full.info["complete"] is True and full.phi.size == 4
+    vol = sc.particle_volume
+    assert np.allclose(vol / (sc.area * full.phi[1:]), hs, rtol=1e-12)
+    ck = tmp_path / "ck.h5"
+    sc, _ = _scene()
+    uniaxial_compression(sc, checkpoint=ck, max_increments=1, **kw)
+    sc, _ = _scene()
+    rest = uniaxial_compression(sc, checkpoint=ck, resume=True, **kw)
+    assert np.array_equal(rest.stress, full.stress)
+    for bad in ([0.9 * h0, 0.95 * h0], [1.01 * h0], []):
+        sc, _ = _scene()
+        with pytest.raises(InputError, match="sample_heights"):
+            uniaxial_compression(sc, speed=0.01, sample_heights=bad)
