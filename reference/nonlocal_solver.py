@@ -55,6 +55,16 @@ Convergence (per load step): ``max|R_x| <= rtol * F_ref`` and ``max|R_F| <= rtol
 ``F_ref = max(max_c F_c, atol_force)``; ``rtol = 1e-8`` by default, ``atol_force =
 1e-12 E l^2``.
 
+Globalisation policy (measured on hydrogel514, plain Hertz: the near-jamming packing makes
+Newton steps dominated by soft modes -- particles with four contacts, one of them nearly
+open -- up to 100 radii long, so continuation steps stall under the line search and need
+FIRE): a Newton phase that does not cut the residual 10x within ``newton_budget``
+iterations, or needs more than ``lm_rungs`` shift increases in one iteration, hands over
+to FIRE at once, and while solves keep needing FIRE the next one relaxes first
+(``fire_first = "auto"``; every fourth solve tries Newton alone again). FIRE starts from
+the same predictor either way, so the equilibrium reached is the same; the saving is the
+failed Newton phase (hydrogel514, 3 steps: 70 -> 21 LU factorisations).
+
 Load steps are solved from the previous equilibrium (continuation: affine predictor of
 the positions, previous forces).  A step that fails is bisected (``max_bisections``).
 When even the smallest increment fails -- no solution of the fixed point, divergence,
@@ -148,6 +158,10 @@ class SolverOptions:
     fire_max_steps: int = 20000
     fire_sweeps: int = 2
     fire_rtol: float = 1e-3  # first FIRE pass stops at this relative residual, then Newton
+    fire_first: str = "auto"  # "auto": FIRE before Newton when the previous solve needed it;
+    #                           "always" / "never"
+    newton_budget: int = 5  # Newton iterations allowed to cut the residual 10x (else FIRE)
+    lm_rungs: int = 2  # Levenberg-Marquardt shift increases per Newton iteration (else FIRE)
     ordering: str = "MMD_AT_PLUS_A"  # SuperLU column ordering of the 3N x 3N Schur complement
     mu_jump: float = 1e-4  # first LM shift after a failed step, x median |diag| of the Schur complement
     refactor_gmres: int = 12  # refresh the (reused) LU when GMRES needs more iterations
@@ -410,6 +424,11 @@ class NonlocalSolver:
         self.n = n
         self._lu_cache = None  # (SuperLU of the shifted Schur complement, shift), reused
         self._refactor = True
+        self._fire_next = False  # options.fire_first == "auto": relax before the next Newton
+        self._fire_count = 0  # consecutive solves that needed FIRE
+        if self.options.fire_first not in ("auto", "always", "never"):
+            raise ValueError(f"options.fire_first must be 'auto', 'always' or 'never', got "
+                             f"{self.options.fire_first!r}")
         self.stats = dict(factorizations=0, gmres=0, nnz_S=0, nnz_LU=0)
 
     # -- residual --------------------------------------------------------------------
@@ -553,6 +572,9 @@ class NonlocalSolver:
             if rn <= tol_of(g):
                 return z, R, g, it, gm_total
             hist.append(rn)
+            if it >= o.newton_budget and rn > 0.1 * hist[0] and rn > 0.5 * hist[-o.newton_budget]:
+                raise _StepFailed(f"slow Newton iteration (residual not 10x smaller after "
+                                  f"{o.newton_budget} iterations)", (C, best[1], best[2]))
             if it >= 10 and rn > 0.5 * hist[-9]:
                 raise _StepFailed("stagnation of the Newton iteration", (C, best[1], best[2]))
             if it >= o.max_newton:
@@ -576,7 +598,8 @@ class NonlocalSolver:
             S0 = None
             phi0 = 0.5 * float(R @ R)
             accepted = False
-            while mu <= o.mu_max:
+            rungs = 0
+            while mu <= o.mu_max and rungs <= o.lm_rungs:
                 cache = self._lu_cache
                 fresh = self._refactor or cache is None or abs(cache[1] - mu) > 1e-3 * cache[2]
                 if fresh:
@@ -651,6 +674,7 @@ class NonlocalSolver:
                     S0 = self._schur(blocks)
                     kscale = float(np.median(np.abs(S0.diagonal()))) if n else 1.0
                 mu = max(mu * 100.0, o.mu_jump * kscale)
+                rungs += 1
             if not accepted:
                 raise _StepFailed("stagnation: no descent step even with the largest "
                                   "Levenberg-Marquardt shift (no equilibrium nearby)", (C, best[1], best[2]))
@@ -673,6 +697,11 @@ class NonlocalSolver:
         prev = forces_guess
         its = gms = fire_steps = 0
         relaxed = 0
+        if o.fire_first == "always" or (o.fire_first == "auto" and self._fire_next):
+            # the previous solve needed the relaxation: do it first (a failed Newton phase
+            # costs several factorisations; after FIRE to fire_rtol Newton converges in 2-3)
+            relaxed = 1
+            x, prev, fire_steps = self._fire(x, box, prev, step, o.fire_rtol)
         for _rebuild in range(o.max_list_rebuilds + 2):
             C = _Contacts(self, x, box)
             F0 = self._guess_forces(C, x, prev)
@@ -705,6 +734,10 @@ class NonlocalSolver:
             prev = (C.pairs, g["F"])
         else:
             raise self._lost(step, box, C, R, "contact list did not settle")
+        # "auto": relax first while the solves need FIRE; every 4th solve tries Newton alone
+        # again (a stiffer, jammed state often does not need the relaxation)
+        self._fire_count = self._fire_count + 1 if fire_steps > 0 else 0
+        self._fire_next = fire_steps > 0 and self._fire_count % 4 != 0
         return replace(self._state(C, g, box, its, float(np.abs(R).max(initial=0.0)), gms),
                        fire_steps=fire_steps)
 
