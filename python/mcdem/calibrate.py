@@ -503,6 +503,11 @@ class _Done:
         return self.value
 
 
+def _nanmax(values):
+    v = [float(x) for x in values if x is not None and math.isfinite(float(x))]
+    return max(v) if v else float("nan")
+
+
 class _Ensemble:
     """The mean of several DEM replicas: ``stress`` is the per-point mean over the
     replicas that reached the point, ``stress_replicas`` the members (NaN where one stopped),
@@ -524,8 +529,8 @@ class _Ensemble:
                 "stress_replicas": S.tolist(), "stress_sem": sem.tolist(),
                 "replicas": len(rs), "failure": fails[0] if fails else None,
                 "failures": len(fails),
-                "max_correction": max(r.get("max_correction", float("nan")) for r in rs),
-                "max_overlap": max(r.get("max_overlap", float("nan")) for r in rs),
+                "max_correction": _nanmax(r.get("max_correction") for r in rs),
+                "max_overlap": _nanmax(r.get("max_overlap") for r in rs),
                 "wall_time_s": sum(r.get("wall_time_s", 0.0) for r in rs)}
 
 
