@@ -157,6 +157,7 @@ class SolverOptions:
     max_list_rebuilds: int = 4
     fire_max_steps: int = 20000
     fire_sweeps: int = 2
+    fire_kernel_refresh: int = 10  # FIRE reuses the kernel values for this many steps
     fire_rtol: float = 1e-3  # first FIRE pass stops at this relative residual, then Newton
     fire_first: str = "auto"  # "auto": FIRE before Newton when the previous solve needed it;
     #                           "always" / "never"
@@ -755,6 +756,7 @@ class NonlocalSolver:
         C = _Contacts(self, x, box)
         F = self._guess_forces(C, x, prev)
         x_list = x.copy()
+        kv_list = None
         dt = None
         alpha, n_pos = 0.1, 0
         for k in range(o.fire_max_steps):
@@ -764,7 +766,10 @@ class NonlocalSolver:
                 F = self._guess_forces(Cn, xp, (C.pairs, F))
                 C, x_list = Cn, xp.copy()
             delta, nrm, dist, wdist = C.geometry(self, xp)
-            kv = C.kernel_values(self, delta, nrm, wdist)
+            # the kernel depends on the geometry only through the contact directions, which
+            # move little in a few relaxation steps; Newton, which follows, uses exact values
+            if C is not kv_list or k % o.fire_kernel_refresh == 0:
+                kv, kv_list = C.kernel_values(self, delta, nrm, wdist), C
             for _ in range(o.fire_sweeps):
                 deff = delta + C.w(kv, F)
                 F = C.khertz * np.maximum(deff, 0.0) ** 1.5

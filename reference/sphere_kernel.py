@@ -55,6 +55,15 @@ class SphereKernel:
         self.theta_grid, self.nu_grid = t["theta"], t["nu"]
         self._smooth_nu = CubicSpline(self.nu_grid, t["smooth"], axis=0)
         self._clog_nu = CubicSpline(self.nu_grid, t["c_log"])
+        self._per_nu = {}  # nu -> (spline in theta, c_log, smooth(0)): built once per value
+
+    def _at_nu(self, v):
+        hit = self._per_nu.get(v)
+        if hit is None:
+            sm = self._smooth_nu(v)
+            hit = (CubicSpline(self.theta_grid, sm), float(self._clog_nu(v)), float(sm[0]))
+            self._per_nu[v] = hit
+        return hit
 
     def __repr__(self):
         return f"SphereKernel(gamma={self.gamma!r})"
@@ -74,8 +83,8 @@ class SphereKernel:
         out = np.empty(theta.size)
         for v in np.unique(nu):
             sel = nu == v
-            sm = CubicSpline(self.theta_grid, self._smooth_nu(v))(theta[sel])
-            out[sel] = sm + self._clog_nu(v) * np.log(np.sin(0.5 * theta[sel]))
+            spline, clog, _ = self._at_nu(float(v))
+            out[sel] = spline(theta[sel]) + clog * np.log(np.sin(0.5 * theta[sel]))
         return out
 
     def dimensionless(self, theta, poisson_ratio):
@@ -105,7 +114,8 @@ class SphereKernel:
                                        np.asarray(youngs_modulus, dtype=float),
                                        np.asarray(poisson_ratio, dtype=float))
         nu = self._nu(nu, R.size)
-        out = np.array([self._smooth_nu(v)[0] for v in nu])
+        uniq, inv = np.unique(nu, return_inverse=True)
+        out = np.array([self._at_nu(float(v))[2] for v in uniq])[inv.reshape(-1)]
         if contact_radius is not None:
             a = np.broadcast_to(np.asarray(contact_radius, dtype=float), R.shape)
             out = out + self._clog_nu(nu) * np.log(a / (2.0 * R))
