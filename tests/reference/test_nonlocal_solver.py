@@ -182,3 +182,28 @@ def test_hydrogel514_compression_halfspace():
     r = compress_hydrogel514(n_steps=4, end_height=0.1600, on_lost="raise")
     assert r.converged.all()
     assert np.all(np.diff(r.stress) > 0)
+
+
+@hydro
+def test_fire_first_policy_reaches_the_same_equilibrium_with_fewer_factorisations():
+    """The measured packing near jamming: Newton alone stalls on soft modes and hands over to
+    FIRE. ``fire_first="auto"`` (relax first while steps need it, Newton budget) starts FIRE
+    from the same predictor, so it reaches the same equilibrium, with fewer LU factorisations
+    than a long Newton phase (``never`` with the old, generous budget)."""
+    from mcdem.reference.nonlocal_solver import SolverOptions
+    from mcdem.reference.packing import load_hydrogel514
+
+    pos, rad, box = load_hydrogel514()
+    boxes = [box, box.with_top(box.upper[2] - 4e-4), box.with_top(box.upper[2] - 8e-4)]
+    runs = {}
+    for name, opt in (("auto", SolverOptions()),
+                      ("never", SolverOptions(fire_first="never", newton_budget=60, lm_rungs=99))):
+        s = NonlocalSolver(rad, 23.3e3, 0.5, None, options=opt)
+        states, lost = s.solve_path(pos, boxes)
+        assert lost is None and all(st.residual <= 1e-7 for st in states)
+        runs[name] = (np.array([st.wall_forces[5] for st in states]), s.stats["factorizations"],
+                      [st.fire_steps for st in states])
+    (fa, na, fira), (fn, nn, firn) = runs["auto"], runs["never"]
+    assert min(fira) > 0 and min(firn) > 0          # this packing needs the relaxation
+    np.testing.assert_allclose(fa, fn, rtol=1e-6)    # same equilibrium (same FIRE start)
+    assert na < nn
