@@ -721,6 +721,7 @@ def _calibrate_nu(spec, nu, ev: Evaluator, ctx: dict, ref: dict, futures: dict) 
         r = f.result()
         tried.append({"candidate": name, "gamma": g, "mpr": m, "e_scale": s,
                       "nrmse": _nrmse(r["stress"], sref)[0], "stress": r["stress"],
+                      "stress_sem": r.get("stress_sem"),
                       "failure": r.get("failure"), "max_correction": r.get("max_correction")})
     tried.append({"candidate": "default", "gamma": spec.gamma0, "mpr": spec.mpr0, "e_scale": 1.0,
                   "nrmse": row["nrmse"]["amc"], "stress": base["amc"]["stress"],
@@ -738,9 +739,15 @@ def _calibrate_nu(spec, nu, ev: Evaluator, ctx: dict, ref: dict, futures: dict) 
     row["mpr_fitted"] = win["mpr"]
     mpr = win["mpr"] if row["mpr_active"] else max(win["mpr"], spec.mpr0)
     row.update(gamma=win["gamma"], mpr=mpr, e_scale=win["e_scale"], chosen=win["candidate"],
-               candidates=[{k: v for k, v in t.items() if k != "stress"} for t in tried],
+               candidates=[{k: v for k, v in t.items() if k not in ("stress", "stress_sem")}
+                           for t in tried],
                evaluations=evals, n_evaluations=len(evals) + len(cands))
     row["curves"]["amc_calibrated"] = win["stress"]
+    # noise floor: RMS standard error of the calibrated ensemble mean over the reference range
+    sem = np.asarray(win.get("stress_sem") or [np.nan], float)
+    rng_ref = float(np.nanmax(sref) - np.nanmin(sref))
+    row["nrmse_floor"] = float(np.sqrt(np.nanmean(sem**2)) / rng_ref) \
+        if np.any(np.isfinite(sem)) and rng_ref > 0 else None
     row["nrmse"]["amc_calibrated"] = win["nrmse"]
     row["n_points"]["amc_calibrated"] = _nrmse(win["stress"], sref)[1]
     row["failure"]["amc_calibrated"] = win["failure"]
@@ -963,17 +970,19 @@ def table_rows(result: dict) -> list[dict]:
                                          for k in ("hertz", "mc", "amc", "amc_calibrated")},
              "gamma": r["gamma"], "e_scale": r["e_scale"], "mpr": r["mpr"],
              "gamma_se": r.get("gamma_se"), "e_scale_se": r.get("e_scale_se"),
+             "nrmse_floor": r.get("nrmse_floor"),
              "n_evaluations": r["n_evaluations"], "points": r["n_points"].get("mc")}
             for r in result["per_nu"]]
 
 
 def format_table(result: dict) -> str:
     f = lambda v, w=8, p=4: f"{v:{w}.{p}f}" if v is not None else f"{'-':>{w}}"  # noqa: E731
-    lines = [f"{'nu':>5} {'Hertz':>8} {'MC':>8} {'AMC':>8} {'AMC cal':>8} {'gamma':>7} {'+-':>6} "
+    lines = [f"{'nu':>5} {'Hertz':>8} {'MC':>8} {'AMC':>8} {'AMC cal':>8} {'floor':>7} {'gamma':>7} {'+-':>6} "
              f"{'E/E0':>7} {'+-':>6} {'MPR':>7} {'evals':>5}  (NRMSE; MC over its points)"]
     for t, r in zip(table_rows(result), result["per_nu"]):
         lines.append(f"{t['poisson']:5.3f} {f(t['nrmse_hertz'])} {f(t['nrmse_mc'])} "
-                     f"{f(t['nrmse_amc'])} {f(t['nrmse_amc_calibrated'])} {f(t['gamma'], 7, 3)} "
+                     f"{f(t['nrmse_amc'])} {f(t['nrmse_amc_calibrated'])} {f(t['nrmse_floor'], 7)} "
+                     f"{f(t['gamma'], 7, 3)} "
                      f"{f(t['gamma_se'], 6, 3)} {f(t['e_scale'], 7, 3)} {f(t['e_scale_se'], 6, 3)} "
                      f"{f(t['mpr'], 7, 3)} {t['n_evaluations']:5d}  "
                      f"{t['points']}/{len(r['phi'])}" + (" MC stopped" if r["failure"].get("mc") else ""))
@@ -1004,6 +1013,8 @@ def make_plots(result: dict, out: Path) -> list[Path]:
     for k, lab in names:
         ax.plot(nus, [r["nrmse"].get(k) if r["nrmse"].get(k) is not None else np.nan for r in rows],
                 "o-", label=lab)
+    ax.plot(nus, [r.get("nrmse_floor") if r.get("nrmse_floor") is not None else np.nan
+                  for r in rows], "k:", label="s.e. of the ensemble mean (noise floor)")
     ax.set_xlabel(r"Poisson ratio $\nu$")
     ax.set_ylabel("NRMSE vs nonlocal reference")
     ax.set_yscale("log")
@@ -1037,7 +1048,10 @@ def make_plots(result: dict, out: Path) -> list[Path]:
         for ax, key, fit, lab in ((axs[0], "gamma", "gamma_fit", r"$\gamma$"),
                                   (axs[1], "e_scale", "E_fit", r"$E_{fit}/E$")):
             q = result[fit]
-            ax.plot(nus, [r[key] for r in rows], "o", label="fitted per $\\nu$")
+            err = [r.get(f"{key}_se") for r in rows]
+            err = np.array([np.nan if e is None else e for e in err], float)
+            ax.errorbar(nus, [r[key] for r in rows], yerr=np.where(np.isfinite(err), err, 0.0),
+                        fmt="o", capsize=3, label="fitted per $\\nu$ (bootstrap s.e.)")
             ax.plot(xx, q["slope"] * xx + q["intercept"], "-",
                     label=f"{q['slope']:.3g}$\\nu$ + {q['intercept']:.3g}, $R^2$ = {_fmt(q['r2'])}")
             ax.set_xlabel(r"$\nu$")
