@@ -8,12 +8,25 @@ Modes (each platen moves ``d`` towards the centre):
   r >= 0, z >= 0 with the symmetry plane z = 0 (u_z = 0) and the axis (u_r = 0).
 * ``"die"``: as ``"simple"`` plus a rigid frictionless lateral cylinder r = 1 that
   touches the undeformed equator (radial gap 1 - r - u_r >= 0).  Axisymmetric.
-* ``"hydrostatic"``: six platens x, y, z = +-(1 - d).  3D octant x, y, z >= 0 with
-  three symmetry planes (u_i = 0 on x_i = 0) -- the model is exact, cubic symmetry is
-  not imposed further.  STATUS: implemented but not yet verified -- the condensed
-  compliance needs one 3D back-substitution per contact candidate (L=0: 29,084 dofs,
-  1,068 candidates) and did not finish within the session on a loaded 2-core box;
-  no test covers it and its default refinement is not yet calibrated.
+* ``"hydrostatic"``: six platens x, y, z = +-(1 - d).  The problem (ball, loads,
+  linear elasticity, frictionless unilateral contact: a strictly convex minimisation
+  with a unique solution) is invariant under the 48 symmetries of the cube, so its
+  solution is too, and only the 1/48 wedge x >= y >= z >= 0 of the ball is modelled
+  (``mesh.graded_ball_wedge``; it holds one pole, e_x).  Mirror conditions u.m = 0 on
+  its planes z = 0, y = z and x = y: the displacement of a node on one plane is kept
+  in a local orthonormal tangential basis (2 dofs, 1 on the line where two planes meet,
+  0 at the origin), u = T u_red, K_red = T^T K T (pressure dofs untouched).  The
+  platen x = 1 - d touches the 8 wedges around e_x, so its force is 8 x the wedge's
+  reaction.  Checked against the octant cell (three contacts, coordinate planes, 4
+  octants per platen; ``_Model(..., cell="octant")``): at level 0, nu = 0.3,
+  d = 0.01, 0.02, 0.05, 0.1 the two agree to 0.05, 0.38, 0.27, 0.04 % (different
+  meshes), the wedge with 5,002 dofs / 147 candidates (4 s) instead of 27,521 / 1,068
+  (30-120 s).  Candidates stay inside rho < 0.68 (the plane x = y, where the
+  neighbouring platen acts too, is at rho >= 1/sqrt 2).  Default level 0 (5,002 dofs
+  at d_min = 0.01, ~1-4 s per call on 2 cores); against level 1 (33,184 dofs,
+  96-120 s) the force differs by at most 0.16 % (nu = 0.3) and 0.46 % (nu = 0.5)
+  for d = 0.01, 0.05, 0.1 (table: ``benchmarks/README_reference.md``); level 2
+  (~2.5e5 dofs) exceeds the memory of SuperLU on the dev machine.
 
 Unilateral frictionless contact, node-to-rigid-plane on every P2 surface node (vertex
 and edge midpoint), with the gap measured from the exact sphere surface
@@ -23,7 +36,8 @@ and edge midpoint), with the gap measured from the exact sphere surface
 (x_t: the node's coordinates tangential to the platen, u_n: the normal displacement
 component).  It is solved exactly (no penalty): the bulk is condensed onto the
 contact candidates, g = g0(d) + C lambda with the SPD contact compliance
-C = (K^-1)_cc (one sparse LU, one back-substitution per candidate), and the linear
+C = G K_red^-1 G^T (G: the candidates' normal displacement in the reduced dofs; one
+sparse LU, one back-substitution per candidate), and the linear
 complementarity problem g >= 0, lambda >= 0, g.lambda = 0 is solved at each load step by
 the finite active-set algorithm of Lawson-Hanson (NNLS on the Cholesky factor of C).
 The frictionless linear problem is path-independent, so the quasi-static load steps are
@@ -41,10 +55,11 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import cholesky, solve_triangular
 from scipy.optimize import nnls
+import scipy.sparse as sp
 from scipy.sparse.linalg import splu
 
 from .forms import dof_components, mixed_bases, mixed_matrix
-from .mesh import graded_ball_cell, sphere_facets
+from .mesh import graded_ball_cell, graded_ball_wedge, plane_normals, sphere_facets
 
 __all__ = ["Mode", "CompressionResult", "sphere_compression", "default_refinement",
            "compression_mesh"]
@@ -59,7 +74,13 @@ class Mode(str, enum.Enum):
 
 
 #: default ``refinement`` level per mode: within 1% of the mesh limit for d/R >= 0.01
-_DEFAULT_REFINEMENT = {Mode.SIMPLE: 3, Mode.DIE: 3, Mode.HYDROSTATIC: 1}
+_DEFAULT_REFINEMENT = {Mode.SIMPLE: 3, Mode.DIE: 3, Mode.HYDROSTATIC: 0}
+
+#: hydrostatic: kappa of level 0 (kappa halves per level)
+_HYDRO_KAPPA0 = 0.5
+
+#: column ordering of the sparse LU
+_PERMC = "COLAMD"
 
 
 def default_refinement(mode):
@@ -131,50 +152,131 @@ def _check_inputs(mode, poisson_ratio, displacements, refinement):
     return mode, nu, d, int(refinement)
 
 
+def _target_size(centres, kappa, rho0, hmax):
+    def h(x):
+        rho = np.min([np.linalg.norm(x - c[:, None], axis=0) for c in centres], axis=0)
+        return np.minimum(hmax, kappa * np.maximum(rho, rho0))
+    return h
+
+
 def compression_mesh(mode, refinement, d_min=0.01):
     """Graded mesh of the symmetry cell: target size h = kappa max(rho, rho0), where rho
     is the distance to the nearest contact centre (pole(s); for the die also the
     equator), kappa halves with each refinement level and the floor
     rho0 <= sqrt(d_min)/2 keeps ~1/kappa elements inside the smallest (Hertz) contact
-    radius a ~ sqrt(R d_min)."""
+    radius a ~ sqrt(R d_min).
+
+    Returns ``(mesh, planes)``: ``planes`` are the symmetry planes, axis indices i of
+    x_i = 0 (axisymmetric modes) or, for ``"hydrostatic"``, the (3, 3) unit normals of
+    the mirror planes of the 1/48 wedge x >= y >= z >= 0 (pole e_x)."""
     mode = _check_mode(mode)
     floor = 0.5 * math.sqrt(d_min)
     if mode is Mode.HYDROSTATIC:
-        centres = np.eye(3)
-        kappa, rho0, hmax = 0.5 * 2.0 ** -refinement, min(0.08, floor), 0.3
-    else:
-        centres = np.array([[0.0, 1.0]] + ([[1.0, 0.0]] if mode is Mode.DIE else []))
-        kappa, rho0, hmax = 1.0 * 2.0 ** -refinement, min(0.05, floor), 0.25
+        kappa, rho0, hmax = _HYDRO_KAPPA0 * 2.0 ** -refinement, min(0.08, floor), 0.3
+        return graded_ball_wedge(_target_size(np.eye(3)[:1], kappa, rho0, hmax))
+    centres = np.array([[0.0, 1.0]] + ([[1.0, 0.0]] if mode is Mode.DIE else []))
+    kappa, rho0, hmax = 1.0 * 2.0 ** -refinement, min(0.05, floor), 0.25
+    return graded_ball_cell(2, _target_size(centres, kappa, rho0, hmax))
 
-    def h(x):
-        rho = np.min([np.linalg.norm(x - c[:, None], axis=0) for c in centres], axis=0)
-        return np.minimum(hmax, kappa * np.maximum(rho, rho0))
 
-    return graded_ball_cell(centres.shape[1], h)
+def _octant_mesh(refinement, d_min=0.01):
+    """The previous hydrostatic cell, the octant with three contacts (cross-check)."""
+    floor = 0.5 * math.sqrt(d_min)
+    kappa, rho0, hmax = _HYDRO_KAPPA0 * 2.0 ** -refinement, min(0.08, floor), 0.3
+    return graded_ball_cell(3, _target_size(np.eye(3), kappa, rho0, hmax))
+
+
+#: basis vectors tried first for the tangential space of a node on mirror planes, so
+#: that u_x stays one reduced dof wherever possible
+_PREFERRED = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0],
+                       [1.0, 1.0, 0.0], [0.0, 1.0, 1.0], [1.0, 0.0, 1.0], [1.0, 1.0, 1.0]])
+
+
+def _tangent_basis(normals):
+    """Orthonormal basis (3, k) of the vectors orthogonal to all ``normals`` (m, 3)."""
+    k = 3 - (np.linalg.matrix_rank(normals) if len(normals) else 0)
+    basis = []
+    for v in _PREFERRED / np.linalg.norm(_PREFERRED, axis=1)[:, None]:
+        if len(basis) == k:
+            break
+        if all(abs(v @ m) < 1e-12 for m in normals) and all(abs(v @ b) < 1e-12 for b in basis):
+            basis.append(v)
+    if len(basis) < k:                            # not reached for the planes used here
+        raise ValueError("no preferred tangential basis for these mirror planes")
+    return np.array(basis).reshape(k, 3).T
+
+
+def _symmetry_reduction(ub, pb_n, planes, tol=1e-12):
+    """Sparse T (N, N_red), u = T u_red, imposing u.m = 0 on every mirror plane m.x = 0.
+
+    Each displacement node on one or more mirror planes keeps only its tangential
+    components (in an orthonormal local basis: 2 dofs on a plane, 1 on the line where two
+    planes meet, 0 where three meet); all other dofs, pressure included, are kept as is.
+    For coordinate planes x_i = 0 this is the elimination of u_i."""
+    dim = ub.mesh.dim()
+    normals = plane_normals(planes, dim)
+    nodes = np.hstack([getattr(ub, a) for a in ("nodal_dofs", "edge_dofs", "facet_dofs",
+                                                 "interior_dofs") if getattr(ub, a).size])
+    assert nodes.shape[0] == dim and np.unique(nodes).size == ub.N  # (dim, n_nodes)
+    x = ub.doflocs[:, nodes[0]]
+    on = np.abs(normals @ x) < tol                # (n_planes, n_nodes)
+    key = on.T @ (2 ** np.arange(normals.shape[0]))
+    rows, cols, vals = [], [], []
+    ncol = 0
+    for k in np.unique(key):
+        sel = np.nonzero(key == k)[0]
+        mask = ((int(k) >> np.arange(normals.shape[0])) & 1).astype(bool)
+        if dim == 3:
+            Q = _tangent_basis(normals[mask])
+        else:                                     # 2D: coordinate lines only
+            Q = np.eye(dim)[:, ~np.any(np.abs(normals[mask]) > 0.5, axis=0)]
+        for j in range(Q.shape[1]):
+            c = ncol + np.arange(sel.size)
+            for i in range(dim):
+                if Q[i, j] != 0.0:
+                    rows.append(nodes[i, sel])
+                    cols.append(c)
+                    vals.append(np.full(sel.size, Q[i, j]))
+            ncol += sel.size
+    nu_ = ub.N
+    rows.append(nu_ + np.arange(pb_n))
+    cols.append(ncol + np.arange(pb_n))
+    vals.append(np.ones(pb_n))
+    return sp.csc_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                         shape=(nu_ + pb_n, ncol + pb_n))
 
 
 class _Model:
-    """Assembled symmetry cell with its contact candidates."""
+    """Assembled symmetry cell with its contact candidates.
 
-    def __init__(self, mode, nu, refinement, d_min, d_max):
+    ``cell``: for ``"hydrostatic"``, ``"wedge"`` (the 1/48 cubic-symmetry wedge, one
+    contact, 8 wedges share a platen) or ``"octant"`` (three contacts, 4 octants share a
+    platen; kept as an independent cross-check)."""
+
+    def __init__(self, mode, nu, refinement, d_min, d_max, cell="wedge"):
         self.mode = mode
         self.axi = mode is not Mode.HYDROSTATIC
-        mesh, planes = compression_mesh(mode, refinement, d_min)
+        octant = not self.axi and cell == "octant"
+        if octant:
+            mesh, planes = _octant_mesh(refinement, d_min)
+        else:
+            mesh, planes = compression_mesh(mode, refinement, d_min)
         ub, pb = mixed_bases(mesh, self.axi)
-        self.K = mixed_matrix(ub, pb, nu, self.axi)
-        self.N = self.K.shape[0]
+        K = mixed_matrix(ub, pb, nu, self.axi)
+        self.T = _symmetry_reduction(ub, pb.N, planes)
+        self.K = (self.T.T @ K @ self.T).tocsc()
         comp = dof_components(ub)
         x = ub.doflocs
         dim = mesh.dim()
-        # symmetry: u_i = 0 on the plane x_i = 0
-        sym = [np.nonzero((comp == i) & (np.abs(x[i]) < 1e-12))[0] for i in planes]
-        self.sym = np.unique(np.concatenate(sym))
         surf = ub.get_dofs(facets=sphere_facets(mesh, planes)).all()
-        # candidates: platen normal along axis i = dim-1 (axi) or any axis (3D)
-        axes = [dim - 1] if self.axi else list(range(dim))
+        # candidates: platen normal along axis i = dim-1 (axi), x (wedge) or any (octant)
+        axes = [dim - 1] if self.axi else (list(range(dim)) if octant else [0])
         # candidates inside a cap twice the rigid-overlap radius sqrt(2 d) (the contact
-        # radius is ~ sqrt(d)); reaching the cap edge is detected and raises
-        self.rho_cap = min(0.8, 2.0 * math.sqrt(2.0 * d_max))
+        # radius is ~ sqrt(d)); reaching the cap edge is detected and raises.  In the
+        # wedge the cap stays off the plane x = y (rho >= 1/sqrt 2 there), where the
+        # neighbouring platen y = 1 - d would act as well.
+        cap_max = 0.8 if (self.axi or octant) else 0.68
+        self.rho_cap = min(cap_max, 2.0 * math.sqrt(2.0 * d_max))
         dofs, g_shape, group, rho = [], [], [], []
         for i in axes:
             s = surf[comp[surf] == i]
@@ -182,7 +284,7 @@ class _Model:
             xt2 = np.sum(x[:, s] ** 2, axis=0) - x[i, s] ** 2
             dofs.append(s)
             g_shape.append(1.0 - np.sqrt(np.clip(1.0 - xt2, 0.0, None)))
-            group.append(np.full(s.size, 0 if i == dim - 1 else 2))  # 0: force platen
+            group.append(np.full(s.size, 0 if i == axes[-1] else 2))  # 0: force platen
             rho.append(np.sqrt(xt2))
         if mode is Mode.DIE:          # cylinder r = 1: g = 1 - sqrt(1 - z^2) - u_r
             s = surf[(comp[surf] == 0) & (np.abs(x[1, surf]) < self.rho_cap)]
@@ -190,33 +292,37 @@ class _Model:
             g_shape.append(1.0 - np.sqrt(np.clip(1.0 - x[1, s] ** 2, 0.0, None)))
             group.append(np.full(s.size, 1))
             rho.append(np.abs(x[1, s]))
-        self.cdofs = np.concatenate(dofs)
-        self.g_shape = np.concatenate(g_shape)
-        self.group = np.concatenate(group)
-        self.rho = np.concatenate(rho)
+        cdofs = np.concatenate(dofs)
+        # u_n at the candidates = G u_red; rows that vanish are dofs fixed by symmetry
+        G = self.T[cdofs].tocsr()
+        keep = G.getnnz(axis=1) > 0
+        self.G = G[keep]
+        self.g_shape = np.concatenate(g_shape)[keep]
+        self.group = np.concatenate(group)[keep]
+        self.rho = np.concatenate(rho)[keep]
         self.moving = self.group != 1        # platens move by d, the die wall does not
-        self.n_dofs = self.N
+        self.n_dofs = self.K.shape[0]
+        # platen force = scale x (sum of the cell's candidate reactions)
+        self.scale = 2.0 * np.pi if self.axi else (4.0 if octant else 8.0)
 
     def gap0(self, d):
         """Gap of each candidate at zero displacement."""
         return self.g_shape - np.where(self.moving, d, 0.0)
 
     def compliance(self, chunk=256):
-        """Contact compliance C = (K^-1)_cc with the symmetry conditions imposed.
+        """Contact compliance C = G K_red^-1 G^T with the symmetry conditions imposed.
 
         u_n at the candidates due to nodal forces f at the candidates is C f; with the
         contact reaction lambda = -f >= 0 the gap is g = g0 + C lambda.  One sparse LU
-        of the saddle-point matrix, one back-substitution per candidate."""
-        free = np.setdiff1d(np.arange(self.N), self.sym)
-        lu = splu(self.K[free][:, free].tocsc())
-        pos = np.searchsorted(free, self.cdofs)
-        n = pos.size
+        of the (symmetry-reduced) saddle-point matrix, one back-substitution per
+        candidate."""
+        lu = splu(self.K, permc_spec=_PERMC)
+        Gt = self.G.T.tocsc()
+        n = self.G.shape[0]
         C = np.empty((n, n))
         for j in range(0, n, chunk):
-            cols = np.arange(j, min(n, j + chunk))
-            rhs = np.zeros((free.size, cols.size))
-            rhs[pos[cols], np.arange(cols.size)] = 1.0
-            C[:, cols] = lu.solve(rhs)[pos]
+            cols = slice(j, min(n, j + chunk))
+            C[:, cols] = self.G @ lu.solve(Gt[:, cols].toarray())
         return 0.5 * (C + C.T)
 
 
@@ -255,9 +361,12 @@ def sphere_compression(mode, poisson_ratio, displacements, refinement=None):
     CompressionResult
     """
     mode, nu, d, refinement = _check_inputs(mode, poisson_ratio, displacements, refinement)
-    model = _Model(mode, nu, refinement, d[0], d[-1])
+    return _solve(_Model(mode, nu, refinement, d[0], d[-1]), mode, nu, d, refinement)
+
+
+def _solve(model, mode, nu, d, refinement):
     L = cholesky(model.compliance(), lower=True)
-    scale = 2.0 * np.pi if model.axi else 4.0      # axisymmetric ring / octant quarter
+    scale = model.scale
     force, radius, lateral = [], [], []
     for di in d:
         lam = _lcp(L, solve_triangular(L, model.gap0(di), lower=True))

@@ -13,12 +13,24 @@ boundary facets are projected radially back onto the sphere.
 
 Dimensionless: radius R = 1.  In 2D the coordinates are (r, z) of the meridian half
 plane (axisymmetric models).
+
+:func:`graded_ball_wedge` meshes the 1/48 cubic-symmetry wedge x >= y >= z >= 0 of the
+ball instead: the straight tetrahedron (0, e_x, (e_x + e_y)/sqrt 2,
+(e_x + e_y + e_z)/sqrt 3) is refined uniformly, mapped onto the curved wedge by the
+radial map x -> x (n.x) / (c |x|) (n.x = c: its flat outer face; rays through the
+origin, hence the three symmetry planes, are kept) and then graded as above.
 """
 
 import numpy as np
 from skfem import MeshTet, MeshTri
 
-__all__ = ["graded_ball_cell", "element_diameters", "sphere_facets"]
+__all__ = ["graded_ball_cell", "graded_ball_wedge", "element_diameters", "sphere_facets",
+           "WEDGE_NORMALS", "plane_normals", "min_dihedral_angles"]
+
+#: unit normals of the three mirror planes of the wedge x >= y >= z >= 0
+WEDGE_NORMALS = np.array([[0.0, 0.0, 1.0],
+                          [0.0, 1.0, -1.0],
+                          [1.0, -1.0, 0.0]]) / np.sqrt([[1.0], [2.0], [2.0]])
 
 _EDGES = {3: ((0, 1), (1, 2), (0, 2)), 4: ((0, 1), (1, 2), (0, 2), (0, 3), (1, 3), (2, 3))}
 
@@ -30,14 +42,49 @@ def element_diameters(mesh):
                    for i, j in _EDGES[t.shape[0]]], axis=0)
 
 
+def plane_normals(planes, dim):
+    """Unit normals (k, dim) of symmetry planes through the origin given either as axis
+    indices i (the plane x_i = 0) or as normal vectors."""
+    rows = []
+    for m in planes:
+        if np.ndim(m) == 0:
+            e = np.zeros(dim)
+            e[int(m)] = 1.0
+            rows.append(e)
+        else:
+            m = np.asarray(m, dtype=float)
+            rows.append(m / np.linalg.norm(m))
+    return np.array(rows).reshape(-1, dim)
+
+
 def sphere_facets(mesh, planes, tol=1e-10):
-    """Boundary facets on the sphere: not lying in any symmetry plane ``x_i = 0``."""
+    """Boundary facets on the sphere: not lying in any symmetry plane (``planes``: axis
+    indices i of the planes x_i = 0, or plane normals, see :func:`plane_normals`)."""
     bf = mesh.boundary_facets()
     xf = mesh.p[:, mesh.facets[:, bf]]            # (dim, nverts_per_facet, nbf)
     on_plane = np.zeros(bf.size, dtype=bool)
-    for i in planes:
-        on_plane |= np.all(np.abs(xf[i]) < tol, axis=0)
+    for m in plane_normals(planes, mesh.dim()):
+        on_plane |= np.all(np.abs(np.einsum("i,ijk->jk", m, xf)) < tol, axis=0)
     return bf[~on_plane]
+
+
+def min_dihedral_angles(mesh):
+    """Smallest dihedral angle (degrees) of each tetrahedron, and its signed volume."""
+    p = mesh.p[:, mesh.t]                         # (3, 4, nelems)
+    vol = np.einsum("ik,ik->k", np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0], axis=0),
+                    p[:, 3] - p[:, 0]) / 6.0
+    faces = ((1, 2, 3), (0, 2, 3), (0, 1, 3), (0, 1, 2))
+    normals = []
+    for a, b, c in faces:
+        n = np.cross(p[:, b] - p[:, a], p[:, c] - p[:, a], axis=0)
+        normals.append(n / np.linalg.norm(n, axis=0))
+    ang = []
+    for i in range(4):
+        for j in range(i + 1, 4):
+            cos = np.abs(np.einsum("ik,ik->k", normals[i], normals[j]))
+            ang.append(180.0 - np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))))
+    ang = np.min(np.array(ang), axis=0)
+    return np.minimum(ang, 180.0 - ang), vol
 
 
 def _project(mesh, planes):
@@ -84,4 +131,36 @@ def graded_ball_cell(dim, h, full_z=False, n0=5, max_passes=60):
         mesh = _project(mesh.refined(marked), planes)
     else:
         raise RuntimeError("graded_ball_cell: target size not reached")
+    return mesh, planes
+
+
+def graded_ball_wedge(h, n_uniform=2, max_passes=60):
+    """Mesh of the 1/48 wedge x >= y >= z >= 0 of the unit ball, graded to ``h(x)``.
+
+    Returns ``(mesh, normals)``, ``normals`` (3, 3): the unit normals of the mirror
+    planes z = 0, y = z and x = y (:data:`WEDGE_NORMALS`).  ``n_uniform`` uniform
+    refinements of the straight tetrahedron precede the radial map onto the ball.
+    """
+    verts = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 1.0, 0.0] / np.sqrt(2.0),
+                      [1.0, 1.0, 1.0] / np.sqrt(3.0)]).T
+    mesh = MeshTet(np.ascontiguousarray(verts), np.array([[0], [1], [2], [3]]))
+    mesh = mesh.refined(int(n_uniform))
+    a, b, c = verts[:, 1], verts[:, 2], verts[:, 3]
+    n = np.cross(b - a, c - a)
+    n /= np.linalg.norm(n)
+    c0 = float(n @ a)                             # outer flat face: n.x = c0
+    p = mesh.p
+    r = np.linalg.norm(p, axis=0)
+    scale = np.divide(p.T @ n, c0 * r, out=np.ones_like(r), where=r > 0)
+    planes = WEDGE_NORMALS
+    mesh = _project(MeshTet(np.ascontiguousarray(p * scale), np.ascontiguousarray(mesh.t)),
+                    planes)
+    for _ in range(max_passes):
+        centroid = mesh.p[:, mesh.t].mean(axis=1)
+        marked = np.nonzero(element_diameters(mesh) > h(centroid))[0]
+        if marked.size == 0:
+            break
+        mesh = _project(mesh.refined(marked), planes)
+    else:
+        raise RuntimeError("graded_ball_wedge: target size not reached")
     return mesh, planes

@@ -13,7 +13,8 @@ import math
 import numpy as np
 import pytest
 
-from mcdem.reference.compression import Mode, sphere_compression
+from mcdem.reference.compression import Mode, compression_mesh, sphere_compression
+from mcdem.reference.mesh import element_diameters, min_dihedral_angles, sphere_facets
 
 
 def hertz(d, nu):
@@ -93,11 +94,67 @@ def test_die_stiffer_than_simple_and_wall_loaded():
     assert abs(w0.force[0] / s0.force[0] - 1) < 0.01
 
 
+def test_wedge_mesh_is_the_cubic_symmetry_cell():
+    mesh, normals = compression_mesh("hydrostatic", 0)
+    x, y, z = mesh.p
+    assert np.all(x >= y - 1e-12) and np.all(y >= z - 1e-12) and np.all(z >= -1e-12)
+    nodes = np.unique(mesh.facets[:, sphere_facets(mesh, normals)])
+    np.testing.assert_allclose(np.linalg.norm(mesh.p[:, nodes], axis=0), 1.0, atol=1e-12)
+    angle, vol = min_dihedral_angles(mesh)
+    assert angle.min() > 25.0                     # no slivers after grading + projection
+    # 48 wedges fill the ball up to the polyhedral approximation of the sphere
+    assert 0.98 < 48.0 * np.abs(vol).sum() / (4.0 / 3.0 * np.pi) < 1.0
+    # graded towards the pole e_x: smallest elements there
+    d = element_diameters(mesh)
+    centroid = mesh.p[:, mesh.t].mean(axis=1)
+    near = np.linalg.norm(centroid - np.array([[1.0], [0.0], [0.0]]), axis=0) < 0.1
+    assert d[near].max() < 0.2 * d.max()
+
+
+def test_hydrostatic_stiffer_than_simple_monotone_no_locking():
+    d = [0.01, 0.03, 0.1]
+    f = {nu: sphere_compression("hydrostatic", nu, d, refinement=0).force
+         for nu in (0.3, 0.45, 0.49, 0.5)}
+    for nu, fn in f.items():
+        assert np.all(np.isfinite(fn)) and np.all(np.diff(fn) > 0), nu
+        # the other five platens stiffen each contact: 1.05-1.25 x Hertz at d = 0.01
+        assert 1.05 < fn[0] / hertz(0.01, nu) < 1.25, nu
+    np.testing.assert_allclose(f[0.49] / f[0.5], (1 - 0.5 ** 2) / (1 - 0.49 ** 2), rtol=0.01)
+    for nu in (0.3, 0.5):
+        s = sphere_compression("simple", nu, d, refinement=1).force
+        assert np.all(f[nu] > s), nu
+        assert np.all(np.diff(f[nu] / s) > 0), nu   # the stiffening grows with d
+
+
+def test_hydrostatic_hertz_limit():
+    """Each contact is Hertzian as d -> 0; the other five platens stiffen it by
+    ~ c sqrt(d) with c ~ 2.5 x that of the two-platen sphere (measured at level 0:
+    c = 1.22, 1.30, 1.45 at d = 1e-3, 3e-3, 1e-2; simple: 0.48, 0.56 at 1e-3, 1e-2)."""
+    d = np.array([1e-3, 3e-3, 1e-2])
+    r = sphere_compression("hydrostatic", 0.3, d, refinement=0)
+    c = (r.force / hertz(d, 0.3) - 1.0) / np.sqrt(d)
+    assert np.all(c > 0) and np.all(np.diff(c) > 0)
+    assert 1.0 < c[0] < 1.4 and np.ptp(c) < 0.25 * c.mean()
+    np.testing.assert_allclose(r.contact_radius / np.sqrt(d), 1.0, atol=0.12)
+
+
 @pytest.mark.validate
-@pytest.mark.parametrize("mode", ["simple", "die"])
-def test_default_refinement_within_one_percent(mode):
+def test_hydrostatic_wedge_equals_octant():
+    """The 1/48 wedge and the octant are both exact symmetry cells: equal up to the mesh
+    error (different meshes of equal grading)."""
+    from mcdem.reference.compression import Mode, _Model, _solve
+    d = np.array([0.01, 0.02, 0.05, 0.1])
+    f = {cell: _solve(_Model(Mode.HYDROSTATIC, 0.3, 0, d[0], d[-1], cell=cell),
+                      Mode.HYDROSTATIC, 0.3, d, 0).force for cell in ("wedge", "octant")}
+    np.testing.assert_allclose(f["wedge"], f["octant"], rtol=0.006)
+
+
+@pytest.mark.validate
+@pytest.mark.parametrize("mode, reference_level", [("simple", 5), ("die", 5),
+                                                    ("hydrostatic", 1)])
+def test_default_refinement_within_one_percent(mode, reference_level):
     d = [0.01, 0.05, 0.1, 0.2]
     for nu in (0.3, 0.5):
         f = sphere_compression(mode, nu, d).force
-        ref = sphere_compression(mode, nu, d, refinement=5).force
+        ref = sphere_compression(mode, nu, d, refinement=reference_level).force
         assert np.abs(f / ref - 1).max() < 0.01
