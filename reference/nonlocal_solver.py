@@ -5,7 +5,7 @@ between particles ``i`` and ``j`` (or between particle ``i`` and a rigid wall) c
 normal force
 
     F_c = f(delta_c(x) + w_{i,c} + w_{j,c}),   w_{i,c} = sum_{k in C(i), k != c} K_i(k->c) F_k
-                                                        (+ K_i.self_term * F_c),
+                                                        (+ K_i.self_term(a_c) * F_c),
 
 with ``f`` the Hertz law ``(4/3) E* sqrt(R*) max(delta, 0)^{3/2}`` (``E*`` from both
 materials; a wall is rigid unless ``wall_youngs_modulus`` is given, with ``R* = r_i``) and
@@ -312,11 +312,21 @@ class _Contacts:
             keep = pk != pc
             self.pair_k, self.pair_c = pk[keep], pc[keep]
             self.self_K = np.zeros(m)
-            st = s.kernel.self_term(r[sp_], E[sp_], nu[sp_])
-            np.add.at(self.self_K, self.side_contact, np.asarray(st, dtype=float))
+            st = np.asarray(s.kernel.self_term(r[sp_], E[sp_], nu[sp_]), dtype=float)
+            np.add.at(self.self_K, self.side_contact, st)
+            # log-singular part of the own-load term (finite-sphere kernel, nu < 1/2):
+            # self(a) = self_K + sum_sides clog_side ln(a / 2 r_side), a the contact radius
+            try:
+                st_e = s.kernel.self_term(r[sp_], E[sp_], nu[sp_], contact_radius=2.0 * np.e * r[sp_])
+                clog = np.asarray(st_e, dtype=float) - st
+            except TypeError:   # kernels without a contact-radius dependence (half-space)
+                clog = np.zeros(sp_.size)
+            self.self_clog = clog if np.any(clog) else None
+            self.self_lnr = np.log(2.0 * r[sp_])
         else:
             self.pair_k = self.pair_c = np.zeros(0, dtype=np.int64)
             self.self_K = np.zeros(m)
+            self.self_clog = None
         self.pairs = np.stack([self.pi, self.pj], axis=1)
 
     def geometry(self, s: "NonlocalSolver", x: np.ndarray):
@@ -358,21 +368,45 @@ class _Contacts:
         pp = sp_[pc]
         return s.kernel(nside[pk], nside[pc], pts[pk], pts[pc], s.radii[pp], s.E[pp], s.nu[pp])
 
+    def self_terms(self, F):
+        """``(S, dS/dF)`` of the own-load term ``S(F) F`` per contact: constant, plus (when the
+        kernel has one) the log term ``clog ln(a / 2r)`` with the Hertz contact radius
+        ``a = sqrt(R*) (F / k_H)^(1/3)`` of the current force (floored at 1e-4 of the smaller
+        radius, where the term times F vanishes anyway)."""
+        if self.self_clog is None:
+            return self.self_K, None
+        a_min = 1e-4 * self.rmin
+        a = np.sqrt(self.rstar) * np.cbrt(np.maximum(F, 0.0) / self.khertz)
+        live = a > a_min
+        a = np.where(live, a, a_min)
+        sc = self.side_contact
+        S = self.self_K + np.bincount(sc, weights=self.self_clog * (np.log(a[sc]) - self.self_lnr),
+                                      minlength=self.m)
+        csum = np.bincount(sc, weights=self.self_clog, minlength=self.m)
+        dS = np.where(live, csum / (3.0 * np.maximum(F, 1e-300)), 0.0)  # d ln a / dF = 1/(3F)
+        return S, dS
+
     def w(self, kv, F):
         """Nonlocal overlap increments sum_k K(k->c) F_k (+ self term)."""
-        out = self.self_K * F
+        out = self.self_terms(F)[0] * F
         if kv.size:
             sc = self.side_contact
             out = out + np.bincount(sc[self.pair_c], weights=kv * F[sc[self.pair_k]],
                                     minlength=self.m)
         return out
 
-    def kmatrix(self, kv):
+    def kmatrix(self, kv, F=None):
+        """d w / d F (geometry fixed): the kernel matrix plus the own-load diagonal
+        ``S + F dS/dF``."""
         m = self.m
         K = sp.coo_matrix((kv, (self.side_contact[self.pair_c], self.side_contact[self.pair_k])),
                           shape=(m, m)).tocsr()
-        if np.any(self.self_K):
-            K = K + sp.diags(self.self_K)
+        if np.any(self.self_K) or self.self_clog is not None:
+            if self.self_clog is not None and F is not None:
+                S, dS = self.self_terms(F)
+                K = K + sp.diags(S + F * dS)
+            else:
+                K = K + sp.diags(self.self_K)
         return K
 
 
@@ -490,8 +524,8 @@ class NonlocalSolver:
             A = sp.csr_matrix((3 * n, 3 * n))
         # D = J_FF = I - diag(f') K
         D = sp.identity(m, format="csr")
-        if g["kv"].size or np.any(C.self_K):
-            D = (D - sp.diags(fp) @ C.kmatrix(g["kv"])).tocsr()
+        if g["kv"].size or np.any(C.self_K) or C.self_clog is not None:
+            D = (D - sp.diags(fp) @ C.kmatrix(g["kv"], F)).tocsr()
         return A, B, Cb, D
 
     def _schur(self, blocks):

@@ -73,3 +73,25 @@ def test_kernel_reproduces_fem_simple_compression(kern):
     np.testing.assert_allclose(c_fem, c_kernel, rtol=0.05)
     c_half = 1.5 * boussinesq_sphere(np.pi, nu) * 4 / 3 / (1 - nu ** 2)
     assert c_half > 1.5 * c_kernel      # the half-space kernel overestimates it
+
+
+@pytest.mark.parametrize("nu", [0.3, 0.5])
+def test_one_sphere_between_platens_matches_fem(kern, nu):
+    """Nonlocal solver, one sphere, finite-sphere kernel (own-load term with its log part at
+    the Hertz contact radius, nu < 1/2) vs the FEM, simple and hydrostatic compression.
+    Measured (%, d = 0.01 / 0.05): simple 0.6 / 2.6 (nu 0.3), 0.2 / 0.8 (nu 0.5); hydrostatic
+    0.7 / 5.0, 0.4 / 2.9. Without the log part (constant self term) nu = 0.3 was 3.0 / 7.3
+    and 3.4 / 11.7 % too stiff."""
+    from mcdem.reference.nonlocal_solver import NonlocalSolver
+    from mcdem.reference.packing import Box
+
+    d = np.array([0.01, 0.05])
+    for mode, tol in (("simple", (0.015, 0.04)), ("hydrostatic", (0.015, 0.07))):
+        fem = sphere_compression(mode, nu, d).force
+        s = NonlocalSolver([1.0], 1.0, nu, kern, contact_points="surface")
+        F = []
+        for di in d:
+            lo = [-5.0, -5.0, -(1 - di)] if mode == "simple" else [-(1 - di)] * 3
+            F.append(s.solve(np.zeros((1, 3)), Box(lo, [-v for v in lo])).wall_forces[5])
+        err = np.asarray(F) / fem - 1
+        assert np.all(err > -0.005) and np.all(err < tol), (mode, err)
