@@ -196,7 +196,7 @@ class CalibrationSpec:
     n_phi: int = 10
     kernel: str = "sphere"            # reference kernel: sphere | halfspace
     contact_points: str = "lens"
-    speed: float = 0.002              # piston speed [m/s]
+    speed: float = 0.004              # piston speed [m/s] (sensitivity: benchmarks/README_calibration.md)
     steps_per_period: float = 50.0    # dt = hertz_dt(r_min, rho, E, nu, 15 % overlap, this)
     samples_per_step: int = 4         # DEM samples per reference load step (hold_steps = 0)
     hold_steps: int = 0               # > 0: quasi-static DEM, sampled at the reference heights
@@ -209,8 +209,8 @@ class CalibrationSpec:
     mode: str = "explicit"            # MC force lag of the calibrated models
     gamma0: float = 1.0               # standard / uncalibrated advanced MC
     mpr0: float = 0.1
-    gamma_grid: tuple = (0.6, 0.8, 1.0, 1.2, 1.4)
-    mpr_grid: tuple = (0.03, 0.1, 0.2)
+    gamma_grid: tuple = (0.4, 0.7, 1.0, 1.3, 1.6)
+    mpr_grid: tuple = (0.03, 0.1, 0.3)
     gamma_bounds: tuple = (0.3, 2.0)
     mpr_bounds: tuple = (0.01, 0.3)
     optimizer: str = "surface"        # surface | scipy
@@ -235,7 +235,8 @@ class CalibrationSpec:
 
     @classmethod
     def quick(cls, **kw) -> "CalibrationSpec":
-        """The reduced calibration: 2 nu values, 5 load steps, a 4x faster piston, a 3x2 grid."""
+        """The reduced calibration: 2 nu values, 5 load steps to phi 0.68, a 2x faster piston
+        (0.008 m/s), a 3x2 grid, 4 replicas."""
         base = dict(poisson=(0.3, 0.5), n_phi=5, phi_end=0.68, speed=0.008, settle_steps=1000,
                     gamma_grid=(0.7, 1.0, 1.3), mpr_grid=(0.03, 0.1), max_evals=15, replicas=4)
         base.update(kw)
@@ -1072,7 +1073,7 @@ def add_parser(sub) -> None:
                        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--poisson", default=None, help="comma-separated nu values (default 0.3,...,0.5)")
     p.add_argument("--quick", action="store_true",
-                   help="reduced calibration: nu 0.3, 0.5; 5 load steps to phi 0.68; 4x faster piston")
+                   help="reduced calibration: nu 0.3, 0.5; 5 load steps to phi 0.68; 2x faster piston; 4 replicas")
     p.add_argument("--kernel", choices=("sphere", "halfspace"), default="sphere",
                    help="reference kernel (sphere falls back to halfspace when unavailable)")
     p.add_argument("--packing", default=None, help="hydrogel514 (default) or fcc:NX,NY,NZ")
