@@ -6,6 +6,10 @@ continuation; the time per step reported is the median over the continuation ste
 * ``hydro514-hertz`` / ``hydro514-hs``: the measured 514-sphere hydrogel packing
   (shared/data/hydrogel514, ``load_hydrogel514``), piston steps of ``--dz`` (default
   0.4 mm), plain Hertz and the half-space kernel with gamma = 1;
+* ``lattice-walled-N``: polydisperse spheres (2 %) on the fcc lattice sites with 1 % overlap
+  in a tight walled box (the set-up of tests/reference/test_nonlocal_scaling.py), piston
+  0.25 % of the height per step: Newton converges without FIRE, so this isolates the
+  sparse linear algebra;
 * ``fcc-walled-N`` / ``fcc-periodic-N``: jittered polydisperse fcc packings of about N
   spheres (``jittered_fcc_packing``), plain Hertz (or ``--kernel hs``), walled box compressed
   by the piston (0.25 % of the height per step) / periodic box compressed isotropically
@@ -58,6 +62,10 @@ def case_setup(name: str, kernel_opt: str):
         return pos, rad, box, kern, "piston"
     kind, n = name.rsplit("-", 1)
     cells = fcc_cells(int(n))
+    if kind == "lattice-walled":   # on the lattice sites (as test_nonlocal_scaling): no FIRE
+        pos, rad, box = jittered_fcc_packing(cells, 0.01, polydispersity=0.02, jitter=0.0,
+                                             overlap=0.01, seed=1)
+        return pos, rad, box, kern, "piston"
     periodic = kind == "fcc-periodic"
     pos, rad, box = jittered_fcc_packing(cells, 0.01, polydispersity=0.03, jitter=0.02,
                                          overlap=0.01, seed=0, periodic=periodic)
