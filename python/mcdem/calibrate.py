@@ -684,6 +684,7 @@ def _calibrate_nu(spec, nu, ev: Evaluator, ctx: dict, ref: dict, futures: dict) 
         cs, *_ = np.linalg.lstsq(A, [e["e_scale"] for e in ok], rcond=None)
         s_opt = float(cs @ [1.0, g_opt, math.log(m_opt)])
         row["surface"] = sinfo
+        row["gamma_opt"], row["e_scale_opt"], row["mpr_opt"] = g_opt, s_opt, m_opt
         row.update(_bootstrap_optimum(spec, evals, replica_curves, sref, nu))
     else:
         from scipy.optimize import minimize
@@ -871,10 +872,17 @@ def run_calibration(spec: CalibrationSpec, out: str | Path, scheduler: str | Non
             cluster.close()
     fits = {}
     if len(nus) >= 2:
-        fits = {"gamma_fit": linear_fit(nus, [r["gamma"] for r in rows],
-                                        [r.get("gamma_se") for r in rows] if spec.replicas > 1 else None),
-                "E_fit": linear_fit(nus, [r["e_scale"] for r in rows],
-                                    [r.get("e_scale_se") for r in rows] if spec.replicas > 1 else None),
+        # with replicas the lines go through the response-surface optima (the estimator the
+        # bootstrap errors belong to); the per-nu winner of the verification runs (lowest
+        # NRMSE among optimum / best grid point / default) can jump between nearly equal
+        # candidates by noise and is what the table's calibrated curve shows
+        ens = spec.replicas > 1 and all(r.get("gamma_opt") is not None for r in rows)
+        gk, ek = ("gamma_opt", "e_scale_opt") if ens else ("gamma", "e_scale")
+        fits = {"gamma_fit": linear_fit(nus, [r[gk] for r in rows],
+                                        [r.get("gamma_se") for r in rows] if ens else None),
+                "E_fit": linear_fit(nus, [r[ek] for r in rows],
+                                    [r.get("e_scale_se") for r in rows] if ens else None),
+                "fit_of": gk.replace("gamma", "parameters"),
                 "mpr_fit": linear_fit(nus, [r["mpr"] for r in rows])}
     wall = time.perf_counter() - t0
     ref_wall = sum(r.get("wall_time_s", 0.0) for r in ref_res.values())
@@ -971,6 +979,8 @@ def table_rows(result: dict) -> list[dict]:
                                          for k in ("hertz", "mc", "amc", "amc_calibrated")},
              "gamma": r["gamma"], "e_scale": r["e_scale"], "mpr": r["mpr"],
              "gamma_se": r.get("gamma_se"), "e_scale_se": r.get("e_scale_se"),
+             "gamma_opt": r.get("gamma_opt"), "e_scale_opt": r.get("e_scale_opt"),
+             "chosen": r.get("chosen"),
              "nrmse_floor": r.get("nrmse_floor"),
              "n_evaluations": r["n_evaluations"], "points": r["n_points"].get("mc")}
             for r in result["per_nu"]]
@@ -979,12 +989,15 @@ def table_rows(result: dict) -> list[dict]:
 def format_table(result: dict) -> str:
     f = lambda v, w=8, p=4: f"{v:{w}.{p}f}" if v is not None else f"{'-':>{w}}"  # noqa: E731
     lines = [f"{'nu':>5} {'Hertz':>8} {'MC':>8} {'AMC':>8} {'AMC cal':>8} {'floor':>7} {'gamma':>7} {'+-':>6} "
-             f"{'E/E0':>7} {'+-':>6} {'MPR':>7} {'evals':>5}  (NRMSE; MC over its points)"]
+             f"{'E/E0':>7} {'+-':>6} {'MPR':>7} {'evals':>5}  (NRMSE; MC over its points; gamma, E/E0: "
+             f"surface optimum +- bootstrap s.e.; AMC cal: best verified run)"]
     for t, r in zip(table_rows(result), result["per_nu"]):
         lines.append(f"{t['poisson']:5.3f} {f(t['nrmse_hertz'])} {f(t['nrmse_mc'])} "
                      f"{f(t['nrmse_amc'])} {f(t['nrmse_amc_calibrated'])} {f(t['nrmse_floor'], 7)} "
-                     f"{f(t['gamma'], 7, 3)} "
-                     f"{f(t['gamma_se'], 6, 3)} {f(t['e_scale'], 7, 3)} {f(t['e_scale_se'], 6, 3)} "
+                     f"{f(t['gamma_opt'] if t['gamma_opt'] is not None else t['gamma'], 7, 3)} "
+                     f"{f(t['gamma_se'], 6, 3)} "
+                     f"{f(t['e_scale_opt'] if t['e_scale_opt'] is not None else t['e_scale'], 7, 3)} "
+                     f"{f(t['e_scale_se'], 6, 3)} "
                      f"{f(t['mpr'], 7, 3)} {t['n_evaluations']:5d}  "
                      f"{t['points']}/{len(r['phi'])}" + (" MC stopped" if r["failure"].get("mc") else ""))
     for name in ("gamma_fit", "E_fit", "mpr_fit"):
