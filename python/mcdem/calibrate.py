@@ -1064,8 +1064,14 @@ def make_plots(result: dict, out: Path) -> list[Path]:
             q = result[fit]
             err = [r.get(f"{key}_se") for r in rows]
             err = np.array([np.nan if e is None else e for e in err], float)
-            ax.errorbar(nus, [r[key] for r in rows], yerr=np.where(np.isfinite(err), err, 0.0),
-                        fmt="o", capsize=3, label="fitted per $\\nu$ (bootstrap s.e.)")
+            opt = result.get("fit_of") == "parameters_opt"
+            ax.errorbar(nus, [r[f"{key}_opt" if opt else key] for r in rows],
+                        yerr=np.where(np.isfinite(err), err, 0.0), fmt="o", capsize=3,
+                        label="surface optimum per $\\nu$ (bootstrap s.e.)" if opt
+                        else "fitted per $\\nu$")
+            if opt:
+                ax.plot(nus, [r[key] for r in rows], "x", color="0.4",
+                        label="best verified run (table's calibrated curve)")
             ax.plot(xx, q["slope"] * xx + q["intercept"], "-",
                     label=f"{q['slope']:.3g}$\\nu$ + {q['intercept']:.3g}, $R^2$ = {_fmt(q['r2'])}")
             ax.set_xlabel(r"$\nu$")
