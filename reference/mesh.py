@@ -123,15 +123,19 @@ def graded_ball_cell(dim, h, full_z=False, n0=5, max_passes=60):
     n2 = np.linalg.norm(p, axis=0)
     scale = np.divide(np.abs(p).max(axis=0), n2, out=np.ones_like(n2), where=n2 > 0)
     mesh = _project(type(mesh)(p * scale, np.ascontiguousarray(mesh.t)), planes)
+    return _grade(mesh, planes, h, max_passes, "graded_ball_cell"), planes
+
+
+def _grade(mesh, planes, h, max_passes, who):
+    """Local refinement until every element diameter is below ``h(centroid)``; new nodes on
+    the curved boundary are projected back onto the sphere after each pass."""
     for _ in range(max_passes):
         centroid = mesh.p[:, mesh.t].mean(axis=1)
         marked = np.nonzero(element_diameters(mesh) > h(centroid))[0]
         if marked.size == 0:
-            break
+            return mesh
         mesh = _project(mesh.refined(marked), planes)
-    else:
-        raise RuntimeError("graded_ball_cell: target size not reached")
-    return mesh, planes
+    raise RuntimeError(f"{who}: target size not reached")
 
 
 def graded_ball_wedge(h, n_uniform=2, max_passes=60):
@@ -155,12 +159,4 @@ def graded_ball_wedge(h, n_uniform=2, max_passes=60):
     planes = WEDGE_NORMALS
     mesh = _project(MeshTet(np.ascontiguousarray(p * scale), np.ascontiguousarray(mesh.t)),
                     planes)
-    for _ in range(max_passes):
-        centroid = mesh.p[:, mesh.t].mean(axis=1)
-        marked = np.nonzero(element_diameters(mesh) > h(centroid))[0]
-        if marked.size == 0:
-            break
-        mesh = _project(mesh.refined(marked), planes)
-    else:
-        raise RuntimeError("graded_ball_wedge: target size not reached")
-    return mesh, planes
+    return _grade(mesh, planes, h, max_passes, "graded_ball_wedge"), planes
