@@ -60,7 +60,8 @@ Newton steps dominated by soft modes -- particles with four contacts, one of the
 open -- up to 100 radii long, so continuation steps stall under the line search and need
 FIRE): a Newton phase that does not cut the residual 10x within ``newton_budget``
 iterations, or needs more than ``lm_rungs`` shift increases in one iteration, hands over
-to FIRE at once, and while solves keep needing FIRE the next one relaxes first
+to FIRE at once; when Newton alone stalled far from the root (relative residual above
+``fire_first_rtol`` = 1e-2) the next solve relaxes first, and so on while solves need FIRE
 (``fire_first = "auto"``; every fourth solve tries Newton alone again). FIRE starts from
 the same predictor either way, so the equilibrium reached is the same; the saving is the
 failed Newton phase (hydrogel514, 3 steps: 70 -> 21 LU factorisations).
@@ -163,6 +164,8 @@ class SolverOptions:
     #                           "always" / "never"
     newton_budget: int = 5  # Newton iterations allowed to cut the residual 10x (else FIRE)
     lm_rungs: int = 2  # Levenberg-Marquardt shift increases per Newton iteration (else FIRE)
+    fire_first_rtol: float = 1e-2  # "auto": a Newton stall above this relative residual
+    #                                makes the next solve relax first
     ordering: str = "MMD_AT_PLUS_A"  # SuperLU column ordering of the 3N x 3N Schur complement
     mu_jump: float = 1e-4  # first LM shift after a failed step, x median |diag| of the Schur complement
     refactor_gmres: int = 12  # refresh the (reused) LU when GMRES needs more iterations
@@ -461,6 +464,7 @@ class NonlocalSolver:
         self._refactor = True
         self._fire_next = False  # options.fire_first == "auto": relax before the next Newton
         self._fire_count = 0  # consecutive solves that needed FIRE
+        self._newton_rel = np.inf
         if self.options.fire_first not in ("auto", "always", "never"):
             raise ValueError(f"options.fire_first must be 'auto', 'always' or 'never', got "
                              f"{self.options.fire_first!r}")
@@ -604,6 +608,8 @@ class NonlocalSolver:
                 raise _StepFailed("non-finite residual", (C, best[1], best[2]))
             if rn < best[0]:
                 best = (rn, z, R)
+            # best residual relative to the force scale, read by solve() when this raises
+            self._newton_rel = best[0] * o.rtol / max(tol_of(g), 1e-300)
             if rn <= tol_of(g):
                 return z, R, g, it, gm_total
             hist.append(rn)
@@ -732,7 +738,9 @@ class NonlocalSolver:
         prev = forces_guess
         its = gms = fire_steps = 0
         relaxed = 0
-        if o.fire_first == "always" or (o.fire_first == "auto" and self._fire_next):
+        fire_first = o.fire_first == "always" or (o.fire_first == "auto" and self._fire_next)
+        newton_far = False
+        if fire_first:
             # the previous solve needed the relaxation: do it first (a failed Newton phase
             # costs several factorisations; after FIRE to fire_rtol Newton converges in 2-3)
             relaxed = 1
@@ -748,6 +756,8 @@ class NonlocalSolver:
                 if e.divergence or relaxed >= 2:
                     raise self._lost(step, box, Cb, Rb, e.reason) from None
                 # globalisation fallback: FIRE relaxation (loose, then tight), then Newton again
+                if relaxed == 0:   # Newton alone failed: far from the root, or stalled near it?
+                    newton_far = self._newton_rel > o.fire_first_rtol
                 relaxed += 1
                 x, Fr, nfire = self._fire(x, box, prev, step, o.fire_rtol if relaxed == 1 else 0.0)
                 fire_steps += nfire
@@ -769,10 +779,15 @@ class NonlocalSolver:
             prev = (C.pairs, g["F"])
         else:
             raise self._lost(step, box, C, R, "contact list did not settle")
-        # "auto": relax first while the solves need FIRE; every 4th solve tries Newton alone
-        # again (a stiffer, jammed state often does not need the relaxation)
-        self._fire_count = self._fire_count + 1 if fire_steps > 0 else 0
-        self._fire_next = fire_steps > 0 and self._fire_count % 4 != 0
+        # "auto": relax first next time when Newton alone stalled far from the root (soft
+        # modes; a stall close to it, e.g. one slow contact, costs little), and keep doing so
+        # while solves need FIRE; every 4th solve tries Newton alone again
+        if fire_first:
+            self._fire_count += 1
+            self._fire_next = self._fire_count % 4 != 0
+        else:
+            self._fire_count = 1 if newton_far else 0
+            self._fire_next = newton_far
         return replace(self._state(C, g, box, its, float(np.abs(R).max(initial=0.0)), gms),
                        fire_steps=fire_steps)
 
