@@ -148,3 +148,23 @@ def test_replicas_are_distinct_runs_and_give_an_uncertainty(tiny):
     for row in res["per_nu"]:
         assert row["gamma_se"] is not None and row["gamma_se"] >= 0
         assert row["e_scale_se"] is not None and row["e_scale_se"] >= 0
+
+
+def test_compress_calibrated_uses_the_stored_fit(tmp_path, capsys):
+    """``mcdem compress --model amc --calibrated`` runs the advanced model with gamma(nu),
+    MPR(nu) and E(nu) of the package fit: the same curve as passing them by hand."""
+    from mcdem.cli import main
+
+    if not calibrate.DATA_PATH.is_file():
+        pytest.skip("no stored calibration")
+    nu = 0.4
+    p = calibrate.calibrated_parameters(nu)
+    common = ["compress", "--model", "amc", "--poisson", str(nu), "--n", "200", "--phi-start", "0.5",
+              "--end-phi", "0.6", "--speed", "0.05", "--samples", "5", "--json", "--no-progress"]
+    curves = []
+    for extra in (["--calibrated"],
+                  ["--gamma", repr(p["gamma"]), "--mpr", repr(p["mpr"]),
+                   "--youngs-modulus", repr(23.3e3 * p["e_scale"])]):
+        assert main(common + extra + ["--out", str(tmp_path / str(len(curves)))]) in (0, None)
+        curves.append(json.loads(capsys.readouterr().out)["results"][0]["stress"])
+    assert curves[0] == curves[1] and curves[0][-1] > 0
