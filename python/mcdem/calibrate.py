@@ -50,8 +50,8 @@ The fit (per nu) of the advanced model: gamma, an effective E = e_scale * E and 
   after a hold with the piston at rest).
 
 Then gamma(nu), e_scale(nu) (= E_fit/E) and MPR(nu) are fitted as straight lines with
-standard errors and R^2 (:func:`linear_fit`; weighted by the per-nu standard errors when
-there are replicas), stored in ``calibration.json`` (package copy:
+standard errors and R^2 (:func:`linear_fit`; with replicas: through the response-surface
+optima, weighted by their bootstrap standard errors), stored in ``calibration.json`` (package copy:
 ``mcdem/data/calibration.json``, used by :meth:`mcdem.MultiContact.calibrated` and
 ``mcdem compress --model amc --calibrated``).
 
