@@ -116,10 +116,9 @@ def main(args) -> int:
             for row in zip(*[tab[k] for k in keys]):
                 w.writerow(row)
         (args.out / "compress.json").write_text(json.dumps(summary, indent=2))
-        import matplotlib
+        from .._plot import pyplot, save_figure
 
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
+        plt = pyplot()
 
         fig, ax = plt.subplots(figsize=(5, 3.6))
         ok = res.converged
@@ -128,9 +127,7 @@ def main(args) -> int:
         ax.set_ylabel(r"$\sigma_{zz}$ [Pa]")
         ax.set_title("nonlocal quasi-static compression")
         ax.legend()
-        fig.tight_layout()
-        fig.savefig(args.out / "compress.png", dpi=120)
-        plt.close(fig)
+        save_figure(fig, args.out / "compress.png", 120)
     if args.json:
         print(json.dumps(summary))
     else:

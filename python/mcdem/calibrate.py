@@ -1013,10 +1013,9 @@ def _fmt(v):
 
 
 def make_plots(result: dict, out: Path) -> list[Path]:
-    import matplotlib
+    from ._plot import pyplot, save_figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     rows = result["per_nu"]
     nus = np.array([r["poisson"] for r in rows])
@@ -1035,10 +1034,7 @@ def make_plots(result: dict, out: Path) -> list[Path]:
     ax.grid(alpha=0.3)
     ax.legend()
     ax.set_title(f"reference kernel: {result['kernel']}")
-    fig.tight_layout()
-    paths.append(out / "nrmse.png")
-    fig.savefig(paths[-1], dpi=130)
-    plt.close(fig)
+    paths.append(save_figure(fig, out / "nrmse.png"))
     show = [r for r in rows if any(abs(r["poisson"] - v) < 1e-9 for v in (0.3, 0.5))] or [rows[0], rows[-1]]
     fig, axs = plt.subplots(1, len(show), figsize=(5.2 * len(show), 4), squeeze=False)
     for ax, r in zip(axs[0], show):
@@ -1052,10 +1048,7 @@ def make_plots(result: dict, out: Path) -> list[Path]:
         ax.set_ylabel(r"piston stress $\sigma_{zz}$ [Pa]")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
-    fig.tight_layout()
-    paths.append(out / "stress_phi.png")
-    fig.savefig(paths[-1], dpi=130)
-    plt.close(fig)
+    paths.append(save_figure(fig, out / "stress_phi.png"))
     if "gamma_fit" in result:
         fig, axs = plt.subplots(1, 2, figsize=(10, 4))
         xx = np.linspace(nus.min(), nus.max(), 50)
@@ -1078,10 +1071,7 @@ def make_plots(result: dict, out: Path) -> list[Path]:
             ax.set_ylabel(lab)
             ax.grid(alpha=0.3)
             ax.legend(fontsize=8)
-        fig.tight_layout()
-        paths.append(out / "gamma_E_fit.png")
-        fig.savefig(paths[-1], dpi=130)
-        plt.close(fig)
+        paths.append(save_figure(fig, out / "gamma_E_fit.png"))
     return paths
 
 

@@ -394,10 +394,9 @@ def _group_key(r) -> tuple:
 def analyze(directory: str | Path, out: str | Path | None = None) -> dict:
     """Figures (PNG) and the quasi-static fit of a campaign directory; writes
     ``fit.json`` and returns its content."""
-    import matplotlib
+    from ._plot import pyplot, save_figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     d = Path(directory)
     o = Path(out) if out is not None else d / "analysis"
@@ -437,11 +436,7 @@ def analyze(directory: str | Path, out: str | Path | None = None) -> dict:
             ax.set_ylabel(ylab)
             ax.set_title(label + tag, fontsize=9)
             ax.legend(fontsize=7)
-            fig.tight_layout()
-            path = o / f"{qty}_vs_rate_{slug}.png"
-            fig.savefig(path, dpi=120)
-            plt.close(fig)
-            result["figures"].append(str(path))
+            result["figures"].append(str(save_figure(fig, o / f"{qty}_vs_rate_{slug}.png", 120)))
         qs = quasistatic_branch(rs)
         fit = fit_quasistatic([q["phi"] for q in qs], [q["p_qs"] for q in qs],
                               [q["p_qs_err"] for q in qs]) if qs else {"ok": False,
@@ -467,11 +462,7 @@ def analyze(directory: str | Path, out: str | Path | None = None) -> dict:
         ax.set_title(f"{model}, mu={mu:g}" + tag, fontsize=9)
         if phis:
             ax.legend(fontsize=7)
-        fig.tight_layout()
-        path = o / f"p_qs_vs_nu_{model}_mu{mu:g}.png"
-        fig.savefig(path, dpi=120)
-        plt.close(fig)
-        result["figures"].append(str(path))
+        result["figures"].append(str(save_figure(fig, o / f"p_qs_vs_nu_{model}_mu{mu:g}.png", 120)))
     # fit figure per group
     for g in result["groups"]:
         if not g["plateau"]:
@@ -490,11 +481,8 @@ def analyze(directory: str | Path, out: str | Path | None = None) -> dict:
         ax.set_ylabel("p_QS / k")
         ax.set_title(f"{g['model']}, mu={g['friction']:g}, nu={g['poisson']:g}" + tag, fontsize=9)
         ax.legend(fontsize=7)
-        fig.tight_layout()
-        path = o / f"qs_fit_{g['model']}_mu{g['friction']:g}_nu{g['poisson']:g}.png"
-        fig.savefig(path, dpi=120)
-        plt.close(fig)
-        result["figures"].append(str(path))
+        name = f"qs_fit_{g['model']}_mu{g['friction']:g}_nu{g['poisson']:g}.png"
+        result["figures"].append(str(save_figure(fig, o / name, 120)))
     result = _clean(result)
     (o / "fit.json").write_text(json.dumps(result, indent=1))
     shutil.copy(o / "fit.json", d / "fit.json")

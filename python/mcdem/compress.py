@@ -174,10 +174,9 @@ def print_table(results) -> None:
 
 
 def plot_curves(results, path: Path, reference=None) -> None:
-    import matplotlib
+    from ._plot import pyplot, save_figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     fig, ax = plt.subplots(figsize=(6, 4.2))
     styles = ("-", "--", ":", "-.")
@@ -193,9 +192,7 @@ def plot_curves(results, path: Path, reference=None) -> None:
     ax.set_title(f"uniaxial compression, N = {results[0].info['n']}")
     ax.grid(alpha=0.3)
     ax.legend()
-    fig.tight_layout()
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
+    save_figure(fig, path)
 
 
 def main(argv=None) -> int:  # pragma: no cover - convenience
