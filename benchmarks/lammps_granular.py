@@ -82,6 +82,26 @@ def lammps_paths() -> tuple[Path, Path, Path]:
     return lmp, venv / "bin" / "mpiexec", venv / "lib"
 
 
+def run_lammps(cmd: list, env: dict, script: str, prefix: str, keep_log=None,
+               err_tail: int = 1000) -> str | None:
+    """Run LAMMPS (``cmd`` + ``-in/-log/-screen none``) on ``script`` in a temporary folder and
+    return its log text; on failure print its last ERROR line (or the stderr tail) and return
+    None. ``keep_log``: copy the log there."""
+    with tempfile.TemporaryDirectory(prefix=prefix) as tmp:
+        inp, log = Path(tmp) / "in.lammps", Path(tmp) / "log.lammps"
+        inp.write_text(script)
+        res = subprocess.run(cmd + ["-in", str(inp), "-log", str(log), "-screen", "none"],
+                             capture_output=True, text=True, env=env, cwd=tmp)
+        text = log.read_text() if log.exists() else ""
+    if keep_log:
+        Path(keep_log).write_text(text)
+    if res.returncode != 0:
+        err = [ln for ln in text.splitlines() if "ERROR" in ln] or [res.stderr[-err_tail:]]
+        print(err[-1], file=sys.stderr)
+        return None
+    return text
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--data", required=True, help="atom_style sphere data file (with Velocities)")
@@ -102,23 +122,13 @@ def main(argv=None) -> int:
     env = dict(os.environ)
     env["LD_LIBRARY_PATH"] = f"{lib}:{env.get('LD_LIBRARY_PATH', '')}"  # libmpi.so.12 of the mpich wheel
     env["OMP_NUM_THREADS"] = "1"
-    with tempfile.TemporaryDirectory(prefix="lmp_gran_") as tmp:
-        inp = Path(tmp) / "in.granular"
-        log = Path(tmp) / "log.lammps"
-        inp.write_text(INPUT.format(data=a.data, E=a.youngs, e=a.restitution, nu=a.poisson,
-                                    mu=a.friction, skin=a.skin, dt=a.dt, warmup=a.warmup,
-                                    runs="\n".join(f"run             {a.steps}" for _ in range(a.repeats))))
-        cmd = [str(lmp), "-in", str(inp), "-log", str(log), "-screen", "none"]
-        if a.ranks > 1:
-            cmd = [str(mpiexec), "-n", str(a.ranks)] + cmd
-        res = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=tmp)
-        text = log.read_text() if log.exists() else ""
-        if a.keep_log:
-            Path(a.keep_log).write_text(text)
-        if res.returncode != 0:
-            err = [ln for ln in text.splitlines() if "ERROR" in ln] or [res.stderr[-1000:]]
-            print(err[-1], file=sys.stderr)
-            return 1
+    cmd = [str(lmp)] if a.ranks <= 1 else [str(mpiexec), "-n", str(a.ranks), str(lmp)]
+    script = INPUT.format(data=a.data, E=a.youngs, e=a.restitution, nu=a.poisson, mu=a.friction,
+                          skin=a.skin, dt=a.dt, warmup=a.warmup,
+                          runs="\n".join(f"run             {a.steps}" for _ in range(a.repeats)))
+    text = run_lammps(cmd, env, script, "lmp_gran_", a.keep_log)
+    if text is None:
+        return 1
     loops = LOOP.findall(text)
     builds = [int(b) for b in BUILDS.findall(text)]
     if len(loops) != a.repeats + 1 or len(builds) != a.repeats + 1:

@@ -33,12 +33,11 @@ import json
 import os
 import re
 import shutil
-import subprocess
 import sys
-import tempfile
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from lammps_granular import lammps_paths, run_lammps  # noqa: E402
 
 INPUT = """\
 units           si
@@ -73,8 +72,6 @@ def lmp_command() -> tuple[list[str], dict]:
     env = dict(os.environ)
     env["OMP_NUM_THREADS"] = "1"
     try:
-        from lammps_granular import lammps_paths
-
         lmp, _, lib = lammps_paths()
         if lmp.exists():
             env["LD_LIBRARY_PATH"] = f"{lib}:{env.get('LD_LIBRARY_PATH', '')}"
@@ -119,21 +116,13 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
 
     cmd, env = lmp_command()
-    with tempfile.TemporaryDirectory(prefix="lmp_shear_") as tmp:
-        inp, log = Path(tmp) / "in.shear", Path(tmp) / "log.lammps"
-        inp.write_text(INPUT.format(
-            data=Path(a.data).resolve(), E=a.youngs, e=a.tsuji_e, nu=a.poisson,
-            xt=a.tangential_damping, mu=a.friction, skin=a.skin, vtop=a.shear_rate * a.length,
-            L=a.length, G=a.shear_rate, dt=a.dt, every=a.every, steps=a.steps))
-        res = subprocess.run(cmd + ["-in", str(inp), "-log", str(log), "-screen", "none"],
-                             capture_output=True, text=True, env=env, cwd=tmp)
-        text = log.read_text() if log.exists() else ""
-        if a.keep_log:
-            Path(a.keep_log).write_text(text)
-        if res.returncode != 0:
-            err = [ln for ln in text.splitlines() if "ERROR" in ln] or [res.stderr[-2000:]]
-            print(err[-1], file=sys.stderr)
-            return 1
+    script = INPUT.format(
+        data=Path(a.data).resolve(), E=a.youngs, e=a.tsuji_e, nu=a.poisson,
+        xt=a.tangential_damping, mu=a.friction, skin=a.skin, vtop=a.shear_rate * a.length,
+        L=a.length, G=a.shear_rate, dt=a.dt, every=a.every, steps=a.steps)
+    text = run_lammps(cmd, env, script, "lmp_shear_", a.keep_log, err_tail=2000)
+    if text is None:
+        return 1
     s = parse_thermo(text)
     m = re.search(r"(\d+) atoms", text)
     n = int(m.group(1)) if m else 0
