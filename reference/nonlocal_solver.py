@@ -160,8 +160,8 @@ class SolverOptions:
     fire_sweeps: int = 2
     fire_kernel_refresh: int = 10  # FIRE reuses the kernel values for this many steps
     fire_rtol: float = 1e-3  # first FIRE pass stops at this relative residual, then Newton
-    fire_first: str = "auto"  # "auto": FIRE before Newton when the previous solve needed it;
-    #                           "always" / "never"
+    fire_first: str = "auto"  # "auto": FIRE before Newton after a far Newton stall (see the
+    #                           module docstring); "always" / "never"
     newton_budget: int = 5  # Newton iterations allowed to cut the residual 10x (else FIRE)
     lm_rungs: int = 2  # Levenberg-Marquardt shift increases per Newton iteration (else FIRE)
     fire_first_rtol: float = 1e-2  # "auto": a Newton stall above this relative residual
@@ -398,18 +398,16 @@ class _Contacts:
                                     minlength=self.m)
         return out
 
-    def kmatrix(self, kv, F=None):
+    def kmatrix(self, kv, F):
         """d w / d F (geometry fixed): the kernel matrix plus the own-load diagonal
         ``S + F dS/dF``."""
         m = self.m
         K = sp.coo_matrix((kv, (self.side_contact[self.pair_c], self.side_contact[self.pair_k])),
                           shape=(m, m)).tocsr()
-        if np.any(self.self_K) or self.self_clog is not None:
-            if self.self_clog is not None and F is not None:
-                S, dS = self.self_terms(F)
-                K = K + sp.diags(S + F * dS)
-            else:
-                K = K + sp.diags(self.self_K)
+        S, dS = self.self_terms(F)
+        diag = S if dS is None else S + F * dS
+        if np.any(diag):
+            K = K + sp.diags(diag)
         return K
 
 
@@ -462,9 +460,9 @@ class NonlocalSolver:
         self.n = n
         self._lu_cache = None  # (SuperLU of the shifted Schur complement, shift), reused
         self._refactor = True
-        self._fire_next = False  # options.fire_first == "auto": relax before the next Newton
-        self._fire_count = 0  # consecutive solves that needed FIRE
-        self._newton_rel = np.inf
+        # fire_first == "auto": consecutive solves that relaxed first, counting the one whose
+        # Newton-alone phase stalled far from the root; the next relaxes first unless 4 | count
+        self._fire_count = 0
         if self.options.fire_first not in ("auto", "always", "never"):
             raise ValueError(f"options.fire_first must be 'auto', 'always' or 'never', got "
                              f"{self.options.fire_first!r}")
@@ -608,8 +606,6 @@ class NonlocalSolver:
                 raise _StepFailed("non-finite residual", (C, best[1], best[2]))
             if rn < best[0]:
                 best = (rn, z, R)
-            # best residual relative to the force scale, read by solve() when this raises
-            self._newton_rel = best[0] * o.rtol / max(tol_of(g), 1e-300)
             if rn <= tol_of(g):
                 return z, R, g, it, gm_total
             hist.append(rn)
@@ -738,7 +734,8 @@ class NonlocalSolver:
         prev = forces_guess
         its = gms = fire_steps = 0
         relaxed = 0
-        fire_first = o.fire_first == "always" or (o.fire_first == "auto" and self._fire_next)
+        fire_first = o.fire_first == "always" or (o.fire_first == "auto"
+                                                   and self._fire_count % 4 != 0)
         newton_far = False
         if fire_first:
             # the previous solve needed the relaxation: do it first (a failed Newton phase
@@ -757,7 +754,9 @@ class NonlocalSolver:
                     raise self._lost(step, box, Cb, Rb, e.reason) from None
                 # globalisation fallback: FIRE relaxation (loose, then tight), then Newton again
                 if relaxed == 0:   # Newton alone failed: far from the root, or stalled near it?
-                    newton_far = self._newton_rel > o.fire_first_rtol
+                    # best residual relative to the force scale (the convergence test's F_ref)
+                    f_ref = max(float(zb[3 * self.n:].max(initial=0.0)), o.atol_force / o.rtol)
+                    newton_far = float(np.abs(Rb).max(initial=0.0)) > o.fire_first_rtol * f_ref
                 relaxed += 1
                 x, Fr, nfire = self._fire(x, box, prev, step, o.fire_rtol if relaxed == 1 else 0.0)
                 fire_steps += nfire
@@ -782,12 +781,7 @@ class NonlocalSolver:
         # "auto": relax first next time when Newton alone stalled far from the root (soft
         # modes; a stall close to it, e.g. one slow contact, costs little), and keep doing so
         # while solves need FIRE; every 4th solve tries Newton alone again
-        if fire_first:
-            self._fire_count += 1
-            self._fire_next = self._fire_count % 4 != 0
-        else:
-            self._fire_count = 1 if newton_far else 0
-            self._fire_next = newton_far
+        self._fire_count = self._fire_count + 1 if fire_first else int(newton_far)
         return replace(self._state(C, g, box, its, float(np.abs(R).max(initial=0.0)), gms),
                        fire_steps=fire_steps)
 
