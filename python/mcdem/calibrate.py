@@ -523,8 +523,7 @@ class _Ensemble:
         n = np.sum(np.isfinite(S), axis=0)
         with np.errstate(invalid="ignore", divide="ignore"):
             mean = np.where(n > 0, np.nansum(S, axis=0) / np.maximum(n, 1), np.nan)
-            sem = np.where(n > 1, np.nanstd(S, axis=0, ddof=1) / np.sqrt(np.maximum(n, 1)), np.nan) \
-                if len(rs) > 1 else np.full(S.shape[1], np.nan)
+            sem = np.where(n > 1, np.nanstd(S, axis=0, ddof=1) / np.sqrt(np.maximum(n, 1)), np.nan)
         fails = [r.get("failure") for r in rs if r.get("failure")]
         return {"kind": "dem", "params": rs[0]["params"], "stress": mean.tolist(),
                 "stress_replicas": S.tolist(), "stress_sem": sem.tolist(),
@@ -639,6 +638,16 @@ def _quadratic_surface(g, m, y, bounds_g, bounds_m) -> tuple[float, float, dict]
     return float(opt.x[0]), float(math.exp(opt.x[1])), info
 
 
+def _surface_optimum(g, m, nrmse2, scales, spec) -> tuple[float, float, float, dict]:
+    """``(gamma, mpr, e_scale, info)`` at the minimum of the quadratic NRMSE^2 surface; the E
+    scale there is interpolated from the runs' fitted scales (a plane in gamma, ln MPR:
+    they are nearly linear in gamma)."""
+    g_opt, m_opt, info = _quadratic_surface(g, m, nrmse2, spec.gamma_bounds, spec.mpr_bounds)
+    A = np.stack([np.ones(len(g)), np.asarray(g, float), np.log(np.asarray(m, float))], -1)
+    cs, *_ = np.linalg.lstsq(A, np.asarray(scales, float), rcond=None)
+    return g_opt, m_opt, float(cs @ [1.0, g_opt, math.log(m_opt)]), info
+
+
 def _calibrate_nu(spec, nu, ev: Evaluator, ctx: dict, ref: dict, futures: dict) -> dict:
     """The fit of one nu (runs in a client thread; blocks on its own futures only)."""
     heights, dt, sha = ctx["heights"], ctx["dt"][nu], ctx["sha"]
@@ -675,14 +684,10 @@ def _calibrate_nu(spec, nu, ev: Evaluator, ctx: dict, ref: dict, futures: dict) 
         if len(ok) < 3:
             raise InputError(f"calibrate: nu = {nu}: fewer than 3 finite evaluations "
                              f"({[e['failure'] for e in evals]}); reference lost: {ref.get('lost')}")
-        g_opt, m_opt, sinfo = _quadratic_surface([e["gamma"] for e in ok], [e["mpr"] for e in ok],
-                                                 [e["nrmse"] ** 2 for e in ok], spec.gamma_bounds,
-                                                 spec.mpr_bounds)
+        g_opt, m_opt, s_opt, sinfo = _surface_optimum(
+            [e["gamma"] for e in ok], [e["mpr"] for e in ok], [e["nrmse"] ** 2 for e in ok],
+            [e["e_scale"] for e in ok], spec)
         k_opt = {"gamma": g_opt, "mpr": m_opt}
-        # E for the surrogate optimum: interpolate the fitted scales (nearly linear in gamma)
-        A = np.stack([np.ones(len(ok)), [e["gamma"] for e in ok], np.log([e["mpr"] for e in ok])], -1)
-        cs, *_ = np.linalg.lstsq(A, [e["e_scale"] for e in ok], rcond=None)
-        s_opt = float(cs @ [1.0, g_opt, math.log(m_opt)])
         row["surface"] = sinfo
         row["gamma_opt"], row["e_scale_opt"], row["mpr_opt"] = g_opt, s_opt, m_opt
         row.update(_bootstrap_optimum(spec, evals, replica_curves, sref, nu))
@@ -773,10 +778,9 @@ def _bootstrap_optimum(spec, evals, replica_curves, sref, nu) -> dict:
         return {"gamma_se": None, "e_scale_se": None, "mpr_log_se": None, "bootstrap": 0}
     S = [np.asarray(replica_curves[k], float) for k in ok]
     m = S[0].shape[0]
-    g = np.array([evals[k]["gamma"] for k in ok])
-    lm = np.log([evals[k]["mpr"] for k in ok])
+    g = [evals[k]["gamma"] for k in ok]
+    mpr = [evals[k]["mpr"] for k in ok]
     rng = np.random.default_rng([int(round(1000 * nu)), 7])
-    A = np.stack([np.ones(len(ok)), g, lm], -1)
     out = []
     for _ in range(spec.bootstrap):
         idx = rng.integers(0, m, m)
@@ -791,9 +795,8 @@ def _bootstrap_optimum(spec, evals, replica_curves, sref, nu) -> dict:
         y = np.asarray(y)
         if not np.all(np.isfinite(y)):
             continue
-        gb, mb, _ = _quadratic_surface(g, np.exp(lm), y, spec.gamma_bounds, spec.mpr_bounds)
-        cs, *_ = np.linalg.lstsq(A, np.asarray(sc), rcond=None)
-        out.append((gb, float(cs @ [1.0, gb, math.log(mb)]), math.log(mb)))
+        gb, mb, sb, _ = _surface_optimum(g, mpr, y, sc, spec)
+        out.append((gb, sb, math.log(mb)))
     if len(out) < 2:
         return {"gamma_se": None, "e_scale_se": None, "mpr_log_se": None, "bootstrap": len(out)}
     o = np.asarray(out)
@@ -882,7 +885,7 @@ def run_calibration(spec: CalibrationSpec, out: str | Path, scheduler: str | Non
                                         [r.get("gamma_se") for r in rows] if ens else None),
                 "E_fit": linear_fit(nus, [r[ek] for r in rows],
                                     [r.get("e_scale_se") for r in rows] if ens else None),
-                "fit_of": gk.replace("gamma", "parameters"),
+                "fit_of": "parameters_opt" if ens else "parameters",
                 "mpr_fit": linear_fit(nus, [r["mpr"] for r in rows])}
     wall = time.perf_counter() - t0
     ref_wall = sum(r.get("wall_time_s", 0.0) for r in ref_res.values())
