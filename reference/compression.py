@@ -170,20 +170,22 @@ def compression_mesh(mode, refinement, d_min=0.01):
     x_i = 0 (axisymmetric modes) or, for ``"hydrostatic"``, the (3, 3) unit normals of
     the mirror planes of the 1/48 wedge x >= y >= z >= 0 (pole e_x)."""
     mode = _check_mode(mode)
-    floor = 0.5 * math.sqrt(d_min)
     if mode is Mode.HYDROSTATIC:
-        kappa, rho0, hmax = _HYDRO_KAPPA0 * 2.0 ** -refinement, min(0.08, floor), 0.3
-        return graded_ball_wedge(_target_size(np.eye(3)[:1], kappa, rho0, hmax))
+        return graded_ball_wedge(_hydrostatic_size(np.eye(3)[:1], refinement, d_min))
     centres = np.array([[0.0, 1.0]] + ([[1.0, 0.0]] if mode is Mode.DIE else []))
-    kappa, rho0, hmax = 1.0 * 2.0 ** -refinement, min(0.05, floor), 0.25
-    return graded_ball_cell(2, _target_size(centres, kappa, rho0, hmax))
+    rho0 = min(0.05, 0.5 * math.sqrt(d_min))
+    return graded_ball_cell(2, _target_size(centres, 2.0 ** -refinement, rho0, 0.25))
+
+
+def _hydrostatic_size(centres, refinement, d_min):
+    """Target size of the 3D cells (wedge and octant grade alike)."""
+    return _target_size(centres, _HYDRO_KAPPA0 * 2.0 ** -refinement,
+                        min(0.08, 0.5 * math.sqrt(d_min)), 0.3)
 
 
 def _octant_mesh(refinement, d_min=0.01):
     """The previous hydrostatic cell, the octant with three contacts (cross-check)."""
-    floor = 0.5 * math.sqrt(d_min)
-    kappa, rho0, hmax = _HYDRO_KAPPA0 * 2.0 ** -refinement, min(0.08, floor), 0.3
-    return graded_ball_cell(3, _target_size(np.eye(3), kappa, rho0, hmax))
+    return graded_ball_cell(3, _hydrostatic_size(np.eye(3), refinement, d_min))
 
 
 #: basis vectors tried first for the tangential space of a node on mirror planes, so
