@@ -74,7 +74,7 @@ def tiling(n: int) -> int:
 
 def get_packing(n: int, seed: int = 0, log=print):
     """(positions, radii, lower, upper) of the cached packing, generating it if needed."""
-    from mcdem.packing import periodic_packing
+    from mcdem.scenes.packing import periodic_packing
 
     path = _packing_path(n, seed)
     if path.exists():
@@ -114,7 +114,7 @@ def material():
 
 
 def time_step() -> float:
-    from mcdem.protocols import hertz_dt
+    from mcdem.engine.timestep import hertz_dt
 
     return hertz_dt(0.5 * DIAMETER, DENSITY, material(), steps_per_period=STEPS_PER_PERIOD)
 
@@ -163,7 +163,7 @@ def worker(n: int, threads: list[int], repeats: int, steps: int, warmup: int, sh
            seed: int, order: str = "random") -> dict:
     import mcdem
     from mcdem import Box, ContactModel, Hertz, Simulation
-    from mcdem.parallel import num_threads
+    from mcdem.engine.parallel import num_threads
 
     x, r, lo, hi = get_packing(n, seed, log=lambda s: print(s, file=sys.stderr))
     dt = time_step()
@@ -275,7 +275,7 @@ def main(argv=None) -> int:
                          "morton (pre-sorted along a Z curve, as LAMMPS sorts its atoms), both")
     ap.add_argument("--no-lammps", action="store_true", help="skip the LAMMPS comparison")
     ap.add_argument("--lammps-python", default=None,
-                    help="python of a venv with the PyPI `lammps` package (default: $MCDEM_LAMMPS_PYTHON or /tmp/lmp/bin/python)")
+                    help="python of a venv with the PyPI `lammps` package (default: this python if it imports lammps, else $MCDEM_LAMMPS_PYTHON)")
     ap.add_argument("--json", default=None, help="write all results to this JSON file")
     ap.add_argument("--worker", type=int, default=None, help=argparse.SUPPRESS)
     ap.add_argument("--worker-shear", type=float, default=0.0, help=argparse.SUPPRESS)
@@ -292,7 +292,7 @@ def main(argv=None) -> int:
         return 0
 
     sizes = [int(s) for s in a.sizes.split(",")]
-    lmp_py = None if a.no_lammps else find_lammps_python(a.lammps_python)
+    lmp_py = None if a.no_lammps else find_lammps_python(a.lammps_python, include_current=True)
     with open("/proc/loadavg") as f:
         load = f.read().split()[:3]
     print(f"mcdem engine benchmark: Hertz + Mindlin friction (mu = {FRICTION}, e = {RESTITUTION}, "

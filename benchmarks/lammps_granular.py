@@ -4,8 +4,9 @@
 Runs under the python of a separate venv holding the PyPI ``lammps`` wheel (never a project
 dependency)::
 
-    python3 -m venv /tmp/lmp && /tmp/lmp/bin/pip install "lammps[mpi]"
-    /tmp/lmp/bin/python benchmarks/lammps_granular.py --data packing.data --dt 1e-5 --skin 1e-4 \\
+    python3 -m venv ../lmp && ../lmp/bin/pip install "lammps[mpi]"
+    export MCDEM_LAMMPS_PYTHON=$PWD/../lmp/bin/python
+    $MCDEM_LAMMPS_PYTHON benchmarks/lammps_granular.py --data packing.data --dt 1e-5 --skin 1e-4 \\
         --steps 1000 --ranks 1
 
 It uses only the standard library: it writes a LAMMPS input, runs the wheel's ``lmp``
@@ -36,10 +37,10 @@ from pathlib import Path
 
 def find_lammps_python(arg: str | None = None, include_current: bool = False) -> str | None:
     """A Python interpreter that can import ``lammps``, or None: ``arg`` if given, else (with
-    ``include_current``) this interpreter, ``$MCDEM_LAMMPS_PYTHON`` and ``/tmp/lmp/bin/python``."""
+    ``include_current``) this interpreter, then ``$MCDEM_LAMMPS_PYTHON``."""
     if arg is None and include_current and importlib.util.find_spec("lammps") is not None:
         return sys.executable
-    cand = [arg] if arg else [os.environ.get("MCDEM_LAMMPS_PYTHON"), "/tmp/lmp/bin/python"]
+    cand = [arg] if arg else [os.environ.get("MCDEM_LAMMPS_PYTHON")]
     for c in cand:
         if c and Path(c).exists():
             ok = subprocess.run([c, "-c", "import importlib.util as u; assert u.find_spec('lammps')"],

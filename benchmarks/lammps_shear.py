@@ -5,7 +5,7 @@ frictional Hertz packing in a deforming triclinic box.
 Runs under the python of a separate venv holding the PyPI ``lammps`` wheel (never a project
 dependency; see ``benchmarks/README.md``)::
 
-    /tmp/lmp/bin/python benchmarks/lammps_shear.py --data packing.data --length 9.30 \\
+    $MCDEM_LAMMPS_PYTHON benchmarks/lammps_shear.py --data packing.data --length 9.30 \\
         --shear-rate 0.01 --dt 0.11 --steps 36000 --every 90 --skin 0.1 \\
         --youngs 1 --poisson 0.3 --friction 0.3 --tsuji-e 0.6013 --tangential-damping 0.9075 \\
         --out series.json

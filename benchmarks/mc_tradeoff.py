@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 import mcdem
-import mcdem.packing
+import mcdem.scenes.packing
 
 OUT = Path(__file__).parent / "out"
 
@@ -61,7 +61,7 @@ def cost(make_sim, repeats, steps):
 
 
 def box514(mc):
-    x, r, U = cached("box514", lambda: mcdem.packing.box_packing(
+    x, r, U = cached("box514", lambda: mcdem.scenes.packing.box_packing(
         514, 0.58, (0.165190844117647, 0.165833589215686), 0.0215, 0.0012))
     sim = mcdem.Simulation(mcdem.Box((0, 0, 0), tuple(U)), mcdem.ContactModel(restitution=0.5, multicontact=mc),
                            dt=2e-4, force_dt=True)
@@ -73,7 +73,7 @@ def box514(mc):
 
 
 def periodic(n_tile, tiles=2):
-    x, r, U = cached(f"periodic_{n_tile}_075", lambda: mcdem.packing.periodic_packing(n_tile, 0.75, seed=1))
+    x, r, U = cached(f"periodic_{n_tile}_075", lambda: mcdem.scenes.packing.periodic_packing(n_tile, 0.75, seed=1))
     L = U[0]
     sh = np.array([[i, j, k] for i in range(tiles) for j in range(tiles) for k in range(tiles)]) * L
     X = (x[None] + sh[:, None]).reshape(-1, 3); Rr = np.tile(r, tiles ** 3)
@@ -111,7 +111,7 @@ def compress(mc, dt_over_tc, n=200, phi0=0.6, phi1=0.9, dphi=0.01, relax_tc=2.0,
     followed by relax_tc contact times of relaxation. Returns phi reached, the outcome ('ok',
     or the SimulationError kind, or 'nan' if a non-finite state ever escaped) and the largest
     multi-contact correction / r seen."""
-    pk = mcdem.packing.periodic_packing(n, phi0, seed=seed)
+    pk = mcdem.scenes.packing.periodic_packing(n, phi0, seed=seed)
     tc = contact_time()
     sim = mcdem.Simulation(mcdem.Box((0, 0, 0), tuple(pk.upper), (True,) * 3),
                            mcdem.ContactModel(restitution=0.3, multicontact=mc),
@@ -206,9 +206,10 @@ def compress514(K, end_phi=0.7, speed=0.002, samples=20, shadow=True, perturb=0.
     at the most stale phase (step % K == K - 1) from a checkpoint, once with K and once with
     the exact kernels (K = 1), same sources and positions."""
     import tempfile
-    from mcdem.protocols import compression_scene, hertz_dt, uniaxial_compression
-    from mcdem.compress import BOX_XY
-    x, r, U = cached("box514", lambda: mcdem.packing.box_packing(514, 0.58, BOX_XY, 0.0215, 0.0012))
+    from mcdem.engine.timestep import hertz_dt
+    from mcdem.scenes.compression import compression_scene, uniaxial_compression
+    from mcdem.scenes.hydrogel514 import BOX_XY
+    x, r, U = cached("box514", lambda: mcdem.scenes.packing.box_packing(514, 0.58, BOX_XY, 0.0215, 0.0012))
     mat = mcdem.Material(23.3e3, 0.5, 1000.0)
     model = mcdem.ContactModel(restitution=0.5, multicontact=mcdem.MultiContact(kernel_refresh=K))
     x = np.array(x); x[0, 0] += perturb  # perturb > 0: chaos floor of the comparison

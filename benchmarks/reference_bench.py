@@ -4,7 +4,7 @@ Cases (each: a short load path, the first step from the given positions, later s
 continuation; the time per step reported is the median over the continuation steps):
 
 * ``hydro514-hertz`` / ``hydro514-hs``: the measured 514-sphere hydrogel packing
-  (shared/data/hydrogel514, ``load_hydrogel514``), piston steps of ``--dz`` (default
+  (shared/data/hydrogel514, ``mcdem.scenes.hydrogel514.load``), piston steps of ``--dz`` (default
   0.4 mm), plain Hertz and the half-space kernel with gamma = 1;
 * ``lattice-walled-N``: polydisperse spheres (2 %) on the fcc lattice sites with 1 % overlap
   in a tight walled box (the set-up of tests/reference/test_nonlocal_scaling.py), piston
@@ -34,7 +34,9 @@ import numpy as np
 
 from mcdem.reference.kernels import HalfSpaceKernel
 from mcdem.reference.nonlocal_solver import NonlocalSolver
-from mcdem.reference.packing import Box, jittered_fcc_packing, load_hydrogel514
+from mcdem.reference.geometry import ReferenceBox as Box
+from mcdem.reference.geometry import jittered_fcc_packing
+from mcdem.scenes import hydrogel514
 
 E = 23.3e3
 NU = 0.5
@@ -57,7 +59,8 @@ def fcc_cells(n: int):
 def case_setup(name: str, kernel_opt: str):
     kern = HalfSpaceKernel(1.0) if kernel_opt == "hs" else None
     if name.startswith("hydro514"):
-        pos, rad, box = load_hydrogel514()
+        pos, rad, _ = hydrogel514.load()
+        box = hydrogel514.reference_box()
         kern = HalfSpaceKernel(1.0) if name.endswith("-hs") else None
         return pos, rad, box, kern, "piston"
     kind, n = name.rsplit("-", 1)

@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 import mcdem
-from mcdem.shear import ShearParams, build_simulation, load_packing
+from mcdem.scenes.shear import ShearParams, build_simulation, load_packing
 
 
 def _clone_plain(sim, shear_rate: float = 0.0):

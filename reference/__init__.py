@@ -3,44 +3,33 @@
 * :mod:`.kernels` — the half-space (Boussinesq) influence kernel of the multi-contact model
   (the same physics as the engine's ``boussinesq_influence``).
 * :mod:`.nonlocal_solver` — the nonlocal quasi-static equilibrium of a whole packing
-  (Newton–Krylov on the force-balance residual, unilateral contacts, lost-equilibrium
-  detection).
+  (contacts, Newton–Krylov with a Schur-complement preconditioner, FIRE, the continuation
+  path; unilateral contacts, lost-equilibrium detection).
 * :mod:`.compress_packing` — the uniaxial compression protocol on the same footing as
   ``mcdem compress`` (same phi definition and piston stress).
-* the single-sphere scikit-fem FEM and the finite-sphere kernel (``sphere_compression``,
-  ``SphereKernel``), when present.
+* :mod:`.geometry` — :class:`ReferenceBox` and test packings.
+* the single-sphere scikit-fem FEM (:mod:`.compression`, :mod:`.mesh`, :mod:`.forms`) and the
+  finite-sphere kernel (:mod:`.influence`, :mod:`.sphere_kernel`).
 
-Pure Python on numpy, scipy and scikit-fem.
+Layer rule: pure Python on numpy, scipy and scikit-fem; imports nothing of mcdem above the
+leaves (``mcdem.io``, ``mcdem.analysis``, ``mcdem.errors``). Named set-ups (the measured
+hydrogel514 packing) live in :mod:`mcdem.scenes`, the command line in :mod:`mcdem.cli`.
 """
 
-from .compress_packing import CompressionResult, compress_hydrogel514, compress_packing, heights_for_phi
+from .compress_packing import ReferenceCompressionResult, compress_packing, heights_for_phi
+from .compression import Mode as CompressionMode
+from .compression import SphereCompressionResult, compression_mesh, default_refinement, sphere_compression
+from .geometry import ReferenceBox, jittered_fcc_packing, volume_fraction
+from .influence import boussinesq_sphere, influence_function
 from .kernels import HalfSpaceKernel, KernelGeometryError, sphere_closed_form
 from .nonlocal_solver import EquilibriumLost, EquilibriumState, NonlocalSolver, SolverOptions, wall_code
-from .packing import Box as ReferenceBox
-from .packing import (find_hydrogel514, hydrogel514_box, jittered_fcc_packing, load_hydrogel514,
-                      volume_fraction)
+from .sphere_kernel import SphereKernel
 
 __all__ = [
-    "CompressionResult", "compress_hydrogel514", "compress_packing", "heights_for_phi",
-    "HalfSpaceKernel", "KernelGeometryError", "sphere_closed_form", "EquilibriumLost",
-    "EquilibriumState", "NonlocalSolver", "SolverOptions", "wall_code", "ReferenceBox",
-    "find_hydrogel514", "hydrogel514_box", "jittered_fcc_packing", "load_hydrogel514",
-    "volume_fraction",
+    "ReferenceCompressionResult", "compress_packing", "heights_for_phi", "CompressionMode",
+    "SphereCompressionResult", "compression_mesh", "default_refinement", "sphere_compression",
+    "ReferenceBox", "jittered_fcc_packing", "volume_fraction", "boussinesq_sphere",
+    "influence_function", "HalfSpaceKernel", "KernelGeometryError", "sphere_closed_form",
+    "EquilibriumLost", "EquilibriumState", "NonlocalSolver", "SolverOptions", "wall_code",
+    "SphereKernel",
 ]
-
-try:  # single-sphere FEM + finite-sphere kernel (scikit-fem)
-    from .compression import CompressionResult as SphereCompressionResult  # noqa: F401
-    from .compression import Mode as CompressionMode  # noqa: F401
-    from .compression import compression_mesh, default_refinement, sphere_compression  # noqa: F401
-
-    __all__ += ["SphereCompressionResult", "CompressionMode", "compression_mesh",
-                "default_refinement", "sphere_compression"]
-except ImportError:  # pragma: no cover - module not written yet
-    pass
-try:
-    from .influence import boussinesq_sphere, influence_function  # noqa: F401
-    from .sphere_kernel import SphereKernel  # noqa: F401
-
-    __all__ += ["SphereKernel", "boussinesq_sphere", "influence_function"]
-except ImportError:  # pragma: no cover
-    pass

@@ -18,32 +18,16 @@ from dataclasses import dataclass
 import numpy as np
 
 from .kernels import HalfSpaceKernel
-from .nonlocal_solver import EquilibriumLost, EquilibriumState, NonlocalSolver, SolverOptions
-from .packing import (
-    HYDROGEL514_Z0,
-    HYDROGEL514_Z1,
-    Box,
-    load_hydrogel514,
-    volume_fraction,
-)
+from .nonlocal_solver import EquilibriumState, NonlocalSolver, SolverOptions
+from .geometry import ReferenceBox, volume_fraction
 
-__all__ = [
-    "CompressionResult",
-    "compress_packing",
-    "compress_hydrogel514",
-    "heights_for_phi",
-    "HYDROGEL_E",
-    "HYDROGEL_NU",
-]
-
-HYDROGEL_E = 23.3e3  # Pa
-HYDROGEL_NU = 0.5
+__all__ = ["ReferenceCompressionResult", "compress_packing", "heights_for_phi"]
 
 _DEFAULT = object()
 
 
 @dataclass(frozen=True)
-class CompressionResult:
+class ReferenceCompressionResult:
     """Stress-phi curve of a quasi-static compression (one entry per requested height).
 
     Steps not reached (equilibrium lost) hold NaN and ``converged = False``.
@@ -94,34 +78,33 @@ class CompressionResult:
         return {k: np.asarray(getattr(self, k)).tolist() for k in keys}
 
 
-def heights_for_phi(radii, box: Box, phi) -> np.ndarray:
+def heights_for_phi(radii, box: ReferenceBox, phi) -> np.ndarray:
     """Piston heights (above the bottom wall) giving the volume fractions ``phi``."""
     vol = (4.0 / 3.0) * np.pi * np.sum(np.asarray(radii) ** 3)
     area = box.lengths[0] * box.lengths[1]
     return box.lower[2] + vol / (area * np.asarray(phi, dtype=float))
 
 
-def compress_packing(positions, radii, box: Box, youngs_modulus=HYDROGEL_E,
-                     poisson_ratio=HYDROGEL_NU, kernel=_DEFAULT, platen_heights=None, *,
+def compress_packing(positions, radii, box: ReferenceBox, youngs_modulus, poisson_ratio,
+                     kernel=_DEFAULT, platen_heights=None, *,
                      wall_youngs_modulus=None, wall_poisson_ratio=0.5, contact_points="lens",
                      options: SolverOptions | None = None, on_lost="stop", progress=None):
     """Quasi-static uniaxial compression with the nonlocal reference solver.
 
     Args:
         positions, radii: the packing (N,3), (N,) [m].
-        box: walled :class:`Box` (its upper z is replaced by each platen height).
-        youngs_modulus, poisson_ratio: particle material (default hydrogel, 23.3 kPa, 0.5).
+        box: walled :class:`ReferenceBox` (its upper z is replaced by each platen height).
+        youngs_modulus, poisson_ratio: particle material [Pa], [-].
         kernel: influence kernel (default ``HalfSpaceKernel(gamma=1.0)``); ``None`` for
             plain Hertz (identical physics to a Hertz DEM run).
         platen_heights: sequence of piston heights [m]; step 0 is the equilibrium at the
-            first height from the given positions. Default: 8 steps from the box height to
-            the hydrogel514 final height.
+            first height from the given positions (required).
         on_lost: ``"stop"`` (default) returns the curve up to the lost step (NaN after it,
             ``lost`` set); ``"raise"`` re-raises :class:`EquilibriumLost`.
         progress: optional callable ``progress(step_index)``.
 
     Returns:
-        :class:`CompressionResult`.
+        :class:`ReferenceCompressionResult`.
     """
     if kernel is _DEFAULT:
         kernel = HalfSpaceKernel(1.0)
@@ -129,7 +112,7 @@ def compress_packing(positions, radii, box: Box, youngs_modulus=HYDROGEL_E,
         raise ValueError("compress_packing needs walls along z (the piston)")
     radii = np.asarray(radii, dtype=float)
     if platen_heights is None:
-        platen_heights = np.linspace(box.upper[2], HYDROGEL514_Z1, 8)
+        raise ValueError("compress_packing: platen_heights is required")
     heights = np.asarray(platen_heights, dtype=float)
     if heights.ndim != 1 or heights.size == 0:
         raise ValueError("platen_heights must be a non-empty 1-D sequence")
@@ -151,7 +134,7 @@ def compress_packing(positions, radii, box: Box, youngs_modulus=HYDROGEL_E,
         return out
 
     top = col(lambda s: s.wall_forces[5])
-    res = CompressionResult(
+    res = ReferenceCompressionResult(
         heights=heights,
         phi=np.array([volume_fraction(radii, b) for b in boxes]),
         stress=top / area,
@@ -175,20 +158,3 @@ def compress_packing(positions, radii, box: Box, youngs_modulus=HYDROGEL_E,
         final_state=states[-1] if states else None,
     )
     return res
-
-
-def compress_hydrogel514(n_steps: int = 8, end_height: float = HYDROGEL514_Z1, *,
-                         end_phi: float | None = None, path=None, poisson_ratio=HYDROGEL_NU,
-                         youngs_modulus=HYDROGEL_E, kernel=_DEFAULT, **kwargs):
-    """Compress the measured 514-sphere hydrogel packing (shared/data/hydrogel514).
-
-    ``n_steps`` heights evenly spaced from the initial piston height (0.1676 m) to
-    ``end_height`` (default 0.1375 m, phi 0.587 -> 0.716) or to the height of ``end_phi``.
-    Other keywords go to :func:`compress_packing`.
-    """
-    pos, radii, box = load_hydrogel514(path)
-    if end_phi is not None:
-        end_height = float(heights_for_phi(radii, box, end_phi))
-    heights = np.linspace(HYDROGEL514_Z0, end_height, n_steps)
-    return compress_packing(pos, radii, box, youngs_modulus, poisson_ratio, kernel, heights,
-                            **kwargs)

@@ -61,7 +61,7 @@ from scipy.sparse.linalg import splu
 from .forms import dof_components, mixed_bases, mixed_matrix
 from .mesh import graded_ball_cell, graded_ball_wedge, plane_normals, sphere_facets
 
-__all__ = ["Mode", "CompressionResult", "sphere_compression", "default_refinement",
+__all__ = ["Mode", "SphereCompressionResult", "sphere_compression", "default_refinement",
            "compression_mesh"]
 
 
@@ -89,7 +89,7 @@ def default_refinement(mode):
 
 
 @dataclass(frozen=True)
-class CompressionResult:
+class SphereCompressionResult:
     """Platen forces of a compressed sphere, all dimensionless (E = R = 1).
 
     Attributes
@@ -360,7 +360,7 @@ def sphere_compression(mode, poisson_ratio, displacements, refinement=None):
 
     Returns
     -------
-    CompressionResult
+    SphereCompressionResult
     """
     mode, nu, d, refinement = _check_inputs(mode, poisson_ratio, displacements, refinement)
     return _solve(_Model(mode, nu, refinement, d[0], d[-1]), mode, nu, d, refinement)
@@ -381,5 +381,5 @@ def _solve(model, mode, nu, d, refinement):
             if np.any(active & sel) and model.rho[active & sel].max() >= model.rho[sel].max():
                 raise RuntimeError(f"contact reached the candidate cap at d/R = {di}")
     arr = lambda v: np.asarray(v, dtype=float)  # noqa: E731
-    return CompressionResult(mode.value, nu, d, arr(force), arr(radius), arr(lateral),
+    return SphereCompressionResult(mode.value, nu, d, arr(force), arr(radius), arr(lateral),
                              refinement, model.n_dofs)

@@ -18,7 +18,7 @@ def tiny_kw() -> dict:
 
 @pytest.fixture(scope="session")
 def tiny(tmp_path_factory):
-    from mcdem.calibrate import CalibrationSpec, run_calibration
+    from mcdem.workflows.calibration import CalibrationSpec, run_calibration
 
     out = tmp_path_factory.mktemp("calib_tiny")
     spec = CalibrationSpec.quick(**TINY)

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 import mcdem
-from mcdem import calibrate
+import mcdem
+from mcdem.workflows import calibration as calibrate
 
 
 def test_second_call_recomputes_nothing(tiny):
@@ -89,7 +90,7 @@ def test_multicontact_calibrated_returns_stored_values(tmp_path):
     mc = mcdem.MultiContact.calibrated(0.4, path=f)
     assert isinstance(mc, mcdem.MultiContact) and mc.advanced
     assert mc.gamma == pytest.approx(1.1) and mc.mpr == pytest.approx(0.08)
-    model, e_scale = calibrate.calibrated_multicontact(0.4, mode="explicit", path=f)
+    model, e_scale = mcdem.calibrated_multicontact(0.4, mode="explicit", path=f)
     assert model == mc and e_scale == pytest.approx(0.9)
     with pytest.warns(UserWarning, match="outside the calibrated range"):
         mcdem.MultiContact.calibrated(0.1, path=f)
@@ -104,7 +105,7 @@ def test_package_calibration_is_consistent():
     d = json.loads(calibrate.DATA_PATH.read_text())
     for row in d["per_nu"]:
         nu = row["poisson"]
-        mc, e = calibrate.calibrated_multicontact(nu, mode=d["mode"])
+        mc, e = mcdem.calibrated_multicontact(nu, mode=d["mode"])
         assert mc.gamma == pytest.approx(d["gamma_fit"]["slope"] * nu + d["gamma_fit"]["intercept"])
         assert e == pytest.approx(d["E_fit"]["slope"] * nu + d["E_fit"]["intercept"])
         lo, hi = d["spec"]["mpr_bounds"]

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from mcdem.calibrate import linear_fit, optimal_scale, stable_hash
+from mcdem.analysis.stats import linear_fit, optimal_scale
+from mcdem.io.files import stable_hash
 
 
 def test_linear_fit_matches_scipy():

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import mcdem
-import mcdem.packing
+import mcdem.scenes.packing
 from mcdem import _core
 
 E, NU, R = 23.3e3, 0.4, 0.01
@@ -163,7 +163,7 @@ def jittered_fcc(nc, phi, jitter=0.03, seed=0):
     r = 0.5 * g.uniform(0.95, 1.05, len(frac))
     L = (np.sum(4 / 3 * np.pi * r**3) / phi) ** (1 / 3)
     x = (frac + g.normal(scale=jitter / L, size=frac.shape)) % 1.0 * L
-    return mcdem.packing.Packing(x, r, (0.0, 0.0, 0.0), (L, L, L), (True, True, True))
+    return mcdem.scenes.packing.Packing(x, r, (0.0, 0.0, 0.0), (L, L, L), (True, True, True))
 
 
 @pytest.fixture(scope="module")

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 import mcdem
-import mcdem.packing
+import mcdem.scenes.packing
 from test_aggregation import jittered_fcc
 
 HERE = Path(__file__).parent

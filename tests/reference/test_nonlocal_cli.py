@@ -3,7 +3,7 @@
 import argparse
 import json
 
-from mcdem.reference import cli
+from mcdem.cli import reference as cli
 
 
 def test_cli_compress_generated(tmp_path, capsys):

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from mcdem.reference.nonlocal_solver import NonlocalSolver
-from mcdem.reference.packing import jittered_fcc_packing
+from mcdem.reference.geometry import jittered_fcc_packing
 
 
 def step(cells):

@@ -7,10 +7,13 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from mcdem.reference.compress_packing import compress_hydrogel514, compress_packing
+from mcdem.reference.compress_packing import compress_packing
+from mcdem.scenes.hydrogel514 import find_data as find_hydrogel514
+from mcdem.scenes.hydrogel514 import reference_compression as compress_hydrogel514
 from mcdem.reference.kernels import HalfSpaceKernel, sphere_closed_form
 from mcdem.reference.nonlocal_solver import EquilibriumLost, NonlocalSolver
-from mcdem.reference.packing import Box, find_hydrogel514, jittered_fcc_packing
+from mcdem.reference.geometry import ReferenceBox as Box
+from mcdem.reference.geometry import jittered_fcc_packing
 
 E = 23.3e3
 R = 0.01
@@ -191,9 +194,10 @@ def test_fire_first_policy_reaches_the_same_equilibrium_with_fewer_factorisation
     from the same predictor, so it reaches the same equilibrium, with fewer LU factorisations
     than a long Newton phase (``never`` with the old, generous budget)."""
     from mcdem.reference.nonlocal_solver import SolverOptions
-    from mcdem.reference.packing import load_hydrogel514
+    from mcdem.scenes import hydrogel514
 
-    pos, rad, box = load_hydrogel514()
+    pos, rad, _ = hydrogel514.load()
+    box = hydrogel514.reference_box()
     boxes = [box, box.with_top(box.upper[2] - 4e-4), box.with_top(box.upper[2] - 8e-4)]
     runs = {}
     for name, opt in (("auto", SolverOptions()),

@@ -83,7 +83,7 @@ def test_one_sphere_between_platens_matches_fem(kern, nu):
     0.7 / 5.0, 0.4 / 2.9. Without the log part (constant self term) nu = 0.3 was 3.0 / 7.3
     and 3.4 / 11.7 % too stiff."""
     from mcdem.reference.nonlocal_solver import NonlocalSolver
-    from mcdem.reference.packing import Box
+    from mcdem.reference.geometry import ReferenceBox as Box
 
     d = np.array([0.01, 0.05])
     for mode, tol in (("simple", (0.015, 0.04)), ("hydrostatic", (0.015, 0.07))):

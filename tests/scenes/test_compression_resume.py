@@ -5,7 +5,8 @@ import pytest
 
 import mcdem
 from mcdem.errors import InputError
-from mcdem.protocols import compression_scene, hertz_dt, uniaxial_compression
+from mcdem.engine.timestep import hertz_dt
+from mcdem.scenes.compression import compression_scene, uniaxial_compression
 
 reference = pytest.importorskip("mcdem.reference")
 MAT = mcdem.Material(23.3e3, 0.5, 1000.0)

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 import mcdem
-from mcdem.compress import BOX_XY, PUBLISHED
+from mcdem.scenes.hydrogel514 import BOX_XY, PUBLISHED
 from mcdem.io import read_lammps_data
-from mcdem.protocols import compression_scene
+from mcdem.scenes.compression import compression_scene
 
 
 @pytest.fixture(scope="module")

@@ -7,8 +7,8 @@ import json
 import numpy as np
 import pytest
 
-from mcdem.campaign import (estimate_cost, fit_quasistatic, load_spec, qs_law, read_table,
-                            run_campaign)
+from mcdem.analysis.fits import fit_quasistatic, qs_law
+from mcdem.workflows.campaign import estimate_cost, load_spec, read_table, run_campaign
 
 
 def test_tiny_campaign_runs_resumes_and_analyzes(tmp_path):

@@ -1,13 +1,13 @@
-"""Cross-check of the dense simple-shear protocol (:mod:`mcdem.shear`) against LAMMPS.
+"""Cross-check of the dense simple-shear protocol (:mod:`mcdem.scenes.shear`) against LAMMPS.
 
 Optional (``@pytest.mark.lammps``): skipped unless LAMMPS is available, either as
 ``import lammps`` in this interpreter or as a venv python holding the PyPI wheel at
-``$MCDEM_LAMMPS_PYTHON`` or ``/tmp/lmp/bin/python`` (``python3 -m venv /tmp/lmp &&
-/tmp/lmp/bin/pip install "lammps[mpi]"``, see ``benchmarks/README.md``).
+``$MCDEM_LAMMPS_PYTHON`` (a venv with the PyPI wheel: ``python3 -m venv ../lmp &&
+../lmp/bin/pip install "lammps[mpi]"``, see ``benchmarks/README.md``).
 
 System: N = 1000 monodisperse spheres at phi = 0.65 (the protocol's cached packing, written
 with :func:`mcdem.io.write_lammps_data`), Hertz + Mindlin, mu = 0.3, nu = 0.3, e = 0.7,
-gamma_dot* = 1e-2, reduced units (d = rho = E = 1). mcdem runs :func:`mcdem.shear.run_shear`
+gamma_dot* = 1e-2, reduced units (d = rho = E = 1). mcdem runs :func:`mcdem.scenes.shear.run_shear`
 (Lees–Edwards); LAMMPS runs ``benchmarks/lammps_shear.py`` (triclinic ``fix deform xy erate
 G remap v``, ``fix nve/sphere``, ``pair_style granular``) on the same packing, time step,
 skin, initial velocity profile and sample spacing, concurrently. Both are sampled over the
@@ -50,7 +50,8 @@ import pytest
 
 import mcdem
 from mcdem.io import write_lammps_data
-from mcdem.shear import ShearParams, block_mean, load_packing, make_model, run_shear, shear_timestep
+from mcdem.analysis.stats import block_mean
+from mcdem.scenes.shear import ShearParams, load_packing, make_model, run_shear, shear_timestep
 
 pytestmark = pytest.mark.lammps
 
@@ -103,7 +104,7 @@ PARAMS = ShearParams(phi=0.65, shear_rate_star=1e-2, model="hertz", friction=0.3
 def test_steady_pressure_and_coordination_match_lammps(tmp_path):
     lmp_py = lammps_python()
     if lmp_py is None:
-        pytest.skip("LAMMPS not available (import lammps, $MCDEM_LAMMPS_PYTHON, /tmp/lmp/bin/python)")
+        pytest.skip("LAMMPS not available (import lammps, $MCDEM_LAMMPS_PYTHON)")
     p = PARAMS
     g, nu = p.shear_rate_star, p.poisson
     x, r, length = load_packing(p, tmp_path)

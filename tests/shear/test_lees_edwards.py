@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 import mcdem
-from mcdem.shear import ShearParams, blocking_error, build_simulation, load_packing
+from mcdem.analysis.stats import blocking_error
+from mcdem.scenes.shear import ShearParams, build_simulation, load_packing
 
 MAT = mcdem.Material(1.0, 0.3, 1.0)
 

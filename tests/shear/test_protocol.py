@@ -1,4 +1,4 @@
-"""The shear protocol of mcdem.shear: statistics, steady state, resume, CLI."""
+"""The shear protocol of mcdem.scenes.shear: statistics, steady state, resume, CLI."""
 
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from mcdem.shear import (ShearParams, blocking_error, ratio_mean, run_shear, shear_timestep,
-                         steady_state_reached)
+from mcdem.analysis.stats import blocking_error, ratio_mean
+from mcdem.scenes.shear import ShearParams, run_shear, shear_timestep, steady_state_reached
 
 
 def _ar1(n, rho, seed=0):

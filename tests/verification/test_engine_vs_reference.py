@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import mcdem
-from mcdem.verification import compare_with_reference
+from mcdem.workflows.verification import compare_with_reference
 
 reference = pytest.importorskip("mcdem.reference")
 
@@ -45,7 +45,7 @@ def test_dem_converges_to_reference_as_speed_goes_to_zero(block, name):
 
 @pytest.mark.validate
 def test_hydrogel514_mc_implicit_converges_to_reference(hydrogel_path):
-    from mcdem.compress import BOX_XY
+    from mcdem.scenes.hydrogel514 import BOX_XY
     from mcdem.io import read_lammps_data
 
     d = read_lammps_data(hydrogel_path)

@@ -1,0 +1,186 @@
+"""``mcdem compress``: uniaxial compression of a soft packing (the paper's calibration scene).
+
+Default scene: 514 polydisperse spheres (diameters ~ N(21.5 mm, 1.2 mm)), hydrogel
+E = 23.3 kPa, nu = 0.5, rho = 1000 kg/m^3, in a rigid frictionless box of 0.165 m x 0.166 m,
+generated at phi = 0.58 without gravity; the piston moves down quasi-statically to
+phi = 0.75. ``--packing FILE`` reads a LAMMPS data file instead (``--published-setup`` then
+applies the hydrogel experiment's published parameters: gravity with the file's
+buoyancy-reduced density, walls E = 50 MPa, e = 0.95, mu = 0.03, dt = 1e-5 s, piston from
+0.1676430125 m to 0.1375165625 m at 0.1004 m/s).
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+from pathlib import Path
+
+import numpy as np
+
+from .._plot import pyplot, save_figure
+from ..engine import ContactModel, Hertz, Material, MultiContact, calibrated_multicontact
+from ..engine.timestep import hertz_dt
+from ..io.lammps import read_lammps_data
+from ..scenes.compression import compression_scene, uniaxial_compression
+from ..scenes.hydrogel514 import (BOX_XY, DENSITY, MEAN_DIAMETER, POISSON_RATIO, PUBLISHED,
+                                  STD_DIAMETER, YOUNGS_MODULUS)
+from ..scenes.packing import box_packing, cached_arrays
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("compress", help="uniaxial compression of a soft packing",
+                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--model", default="hertz",
+                   help="comma-separated list of hertz, mc, amc (default hertz); all go on one plot")
+    p.add_argument("--mode", default="explicit", choices=("explicit", "implicit"),
+                   help="multi-contact force lag (mc, amc)")
+    p.add_argument("--gamma", type=float, default=1.0, help="multi-contact prefactor gamma")
+    p.add_argument("--mpr", type=float, default=0.1, help="MPR = delta_max / r of the amc model")
+    p.add_argument("--mpr-action", default="fallback", choices=("fallback", "cap"),
+                   help="amc: past delta_max fall back to the pairwise law (the paper's switch, "
+                        "default) or clip the correction at delta_max (smoother; reaches phi = 0.9, "
+                        "see benchmarks/README_mc.md)")
+    p.add_argument("--calibrated", action="store_true",
+                   help="amc: gamma, E and MPR from the stored calibration (mcdem calibrate)")
+    p.add_argument("--friction", type=float, default=0.0, help="Coulomb friction mu")
+    p.add_argument("--restitution", type=float, default=0.5, help="coefficient of restitution")
+    p.add_argument("--youngs-modulus", type=float, default=YOUNGS_MODULUS, help="particle E [Pa]")
+    p.add_argument("--poisson", type=float, default=POISSON_RATIO, help="particle Poisson ratio")
+    p.add_argument("--density", type=float, default=DENSITY, help="particle density [kg/m^3]")
+    p.add_argument("--n", type=int, default=514, help="particles of the generated packing")
+    p.add_argument("--phi-start", type=float, default=0.58, help="solid fraction of the generated packing")
+    p.add_argument("--end-phi", type=float, default=0.75, help="final solid fraction")
+    p.add_argument("--speed", type=float, default=0.002, help="piston speed [m/s]")
+    p.add_argument("--dt", type=float, default=None,
+                   help="time step [s] (default: 50 steps per period of a contact at 15%% overlap)")
+    p.add_argument("--samples", type=int, default=40, help="points on the stress-phi curve")
+    p.add_argument("--hold-steps", type=int, default=0, help="relaxation steps after each increment")
+    p.add_argument("--seed", type=int, default=0, help="packing seed")
+    p.add_argument("--packing", type=Path, default=None, help="LAMMPS data file (atom_style sphere)")
+    p.add_argument("--published-setup", action="store_true",
+                   help="with --packing: the hydrogel experiment's published parameters")
+    p.add_argument("--out", type=Path, default=Path("out/compress"), help="output folder")
+    p.add_argument("--json", action="store_true", help="print a JSON summary instead of the table")
+    p.add_argument("--resume", action="store_true",
+                   help="continue interrupted runs from their checkpoints in --out")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+
+
+def model_for(name: str, args) -> tuple[ContactModel, Material | None]:
+    """The contact model of a --model name (and a replacement particle material, if any)."""
+    mat = None
+    if name == "hertz":
+        mc = None
+    elif name == "mc":
+        mc = MultiContact(gamma=args.gamma, mode=args.mode)
+    elif name == "amc":
+        if args.calibrated:
+            mc, e_scale = calibrated_multicontact(args.poisson, mode=args.mode)
+            mat = Material(args.youngs_modulus * e_scale, args.poisson, args.density)
+        else:
+            mc = MultiContact(gamma=args.gamma, mode=args.mode, mpr=args.mpr, action=args.mpr_action)
+    else:
+        raise SystemExit(f"mcdem compress: unknown model {name!r} (hertz, mc, amc)")
+    return ContactModel(normal=Hertz(), restitution=args.restitution, friction=args.friction,
+                        multicontact=mc), mat
+
+
+def load_packing(args, progress: bool):
+    """(positions, radii, densities or None, lengths_xy, piston start height)."""
+    if args.packing is not None:
+        d = read_lammps_data(args.packing)
+        top = float(np.max(d.positions[:, 2] + d.radii))
+        start = PUBLISHED["piston_start"] if args.published_setup else top
+        return d.positions, d.radii, d.densities, BOX_XY, start
+    key = hashlib.sha1(json.dumps([args.n, args.phi_start, args.seed, BOX_XY]).encode()).hexdigest()[:10]
+
+    def make():
+        pk = box_packing(args.n, args.phi_start, BOX_XY, MEAN_DIAMETER, STD_DIAMETER,
+                         seed=args.seed, progress=progress)
+        return {"positions": pk.positions, "radii": pk.radii, "height": np.asarray(pk.upper[2])}
+
+    z = cached_arrays(args.out / f"packing_{key}.npz", make)
+    return z["positions"], z["radii"], None, BOX_XY, float(z["height"])
+
+
+def run(args) -> int:
+    progress = not args.no_progress and not args.json
+    names = [m.strip() for m in args.model.split(",") if m.strip()]
+    args.out.mkdir(parents=True, exist_ok=True)
+    x, r, rho, lxy, h0 = load_packing(args, progress)
+    pub = args.published_setup
+    if pub and args.packing is None:
+        raise SystemExit("mcdem compress: --published-setup needs --packing")
+    restitution = PUBLISHED["restitution"] if pub else args.restitution
+    friction = PUBLISHED["friction"] if pub else args.friction
+    args.restitution, args.friction = restitution, friction
+    results = []
+    for name in names:
+        model, mat_override = model_for(name, args)
+        mat = mat_override or Material(args.youngs_modulus, args.poisson, args.density)
+        rho_ref = float(np.min(rho)) if rho is not None else mat.density
+        dt = PUBLISHED["dt"] if pub else (args.dt or hertz_dt(float(np.min(r)), rho_ref, mat))
+        wall_mat = Material(PUBLISHED["wall_modulus"], PUBLISHED["wall_poisson"], 1000.0) if pub else None
+        gravity = (0.0, 0.0, -PUBLISHED["gravity"]) if pub else (0.0, 0.0, 0.0)
+        scene = compression_scene(x, r, lxy, h0, mat, model, dt, densities=rho, gravity=gravity,
+                                  wall_material=wall_mat)
+        end_h = PUBLISHED["piston_end"] if pub else None
+        res = uniaxial_compression(scene, end_phi=None if pub else args.end_phi, end_height=end_h,
+                                   speed=PUBLISHED["speed"] if pub else args.speed,
+                                   samples=args.samples, hold_steps=args.hold_steps,
+                                   progress=progress, model_name=name,
+                                   checkpoint=args.out / f"checkpoint_{name}.h5",
+                                   on_failure="truncate", resume=args.resume)
+        res.to_csv(args.out / f"compress_{name}.csv")
+        res.to_hdf5(args.out / "compress.h5", group=name)
+        results.append(res)
+    plot_path = args.out / "compress.png"
+    plot_curves(results, plot_path)
+    if args.json:
+        print(json.dumps({"results": [dict(res.summary(), phi=res.phi.tolist(), stress=res.stress.tolist())
+                                      for res in results], "plot": str(plot_path)}, indent=1))
+    else:
+        print_table(results)
+        print(f"\nwrote {args.out}/compress_*.csv, compress.h5 and {plot_path}")
+    return 0
+
+
+def print_table(results) -> None:
+    base = results[0]
+    idx = np.unique(np.linspace(0, len(base.phi) - 1, 11).round().astype(int))
+    head = f"{'phi':>7} " + " ".join(f"{'sigma_' + r.model + ' [Pa]':>18}" for r in results) + \
+        f" {'Z_' + base.model:>8} {'max d/r':>8}"
+    print(head)
+    print("-" * len(head))
+    for k in idx:
+        phi = base.phi[k]
+        cols = [f"{r.at_phi(phi) if r is not base else base.stress[k]:18.4g}" for r in results]
+        print(f"{phi:7.4f} " + " ".join(cols) + f" {base.coordination[k]:8.3f} {base.max_overlap[k]:8.4f}")
+    for r in results:
+        print(f"{r.model}: {r.info['steps']} steps of dt = {r.info['dt']:.3g} s in "
+              f"{r.info['wall_time_s']:.1f} s wall time")
+        if "failure" in r.info:
+            f = r.info["failure"]
+            print(f"{r.model}: STOPPED at phi = {f['phi']:.4f} ({f['kind']}): {f['message']}")
+
+
+def plot_curves(results, path: Path, reference=None) -> None:
+    plt = pyplot()
+
+    fig, ax = plt.subplots(figsize=(6, 4.2))
+    styles = ("-", "--", ":", "-.")
+    for k, r in enumerate(results):  # distinct dashes: identical curves stay visible
+        line, = ax.plot(r.phi, r.stress, styles[k % len(styles)], label=r.model, lw=1.8)
+        if "failure" in r.info:
+            ax.plot(r.phi[-1], r.stress[-1], "x", color=line.get_color(), ms=9,
+                    label=f"{r.model}: {r.info['failure']['kind']} stop")
+    if reference is not None:
+        ax.plot(reference[0], reference[1], "k--", label="nonlocal reference")
+    ax.set_xlabel(r"solid fraction $\phi$")
+    ax.set_ylabel(r"piston stress $\sigma_{zz}$ [Pa]")
+    ax.set_title(f"uniaxial compression, N = {results[0].info['n']}")
+    ax.grid(alpha=0.3)
+    ax.legend()
+    save_figure(fig, path)

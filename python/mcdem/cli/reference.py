@@ -1,0 +1,136 @@
+"""``mcdem reference compress``: quasi-static compression with the nonlocal reference solver.
+
+Packing: ``--packing FILE`` (a LAMMPS ``atom_style sphere`` data file, compressed in the
+hydrogel514 container); by default the shared hydrogel514 packing
+(:func:`mcdem.scenes.hydrogel514.find_data`: ``$MCDEM_SHARED`` or ``shared/`` beside the
+checkout).  If it cannot be found the command
+fails with a clear message rather than silently generating a different packing (a
+different packing would give a different curve under the same name); ``--generate N``
+asks explicitly for a jittered-fcc packing of ~N spheres in a tight walled box.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from .._plot import pyplot, save_figure
+from ..errors import InputError
+from ..io.lammps import read_lammps_data
+from ..reference import HalfSpaceKernel, SphereKernel, compress_packing, heights_for_phi, jittered_fcc_packing
+from ..scenes import hydrogel514
+
+__all__ = ["add_parser", "main"]
+
+
+def add_parser(subparsers) -> argparse.ArgumentParser:
+    p = subparsers.add_parser("compress", help="quasi-static nonlocal compression (stress vs phi)",
+                              description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--kernel", choices=["halfspace", "sphere", "none"], default="halfspace",
+                   help="influence kernel ('none' = plain Hertz)")
+    p.add_argument("--poisson", type=float, default=hydrogel514.POISSON_RATIO,
+                   help="particle Poisson ratio")
+    p.add_argument("--youngs", type=float, default=hydrogel514.YOUNGS_MODULUS,
+                   help="particle Young's modulus [Pa]")
+    p.add_argument("--gamma", type=float, default=1.0, help="half-space kernel prefactor")
+    p.add_argument("--steps", type=int, default=8, help="number of load steps (heights)")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--end-phi", type=float, default=None, help="final volume fraction")
+    g.add_argument("--end-height", type=float, default=None, help="final piston height [m]")
+    p.add_argument("--packing", type=Path, default=None, help="LAMMPS data file")
+    p.add_argument("--generate", type=int, default=None, metavar="N",
+                   help="use a generated jittered-fcc packing of about N spheres instead")
+    p.add_argument("--contact-points", choices=["lens", "surface"], default="lens")
+    p.add_argument("--out", type=Path, default=None, help="directory for CSV, PNG, JSON")
+    p.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
+    p.add_argument("--no-progress", action="store_true")
+    p.set_defaults(func=main)
+    return p
+
+
+def _kernel(args):
+    if args.kernel == "none":
+        return None
+    if args.kernel == "halfspace":
+        return HalfSpaceKernel(args.gamma)
+    return SphereKernel(poisson_ratio=args.poisson)
+
+
+def main(args) -> int:
+    if args.generate:
+        c = max(1, int(round((args.generate / 4) ** (1 / 3))))
+        pos, radii, box = jittered_fcc_packing((c, c, c), 0.0107, seed=0)
+        z0 = box.upper[2]
+        z1 = z0 * 0.9
+    else:
+        try:
+            if args.packing is not None:
+                d = read_lammps_data(args.packing)
+                pos, radii = d.positions, d.radii
+            else:
+                pos, radii, _ = hydrogel514.load()
+        except InputError as e:
+            print(f"mcdem reference compress: {e}; use --packing FILE or --generate N",
+                  file=sys.stderr)
+            return 2
+        box = hydrogel514.reference_box()
+        z0, z1 = hydrogel514.PISTON_START, hydrogel514.PISTON_END
+    if args.end_phi is not None:
+        z1 = float(heights_for_phi(radii, box, args.end_phi))
+    elif args.end_height is not None:
+        z1 = args.end_height
+    heights = np.linspace(z0, z1, args.steps)
+    bar = None
+    progress = None
+    if not args.no_progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=args.steps, desc="load steps", unit="step", file=sys.stderr)
+        progress = lambda k: bar.update(1)  # noqa: E731
+    try:
+        res = compress_packing(pos, radii, box, args.youngs, args.poisson, _kernel(args), heights,
+                               contact_points=args.contact_points, progress=progress)
+    finally:
+        if bar is not None:
+            bar.close()
+    tab = res.table()
+    summary = {
+        "kernel": res.kernel, "poisson_ratio": res.poisson_ratio, "gamma": res.gamma,
+        "youngs_modulus": res.youngs_modulus, "n_particles": int(len(radii)),
+        "steps": args.steps, "converged_steps": int(res.converged.sum()), "lost": res.lost,
+        "phi": tab["phi"], "stress_Pa": tab["stress"],
+    }
+    if args.out is not None:
+        args.out.mkdir(parents=True, exist_ok=True)
+        with open(args.out / "compress.csv", "w", newline="") as fh:
+            w = csv.writer(fh)
+            keys = list(tab)
+            w.writerow(keys)
+            for row in zip(*[tab[k] for k in keys]):
+                w.writerow(row)
+        (args.out / "compress.json").write_text(json.dumps(summary, indent=2))
+        plt = pyplot()
+
+        fig, ax = plt.subplots(figsize=(5, 3.6))
+        ok = res.converged
+        ax.plot(res.phi[ok], res.stress[ok], "o-", label=f"{res.kernel}, nu={res.poisson_ratio}")
+        ax.set_xlabel(r"$\phi$")
+        ax.set_ylabel(r"$\sigma_{zz}$ [Pa]")
+        ax.set_title("nonlocal quasi-static compression")
+        ax.legend()
+        save_figure(fig, args.out / "compress.png", 120)
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        print(f"{'phi':>8} {'sigma_zz[Pa]':>13} {'contacts':>9} {'Z':>6} {'newton':>6}")
+        for k in range(len(res.phi)):
+            print(f"{res.phi[k]:8.4f} {res.stress[k]:13.4f} {res.n_contacts[k]:9d} "
+                  f"{res.coordination[k]:6.2f} {res.iterations[k]:6d}")
+        if res.lost:
+            print(res.lost)
+    return 0 if res.lost is None else 1

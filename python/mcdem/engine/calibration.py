@@ -1,0 +1,64 @@
+"""The stored calibration of the advanced multi-contact model (read side).
+
+``mcdem/data/calibration.json`` holds gamma(nu), E_fit(nu)/E and MPR(nu) fitted by the
+calibration workflow (``mcdem calibrate --store``, :mod:`mcdem.workflows.calibration`),
+with its provenance. This module only reads it: :func:`load_calibration` (the whole file,
+``per_nu`` with the in-sample NRMSE) and :func:`calibrated_parameters` (the linear fits
+evaluated at one nu), which :meth:`mcdem.MultiContact.calibrated` uses.
+
+Example:
+    >>> import mcdem
+    >>> sorted(mcdem.calibrated_parameters(0.5))[:3]
+    ['e_scale', 'extrapolated', 'gamma']
+"""
+
+from __future__ import annotations
+
+import json
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import InputError
+
+__all__ = ["DATA_PATH", "SCHEMA", "load_calibration", "calibrated_parameters"]
+
+#: the package copy of the stored fit
+DATA_PATH = Path(__file__).resolve().parents[1] / "data" / "calibration.json"
+#: the schema tag of calibration files
+SCHEMA = "mcdem.calibration/1"
+
+
+def load_calibration(path: str | Path | None = None) -> dict:
+    """The stored calibration (``path``, default the package copy :data:`DATA_PATH`) as a
+    dict: ``per_nu`` (one row per calibrated nu, with ``nrmse`` per model in-sample),
+    ``gamma_fit``, ``E_fit``, ``mpr_fit`` (lines in nu with standard errors), ``spec`` and
+    ``provenance``. Raises :class:`~mcdem.InputError` for a missing file or another schema."""
+    p = Path(path) if path is not None else DATA_PATH
+    if not p.is_file():
+        raise InputError(f"no stored calibration at {p} (run: mcdem calibrate --store)")
+    d = json.loads(p.read_text())
+    if d.get("schema") != SCHEMA:
+        raise InputError(f"{p}: unknown calibration schema {d.get('schema')!r}")
+    return d
+
+
+def calibrated_parameters(poisson_ratio: float, path: str | Path | None = None) -> dict:
+    """``{"gamma", "mpr", "e_scale", "mode", "extrapolated"}`` from the linear fits."""
+    nu = float(poisson_ratio)
+    if not (0.0 <= nu <= 0.5):
+        raise InputError(f"calibrated: poisson_ratio must lie in [0, 0.5], got {poisson_ratio}")
+    d = load_calibration(path)
+    nus = [r["poisson"] for r in d["per_nu"]]
+    if "gamma_fit" not in d:
+        raise InputError("the stored calibration has a single nu and no fit")
+    line = lambda f: f["slope"] * nu + f["intercept"]  # noqa: E731
+    lo, hi = d["spec"]["mpr_bounds"]
+    extrap = not (min(nus) - 1e-12 <= nu <= max(nus) + 1e-12)
+    if extrap:
+        warnings.warn(f"calibrated: nu = {nu} is outside the calibrated range "
+                      f"[{min(nus)}, {max(nus)}] (linear extrapolation)", stacklevel=3)
+    return {"gamma": line(d["gamma_fit"]), "e_scale": line(d["E_fit"]),
+            "mpr": float(np.clip(line(d["mpr_fit"]), lo, hi)), "mode": d["mode"],
+            "extrapolated": extrap}

@@ -1,0 +1,135 @@
+"""The HDF5 checkpoint format of a :class:`~mcdem.Simulation` (``Simulation.save`` /
+``Simulation.load``).
+
+Layout (format ``mcdem-checkpoint``, version 1)::
+
+    attrs      format, version, box (JSON), model (JSON), dt [s], time [s], step, gravity
+               [m/s^2], skin [m], skin_user, max_overlap_ratio, background_damping [1/s],
+               force_dt
+    materials  (M, 3) youngs_modulus [Pa], poisson_ratio, density [kg/m^3]
+    particles/ positions (N, 3) [m], velocities [m/s], angular_velocities [rad/s],
+               radii (N,) [m], masses [kg], ids, material_index
+    walls/     point (W, 3) [m], normal, velocity [m/s], material (-1 = rigid)
+    restart/   the engine's restart state (neighbour list, contact history, lagged forces,
+               kernel cache; captured and restored by the core, ``cpp/include/mcdem/checkpoint.hpp``)
+
+A restart continues bit-identically. The file is written atomically
+(:func:`mcdem.io.atomic_path`).
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+from ..errors import InputError
+from ..io.files import atomic_path
+from .box import Box
+from .contact import ContactModel
+from .materials import Material
+
+__all__ = ["CHECKPOINT_FORMAT", "CHECKPOINT_VERSION", "write_checkpoint", "read_checkpoint"]
+
+CHECKPOINT_FORMAT = "mcdem-checkpoint"
+CHECKPOINT_VERSION = 1
+
+
+def write_checkpoint(sim, path) -> None:
+    """Write ``sim`` to ``path`` (see the module docstring)."""
+    import h5py
+
+    with atomic_path(path) as tmp:
+        with h5py.File(tmp, "w") as f:
+            f.attrs["format"] = CHECKPOINT_FORMAT
+            f.attrs["version"] = CHECKPOINT_VERSION
+            f.attrs["box"] = json.dumps(sim.box.to_dict())
+            f.attrs["model"] = json.dumps(sim.model.to_dict())
+            f.attrs["dt"] = sim.dt
+            f.attrs["time"] = sim.time
+            f.attrs["step"] = sim.step
+            f.attrs["gravity"] = sim.gravity
+            f.attrs["skin"] = sim.skin
+            f.attrs["skin_user"] = -1.0 if sim._skin is None else float(sim._skin)
+            f.attrs["max_overlap_ratio"] = sim._core.max_overlap_ratio
+            f.attrs["background_damping"] = sim.background_damping
+            f.attrs["force_dt"] = sim._force_dt
+            mats = np.array([[m.youngs_modulus, m.poisson_ratio, m.density] for m in sim._materials]).reshape(-1, 3)
+            f["materials"] = mats
+            g = f.create_group("particles")
+            for name in ("positions", "velocities", "angular_velocities", "radii", "masses", "ids"):
+                g[name] = np.array(getattr(sim.state, name))
+            g["material_index"] = np.array(sim._core.view("material_index"))
+            w = f.create_group("walls")
+            nw = sim.n_walls
+            w["point"] = np.array([sim._core.wall_point(k) for k in range(nw)]).reshape(-1, 3)
+            w["normal"] = np.array([sim._core.wall_normal(k) for k in range(nw)]).reshape(-1, 3)
+            w["velocity"] = np.array([sim._core.wall_velocity(k) for k in range(nw)]).reshape(-1, 3)
+            w["material"] = np.array([sim._core.wall_material(k) for k in range(nw)], dtype=np.int64)
+            r = f.create_group("restart")
+            for k, v in sim._core.restart_state().items():
+                r.attrs[k] = v if np.isscalar(v) else 0
+                if not np.isscalar(v):
+                    r[k] = np.asarray(v)
+
+
+def read_checkpoint(sim_class, path):
+    """Build a ``sim_class`` (:class:`~mcdem.Simulation`) from the checkpoint at ``path``."""
+    import h5py
+
+    with h5py.File(path, "r") as f:
+        if f.attrs.get("format") != CHECKPOINT_FORMAT:
+            raise InputError(f"{path}: not a mcdem checkpoint")
+        if int(f.attrs["version"]) > CHECKPOINT_VERSION:
+            raise InputError(f"{path}: checkpoint version {f.attrs['version']} is newer than this mcdem")
+        box = Box(**json.loads(f.attrs["box"]))
+        model = ContactModel.from_dict(json.loads(f.attrs["model"]))
+        skin_user = float(f.attrs["skin_user"])
+        sim = sim_class(box, model, float(f.attrs["dt"]), gravity=tuple(f.attrs["gravity"]),
+                  skin=None if skin_user < 0 else skin_user,
+                  max_overlap_ratio=float(f.attrs["max_overlap_ratio"]),
+                  background_damping=float(f.attrs["background_damping"]),
+                  force_dt=bool(f.attrs["force_dt"]))
+        sim._core.skin = float(f.attrs["skin"])
+        sim._skin = float(f.attrs["skin"])
+        for e, nu, rho in np.asarray(f["materials"]):
+            sim._material_index(Material(float(e), float(nu), float(rho)))
+        w = f["walls"]
+        for k in range(w["point"].shape[0]):
+            mi = int(w["material"][k])
+            sim._core.add_wall(list(w["point"][k]), list(w["normal"][k]), list(w["velocity"][k]), mi)
+            sim._wall_materials.append(None if mi < 0 else sim._materials[mi])
+        g = f["particles"]
+        x = np.ascontiguousarray(g["positions"][...])
+        r = np.ascontiguousarray(g["radii"][...])
+        mass = np.ascontiguousarray(g["masses"][...])
+        mi = np.asarray(g["material_index"][...])
+        ids = np.ascontiguousarray(g["ids"][...], dtype=np.int64)
+        v = np.ascontiguousarray(g["velocities"][...])
+        om = np.ascontiguousarray(g["angular_velocities"][...])
+        for m in np.unique(mi):
+            sel = np.flatnonzero(mi == m)
+            if not np.array_equal(sel, np.arange(sel[0], sel[0] + sel.size)):
+                raise InputError(f"{path}: particles of one material must be contiguous")
+        start = 0
+        while start < x.shape[0]:
+            m = mi[start]
+            end = start
+            while end < x.shape[0] and mi[end] == m:
+                end += 1
+            rho = mass[start:end] / (4.0 / 3.0 * np.pi * r[start:end] ** 3)
+            sim._core.add_particles(x[start:end].copy(), r[start:end].copy(), v[start:end].copy(),
+                                    om[start:end].copy(), rho, int(m), ids[start:end].copy())
+            start = end
+        sim._core.set_masses(mass)
+        sim._core.set_time(float(f.attrs["time"]), int(f.attrs["step"]))
+        rs = f["restart"]
+        d = {k: rs[k][...] for k in rs.keys()}
+        for k in ("nl_time_since_build", "nl_r_cut_max", "nl_n_builds", "shear_offset", "forces_valid"):
+            d[k] = rs.attrs[k]
+        d["nl_n_builds"] = int(d["nl_n_builds"])
+        d["forces_valid"] = bool(d["forces_valid"])
+        d["nl_offsets"] = d["nl_offsets"].astype(np.int32)
+        d["nl_j"] = d["nl_j"].astype(np.int32)
+        sim._core.set_restart_state(d)
+    return sim

@@ -1,0 +1,426 @@
+"""The Simulation: particles, walls, box and contact model, stepped in C++.
+
+C++ owns the time loop (:meth:`Simulation.run` releases the GIL); Python describes the
+experiment (protocols, observers, I/O).
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from .. import _core
+from .._arrays import as_float_array, as_vec3
+from ..errors import InputError, TimestepWarning
+from .box import Box
+from .checkpoint import read_checkpoint, write_checkpoint
+from .contact import ContactModel
+from .materials import Material
+from .state import State
+
+__all__ = ["Simulation", "coordination_without_rattlers"]
+
+
+class Simulation:
+    """A DEM simulation of spheres.
+
+    Args:
+        box: the :class:`Box`.
+        model: the :class:`ContactModel`.
+        dt: time step [s]. Checked against a stability estimate when particles are added
+            (see :meth:`stable_dt`); ``force_dt=True`` skips that check.
+        gravity: (3,) gravitational acceleration [m/s^2].
+        skin: neighbour-list skin [m]; ``None`` = 10% of the largest diameter.
+        max_overlap_ratio: guard: a contact overlap above this fraction of the smaller radius
+            stops the run with :class:`SimulationError`.
+        background_damping: viscous drag rate eta [1/s] (F = -m eta v'); 0 for physics runs.
+
+    The step order (velocity Verlet; see ``cpp/include/mcdem/simulation.hpp``): kick, drift,
+    walls move / Lees–Edwards offset advances, wrap, neighbour refresh, multi-contact
+    aggregation (if on), pair forces, deterministic per-particle gather, kick, guards.
+    """
+
+    def __init__(self, box: Box, model: ContactModel, dt: float, gravity=(0.0, 0.0, 0.0),
+                 skin: float | None = None, max_overlap_ratio: float = 0.5,
+                 background_damping: float = 0.0, force_dt: bool = False):
+        if not isinstance(box, Box):
+            raise InputError(f"box must be a mcdem.Box, got {type(box).__name__}")
+        if not isinstance(model, ContactModel):
+            raise InputError(f"model must be a mcdem.ContactModel, got {type(model).__name__}")
+        if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
+            raise InputError(f"dt must be finite and > 0, got {dt!r}")
+        if not (max_overlap_ratio > 0):
+            raise InputError(f"max_overlap_ratio must be > 0, got {max_overlap_ratio}")
+        self.box = box
+        self.model = model
+        self._force_dt = bool(force_dt)
+        cm, mc = model._to_core()
+        self._core = _core.Simulation(box._to_core(), cm, mc, float(dt))
+        self._core.gravity = list(as_vec3("gravity", gravity))
+        self._core.max_overlap_ratio = float(max_overlap_ratio)
+        self._core.background_damping = float(background_damping)
+        self._skin = skin
+        if skin is not None:
+            self._core.skin = float(skin)
+        self._materials: list[Material] = []
+        self._wall_materials: list[Material | None] = []
+        self.state = State(self)
+
+    # ---- set-up -----------------------------------------------------------------------
+    def _material_index(self, material: Material) -> int:
+        if not isinstance(material, Material):
+            raise InputError(f"material must be a mcdem.Material, got {type(material).__name__}")
+        for k, m in enumerate(self._materials):
+            if m == material:
+                return k
+        self._materials.append(material)
+        return self._core.add_material(_to_core_material(material))
+
+    def add_particles(self, positions, radii, material: Material, velocities=None,
+                      angular_velocities=None, densities=None, ids=None) -> None:
+        """Add N spheres of one material.
+
+        Args:
+            positions: (N, 3) [m]. radii: (N,) [m], > 0.
+            material: their :class:`Material` (its density unless ``densities`` is given).
+            velocities, angular_velocities: (N, 3) [m/s], [rad/s]; default 0.
+            densities: (N,) [kg/m^3] per-particle densities (e.g. buoyancy-reduced).
+            ids: (N,) integer ids (default: running index).
+        """
+        r_in = np.asarray(radii)
+        n = r_in.shape[0] if r_in.ndim == 1 else -1
+        r = as_float_array("radii", radii, (None,))
+        n = r.shape[0]
+        x = as_float_array("positions", positions, (n, 3))
+        bad = np.flatnonzero(~(r > 0))
+        if bad.size:
+            raise InputError(f"radii: particle {bad[0]} has non-positive radius {r[bad[0]]}")
+        v = None if velocities is None else as_float_array("velocities", velocities, (n, 3))
+        w = None if angular_velocities is None else as_float_array("angular_velocities", angular_velocities, (n, 3))
+        rho = None if densities is None else as_float_array("densities", densities, (n,))
+        if rho is not None:
+            bad = np.flatnonzero(~(rho > 0))
+            if bad.size:
+                raise InputError(f"densities: particle {bad[0]} has non-positive density {rho[bad[0]]}")
+        elif not material.density > 0:
+            raise InputError("material.density must be > 0 for particles")
+        id_arr = None
+        if ids is not None:
+            id_arr = np.ascontiguousarray(np.asarray(ids), dtype=np.int64)
+            if id_arr.shape != (n,):
+                raise InputError(f"ids: expected shape ({n},), got {id_arr.shape}")
+        n0 = self._core.n_particles
+        for k in range(self._core.n_walls):
+            p = np.asarray(self._core.wall_point(k))
+            nrm = np.asarray(self._core.wall_normal(k))
+            h = (x - p) @ nrm
+            bad = np.flatnonzero(h < 0)
+            if bad.size:
+                raise InputError(f"particle {n0 + bad[0]} lies behind wall {k} (its centre is "
+                                 f"{-h[bad[0]]:.3g} m past the plane: overlap > radius)")
+        mi = self._material_index(material)
+        if not self._force_dt:
+            self._check_dt(r, material, rho)
+        self._core.add_particles(x, r, v, w, rho, mi, id_arr)
+        if self._skin is None:
+            self._core.skin = 0.2 * float(np.max(self.state.radii))
+
+    def add_wall(self, point, normal, velocity=(0.0, 0.0, 0.0),
+                 material: Material | None = None) -> int:
+        """Add a planar wall: the solid is the half-space behind ``point`` opposite to
+        ``normal`` (which points into the domain). ``velocity`` [m/s] moves it (platen).
+        ``material=None`` is rigid. Returns the wall index (creation order)."""
+        p = as_vec3("wall point", point)
+        nrm = as_vec3("wall normal", normal)
+        v = as_vec3("wall velocity", velocity)
+        if np.linalg.norm(nrm) == 0:
+            raise InputError(f"wall {self._core.n_walls}: normal must be non-zero")
+        mi = -1 if material is None else self._material_index(material)
+        w = self._core.add_wall(list(p), list(nrm), list(v), mi)
+        self._wall_materials.append(material)
+        return w
+
+    def set_wall_velocity(self, wall: int, velocity) -> None:
+        self._core.set_wall_velocity(int(wall), list(as_vec3("wall velocity", velocity)))
+
+    def set_wall_point(self, wall: int, point) -> None:
+        self._core.set_wall_point(int(wall), list(as_vec3("wall point", point)))
+
+    def wall_point(self, wall: int) -> np.ndarray:
+        return np.asarray(self._core.wall_point(int(wall)))
+
+    @property
+    def n_walls(self) -> int:
+        return self._core.n_walls
+
+    def stable_dt(self, radii=None, material: Material | None = None, densities=None) -> float:
+        """Stability estimate of the time step [s].
+
+        Hertz: half the Rayleigh time of the smallest particle (the usual DEM criterion is
+        0.1–0.3 t_R; dt above t_R/2 cannot resolve the contact at all). Hooke: t_c / 5 with
+        t_c = pi sqrt(m*/k) of the lightest particle pair (Verlet is unstable at 0.64 t_c).
+        At run time the guard :class:`TimestepWarning` checks the actual contacts.
+        """
+        r = np.asarray(self.state.radii if radii is None else radii)
+        mat = material or (self._materials[0] if self._materials else None)
+        if mat is None or r.size == 0:
+            return math.inf
+        rho = np.asarray(densities) if densities is not None else np.full(r.shape, mat.density)
+        return self.model.normal.stable_dt(r, rho, mat)
+
+    def _check_dt(self, r, material, rho) -> None:
+        limit = self.stable_dt(r, material, rho)
+        if self.dt > limit:
+            raise InputError(f"dt = {self.dt:.3g} s exceeds the stability estimate {limit:.3g} s "
+                             "(see Simulation.stable_dt); pass force_dt=True to run anyway")
+
+    # ---- properties --------------------------------------------------------------------
+    @property
+    def dt(self) -> float:
+        return self._core.dt
+
+    @dt.setter
+    def dt(self, value: float) -> None:
+        self._core.dt = float(value)
+
+    @property
+    def time(self) -> float:
+        return self._core.time
+
+    @property
+    def step(self) -> int:
+        return self._core.step
+
+    @property
+    def gravity(self) -> np.ndarray:
+        return np.asarray(self._core.gravity)
+
+    @property
+    def skin(self) -> float:
+        return self._core.skin
+
+    @property
+    def background_damping(self) -> float:
+        return self._core.background_damping
+
+    @background_damping.setter
+    def background_damping(self, eta: float) -> None:
+        self._core.background_damping = float(eta)
+
+    @property
+    def shear_offset(self) -> float:
+        """Current Lees–Edwards image offset [m]."""
+        return self._core.box.shear_offset
+
+    def set_box(self, box: Box, scale_positions: bool = False) -> None:
+        """Replace the box; ``scale_positions`` maps positions affinely (compression)."""
+        if not isinstance(box, Box):
+            raise InputError("box must be a mcdem.Box")
+        if scale_positions and self.state.n:
+            old_lo, old_len = np.asarray(self.box.lower), self.box.lengths
+            x = (self.state.positions - old_lo) / old_len * box.lengths + np.asarray(box.lower)
+            self._core.set_box(box._to_core(self.shear_offset))
+            self.state.set_positions(x)
+        else:
+            self._core.set_box(box._to_core(self.shear_offset))
+        self.box = box
+
+    def set_model(self, model: ContactModel) -> None:
+        """Swap the contact model (history of kept contacts survives)."""
+        cm, mc = model._to_core()
+        self._core.set_model(cm, mc)
+        self.model = model
+
+    # ---- running -----------------------------------------------------------------------
+    def run(self, n_steps: int, progress: bool = False, checkpoint: str | Path | None = None,
+            checkpoint_every: int | None = None, chunk: int | None = None) -> None:
+        """Advance ``n_steps`` velocity-Verlet steps (in C++, GIL released).
+
+        Args:
+            progress: show a tqdm bar (steps, rate, ETA).
+            checkpoint: path of an HDF5 checkpoint written every ``checkpoint_every`` steps
+                (atomically: a failed run leaves the last good checkpoint intact).
+            chunk: steps per C++ call (default: the checkpoint interval, or n_steps/100
+                with a bar).
+
+        Raises:
+            SimulationError: on a non-finite state, an overlap past ``max_overlap_ratio``
+                or a multi-contact runaway; the message names the particles and the step.
+
+        Warns:
+            TimestepWarning: when the stiffest contact gets fewer than ~20 steps per
+                oscillation period (dt sqrt(S/m*) > 0.3), naming the pair.
+        """
+        n_steps = int(n_steps)
+        if n_steps < 0:
+            raise InputError(f"n_steps must be >= 0, got {n_steps}")
+        if checkpoint is not None and checkpoint_every is None:
+            checkpoint_every = max(1, n_steps // 10)
+        if chunk is None:
+            chunk = checkpoint_every or (max(1, n_steps // 100) if progress else n_steps)
+        chunk = max(1, int(chunk))
+        bar = None
+        if progress:
+            from tqdm.auto import tqdm
+
+            bar = tqdm(total=n_steps, unit="step", dynamic_ncols=True, leave=False)
+        done = 0
+        try:
+            while done < n_steps:
+                k = min(chunk, n_steps - done)
+                self._core.run(k)
+                done += k
+                self._check_timestep()
+                if bar is not None:
+                    bar.update(k)
+                if checkpoint is not None and (done % checkpoint_every == 0 or done == n_steps):
+                    self.save(checkpoint)
+        finally:
+            if bar is not None:
+                bar.close()
+
+    _warned_dt = False
+
+    def _check_timestep(self) -> None:
+        d = self._core.diagnostics()
+        if d["max_omega_dt"] > 0.3 and not self._warned_dt:
+            a, b = d["stiff_pair"]
+            ids = self.state.ids
+            other = f"particle {b} (id {ids[b]})" if b >= 0 else f"wall {-b - 1}"
+            warnings.warn(
+                f"time step resolves the stiffest contact (particle {a} (id {ids[a]}) with "
+                f"{other}) with only {2 * math.pi / d['max_omega_dt']:.1f} steps per period "
+                f"(dt sqrt(S/m*) = {d['max_omega_dt']:.3g} > 0.3); reduce dt below "
+                f"{self.dt * 0.3 / d['max_omega_dt']:.3g} s", TimestepWarning, stacklevel=3)
+            self._warned_dt = True
+
+    def _ensure_forces(self) -> None:
+        # Observables read the contact forces of the last evaluation; before the first step
+        # (or after positions were edited) there is none, and the elastic energy, stress and
+        # contacts would silently describe no (or a stale) contact set. Evaluating here is
+        # exactly what the next step would do first, so trajectories are unchanged.
+        if not self._core.forces_valid:
+            self._core.evaluate_forces()
+
+    def evaluate_forces(self) -> None:
+        """Evaluate forces at the current state (history is not advanced)."""
+        self._core.evaluate_forces()
+
+    # ---- observables -------------------------------------------------------------------
+    def diagnostics(self) -> dict:
+        """Largest overlap, stiffest contact, multi-contact statistics of the last step."""
+        return self._core.diagnostics()
+
+    def wall_forces(self) -> np.ndarray:
+        """(n_walls, 3) force of the particles on each wall [N], creation order."""
+        return self._core.wall_forces()
+
+    def contacts(self) -> dict[str, np.ndarray]:
+        """Active contacts (copies): ``i``, ``j`` (a wall w is ``-(w+1)``), ``force`` on i
+        (C, 3) [N], ``branch`` (C, 3) [m] (x_i - x_j, or centre minus contact point for a
+        wall), ``normal`` (C, 3), ``overlap`` (C,) [m], ``correction`` (C,) [m]."""
+        self._ensure_forces()
+        return self._core.contacts()
+
+    def observables(self, volume: float | None = None, rattler_min_contacts: int | None = None) -> dict:
+        """Observables of the current state.
+
+        Args:
+            volume: V for the stress [m^3]; default the box volume.
+            rattler_min_contacts: particles with fewer contacts (walls included) are removed
+                iteratively as rattlers for ``coordination_no_rattlers``; default 4 (d+1)
+                without friction, 2 with friction.
+
+        Returns a dict: ``stress`` (3, 3) [Pa] = contact + kinetic (compression positive),
+        ``stress_contact``, ``stress_kinetic``, ``pressure`` and ``kinetic_pressure`` [Pa]
+        (trace/3), ``coordination`` (2 N_pp / N), ``coordination_with_walls``,
+        ``coordination_no_rattlers``, ``rattler_fraction``, ``n_contacts``,
+        ``n_wall_contacts``, ``kinetic_energy``, ``rotational_energy``, ``elastic_energy``
+        (normal + tangential springs), ``gravity_energy``, ``total_energy`` [J],
+        ``max_overlap_ratio``, ``volume``.
+        """
+        self._ensure_forces()
+        o = self._core.observables()
+        n = max(1, self.state.n)
+        vol = self.box.volume if volume is None else float(volume)
+        sc = np.asarray(o["virial_contact"]) / vol
+        sk = np.asarray(o["virial_kinetic"]) / vol
+        c = self._core.contacts()
+        zmin = rattler_min_contacts if rattler_min_contacts is not None else (2 if self.model.has_friction else 4)
+        z_nr, f_r = coordination_without_rattlers(c["i"], c["j"], self.state.n, zmin)
+        elastic = o["normal_energy"] + o["tangential_energy"]
+        return {
+            "stress": sc + sk,
+            "stress_contact": sc,
+            "stress_kinetic": sk,
+            "pressure": float(np.trace(sc + sk) / 3.0),
+            "kinetic_pressure": float(np.trace(sk) / 3.0),
+            "coordination": 2.0 * o["n_pair_contacts"] / n,
+            "coordination_with_walls": (2.0 * o["n_pair_contacts"] + o["n_wall_contacts"]) / n,
+            "coordination_no_rattlers": z_nr,
+            "rattler_fraction": f_r,
+            "n_contacts": int(o["n_pair_contacts"]),
+            "n_wall_contacts": int(o["n_wall_contacts"]),
+            "kinetic_energy": o["kinetic_energy"],
+            "rotational_energy": o["rotational_energy"],
+            "elastic_energy": elastic,
+            "normal_energy": o["normal_energy"],
+            "tangential_energy": o["tangential_energy"],
+            "gravity_energy": o["gravity_energy"],
+            "total_energy": o["kinetic_energy"] + o["rotational_energy"] + elastic + o["gravity_energy"],
+            "max_overlap_ratio": o["max_overlap_ratio"],
+            "volume": vol,
+        }
+
+    # ---- checkpoints -------------------------------------------------------------------
+    def save(self, path: str | Path) -> None:
+        """Write an HDF5 checkpoint (state, walls, materials, model, contact history and the
+        neighbour list; format: :mod:`mcdem.engine.checkpoint`) from which :meth:`load`
+        continues bit-identically. The file is written to a temporary name and renamed, so
+        an interrupted save never destroys the previous checkpoint; the folder must exist."""
+        write_checkpoint(self, path)
+
+    @classmethod
+    def load(cls, path: str | Path) -> Simulation:
+        """Restore a simulation written by :meth:`save` (:class:`~mcdem.InputError` naming
+        the file if it is missing, truncated, corrupted or not a checkpoint)."""
+        return read_checkpoint(cls, path)
+
+
+def coordination_without_rattlers(i: np.ndarray, j: np.ndarray, n: int, min_contacts: int):
+    """Mean coordination of the non-rattler particles: particles with fewer than
+    ``min_contacts`` contacts (walls count) are removed repeatedly until none is left.
+    Returns (Z over non-rattlers counting only particle–particle contacts between them,
+    rattler fraction)."""
+    i = np.asarray(i)
+    j = np.asarray(j)
+    if n == 0:
+        return 0.0, 0.0
+    alive = np.ones(n, dtype=bool)
+    pp = j >= 0
+    pi, pj = i[pp], j[pp]
+    wi = i[~pp]
+    while True:
+        keep = alive[pi] & alive[pj]
+        z = np.bincount(pi[keep], minlength=n) + np.bincount(pj[keep], minlength=n)
+        z = z + np.bincount(wi[alive[wi]], minlength=n)
+        drop = alive & (z < min_contacts)
+        if not drop.any():
+            break
+        alive &= ~drop
+    n_alive = int(alive.sum())
+    if n_alive == 0:
+        return 0.0, 1.0
+    keep = alive[pi] & alive[pj]
+    return 2.0 * int(keep.sum()) / n_alive, 1.0 - n_alive / n
+
+
+def _to_core_material(m: Material) -> _core.Material:
+    c = _core.Material()
+    c.youngs_modulus = m.youngs_modulus
+    c.poisson_ratio = m.poisson_ratio
+    c.density = m.density
+    return c

@@ -1,0 +1,99 @@
+"""Files written safely, and the one JSON convention of the package.
+
+* :func:`atomic_path`: write a file under a temporary name in the target's folder and rename
+  it over the target when the block succeeds (``os.replace`` is atomic on POSIX): a run
+  killed during a save leaves the previous file intact, never a torn one. Every checkpoint,
+  series, packing cache, cache entry and table of the package is written through it.
+* :func:`to_jsonable`: numpy scalars and arrays to Python, ``Path`` to ``str``, dict keys to
+  ``str`` and non-finite floats to ``None`` — the JSON the package writes is always valid
+  JSON (``null``, never a bare ``NaN``).
+* :func:`write_json`, :func:`stable_hash`.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import json
+import math
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["atomic_path", "atomic_write_text", "write_json", "to_jsonable", "stable_hash",
+           "jsonable_default"]
+
+
+@contextlib.contextmanager
+def atomic_path(path: str | Path, suffix: str = ".tmp", make_parents: bool = True):
+    """Yield a temporary path next to ``path``; on success it replaces ``path``, on any
+    exception (``KeyboardInterrupt`` included) it is removed and ``path`` is untouched.
+
+    ``make_parents=False`` requires the folder to exist (:class:`FileNotFoundError`
+    otherwise)."""
+    path = Path(path)
+    if make_parents:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    elif not path.parent.is_dir():
+        raise FileNotFoundError(f"{path.parent}: no such directory")
+    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=suffix, dir=path.parent)
+    os.close(fd)
+    try:
+        yield Path(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def atomic_write_text(path: str | Path, text: str) -> None:
+    """Write ``text`` to ``path`` atomically (:func:`atomic_path`)."""
+    with atomic_path(path) as tmp:
+        tmp.write_text(text)
+
+
+def to_jsonable(x):
+    """A copy of ``x`` that :func:`json.dumps` writes as valid JSON: numpy scalars/arrays and
+    tuples to Python lists and numbers, ``Path`` to ``str``, keys to ``str``, NaN/inf to
+    ``None``."""
+    if isinstance(x, dict):
+        return {str(k): to_jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [to_jsonable(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return to_jsonable(x.tolist())
+    if isinstance(x, (bool, np.bool_)):
+        return bool(x)
+    if isinstance(x, (np.integer,)):
+        return int(x)
+    if isinstance(x, (float, np.floating)):
+        return float(x) if math.isfinite(x) else None
+    if isinstance(x, Path):
+        return str(x)
+    return x
+
+
+def jsonable_default(x):
+    """``default=`` hook of :func:`json.dumps` for numpy values and paths."""
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    if isinstance(x, (np.floating, np.integer, np.bool_)):
+        return x.item()
+    if isinstance(x, Path):
+        return str(x)
+    raise TypeError(f"not JSON-able: {type(x)}")
+
+
+def write_json(path: str | Path, obj, indent: int | None = 1) -> None:
+    """``to_jsonable(obj)`` written atomically to ``path``."""
+    atomic_write_text(path, json.dumps(to_jsonable(obj), indent=indent, allow_nan=False))
+
+
+def stable_hash(obj) -> str:
+    """A hash of a JSON-able object that does not depend on dict order or the session
+    (floats by their repr, so 0.1 and 0.1000000001 differ)."""
+    s = json.dumps(obj, sort_keys=True, separators=(",", ":"), default=jsonable_default)
+    return hashlib.sha256(s.encode()).hexdigest()[:16]

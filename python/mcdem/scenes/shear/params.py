@@ -1,0 +1,150 @@
+"""Parameters of one shear run, its contact model and material in reduced units, and its
+time-step rule (units, conventions and the rule: :mod:`mcdem.scenes.shear`)."""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+from dataclasses import dataclass
+
+from ...engine import ContactModel, Hertz, Hooke, Material, MultiContact, effective_modulus
+from ...engine.timestep import contact_half_period
+from ...errors import InputError
+
+__all__ = ["ShearParams", "MODELS", "PHI_J", "stiffness_scale", "material_for", "make_model",
+           "expected_overlap", "shear_timestep", "reduced_groups"]
+
+#: the contact models of the campaign
+MODELS = ("hertz", "mc", "amc", "hooke")
+#: jamming fraction used only by the time-step rule
+PHI_J = 0.64
+
+
+@dataclass(frozen=True)
+class ShearParams:
+    """Parameters of one shear run (reduced units: d = 1, rho = 1, k = 1).
+
+    Attributes:
+        phi: solid fraction [-].
+        shear_rate_star: gamma_dot* = gamma_dot sqrt(rho d^3 / k) [-].
+        model: ``"hertz"`` (pairwise Hertz–Mindlin), ``"mc"`` (Hertz + standard
+            multi-contact, gamma = 1), ``"amc"`` (advanced MC, gamma = 1, MPR = 0.1) or
+            ``"hooke"`` (linear spring, k = 1).
+        friction: Coulomb mu [-]. poisson: nu [-]. restitution: e [-].
+        n: number of spheres. std_diameter: polydispersity (std of d / d) [-].
+        seed: packing seed.
+        pre_strain, window_strain, max_transient_strain, sample_strain: strains [-] of
+            the protocol phases (module docstring).
+        samples_per_strain: recorded samples per unit strain.
+        steady_rtol: relative agreement the two last windows also need [-].
+        dt_fraction: dt = t_c / dt_fraction.
+    """
+
+    phi: float
+    shear_rate_star: float
+    model: str = "hertz"
+    friction: float = 0.3
+    poisson: float = 0.3
+    restitution: float = 0.7
+    n: int = 2000
+    std_diameter: float = 0.0
+    seed: int = 0
+    pre_strain: float = 1.0
+    window_strain: float = 0.5
+    max_transient_strain: float = 3.0
+    sample_strain: float = 2.0
+    samples_per_strain: int = 100
+    steady_rtol: float = 0.05
+    dt_fraction: float = 50.0
+
+    def __post_init__(self) -> None:
+        if self.model not in MODELS:
+            raise InputError(f"ShearParams.model must be one of {MODELS}, got {self.model!r}")
+        if not (0.05 <= self.phi <= 0.95):
+            raise InputError(f"ShearParams.phi must be in [0.05, 0.95], got {self.phi}")
+        if not (self.shear_rate_star > 0 and math.isfinite(self.shear_rate_star)):
+            raise InputError(f"ShearParams.shear_rate_star must be > 0, got {self.shear_rate_star}")
+        if int(self.n) != self.n or self.n < 10:
+            raise InputError(f"ShearParams.n must be an integer >= 10, got {self.n}")
+        for name in ("pre_strain", "window_strain", "max_transient_strain", "sample_strain"):
+            if not getattr(self, name) >= 0:
+                raise InputError(f"ShearParams.{name} must be >= 0")
+        if self.sample_strain <= 0 or self.samples_per_strain < 1:
+            raise InputError("ShearParams: sample_strain and samples_per_strain must be > 0")
+        if not (0 <= self.poisson <= 0.5):
+            raise InputError(f"ShearParams.poisson must be in [0, 0.5], got {self.poisson}")
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> ShearParams:
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = set(d) - names
+        if unknown:
+            raise InputError(f"unknown shear parameters: {sorted(unknown)}")
+        return cls(**d)
+
+    def key(self) -> str:
+        """Stable 16-hex-digit hash of the parameters (canonical JSON, floats by repr)."""
+        s = json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(s.encode()).hexdigest()[:16]
+
+
+def stiffness_scale(model: str) -> float:
+    """k of the reduced units (1 by construction; Hertz: k = E d, Hooke: the spring)."""
+    return 1.0
+
+
+def material_for(params: ShearParams) -> Material:
+    """The particle material in reduced units: E = k / d = 1, rho = 1."""
+    return Material(youngs_modulus=1.0, poisson_ratio=params.poisson, density=1.0)
+
+
+def make_model(params: ShearParams) -> ContactModel:
+    """hertz / mc / amc / hooke as documented on :class:`ShearParams`."""
+    mc = None
+    normal: Hertz | Hooke = Hertz()
+    if params.model == "mc":
+        mc = MultiContact(gamma=1.0)
+    elif params.model == "amc":
+        mc = MultiContact(gamma=1.0, mpr=0.1)
+    elif params.model == "hooke":
+        normal = Hooke(stiffness=1.0)
+    return ContactModel(normal=normal, restitution=params.restitution, friction=params.friction,
+                        multicontact=mc)
+
+
+def expected_overlap(params: ShearParams) -> float:
+    """delta_e / d of the time-step rule (module docstring)."""
+    d, rho = 1.0, 1.0
+    affine = 1.0 - (PHI_J / params.phi) ** (1.0 / 3.0) if params.phi > PHI_J else 0.0
+    m_eff = 0.5 * rho * math.pi / 6.0 * d**3
+    v = params.shear_rate_star * d
+    if params.model == "hooke":
+        coll = v * math.sqrt(m_eff / 1.0)
+    else:
+        mat = material_for(params)
+        e_eff = effective_modulus(mat, mat)
+        coll = (15.0 * m_eff * v**2 / (16.0 * e_eff * math.sqrt(0.25 * d))) ** 0.4
+    return max(affine * d, coll, 0.01 * d)
+
+
+def shear_timestep(params: ShearParams) -> float:
+    """dt = t_c / dt_fraction at the expected overlap (module docstring) [reduced time]."""
+    d, rho = 1.0, 1.0
+    m_eff = 0.5 * rho * math.pi / 6.0 * d**3
+    if params.model == "hooke":
+        s_n = 1.0
+    else:
+        mat = material_for(params)
+        s_n = 2.0 * effective_modulus(mat, mat) * math.sqrt(0.25 * d * expected_overlap(params))
+    return contact_half_period(m_eff, s_n) / params.dt_fraction
+
+
+def reduced_groups(p: float, shear_rate: float, d: float, rho: float, k: float) -> dict:
+    """p*, gamma_dot* and the inertial number I from dimensional values."""
+    return {"p_star": p * d / k, "shear_rate_star": shear_rate * math.sqrt(rho * d**3 / k),
+            "inertial_number": shear_rate * d / math.sqrt(p / rho) if p > 0 else math.inf}

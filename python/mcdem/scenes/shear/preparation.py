@@ -1,0 +1,45 @@
+"""The start of a shear run: the periodic packing (generated once per (n, phi, std, seed) and
+cached) and the Lees–Edwards simulation on the linear velocity profile."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ...engine import Box, Simulation
+from ..packing import cached_arrays, periodic_packing
+from .params import ShearParams, make_model, material_for, shear_timestep
+
+__all__ = ["packing_path", "load_packing", "build_simulation"]
+
+
+def packing_path(directory: Path, params: ShearParams) -> Path:
+    return Path(directory) / (f"packing_n{params.n}_phi{params.phi:.4f}_sd{params.std_diameter:g}"
+                              f"_seed{params.seed}.npz")
+
+
+def load_packing(params: ShearParams, directory: Path | None = None, progress: bool = False):
+    """(positions, radii, L) of the packing of ``params``, generated with
+    :func:`mcdem.scenes.packing.periodic_packing` (d = 1) and cached as .npz in ``directory``."""
+    def make():
+        pk = periodic_packing(int(params.n), float(params.phi), diameter=1.0,
+                              std_diameter=float(params.std_diameter), seed=int(params.seed),
+                              progress=progress)
+        return {"positions": np.asarray(pk.positions), "radii": np.asarray(pk.radii),
+                "length": np.asarray(float(pk.upper[0] - pk.lower[0]))}
+
+    z = cached_arrays(packing_path(directory, params) if directory is not None else None, make)
+    return z["positions"], z["radii"], float(z["length"])
+
+
+def build_simulation(params: ShearParams, positions, radii, length: float):
+    """A Lees–Edwards :class:`mcdem.Simulation` on the linear velocity profile."""
+    g = params.shear_rate_star  # reduced units: gamma_dot = gamma_dot*
+    box = Box(lower=(0.0, 0.0, 0.0), upper=(length,) * 3, periodic=(True, True, True),
+              shear_rate=g)
+    sim = Simulation(box, make_model(params), dt=shear_timestep(params), skin=0.1,
+                     max_overlap_ratio=0.9, force_dt=True)
+    sim.add_particles(positions, radii, material_for(params))
+    sim.state.velocities[:, 0] += g * (np.asarray(sim.state.positions)[:, 1] - box.lower[1])
+    return sim

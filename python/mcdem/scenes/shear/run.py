@@ -1,0 +1,196 @@
+"""The shear run: pre-shear, steady-state detection, sampling; checkpointed and resumable
+(protocol: :mod:`mcdem.scenes.shear`)."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ...analysis.stats import block_mean
+from ...engine import Simulation
+from ...errors import InputError
+from ...io.files import to_jsonable, write_json
+from .params import ShearParams
+from .preparation import build_simulation, load_packing
+from .series import PHASES, SERIES, read_series, sample_observables, summarize, write_series
+
+__all__ = ["run_shear", "steady_state_reached"]
+
+
+def steady_state_reached(p_window_a, p_window_b, rtol: float) -> tuple[bool, dict]:
+    """The steady-state criterion on two successive pressure windows (module docstring)."""
+    ma, ea = block_mean(p_window_a)
+    mb, eb = block_mean(p_window_b)
+    diff = abs(mb - ma)
+    tol = 2.0 * math.sqrt(ea**2 + eb**2)
+    ok = bool(diff <= tol and diff <= rtol * max(abs(ma), abs(mb), 1e-300))
+    return ok, {"mean_a": ma, "err_a": ea, "mean_b": mb, "err_b": eb}
+
+
+@dataclass
+class _Progress:
+    phase: str = "preshear"
+    sample_start: float = math.nan
+    steady: bool = False
+    windows: list = field(default_factory=list)
+    wall_time: float = 0.0
+
+    @classmethod
+    def from_json(cls, d: dict) -> "_Progress":
+        """Read back ``progress.json`` (``null`` is the not-yet-known NaN)."""
+        return cls(**{k: (math.nan if v is None else v) for k, v in d.items()})
+
+
+def run_shear(params: ShearParams, out_dir: str | Path | None = None, progress: bool = False,
+              checkpoint_strain: float = 0.25, packing_dir: str | Path | None = None,
+              log=None) -> dict:
+    """Run (or resume) one shear run and return its summary dict.
+
+    With ``out_dir``: ``checkpoint.h5`` (:meth:`Simulation.save`), ``series.h5`` (the time
+    series, consistent with the checkpoint), ``progress.json`` and, at the end,
+    ``summary.json`` are written there; a second call with the same directory resumes from
+    the checkpoint (or returns the summary of a finished run). Parameters must match.
+    """
+    t_start = time.perf_counter()
+    out = Path(out_dir) if out_dir is not None else None
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+        pfile = out / "params.json"
+        if pfile.exists():
+            old = json.loads(pfile.read_text())
+            if old != params.to_dict():
+                raise InputError(f"{out}: holds a run with other parameters "
+                                 f"(key {ShearParams.from_dict(old).key()} != {params.key()}); "
+                                 "use another --out directory")
+        else:
+            pfile.write_text(json.dumps(params.to_dict(), indent=1))
+        if (out / "summary.json").exists():
+            return json.loads((out / "summary.json").read_text())
+    g = params.shear_rate_star
+    ckpt = out / "checkpoint.h5" if out is not None else None
+    prog = _Progress()
+    series: dict = {k: [] for k in SERIES}
+    resumed = False
+    t_pack = 0.0
+    if ckpt is not None and ckpt.exists():
+        sim = Simulation.load(ckpt)
+        pj = json.loads((out / "progress.json").read_text())
+        prog = _Progress.from_json(pj)
+        series = read_series(out / "series.h5", sim.time * g)
+        resumed = True
+    else:
+        t0 = time.perf_counter()
+        x, r, length = load_packing(params, Path(packing_dir) if packing_dir else out,
+                                    progress=progress)
+        t_pack = time.perf_counter() - t0
+        sim = build_simulation(params, x, r, length)
+        sim.evaluate_forces()
+    wall_before = prog.wall_time
+    dt = sim.dt
+    steps_per_sample = max(1, round(1.0 / (params.samples_per_strain * g * dt)))
+    ckpt_every = max(1, round(checkpoint_strain * params.samples_per_strain))
+    strain_per_sample = steps_per_sample * dt * g
+    n_atoms = sim.state.n
+
+    def strain() -> float:
+        return sim.time * g
+
+    def save() -> None:
+        if out is None:
+            return
+        prog.wall_time = wall_before + (time.perf_counter() - t_start)
+        write_series(out / "series.h5", series, {"key": params.key(),
+                                                  "params": json.dumps(params.to_dict())})
+        sim.save(ckpt)
+        write_json(out / "progress.json", dataclasses.asdict(prog), indent=None)
+
+    planned = params.pre_strain + params.sample_strain
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=round(planned, 6), initial=round(min(strain(), planned), 6),
+                   unit="strain", unit_scale=False, dynamic_ncols=True,
+                   bar_format="{l_bar}{bar}| {n:.3f}/{total:.3f} strain "
+                              "[{elapsed}<{remaining}, {rate_fmt}] {postfix}")
+    n_since_ckpt = 0
+    t_steps = 0.0
+    steps_done = 0
+    try:
+        while prog.phase != "done":
+            t0 = time.perf_counter()
+            sim.run(steps_per_sample)
+            t_steps += time.perf_counter() - t0
+            steps_done += steps_per_sample
+            smp = sample_observables(sim, g)
+            e = strain()
+            series["strain"].append(e)
+            series["time"].append(sim.time)
+            series["phase"].append(PHASES[prog.phase])
+            for k, v in smp.items():
+                series[k].append(float(v))
+            if bar is not None:
+                bar.update(strain_per_sample)
+                bar.set_postfix_str(f"{prog.phase} p*={smp['p']:.3g} Z={smp['Z']:.2f}")
+            # phase transitions
+            if prog.phase == "preshear" and e >= params.pre_strain - 0.5 * strain_per_sample:
+                prog.phase = "transient"
+            elif prog.phase == "transient":
+                st = np.asarray(series["strain"])
+                ph = np.asarray(series["phase"])
+                trans = ph == PHASES["transient"]
+                t_start_e = st[trans][0] - strain_per_sample if trans.any() else e
+                done_tr = e - t_start_e
+                w = params.window_strain
+                if done_tr >= 2 * w - 0.5 * strain_per_sample:
+                    a = np.asarray(series["p"])[(st > e - 2 * w + 1e-12) & (st <= e - w + 1e-12)]
+                    b = np.asarray(series["p"])[st > e - w + 1e-12]
+                    ok, info = steady_state_reached(a, b, params.steady_rtol)
+                    info["strain"] = e
+                    if len(prog.windows) == 0 or prog.windows[-1]["strain"] <= e - w + 1e-9:
+                        prog.windows.append(info)
+                        if ok or done_tr >= params.max_transient_strain - 0.5 * strain_per_sample:
+                            prog.steady = ok
+                            prog.phase = "sample"
+                            prog.sample_start = e
+                            if bar is not None:
+                                bar.total = round(e + params.sample_strain, 6)
+                                bar.refresh()
+                if params.max_transient_strain < 2 * w and prog.phase == "transient" and \
+                        done_tr >= params.max_transient_strain - 0.5 * strain_per_sample:
+                    prog.phase, prog.sample_start, prog.steady = "sample", e, False
+            elif prog.phase == "sample" and e >= prog.sample_start + params.sample_strain - \
+                    0.5 * strain_per_sample:
+                prog.phase = "done"
+            n_since_ckpt += 1
+            if n_since_ckpt >= ckpt_every and prog.phase != "done":
+                save()
+                n_since_ckpt = 0
+            if log is not None:
+                log(e, prog.phase, smp)
+    finally:
+        if bar is not None:
+            bar.close()
+    prog.wall_time = wall_before + (time.perf_counter() - t_start)
+    rate = n_atoms * steps_done / t_steps if t_steps > 0 else math.nan
+    extra = {"n": n_atoms, "box_length": float(sim.box.lengths[0]), "dt": dt,
+             "steps_per_unit_strain": 1.0 / (g * dt), "total_strain": strain(),
+             "steps": int(sim.step), "wall_time_s": prog.wall_time, "packing_time_s": t_pack,
+             "atom_steps_per_s": rate,
+             "wall_per_unit_strain_s": n_atoms / rate / (g * dt) if rate == rate else math.nan,
+             "resumed": resumed, "stiffness_scale": "k = E d (Hertz)" if params.model != "hooke"
+             else "k = spring constant (Hooke)", "tau_sign": "tau = -(sigma_xy + sigma_yx)/2, "
+             "sigma compression positive"}
+    summary = summarize(params, series, prog, extra)
+    if out is not None:
+        write_series(out / "series.h5", series, {"key": params.key(),
+                                                  "params": json.dumps(params.to_dict())})
+        write_json(out / "progress.json", dataclasses.asdict(prog), indent=None)
+        write_json(out / "summary.json", summary)
+    return to_jsonable(summary)

@@ -1,0 +1,125 @@
+"""The calibration's report: the table, the JSON summary and the figures."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ..._plot import pyplot, save_figure
+
+__all__ = ["table_rows", "format_table", "make_plots", "summary"]
+
+
+def table_rows(result: dict) -> list[dict]:
+    return [{"poisson": r["poisson"], **{f"nrmse_{k}": r["nrmse"].get(k)
+                                         for k in ("hertz", "mc", "amc", "amc_calibrated")},
+             "gamma": r["gamma"], "e_scale": r["e_scale"], "mpr": r["mpr"],
+             "gamma_se": r.get("gamma_se"), "e_scale_se": r.get("e_scale_se"),
+             "gamma_opt": r.get("gamma_opt"), "e_scale_opt": r.get("e_scale_opt"),
+             "chosen": r.get("chosen"),
+             "nrmse_floor": r.get("nrmse_floor"),
+             "n_evaluations": r["n_evaluations"], "points": r["n_points"].get("mc")}
+            for r in result["per_nu"]]
+
+
+def format_table(result: dict) -> str:
+    f = lambda v, w=8, p=4: f"{v:{w}.{p}f}" if v is not None else f"{'-':>{w}}"  # noqa: E731
+    lines = [f"{'nu':>5} {'Hertz':>8} {'MC':>8} {'AMC':>8} {'AMC cal':>8} {'floor':>7} {'gamma':>7} {'+-':>6} "
+             f"{'E/E0':>7} {'+-':>6} {'MPR':>7} {'evals':>5}  (NRMSE; MC over its points; gamma, E/E0: "
+             f"surface optimum +- bootstrap s.e.; AMC cal: best verified run)"]
+    for t, r in zip(table_rows(result), result["per_nu"]):
+        lines.append(f"{t['poisson']:5.3f} {f(t['nrmse_hertz'])} {f(t['nrmse_mc'])} "
+                     f"{f(t['nrmse_amc'])} {f(t['nrmse_amc_calibrated'])} {f(t['nrmse_floor'], 7)} "
+                     f"{f(t['gamma_opt'] if t['gamma_opt'] is not None else t['gamma'], 7, 3)} "
+                     f"{f(t['gamma_se'], 6, 3)} "
+                     f"{f(t['e_scale_opt'] if t['e_scale_opt'] is not None else t['e_scale'], 7, 3)} "
+                     f"{f(t['e_scale_se'], 6, 3)} "
+                     f"{f(t['mpr'], 7, 3)} {t['n_evaluations']:5d}  "
+                     f"{t['points']}/{len(r['phi'])}" + (" MC stopped" if r["failure"].get("mc") else ""))
+    for name in ("gamma_fit", "E_fit", "mpr_fit"):
+        if name in result:
+            q = result[name]
+            lines.append(f"{name:9s}: {q['slope']:.4g} (+-{_fmt(q['slope_se'])}) nu + "
+                         f"{q['intercept']:.4g} (+-{_fmt(q['intercept_se'])}),  R^2 = {_fmt(q['r2'])}")
+    return "\n".join(lines)
+
+
+def _fmt(v):
+    return "nan" if v is None else f"{v:.3g}"
+
+
+def make_plots(result: dict, out: Path) -> list[Path]:
+    plt = pyplot()
+
+    rows = result["per_nu"]
+    nus = np.array([r["poisson"] for r in rows])
+    names = [("hertz", "Hertz"), ("mc", "standard MC"), ("amc", "advanced MC"),
+             ("amc_calibrated", "advanced MC, calibrated")]
+    paths = []
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for k, lab in names:
+        ax.plot(nus, [r["nrmse"].get(k) if r["nrmse"].get(k) is not None else np.nan for r in rows],
+                "o-", label=lab)
+    ax.plot(nus, [r.get("nrmse_floor") if r.get("nrmse_floor") is not None else np.nan
+                  for r in rows], "k:", label="s.e. of the ensemble mean (noise floor)")
+    ax.set_xlabel(r"Poisson ratio $\nu$")
+    ax.set_ylabel("NRMSE vs nonlocal reference")
+    ax.set_yscale("log")
+    ax.grid(alpha=0.3)
+    ax.legend()
+    ax.set_title(f"reference kernel: {result['kernel']}")
+    paths.append(save_figure(fig, out / "nrmse.png"))
+    show = [r for r in rows if any(abs(r["poisson"] - v) < 1e-9 for v in (0.3, 0.5))] or [rows[0], rows[-1]]
+    fig, axs = plt.subplots(1, len(show), figsize=(5.2 * len(show), 4), squeeze=False)
+    for ax, r in zip(axs[0], show):
+        phi = np.array(r["phi"])
+        ax.plot(phi, np.array(r["reference"], float), "k-", lw=2.2, label="nonlocal reference")
+        for k, lab in names:
+            ax.plot(phi, np.array(r["curves"][k], float), "o--" if k == "amc_calibrated" else ".-",
+                    ms=4, label=f"{lab} ({_fmt(r['nrmse'][k])})")
+        ax.set_title(rf"$\nu$ = {r['poisson']}")
+        ax.set_xlabel(r"$\phi$")
+        ax.set_ylabel(r"piston stress $\sigma_{zz}$ [Pa]")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    paths.append(save_figure(fig, out / "stress_phi.png"))
+    if "gamma_fit" in result:
+        fig, axs = plt.subplots(1, 2, figsize=(10, 4))
+        xx = np.linspace(nus.min(), nus.max(), 50)
+        for ax, key, fit, lab in ((axs[0], "gamma", "gamma_fit", r"$\gamma$"),
+                                  (axs[1], "e_scale", "E_fit", r"$E_{fit}/E$")):
+            q = result[fit]
+            err = [r.get(f"{key}_se") for r in rows]
+            err = np.array([np.nan if e is None else e for e in err], float)
+            opt = result.get("fit_of") == "parameters_opt"
+            ax.errorbar(nus, [r[f"{key}_opt" if opt else key] for r in rows],
+                        yerr=np.where(np.isfinite(err), err, 0.0), fmt="o", capsize=3,
+                        label="surface optimum per $\\nu$ (bootstrap s.e.)" if opt
+                        else "fitted per $\\nu$")
+            if opt:
+                ax.plot(nus, [r[key] for r in rows], "x", color="0.4",
+                        label="best verified run (table's calibrated curve)")
+            ax.plot(xx, q["slope"] * xx + q["intercept"], "-",
+                    label=f"{q['slope']:.3g}$\\nu$ + {q['intercept']:.3g}, $R^2$ = {_fmt(q['r2'])}")
+            ax.set_xlabel(r"$\nu$")
+            ax.set_ylabel(lab)
+            ax.grid(alpha=0.3)
+            ax.legend(fontsize=8)
+        paths.append(save_figure(fig, out / "gamma_E_fit.png"))
+    return paths
+
+
+def summary(result: dict) -> dict:
+    keys = ("hertz", "mc", "amc", "amc_calibrated")
+    out = {"nrmse": {k: result["nrmse"].get(k) for k in keys}, "nrmse_nu": result["nrmse_nu"],
+           "kernel": result["kernel"], "mode": result["mode"],
+           "table": table_rows(result),
+           "wall_time_s": result["provenance"]["wall_time_s"],
+           "evaluations_computed": result["provenance"]["evaluations_computed"],
+           "evaluations_cached": result["provenance"]["evaluations_cached"],
+           "evaluations_stale": result["provenance"].get("evaluations_stale", 0)}
+    for name in ("gamma_fit", "E_fit", "mpr_fit"):
+        if name in result:
+            out[name] = result[name]
+    return out

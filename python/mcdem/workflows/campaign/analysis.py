@@ -1,0 +1,150 @@
+"""The campaign's analysis: the figures (p*, p_k*, Z, mu_eff against the shear rate per
+phi; p_QS against nu) and the quasi-static fit p_QS/k = alpha |phi - phi_C|^beta per
+(model, mu, nu)."""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+from pathlib import Path
+
+import numpy as np
+
+from ..._plot import pyplot, save_figure
+from ...analysis.fits import fit_quasistatic, qs_law
+from ...errors import InputError
+from ...io.files import to_jsonable
+from .spec import FULL_N
+from .table import read_table
+
+__all__ = ["quasistatic_branch", "analyze"]
+
+
+def quasistatic_branch(rows: list[dict], plateau_rtol: float = 0.25) -> list[dict]:
+    """p_QS(phi) from the low-rate plateau: at each phi the two lowest rates must agree
+    within ``plateau_rtol`` (relative; a rate-independent, quasi-static response; below
+    phi_C p* falls ~ rate^2 instead); p_QS is then their error-weighted mean."""
+    out = []
+    by_phi: dict = {}
+    for r in rows:
+        if r.get("status") == "done" and r["p_star"] == r["p_star"]:
+            by_phi.setdefault(r["phi"], []).append(r)
+    for phi, rs in sorted(by_phi.items()):
+        rs = sorted(rs, key=lambda r: r["shear_rate_star"])
+        if len(rs) < 2:
+            continue
+        a, b = rs[0], rs[1]
+        if not (a["p_star"] > 0 and b["p_star"] > 0):
+            continue
+        if abs(a["p_star"] - b["p_star"]) > plateau_rtol * max(a["p_star"], b["p_star"]):
+            continue
+        ea = max(a["p_star_err"], 1e-3 * a["p_star"])
+        eb = max(b["p_star_err"], 1e-3 * b["p_star"])
+        w = np.array([1 / ea**2, 1 / eb**2])
+        m = float((w @ [a["p_star"], b["p_star"]]) / w.sum())
+        # error: the larger of the statistical error and half the plateau difference
+        err = max(1.0 / math.sqrt(w.sum()), 0.5 * abs(a["p_star"] - b["p_star"]))
+        out.append({"phi": phi, "p_qs": m, "p_qs_err": err,
+                    "rates": [a["shear_rate_star"], b["shear_rate_star"]]})
+    return out
+
+
+def _group_key(r) -> tuple:
+    return (r["model"], r["friction"], r["poisson"])
+
+
+def analyze(directory: str | Path, out: str | Path | None = None) -> dict:
+    """Figures (PNG) and the quasi-static fit of a campaign directory; writes
+    ``fit.json`` and returns its content."""
+    plt = pyplot()
+
+    d = Path(directory)
+    o = Path(out) if out is not None else d / "analysis"
+    o.mkdir(parents=True, exist_ok=True)
+    rows = [r for r in read_table(d) if r["status"] == "done"]
+    if not rows:
+        raise InputError(f"{d}: no finished runs in results.csv")
+    n_min = int(min(r["n"] for r in rows))
+    tag = f" (reduced N = {n_min})" if n_min < FULL_N else f" (N = {n_min})"
+    groups: dict = {}
+    for r in rows:
+        groups.setdefault(_group_key(r), []).append(r)
+    result = {"n": n_min, "reduced_n": n_min < FULL_N, "groups": [], "figures": []}
+    cmap = plt.get_cmap("viridis")
+    for gk, rs in sorted(groups.items()):
+        model, mu, nu = gk
+        label = f"{model}, mu={mu:g}, nu={nu:g}"
+        slug = f"{model}_mu{mu:g}_nu{nu:g}"
+        phis = sorted({r["phi"] for r in rs})
+        for qty, ylab, logy in (("p_star", "p* = p d / k", True),
+                                ("p_k_star", "p_k* = p_k d / k", True),
+                                ("Z", "Z (all; dashed: without rattlers)", False),
+                                ("mu_eff", "mu_eff = tau / p", False)):
+            fig, ax = plt.subplots(figsize=(5.5, 4.2))
+            for k, phi in enumerate(phis):
+                sel = sorted((r for r in rs if r["phi"] == phi), key=lambda r: r["shear_rate_star"])
+                x = [r["shear_rate_star"] for r in sel]
+                c = cmap(k / max(1, len(phis) - 1))
+                ax.errorbar(x, [r[qty] for r in sel], yerr=[r[qty + "_err"] for r in sel],
+                            marker="o", ms=3, color=c, label=f"phi={phi:g}", capsize=2)
+                if qty == "Z":
+                    ax.plot(x, [r["Z_nr"] for r in sel], ls="--", color=c)
+            ax.set_xscale("log")
+            if logy:
+                ax.set_yscale("log")
+            ax.set_xlabel("gamma_dot* = gamma_dot sqrt(rho d^3 / k)")
+            ax.set_ylabel(ylab)
+            ax.set_title(label + tag, fontsize=9)
+            ax.legend(fontsize=7)
+            result["figures"].append(str(save_figure(fig, o / f"{qty}_vs_rate_{slug}.png", 120)))
+        qs = quasistatic_branch(rs)
+        fit = fit_quasistatic([q["phi"] for q in qs], [q["p_qs"] for q in qs],
+                              [q["p_qs_err"] for q in qs]) if qs else {"ok": False,
+                                                                      "reason": "no plateau"}
+        result["groups"].append({"model": model, "friction": mu, "poisson": nu,
+                                 "plateau": qs, "fit": fit})
+    # p_QS vs nu, per (model, mu), one curve per phi
+    by_mm: dict = {}
+    for g in result["groups"]:
+        by_mm.setdefault((g["model"], g["friction"]), []).append(g)
+    for (model, mu), gs in sorted(by_mm.items()):
+        fig, ax = plt.subplots(figsize=(5.5, 4.2))
+        phis = sorted({q["phi"] for g in gs for q in g["plateau"]})
+        for k, phi in enumerate(phis):
+            pts = sorted((g["poisson"], q["p_qs"], q["p_qs_err"]) for g in gs
+                         for q in g["plateau"] if q["phi"] == phi)
+            if pts:
+                ax.errorbar(*zip(*pts), marker="o", capsize=2, label=f"phi={phi:g}",
+                            color=cmap(k / max(1, len(phis) - 1)))
+        ax.set_xlabel("nu")
+        ax.set_ylabel("p_QS* (low-rate plateau)")
+        ax.set_yscale("log")
+        ax.set_title(f"{model}, mu={mu:g}" + tag, fontsize=9)
+        if phis:
+            ax.legend(fontsize=7)
+        result["figures"].append(str(save_figure(fig, o / f"p_qs_vs_nu_{model}_mu{mu:g}.png", 120)))
+    # fit figure per group
+    for g in result["groups"]:
+        if not g["plateau"]:
+            continue
+        fig, ax = plt.subplots(figsize=(5.5, 4.2))
+        q = g["plateau"]
+        ax.errorbar([x["phi"] for x in q], [x["p_qs"] for x in q],
+                    yerr=[x["p_qs_err"] for x in q], fmt="o", label="plateau")
+        f = g["fit"]
+        if f.get("ok"):
+            xx = np.linspace(f["phi_c"] + 1e-3, max(x["phi"] for x in q), 100)
+            ax.plot(xx, qs_law(xx, f["alpha_qs"], f["phi_c"], f["beta"]),
+                    label=f"alpha={f['alpha_qs']:.3g}, phi_C={f['phi_c']:.3f}, beta={f['beta']:.2f}")
+        ax.set_yscale("log")
+        ax.set_xlabel("phi")
+        ax.set_ylabel("p_QS / k")
+        ax.set_title(f"{g['model']}, mu={g['friction']:g}, nu={g['poisson']:g}" + tag, fontsize=9)
+        ax.legend(fontsize=7)
+        name = f"qs_fit_{g['model']}_mu{g['friction']:g}_nu{g['poisson']:g}.png"
+        result["figures"].append(str(save_figure(fig, o / name, 120)))
+    result = to_jsonable(result)
+    (o / "fit.json").write_text(json.dumps(result, indent=1))
+    shutil.copy(o / "fit.json", d / "fit.json")
+    return result

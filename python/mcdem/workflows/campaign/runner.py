@@ -1,0 +1,122 @@
+"""Running a campaign: one dask task per run (packings first, shared by their runs), finished
+runs skipped, failed runs retried once."""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+import traceback
+from pathlib import Path
+
+from ...engine import parallel
+from ...errors import InputError
+from ...scenes.shear import ShearParams, load_packing, packing_path, run_shear
+from ..cluster import make_client
+from .spec import CampaignSpec
+from .table import gather_table
+
+__all__ = ["run_campaign"]
+
+
+def _packing_task(params: dict, packing_dir: str) -> str:
+    parallel.set_num_threads(1)
+    p = ShearParams.from_dict(params)
+    load_packing(p, Path(packing_dir))
+    return str(packing_path(Path(packing_dir), p))
+
+
+def _run_task(params: dict, run_dir: str, packing_dir: str, _packing: str | None = None) -> dict:
+    os.environ["OMP_NUM_THREADS"] = "1"
+    parallel.set_num_threads(1)
+    return run_shear(ShearParams.from_dict(params), run_dir, packing_dir=packing_dir)
+
+
+def run_campaign(spec: CampaignSpec, directory: str | Path, scheduler: str | None = None,
+                 jobqueue: str | None = None, n_workers: int | None = None,
+                 progress: bool = True, echo=print) -> dict:
+    """Run every unfinished run of ``spec`` in ``directory`` and gather the table.
+
+    Returns ``{"computed": [...keys], "skipped": [...], "failed": {key: traceback},
+    "retried": [...], "table": path, "wall_time_s": ...}``.
+    """
+    t0 = time.perf_counter()
+    d = Path(directory)
+    (d / "runs").mkdir(parents=True, exist_ok=True)
+    (d / "packings").mkdir(exist_ok=True)
+    (d / "spec.toml").write_text(spec.source)
+    runs = spec.runs()
+    todo, skipped = [], []
+    for p in runs:
+        rd = d / "runs" / p.key()
+        if (rd / "summary.json").exists():
+            skipped.append(p.key())
+        else:
+            todo.append(p)
+    report = {"n_runs": len(runs), "computed": [], "skipped": skipped, "failed": {},
+              "retried": []}
+    if jobqueue not in (None, "slurm"):
+        raise InputError(f"--jobqueue: only 'slurm' is supported, got {jobqueue!r}")
+    if todo:
+        from distributed import as_completed
+
+        client, cluster = make_client("slurm" if jobqueue == "slurm" else scheduler,
+                                      int(n_workers or spec.cluster.get("n_workers", 2)),
+                                      slurm_options=spec.cluster.get("slurm"))
+        try:
+            packs = {}
+            for p in todo:
+                pk = (p.n, p.phi, p.std_diameter, p.seed)
+                if pk not in packs:
+                    packs[pk] = client.submit(_packing_task, p.to_dict(), str(d / "packings"),
+                                              key=f"packing-{p.key()}", pure=False)
+            futs = {}
+            for p in todo:
+                f = client.submit(_run_task, p.to_dict(), str(d / "runs" / p.key()),
+                                  str(d / "packings"),
+                                  packs[(p.n, p.phi, p.std_diameter, p.seed)],
+                                  key=f"shear-{p.key()}", pure=False)
+                futs[f] = (p, 0)
+            bar = None
+            if progress:
+                from tqdm.auto import tqdm
+
+                bar = tqdm(total=len(todo), unit="run", desc=spec.name, dynamic_ncols=True)
+            ac = as_completed(list(futs))
+            for f in ac:
+                p, attempt = futs.pop(f)
+                if f.status == "error":
+                    exc = f.exception()
+                    tb = "".join(traceback.format_exception(type(exc), exc, exc.__traceback__))
+                    echo(f"mcdem campaign: run {p.key()} (phi={p.phi}, rate*={p.shear_rate_star}, "
+                         f"{p.model}, mu={p.friction}, nu={p.poisson}) failed "
+                         f"(attempt {attempt + 1}): {type(exc).__name__}: {exc}")
+                    if attempt == 0:
+                        report["retried"].append(p.key())
+                        g = client.submit(_run_task, p.to_dict(), str(d / "runs" / p.key()),
+                                          str(d / "packings"), key=f"shear-{p.key()}-retry",
+                                          pure=False)
+                        futs[g] = (p, 1)
+                        ac.add(g)
+                        continue
+                    report["failed"][p.key()] = tb
+                else:
+                    report["computed"].append(p.key())
+                if bar is not None:
+                    bar.update(1)
+            if bar is not None:
+                bar.close()
+        finally:
+            client.close()
+            if cluster is not None:
+                cluster.close()
+    fails = d / "failures.json"
+    if report["failed"]:
+        fails.write_text(json.dumps(report["failed"], indent=1))
+    elif fails.exists():
+        fails.unlink()
+    rows = gather_table(d, runs)
+    report["table"] = str(d / "results.csv")
+    report["n_rows"] = len(rows)
+    report["wall_time_s"] = time.perf_counter() - t0
+    return report
