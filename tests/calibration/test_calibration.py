@@ -8,7 +8,6 @@ import numpy as np
 import pytest
 
 import mcdem
-import mcdem
 from mcdem.workflows import calibration as calibrate
 
 
@@ -60,8 +59,9 @@ def test_quick_json_schema_via_cli(tmp_path, capsys, tiny, tiny_kw):
     sorted((tmp_path / "cache" / "dem").glob("*.json"))[0].unlink()
     sorted((tmp_path / "cache" / "reference").glob("*.json"))[0].unlink()
 
-    rc = main(["calibrate", "--quick", "--json", "--packing", tiny_kw["packing"], "--poisson", "0.3,0.5",
+    rc = main(["calibrate", "--quick", "--json", "--packings", tiny_kw["packings"][0], "--poisson", "0.3,0.5",
                "--n-phi", "3", "--speed", str(tiny_kw["speed"]), "--kernel", "halfspace",
+               "--replicas", str(tiny_kw["replicas"]),
                "--out", str(tmp_path), "--no-plots"])
     assert rc == 0
     d = json.loads(capsys.readouterr().out)
@@ -130,7 +130,7 @@ def test_results_of_other_code_versions_are_counted_and_recomputable(tiny, tmp_p
 
 
 def test_replicas_are_distinct_runs_and_give_an_uncertainty(tiny):
-    """Each DEM evaluation is an ensemble (quick: 4 replicas from jittered positions): the
+    """Each DEM evaluation is an ensemble (tiny: 4 replicas from jittered positions): the
     members differ (the compression is chaotic at the 1e-6 r jitter), the curve is their mean,
     and the bootstrap gives a finite per-nu standard error that enters the weighted fits."""
     spec, out, res = tiny

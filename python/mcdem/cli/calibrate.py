@@ -19,11 +19,18 @@ def add_parser(sub) -> None:
     p = sub.add_parser("calibrate", help="fit gamma(nu), E(nu) of MC-DEM to the nonlocal reference",
                        description=calibration.__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--poisson", default=None, help="comma-separated nu values (default 0.3,...,0.5)")
-    p.add_argument("--quick", action="store_true",
-                   help="reduced calibration: nu 0.3, 0.5; 5 load steps to phi 0.68; 2x faster piston; 4 replicas")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--quick", action="store_true",
+                   help="reduced calibration: nu 0.3, 0.5; 5 load steps to phi 0.68; 2x faster "
+                        "piston; hydrogel514 + one generated packing, 2 replicas each")
+    g.add_argument("--paper", action="store_true",
+                   help="the paper's set-up: hydrogel514 only, 8 replicas (no out-of-sample error)")
     p.add_argument("--kernel", choices=("sphere", "halfspace"), default="sphere",
                    help="reference kernel: sphere (finite sphere, default) or halfspace (Boussinesq)")
-    p.add_argument("--packing", default=None, help="hydrogel514 (default) or fcc:NX,NY,NZ")
+    p.add_argument("--packings", default=None,
+                   help="comma-separated packing ensemble (default hydrogel514 and box:1..box:5): "
+                        "hydrogel514, box:SEED[:STD_MM] (generated, hydrogel514 statistics), "
+                        "fcc:NX,NY,NZ[:SEED]")
     p.add_argument("--packing-path", default=None, help="LAMMPS data file of the hydrogel514 packing")
     p.add_argument("--phi-end", type=float, default=None, help="last phi of the grid")
     p.add_argument("--n-phi", type=int, default=None, help="reference load steps (phi grid points)")
@@ -32,11 +39,12 @@ def add_parser(sub) -> None:
                    help="DEM dt: steps per period of a contact at 15%% overlap (default 50)")
     p.add_argument("--mode", choices=("explicit", "implicit"), default="explicit")
     p.add_argument("--replicas", type=int, default=None,
-                   help="DEM runs per evaluation, averaged (default 8, --quick 4; 1 = single run)")
+                   help="DEM runs per evaluation and packing, averaged (default 4, --quick 2, "
+                        "--paper 8; 1 = single run)")
     p.add_argument("--hold-steps", type=int, default=None,
                    help="quasi-static DEM: sample at the reference heights after a hold of N steps")
     p.add_argument("--bootstrap", type=int, default=None,
-                   help="replica resamples for the per-nu uncertainty (default 200)")
+                   help="bootstrap resamples (packings, replicas) for the uncertainties (default 200)")
     p.add_argument("--optimizer", choices=("surface", "scipy"), default=None)
     p.add_argument("--gamma-grid", default=None, help="comma-separated gamma values (surface)")
     p.add_argument("--mpr-grid", default=None, help="comma-separated MPR values (surface)")
@@ -63,11 +71,26 @@ def spec_from_args(args) -> CalibrationSpec:
     for name in ("poisson", "gamma_grid", "mpr_grid"):
         if getattr(args, name):
             kw[name] = _floats(getattr(args, name))
-    for name in ("packing", "packing_path", "phi_end", "n_phi", "speed", "steps_per_period",
+    if args.packings:
+        kw["packings"] = tuple(v.strip() for v in _split_packings(args.packings))
+    for name in ("packing_path", "phi_end", "n_phi", "speed", "steps_per_period",
                  "optimizer", "replicas", "hold_steps", "bootstrap"):
         if getattr(args, name) is not None:
             kw[name] = getattr(args, name)
-    return CalibrationSpec.quick(**kw) if args.quick else CalibrationSpec(**kw)
+    if args.quick:
+        return CalibrationSpec.quick(**kw)
+    return CalibrationSpec.paper(**kw) if args.paper else CalibrationSpec(**kw)
+
+
+def _split_packings(s: str) -> list[str]:
+    """Names separated by commas, where ``fcc:NX,NY,NZ`` keeps its own commas."""
+    out: list[str] = []
+    for part in s.split(","):
+        if out and out[-1].startswith("fcc:") and out[-1].count(",") < 2:
+            out[-1] += "," + part
+        else:
+            out.append(part)
+    return [p for p in out if p.strip()]
 
 
 def run(args) -> int:

@@ -22,7 +22,7 @@ import numpy as np
 
 from ..errors import InputError
 
-__all__ = ["DATA_PATH", "SCHEMA", "load_calibration", "calibrated_parameters"]
+__all__ = ["DATA_PATH", "SCHEMA", "load_calibration", "calibrated_parameters", "parameters_from_fits"]
 
 #: the package copy of the stored fit
 DATA_PATH = Path(__file__).resolve().parents[1] / "data" / "calibration.json"
@@ -44,8 +44,22 @@ def load_calibration(path: str | Path | None = None) -> dict:
     return d
 
 
+def parameters_from_fits(d: dict, nu: float) -> dict:
+    """``{"gamma", "e_scale", "mpr"}`` of a calibration dict ``d`` (its ``gamma_fit``,
+    ``E_fit``, ``mpr_fit`` lines evaluated at ``nu``; MPR clipped into the spec's bounds)."""
+    line = lambda f: f["slope"] * nu + f["intercept"]  # noqa: E731
+    lo, hi = d["spec"]["mpr_bounds"]
+    return {"gamma": line(d["gamma_fit"]), "e_scale": line(d["E_fit"]),
+            "mpr": float(np.clip(line(d["mpr_fit"]), lo, hi))}
+
+
 def calibrated_parameters(poisson_ratio: float, path: str | Path | None = None) -> dict:
-    """``{"gamma", "mpr", "e_scale", "mode", "extrapolated"}`` from the linear fits."""
+    """``{"gamma", "mpr", "e_scale", "mode", "extrapolated"}`` of the stored fit at one nu.
+
+    ``gamma`` and ``mpr`` are the advanced multi-contact model's prefactor and switch
+    (MPR = delta_max / r), ``e_scale`` the factor on the particles' Young's modulus
+    (E_fit / E), ``mode`` the multi-contact mode the fit was made in; ``extrapolated`` is True
+    (with a warning) outside the calibrated nu range."""
     nu = float(poisson_ratio)
     if not (0.0 <= nu <= 0.5):
         raise InputError(f"calibrated: poisson_ratio must lie in [0, 0.5], got {poisson_ratio}")
@@ -53,12 +67,8 @@ def calibrated_parameters(poisson_ratio: float, path: str | Path | None = None) 
     nus = [r["poisson"] for r in d["per_nu"]]
     if "gamma_fit" not in d:
         raise InputError("the stored calibration has a single nu and no fit")
-    line = lambda f: f["slope"] * nu + f["intercept"]  # noqa: E731
-    lo, hi = d["spec"]["mpr_bounds"]
     extrap = not (min(nus) - 1e-12 <= nu <= max(nus) + 1e-12)
     if extrap:
         warnings.warn(f"calibrated: nu = {nu} is outside the calibrated range "
                       f"[{min(nus)}, {max(nus)}] (linear extrapolation)", stacklevel=3)
-    return {"gamma": line(d["gamma_fit"]), "e_scale": line(d["E_fit"]),
-            "mpr": float(np.clip(line(d["mpr_fit"]), lo, hi)), "mode": d["mode"],
-            "extrapolated": extrap}
+    return {**parameters_from_fits(d, nu), "mode": d["mode"], "extrapolated": extrap}

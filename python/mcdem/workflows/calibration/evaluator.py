@@ -18,31 +18,34 @@ __all__ = ["Evaluator", "ref_params", "dem_params"]
 
 class Evaluator:
     """Submits reference and DEM evaluations to dask (or runs them inline), each cached in
-    ``cache_dir`` under the stable hash of its parameters; counts what was computed."""
+    ``cache_dir`` under the stable hash of its parameters; counts what was computed.
 
-    def __init__(self, cache_dir: Path, packing: dict, client=None, bar=None,
+    ``packings``: the packing dicts of :func:`~mcdem.workflows.calibration.spec.load_packing`;
+    an evaluation's ``params["packing"]`` (a packing's ``sha``) selects its packing."""
+
+    def __init__(self, cache_dir: Path, packings: list[dict], client=None, bar=None,
                  recompute_stale: bool = False):
         self.cache_dir = Path(cache_dir)
         self.recompute_stale = recompute_stale
         self.stale = 0
-        self.packing = packing
         self.client = client
         self.bar = bar
         self.computed = 0
         self.cached = 0
-        self._pk_future = None
-        self._pk_payload = {k: (v.tolist() if isinstance(v, np.ndarray) else v)
-                            for k, v in packing.items() if k != "phi"}
+        self._pk_futures: dict = {}
+        self._pk_payload = {pk["sha"]: {k: (v.tolist() if isinstance(v, np.ndarray) else v)
+                                        for k, v in pk.items() if k not in ("phi", "name")}
+                            for pk in packings}
 
     def _file(self, params: dict) -> Path:
         return self.cache_dir / params["kind"] / f"{stable_hash(params)}.json"
 
-    def _packing_arg(self):
+    def _packing_arg(self, sha: str):
         if self.client is None:
-            return self._pk_payload
-        if self._pk_future is None:
-            self._pk_future = self.client.scatter([self._pk_payload], broadcast=True)[0]
-        return self._pk_future
+            return self._pk_payload[sha]
+        if sha not in self._pk_futures:
+            self._pk_futures[sha] = self.client.scatter([self._pk_payload[sha]], broadcast=True)[0]
+        return self._pk_futures[sha]
 
     def lookup(self, params: dict):
         f = self._file(params)
@@ -83,11 +86,12 @@ class Evaluator:
         fn = reference_task if params["kind"] == "reference" else dem_task
         f = str(self._file(params))
         if self.client is None:
-            out = fn(params, self._pk_payload, *args, f, code)
+            out = fn(params, self._pk_payload[params["packing"]], *args, f, code)
             if self.bar is not None:
                 self.bar.update(1)
             return _Done(out)
-        fut = self.client.submit(fn, params, self._packing_arg(), *args, f, code, pure=False)
+        fut = self.client.submit(fn, params, self._packing_arg(params["packing"]), *args, f, code,
+                                 pure=False)
         if self.bar is not None:
             fut.add_done_callback(lambda _f: self.bar.update(1))
         return fut

@@ -8,7 +8,7 @@ import numpy as np
 
 from ..._plot import pyplot, save_figure
 
-__all__ = ["table_rows", "format_table", "make_plots", "summary"]
+__all__ = ["table_rows", "format_table", "format_validation", "make_plots", "summary"]
 
 
 def table_rows(result: dict) -> list[dict]:
@@ -41,8 +41,34 @@ def format_table(result: dict) -> str:
         if name in result:
             q = result[name]
             lines.append(f"{name:9s}: {q['slope']:.4g} (+-{_fmt(q['slope_se'])}) nu + "
-                         f"{q['intercept']:.4g} (+-{_fmt(q['intercept_se'])}),  R^2 = {_fmt(q['r2'])}")
+                         f"{q['intercept']:.4g} (+-{_fmt(q['intercept_se'])}),  R^2 = {_fmt(q['r2'])}"
+                         + ("   [2 nu values: the line interpolates them, no standard errors]"
+                            if q.get("n") == 2 else ""))
+    if "validation" in result:
+        lines += ["", *format_validation(result["validation"])]
     return "\n".join(lines)
+
+
+VALIDATION_COLUMNS = (("hertz", "Hertz"), ("mc", "MC"), ("amc", "AMC"),
+                      ("amc_calibrated", "cal in"), ("amc_calibrated_out_of_sample", "cal out"))
+
+
+def format_validation(v: dict) -> list[str]:
+    """The out-of-sample table (:mod:`.validate`)."""
+    f = lambda x, w=7, p=4: f"{x:{w}.{p}f}" if x is not None else f"{'-':>{w}}"  # noqa: E731
+    lines = [f"Error on packings ({v['method']}, {len(v['packings'])} packings: "
+             f"{', '.join(v['packings'])}); NRMSE = RMS over packings +- bootstrap s.e.",
+             f"{'nu':>5} " + " ".join(f"{lab:>15}" for _, lab in VALIDATION_COLUMNS)
+             + f" {'out/in':>6} {'ref spread':>10}"]
+    for r in v["per_nu"]:
+        cells = [f"{f(r['nrmse'][k])} +-{f(r['nrmse_se'][k], 5, 3)}" for k, _ in VALIDATION_COLUMNS]
+        lines.append(f"{r['poisson']:5.3f} " + " ".join(f"{c:>15}" for c in cells)
+                     + f" {f(r['ratio_out_in'], 6, 2)} {f(r['reference_spread'], 10, 3)}")
+    sm = v["summary"]
+    lines.append(f"calibrated AMC out of sample beats standard MC at every nu: "
+                 f"{sm['beats_mc_everywhere']}, Hertz: {sm['beats_hertz_everywhere']}; "
+                 f"largest out/in ratio {f(sm['max_ratio_out_in'], 4, 2)}")
+    return lines
 
 
 def _fmt(v):
@@ -84,6 +110,8 @@ def make_plots(result: dict, out: Path) -> list[Path]:
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
     paths.append(save_figure(fig, out / "stress_phi.png"))
+    if "validation" in result:
+        paths.append(_plot_validation(plt, result["validation"], out))
     if "gamma_fit" in result:
         fig, axs = plt.subplots(1, 2, figsize=(10, 4))
         xx = np.linspace(nus.min(), nus.max(), 50)
@@ -110,6 +138,27 @@ def make_plots(result: dict, out: Path) -> list[Path]:
     return paths
 
 
+def _plot_validation(plt, v: dict, out: Path) -> Path:
+    rows = v["per_nu"]
+    nus = np.array([r["poisson"] for r in rows])
+    fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    labels = {"hertz": "Hertz", "mc": "standard MC", "amc": "advanced MC (gamma 1, MPR 0.1)",
+              "amc_calibrated": "calibrated AMC, in sample",
+              "amc_calibrated_out_of_sample": "calibrated AMC, out of sample (LOPO)"}
+    for j, (k, lab) in enumerate(labels.items()):
+        y = np.array([np.nan if r["nrmse"][k] is None else r["nrmse"][k] for r in rows], float)
+        e = np.array([0.0 if r["nrmse_se"][k] is None else r["nrmse_se"][k] for r in rows], float)
+        ax.errorbar(nus + 0.002 * (j - 2), y, yerr=e, marker="os^DP"[j], capsize=3, label=lab,
+                    ls="--" if k == "amc_calibrated" else "-")
+    ax.set_xlabel(r"Poisson ratio $\nu$")
+    ax.set_ylabel("NRMSE vs nonlocal reference (RMS over packings)")
+    ax.set_yscale("log")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    ax.set_title(f"{len(v['packings'])} packings, leave one packing out", fontsize=9)
+    return save_figure(fig, out / "nrmse_validation.png")
+
+
 def summary(result: dict) -> dict:
     keys = ("hertz", "mc", "amc", "amc_calibrated")
     out = {"nrmse": {k: result["nrmse"].get(k) for k in keys}, "nrmse_nu": result["nrmse_nu"],
@@ -122,4 +171,11 @@ def summary(result: dict) -> dict:
     for name in ("gamma_fit", "E_fit", "mpr_fit"):
         if name in result:
             out[name] = result[name]
+    if "validation" in result:
+        v = result["validation"]
+        out["validation"] = {"method": v["method"], "packings": v["packings"],
+                             "summary": v["summary"],
+                             "per_nu": [{k: r[k] for k in ("poisson", "nrmse", "nrmse_se",
+                                                           "ratio_out_in", "reference_spread")}
+                                        for r in v["per_nu"]]}
     return out

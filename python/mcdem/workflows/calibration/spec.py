@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import hashlib
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -13,25 +14,37 @@ from ...engine.timestep import hertz_dt
 from ...errors import InputError
 from ...reference import HalfSpaceKernel, SphereKernel, jittered_fcc_packing
 from ...scenes import hydrogel514
+from ...scenes.packing import box_packing, cached_arrays
 
-__all__ = ["CalibrationSpec", "make_kernel", "load_packing", "dem_dt"]
+__all__ = ["CalibrationSpec", "make_kernel", "load_packing", "dem_dt", "BOX_N",
+           "BOX_MEAN_DIAMETER", "BOX_STD_DIAMETER", "BOX_PHI0"]
 
 
 @dataclass(frozen=True)
 class CalibrationSpec:
     """Everything a calibration depends on (units SI).
 
-    ``packing``: ``"hydrogel514"`` (the measured packing, read from ``packing_path`` or the
-    shared data folder) or ``"fcc:NX,NY,NZ"`` (a jittered fcc block of
-    ``mcdem.reference.jittered_fcc_packing``, radius 1 cm, seed 1; for tests).
-    ``phi_end``/``n_phi``: the reference load steps (evenly spaced in phi from the initial
-    packing); for ``fcc`` blocks ``phi_end`` is replaced by the height ratio ``fcc_strain``.
+    ``packings``: the ensemble the fit minimises the error over (mean NRMSE^2), each one of
+
+    * ``"hydrogel514"`` — the measured packing (read from ``packing_path`` or the shared data
+      folder, :func:`mcdem.scenes.hydrogel514.find_data`);
+    * ``"box:SEED"`` — a packing of the same statistics generated in the same container:
+      514 spheres, diameters ~ N(21.49 mm, 1.20 mm) truncated at 3 s.d., at the measured
+      packing's initial phi = 0.5870 (:func:`mcdem.scenes.packing.box_packing`, seed SEED);
+      ``"box:SEED:STD"`` gives the diameter s.d. in mm (a second size distribution);
+    * ``"fcc:NX,NY,NZ"`` or ``"fcc:NX,NY,NZ:SEED"`` — a jittered fcc block of
+      :func:`mcdem.reference.jittered_fcc_packing`, radius 1 cm, seed 1 (tests).
+
+    With two or more packings the calibration also reports the error on packings the fit
+    never saw (leave one packing out). ``phi_end``/``n_phi``: the reference load steps
+    (evenly spaced in phi from each packing's initial phi); for ``fcc`` blocks ``phi_end`` is
+    replaced by the height ratio ``fcc_strain``.
     """
 
     poisson: tuple = (0.3, 0.35, 0.4, 0.45, 0.49, 0.5)
     youngs_modulus: float = hydrogel514.YOUNGS_MODULUS
     density: float = hydrogel514.DENSITY
-    packing: str = "hydrogel514"
+    packings: tuple = ("hydrogel514", "box:1", "box:2", "box:3", "box:4", "box:5")
     packing_path: str | None = None
     fcc_strain: float = 0.07
     phi_end: float = 0.70
@@ -43,9 +56,9 @@ class CalibrationSpec:
     samples_per_step: int = 4         # DEM samples per reference load step (hold_steps = 0)
     hold_steps: int = 0               # > 0: quasi-static DEM, sampled at the reference heights
                                       # after a hold of this many steps (piston at rest)
-    replicas: int = 8                 # DEM runs per evaluation (ensemble mean, see module doc)
+    replicas: int = 4                 # DEM runs per evaluation and packing (mean, module doc)
     replica_jitter: float = 1e-6      # position perturbation of replicas 1.. [mean radii]
-    bootstrap: int = 200              # resamples of the replicas for the per-nu uncertainty
+    bootstrap: int = 200              # resamples (packings, replicas) for the uncertainties
     settle_steps: int = 2000
     restitution: float = 0.3
     mode: str = "explicit"            # MC force lag of the calibrated models
@@ -72,15 +85,29 @@ class CalibrationSpec:
         if self.replicas < 1 or self.bootstrap < 0:
             raise InputError(f"replicas must be >= 1 and bootstrap >= 0, got {self.replicas}, "
                              f"{self.bootstrap}")
+        if isinstance(self.packings, str) or not self.packings:
+            raise InputError(f"packings must be a non-empty tuple of names, got {self.packings!r}")
+        if len(set(self.packings)) != len(self.packings):
+            raise InputError(f"packings: duplicate names in {self.packings}")
+        object.__setattr__(self, "packings", tuple(self.packings))
         if not (0.0 < self.replica_jitter < 1e-2):
             raise InputError(f"replica_jitter must be in (0, 1e-2) mean radii, got {self.replica_jitter}")
 
     @classmethod
     def quick(cls, **kw) -> "CalibrationSpec":
         """The reduced calibration: 2 nu values, 5 load steps to phi 0.68, a 2x faster piston
-        (0.008 m/s), a 3x2 grid, 4 replicas."""
+        (0.008 m/s), a 3x2 grid, 2 packings (hydrogel514 and one generated) x 2 replicas."""
         base = dict(poisson=(0.3, 0.5), n_phi=5, phi_end=0.68, speed=0.008, settle_steps=1000,
-                    gamma_grid=(0.7, 1.0, 1.3), mpr_grid=(0.03, 0.1), max_evals=15, replicas=4)
+                    gamma_grid=(0.7, 1.0, 1.3), mpr_grid=(0.03, 0.1), max_evals=15, replicas=2,
+                    packings=("hydrogel514", "box:1"))
+        base.update(kw)
+        return cls(**base)
+
+    @classmethod
+    def paper(cls, **kw) -> "CalibrationSpec":
+        """The calibration of the paper's set-up: the measured hydrogel514 packing only, 8
+        replicas per evaluation (the calibration stored before the packing ensemble)."""
+        base = dict(packings=("hydrogel514",), replicas=8)
         base.update(kw)
         return cls(**base)
 
@@ -93,40 +120,75 @@ def make_kernel(name: str, nu: float):
     return SphereKernel(1.0)
 
 
-def load_packing(spec: CalibrationSpec) -> dict:
-    """``{"positions", "radii", "lengths_xy", "h0", "heights", "sha"}`` of the spec's packing
-    (heights: the reference load steps, piston height above the bottom wall)."""
-    if spec.packing == "hydrogel514":
-        x, r, _ = hydrogel514.load(spec.packing_path)
-        lxy, h0 = hydrogel514.BOX_XY, hydrogel514.PISTON_START
+#: the generated stand-ins of hydrogel514 (``box:SEED``): its measured statistics
+#: (shared/data/hydrogel514/README.md: 514 spheres, diameters 21.49 +- 1.20 mm) at its
+#: initial solid fraction in its container
+BOX_N = 514
+BOX_MEAN_DIAMETER = 0.02149
+BOX_STD_DIAMETER = 0.00120
+BOX_PHI0 = 0.5870
+
+
+def _generated(name: str, cache_dir: Path | None):
+    parts = name.split(":")
+    try:
+        seed = int(parts[1])
+        std = float(parts[2]) * 1e-3 if len(parts) > 2 else BOX_STD_DIAMETER
+        assert len(parts) <= 3 and std >= 0
+    except (ValueError, IndexError, AssertionError):
+        raise InputError(f"packing {name!r}: expected box:SEED or box:SEED:STD_MM") from None
+
+    def make():
+        pk = box_packing(BOX_N, BOX_PHI0, hydrogel514.BOX_XY, BOX_MEAN_DIAMETER, std, seed=seed)
+        return {"positions": pk.positions, "radii": pk.radii, "height": np.asarray(pk.upper[2])}
+
+    path = None if cache_dir is None else Path(cache_dir) / f"box_{seed}_{std * 1e3:g}mm.npz"
+    z = cached_arrays(path, make)
+    return z["positions"], z["radii"], hydrogel514.BOX_XY, float(z["height"])
+
+
+def load_packing(spec: CalibrationSpec, name: str, cache_dir: Path | None = None) -> dict:
+    """``{"name", "positions", "radii", "lengths_xy", "h0", "heights", "phi", "sha"}`` of one
+    packing of the spec (heights: the reference load steps, piston height above the bottom
+    wall; generated packings are cached as ``.npz`` in ``cache_dir``)."""
+    if name == "hydrogel514" or name.startswith("box:"):
+        if name == "hydrogel514":
+            x, r, _ = hydrogel514.load(spec.packing_path)
+            lxy, h0 = hydrogel514.BOX_XY, hydrogel514.PISTON_START
+        else:
+            x, r, lxy, h0 = _generated(name, cache_dir)
         vol = float(np.sum(4.0 / 3.0 * np.pi * r**3))
         phi0 = vol / (lxy[0] * lxy[1] * h0)
         if not (spec.phi_end > phi0):
-            raise InputError(f"phi_end = {spec.phi_end} must exceed the initial phi {phi0:.4f}")
+            raise InputError(f"phi_end = {spec.phi_end} must exceed the initial phi {phi0:.4f} "
+                             f"of packing {name}")
         phis = np.linspace(phi0, spec.phi_end, spec.n_phi)
         heights = vol / (lxy[0] * lxy[1] * phis)
         heights[0] = h0
-    elif spec.packing.startswith("fcc:"):
+    elif name.startswith("fcc:"):
         try:
-            cells = tuple(int(c) for c in spec.packing[4:].split(","))
+            spec_cells, *seed = name[4:].split(":")
+            cells = tuple(int(c) for c in spec_cells.split(","))
+            seed = int(seed[0]) if seed else 1
             assert len(cells) == 3 and min(cells) > 0
         except (ValueError, AssertionError):
-            raise InputError(f"packing {spec.packing!r}: expected fcc:NX,NY,NZ") from None
-        x, r, box = jittered_fcc_packing(cells, 0.01, seed=1)
+            raise InputError(f"packing {name!r}: expected fcc:NX,NY,NZ or fcc:NX,NY,NZ:SEED") from None
+        x, r, box = jittered_fcc_packing(cells, 0.01, seed=seed)
         lxy, h0 = (float(box.lengths[0]), float(box.lengths[1])), float(box.upper[2])
         heights = np.linspace(h0, (1.0 - spec.fcc_strain) * h0, spec.n_phi)
     else:
-        raise InputError(f"unknown packing {spec.packing!r} (hydrogel514 or fcc:NX,NY,NZ)")
+        raise InputError(f"unknown packing {name!r} (hydrogel514, box:SEED or fcc:NX,NY,NZ)")
     x, r = np.ascontiguousarray(x, float), np.ascontiguousarray(r, float)
     sha = hashlib.sha256(x.tobytes() + r.tobytes() + np.asarray(lxy, float).tobytes()).hexdigest()[:16]
     heights = np.asarray(heights, float)
     phi = float(np.sum(4.0 / 3.0 * np.pi * r**3)) / (lxy[0] * lxy[1] * heights)
-    return {"positions": x, "radii": r, "lengths_xy": tuple(map(float, lxy)), "h0": float(h0),
-            "heights": heights, "phi": phi, "sha": sha}
+    return {"name": name, "positions": x, "radii": r, "lengths_xy": tuple(map(float, lxy)),
+            "h0": float(h0), "heights": heights, "phi": phi, "sha": sha}
 
 
 def dem_dt(spec: CalibrationSpec, radii, nu: float) -> float:
-    """One dt per (spec, nu), from the nominal E: every evaluation of a nu uses the same dt
-    (E-scaled runs too), so the fit compares like with like."""
+    """One dt per (spec, packing, nu), from the nominal E and the packing's smallest radius:
+    every evaluation of a packing and nu uses the same dt (E-scaled runs too), so the fit
+    compares like with like."""
     mat = Material(spec.youngs_modulus, nu, spec.density)
     return hertz_dt(float(np.min(radii)), spec.density, mat, steps_per_period=spec.steps_per_period)

@@ -12,7 +12,7 @@ from scipy.optimize import minimize
 from ...analysis.stats import nrmse, optimal_scale
 
 __all__ = ["curve_nrmse", "best_scaled", "quadratic_surface", "surface_optimum",
-           "bootstrap_optimum"]
+           "bootstrap_optimum", "ensemble_nrmse", "ensemble_scaled"]
 
 
 def curve_nrmse(stress, ref) -> tuple[float, int]:
@@ -70,29 +70,72 @@ def surface_optimum(g, m, nrmse2, scales, spec) -> tuple[float, float, float, di
     return g_opt, m_opt, float(cs @ [1.0, g_opt, math.log(m_opt)]), info
 
 
-def bootstrap_optimum(spec, evals, replica_curves, sref, nu) -> dict:
-    """Per-nu uncertainty of the response-surface optimum: the replicas of every grid point
-    are resampled with replacement (paired: replica k of every grid point started from the
-    same perturbed packing), the ensemble means, their optimal E scales and NRMSE, the
-    surface and its optimum are recomputed; the standard deviations over ``spec.bootstrap``
-    resamples are the standard errors of gamma, e_scale (and log MPR)."""
-    ok = [k for k, e in enumerate(evals) if np.isfinite(e["nrmse"]) and replica_curves[k] is not None]
+def ensemble_nrmse(per_packing) -> float:
+    """The ensemble error sqrt(mean_p NRMSE_p^2) (one packing: its NRMSE itself)."""
+    e = np.asarray(per_packing, float)
+    return float(e[0]) if e.size == 1 else float(np.sqrt(np.mean(e**2)))
+
+
+def ensemble_scaled(stresses, refs) -> tuple[float, float, list]:
+    """``(e_scale, ensemble NRMSE, per-packing NRMSE)`` of one common E scale s for the
+    curves of several packings: the s minimising sum_p NRMSE_p(s sigma_p)^2, in closed form
+    s = sum_p w_p sum sigma r / sum_p w_p sum sigma^2 with w_p = 1 / (n_p range_p^2) over each
+    packing's finite pairs (one packing: :func:`best_scaled`)."""
+    if len(stresses) == 1:
+        s, e = best_scaled(stresses[0], refs[0])
+        return s, e, [e]
+    num = den = 0.0
+    for st, rf in zip(stresses, refs):
+        m, r = np.asarray(st, float), np.asarray(rf, float)
+        ok = np.isfinite(m) & np.isfinite(r)
+        if ok.sum() < 2:
+            return float("nan"), float("nan"), [float("nan")] * len(stresses)
+        w = 1.0 / (ok.sum() * float(np.ptp(r[ok])) ** 2)
+        num += w * float(np.sum(m[ok] * r[ok]))
+        den += w * float(np.sum(m[ok] ** 2))
+    s = num / den if den > 0 else float("nan")
+    per = [curve_nrmse(s * np.asarray(st, float), rf)[0] for st, rf in zip(stresses, refs)]
+    return s, ensemble_nrmse(per), per
+
+
+def _mean_curves(S, idx):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return np.nanmean(S[idx], axis=0)
+
+
+def bootstrap_optimum(spec, evals, replica_curves, srefs, nu) -> dict:
+    """Per-nu uncertainty of the response-surface optimum by a paired bootstrap.
+
+    One packing: the replicas of every grid point are resampled with replacement (paired:
+    replica k of every grid point started from the same perturbed packing). Several packings:
+    the packings are resampled with replacement, and within each drawn packing its replicas
+    (paired across grid points), so the errors carry the packing-to-packing spread. For each
+    resample the ensemble means, their common E scale and NRMSE, the surface and its optimum
+    are recomputed; the standard deviations over ``spec.bootstrap`` resamples are the
+    standard errors of gamma, e_scale (and log MPR).
+
+    ``replica_curves[k]``: per packing, the (replicas, n_phi) stress curves of grid point k."""
+    ok = [k for k, e in enumerate(evals) if np.isfinite(e["nrmse"]) and replica_curves[k] is not None
+          and all(c is not None for c in replica_curves[k])]
     if spec.bootstrap < 2 or len(ok) < 3:
         return {"gamma_se": None, "e_scale_se": None, "mpr_log_se": None, "bootstrap": 0}
-    S = [np.asarray(replica_curves[k], float) for k in ok]
-    m = S[0].shape[0]
+    S = [[np.asarray(c, float) for c in replica_curves[k]] for k in ok]
+    n_pk = len(srefs)
+    reps = [S[0][p].shape[0] for p in range(n_pk)]
     g = [evals[k]["gamma"] for k in ok]
     mpr = [evals[k]["mpr"] for k in ok]
     rng = np.random.default_rng([int(round(1000 * nu)), 7])
     out = []
     for _ in range(spec.bootstrap):
-        idx = rng.integers(0, m, m)
+        if n_pk == 1:
+            draws = [(0, rng.integers(0, reps[0], reps[0]))]
+        else:
+            draws = [(p, rng.integers(0, reps[p], reps[p])) for p in rng.integers(0, n_pk, n_pk)]
         sc, y = [], []
         for Sk in S:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", RuntimeWarning)
-                mean = np.nanmean(Sk[idx], axis=0)
-            s_, e_ = best_scaled(mean, sref)
+            s_, e_, _ = ensemble_scaled([_mean_curves(Sk[p], idx) for p, idx in draws],
+                                        [srefs[p] for p, _ in draws])
             sc.append(s_)
             y.append(e_ ** 2)
         y = np.asarray(y)
