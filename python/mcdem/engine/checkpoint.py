@@ -20,6 +20,7 @@ A restart continues bit-identically. The file is written atomically
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 
@@ -36,10 +37,14 @@ CHECKPOINT_VERSION = 1
 
 
 def write_checkpoint(sim, path) -> None:
-    """Write ``sim`` to ``path`` (see the module docstring)."""
+    """Write ``sim`` to ``path`` (see the module docstring). The folder must exist
+    (:class:`~mcdem.InputError` otherwise: a mistyped path never creates directories)."""
     import h5py
 
-    with atomic_path(path) as tmp:
+    path = Path(path)
+    if not path.parent.is_dir():
+        raise InputError(f"cannot write checkpoint {path}: folder {path.parent} does not exist")
+    with atomic_path(path, make_parents=False) as tmp:
         with h5py.File(tmp, "w") as f:
             f.attrs["format"] = CHECKPOINT_FORMAT
             f.attrs["version"] = CHECKPOINT_VERSION
@@ -74,62 +79,84 @@ def write_checkpoint(sim, path) -> None:
 
 
 def read_checkpoint(sim_class, path):
-    """Build a ``sim_class`` (:class:`~mcdem.Simulation`) from the checkpoint at ``path``."""
+    """Build a ``sim_class`` (:class:`~mcdem.Simulation`) from the checkpoint at ``path``.
+
+    Raises :class:`~mcdem.InputError` naming the file when it is missing, unreadable,
+    truncated, corrupted (a missing or malformed field, arrays that do not fit together) or
+    not a mcdem checkpoint; the message says what was wrong."""
     import h5py
 
-    with h5py.File(path, "r") as f:
-        if f.attrs.get("format") != CHECKPOINT_FORMAT:
-            raise InputError(f"{path}: not a mcdem checkpoint")
-        if int(f.attrs["version"]) > CHECKPOINT_VERSION:
-            raise InputError(f"{path}: checkpoint version {f.attrs['version']} is newer than this mcdem")
-        box = Box(**json.loads(f.attrs["box"]))
-        model = ContactModel.from_dict(json.loads(f.attrs["model"]))
-        skin_user = float(f.attrs["skin_user"])
-        sim = sim_class(box, model, float(f.attrs["dt"]), gravity=tuple(f.attrs["gravity"]),
-                  skin=None if skin_user < 0 else skin_user,
-                  max_overlap_ratio=float(f.attrs["max_overlap_ratio"]),
-                  background_damping=float(f.attrs["background_damping"]),
-                  force_dt=bool(f.attrs["force_dt"]))
-        sim._core.skin = float(f.attrs["skin"])
-        sim._skin = float(f.attrs["skin"])
-        for e, nu, rho in np.asarray(f["materials"]):
-            sim._material_index(Material(float(e), float(nu), float(rho)))
-        w = f["walls"]
-        for k in range(w["point"].shape[0]):
-            mi = int(w["material"][k])
-            sim._core.add_wall(list(w["point"][k]), list(w["normal"][k]), list(w["velocity"][k]), mi)
-            sim._wall_materials.append(None if mi < 0 else sim._materials[mi])
-        g = f["particles"]
-        x = np.ascontiguousarray(g["positions"][...])
-        r = np.ascontiguousarray(g["radii"][...])
-        mass = np.ascontiguousarray(g["masses"][...])
-        mi = np.asarray(g["material_index"][...])
-        ids = np.ascontiguousarray(g["ids"][...], dtype=np.int64)
-        v = np.ascontiguousarray(g["velocities"][...])
-        om = np.ascontiguousarray(g["angular_velocities"][...])
-        for m in np.unique(mi):
-            sel = np.flatnonzero(mi == m)
-            if not np.array_equal(sel, np.arange(sel[0], sel[0] + sel.size)):
-                raise InputError(f"{path}: particles of one material must be contiguous")
-        start = 0
-        while start < x.shape[0]:
-            m = mi[start]
-            end = start
-            while end < x.shape[0] and mi[end] == m:
-                end += 1
-            rho = mass[start:end] / (4.0 / 3.0 * np.pi * r[start:end] ** 3)
-            sim._core.add_particles(x[start:end].copy(), r[start:end].copy(), v[start:end].copy(),
-                                    om[start:end].copy(), rho, int(m), ids[start:end].copy())
-            start = end
-        sim._core.set_masses(mass)
-        sim._core.set_time(float(f.attrs["time"]), int(f.attrs["step"]))
-        rs = f["restart"]
-        d = {k: rs[k][...] for k in rs.keys()}
-        for k in ("nl_time_since_build", "nl_r_cut_max", "nl_n_builds", "shear_offset", "forces_valid"):
-            d[k] = rs.attrs[k]
-        d["nl_n_builds"] = int(d["nl_n_builds"])
-        d["forces_valid"] = bool(d["forces_valid"])
-        d["nl_offsets"] = d["nl_offsets"].astype(np.int32)
-        d["nl_j"] = d["nl_j"].astype(np.int32)
-        sim._core.set_restart_state(d)
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"{path}: no such checkpoint file")
+    try:
+        f = h5py.File(path, "r")
+    except OSError as exc:   # truncated or not HDF5
+        raise InputError(f"{path}: not a readable HDF5 checkpoint (truncated or corrupted?): "
+                         f"{exc}") from None
+    try:
+        with f:
+            return _read(sim_class, f, path)
+    except InputError as exc:
+        msg = str(exc)
+        raise InputError(msg if msg.startswith(str(path)) else f"{path}: {msg}") from None
+    except (KeyError, ValueError, TypeError, OSError, IndexError, json.JSONDecodeError) as exc:
+        raise InputError(f"{path}: corrupted checkpoint ({type(exc).__name__}: {exc})") from None
+
+
+def _read(sim_class, f, path):
+    if f.attrs.get("format") != CHECKPOINT_FORMAT:
+        raise InputError(f"{path}: not a mcdem checkpoint")
+    if int(f.attrs["version"]) > CHECKPOINT_VERSION:
+        raise InputError(f"{path}: checkpoint version {f.attrs['version']} is newer than this mcdem")
+    box = Box(**json.loads(f.attrs["box"]))
+    model = ContactModel.from_dict(json.loads(f.attrs["model"]))
+    skin_user = float(f.attrs["skin_user"])
+    sim = sim_class(box, model, float(f.attrs["dt"]), gravity=tuple(f.attrs["gravity"]),
+                    skin=None if skin_user < 0 else skin_user,
+                    max_overlap_ratio=float(f.attrs["max_overlap_ratio"]),
+                    background_damping=float(f.attrs["background_damping"]),
+                    force_dt=bool(f.attrs["force_dt"]))
+    sim._core.skin = float(f.attrs["skin"])
+    sim._skin = float(f.attrs["skin"])
+    for e, nu, rho in np.asarray(f["materials"]):
+        sim._material_index(Material(float(e), float(nu), float(rho)))
+    w = f["walls"]
+    for k in range(w["point"].shape[0]):
+        mi = int(w["material"][k])
+        sim._core.add_wall(list(w["point"][k]), list(w["normal"][k]), list(w["velocity"][k]), mi)
+        sim._wall_materials.append(None if mi < 0 else sim._materials[mi])
+    g = f["particles"]
+    x = np.ascontiguousarray(g["positions"][...])
+    r = np.ascontiguousarray(g["radii"][...])
+    mass = np.ascontiguousarray(g["masses"][...])
+    mi = np.asarray(g["material_index"][...])
+    ids = np.ascontiguousarray(g["ids"][...], dtype=np.int64)
+    v = np.ascontiguousarray(g["velocities"][...])
+    om = np.ascontiguousarray(g["angular_velocities"][...])
+    for m in np.unique(mi):
+        sel = np.flatnonzero(mi == m)
+        if not np.array_equal(sel, np.arange(sel[0], sel[0] + sel.size)):
+            raise InputError(f"{path}: particles of one material must be contiguous")
+    start = 0
+    while start < x.shape[0]:
+        m = mi[start]
+        end = start
+        while end < x.shape[0] and mi[end] == m:
+            end += 1
+        rho = mass[start:end] / (4.0 / 3.0 * np.pi * r[start:end] ** 3)
+        sim._core.add_particles(x[start:end].copy(), r[start:end].copy(), v[start:end].copy(),
+                                om[start:end].copy(), rho, int(m), ids[start:end].copy())
+        start = end
+    sim._core.set_masses(mass)
+    sim._core.set_time(float(f.attrs["time"]), int(f.attrs["step"]))
+    rs = f["restart"]
+    d = {k: rs[k][...] for k in rs.keys()}
+    for k in ("nl_time_since_build", "nl_r_cut_max", "nl_n_builds", "shear_offset", "forces_valid"):
+        d[k] = rs.attrs[k]
+    d["nl_n_builds"] = int(d["nl_n_builds"])
+    d["forces_valid"] = bool(d["forces_valid"])
+    d["nl_offsets"] = d["nl_offsets"].astype(np.int32)
+    d["nl_j"] = d["nl_j"].astype(np.int32)
+    sim._core.set_restart_state(d)
     return sim

@@ -236,15 +236,22 @@ class Simulation:
 
     # ---- running -----------------------------------------------------------------------
     def run(self, n_steps: int, progress: bool = False, checkpoint: str | Path | None = None,
-            checkpoint_every: int | None = None, chunk: int | None = None) -> None:
+            checkpoint_every: int | None = None, chunk: int | None = None,
+            every: int | None = None, callback=None) -> None:
         """Advance ``n_steps`` velocity-Verlet steps (in C++, GIL released).
 
         Args:
             progress: show a tqdm bar (steps, rate, ETA).
             checkpoint: path of an HDF5 checkpoint written every ``checkpoint_every`` steps
-                (atomically: a failed run leaves the last good checkpoint intact).
+                and at the end (atomically: a failed run leaves the last good checkpoint
+                intact).
             chunk: steps per C++ call (default: the checkpoint interval, or n_steps/100
-                with a bar).
+                with a bar); results do not depend on it.
+            every, callback: call ``callback(sim)`` (a callable or a sequence of them) each
+                time the step counter ``sim.step`` reaches a multiple of ``every`` — the hook
+                of trajectory writers (:class:`mcdem.io.TrajectoryWriter`), samplers and user
+                protocols (a callback may move walls, change velocities or stop the run by
+                raising).
 
         Raises:
             SimulationError: on a non-finite state, an overlap past ``max_overlap_ratio``
@@ -257,6 +264,20 @@ class Simulation:
         n_steps = int(n_steps)
         if n_steps < 0:
             raise InputError(f"n_steps must be >= 0, got {n_steps}")
+        callbacks = [] if callback is None else (list(callback) if isinstance(callback, (list, tuple))
+                                                 else [callback])
+        if any(not callable(f) for f in callbacks):
+            raise InputError(f"callback must be callable (or a sequence of callables), got {callback!r}")
+        if callbacks and every is None:
+            every = getattr(callbacks[0], "every", None)
+        if callbacks and every is None:
+            raise InputError("run(callback=...) needs every=K (steps between calls)")
+        if every is not None:
+            if isinstance(every, bool) or int(every) != every or every < 1:
+                raise InputError(f"every must be an integer >= 1, got {every!r}")
+            every = int(every)
+            if not callbacks:
+                raise InputError("run(every=...) needs a callback")
         if checkpoint is not None and checkpoint_every is None:
             checkpoint_every = max(1, n_steps // 10)
         if chunk is None:
@@ -270,12 +291,19 @@ class Simulation:
         done = 0
         try:
             while done < n_steps:
-                k = min(chunk, n_steps - done)
+                k = min(chunk - done % chunk, n_steps - done)
+                if checkpoint is not None:
+                    k = min(k, checkpoint_every - done % checkpoint_every)
+                if every is not None:
+                    k = min(k, every - self.step % every)
                 self._core.run(k)
                 done += k
                 self._check_timestep()
                 if bar is not None:
                     bar.update(k)
+                if every is not None and self.step % every == 0:
+                    for f in callbacks:
+                        f(self)
                 if checkpoint is not None and (done % checkpoint_every == 0 or done == n_steps):
                     self.save(checkpoint)
         finally:
@@ -380,7 +408,8 @@ class Simulation:
         """Write an HDF5 checkpoint (state, walls, materials, model, contact history and the
         neighbour list; format: :mod:`mcdem.engine.checkpoint`) from which :meth:`load`
         continues bit-identically. The file is written to a temporary name and renamed, so
-        an interrupted save never destroys the previous checkpoint; the folder must exist."""
+        an interrupted save never destroys the previous checkpoint. The folder must exist
+        (:class:`~mcdem.InputError` otherwise)."""
         write_checkpoint(self, path)
 
     @classmethod

@@ -70,6 +70,11 @@ class State:
         return self._view("masses")
 
     @property
+    def material_index(self) -> np.ndarray:
+        """(N,) index of each particle's material (order of first use), read-only view."""
+        return self._view("material_index")
+
+    @property
     def ids(self) -> np.ndarray:
         """(N,) user ids, read-only view."""
         return self._view("ids")

@@ -2,9 +2,11 @@
 
 Only the subset that granular work needs: the ``Atoms`` section of a data file with the
 ``atom_style sphere`` column order ``id type diameter density x y z`` (optionally followed by
-three image flags), and text dump files with columns ``id type radius x y z vx vy vz``.
+three image flags), and text dump files with columns ``id type radius x y z vx vy vz``
+(optionally ``omegax omegay omegaz fx fy fz``).
 
-All quantities are SI: lengths [m], densities [kg/m^3].
+All quantities are SI: lengths [m], densities [kg/m^3], velocities [m/s], forces [N].
+Whole trajectories of a simulation: :class:`mcdem.io.TrajectoryWriter`.
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 __all__ = ["LammpsData", "read_lammps_data", "write_lammps_data", "write_lammps_dump",
-           "DumpFrame", "read_lammps_dump"]
+           "DumpFrame", "read_lammps_dump", "DUMP_COLUMNS"]
 
 
 @dataclass(frozen=True)
@@ -157,24 +159,42 @@ def write_lammps_data(
     Path(path).write_text("\n".join(out) + "\n")
 
 
+#: columns of the dumps mcdem writes (OVITO maps them to its standard properties)
+DUMP_COLUMNS = ("id", "type", "radius", "x", "y", "z", "vx", "vy", "vz", "omegax", "omegay",
+                "omegaz", "fx", "fy", "fz")
+
+
 def write_lammps_dump(path: str | Path, step: int, positions, radii, velocities, box_lower,
-                      box_upper, append: bool = False) -> None:
-    """Append (or write) one snapshot in LAMMPS text dump format
-    (``ITEM: ATOMS id type radius x y z vx vy vz``), readable by OVITO and LAMMPS tools."""
+                      box_upper, append: bool = False, *, periodic=(True, True, True), ids=None,
+                      types=None, angular_velocities=None, forces=None) -> None:
+    """Append (or write) one snapshot in LAMMPS text dump format, readable by OVITO, LAMMPS
+    tools and :func:`read_lammps_dump`.
+
+    Columns: ``id type radius x y z vx vy vz`` and, when given, ``omegax omegay omegaz``
+    (angular velocities [rad/s]) and ``fx fy fz`` (forces [N]); SI units. ``periodic`` sets
+    the boundary flags of ``ITEM: BOX BOUNDS`` (``pp`` periodic, ``ff`` fixed: walls or open).
+    ``ids`` default 1..N, ``types`` default 1."""
     positions = np.asarray(positions, dtype=float)
     n = positions.shape[0]
+    flags = " ".join("pp" if p else "ff" for p in periodic)
     head = [
         "ITEM: TIMESTEP", str(int(step)), "ITEM: NUMBER OF ATOMS", str(n),
-        "ITEM: BOX BOUNDS pp pp pp",
+        f"ITEM: BOX BOUNDS {flags}",
     ]
     head += [f"{box_lower[a]:.17g} {box_upper[a]:.17g}" for a in range(3)]
-    head.append("ITEM: ATOMS id type radius x y z vx vy vz")
-    body = np.column_stack([
-        np.arange(1, n + 1), np.ones(n), np.asarray(radii), positions, np.asarray(velocities)
-    ])
+    cols = [np.arange(1, n + 1) if ids is None else np.asarray(ids),
+            np.ones(n) if types is None else np.asarray(types), np.asarray(radii), positions,
+            np.asarray(velocities)]
+    names = list(DUMP_COLUMNS[:9])
+    for extra, label in ((angular_velocities, DUMP_COLUMNS[9:12]), (forces, DUMP_COLUMNS[12:15])):
+        if extra is not None:
+            cols.append(np.asarray(extra, dtype=float).reshape(n, 3))
+            names += list(label)
+    head.append("ITEM: ATOMS " + " ".join(names))
+    body = np.column_stack(cols)
     with open(path, "a" if append else "w") as fh:
         fh.write("\n".join(head) + "\n")
-        np.savetxt(fh, body, fmt=["%d", "%d"] + ["%.17g"] * 7)
+        np.savetxt(fh, body, fmt=["%d", "%d"] + ["%.17g"] * (len(names) - 2))
 
 
 @dataclass(frozen=True)
@@ -182,7 +202,8 @@ class DumpFrame:
     """One snapshot of a LAMMPS text dump.
 
     Attributes:
-        step: the TIMESTEP. box_lower, box_upper: (3,) [m].
+        step: the TIMESTEP. box_lower, box_upper: (3,) [m]. boundary: the three flags of
+            ``ITEM: BOX BOUNDS`` (``("pp", "pp", "ff")``; empty if the file has none).
         columns: dict of per-atom arrays keyed by the dump's column names (``id``, ``type``,
             ``radius``, ``x``, ``y``, ``z``, ``vx``, ...), sorted by ``id`` when present.
     """
@@ -191,6 +212,7 @@ class DumpFrame:
     box_lower: np.ndarray
     box_upper: np.ndarray
     columns: dict
+    boundary: tuple = ()
 
     @property
     def positions(self) -> np.ndarray:
@@ -223,6 +245,7 @@ def read_lammps_dump(path: str | Path) -> list[DumpFrame]:
             n = int(lines[k + 3].split()[0])
             if not lines[k + 4].startswith("ITEM: BOX BOUNDS"):
                 raise ValueError("expected 'ITEM: BOX BOUNDS'")
+            boundary = tuple(lines[k + 4].split()[3:][-3:])
             bounds = np.array([[float(v) for v in lines[k + 5 + a].split()[:2]] for a in range(3)])
             head = lines[k + 8]
             if not head.startswith("ITEM: ATOMS"):
@@ -241,6 +264,6 @@ def read_lammps_dump(path: str | Path) -> list[DumpFrame]:
             cols["id"] = cols["id"].astype(np.int64)
         if "type" in cols:
             cols["type"] = cols["type"].astype(np.int64)
-        frames.append(DumpFrame(step, bounds[:, 0].copy(), bounds[:, 1].copy(), cols))
+        frames.append(DumpFrame(step, bounds[:, 0].copy(), bounds[:, 1].copy(), cols, boundary))
         k += 9 + n
     return frames

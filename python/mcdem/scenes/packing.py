@@ -244,26 +244,27 @@ def periodic_packing(n: int, phi: float, diameter: float = 1.0, std_diameter: fl
 def box_packing(n: int, phi: float, lengths_xy: tuple[float, float], mean_diameter: float,
                 std_diameter: float = 0.0, seed: int = 0, progress: bool = False) -> Packing:
     """A relaxed random packing of n spheres in a rigid box [0, Lx] x [0, Ly] x [0, H] with H
-    chosen so that phi = V_particles / (Lx Ly H) (walls on all six sides)."""
+    chosen so that phi = V_particles / (Lx Ly H) (walls on all six sides).
+
+    The spheres are inserted at a solid fraction of 0.25 and grown. In a small box the walls
+    exclude a layer of centres that is a large part of its volume, so the insertion is
+    retried with 10 % smaller spheres while it fails (a deterministic sequence: the packing
+    is a function of the arguments)."""
     r = sample_radii(n, mean_diameter, std_diameter, seed)
     vol = float(np.sum(4.0 / 3.0 * np.pi * r**3))
     h = vol / (phi * lengths_xy[0] * lengths_xy[1])
     lower, upper, per = (0.0, 0.0, 0.0), (lengths_xy[0], lengths_xy[1], h), (False, False, False)
     phi0 = min(phi, 0.25)
     s = (phi0 / phi) ** (1.0 / 3.0)
-    x = random_insertion(r * s, lower, upper, per, seed=seed)
+    for attempt in range(20):
+        try:
+            x = random_insertion(r * s, lower, upper, per, seed=seed)
+            break
+        except InputError:
+            if attempt == 19:
+                raise InputError(f"box_packing: {n} spheres of mean diameter {mean_diameter:g} m do "
+                                 f"not fit a {lengths_xy[0]:g} x {lengths_xy[1]:g} m box at phi = "
+                                 f"{phi:g}; use a wider box, smaller spheres or a lower phi") from None
+            s *= 0.9
     x = grow_packing(x, r * s, lower, upper, per, r, walls=True, seed=seed, progress=progress)
     return Packing(x, r, lower, upper, per)
-
-
-def cached_arrays(path: str | Path | None, make) -> dict[str, np.ndarray]:
-    """The arrays of the ``.npz`` at ``path`` if it exists; otherwise ``make()`` (a dict of
-    arrays), written there atomically (``path=None``: never cached)."""
-    if path is not None and Path(path).exists():
-        with np.load(path) as z:
-            return {k: z[k] for k in z.files}
-    out = make()
-    if path is not None:
-        with atomic_path(path, suffix=".npz") as tmp:
-            np.savez(tmp, **out)
-    return out

@@ -1,0 +1,150 @@
+"""Trajectories of a simulation for OVITO and ParaView.
+
+:class:`TrajectoryWriter` writes one frame each time it is called with a simulation, so it
+plugs into the run hook::
+
+    with mcdem.io.TrajectoryWriter("out/traj.lammpstrj") as dump:
+        sim.run(20000, every=500, callback=dump)
+
+The format follows the suffix:
+
+* ``.lammpstrj`` / ``.dump`` — a LAMMPS text dump (one file, frames appended): ``id type
+  radius x y z vx vy vz omegax omegay omegaz fx fy fz`` with ``pp``/``ff`` boundary flags
+  (periodic / walled or open axes). OVITO and LAMMPS tools read it as is; ``type`` is the
+  particle's material index + 1.
+* ``.pvd`` — a ParaView collection: ``<stem>.pvd`` (the time series index, rewritten after
+  every frame, so an interrupted run leaves a valid file) and ``<stem>/<stem>_NNNNNN.vtu``
+  (one VTK unstructured grid per frame, written with meshio): the particles are points
+  (vertex cells) with ``radius`` [m], ``velocity`` [m/s], ``angular_velocity`` [rad/s],
+  ``force`` [N], ``id``, ``type``; with ``contacts=True`` the particle–particle contact network
+  is added as line cells carrying ``normal_force`` [N] (contacts across a periodic or
+  Lees–Edwards boundary end at the partner's image, an extra point of radius 0).
+
+Quantities are SI. Positions are those of the user's particles in their order (``id``).
+The writer only reads the simulation (``state``, ``box``, ``step``, ``time``, ``contacts()``).
+"""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import InputError
+from .files import atomic_path
+from .lammps import write_lammps_dump
+
+__all__ = ["TrajectoryWriter", "FORMATS"]
+
+#: suffix -> format
+FORMATS = {".lammpstrj": "lammps", ".dump": "lammps", ".pvd": "pvd"}
+
+
+class TrajectoryWriter:
+    """Write a frame of a simulation each time the writer is called (module docstring).
+
+    Args:
+        path: output file; the suffix picks the format (``.lammpstrj``, ``.dump``, ``.pvd``).
+        contacts: ``.pvd`` only: also write the contact network with its normal forces.
+        every: how often :meth:`mcdem.Simulation.run` should call it (steps), a convenience
+            for ``sim.run(n, every=writer.every, callback=writer)``; ``None`` = not set.
+
+    The file (and, for ``.pvd``, its frame folder) is started afresh by the first frame; the
+    folder holding ``path`` must exist.
+    """
+
+    def __init__(self, path: str | Path, contacts: bool = False, every: int | None = None):
+        self.path = Path(path)
+        self.format = FORMATS.get(self.path.suffix.lower())
+        if self.format is None:
+            raise InputError(f"TrajectoryWriter: unknown format {self.path.suffix!r} of {self.path} "
+                             f"(use {', '.join(FORMATS)})")
+        if contacts and self.format != "pvd":
+            raise InputError("TrajectoryWriter: contacts=True needs the .pvd format")
+        if not self.path.parent.is_dir():
+            raise InputError(f"TrajectoryWriter: folder {self.path.parent} does not exist")
+        if every is not None and (int(every) != every or every < 1):
+            raise InputError(f"TrajectoryWriter: every must be an integer >= 1, got {every!r}")
+        self.contacts = bool(contacts)
+        self.every = None if every is None else int(every)
+        self.frames = 0
+        self._pvd: list[tuple[float, str]] = []
+
+    # ---- context manager and hook -----------------------------------------------------
+    def __enter__(self) -> TrajectoryWriter:
+        return self
+
+    def __exit__(self, *exc) -> bool:
+        self.close()
+        return False
+
+    def __call__(self, sim) -> None:
+        self.write(sim)
+
+    def close(self) -> None:
+        """Nothing stays open between frames; kept for the context-manager protocol."""
+
+    # ---- frames ---------------------------------------------------------------------------
+    def write(self, sim) -> None:
+        """Append the current state of ``sim`` as one frame."""
+        st = sim.state
+        types = np.asarray(st.material_index) + 1
+        if self.format == "lammps":
+            write_lammps_dump(self.path, sim.step, st.positions, st.radii, st.velocities,
+                              sim.box.lower, sim.box.upper, append=self.frames > 0,
+                              periodic=sim.box.periodic, ids=st.ids, types=types,
+                              angular_velocities=st.angular_velocities, forces=st.forces)
+        else:
+            self._write_vtu(sim, types)
+        self.frames += 1
+
+    def _frame_dir(self) -> Path:
+        return self.path.with_suffix("")
+
+    def _write_vtu(self, sim, types) -> None:
+        import meshio
+
+        st = sim.state
+        x = np.array(st.positions)
+        n = x.shape[0]
+        points = [x]
+        cells = [("vertex", np.arange(n).reshape(-1, 1))]
+        point_data = {"radius": np.array(st.radii), "velocity": np.array(st.velocities),
+                      "angular_velocity": np.array(st.angular_velocities),
+                      "force": np.array(st.forces), "id": np.array(st.ids),
+                      "type": types.astype(np.int64)}
+        cell_data = {"normal_force": [np.zeros(n)]}
+        if self.contacts:
+            c = sim.contacts()
+            pp = np.asarray(c["j"]) >= 0
+            i, j = np.asarray(c["i"])[pp], np.asarray(c["j"])[pp]
+            branch = np.asarray(c["branch"])[pp]
+            normal = np.asarray(c["normal"])[pp]
+            fn = np.abs(np.einsum("ij,ij->i", np.asarray(c["force"])[pp], normal))
+            end = j.copy()
+            image = ~np.all(np.isclose(x[i] - x[j], branch, rtol=0, atol=1e-12 * (1 + np.abs(branch).max(initial=0))), axis=1)
+            if image.any():  # the partner across a periodic / LE boundary: its image point
+                extra = x[i[image]] - branch[image]
+                end[image] = n + np.arange(int(image.sum()))
+                points.append(extra)
+                for k, v in point_data.items():
+                    point_data[k] = np.concatenate([v, np.zeros((int(image.sum()),) + v.shape[1:], v.dtype)])
+            cells.append(("line", np.stack([i, end], axis=1)))
+            cell_data["normal_force"].append(fn)
+        mesh = meshio.Mesh(np.concatenate(points), cells, point_data=point_data, cell_data=cell_data)
+        folder = self._frame_dir()
+        if self.frames == 0:
+            folder.mkdir(exist_ok=True)
+            for old in folder.glob(f"{folder.name}_*.vtu"):
+                old.unlink()
+            self._pvd = []
+        name = f"{folder.name}_{self.frames:06d}.vtu"
+        meshio.write(folder / name, mesh, file_format="vtu")
+        self._pvd.append((float(sim.time), f"{folder.name}/{name}"))
+        root = ET.Element("VTKFile", type="Collection", version="0.1", byte_order="LittleEndian")
+        coll = ET.SubElement(root, "Collection")
+        for t, f in self._pvd:
+            ET.SubElement(coll, "DataSet", timestep=repr(t), group="", part="0", file=f)
+        with atomic_path(self.path) as tmp:
+            ET.ElementTree(root).write(tmp, xml_declaration=True, encoding="utf-8")
