@@ -4,6 +4,7 @@ imports it).
 Each sub-command lives in its own module, exposing ``add_parser(subparsers)`` (which
 registers the sub-command and sets ``func`` on the parser); this module holds no logic:
 
+* ``mcdem run SCENE``           a scene file (:mod:`.run`)
 * ``mcdem compress``            uniaxial compression of a soft packing (:mod:`.compress`)
 * ``mcdem shear``               dense simple shear, Lees–Edwards (:mod:`.shear`)
 * ``mcdem campaign shear``      the shear matrix on dask.distributed (:mod:`.campaign`)
@@ -19,7 +20,7 @@ import sys
 
 from .. import __version__
 from ..errors import InputError, SimulationError
-from . import calibrate, campaign, compress, reference, shear
+from . import calibrate, campaign, compress, reference, run, shear
 
 __all__ = ["build_parser", "main"]
 
@@ -28,7 +29,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="mcdem", description=__doc__.splitlines()[0])
     parser.add_argument("--version", action="version", version=f"mcdem {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for mod in (compress, shear, campaign, calibrate):
+    for mod in (run, compress, shear, campaign, calibrate):
         mod.add_parser(sub)
     rp = sub.add_parser("reference", help="nonlocal quasi-static reference solvers")
     reference.add_parser(rp.add_subparsers(dest="reference_command", metavar="COMMAND"))

@@ -26,7 +26,7 @@ from .. import _core
 from ..errors import InputError
 from .calibration import calibrated_parameters
 from .materials import Material
-from .timestep import contact_half_period, rayleigh_time
+from .timestep import contact_half_period, hertz_dt, rayleigh_time
 
 __all__ = [
     "Hertz",
@@ -63,6 +63,11 @@ class Hertz:
         eff = Material(material.youngs_modulus, material.poisson_ratio, float(np.min(densities)))
         return 0.5 * rayleigh_time(radii, eff)
 
+    def recommended_dt(self, radii, densities, material: Material) -> float:
+        """50 steps per oscillation period of a contact of the smallest, lightest spheres at
+        15 % overlap (:func:`mcdem.engine.timestep.hertz_dt`) [s]."""
+        return hertz_dt(float(np.min(radii)), float(np.min(densities)), material)
+
 
 @dataclass(frozen=True)
 class Hooke:
@@ -95,13 +100,21 @@ class Hooke:
     def stable_dt(self, radii, densities, material: Material) -> float:
         """t_c / 5 with t_c = pi sqrt(m*/k) of the lightest particle pair [s] (Verlet is
         unstable at 0.64 t_c)."""
-        m_eff = 0.5 * float(np.min(np.asarray(densities) * 4.0 / 3.0 * np.pi * np.asarray(radii)**3))
-        return contact_half_period(m_eff, self.stiffness) / 5.0
+        return contact_half_period(self._lightest_pair_mass(radii, densities), self.stiffness) / 5.0
+
+    def recommended_dt(self, radii, densities, material: Material) -> float:
+        """50 steps per oscillation period (t_c / 25) of the lightest pair [s]."""
+        return contact_half_period(self._lightest_pair_mass(radii, densities), self.stiffness) / 25.0
+
+    @staticmethod
+    def _lightest_pair_mass(radii, densities) -> float:
+        return 0.5 * float(np.min(np.asarray(densities) * 4.0 / 3.0 * np.pi * np.asarray(radii)**3))
 
 
 #: The normal laws by name: the Python half of the law registry (the C++ half is
 #: ``cpp/include/mcdem/contact/registry.hpp``). A law is a frozen dataclass with ``name``,
-#: ``_fill_core`` (its engine parameters), ``to_dict`` (checkpoints) and ``stable_dt``.
+#: ``_fill_core`` (its engine parameters), ``to_dict`` (checkpoints), ``stable_dt`` (the set-up
+#: check) and ``recommended_dt`` (the default time step of scene files).
 NORMAL_LAWS = {"hertz": Hertz, "hooke": Hooke}
 
 

@@ -5,11 +5,11 @@
 * :mod:`.files` — atomic writes and the package's JSON convention.
 """
 
-from .files import atomic_path, atomic_write_text, stable_hash, to_jsonable, write_json
+from .files import atomic_path, atomic_write_text, stable_hash, to_jsonable, write_csv, write_json
 from .lammps import (DumpFrame, LammpsData, read_lammps_data, read_lammps_dump, write_lammps_data,
                      write_lammps_dump)
 from .trajectory import TrajectoryWriter
 
 __all__ = ["DumpFrame", "LammpsData", "read_lammps_data", "read_lammps_dump", "write_lammps_data",
            "write_lammps_dump", "atomic_path", "atomic_write_text", "stable_hash", "to_jsonable",
-           "write_json", "TrajectoryWriter"]
+           "write_json", "write_csv", "TrajectoryWriter"]

@@ -7,6 +7,10 @@
 * :func:`to_jsonable`: numpy scalars and arrays to Python, ``Path`` to ``str``, dict keys to
   ``str`` and non-finite floats to ``None`` — the JSON the package writes is always valid
   JSON (``null``, never a bare ``NaN``).
+* :func:`write_csv`: the one CSV layout of the package — the column names on the first line,
+  then ``#`` comment lines (units per column, provenance), then the rows. It reads as is with
+  ``numpy.genfromtxt(path, delimiter=",", names=True)``, ``pandas.read_csv(path, comment="#")``
+  and :class:`csv.DictReader` after dropping ``#`` lines.
 * :func:`write_json`, :func:`stable_hash`.
 """
 
@@ -23,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 __all__ = ["atomic_path", "atomic_write_text", "write_json", "to_jsonable", "stable_hash",
-           "jsonable_default"]
+           "jsonable_default", "write_csv"]
 
 
 @contextlib.contextmanager
@@ -97,3 +101,25 @@ def stable_hash(obj) -> str:
     (floats by their repr, so 0.1 and 0.1000000001 differ)."""
     s = json.dumps(obj, sort_keys=True, separators=(",", ":"), default=jsonable_default)
     return hashlib.sha256(s.encode()).hexdigest()[:16]
+
+
+def write_csv(path: str | Path, columns, rows, meta=()) -> None:
+    """Write a table atomically (layout: module docstring).
+
+    ``columns``: ``(name, unit)`` pairs (unit ``"-"`` for dimensionless; ``""`` for text);
+    ``rows``: sequences (or dicts keyed by name) of values — floats are written with 10
+    significant digits, non-finite ones as ``nan``/``inf``; ``meta``: extra comment lines."""
+    import csv
+    import io
+
+    names = [c for c, _ in columns]
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(names)
+    buf.write("# units: " + ", ".join(f"{c} [{u}]" for c, u in columns if u) + "\n")
+    for line in meta:
+        buf.write("# " + str(line).replace("\n", " ") + "\n")
+    for r in rows:
+        vals = [r[c] for c in names] if isinstance(r, dict) else list(r)
+        w.writerow([f"{v:.10g}" if isinstance(v, (float, np.floating)) else v for v in vals])
+    atomic_write_text(path, buf.getvalue())

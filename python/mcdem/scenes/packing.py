@@ -268,3 +268,16 @@ def box_packing(n: int, phi: float, lengths_xy: tuple[float, float], mean_diamet
             s *= 0.9
     x = grow_packing(x, r * s, lower, upper, per, r, walls=True, seed=seed, progress=progress)
     return Packing(x, r, lower, upper, per)
+
+
+def cached_arrays(path: str | Path | None, make) -> dict[str, np.ndarray]:
+    """The arrays of the ``.npz`` at ``path`` if it exists; otherwise ``make()`` (a dict of
+    arrays), written there atomically (``path=None``: never cached)."""
+    if path is not None and Path(path).exists():
+        with np.load(path) as z:
+            return {k: z[k] for k in z.files}
+    out = make()
+    if path is not None:
+        with atomic_path(path, suffix=".npz") as tmp:
+            np.savez(tmp, **out)
+    return out

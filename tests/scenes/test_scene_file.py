@@ -1,0 +1,145 @@
+"""Scene files (``mcdem run SCENE.toml``): the contract keys build the simulation a Python
+script would (bitwise), only the named physics is switched on, errors name the key or the
+TOML line, the packaged scenes run, and the outputs are readable."""
+
+from __future__ import annotations
+
+import textwrap
+
+import numpy as np
+import pytest
+
+import mcdem
+from mcdem.cli import main
+from mcdem.io import read_lammps_dump, write_lammps_data
+from mcdem.scenes.scene_file import OBSERVABLE_COLUMNS, build_simulation, load_scene, run_scene
+
+COLLISION = """
+[box]
+lower = [-1.0, -1.0, -1.0]
+upper = [1.0, 1.0, 1.0]
+[material]
+youngs_modulus = 1.0e7
+poisson_ratio = 0.3
+density = 1000.0
+[contact]
+restitution = 0.8
+friction = 0.3
+[particles]
+file = "pair.data"
+[run]
+steps = 400
+dt = 2e-6
+[output]
+observables_every = 100
+"""
+
+
+def _write(tmp_path, text, name="scene.toml"):
+    p = tmp_path / name
+    p.write_text(textwrap.dedent(text))
+    return p
+
+
+@pytest.fixture
+def collision(tmp_path):
+    write_lammps_data(tmp_path / "pair.data", np.array([[-0.0101, 0, 0], [0.0101, 0.002, 0]]),
+                      np.full(2, 0.01), 1000.0, (-1, -1, -1), (1, 1, 1))
+    return _write(tmp_path, COLLISION)
+
+
+def test_scene_equals_the_python_script(collision):
+    sim = build_simulation(load_scene(collision))
+    ref = mcdem.Simulation(mcdem.Box((-1, -1, -1), (1, 1, 1)),
+                           mcdem.ContactModel(restitution=0.8, friction=0.3), dt=2e-6)
+    ref.add_particles([[-0.0101, 0, 0], [0.0101, 0.002, 0]], [0.01, 0.01],
+                      mcdem.Material(1.0e7, 0.3, 1000.0), densities=[1000.0, 1000.0])
+    sim.state.velocities[...] = ref.state.velocities[...] = [[0.3, 0, 0], [-0.3, 0, 0]]
+    sim.run(400)
+    ref.run(400)
+    for k, a in ref.state.snapshot().items():
+        assert np.array_equal(a, getattr(sim.state, k)), k
+
+
+def test_only_the_named_physics(tmp_path, collision):
+    text = COLLISION.replace("friction = 0.3\n", "")
+    sim = build_simulation(load_scene(_write(tmp_path, text, "plain.toml")))
+    assert not sim.model.has_friction and sim.model.multicontact is None
+    assert np.all(sim.gravity == 0) and sim.box.shear_rate == 0 and sim.n_walls == 0
+    text = COLLISION + "\n[contact.multicontact]\ngamma = 1.1\nmpr = 0.1\n"
+    text = text.replace("steps = 400\n", "steps = 400\ngravity = [0.0, 0.0, -9.81]\n")
+    sim = build_simulation(load_scene(_write(tmp_path, text, "mc.toml")))
+    assert sim.model.multicontact == mcdem.MultiContact(gamma=1.1, mpr=0.1)
+    assert sim.gravity[2] == -9.81
+
+
+@pytest.mark.parametrize("edit, match", [
+    (("[box]", "[box\n"), "line"),                                     # TOML syntax error
+    (("upper = [1.0, 1.0, 1.0]", "upper = [1.0, 1.0]"), r"box\.upper"),
+    (("restitution = 0.8", "restitution = 1.8"), r"contact.*restitution"),
+    (("restitution = 0.8", "restitution = \"high\""), r"contact\.restitution"),
+    (("density = 1000.0", "density = -1.0"), r"material"),
+    (("steps = 400", "steps = 4.5"), r"run\.steps"),
+    (("dt = 2e-6", "dt = 0"), r"run\.dt"),
+    (("[run]", "[runs]"), r"unknown table"),
+    (("friction = 0.3", "frction = 0.3"), r"contact\.frction: unknown key"),
+    (("file = \"pair.data\"", "file = \"missing.data\""), r"particles\.file"),
+    (("observables_every = 100", "dump = \"traj.xyz\""), r"output\.dump"),
+])
+def test_errors_name_the_key(tmp_path, collision, edit, match):
+    p = _write(tmp_path, COLLISION.replace(*edit), "bad.toml")
+    with pytest.raises(mcdem.InputError, match=match) as err:
+        build_simulation(load_scene(p))
+    assert str(p) in str(err.value)
+
+
+def test_walls_by_face_and_generated_box(tmp_path):
+    text = """
+    [box]
+    upper = [0.1, 0.1, 1.0]
+    [material]
+    youngs_modulus = 1.0e6
+    poisson_ratio = 0.3
+    density = 1000.0
+    [particles.generate]
+    n = 60
+    phi = 0.4
+    diameter = 0.02
+    [[walls]]
+    face = "z-"
+    [[walls]]
+    face = "z+"
+    velocity = [0.0, 0.0, -0.01]
+    [[walls]]
+    point = [0.0, 0.0, 0.0]
+    normal = [1.0, 0.0, 0.0]
+    [run]
+    steps = 10
+    """
+    sim = build_simulation(load_scene(_write(tmp_path, text)))
+    assert sim.n_walls == 3
+    top = sim.wall_point(1)[2]
+    assert top == pytest.approx(sim.box.upper[2]) and top < 1.0   # the computed height
+    vol = float(np.sum(4 / 3 * np.pi * sim.state.radii**3))
+    assert vol / (0.01 * top) == pytest.approx(0.4)
+    assert np.allclose(sim._core.wall_normal(1), (0, 0, -1))
+
+
+def test_packaged_scenes_run_and_write_readable_outputs(tmp_path):
+    res = run_scene("compression", out=tmp_path / "c", steps=300, dump="t.lammpstrj", dump_every=100,
+                    observables_every=75)
+    data = np.genfromtxt(tmp_path / "c" / "observables.csv", delimiter=",", comments="#", names=True)
+    assert data.dtype.names == tuple(c for c, _ in OBSERVABLE_COLUMNS)
+    assert np.all(np.isfinite(data["pressure"])) and list(data["step"]) == [0, 75, 150, 225, 300]
+    frames = read_lammps_dump(tmp_path / "c" / "t.lammpstrj")
+    assert [f.step for f in frames] == [0, 100, 200, 300] and frames[0].boundary == ("ff",) * 3
+    assert res["n"] == 514 and (tmp_path / "c" / "observables.png").is_file()
+    assert load_scene("shear").data["box"]["shear_rate"] == 1.0e-3
+
+
+def test_cli_run(tmp_path, collision, capsys):
+    assert main(["run", str(collision), "--out", str(tmp_path / "o"), "--json", "--dump", "t.pvd",
+                 "--dump-every", "200"]) == 0
+    out = capsys.readouterr().out
+    assert '"scene": "scene"' in out
+    assert (tmp_path / "o" / "t.pvd").is_file() and len(list((tmp_path / "o" / "t").glob("*.vtu"))) == 3
