@@ -93,8 +93,9 @@ template <class Law>
 void Simulation::multicontact_stage(const Law& law) {
     const Index np = nl_.n_pairs();
     const Index n = p_.size();
-    // geometry of every pair: n (3), delta, v_n, dv (3), dist (reused by pair_stage); per particle over its CSR row (x_i,
-    // v_i loaded once; same arithmetic as pair_geometry)
+    // geometry of every pair (McPairGeometry, reused by pair_stage); per particle over its CSR
+    // row (x_i, v_i loaded once; same arithmetic as pair_geometry)
+    McPairGeometry& G = mc_geo_;
     const double* X = p_.x.data();
     const double* V = p_.v.data();
 #pragma omp parallel for schedule(static) if (n >= parallel::kParallelMin)
@@ -108,12 +109,11 @@ void Simulation::multicontact_stage(const Law& law) {
             box_.minimum_image(d, dv);
             const double dist = d.norm();
             const Vec3 nn = dist > 0.0 ? Vec3(d / dist) : Vec3(Vec3::UnitZ());
-            double* o = &pair_geo_[kMcGeo * q];
-            o[0] = nn[0]; o[1] = nn[1]; o[2] = nn[2];
-            o[3] = ri + p_.radius[j] - dist;
-            o[4] = dv.dot(nn);
-            o[5] = dv[0]; o[6] = dv[1]; o[7] = dv[2];
-            o[8] = dist;
+            row3(G.normal.data(), q) = nn;
+            G.overlap[q] = ri + p_.radius[j] - dist;
+            G.normal_velocity[q] = dv.dot(nn);
+            row3(G.rel_velocity.data(), q) = dv;
+            G.distance[q] = dist;
         }
     }
     if (mc_.mode == MCMode::explicit_lag) {
@@ -178,8 +178,7 @@ double Simulation::mc_normal_forces(const Law& law, double* fn_pair, double* fn_
 #pragma omp parallel for schedule(static) reduction(max : fmax) if (np >= parallel::kParallelMin)
     for (Index q = 0; q < np; ++q) {
         const Index i = nl_.i[q], j = nl_.j[q];
-        const double* g = &pair_geo_[kMcGeo * q];
-        const double de = g[3] + pair_corr_[2 * q] + pair_corr_[2 * q + 1];
+        const double de = mc_geo_.overlap[q] + pair_corr_[2 * q] + pair_corr_[2 * q + 1];
         double f = 0.0;
         if (de > 0.0) {
             const double ri = p_.radius[i], rj = p_.radius[j];
@@ -187,7 +186,7 @@ double Simulation::mc_normal_forces(const Law& law, double* fn_pair, double* fn_
             const double m_eff = p_.mass[i] * p_.mass[j] / (p_.mass[i] + p_.mass[j]);
             const PairMaterial mat = pair_mat_[p_.material[i] * materials_.size() + p_.material[j]];
             const double s_n = law.stiffness(mat, r_eff, de);
-            f = law.force(mat, r_eff, de) - zeta * std::sqrt(m_eff * s_n) * g[4];
+            f = law.force(mat, r_eff, de) - zeta * std::sqrt(m_eff * s_n) * mc_geo_.normal_velocity[q];
         }
         fn_pair[q] = f;
         fmax = std::max(fmax, std::abs(f));
@@ -268,16 +267,16 @@ void Simulation::mc_aggregate(const double* fn_pair, const double* fn_wall, MCPa
             R.f[c] = fi; R.slot[c] = slot; R.pos[c] = delta > 0.0;
         };
         for (Index q = nl_.offsets[k]; q < nl_.offsets[k + 1]; ++q) {
-            const double* g = &pair_geo_[kMcGeo * q];
-            const double rj = p_.radius[nl_.j[q]];
-            add(g[0], g[1], g[2], rk - 0.5 * lens * g[3], g[3], fn_pair[q], rk * rj / (rk + rj),
+            const double* nq = &mc_geo_.normal[3 * q];
+            const double dq = mc_geo_.overlap[q], rj = p_.radius[nl_.j[q]];
+            add(nq[0], nq[1], nq[2], rk - 0.5 * lens * dq, dq, fn_pair[q], rk * rj / (rk + rj),
                 &pair_corr_[2 * q], q);
         }
         for (Index s = nl_.t_offsets[k]; s < nl_.t_offsets[k + 1]; ++s) {
             const Index q = nl_.t_pairs[s];
-            const double* g = &pair_geo_[kMcGeo * q];
-            const double ri = p_.radius[nl_.i[q]];
-            add(-g[0], -g[1], -g[2], rk - 0.5 * lens * g[3], g[3], fn_pair[q], rk * ri / (rk + ri),
+            const double* nq = &mc_geo_.normal[3 * q];
+            const double dq = mc_geo_.overlap[q], ri = p_.radius[nl_.i[q]];
+            add(-nq[0], -nq[1], -nq[2], rk - 0.5 * lens * dq, dq, fn_pair[q], rk * ri / (rk + ri),
                 &pair_corr_[2 * q + 1], q);
         }
         const Vec3 xk = row3(p_.x.data(), k);

@@ -257,11 +257,11 @@ void Simulation::resize_pair_arrays() {
     }
     if (mc_.enabled) {
         pair_corr_.resize(2 * np, 0.0);
-        pair_geo_.resize(kMcGeo * np, 0.0);
+        mc_geo_.resize(np);
         wall_corr_.resize(nwc, 0.0);
     } else {
         std::vector<double>().swap(pair_corr_);
-        std::vector<double>().swap(pair_geo_);
+        mc_geo_ = McPairGeometry{};
         std::vector<double>().swap(wall_corr_);
     }
     wall_force_.resize(3 * nwc, 0.0);
@@ -427,14 +427,13 @@ void Simulation::pair_stage(const Law& law, bool update_history) {
                 double corr = 0.0;
                 if constexpr (MC) {
                     // the multi-contact stage computed this geometry already (same state)
-                    const double* g = &pair_geo_[kMcGeo * q];
                     corr = pair_corr_[2 * q] + pair_corr_[2 * q + 1];
-                    dist = g[8];
+                    dist = mc_geo_.distance[q];
                     if (!(rsum - dist > 0.0) && !(corr > 0.0)) {
                         open_pair(q);
                         continue;
                     }
-                    dv = Vec3(g[5], g[6], g[7]);
+                    dv = row3(mc_geo_.rel_velocity.data(), q);
                 } else {
                     d = xi - row3(X, j);
                     dv = vi - row3(V, j);
@@ -455,7 +454,7 @@ void Simulation::pair_stage(const Law& law, bool update_history) {
                     continue;
                 }
                 ContactState cs;
-                if constexpr (MC) cs.n = Vec3(pair_geo_[kMcGeo * q], pair_geo_[kMcGeo * q + 1], pair_geo_[kMcGeo * q + 2]);
+                if constexpr (MC) cs.n = row3(mc_geo_.normal.data(), q);
                 else cs.n = d / dist;
                 cs.delta = delta_law;
                 const double li = ri - 0.5 * delta, lj = rj - 0.5 * delta;

@@ -127,9 +127,24 @@ struct MCKernelCache {
     std::vector<std::vector<double>> k;
 };
 
-// Per-pair geometry of the MC stage (Simulation::pair_geo_), reused by the pair forces:
-// n (3), delta, v_n, dv (3), dist.
-constexpr int kMcGeo = 9;
+// Per-pair geometry of the current state, computed once per evaluation by the MC stage
+// (minimum image, same arithmetic as Simulation::pair_geometry) and reused by the implicit
+// normal forces and the pair forces. Indexed by the neighbour-list pair q; d = x_i - x_j.
+struct McPairGeometry {
+    std::vector<double> normal;           // (P x 3) unit normal n = d / |d|, j -> i [-]
+    std::vector<double> overlap;          // (P) geometric overlap r_i + r_j - |d| [m]
+    std::vector<double> normal_velocity;  // (P) v_n = dv . n [m/s]
+    std::vector<double> rel_velocity;     // (P x 3) dv = v_i - v_j (image velocity) [m/s]
+    std::vector<double> distance;         // (P) |d| [m]
+
+    void resize(std::size_t np) {
+        normal.resize(3 * np, 0.0);
+        overlap.resize(np, 0.0);
+        normal_velocity.resize(np, 0.0);
+        rel_velocity.resize(3 * np, 0.0);
+        distance.resize(np, 0.0);
+    }
+};
 
 // delta_{k->c} / F_k [m/N]: Boussinesq kernel of the formula above. x_k, x_c are the contact
 // points (any common origin); a_k is contact k's patch radius (regularisation of d -> 0).

@@ -188,7 +188,7 @@ private:
     std::vector<double> pair_fn_;       // (P) normal force of the last evaluation [N]
     std::vector<double> pair_history_;  // (P x 3) tangential spring [m]     (friction only)
     std::vector<double> pair_corr_;     // (P x 2) MC correction of the i and j sides [m]
-    std::vector<double> pair_geo_;      // (P x kMcGeo) n, delta, v_n, dv, dist  (MC only)
+    McPairGeometry mc_geo_;             // geometry of the MC stage (MC only)
     // per (particle, wall)
     std::vector<double> wall_force_;    // (N*W x 3) force of wall w on particle k [N]
     std::vector<double> wall_fn_;       // (N*W) [N]
