@@ -97,7 +97,8 @@ class SimulationError(RuntimeError):
         }
     });
 
-    py::enum_<NormalLawKind>(m, "NormalLaw").value("hooke", NormalLawKind::hooke).value("hertz", NormalLawKind::hertz);
+    py::enum_<NormalLawKind> normal_law(m, "NormalLaw");
+    for (int k = 0; k < kNumNormalLaws; ++k) normal_law.value(kNormalLawNames[k], static_cast<NormalLawKind>(k));
     py::enum_<MCMode>(m, "MCMode").value("explicit", MCMode::explicit_lag).value("implicit", MCMode::implicit);
     py::enum_<MprScope>(m, "MprScope").value("sum", MprScope::sum).value("term", MprScope::term);
     py::enum_<MprSide>(m, "MprSide").value("per_side", MprSide::per_side).value("combined", MprSide::combined);

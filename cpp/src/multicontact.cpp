@@ -1,6 +1,7 @@
 // The multi-contact aggregation stage (see mcdem/multicontact.hpp for the physics).
 #include "mcdem/multicontact.hpp"
 
+#include "mcdem/contact/registry.hpp"
 #include "mcdem/parallel.hpp"
 #include "mcdem/simulation.hpp"
 
@@ -530,9 +531,9 @@ void Simulation::mc_aggregate(const double* fn_pair, const double* fn_wall, MCPa
     }
 }
 
-template void Simulation::multicontact_stage<HertzLaw>(const HertzLaw&);
-template void Simulation::multicontact_stage<HookeLaw>(const HookeLaw&);
-template double Simulation::mc_normal_forces<HertzLaw>(const HertzLaw&, double*, double*, Index&) const;
-template double Simulation::mc_normal_forces<HookeLaw>(const HookeLaw&, double*, double*, Index&) const;
+// one instantiation per registered normal law (called from Simulation::evaluate)
+#define MCDEM_MC_STAGE(name, Law) template void Simulation::multicontact_stage<Law>(const Law&);
+MCDEM_NORMAL_LAWS(MCDEM_MC_STAGE)
+#undef MCDEM_MC_STAGE
 
 }  // namespace mcdem

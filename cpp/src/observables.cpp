@@ -1,5 +1,6 @@
 #include "mcdem/observables.hpp"
 
+#include "mcdem/contact/registry.hpp"
 #include "mcdem/parallel.hpp"
 
 #include <algorithm>
@@ -104,8 +105,7 @@ Observables observe(const Simulation& sim, const Law& law) {
 }  // namespace
 
 Observables compute_observables(const Simulation& sim) {
-    if (sim.model().normal == NormalLawKind::hertz) return observe(sim, HertzLaw{});
-    return observe(sim, HookeLaw{sim.model().hooke_stiffness});
+    return with_normal_law(sim.model(), [&](const auto& law) { return observe(sim, law); });
 }
 
 ContactTable contact_table(const Simulation& sim) {

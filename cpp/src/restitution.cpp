@@ -1,4 +1,5 @@
-// Exact restitution <-> damping-ratio maps for the damping form of mcdem/contact/damping.hpp.
+// Exact restitution <-> damping-ratio maps for the damping form of mcdem/contact/damping.hpp:
+// the checks shared by every law, then the law's own map (HertzLaw's is defined here).
 #include "mcdem/contact/damping.hpp"
 #include "mcdem/types.hpp"
 
@@ -9,12 +10,10 @@
 
 namespace mcdem {
 
-namespace {
-
 // Head-on Hertz collision in reduced units: x'' = -x^(3/2) - c x^(1/4) x', x(0) = 0,
 // x'(0) = 1, c = zeta sqrt(3/2). Returns the exit speed -x'(t_end) (RK4, h = 1e-4; the
 // crossing x = 0 is located by cubic Hermite interpolation).
-double hertz_restitution(double zeta) {
+double HertzLaw::restitution(double zeta) {
     const double c = zeta * std::sqrt(1.5);
     auto acc = [c](double x, double v) {
         const double xp = x > 0.0 ? x : 0.0;
@@ -54,25 +53,7 @@ double hertz_restitution(double zeta) {
     return 0.0;  // overdamped: never leaves (e = 0)
 }
 
-}  // namespace
-
-double restitution_from_damping_ratio(NormalLawKind law, double zeta) {
-    if (!(zeta >= 0.0)) throw InputError("damping ratio must be >= 0");
-    if (zeta == 0.0) return 1.0;
-    if (law == NormalLawKind::hooke) {
-        const double xi = 0.5 * zeta;
-        if (xi >= 1.0) return 0.0;
-        return std::exp(-M_PI * xi / std::sqrt(1.0 - xi * xi));
-    }
-    return hertz_restitution(zeta);
-}
-
-double damping_ratio_from_restitution(NormalLawKind law, double e) {
-    if (!(e > 0.0 && e <= 1.0))
-        throw InputError("restitution must be in (0, 1], got " + std::to_string(e));
-    if (e == 1.0) return 0.0;
-    const double le = std::log(e);
-    if (law == NormalLawKind::hooke) return 2.0 * -le / std::sqrt(le * le + M_PI * M_PI);
+double HertzLaw::damping_ratio(double e) {
     static std::mutex mtx;
     static std::map<double, double> cache;
     {
@@ -82,15 +63,28 @@ double damping_ratio_from_restitution(NormalLawKind law, double e) {
     }
     // bisection on the monotone map e(zeta); the LIGGGHTS value brackets from below
     double lo = 0.0, hi = 1.0;
-    while (hertz_restitution(hi) > e) hi *= 2.0;
+    while (restitution(hi) > e) hi *= 2.0;
     for (int it = 0; it < 60 && hi - lo > 1e-13 * hi; ++it) {
         const double mid = 0.5 * (lo + hi);
-        (hertz_restitution(mid) > e ? lo : hi) = mid;
+        (restitution(mid) > e ? lo : hi) = mid;
     }
     const double zeta = 0.5 * (lo + hi);
     std::lock_guard<std::mutex> lock(mtx);
     cache[e] = zeta;
     return zeta;
+}
+
+double restitution_from_damping_ratio(NormalLawKind law, double zeta) {
+    if (!(zeta >= 0.0)) throw InputError("damping ratio must be >= 0");
+    if (zeta == 0.0) return 1.0;
+    return visit_normal_law(law, [&](auto t) { return decltype(t)::type::restitution(zeta); });
+}
+
+double damping_ratio_from_restitution(NormalLawKind law, double e) {
+    if (!(e > 0.0 && e <= 1.0))
+        throw InputError("restitution must be in (0, 1], got " + std::to_string(e));
+    if (e == 1.0) return 0.0;
+    return visit_normal_law(law, [&](auto t) { return decltype(t)::type::damping_ratio(e); });
 }
 
 }  // namespace mcdem

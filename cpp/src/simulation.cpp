@@ -1,5 +1,6 @@
 #include "mcdem/simulation.hpp"
 
+#include "mcdem/contact/registry.hpp"
 #include "mcdem/parallel.hpp"
 
 #include <algorithm>
@@ -388,8 +389,7 @@ void Simulation::evaluate(bool update_history) {
             else { pair_stage<Law, false, false>(law, update_history); gather_stage<Law, false, false>(law, update_history); }
         }
     };
-    if (model_.normal == NormalLawKind::hertz) run_law(HertzLaw{});
-    else run_law(HookeLaw{model_.hooke_stiffness});
+    with_normal_law(model_, run_law);
 }
 
 template <class Law, bool Friction, bool MC>

@@ -10,6 +10,7 @@
 #include "mcdem/multicontact.hpp"
 
 #include <random>
+#include <string>
 
 using namespace mcdem;
 
@@ -114,6 +115,20 @@ void check_derivatives(const Law& law) {
 TEST(hertz_force_is_energy_derivative) { check_derivatives(HertzLaw{}); }
 TEST(hooke_force_is_energy_derivative) { check_derivatives(HookeLaw{1.7e5}); }
 
+TEST(normal_law_registry_dispatch) {
+    CHECK(kNumNormalLaws == 2);
+    CHECK(std::string(kNormalLawNames[static_cast<int>(NormalLawKind::hooke)]) == "hooke");
+    CHECK(std::string(kNormalLawNames[static_cast<int>(NormalLawKind::hertz)]) == "hertz");
+    const PairMaterial m = some_material();
+    ContactModelParams p;
+    p.normal = NormalLawKind::hooke;
+    p.hooke_stiffness = 2.5e4;
+    auto force = [&](const auto& law) { return law.force(m, 0.01, 1e-4); };
+    CHECK(with_normal_law(p, force) == HookeLaw{2.5e4}.force(m, 0.01, 1e-4));
+    p.normal = NormalLawKind::hertz;
+    CHECK(with_normal_law(p, force) == HertzLaw::force(m, 0.01, 1e-4));
+}
+
 TEST(mindlin_tangential_stiffness) {
     const Material a{1.0e6, 0.3, 1000.0};
     const PairMaterial m = mix(a, a);
@@ -127,7 +142,8 @@ TEST(mindlin_tangential_stiffness) {
 // ---------------------------------------------------------------- damping maps ---------
 
 TEST(restitution_maps_are_inverse) {
-    for (NormalLawKind law : {NormalLawKind::hooke, NormalLawKind::hertz}) {
+    for (int k = 0; k < kNumNormalLaws; ++k) {  // every registered law
+        const NormalLawKind law = static_cast<NormalLawKind>(k);
         CHECK(damping_ratio_from_restitution(law, 1.0) == 0.0);
         CHECK(restitution_from_damping_ratio(law, 0.0) == 1.0);
         double last = 0.0;

@@ -7,20 +7,18 @@
 // This is the functional form of Tsuji et al., Powder Technol. 71 (1992) 239 and of LIGGGHTS
 // `model hertz` (c_n = 2 sqrt(5/6) |beta| sqrt(S_n m*)), but zeta is chosen so that the
 // head-on restitution coefficient of an isolated collision equals the requested e EXACTLY
-// (not through the linear-spring beta(e) approximation that LIGGGHTS applies to Hertz):
-//   * Hooke:  zeta = 2|ln e| / sqrt(ln^2 e + pi^2)  (closed form, linear oscillator)
-//   * Hertz:  in units delta0 = (m* v0^2 / K)^(2/5), T = delta0/v0, K = (4/3)E* sqrt(R*), the
-//             collision is x'' = -x^(3/2) - zeta sqrt(3/2) x^(1/4) x', x(0)=0, x'(0)=1,
-//             independent of v0, m*, E*, R*; e(zeta) = -x'(t_end) is solved numerically once
-//             (restitution.cpp) and inverted by bisection.
+// (not through the linear-spring beta(e) approximation that LIGGGHTS applies to Hertz). The
+// map depends only on the form of the normal law; each law carries its own
+// (Law::damping_ratio, Law::restitution in contact/normal.hpp: closed form for Hooke, the
+// reduced Hertz collision integrated once for Hertz).
 // The damping force is not clipped: at the very end of a contact the total normal force may
 // be slightly attractive, exactly as in LIGGGHTS/LAMMPS without `limit_damping`; the exact
 // e(zeta) map above is computed with that same (unclipped) law.
 #pragma once
 
-namespace mcdem {
+#include "mcdem/contact/registry.hpp"
 
-enum class NormalLawKind { hooke, hertz };
+namespace mcdem {
 
 // Damping ratio zeta for a requested restitution e in (0, 1]; e = 1 gives 0.
 double damping_ratio_from_restitution(NormalLawKind law, double restitution);
