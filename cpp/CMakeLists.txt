@@ -4,7 +4,8 @@ add_library(mcdem_core STATIC
   src/simulation.cpp
   src/multicontact.cpp
   src/restitution.cpp
-  src/observables.cpp)
+  src/observables.cpp
+  src/checkpoint.cpp)
 target_include_directories(mcdem_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(mcdem_core PUBLIC Eigen3::Eigen OpenMP::OpenMP_CXX)
 target_compile_options(mcdem_core PRIVATE -Wall -Wextra -Wno-unknown-pragmas)

@@ -6,6 +6,7 @@
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
 
+#include "mcdem/checkpoint.hpp"
 #include "mcdem/multicontact.hpp"
 #include "mcdem/observables.hpp"
 #include "mcdem/parallel.hpp"
@@ -55,8 +56,9 @@ void check_rows(const CArray& a, py::ssize_t n, const char* name) {
 }
 
 template <class T>
-void restore(std::vector<T>& dst, const py::array_t<T, py::array::c_style | py::array::forcecast>& src) {
-    dst.assign(src.data(), src.data() + src.size());
+std::vector<T> vector_of(py::handle h) {
+    const auto a = h.cast<py::array_t<T, py::array::c_style | py::array::forcecast>>();
+    return std::vector<T>(a.data(), a.data() + a.size());
 }
 
 }  // namespace
@@ -289,108 +291,75 @@ class SimulationError(RuntimeError):
             d["n_builds"] = s.neighbors().n_builds;
             return d;
         })
-        // checkpoint support: everything needed for a bit-identical continuation
-        .def("restart_state", [](Simulation& s) {
-            const NeighborList& nl = s.neighbors();
-            const py::ssize_t n = s.particles().size(), np = nl.n_pairs();
-            const py::ssize_t nwc = n * static_cast<py::ssize_t>(s.walls().size());
+        // checkpoint support (checkpoint.hpp): the RestartState as a dict of arrays and scalars
+        .def("restart_state", [](const Simulation& s) {
+            const RestartState r = capture_restart(s);
+            auto flat = [](const auto& v) { return copy_of(v, {static_cast<py::ssize_t>(v.size())}); };
+            auto rows3 = [](const std::vector<double>& v) { return copy_of(v, {static_cast<py::ssize_t>(v.size() / 3), 3}); };
             py::dict d;
-            d["forces"] = copy_of(s.particles().f, {n, 3});
-            d["torques"] = copy_of(s.particles().torque, {n, 3});
-            d["nl_offsets"] = copy_of(nl.offsets, {static_cast<py::ssize_t>(nl.offsets.size())});
-            d["nl_j"] = copy_of(nl.j, {np});
-            d["nl_disp"] = copy_of(nl.disp, {static_cast<py::ssize_t>(nl.disp.size())});
-            d["nl_time_since_build"] = nl.time_since_build;
-            d["nl_r_cut_max"] = nl.r_cut_max;
-            d["nl_n_builds"] = nl.n_builds;
-            d["pair_fn"] = copy_of(s.pair_fn(), {np});
-            d["pair_history"] = copy_of(s.pair_history(), {static_cast<py::ssize_t>(s.pair_history().size())});
-            d["wall_fn"] = copy_of(s.wall_fn(), {nwc});
-            d["wall_history"] = copy_of(s.wall_history(), {static_cast<py::ssize_t>(s.wall_history().size())});
-            d["pair_force"] = copy_of(s.pair_force(), {np, 3});
-            d["wall_force"] = copy_of(s.wall_contact_force(), {nwc, 3});
-            d["pair_correction"] = copy_of(s.pair_correction(), {static_cast<py::ssize_t>(s.pair_correction().size())});
-            d["wall_correction"] = copy_of(s.wall_correction(), {static_cast<py::ssize_t>(s.wall_correction().size())});
-            d["shear_offset"] = s.box().shear_offset;
-            d["forces_valid"] = s.forces_valid();
-            // explicit MC kernel cache across steps (kernel_refresh > 1), flattened
-            const MCKernelCache& C = s.mc_kernel_cache();
-            if (C.valid) {
-                std::vector<std::int64_t> sig = {C.n_builds, C.n, C.n_pairs, C.n_walls, C.contact_points};
-                std::vector<std::int64_t> mlen, ff;
-                std::vector<double> kk;
-                for (std::size_t k = 0; k < C.f.size(); ++k) {
-                    mlen.push_back(static_cast<std::int64_t>(C.f[k].size()));
-                    ff.insert(ff.end(), C.f[k].begin(), C.f[k].end());
-                    kk.insert(kk.end(), C.k[k].begin(), C.k[k].end());
-                }
-                d["mc_kcache_sig"] = copy_of(sig, {static_cast<py::ssize_t>(sig.size())});
-                d["mc_kcache_gamma"] = copy_of(std::vector<double>{C.gamma}, {1});
-                d["mc_kcache_m"] = copy_of(mlen, {static_cast<py::ssize_t>(mlen.size())});
-                d["mc_kcache_f"] = copy_of(ff, {static_cast<py::ssize_t>(ff.size())});
-                d["mc_kcache_k"] = copy_of(kk, {static_cast<py::ssize_t>(kk.size())});
+            d["forces"] = rows3(r.forces);
+            d["torques"] = rows3(r.torques);
+            d["nl_offsets"] = flat(r.nl_offsets);
+            d["nl_j"] = flat(r.nl_j);
+            d["nl_disp"] = flat(r.nl_disp);
+            d["nl_time_since_build"] = r.nl_time_since_build;
+            d["nl_r_cut_max"] = r.nl_r_cut_max;
+            d["nl_n_builds"] = r.nl_n_builds;
+            d["pair_fn"] = flat(r.pair_fn);
+            d["pair_history"] = flat(r.pair_history);
+            d["wall_fn"] = flat(r.wall_fn);
+            d["wall_history"] = flat(r.wall_history);
+            d["pair_force"] = rows3(r.pair_force);
+            d["wall_force"] = rows3(r.wall_force);
+            d["pair_correction"] = flat(r.pair_correction);
+            d["wall_correction"] = flat(r.wall_correction);
+            d["shear_offset"] = r.shear_offset;
+            d["forces_valid"] = r.forces_valid;
+            const RestartState::KernelCache& K = r.mc_kernel_cache;
+            if (K.valid) {
+                d["mc_kcache_sig"] = flat(std::vector<std::int64_t>{K.n_builds, K.n, K.n_pairs, K.n_walls, K.contact_points});
+                d["mc_kcache_gamma"] = flat(std::vector<double>{K.gamma});
+                d["mc_kcache_m"] = flat(K.m);
+                d["mc_kcache_f"] = flat(K.f);
+                d["mc_kcache_k"] = flat(K.k);
             }
             return d;
         })
         .def("set_restart_state", [](Simulation& s, py::dict d) {
-            using DA = py::array_t<double, py::array::c_style | py::array::forcecast>;
-            using IA = py::array_t<Index, py::array::c_style | py::array::forcecast>;
-            Particles& p = s.particles();
-            restore(p.f, d["forces"].cast<DA>());
-            restore(p.torque, d["torques"].cast<DA>());
-            NeighborList& nl = s.neighbors_mutable();
-            restore(nl.offsets, d["nl_offsets"].cast<IA>());
-            restore(nl.j, d["nl_j"].cast<IA>());
-            nl.i.resize(nl.j.size());
-            for (Index k = 0; k + 1 < static_cast<Index>(nl.offsets.size()); ++k)
-                for (Index q = nl.offsets[k]; q < nl.offsets[k + 1]; ++q) nl.i[q] = k;
-            nl.build_transpose(p.size());
-            restore(nl.disp, d["nl_disp"].cast<DA>());
-            nl.recompute_max_disp();
-            nl.time_since_build = d["nl_time_since_build"].cast<double>();
-            nl.r_cut_max = d["nl_r_cut_max"].cast<double>();
-            nl.n_builds = d["nl_n_builds"].cast<std::int64_t>();
-            nl.dirty = false;
-            s.box_mutable().shear_offset = d["shear_offset"].cast<double>();
-            s.rebuild_arrays_for_restart();
-            restore(s.pair_fn_mutable(), d["pair_fn"].cast<DA>());
-            restore(s.pair_history(), d["pair_history"].cast<DA>());
-            restore(s.wall_fn_mutable(), d["wall_fn"].cast<DA>());
-            restore(s.wall_history(), d["wall_history"].cast<DA>());
-            restore(s.pair_force_mutable(), d["pair_force"].cast<DA>());
-            restore(s.wall_force_mutable(), d["wall_force"].cast<DA>());
-            restore(s.pair_correction_mutable(), d["pair_correction"].cast<DA>());
-            restore(s.wall_correction_mutable(), d["wall_correction"].cast<DA>());
-            s.set_forces_valid(d["forces_valid"].cast<bool>());
-            MCKernelCache& C = s.mc_kernel_cache();
-            C = MCKernelCache{};
+            RestartState r;
+            r.forces = vector_of<double>(d["forces"]);
+            r.torques = vector_of<double>(d["torques"]);
+            r.nl_offsets = vector_of<Index>(d["nl_offsets"]);
+            r.nl_j = vector_of<Index>(d["nl_j"]);
+            r.nl_disp = vector_of<double>(d["nl_disp"]);
+            r.nl_time_since_build = d["nl_time_since_build"].cast<double>();
+            r.nl_r_cut_max = d["nl_r_cut_max"].cast<double>();
+            r.nl_n_builds = d["nl_n_builds"].cast<std::int64_t>();
+            r.pair_fn = vector_of<double>(d["pair_fn"]);
+            r.pair_history = vector_of<double>(d["pair_history"]);
+            r.wall_fn = vector_of<double>(d["wall_fn"]);
+            r.wall_history = vector_of<double>(d["wall_history"]);
+            r.pair_force = vector_of<double>(d["pair_force"]);
+            r.wall_force = vector_of<double>(d["wall_force"]);
+            r.pair_correction = vector_of<double>(d["pair_correction"]);
+            r.wall_correction = vector_of<double>(d["wall_correction"]);
+            r.shear_offset = d["shear_offset"].cast<double>();
+            r.forces_valid = d["forces_valid"].cast<bool>();
             if (d.contains("mc_kcache_sig")) {
-                using LA = py::array_t<std::int64_t, py::array::c_style | py::array::forcecast>;
-                std::vector<std::int64_t> sig, mlen, ff;
-                std::vector<double> gam, kk;
-                restore(sig, d["mc_kcache_sig"].cast<LA>());
-                restore(gam, d["mc_kcache_gamma"].cast<DA>());
-                restore(mlen, d["mc_kcache_m"].cast<LA>());
-                restore(ff, d["mc_kcache_f"].cast<LA>());
-                restore(kk, d["mc_kcache_k"].cast<DA>());
-                if (sig.size() != 5 || gam.size() != 1)
-                    throw InputError("restart state: malformed multi-contact kernel cache");
-                C.n_builds = sig[0]; C.n = sig[1]; C.n_pairs = sig[2]; C.n_walls = sig[3];
-                C.contact_points = static_cast<int>(sig[4]);
-                C.gamma = gam[0];
-                C.f.resize(mlen.size());
-                C.k.resize(mlen.size());
-                std::size_t of = 0, ok = 0;
-                for (std::size_t k = 0; k < mlen.size(); ++k) {
-                    const std::size_t m = static_cast<std::size_t>(mlen[k]);
-                    if (of + m > ff.size() || ok + m * m > kk.size())
-                        throw InputError("restart state: malformed multi-contact kernel cache");
-                    C.f[k].assign(ff.begin() + of, ff.begin() + of + m);
-                    C.k[k].assign(kk.begin() + ok, kk.begin() + ok + m * m);
-                    of += m;
-                    ok += m * m;
-                }
-                C.valid = true;
+                RestartState::KernelCache& K = r.mc_kernel_cache;
+                const std::vector<std::int64_t> sig = vector_of<std::int64_t>(d["mc_kcache_sig"]);
+                const std::vector<double> gamma = vector_of<double>(d["mc_kcache_gamma"]);
+                if (sig.size() != 5 || gamma.size() != 1)
+                    throw InputError("restart state: mc_kcache_sig needs 5 values (n_builds, n, n_pairs, n_walls, "
+                                     "contact_points) and mc_kcache_gamma 1");
+                K.valid = true;
+                K.n_builds = sig[0]; K.n = sig[1]; K.n_pairs = sig[2]; K.n_walls = sig[3];
+                K.contact_points = static_cast<int>(sig[4]);
+                K.gamma = gamma[0];
+                K.m = vector_of<std::int64_t>(d["mc_kcache_m"]);
+                K.f = vector_of<std::int64_t>(d["mc_kcache_f"]);
+                K.k = vector_of<double>(d["mc_kcache_k"]);
             }
+            restore_restart(s, r);
         });
 }

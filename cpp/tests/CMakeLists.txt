@@ -5,3 +5,7 @@ add_test(NAME kernels COMMAND test_kernels)
 add_executable(test_engine test_engine.cpp)
 target_link_libraries(test_engine PRIVATE mcdem_core)
 add_test(NAME engine COMMAND test_engine)
+
+add_executable(test_checkpoint test_checkpoint.cpp)
+target_link_libraries(test_checkpoint PRIVATE mcdem_core)
+add_test(NAME checkpoint COMMAND test_checkpoint)

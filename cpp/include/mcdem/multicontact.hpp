@@ -116,7 +116,7 @@ constexpr double kMinDenominator = 0.5;
 // particle: the force indices of its real contacts when the matrix was built (q < P: pair,
 // P + k*W + w: wall) and the matrix K(s -> c) per unit source force, row c, m x m, zero
 // diagonal [m/N]. Valid only for the neighbour list, sizes and kernel parameters of `sig`
-// (a rebuild renumbers the pairs); part of the checkpoint (restart_state) so that a restarted
+// (a rebuild renumbers the pairs); part of the checkpoint (RestartState, checkpoint.hpp) so that a restarted
 // run refreshes at the same steps with the same matrices.
 struct MCKernelCache {
     bool valid = false;

@@ -28,6 +28,8 @@
 
 namespace mcdem {
 
+struct RestartState;  // checkpoint.hpp
+
 // Largest values seen in the last force evaluation (for guards and warnings).
 struct Diagnostics {
     double max_overlap_ratio = 0.0;  // max delta / min(r_i, r_j) over contacts [-]
@@ -84,11 +86,9 @@ public:
     const std::vector<Wall>& walls() const { return walls_; }
     const std::vector<Material>& materials() const { return materials_; }
     const Box& box() const { return box_; }
-    Box& box_mutable() { return box_; }
     const ContactModelParams& model() const { return model_; }
     const MultiContactParams& multicontact() const { return mc_; }
     const NeighborList& neighbors() const { return nl_; }
-    NeighborList& neighbors_mutable() { return nl_; }
     const Diagnostics& diagnostics() const { return diag_; }
     double dt() const { return dt_; }
     double time() const { return time_; }
@@ -98,36 +98,23 @@ public:
     double zeta() const { return zeta_; }
     double max_overlap_ratio() const { return max_overlap_ratio_; }
     bool forces_valid() const { return forces_valid_; }
-    void set_forces_valid(bool v) { forces_valid_ = v; }
 
     // per-pair results of the last evaluation (indices of the neighbour list)
     const std::vector<double>& pair_force() const { return pair_force_; }      // (P x 3) [N]
     const std::vector<double>& pair_fn() const { return pair_fn_; }            // (P) [N]
-    std::vector<double>& pair_history() { return pair_history_; }              // (P x 3) [m]
-    const std::vector<double>& pair_history() const { return pair_history_; }
-    const std::vector<double>& wall_history() const { return wall_history_; }
+    const std::vector<double>& pair_history() const { return pair_history_; }  // (P x 3) [m]
     const std::vector<double>& pair_correction() const { return pair_corr_; }  // (P x 2) [m]
     // per (particle, wall) results, index k * n_walls + w
     const std::vector<double>& wall_contact_force() const { return wall_force_; }  // (N*W x 3)
-    std::vector<double>& wall_history() { return wall_history_; }                  // (N*W x 3)
+    const std::vector<double>& wall_history() const { return wall_history_; }      // (N*W x 3)
     const std::vector<double>& wall_fn() const { return wall_fn_; }                // (N*W)
-    std::vector<double>& wall_fn_mutable() { return wall_fn_; }
-    std::vector<double>& pair_fn_mutable() { return pair_fn_; }
-    std::vector<double>& pair_force_mutable() { return pair_force_; }
-    std::vector<double>& wall_force_mutable() { return wall_force_; }
-    std::vector<double>& pair_correction_mutable() { return pair_corr_; }
-    std::vector<double>& wall_correction_mutable() { return wall_corr_; }
     const std::vector<double>& wall_correction() const { return wall_corr_; }      // (N*W)
-    // explicit MC kernel cache across steps (kernel_refresh > 1; checkpointed)
-    MCKernelCache& mc_kernel_cache() { return mc_kcache_; }
 
     // Force of the particles on each wall, summed deterministically: (W x 3) [N].
     std::vector<double> wall_forces() const;
 
-    // Rebuild the neighbour list now (checkpoint restore uses neighbors_mutable()).
+    // Rebuild the neighbour list now, carrying the persistent per-pair fields.
     void rebuild_neighbors();
-    void rebuild_arrays_for_restart() { resize_pair_arrays(); }
-    std::vector<PairField> pair_fields();
 
     // Pair geometry of the current state (minimum image): d = x_i - x_j, overlap, unit n.
     struct PairGeom {
@@ -143,8 +130,13 @@ public:
         return wall_mat_[p_.material[a] * walls_.size() + w];
     }
 
+    // checkpoint.hpp: the state beyond particles and walls, captured and restored (validated)
+    friend RestartState capture_restart(const Simulation& sim);
+    friend void restore_restart(Simulation& sim, const RestartState& state);
+
 private:
     void evaluate(bool update_history);
+    std::vector<PairField> pair_fields();
     template <class Law>
     void multicontact_stage(const Law& law);
     // One aggregation pass: corrections from source forces fn_pair (P), fn_wall (N*W).

@@ -1,0 +1,70 @@
+// mcdem/checkpoint.hpp — the engine state a bit-identical restart needs beyond the particles
+// and walls themselves: the last forces, the neighbour list with its rebuild bookkeeping, the
+// per-contact history, lagged normal forces and multi-contact corrections, the Lees–Edwards
+// offset and the explicit-MC kernel cache.
+//
+// A restart builds a new Simulation with the same box, model, dt, skin, gravity, materials,
+// walls (current points and velocities) and particles (positions, velocities, spins, radii,
+// exact masses via set_masses, ids), sets time and step (set_time), then calls
+// restore_restart with the state captured from the original: the continued run equals the
+// uninterrupted one bit for bit (python/mcdem/simulation.py save/load; ctest checkpoint).
+//
+// Shapes: N particles, W walls, P pairs of the neighbour list (P = nl_j.size()); per
+// (particle, wall) arrays are indexed k*W + w. Arrays are flat and row-major.
+#pragma once
+
+#include "mcdem/types.hpp"
+
+#include <cstdint>
+#include <vector>
+
+namespace mcdem {
+
+class Simulation;
+
+struct RestartState {
+    std::vector<double> forces;           // (N x 3) total force of the last evaluation [N]
+    std::vector<double> torques;          // (N x 3) total torque [N m]
+    // neighbour list (neighbor.hpp): CSR by i; all three empty when it was never built (it is
+    // then built at the next evaluation)
+    std::vector<Index> nl_offsets;        // (N + 1) row offsets into nl_j
+    std::vector<Index> nl_j;              // (P) partner j > i of each pair, ascending per row
+    std::vector<double> nl_disp;          // (N x 3) peculiar displacement since the build [m]
+    double nl_time_since_build = 0.0;     // [s]
+    double nl_r_cut_max = 0.0;            // largest r_i + r_j + skin at the build [m]
+    std::int64_t nl_n_builds = 0;         // builds so far
+    // per pair (list index) and per (particle, wall)
+    std::vector<double> pair_fn;          // (P) normal force of the last evaluation [N]
+    std::vector<double> pair_history;     // (P x 3) tangential spring [m]; friction only, else empty
+    std::vector<double> wall_fn;          // (N*W) [N]
+    std::vector<double> wall_history;     // (N*W x 3) [m]; friction only, else empty
+    std::vector<double> pair_force;       // (P x 3) force on i [N]
+    std::vector<double> wall_force;       // (N*W x 3) force of wall w on particle k [N]
+    std::vector<double> pair_correction;  // (P x 2) MC correction, i side, j side [m]; MC only
+    std::vector<double> wall_correction;  // (N*W) MC correction [m]; MC only
+    double shear_offset = 0.0;            // Lees–Edwards image offset [m]
+    bool forces_valid = false;            // forces/torques belong to the current positions
+
+    // The explicit-MC kernel cache (MCKernelCache, multicontact.hpp), flattened over particles.
+    struct KernelCache {
+        bool valid = false;               // false: no cache (the fields below are unused)
+        // the list and sizes it was built for (a mismatch makes the MC stage rebuild it)
+        std::int64_t n_builds = -1, n = -1, n_pairs = -1, n_walls = -1;
+        int contact_points = -1;          // MCContactPoints it was built with
+        double gamma = 0.0;               // prefactor it was built with [-]
+        std::vector<std::int64_t> m;      // (n) cached contacts per particle (0: none)
+        std::vector<std::int64_t> f;      // (sum m) force indices: q < n_pairs pair,
+                                          //   n_pairs + k*n_walls + w wall
+        std::vector<double> k;            // (sum m^2) per particle its m x m matrix K(s -> c),
+                                          //   row c, zero diagonal [m/N]
+    } mc_kernel_cache;
+};
+
+RestartState capture_restart(const Simulation& sim);
+
+// Checks every field against sim (N, W, friction and multi-contact of its model) and the
+// list against itself (P, offsets, 0 <= i < j < N), and the kernel cache for consistency;
+// throws InputError naming the first bad field and leaves sim unchanged. Then installs it.
+void restore_restart(Simulation& sim, const RestartState& state);
+
+}  // namespace mcdem
