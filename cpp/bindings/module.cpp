@@ -304,6 +304,8 @@ class SimulationError(RuntimeError):
             d["nl_disp"] = flat(r.nl_disp);
             d["nl_time_since_build"] = r.nl_time_since_build;
             d["nl_r_cut_max"] = r.nl_r_cut_max;
+            d["nl_max_disp2"] = r.nl_max_disp2;
+            d["nl_dirty"] = r.nl_dirty;
             d["nl_n_builds"] = r.nl_n_builds;
             d["pair_fn"] = flat(r.pair_fn);
             d["pair_history"] = flat(r.pair_history);
@@ -334,6 +336,9 @@ class SimulationError(RuntimeError):
             r.nl_disp = vector_of<double>(d["nl_disp"]);
             r.nl_time_since_build = d["nl_time_since_build"].cast<double>();
             r.nl_r_cut_max = d["nl_r_cut_max"].cast<double>();
+            // absent in checkpoints written before these fields: recompute / assume clean
+            r.nl_max_disp2 = d.contains("nl_max_disp2") ? d["nl_max_disp2"].cast<double>() : -1.0;
+            r.nl_dirty = d.contains("nl_dirty") ? d["nl_dirty"].cast<bool>() : false;
             r.nl_n_builds = d["nl_n_builds"].cast<std::int64_t>();
             r.pair_fn = vector_of<double>(d["pair_fn"]);
             r.pair_history = vector_of<double>(d["pair_history"]);

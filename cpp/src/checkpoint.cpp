@@ -32,6 +32,8 @@ RestartState capture_restart(const Simulation& s) {
     r.nl_time_since_build = s.nl_.time_since_build;
     r.nl_r_cut_max = s.nl_.r_cut_max;
     r.nl_n_builds = s.nl_.n_builds;
+    r.nl_max_disp2 = s.nl_.max_disp2;
+    r.nl_dirty = s.nl_.dirty;
     r.pair_fn = s.pair_fn_;
     r.pair_history = s.pair_history_;
     r.wall_fn = s.wall_fn_;
@@ -87,6 +89,7 @@ void restore_restart(Simulation& s, const RestartState& r) {
     }
     check_finite("nl_time_since_build", r.nl_time_since_build);
     check_finite("nl_r_cut_max", r.nl_r_cut_max);
+    check_finite("nl_max_disp2", r.nl_max_disp2);
     if (r.nl_n_builds < 0) bad("nl_n_builds", "negative");
     check_finite("shear_offset", r.shear_offset);
     const std::size_t np = r.nl_j.size();
@@ -127,11 +130,14 @@ void restore_restart(Simulation& s, const RestartState& r) {
         for (Index q = nl.offsets[k]; q < nl.offsets[k + 1]; ++q) nl.i[q] = k;
     nl.build_transpose(s.p_.size());
     nl.disp = r.nl_disp;
-    nl.recompute_max_disp();
+    if (r.nl_max_disp2 >= 0.0)
+        nl.max_disp2 = r.nl_max_disp2;
+    else
+        nl.recompute_max_disp();
     nl.time_since_build = r.nl_time_since_build;
     nl.r_cut_max = r.nl_r_cut_max;
     nl.n_builds = r.nl_n_builds;
-    nl.dirty = !built;
+    nl.dirty = !built || r.nl_dirty;
     s.box_.shear_offset = r.shear_offset;
     s.resize_pair_arrays();
     s.pair_fn_ = r.pair_fn;

@@ -92,3 +92,20 @@ def test_restart_bit_identical(tmp_path):
     for k in fa:
         assert np.array_equal(fa[k], fb[k]), k
     assert a.step == b.step == n + m
+
+
+def test_restart_right_after_an_edit_rebuilds_like_the_original(tmp_path):
+    """A checkpoint written after positions were edited (the neighbour list is stale) must
+    restore the stale flag: the continued run rebuilds at once, as the original does."""
+    a = platen_box()
+    a.run(100)
+    with a.state.edit() as s:
+        s.positions[:, 2] += 2e-4
+    path = tmp_path / "edited.h5"
+    a.save(path)
+    a.run(200)
+    b = mcdem.Simulation.load(path)
+    b.run(200)
+    fa, fb = _full(a), _full(b)
+    for k in fa:
+        assert np.array_equal(fa[k], fb[k]), k

@@ -51,6 +51,10 @@ def test_truncated_file(saved, keep):
 
 
 def test_byte_corruption_never_escapes_as_another_error(saved):
+    """Bytes overwritten at random: the load fails with InputError naming the file, or the
+    bytes hit space HDF5 does not read and the state is exactly the saved one (the digest
+    over all data and attributes guarantees it)."""
+    good = mcdem.Simulation.load(saved).state.snapshot()
     data = bytearray(saved.read_bytes())
     rng = np.random.default_rng(1)
     survived = 0
@@ -64,21 +68,31 @@ def test_byte_corruption_never_escapes_as_another_error(saved):
             sim = mcdem.Simulation.load(p)
         except mcdem.InputError as exc:
             assert str(p) in str(exc)
-        else:                           # the bytes hit padding or values: still a valid state
+        else:                           # the bytes hit unused space (padding, free blocks)
             survived += 1
-            sim.run(1)
+            for k, a in good.items():
+                assert np.array_equal(a, getattr(sim.state, k)), k
     assert survived < 30
 
 
 def test_corrupted_field(saved):
+    """A field removed or garbled: the digest catches it; with a recomputed digest (a file
+    edited by another program) the reader names the field."""
     import h5py
+
+    from mcdem.engine.checkpoint import _digest
 
     with h5py.File(saved, "a") as f:
         del f["restart"]["pair_fn"]
+    with pytest.raises(mcdem.InputError, match="checksum mismatch"):
+        mcdem.Simulation.load(saved)
+    with h5py.File(saved, "a") as f:
+        f.attrs["digest"] = _digest(f)
     with pytest.raises(mcdem.InputError, match=f"{saved}.*pair_fn"):
         mcdem.Simulation.load(saved)
     with h5py.File(saved, "a") as f:
         f.attrs["model"] = "{not json"
+        f.attrs["digest"] = _digest(f)
     with pytest.raises(mcdem.InputError, match=str(saved)):
         mcdem.Simulation.load(saved)
 

@@ -33,6 +33,11 @@ struct RestartState {
     double nl_time_since_build = 0.0;     // [s]
     double nl_r_cut_max = 0.0;            // largest r_i + r_j + skin at the build [m]
     std::int64_t nl_n_builds = 0;         // builds so far
+    double nl_max_disp2 = -1.0;           // largest |disp|^2 since the build [m^2] (it may exceed
+                                          //   the current |disp|^2); < 0: recompute from nl_disp
+                                          //   (files written before this field)
+    bool nl_dirty = false;                // positions/radii/box were edited since the build: the
+                                          //   list must be rebuilt at the next evaluation
     // per pair (list index) and per (particle, wall)
     std::vector<double> pair_fn;          // (P) normal force of the last evaluation [N]
     std::vector<double> pair_history;     // (P x 3) tangential spring [m]; friction only, else empty

@@ -14,16 +14,20 @@ Layout (format ``mcdem-checkpoint``, version 1)::
                kernel cache; captured and restored by the core, ``cpp/include/mcdem/checkpoint.hpp``)
 
 A restart continues bit-identically. The file is written atomically
-(:func:`mcdem.io.atomic_path`).
+(:func:`mcdem.io.atomic_path`) and carries a SHA-256 ``digest`` attribute over all its data and
+attributes, checked on load: a truncated or byte-corrupted file is an
+:class:`~mcdem.InputError` naming it, never a garbage state.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 from pathlib import Path
 
 import numpy as np
 
+from .._arrays import as_float_array
 from ..errors import InputError
 from ..io.files import atomic_path
 from .box import Box
@@ -76,6 +80,35 @@ def write_checkpoint(sim, path) -> None:
                 r.attrs[k] = v if np.isscalar(v) else 0
                 if not np.isscalar(v):
                     r[k] = np.asarray(v)
+            f.attrs["digest"] = _digest(f)
+
+
+def _digest(f) -> str:
+    """SHA-256 over every dataset (name, dtype, shape, bytes) and attribute (name, value) of
+    the file but this one: a byte changed anywhere in the data is caught on load."""
+    import h5py
+
+    h = hashlib.sha256()
+
+    def attrs(name, obj):
+        for k in sorted(obj.attrs):
+            if name == "/" and k == "digest":
+                continue
+            v = obj.attrs[k]
+            h.update(f"{name}@{k}".encode())
+            h.update(v.encode() if isinstance(v, str) else np.asarray(v).tobytes())
+
+    attrs("/", f)
+    names: list[str] = []
+    f.visit(names.append)
+    for name in sorted(names):
+        obj = f[name]
+        attrs(name, obj)
+        if isinstance(obj, h5py.Dataset):
+            a = obj[...]
+            h.update(f"{name}:{a.dtype.str}:{a.shape}".encode())
+            h.update(np.ascontiguousarray(a).tobytes())
+    return h.hexdigest()
 
 
 def read_checkpoint(sim_class, path):
@@ -100,13 +133,16 @@ def read_checkpoint(sim_class, path):
     except InputError as exc:
         msg = str(exc)
         raise InputError(msg if msg.startswith(str(path)) else f"{path}: {msg}") from None
-    except (KeyError, ValueError, TypeError, OSError, IndexError, json.JSONDecodeError) as exc:
+    except (KeyError, ValueError, TypeError, OSError, IndexError, RuntimeError,
+            json.JSONDecodeError) as exc:  # h5py: RuntimeError for a damaged group
         raise InputError(f"{path}: corrupted checkpoint ({type(exc).__name__}: {exc})") from None
 
 
 def _read(sim_class, f, path):
     if f.attrs.get("format") != CHECKPOINT_FORMAT:
         raise InputError(f"{path}: not a mcdem checkpoint")
+    if "digest" in f.attrs and f.attrs["digest"] != _digest(f):   # files before the digest: unchecked
+        raise InputError(f"{path}: checksum mismatch: the file is corrupted")
     if int(f.attrs["version"]) > CHECKPOINT_VERSION:
         raise InputError(f"{path}: checkpoint version {f.attrs['version']} is newer than this mcdem")
     box = Box(**json.loads(f.attrs["box"]))
@@ -122,18 +158,29 @@ def _read(sim_class, f, path):
     for e, nu, rho in np.asarray(f["materials"]):
         sim._material_index(Material(float(e), float(nu), float(rho)))
     w = f["walls"]
+    for name in ("point", "normal", "velocity"):
+        as_float_array(f"walls/{name}", w[name][...], (None, 3))
     for k in range(w["point"].shape[0]):
         mi = int(w["material"][k])
         sim._core.add_wall(list(w["point"][k]), list(w["normal"][k]), list(w["velocity"][k]), mi)
         sim._wall_materials.append(None if mi < 0 else sim._materials[mi])
     g = f["particles"]
-    x = np.ascontiguousarray(g["positions"][...])
-    r = np.ascontiguousarray(g["radii"][...])
-    mass = np.ascontiguousarray(g["masses"][...])
+    r = as_float_array("particles/radii", g["radii"][...], (None,))
+    n = r.shape[0]
+    x = as_float_array("particles/positions", g["positions"][...], (n, 3))
+    mass = as_float_array("particles/masses", g["masses"][...], (n,))
+    v = as_float_array("particles/velocities", g["velocities"][...], (n, 3))
+    om = as_float_array("particles/angular_velocities", g["angular_velocities"][...], (n, 3))
     mi = np.asarray(g["material_index"][...])
     ids = np.ascontiguousarray(g["ids"][...], dtype=np.int64)
-    v = np.ascontiguousarray(g["velocities"][...])
-    om = np.ascontiguousarray(g["angular_velocities"][...])
+    if mi.shape != (n,) or ids.shape != (n,):
+        raise InputError("particles/material_index or ids: wrong shape")
+    if n and (mi.min() < 0 or mi.max() >= len(sim._materials)):
+        raise InputError("particles/material_index: refers to a material not in the file")
+    for name, a in (("radii", r), ("masses", mass)):
+        bad = np.flatnonzero(~(a > 0))
+        if bad.size:
+            raise InputError(f"particles/{name}: particle {bad[0]} has {a[bad[0]]!r} (must be > 0)")
     for m in np.unique(mi):
         sel = np.flatnonzero(mi == m)
         if not np.array_equal(sel, np.arange(sel[0], sel[0] + sel.size)):
@@ -152,8 +199,16 @@ def _read(sim_class, f, path):
     sim._core.set_time(float(f.attrs["time"]), int(f.attrs["step"]))
     rs = f["restart"]
     d = {k: rs[k][...] for k in rs.keys()}
+    for k, a in d.items():
+        if a.dtype.kind == "f" and not np.all(np.isfinite(a)):
+            raise InputError(f"restart/{k}: non-finite values")
     for k in ("nl_time_since_build", "nl_r_cut_max", "nl_n_builds", "shear_offset", "forces_valid"):
         d[k] = rs.attrs[k]
+    for k in ("nl_max_disp2", "nl_dirty"):   # absent in files written before them
+        if k in rs.attrs:
+            d[k] = rs.attrs[k]
+    if "nl_dirty" in d:
+        d["nl_dirty"] = bool(d["nl_dirty"])
     d["nl_n_builds"] = int(d["nl_n_builds"])
     d["forces_valid"] = bool(d["forces_valid"])
     d["nl_offsets"] = d["nl_offsets"].astype(np.int32)
