@@ -12,7 +12,8 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
 PACKAGES = {"mcdem": ROOT / "python" / "mcdem", "mcdem.reference": ROOT / "reference"}
-LEAVES = {"mcdem._core", "mcdem.errors", "mcdem._arrays", "mcdem._plot", "mcdem.io", "mcdem.analysis"}
+LEAVES = {"mcdem._core", "mcdem.errors", "mcdem._arrays", "mcdem._plot", "mcdem.io", "mcdem.analysis",
+          "mcdem.rheology"}
 #: layer -> the layers it may import (besides itself)
 ALLOWED = {
     "leaf": {"leaf"},

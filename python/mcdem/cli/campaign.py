@@ -41,28 +41,36 @@ def add_parser(subparsers) -> None:
     q = asub.add_parser("shear", help="figures + quasi-static fit of a shear campaign")
     q.add_argument("dir", help="campaign directory")
     q.add_argument("--out", default=None, help="figure directory (default DIR/analysis)")
+    q.add_argument("--store", action="store_true",
+                   help="also write the study table and response surface into the package "
+                        "(mcdem/data/rheology.json, read by mcdem.rheology)")
     q.set_defaults(func=_analyze)
     a.set_defaults(func=lambda a_: (a.print_help(), 2)[1])
 
 
-def _measure_rate() -> float:
-    """Single-thread atom-steps/s of a short sheared run (N = 2000, phi = 0.65)."""
-    p = ShearParams(phi=0.65, shear_rate_star=1e-3, n=2000)
-    with parallel.num_threads(1):
-        x, r, L = load_packing(p, Path.home() / ".cache" / "mcdem")
-        sim = build_simulation(p, x, r, L)
-        sim.run(100)
-        t = time.perf_counter()
-        sim.run(500)
-        return 2000 * 500 / (time.perf_counter() - t)
+def _measure_rates(models) -> dict:
+    """Single-thread atom-steps/s of a short sheared run per model (N = 2000, phi = 0.70,
+    nu = 0.5, mu = 0.3, gamma_dot* = 1e-3), cached packing in ~/.cache/mcdem."""
+    rates = {}
+    for model in sorted(set(models) | {"hertz"}):
+        kw = dict(phi=0.70, shear_rate_star=1e-3, n=2000, poisson=0.5, model=model)
+        p = ShearParams.calibrated(**kw) if model == "amc_cal" else ShearParams(**kw)
+        with parallel.num_threads(1):
+            x, r, L = load_packing(p, Path.home() / ".cache" / "mcdem")
+            sim = build_simulation(p, x, r, L)
+            sim.run(100)
+            t = time.perf_counter()
+            sim.run(400)
+            rates[model] = 2000 * 400 / (time.perf_counter() - t)
+    return rates
 
 
 def _campaign(args) -> int:
     spec = load_spec(args.spec)
     if args.estimate:
-        rate = _measure_rate()
-        est = estimate_cost(spec, rate, args.workers or spec.cluster.get("n_workers", 2))
-        est["measured_atom_steps_per_s_1thread"] = rate
+        rates = _measure_rates({p.model for p in spec.runs()})
+        est = estimate_cost(spec, rates, args.workers or spec.cluster.get("n_workers", 2))
+        est["measured_atom_steps_per_s_1thread"] = rates
         print(json.dumps(est, indent=1))
         return 0
     d = Path(args.dir or f"campaign_{spec.name}")
@@ -77,16 +85,29 @@ def _campaign(args) -> int:
 
 
 def _analyze(args) -> int:
-    res = analyze(args.dir, args.out)
+    res = analyze(args.dir, args.out, store=args.store)
     for g in res["groups"]:
         f = g["fit"]
-        head = f"{g['model']:6s} mu={g['friction']:g} nu={g['poisson']:g}:"
+        head = f"{g['model']:7s} mu={g['friction']:g} nu={g['poisson']:g}:"
         if f.get("ok"):
             print(f"{head} p_QS/k = alpha |phi - phi_C|^beta: alpha = {f['alpha_qs']:.4g} "
                   f"+- {f['alpha_qs_err']:.2g}, phi_C = {f['phi_c']:.4f} +- {f['phi_c_err']:.2g}, "
                   f"beta = {f['beta']:.3f} +- {f['beta_err']:.2g} ({f['n']} plateau points)")
         else:
             print(f"{head} no fit ({f.get('reason')})")
+    runs = res["runs"]
+    print(f"runs: {runs['done']} done, {runs['stopped']} stopped (numerical failure), "
+          f"{runs['missing']} missing; {runs['not_steady']} never steady (hollow in the figures)")
+    for m, f in res.get("rheology", {}).items():
+        q = f["quality"]
+        print(f"surface {m}: RMS relative error {q['rms_relative_error_all']:.3f} over {f['n']} runs"
+              + (f", {q['rms_relative_error_held_out']:.3f} on {q['n_held_out']} held-out runs "
+                 f"({q['held_out']})" if "rms_relative_error_held_out" in q else ""))
+    sp = res.get("preparation_spread", {})
+    if sp.get("pairs"):
+        print(f"preparation spread (compress vs grow, phi >= {sp['from_phi']}): RMS "
+              f"{100 * sp['relative']:.1f} % over {len(sp['pairs'])} pairs")
     print(f"figures and fit.json in {args.out or Path(args.dir) / 'analysis'}"
-          + ("  [reduced N]" if res["reduced_n"] else ""))
+          + ("  [reduced N]" if res["reduced_n"] else "")
+          + (f"; stored {res['stored']}" if "stored" in res else ""))
     return 0

@@ -22,7 +22,7 @@ from ..errors import InputError
 from ..io.files import atomic_path
 
 __all__ = ["Packing", "random_insertion", "grow_packing", "periodic_packing", "box_packing",
-           "sample_radii", "solid_fraction", "cached_arrays"]
+           "compressed_packing", "sample_radii", "solid_fraction", "cached_arrays"]
 
 
 @dataclass(frozen=True)
@@ -239,6 +239,56 @@ def periodic_packing(n: int, phi: float, diameter: float = 1.0, std_diameter: fl
         x = grow_packing(x, r * s, lower, upper, per, r, walls=False, stages=stages, seed=seed,
                          progress=progress)
     return Packing(x, r, lower, upper, per)
+
+
+def compressed_packing(n: int, phi: float, diameter: float = 1.0, std_diameter: float = 0.0,
+                       seed: int = 0, friction: float = 0.0, stages: int = 60,
+                       steps_per_stage: int = 400, relax_steps: int = 6000,
+                       progress: bool = False) -> Packing:
+    """A packing of n spheres in a cubic periodic box at phi made the way LAMMPS users often
+    do it: the spheres (final radii) are inserted at phi = 0.3 and the box is compressed
+    affinely to phi in ``stages`` steps with a dissipative Hertz–Mindlin run (friction
+    ``friction``, e = 0.3, background drag; reduced units as :func:`grow_packing`), then
+    relaxed. With friction it jams looser and differently from :func:`periodic_packing`'s
+    frictionless radius growth: the second preparation protocol of the shear study."""
+    if not (0.05 <= phi <= 0.95):
+        raise InputError(f"compressed_packing: phi must be in [0.05, 0.95], got {phi}")
+    r = sample_radii(n, diameter, std_diameter, seed)
+    vol = float(np.sum(4.0 / 3.0 * np.pi * r**3))
+    L1 = (vol / phi) ** (1.0 / 3.0)
+    phi0 = min(phi, 0.3)
+    L0 = (vol / phi0) ** (1.0 / 3.0)
+    x = random_insertion(r, (0.0, 0.0, 0.0), (L0, L0, L0), (True, True, True), seed=seed)
+    scale = 2.0 * float(np.mean(r))
+    mat = Material(1.0, 0.3, 1.0)
+    model = ContactModel(normal=Hertz(), restitution=0.3, friction=friction)
+    sim = Simulation(Box((0.0, 0.0, 0.0), (L0 / scale,) * 3, (True, True, True)), model, dt=0.05,
+                     max_overlap_ratio=0.9, background_damping=0.05, skin=0.1, force_dt=True)
+    sim.add_particles(x / scale, r / scale, mat)
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=stages * steps_per_stage + relax_steps, unit="step", desc="packing", leave=False)
+    for k in range(1, stages + 1):
+        L = L0 * (L1 / L0) ** (k / stages) / scale
+        sim.set_box(Box((0.0, 0.0, 0.0), (L,) * 3, (True, True, True)), scale_positions=True)
+        sim.run(steps_per_stage)
+        if bar:
+            bar.update(steps_per_stage)
+    sim.background_damping = 0.2
+    done = 0
+    while done < relax_steps:
+        sim.run(500)
+        done += 500
+        if bar:
+            bar.update(500)
+        if sim._core.observables()["kinetic_energy"] < 1e-10 * sim.state.n:
+            break
+    if bar:
+        bar.close()
+    lo = (0.0, 0.0, 0.0)
+    return Packing(np.array(sim.state.positions) * scale, r, lo, (L1, L1, L1), (True, True, True))
 
 
 def box_packing(n: int, phi: float, lengths_xy: tuple[float, float], mean_diameter: float,

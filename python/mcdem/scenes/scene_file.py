@@ -401,7 +401,6 @@ def run_scene(scene: Scene | str | Path, out: str | Path | None = None, progress
     n = sc.steps if steps is None else int(steps)
     every = int(observables_every or o.get("observables_every", max(1, n // 100) if n else 1))
     rows = [_observables_row(sim)]
-    callbacks = []
     dump = dump or o.get("dump")
     writer = None
     if dump:

@@ -9,15 +9,18 @@ import json
 import math
 from dataclasses import dataclass
 
-from ...engine import ContactModel, Hertz, Hooke, Material, MultiContact, effective_modulus
+from ...engine import (ContactModel, Hertz, Hooke, Material, MultiContact, calibrated_parameters,
+                       effective_modulus)
 from ...engine.timestep import contact_half_period
 from ...errors import InputError
 
-__all__ = ["ShearParams", "MODELS", "PHI_J", "stiffness_scale", "material_for", "make_model",
+__all__ = ["ShearParams", "MODELS", "PREPARATIONS", "PHI_J", "stiffness_scale", "material_for", "make_model",
            "expected_overlap", "shear_timestep", "reduced_groups"]
 
 #: the contact models of the campaign
-MODELS = ("hertz", "mc", "amc", "hooke")
+MODELS = ("hertz", "mc", "amc", "amc_cal", "hooke")
+#: preparation protocols of the packing (:mod:`mcdem.scenes.shear.preparation`)
+PREPARATIONS = ("grow", "compress")
 #: jamming fraction used only by the time-step rule
 PHI_J = 0.64
 
@@ -30,8 +33,18 @@ class ShearParams:
         phi: solid fraction [-].
         shear_rate_star: gamma_dot* = gamma_dot sqrt(rho d^3 / k) [-].
         model: ``"hertz"`` (pairwise Hertz–Mindlin), ``"mc"`` (Hertz + standard
-            multi-contact, gamma = 1), ``"amc"`` (advanced MC, gamma = 1, MPR = 0.1) or
-            ``"hooke"`` (linear spring, k = 1).
+            multi-contact, gamma = 1), ``"amc"`` (advanced MC, gamma = 1, MPR = 0.1),
+            ``"amc_cal"`` (advanced MC with the stored calibration: gamma, MPR and the
+            particle modulus scale E_fit/E of :func:`mcdem.calibrated_parameters` at
+            ``poisson``, filled in by :meth:`calibrated` and part of the key) or ``"hooke"``
+            (linear spring, k = 1).
+        gamma, mpr: multi-contact prefactor and MPR switch overriding the model's defaults
+            (``None``: gamma 1, MPR 0.1 for ``amc``).
+        e_scale: particle Young's modulus over the nominal one (E_fit/E of a calibrated
+            model) [-]; the stiffness scale k = E d of the reduced units stays the nominal.
+        preparation: how the packing is made: ``"grow"`` (radius growth, frictionless; the
+            default) or ``"compress"`` (affine compression with the run's friction; the
+            second protocol that measures the preparation spread at dense phi).
         friction: Coulomb mu [-]. poisson: nu [-]. restitution: e [-].
         n: number of spheres. std_diameter: polydispersity (std of d / d) [-].
         seed: packing seed.
@@ -58,6 +71,14 @@ class ShearParams:
     samples_per_strain: int = 100
     steady_rtol: float = 0.05
     dt_fraction: float = 50.0
+    gamma: float | None = None
+    mpr: float | None = None
+    e_scale: float = 1.0
+    preparation: str = "grow"
+
+    #: fields added after the first campaigns, left out of the key at their defaults so that
+    #: runs made before keep their keys (and are not recomputed)
+    _LATE = {"gamma": None, "mpr": None, "e_scale": 1.0, "preparation": "grow"}
 
     def __post_init__(self) -> None:
         if self.model not in MODELS:
@@ -75,6 +96,18 @@ class ShearParams:
             raise InputError("ShearParams: sample_strain and samples_per_strain must be > 0")
         if not (0 <= self.poisson <= 0.5):
             raise InputError(f"ShearParams.poisson must be in [0, 0.5], got {self.poisson}")
+        if self.preparation not in PREPARATIONS:
+            raise InputError(f"ShearParams.preparation must be one of {PREPARATIONS}, got "
+                             f"{self.preparation!r}")
+        if not (math.isfinite(self.e_scale) and self.e_scale > 0):
+            raise InputError(f"ShearParams.e_scale must be finite and > 0, got {self.e_scale}")
+        for name in ("gamma", "mpr"):
+            v = getattr(self, name)
+            if v is not None and not (math.isfinite(v) and v > 0):
+                raise InputError(f"ShearParams.{name} must be finite and > 0 (or None), got {v}")
+        if self.model == "amc_cal" and (self.gamma is None or self.mpr is None):
+            raise InputError("ShearParams(model='amc_cal') needs gamma, mpr and e_scale: use "
+                             "ShearParams.calibrated(...) or give them")
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -89,8 +122,20 @@ class ShearParams:
 
     def key(self) -> str:
         """Stable 16-hex-digit hash of the parameters (canonical JSON, floats by repr)."""
-        s = json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":"))
+        d = {k: v for k, v in self.to_dict().items()
+             if not (k in self._LATE and v == self._LATE[k])}
+        s = json.dumps(d, sort_keys=True, separators=(",", ":"))
         return hashlib.sha256(s.encode()).hexdigest()[:16]
+
+    @classmethod
+    def calibrated(cls, **kw) -> ShearParams:
+        """``model="amc_cal"`` with gamma, MPR and e_scale from the stored calibration at
+        ``poisson`` (explicit values in ``kw`` win)."""
+        p = calibrated_parameters(kw.get("poisson", 0.3))
+        base = {"gamma": p["gamma"], "mpr": p["mpr"], "e_scale": p["e_scale"]}
+        base.update(kw)
+        base["model"] = "amc_cal"
+        return cls(**base)
 
 
 def stiffness_scale(model: str) -> float:
@@ -99,18 +144,19 @@ def stiffness_scale(model: str) -> float:
 
 
 def material_for(params: ShearParams) -> Material:
-    """The particle material in reduced units: E = k / d = 1, rho = 1."""
-    return Material(youngs_modulus=1.0, poisson_ratio=params.poisson, density=1.0)
+    """The particle material in reduced units: E = e_scale k / d (k / d = 1), rho = 1."""
+    return Material(youngs_modulus=1.0 * params.e_scale, poisson_ratio=params.poisson, density=1.0)
 
 
 def make_model(params: ShearParams) -> ContactModel:
-    """hertz / mc / amc / hooke as documented on :class:`ShearParams`."""
+    """hertz / mc / amc / amc_cal / hooke as documented on :class:`ShearParams`."""
     mc = None
     normal: Hertz | Hooke = Hertz()
+    gamma = 1.0 if params.gamma is None else params.gamma
     if params.model == "mc":
-        mc = MultiContact(gamma=1.0)
-    elif params.model == "amc":
-        mc = MultiContact(gamma=1.0, mpr=0.1)
+        mc = MultiContact(gamma=gamma)
+    elif params.model in ("amc", "amc_cal"):
+        mc = MultiContact(gamma=gamma, mpr=0.1 if params.mpr is None else params.mpr)
     elif params.model == "hooke":
         normal = Hooke(stiffness=1.0)
     return ContactModel(normal=normal, restitution=params.restitution, friction=params.friction,

@@ -1,5 +1,17 @@
-"""The start of a shear run: the periodic packing (generated once per (n, phi, std, seed) and
-cached) and the Lees–Edwards simulation on the linear velocity profile."""
+"""The start of a shear run: the periodic packing (generated once per (n, phi, std, seed,
+preparation) and cached) and the Lees–Edwards simulation on the linear velocity profile.
+
+Preparation protocols (``ShearParams.preparation``):
+
+* ``"grow"`` (the study's protocol): :func:`mcdem.scenes.packing.periodic_packing` — random
+  insertion at phi = 0.25, frictionless radius growth to phi in a dissipative run, relaxation;
+* ``"compress"`` (the second protocol, for the preparation spread at dense phi):
+  :func:`mcdem.scenes.packing.compressed_packing` — insertion of the final spheres at
+  phi = 0.3, affine compression of the box with the run's friction, relaxation.
+
+Above phi ~ 0.8 the sheared steady state remembers the preparation for several strain units
+(design.md §1.6), so a study fixes one and measures the spread of the other.
+"""
 
 from __future__ import annotations
 
@@ -8,24 +20,28 @@ from pathlib import Path
 import numpy as np
 
 from ...engine import Box, Simulation
-from ..packing import cached_arrays, periodic_packing
+from ..packing import cached_arrays, compressed_packing, periodic_packing
 from .params import ShearParams, make_model, material_for, shear_timestep
 
 __all__ = ["packing_path", "load_packing", "build_simulation"]
 
 
 def packing_path(directory: Path, params: ShearParams) -> Path:
+    tag = "" if params.preparation == "grow" else f"_compress_mu{params.friction:g}"
     return Path(directory) / (f"packing_n{params.n}_phi{params.phi:.4f}_sd{params.std_diameter:g}"
-                              f"_seed{params.seed}.npz")
+                              f"_seed{params.seed}{tag}.npz")
 
 
 def load_packing(params: ShearParams, directory: Path | None = None, progress: bool = False):
-    """(positions, radii, L) of the packing of ``params``, generated with
-    :func:`mcdem.scenes.packing.periodic_packing` (d = 1) and cached as .npz in ``directory``."""
+    """(positions, radii, L) of the packing of ``params`` (d = 1; its preparation protocol,
+    module docstring), cached as .npz in ``directory``."""
     def make():
-        pk = periodic_packing(int(params.n), float(params.phi), diameter=1.0,
-                              std_diameter=float(params.std_diameter), seed=int(params.seed),
-                              progress=progress)
+        kw = dict(diameter=1.0, std_diameter=float(params.std_diameter), seed=int(params.seed),
+                  progress=progress)
+        if params.preparation == "grow":
+            pk = periodic_packing(int(params.n), float(params.phi), **kw)
+        else:
+            pk = compressed_packing(int(params.n), float(params.phi), friction=params.friction, **kw)
         return {"positions": np.asarray(pk.positions), "radii": np.asarray(pk.radii),
                 "length": np.asarray(float(pk.upper[0] - pk.lower[0]))}
 

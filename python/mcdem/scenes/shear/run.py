@@ -7,6 +7,7 @@ import dataclasses
 import json
 import math
 import time
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -14,7 +15,7 @@ import numpy as np
 
 from ...analysis.stats import block_mean
 from ...engine import Simulation
-from ...errors import InputError
+from ...errors import InputError, SimulationError
 from ...io.files import to_jsonable, write_json
 from .params import ShearParams
 from .preparation import build_simulation, load_packing
@@ -63,10 +64,14 @@ def run_shear(params: ShearParams, out_dir: str | Path | None = None, progress: 
         out.mkdir(parents=True, exist_ok=True)
         pfile = out / "params.json"
         if pfile.exists():
-            old = json.loads(pfile.read_text())
-            if old != params.to_dict():
+            try:
+                old = ShearParams.from_dict(json.loads(pfile.read_text()))
+            except (json.JSONDecodeError, TypeError) as exc:
+                raise InputError(f"{pfile}: unreadable run parameters ({exc}); remove the "
+                                 "directory or use another --out") from None
+            if old.key() != params.key():
                 raise InputError(f"{out}: holds a run with other parameters "
-                                 f"(key {ShearParams.from_dict(old).key()} != {params.key()}); "
+                                 f"(key {old.key()} != {params.key()}); "
                                  "use another --out directory")
         else:
             pfile.write_text(json.dumps(params.to_dict(), indent=1))
@@ -80,9 +85,13 @@ def run_shear(params: ShearParams, out_dir: str | Path | None = None, progress: 
     t_pack = 0.0
     if ckpt is not None and ckpt.exists():
         sim = Simulation.load(ckpt)
-        pj = json.loads((out / "progress.json").read_text())
-        prog = _Progress.from_json(pj)
-        series = read_series(out / "series.h5", sim.time * g)
+        try:
+            prog = _Progress.from_json(json.loads((out / "progress.json").read_text()))
+            series = read_series(out / "series.h5", sim.time * g)
+        except (OSError, json.JSONDecodeError, KeyError, TypeError, ValueError) as exc:
+            raise InputError(f"{out}: the run's progress.json or series.h5 is damaged "
+                             f"({type(exc).__name__}: {exc}); remove the directory to restart "
+                             "the run") from None
         resumed = True
     else:
         t0 = time.perf_counter()
@@ -110,7 +119,9 @@ def run_shear(params: ShearParams, out_dir: str | Path | None = None, progress: 
         sim.save(ckpt)
         write_json(out / "progress.json", dataclasses.asdict(prog), indent=None)
 
-    planned = params.pre_strain + params.sample_strain
+    # the least strain the run takes (pre-shear, two steady windows, sampling); the bar's total
+    # grows if the transient takes longer
+    planned = params.pre_strain + 2 * params.window_strain + params.sample_strain
     bar = None
     if progress:
         from tqdm.auto import tqdm
@@ -122,10 +133,17 @@ def run_shear(params: ShearParams, out_dir: str | Path | None = None, progress: 
     n_since_ckpt = 0
     t_steps = 0.0
     steps_done = 0
+    failure = None
     try:
         while prog.phase != "done":
             t0 = time.perf_counter()
-            sim.run(steps_per_sample)
+            try:
+                sim.run(steps_per_sample)
+            except SimulationError as exc:   # e.g. a standard-MC runaway: a result, recorded
+                failure = {"kind": exc.kind, "message": str(exc), "step": int(exc.step),
+                           "strain": float(exc.step * dt * g), "phase": prog.phase,
+                           "particles": [int(k) for k in list(exc.particles)[:10]]}
+                break
             t_steps += time.perf_counter() - t0
             steps_done += steps_per_sample
             smp = sample_observables(sim, g)
@@ -136,6 +154,10 @@ def run_shear(params: ShearParams, out_dir: str | Path | None = None, progress: 
             for k, v in smp.items():
                 series[k].append(float(v))
             if bar is not None:
+                if bar.n + strain_per_sample > bar.total:
+                    bar.total = round(bar.n + strain_per_sample + (
+                        params.sample_strain if prog.phase != "sample" else 0.0), 6)
+                    bar.refresh()
                 bar.update(strain_per_sample)
                 bar.set_postfix_str(f"{prog.phase} p*={smp['p']:.3g} Z={smp['Z']:.2f}")
             # phase transitions
@@ -186,8 +208,17 @@ def run_shear(params: ShearParams, out_dir: str | Path | None = None, progress: 
              "wall_per_unit_strain_s": n_atoms / rate / (g * dt) if rate == rate else math.nan,
              "resumed": resumed, "stiffness_scale": "k = E d (Hertz)" if params.model != "hooke"
              else "k = spring constant (Hooke)", "tau_sign": "tau = -(sigma_xy + sigma_yx)/2, "
-             "sigma compression positive"}
+             "sigma compression positive",
+             "status": "done" if failure is None else "stopped", "failure": failure}
     summary = summarize(params, series, prog, extra)
+    if failure is not None:
+        warnings.warn(f"shear run {params.key()} stopped at strain {failure['strain']:.3g} "
+                      f"({failure['kind']}): {failure['message']}", RuntimeWarning, stacklevel=2)
+    elif not summary["steady"]:
+        warnings.warn(f"shear run {params.key()} (phi = {params.phi}, rate* = "
+                      f"{params.shear_rate_star:g}, {params.model}) did not reach a steady state "
+                      f"within {params.max_transient_strain} of transient strain: its averages "
+                      "are flagged steady = False", RuntimeWarning, stacklevel=2)
     if out is not None:
         write_series(out / "series.h5", series, {"key": params.key(),
                                                   "params": json.dumps(params.to_dict())})

@@ -14,8 +14,11 @@ import numpy as np
 from ..._plot import pyplot, save_figure
 from ...analysis.fits import fit_quasistatic, qs_law
 from ...errors import InputError
-from ...io.files import to_jsonable
+from ...io.files import to_jsonable, write_json
+from ...rheology import DATA_PATH as RHEOLOGY_PATH
 from .spec import FULL_N
+from .study import (fit_rheology, format_qs_table, plot_qs_parameters, plot_surface,
+                    preparation_spread, qs_table, store_document, study_points)
 from .table import read_table
 
 __all__ = ["quasistatic_branch", "analyze"]
@@ -54,15 +57,27 @@ def _group_key(r) -> tuple:
     return (r["model"], r["friction"], r["poisson"])
 
 
-def analyze(directory: str | Path, out: str | Path | None = None) -> dict:
-    """Figures (PNG) and the quasi-static fit of a campaign directory; writes
-    ``fit.json`` and returns its content."""
+def analyze(directory: str | Path, out: str | Path | None = None, store: bool = False) -> dict:
+    """Figures (PNG), the quasi-static fits and — for a study over models, mu and nu — the
+    study results (:mod:`.study`: QS parameter table, preparation spread, response surface)
+    of a campaign directory; writes ``fit.json`` (and ``rheology.json``, ``qs_table.md``) and
+    returns its content. ``store`` also writes the study into the package data
+    (:mod:`mcdem.rheology`).
+
+    Only the runs of the default preparation (``grow``) enter the groups and fits; runs that
+    never reached a steady state are drawn hollow and counted; runs that stopped on a
+    numerical failure (a standard-MC runaway) are listed with their kind and strain and drawn
+    on the runaway map."""
     plt = pyplot()
 
     d = Path(directory)
+    if not (d / "results.csv").is_file():
+        raise InputError(f"{d}: not a campaign directory (no results.csv); run "
+                         "mcdem campaign shear SPEC --dir DIR first")
     o = Path(out) if out is not None else d / "analysis"
     o.mkdir(parents=True, exist_ok=True)
-    rows = [r for r in read_table(d) if r["status"] == "done"]
+    all_rows = read_table(d)
+    rows = [r for r in all_rows if r["status"] == "done" and r.get("preparation", "grow") in ("grow", "")]
     if not rows:
         raise InputError(f"{d}: no finished runs in results.csv")
     n_min = int(min(r["n"] for r in rows))
@@ -70,7 +85,15 @@ def analyze(directory: str | Path, out: str | Path | None = None) -> dict:
     groups: dict = {}
     for r in rows:
         groups.setdefault(_group_key(r), []).append(r)
-    result = {"n": n_min, "reduced_n": n_min < FULL_N, "groups": [], "figures": []}
+    stopped = [r for r in all_rows if r["status"] == "stopped"]
+    result = {"n": n_min, "reduced_n": n_min < FULL_N, "groups": [], "figures": [],
+              "runs": {"done": len([r for r in all_rows if r["status"] == "done"]),
+                       "stopped": len(stopped),
+                       "missing": len([r for r in all_rows if r["status"] == "missing"]),
+                       "not_steady": len([r for r in rows if r.get("steady") is not True])},
+              "stopped": [{k: r.get(k) for k in ("key", "model", "phi", "shear_rate_star", "friction",
+                                                 "poisson", "failure_kind", "failure_strain")}
+                          for r in stopped]}
     cmap = plt.get_cmap("viridis")
     for gk, rs in sorted(groups.items()):
         model, mu, nu = gk
@@ -88,6 +111,10 @@ def analyze(directory: str | Path, out: str | Path | None = None) -> dict:
                 c = cmap(k / max(1, len(phis) - 1))
                 ax.errorbar(x, [r[qty] for r in sel], yerr=[r[qty + "_err"] for r in sel],
                             marker="o", ms=3, color=c, label=f"phi={phi:g}", capsize=2)
+                un = [r for r in sel if r.get("steady") is not True]
+                if un:   # not steady: hollow
+                    ax.plot([r["shear_rate_star"] for r in un], [r[qty] for r in un], "o",
+                            mfc="white", mec=c, ms=6)
                 if qty == "Z":
                     ax.plot(x, [r["Z_nr"] for r in sel], ls="--", color=c)
             ax.set_xscale("log")
@@ -95,7 +122,7 @@ def analyze(directory: str | Path, out: str | Path | None = None) -> dict:
                 ax.set_yscale("log")
             ax.set_xlabel("gamma_dot* = gamma_dot sqrt(rho d^3 / k)")
             ax.set_ylabel(ylab)
-            ax.set_title(label + tag, fontsize=9)
+            ax.set_title(label + tag + "; hollow: not steady", fontsize=9)
             ax.legend(fontsize=7)
             result["figures"].append(str(save_figure(fig, o / f"{qty}_vs_rate_{slug}.png", 120)))
         qs = quasistatic_branch(rs)
@@ -144,7 +171,70 @@ def analyze(directory: str | Path, out: str | Path | None = None) -> dict:
         ax.legend(fontsize=7)
         name = f"qs_fit_{g['model']}_mu{g['friction']:g}_nu{g['poisson']:g}.png"
         result["figures"].append(str(save_figure(fig, o / name, 120)))
+    _study(plt, result, all_rows, rows, stopped, o, d, tag, store)
     result = to_jsonable(result)
     (o / "fit.json").write_text(json.dumps(result, indent=1))
     shutil.copy(o / "fit.json", d / "fit.json")
     return result
+
+
+def _study(plt, result, all_rows, rows, stopped, o, d, tag, store) -> None:
+    """The study's results (:mod:`.study`) when the campaign spans models, mu or nu."""
+    qs = qs_table(result["groups"])
+    result["qs_table"] = qs
+    (o / "qs_table.md").write_text(format_qs_table(qs) + "\n")
+    if len(qs) > 1:
+        result["figures"].append(str(plot_qs_parameters(plt, qs, o / "qs_parameters.png", tag)))
+    spread = preparation_spread(all_rows)
+    result["preparation_spread"] = spread
+    if stopped or any(r["model"] in ("mc", "amc_cal", "amc") for r in rows):
+        result["figures"].append(str(_runaway_map(plt, all_rows, o / "runaway_map.png", tag)))
+    fits = fit_rheology(all_rows, spread["relative"])
+    result["rheology"] = {k: {kk: v for kk, v in f.items() if kk != "covariance"} for k, f in fits.items()}
+    if fits:
+        mu, nu = _reference_point(rows)
+        result["figures"].append(str(plot_surface(plt, all_rows, fits, o / "surface.png", tag, mu, nu)))
+        doc = store_document(study_points(all_rows), fits, qs, spread, tag, d)
+        write_json(o / "rheology.json", doc)
+        if store:
+            write_json(RHEOLOGY_PATH, doc)
+            result["stored"] = str(RHEOLOGY_PATH)
+    elif store:
+        raise InputError(f"{d}: no model has enough steady runs for the response surface "
+                         "(nothing stored)")
+
+
+def _reference_point(rows) -> tuple[float, float]:
+    """(mu, nu) of the surface figure: 0.3 and 0.5 when present, else the commonest."""
+    mus = [r["friction"] for r in rows]
+    nus = [r["poisson"] for r in rows]
+    mu = 0.3 if 0.3 in mus else max(set(mus), key=mus.count)
+    nu = 0.5 if 0.5 in nus else max(set(nus), key=nus.count)
+    return mu, nu
+
+
+def _runaway_map(plt, all_rows, path, tag):
+    """Per model, the (gamma_dot*, phi) points that ran to the end and those that stopped
+    (with the strain at the stop)."""
+    models = sorted({r["model"] for r in all_rows})
+    fig, axs = plt.subplots(1, len(models), figsize=(4.2 * len(models), 3.8), squeeze=False)
+    for ax, model in zip(axs[0], models):
+        rs = [r for r in all_rows if r["model"] == model and r["status"] != "missing"]
+        done = [r for r in rs if r["status"] == "done"]
+        stop = [r for r in rs if r["status"] == "stopped"]
+        ax.plot([r["shear_rate_star"] for r in done], [r["phi"] for r in done], "o", color="0.6",
+                ms=4, label=f"ran to the end ({len(done)})")
+        if stop:
+            ax.plot([r["shear_rate_star"] for r in stop], [r["phi"] for r in stop], "rx", ms=7,
+                    label=f"stopped ({len(stop)})")
+            for r in stop:
+                ax.annotate(f"{r['failure_strain']:.2g}", (r["shear_rate_star"], r["phi"]),
+                            fontsize=5, xytext=(2, 2), textcoords="offset points")
+        ax.set_xscale("log")
+        ax.set_xlabel(r"$\dot\gamma^*$")
+        ax.set_ylabel(r"$\phi$")
+        ax.set_title(model, fontsize=9)
+        ax.legend(fontsize=6)
+        ax.grid(alpha=0.3)
+    fig.suptitle("runs that ran away (strain at the stop), all mu and nu" + tag, fontsize=9)
+    return save_figure(fig, path, 120)

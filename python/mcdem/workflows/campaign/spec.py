@@ -1,5 +1,12 @@
 """The campaign spec: a TOML file whose ``[matrix]`` lists give the runs as a Cartesian
-product over ``[base]`` (format: :mod:`mcdem.workflows.campaign`), and its cost estimate."""
+product over ``[base]`` (format: :mod:`mcdem.workflows.campaign`), and its cost estimate.
+
+A spec may hold several blocks (``[[matrix]]``, an array of tables): the runs are the union
+of their products (duplicates once), so a study can give each phi range its own shear rates.
+Runs of the calibrated advanced model (``model = "amc_cal"``) get gamma, MPR and E_fit/E of
+the stored calibration at their nu (:meth:`mcdem.scenes.shear.ShearParams.calibrated`), which
+are part of their keys.
+"""
 
 from __future__ import annotations
 
@@ -20,15 +27,30 @@ FULL_N = 20000
 class CampaignSpec:
     name: str
     base: dict
-    matrix: dict
+    matrix: dict | list
     cluster: dict = field(default_factory=dict)
     source: str = ""
 
+    @property
+    def blocks(self) -> list[dict]:
+        return self.matrix if isinstance(self.matrix, list) else [self.matrix]
+
     def runs(self) -> list[ShearParams]:
-        keys = list(self.matrix)
-        out = []
-        for combo in itertools.product(*(self.matrix[k] for k in keys)):
-            out.append(ShearParams.from_dict({**self.base, **dict(zip(keys, combo))}))
+        out, seen = [], set()
+        for b, block in enumerate(self.blocks):
+            keys = list(block)
+            for combo in itertools.product(*(block[k] for k in keys)):
+                d = {**self.base, **dict(zip(keys, combo))}
+                try:
+                    p = (ShearParams.calibrated(**d) if d.get("model") == "amc_cal"
+                         else ShearParams.from_dict(d))
+                except (TypeError, ValueError) as exc:
+                    raise InputError(f"matrix block {b}, run {dict(zip(keys, combo))}: {exc}") from None
+                except InputError as exc:
+                    raise InputError(f"matrix block {b}, run {dict(zip(keys, combo))}: {exc}") from None
+                if p.key() not in seen:
+                    seen.add(p.key())
+                    out.append(p)
         return out
 
 
@@ -52,33 +74,54 @@ def load_spec(path: str | Path) -> CampaignSpec:
     import tomllib
 
     p = _resolve_spec_path(path)
-    with open(p, "rb") as f:
-        d = tomllib.load(f)
+    try:
+        with open(p, "rb") as f:
+            d = tomllib.load(f)
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(f"{p}: TOML syntax error: {exc}") from None
+    except OSError as exc:
+        raise InputError(f"{p}: cannot read the spec: {exc}") from None
     unknown = set(d) - {"campaign", "base", "matrix", "cluster"}
     if unknown:
-        raise InputError(f"{p}: unknown tables {sorted(unknown)}")
+        raise InputError(f"{p}: unknown tables {sorted(unknown)} (campaign, base, matrix, cluster)")
     matrix = d.get("matrix", {})
-    for k, v in matrix.items():
-        if not isinstance(v, list) or not v:
-            raise InputError(f"{p}: matrix.{k} must be a non-empty list")
+    blocks = matrix if isinstance(matrix, list) else [matrix]
+    if not blocks or not all(isinstance(b, dict) and b for b in blocks):
+        raise InputError(f"{p}: [matrix] (or [[matrix]] blocks) must list the run parameters")
+    for b, block in enumerate(blocks):
+        where = "matrix" if isinstance(matrix, dict) else f"matrix[{b}]"
+        for k, v in block.items():
+            if not isinstance(v, list) or not v:
+                raise InputError(f"{p}: {where}.{k} must be a non-empty list, got {v!r}")
+    if not isinstance(d.get("base", {}), dict):
+        raise InputError(f"{p}: [base] must be a table")
     spec = CampaignSpec(name=d.get("campaign", {}).get("name", p.stem), base=d.get("base", {}),
                         matrix=matrix, cluster=d.get("cluster", {}), source=p.read_text())
-    spec.runs()  # validates every combination (ShearParams checks)
+    try:
+        spec.runs()  # validates every combination (ShearParams checks)
+    except InputError as exc:
+        raise InputError(f"{p}: {exc}") from None
     return spec
 
 
-def estimate_cost(spec: CampaignSpec, atom_steps_per_s: float, n_workers: int = 2) -> dict:
+def estimate_cost(spec: CampaignSpec, atom_steps_per_s, n_workers: int = 2) -> dict:
     """Estimated worker time of a spec: sum over runs of N * (expected strain) /
-    (gamma_dot* dt) / ``atom_steps_per_s`` (a measured single-thread rate); the expected
-    strain is pre + 2 windows + sample (the minimum; a run that is slow to become steady
-    costs up to pre + max_transient + sample)."""
-    total = worst = 0.0
+    (gamma_dot* dt) / rate, with ``atom_steps_per_s`` a measured single-thread rate (a
+    number, or a dict per model; models absent from the dict use its ``"hertz"`` rate); the
+    expected strain is pre + 2 windows + sample (the minimum; a run that is slow to become
+    steady costs up to pre + max_transient + sample)."""
+    rates = atom_steps_per_s if isinstance(atom_steps_per_s, dict) else {"hertz": atom_steps_per_s}
+    total = worst = seconds = worst_s = 0.0
     for p in spec.runs():
+        rate = rates.get(p.model, rates["hertz"])
         steps = 1.0 / (p.shear_rate_star * shear_timestep(p))
-        total += p.n * steps * (p.pre_strain + 2 * p.window_strain + p.sample_strain)
-        worst += p.n * steps * (p.pre_strain + max(p.max_transient_strain, 2 * p.window_strain)
-                                + p.sample_strain)
-    return {"runs": len(spec.runs()), "atom_steps": total,
-            "worker_hours": total / atom_steps_per_s / 3600.0,
-            "wall_hours": total / atom_steps_per_s / 3600.0 / n_workers,
-            "wall_hours_worst": worst / atom_steps_per_s / 3600.0 / n_workers}
+        a = p.n * steps * (p.pre_strain + 2 * p.window_strain + p.sample_strain)
+        b = p.n * steps * (p.pre_strain + max(p.max_transient_strain, 2 * p.window_strain)
+                           + p.sample_strain)
+        total += a
+        worst += b
+        seconds += a / rate
+        worst_s += b / rate
+    return {"runs": len(spec.runs()), "atom_steps": total, "worker_hours": seconds / 3600.0,
+            "wall_hours": seconds / 3600.0 / n_workers,
+            "wall_hours_worst": worst_s / 3600.0 / n_workers, "rates": rates}

@@ -9,58 +9,73 @@ from pathlib import Path
 
 import numpy as np
 
-from ...io.files import atomic_path
+from ...io.files import atomic_path, write_csv
 from ...scenes.shear import ShearParams
 
-__all__ = ["TABLE_COLUMNS", "gather_table", "read_table"]
+__all__ = ["TABLE_COLUMNS", "COLUMNS", "TEXT_COLUMNS", "gather_table", "read_table"]
 
-TABLE_COLUMNS = ("key", "phi", "shear_rate_star", "model", "friction", "poisson", "restitution",
-                 "n", "seed", "status", "steady", "p_star", "p_star_err", "p_k_star",
-                 "p_k_star_err", "tau_star", "tau_star_err", "mu_eff", "mu_eff_err", "Z", "Z_err",
-                 "Z_nr", "Z_nr_err", "rattler_fraction", "T_star", "T_star_err",
-                 "inertial_number", "normal_stress_diff_1", "normal_stress_diff_2",
-                 "max_overlap_ratio", "total_strain", "dt", "wall_time_s",
-                 "wall_per_unit_strain_s", "atom_steps_per_s")
+#: (column, unit) of results.csv; reduced units: p* = p d / k, gamma_dot* = gamma_dot
+#: sqrt(rho d^3 / k), times in units of sqrt(rho d^3 / k) ("t*"); "-" dimensionless, "" text
+COLUMNS = (("key", ""), ("phi", "-"), ("shear_rate_star", "-"), ("model", ""), ("friction", "-"),
+           ("poisson", "-"), ("restitution", "-"), ("gamma", "-"), ("mpr", "-"), ("e_scale", "-"),
+           ("preparation", ""), ("n", "-"), ("seed", "-"), ("status", ""), ("steady", ""),
+           ("failure_kind", ""), ("failure_strain", "-"),
+           ("p_star", "-"), ("p_star_err", "-"), ("p_k_star", "-"), ("p_k_star_err", "-"),
+           ("tau_star", "-"), ("tau_star_err", "-"), ("mu_eff", "-"), ("mu_eff_err", "-"),
+           ("Z", "-"), ("Z_err", "-"), ("Z_nr", "-"), ("Z_nr_err", "-"), ("rattler_fraction", "-"),
+           ("T_star", "-"), ("T_star_err", "-"), ("inertial_number", "-"),
+           ("normal_stress_diff_1", "-"), ("normal_stress_diff_2", "-"),
+           ("max_overlap_ratio", "-"), ("total_strain", "-"), ("dt", "t*"), ("wall_time_s", "s"),
+           ("wall_per_unit_strain_s", "s"), ("atom_steps_per_s", "1/s"))
+TABLE_COLUMNS = tuple(c for c, _ in COLUMNS)
+TEXT_COLUMNS = ("key", "model", "status", "preparation", "failure_kind")
 
 
 def gather_table(directory: Path, runs: list[ShearParams]) -> list[dict]:
-    """Collect the summaries of ``runs`` into results.csv and results.h5."""
+    """Collect the summaries of ``runs`` into results.csv and results.h5. ``status``:
+    ``done``, ``stopped`` (the run ended on a numerical failure, e.g. a multi-contact
+    runaway: ``failure_kind``, ``failure_strain``) or ``missing``; ``steady`` False marks a
+    run that never reached a steady state (its averages are over a drifting signal)."""
     rows = []
     for p in runs:
         sp = directory / "runs" / p.key() / "summary.json"
         row = {**p.to_dict(), "key": p.key()}
         if sp.exists():
             s = json.loads(sp.read_text())
-            row.update({k: s[k] for k in TABLE_COLUMNS if k in s})
-            row["status"] = "done"
+            row.update({k: s[k] for k in TABLE_COLUMNS if k in s and s[k] is not None})
+            row["status"] = s.get("status", "done")
+            fail = s.get("failure") or {}
+            row["failure_kind"] = fail.get("kind", "")
+            row["failure_strain"] = fail.get("strain", "")
         else:
             row["status"] = "missing"
-        rows.append({k: row.get(k, "") for k in TABLE_COLUMNS})
-    with open(directory / "results.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=TABLE_COLUMNS)
-        w.writeheader()
-        w.writerows(rows)
+        rows.append({k: ("" if row.get(k) is None else row.get(k, "")) for k in TABLE_COLUMNS})
+    write_csv(directory / "results.csv", COLUMNS, rows,
+              [f"mcdem campaign: {len(rows)} runs; status done | stopped (failure_kind, "
+               "failure_strain) | missing; steady = False: no steady state reached"])
     import h5py
 
     with atomic_path(directory / "results.h5") as tmp:
         with h5py.File(tmp, "w") as f:
-            for k in TABLE_COLUMNS:
+            for k, unit in COLUMNS:
                 vals = [r[k] for r in rows]
-                if all(isinstance(v, (int, float, bool)) and not isinstance(v, str) for v in vals):
+                if k not in TEXT_COLUMNS and all(isinstance(v, (int, float, bool)) and not isinstance(v, str)
+                                                 for v in vals):
                     f[k] = np.asarray(vals, dtype=float)
                 else:
                     f[k] = np.asarray([str(v) for v in vals], dtype=h5py.string_dtype())
+                f[k].attrs["units"] = unit
     return rows
 
 
 def read_table(directory: str | Path) -> list[dict]:
-    """results.csv as a list of dicts with numbers converted."""
+    """results.csv as a list of dicts with numbers converted (``#`` lines skipped)."""
     out = []
     with open(Path(directory) / "results.csv", newline="") as f:
-        for r in csv.DictReader(f):
+        for r in csv.DictReader(line for line in f if not line.startswith("#")):
             row = {}
             for k, v in r.items():
-                if k in ("key", "model", "status"):
+                if k in TEXT_COLUMNS:
                     row[k] = v
                 elif v in ("True", "False"):
                     row[k] = v == "True"

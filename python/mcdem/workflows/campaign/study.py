@@ -1,0 +1,274 @@
+"""The shear study's results on top of a campaign table: the quasi-static parameters
+alpha_QS, phi_C, beta per (model, mu, nu); the spread between two preparation protocols at
+dense phi; the response surface p*(phi, gamma_dot*, mu, nu) per model (:mod:`mcdem.analysis.
+rheology`) with its quality on fitted and held-out runs; and the package data of
+:mod:`mcdem.rheology` (``--store``).
+
+Which runs enter the surface: finished (``status = done``), steady, the study's preparation
+(``grow``), p* > 0. Their weights: the blocking error of p* and, at phi >= ``SPREAD_PHI``, the
+measured relative preparation spread in quadrature (the dense steady state remembers the
+preparation; design.md §1.6). Held out from the fit that measures the quality: every run at
+gamma_dot* = 3e-3 (interpolation in rate) and every run at nu = 0.45 (interpolation in nu);
+the stored surface is then refitted on all runs.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from ..._plot import save_figure
+from ...analysis.rheology import PARAMS, fit_surface, rms_relative_error, surface
+from ...errors import InputError
+
+__all__ = ["MODEL_LABELS", "qs_table", "format_qs_table", "preparation_spread", "fit_rheology",
+           "study_points", "plot_qs_parameters", "plot_surface", "HELD_OUT_RATE", "HELD_OUT_NU",
+           "SPREAD_PHI"]
+
+#: campaign model -> the study's (and mcdem.rheology's) model name
+MODEL_LABELS = {"hertz": "hertz", "mc": "mc", "amc_cal": "amc"}
+HELD_OUT_RATE = 3e-3
+HELD_OUT_NU = 0.45
+#: the preparation spread enters the errors from this phi on
+SPREAD_PHI = 0.8
+
+
+def qs_table(groups: list[dict]) -> list[dict]:
+    """One row per (model, mu, nu) group with its quasi-static fit (``analyze``'s groups)."""
+    out = []
+    for g in groups:
+        f = g["fit"]
+        row = {"model": g["model"], "friction": g["friction"], "poisson": g["poisson"],
+               "n_plateau": len(g["plateau"]), "ok": bool(f.get("ok"))}
+        for k in ("alpha_qs", "phi_c", "beta"):
+            row[k] = f.get(k)
+            row[k + "_err"] = f.get(k + "_err")
+        out.append(row)
+    return out
+
+
+def format_qs_table(rows: list[dict]) -> str:
+    """The table as Markdown (value +- error)."""
+    def cell(r, k, fmt):
+        v, e = r.get(k), r.get(k + "_err")
+        if v is None:
+            return "-"
+        err = "" if e is None or not math.isfinite(e) else f" ± {e:{fmt}}"
+        return f"{v:{fmt}}{err}"
+
+    lines = ["| model | mu | nu | alpha_QS | phi_C | beta | plateau points |",
+             "|---|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r['model']} | {r['friction']:g} | {r['poisson']:g} | {cell(r, 'alpha_qs', '.3g')} "
+                     f"| {cell(r, 'phi_c', '.4f')} | {cell(r, 'beta', '.3f')} | {r['n_plateau']} |")
+    return "\n".join(lines)
+
+
+def _match_key(r) -> tuple:
+    return (r["model"], r["phi"], r["shear_rate_star"], r["friction"], r["poisson"])
+
+
+def preparation_spread(rows: list[dict]) -> dict:
+    """The relative difference of p* between the ``compress`` and the ``grow`` preparation of
+    otherwise identical runs: ``{"pairs": [...], "relative": RMS of (p_c - p_g) / p_g}``."""
+    grow = {_match_key(r): r for r in rows if r.get("preparation", "grow") == "grow"
+            and r["status"] == "done"}
+    pairs = []
+    for r in rows:
+        if r.get("preparation") != "compress" or r["status"] != "done":
+            continue
+        g = grow.get(_match_key(r))
+        if g is None or not (g["p_star"] > 0):
+            continue
+        rel = (r["p_star"] - g["p_star"]) / g["p_star"]
+        pairs.append({"model": r["model"], "phi": r["phi"], "shear_rate_star": r["shear_rate_star"],
+                      "friction": r["friction"], "poisson": r["poisson"],
+                      "p_star_grow": g["p_star"], "p_star_compress": r["p_star"],
+                      "p_star_err_grow": g["p_star_err"], "p_star_err_compress": r["p_star_err"],
+                      "z_grow": g["Z"], "z_compress": r["Z"], "relative": rel})
+    rel = [p["relative"] for p in pairs if math.isfinite(p["relative"])]
+    return {"pairs": pairs, "relative": float(np.sqrt(np.mean(np.square(rel)))) if rel else 0.0,
+            "from_phi": SPREAD_PHI}
+
+
+def _usable(rows):
+    return [r for r in rows if r["status"] == "done" and r.get("steady") is True
+            and r.get("preparation", "grow") == "grow" and r["p_star"] > 0
+            and r["model"] in MODEL_LABELS]
+
+
+def _arrays(rs, spread):
+    phi = np.array([r["phi"] for r in rs])
+    rate = np.array([r["shear_rate_star"] for r in rs])
+    mu = np.array([r["friction"] for r in rs])
+    nu = np.array([r["poisson"] for r in rs])
+    p = np.array([r["p_star"] for r in rs])
+    err = np.array([r["p_star_err"] for r in rs])
+    err = np.where(np.isfinite(err), err, 0.0)
+    err = np.sqrt(err**2 + np.where(phi >= SPREAD_PHI, (spread * p) ** 2, 0.0))
+    return phi, rate, mu, nu, p, err
+
+
+def fit_rheology(rows: list[dict], spread: float) -> dict:
+    """Per study model: the surface fitted on the usable runs, its RMS relative error over
+    them, and the RMS relative error on the held-out runs of a fit made without them."""
+    fits = {}
+    for model, label in MODEL_LABELS.items():
+        rs = [r for r in _usable(rows) if r["model"] == model]
+        if len(rs) < len(PARAMS) + 5:
+            continue
+        phi, rate, mu, nu, p, err = _arrays(rs, spread)
+        held = np.isclose(rate, HELD_OUT_RATE) | np.isclose(nu, HELD_OUT_NU)
+        quality = {"n_fitted": int((~held).sum()), "n_held_out": int(held.sum())}
+        if held.any() and (~held).sum() > len(PARAMS) + 5:
+            part = fit_surface(phi[~held], rate[~held], mu[~held], nu[~held], p[~held], err[~held])
+            theta = [part["coefficients"][k] for k in PARAMS]
+            quality["rms_relative_error_fitted"] = part["rms_relative_error"]
+            quality["rms_relative_error_held_out"] = rms_relative_error(
+                theta, phi[held], rate[held], mu[held], nu[held], p[held])
+            quality["held_out"] = f"gamma_dot* = {HELD_OUT_RATE:g} and nu = {HELD_OUT_NU:g}"
+        full = fit_surface(phi, rate, mu, nu, p, err)
+        quality["rms_relative_error_all"] = full["rms_relative_error"]
+        quality["chi2_red"] = full["chi2_red"]
+        fits[label] = {
+            "coefficients": full["coefficients"], "errors": full["errors"],
+            "covariance": full["covariance"], "n": full["n"], "ok": full["ok"],
+            "at_bounds": full["at_bounds"], "quality": quality,
+            "domain": {"phi": [float(phi.min()), float(phi.max())],
+                       "shear_rate_star": [float(rate.min()), float(rate.max())],
+                       "friction": [float(mu.min()), float(mu.max())],
+                       "poisson_ratio": [float(nu.min()), float(nu.max())]},
+            "preparation_spread": spread,
+        }
+    return fits
+
+
+def study_points(rows: list[dict]) -> list[dict]:
+    """The study's table as :func:`mcdem.rheology.load_study` returns it."""
+    out = []
+    for r in rows:
+        if r["model"] not in MODEL_LABELS or r["status"] == "missing":
+            continue
+        out.append({"model": MODEL_LABELS[r["model"]], "phi": r["phi"],
+                    "shear_rate_star": r["shear_rate_star"], "friction": r["friction"],
+                    "poisson_ratio": r["poisson"], "p_star": r["p_star"],
+                    "p_star_err": r["p_star_err"], "p_k_star": r["p_k_star"],
+                    "p_k_star_err": r["p_k_star_err"], "z": r["Z"], "z_no_rattlers": r["Z_nr"],
+                    "mu_eff": r["mu_eff"], "mu_eff_err": r["mu_eff_err"],
+                    "inertial_number": r["inertial_number"], "steady": bool(r.get("steady")),
+                    "status": r["status"], "preparation": r.get("preparation", "grow"),
+                    "failure": r.get("failure_kind") or None,
+                    "failure_strain": r.get("failure_strain"), "n": r["n"],
+                    "gamma": r.get("gamma"), "mpr": r.get("mpr"), "e_scale": r.get("e_scale")})
+    return out
+
+
+def store_document(points, fits, qs, spread, tag, directory) -> dict:
+    """The package data of :mod:`mcdem.rheology`."""
+    return {"schema": "mcdem.rheology/1",
+            "description": "Dense simple shear (Lees-Edwards) of monodisperse soft spheres: the "
+                           "study table and the response surface p*(phi, gamma_dot*, mu, nu) per "
+                           "model (mcdem.analysis.rheology).",
+            "provenance": {"created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+                           "campaign": str(directory), "size": tag.strip(" ()"),
+                           "units": "p* = p d / k, k = E d (nominal E); gamma_dot* = "
+                                    "gamma_dot sqrt(rho d^3 / k)"},
+            "points": points, "fit": fits, "quasistatic": qs, "preparation_spread": spread}
+
+
+def plot_qs_parameters(plt, qs: list[dict], path, tag: str):
+    """alpha_QS and beta against nu (one line per model and mu), phi_C against mu."""
+    fig, axs = plt.subplots(1, 3, figsize=(13, 4))
+    marks = {"hertz": "o", "mc": "s", "amc_cal": "^"}
+    for model in sorted({r["model"] for r in qs}):
+        for mu in sorted({r["friction"] for r in qs if r["model"] == model}):
+            rs = sorted((r for r in qs if r["model"] == model and r["friction"] == mu and r["ok"]),
+                        key=lambda r: r["poisson"])
+            if not rs:
+                continue
+            nu = [r["poisson"] for r in rs]
+            lab = f"{MODEL_LABELS.get(model, model)}, mu={mu:g}"
+            for ax, k in ((axs[0], "alpha_qs"), (axs[1], "beta")):
+                ax.errorbar(nu, [r[k] for r in rs], yerr=[r[k + "_err"] or 0 for r in rs],
+                            marker=marks.get(model, "o"), capsize=3, label=lab)
+    for model in sorted({r["model"] for r in qs}):
+        for nu in sorted({r["poisson"] for r in qs if r["model"] == model}):
+            rs = sorted((r for r in qs if r["model"] == model and r["poisson"] == nu and r["ok"]),
+                        key=lambda r: r["friction"])
+            if len(rs) > 1:
+                axs[2].errorbar([r["friction"] for r in rs], [r["phi_c"] for r in rs],
+                                yerr=[r["phi_c_err"] or 0 for r in rs], marker=marks.get(model, "o"),
+                                capsize=3, label=f"{MODEL_LABELS.get(model, model)}, nu={nu:g}")
+    axs[0].set_ylabel(r"$\alpha_{QS}$")
+    axs[0].set_yscale("log")
+    axs[1].set_ylabel(r"$\beta$")
+    for ax in axs[:2]:
+        ax.set_xlabel(r"$\nu$")
+    axs[2].set_xlabel(r"$\mu$")
+    axs[2].set_ylabel(r"$\phi_C$")
+    for ax in axs:
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=6)
+    fig.suptitle(r"quasi-static law $p_{QS}/k = \alpha_{QS}|\phi-\phi_C|^\beta$" + tag, fontsize=10)
+    return save_figure(fig, path, 120)
+
+
+def plot_surface(plt, rows: list[dict], fits: dict, path, tag: str, mu: float = 0.3, nu: float = 0.5):
+    """p* against gamma_dot* at (mu, nu), data and surface, one panel per model, plus a
+    parity panel of every usable run (held-out runs marked)."""
+    models = [m for m in MODEL_LABELS if MODEL_LABELS[m] in fits]
+    if not models:
+        raise InputError("plot_surface: no fitted model")
+    fig, axs = plt.subplots(1, len(models) + 1, figsize=(4.4 * (len(models) + 1), 4))
+    cmap = plt.get_cmap("viridis")
+    for ax, model in zip(axs, models):
+        f = fits[MODEL_LABELS[model]]
+        theta = [f["coefficients"][k] for k in PARAMS]
+        rs = [r for r in rows if r["model"] == model and r["friction"] == mu and r["poisson"] == nu
+              and r.get("preparation", "grow") == "grow" and r["status"] == "done"]
+        phis = sorted({r["phi"] for r in rs})
+        for k, phi in enumerate(phis):
+            c = cmap(k / max(1, len(phis) - 1))
+            sel = sorted((r for r in rs if r["phi"] == phi), key=lambda r: r["shear_rate_star"])
+            steady = [r for r in sel if r.get("steady")]
+            ax.errorbar([r["shear_rate_star"] for r in steady], [r["p_star"] for r in steady],
+                        yerr=[r["p_star_err"] for r in steady], fmt="o", ms=4, color=c, capsize=2,
+                        label=f"phi={phi:g}")
+            un = [r for r in sel if not r.get("steady")]
+            ax.plot([r["shear_rate_star"] for r in un], [r["p_star"] for r in un], "o", mfc="none",
+                    color=c, ms=5)
+            xx = np.logspace(np.log10(f["domain"]["shear_rate_star"][0]),
+                             np.log10(f["domain"]["shear_rate_star"][1]), 60)
+            ax.plot(xx, surface(theta, phi, xx, mu, nu), "-", color=c, lw=1)
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel(r"$\dot\gamma^*$")
+        ax.set_ylabel(r"$p^* = p d / k$")
+        q = f["quality"]
+        ax.set_title(f"{MODEL_LABELS[model]}, mu={mu:g}, nu={nu:g}: RMS rel. err "
+                     f"{q.get('rms_relative_error_all', float('nan')):.2f}", fontsize=8)
+        ax.legend(fontsize=6)
+        ax.grid(alpha=0.3)
+    ax = axs[-1]
+    for model in models:
+        f = fits[MODEL_LABELS[model]]
+        theta = [f["coefficients"][k] for k in PARAMS]
+        rs = [r for r in _usable(rows) if r["model"] == model]
+        phi, rate, mu_, nu_, p, _ = _arrays(rs, 0.0)
+        held = np.isclose(rate, HELD_OUT_RATE) | np.isclose(nu_, HELD_OUT_NU)
+        pred = surface(theta, phi, rate, mu_, nu_)
+        line = ax.plot(p[~held], pred[~held], ".", ms=3, label=MODEL_LABELS[model])[0]
+        ax.plot(p[held], pred[held], "x", ms=4, color=line.get_color())
+    lim = [min(ax.get_xlim()[0], ax.get_ylim()[0]), max(ax.get_xlim()[1], ax.get_ylim()[1])]
+    ax.plot(lim, lim, "k-", lw=0.8)
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("p* measured")
+    ax.set_ylabel("p* surface")
+    ax.set_title("all runs (x: held out)", fontsize=8)
+    ax.legend(fontsize=7)
+    fig.suptitle("response surface p*(phi, gamma_dot*, mu, nu)" + tag + "; open: not steady",
+                 fontsize=10)
+    return save_figure(fig, path, 120)
