@@ -289,6 +289,7 @@ class SimulationError(RuntimeError):
             d["implicit_iterations"] = g.implicit_iterations;
             d["n_pairs"] = s.neighbors().n_pairs();
             d["n_builds"] = s.neighbors().n_builds;
+            d["threads"] = g.threads;
             return d;
         })
         // checkpoint support (checkpoint.hpp): the RestartState as a dict of arrays and scalars

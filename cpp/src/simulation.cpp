@@ -503,6 +503,7 @@ void Simulation::gather_stage(const Law& law, bool update_history) {
 #pragma omp parallel num_threads(nth) if (n >= parallel::kParallelMin)
     {
         ArgMax my_ov, my_st;
+        if (parallel::thread_id() == 0) diag_.threads = parallel::team_size();
 #pragma omp for schedule(static)
         for (Index k = 0; k < n; ++k) {
             const double mk = p_.mass[k], rk = p_.radius[k];

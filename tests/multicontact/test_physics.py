@@ -116,16 +116,47 @@ def compress_fcc(mc, overlaps, nc=2, steps=40):
         yield ov, np.abs(np.einsum("ij,ij->i", c["force"], c["normal"])).max() / (E * R * R)
 
 
-def test_fcc_standard_runaway_past_013():
+def fcc_loss_of_fixed_point(nu=0.5) -> float:
+    """overlap/R at which the standard-MC fixed point of a uniformly compressed fcc lattice
+    disappears. Each contact has force F = a (delta + c F)^(3/2), a = (4/3) E* sqrt(R*), with
+    c = 2 S the summed kernel of the other 11 contacts of both spheres (both sides equal;
+    kernel at the lens-middle contact points, independently checked against Boussinesq's
+    field in test_boussinesq_independent.py). The line and the curve stop intersecting
+    where they touch: f' = 1, i.e. delta = 4 / (27 a^2 c^2); the explicit lagged iteration
+    loses stability at the same point (its map's slope reaches 1)."""
+    import itertools
+
+    from scipy.optimize import brentq
+
+    from mcdem import _core
+
+    dirs = np.array([v for v in itertools.product([-1, 0, 1], repeat=3)
+                     if sum(abs(c) for c in v) == 2], float)
+    dirs /= np.linalg.norm(dirs, axis=1)[:, None]
+    a = 4 / 3 * E / (2 * (1 - nu**2)) * np.sqrt(R / 2)
+
+    def gap(ov):
+        d, c0 = ov * R, dirs[0]
+        S = sum(_core.boussinesq_influence(list(-e), list(-c0), list((R - d / 2) * e),
+                                           list((R - d / 2) * c0), 0.0, E, nu, 1.0) for e in dirs[1:])
+        return d - 4 / (27 * a**2 * (2 * S) ** 2)
+
+    return brentq(gap, 0.02, 0.3)
+
+
+def test_fcc_standard_runaway_at_the_loss_of_the_fixed_point():
     seen = []
     with pytest.raises(mcdem.SimulationError) as e:
         for ov, fmax in compress_fcc(mcdem.MultiContact(), np.arange(0.02, 0.2, 0.01)):
             seen.append(ov)
     assert e.value.kind == "multicontact"
     assert e.value.particles[0] >= 0 and e.value.step > 0
-    # the runaway guard (|w| > 0.25 R) stops the run before the fixed point is lost
-    print("fcc standard MC: last good overlap/R", max(seen, default=0), "error at step", e.value.step)
-    assert 0.05 <= max(seen, default=0) <= 0.2
+    last = max(seen, default=0)
+    crit = fcc_loss_of_fixed_point()                     # 0.1133 for nu = 0.5, gamma = 1
+    print("fcc standard MC: last good overlap/R", last, "closed form", crit, "step", e.value.step)
+    # the run stops in the compression stage that crosses the closed-form value (stages 0.01)
+    assert last <= crit + 1e-9 < last + 0.01 + 1e-9
+    assert abs(crit - 0.1133) < 5e-4
 
 
 @pytest.mark.parametrize("action", ["fallback", "cap"])

@@ -84,6 +84,18 @@ def test_head_on_restitution_pair(e):
 
 
 @pytest.mark.parametrize("e", [0.3, 0.6, 0.9])
+def test_restitution_converges_to_the_input_as_dt_shrinks(e):
+    """The damping coefficient is solved from the exact e(zeta) map, so the only error left
+    is the time discretisation. The damping force ~ delta^(1/4) at first touch makes it first
+    order in dt (measured at t_c/50: -2.0e-3, +2.7e-3, +5.5e-4 for e = 0.3, 0.6, 0.9); the
+    first-order extrapolation of t_c/3200 and t_c/6400 recovers e to 1e-5."""
+    coarse = pair_collision(e, 1.0, steps_per_tc=3200)[0]
+    fine = pair_collision(e, 1.0, steps_per_tc=6400)[0]
+    assert abs(fine - e) < 3e-5
+    assert abs(2 * fine - coarse - e) < 1e-5
+
+
+@pytest.mark.parametrize("e", [0.3, 0.6, 0.9])
 def test_head_on_restitution_wall(e):
     e_meas, _ = wall_collision(e, 1.0)
     assert e_meas == pytest.approx(e, rel=0.01)

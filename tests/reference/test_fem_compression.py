@@ -55,6 +55,8 @@ def test_hertz_limit_with_sqrt_d_finite_size_correction():
     assert dev[0] < 0.006                       # Hertz recovered as d -> 0
     c = dev / np.sqrt(d)                        # deviation ~ c sqrt(d): c nearly constant
     assert np.ptp(c) < 0.15 * c.mean()
+    # regression data (level 2, measured 2026-12-15: c = 0.394, 0.342, 0.385 at d = 1e-4, 1e-3,
+    # 1e-2, mean 0.374), not a literature value
     assert 0.3 < c.mean() < 0.45
     # Hertz contact radius a = sqrt(R d)
     np.testing.assert_allclose(r.contact_radius / np.sqrt(d), 1.0, atol=0.12)
@@ -73,9 +75,13 @@ def test_force_monotone_and_no_locking(mode):
     np.testing.assert_allclose(f[0.49] / f[0.5], (1 - 0.5 ** 2) / (1 - 0.49 ** 2), rtol=0.01)
 
 
-def test_mesh_convergence_simple():
+@pytest.mark.parametrize("mode", ["simple", "die"])
+def test_mesh_convergence(mode):
+    """Refining the graded mesh converges the force (levels 0, 1 against 2; the full study
+    against level 5 is the validate test below). The 3D hydrostatic cell's level 1 costs
+    ~100 s, so its convergence runs under validate only."""
     d = [0.01, 0.05, 0.1]
-    f = [sphere_compression("simple", 0.5, d, refinement=L).force for L in (0, 1, 2)]
+    f = [sphere_compression(mode, 0.5, d, refinement=L).force for L in (0, 1, 2)]
     e0 = np.abs(f[0] / f[2] - 1).max()
     e1 = np.abs(f[1] / f[2] - 1).max()
     assert e1 < 0.02 and e1 < e0
@@ -117,7 +123,8 @@ def test_hydrostatic_stiffer_than_simple_monotone_no_locking():
          for nu in (0.3, 0.45, 0.49, 0.5)}
     for nu, fn in f.items():
         assert np.all(np.isfinite(fn)) and np.all(np.diff(fn) > 0), nu
-        # the other five platens stiffen each contact: 1.05-1.25 x Hertz at d = 0.01
+        # the other five platens stiffen each contact. Regression data (level 0, measured
+        # 2026-12-15: F/F_H = 1.145 at nu = 0.3, d = 0.01), not a literature value
         assert 1.05 < fn[0] / hertz(0.01, nu) < 1.25, nu
     np.testing.assert_allclose(f[0.49] / f[0.5], (1 - 0.5 ** 2) / (1 - 0.49 ** 2), rtol=0.01)
     for nu in (0.3, 0.5):
@@ -134,6 +141,7 @@ def test_hydrostatic_hertz_limit():
     r = sphere_compression("hydrostatic", 0.3, d, refinement=0)
     c = (r.force / hertz(d, 0.3) - 1.0) / np.sqrt(d)
     assert np.all(c > 0) and np.all(np.diff(c) > 0)
+    # regression data (level 0, the docstring's measurement), not a literature value
     assert 1.0 < c[0] < 1.4 and np.ptp(c) < 0.25 * c.mean()
     np.testing.assert_allclose(r.contact_radius / np.sqrt(d), 1.0, atol=0.12)
 

@@ -1,0 +1,77 @@
+"""Thread determinism above the parallel threshold: every state-changing loop runs in parallel
+only from ``kParallelMin`` = 2048 items on, so these scenes have 4,913 particles (and more
+pairs), the engine reports the OpenMP team that ran its gather (``diagnostics()["threads"]``),
+and the neighbour list is rebuilt during the run. 1 and 2 threads give bit-identical
+positions, velocities, spins, forces, torques and contact history, for pairwise friction,
+Lees–Edwards shear, walls with a moving platen, and explicit and implicit multi-contact."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import mcdem
+
+MAT = mcdem.Material(youngs_modulus=1.0e6, poisson_ratio=0.3, density=1000.0)
+M, A = 17, 0.019                     # 17^3 = 4913 lattice sites
+FIELDS = ("positions", "velocities", "angular_velocities", "forces", "torques")
+
+
+def scene(kind: str) -> mcdem.Simulation:
+    rng = np.random.default_rng(7)
+    n = M**3
+    x = (np.indices((M, M, M)).reshape(3, -1).T + 0.5) * A + rng.uniform(-0.02, 0.02, (n, 3)) * A
+    r = 0.5 * A * (1.02 + 0.02 * rng.uniform(-1, 1, n))
+    v = rng.uniform(-0.2, 0.2, (n, 3))
+    w = rng.uniform(-20, 20, (n, 3))
+    mc = None
+    if kind == "explicit_mc":
+        mc = mcdem.MultiContact(gamma=1.0)
+    elif kind == "implicit_mc":
+        mc = mcdem.MultiContact(gamma=1.0, mode="implicit", mpr=0.1)
+    model = mcdem.ContactModel(restitution=0.5, friction=0.5, multicontact=mc)
+    L = M * A
+    if kind == "walls":
+        box = mcdem.Box((0, 0, 0), (L, L, L * 1.02), (True, True, False))
+        sim = mcdem.Simulation(box, model, dt=1e-4, skin=3e-4, gravity=(0, 0, -9.81))
+        sim.add_wall((0, 0, 0), (0, 0, 1))
+        sim.add_wall((0, 0, L * 1.01), (0, 0, -1), velocity=(0, 0, -0.3))
+    else:
+        rate = 20.0 if kind == "lees_edwards" else 0.0
+        box = mcdem.Box((0, 0, 0), (L, L, L), (True, True, True), shear_rate=rate)
+        sim = mcdem.Simulation(box, model, dt=1e-4, skin=3e-4)
+        v[:, 0] += rate * x[:, 1]
+    sim.add_particles(x, r, MAT, velocities=v, angular_velocities=w)
+    return sim
+
+
+def final_state(kind: str, threads: int, steps: int) -> dict:
+    with mcdem.parallel.num_threads(threads):
+        sim = scene(kind)
+        builds0 = sim.diagnostics()["n_builds"]
+        sim.run(steps)
+        out = {k: np.array(v) for k, v in sim.state.snapshot().items()}
+        rs = sim._core.restart_state()
+        for k in ("pair_history", "pair_fn", "pair_correction", "wall_history"):
+            out[k] = np.asarray(rs[k])
+        d = sim.diagnostics()
+        out["threads"], out["builds"] = d["threads"], d["n_builds"] - builds0
+        out["n_contacts"] = sim.observables()["n_contacts"]
+        out["max_mc"] = d["max_mc_ratio"]
+    return out
+
+
+@pytest.mark.parametrize("kind, steps", [("pairwise", 60), ("lees_edwards", 60), ("walls", 60),
+                                         ("explicit_mc", 40), ("implicit_mc", 12)])
+def test_one_vs_two_threads_bit_identical_above_the_threshold(kind, steps):
+    a, b = final_state(kind, 1, steps), final_state(kind, 2, steps)
+    assert a["threads"] == 1 and b["threads"] == 2       # the parallel path really ran
+    assert a["positions"].shape[0] > 2 * 2048 and a["n_contacts"] > 4000
+    assert a["builds"] >= 2, "the neighbour list must be rebuilt during the run"
+    assert np.abs(a["pair_history"]).max() > 0
+    if kind.endswith("_mc"):
+        assert a["max_mc"] > 0 and np.abs(a["pair_correction"]).max() > 0
+    if kind == "walls":
+        assert np.abs(a["wall_history"]).max() > 0
+    for k in (*FIELDS, "pair_history", "pair_fn", "pair_correction", "wall_history"):
+        assert a[k].shape == b[k].shape and a[k].tobytes() == b[k].tobytes(), k
