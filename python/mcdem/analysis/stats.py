@@ -20,8 +20,9 @@ def linear_fit(x, y, sigma=None) -> dict:
     errors use the residual variance s^2 = SSR / (n - 2) (NaN for n = 2, where the line
     interpolates), R^2 = 1 - SSR/SST (1 when y is constant and fitted exactly).
 
-    With ``sigma`` (the standard error of each y, all finite and > 0): weighted least
-    squares, weights 1/sigma^2; the covariance (X^T W X)^-1 is scaled by the reduced
+    With ``sigma`` (the standard error of each y): weighted least squares, weights 1/sigma^2,
+    over the points with a finite error > 0 when there are >= 3 of them (else unweighted over
+    all points); the covariance (X^T W X)^-1 is scaled by the reduced
     chi^2 when that exceeds 1 (scatter beyond the stated errors widens the errors, never
     narrows them), R^2 is the weighted one; ``chi2_red`` is added.
     """
@@ -29,9 +30,10 @@ def linear_fit(x, y, sigma=None) -> dict:
     ok = np.isfinite(x) & np.isfinite(y)
     if sigma is not None:
         sg = np.array([np.nan if v is None else v for v in sigma], float)
-        ok &= np.isfinite(sg) & (sg > 0)
-        if ok.sum() >= 3 and np.ptp(x[ok]) > 0:
-            return _weighted_linear_fit(x[ok], y[ok], sg[ok])
+        w_ok = ok & np.isfinite(sg) & (sg > 0)
+        if w_ok.sum() >= 3 and np.ptp(x[w_ok]) > 0:
+            return _weighted_linear_fit(x[w_ok], y[w_ok], sg[w_ok])
+        # fewer than 3 points with a usable error (zero or missing s.e.): unweighted, all points
     x, y = x[ok], y[ok]
     n = x.size
     if n < 2 or np.ptp(x) == 0:

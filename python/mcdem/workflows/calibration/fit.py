@@ -5,7 +5,8 @@ floor.
 Every DEM evaluation is a set of curves, one per packing (each the mean of its replicas). Its
 error is the ensemble NRMSE sqrt(mean_p NRMSE_p^2) at one common E scale (closed form,
 :func:`~mcdem.workflows.calibration.surface.ensemble_scaled`); with a single packing these are
-that packing's NRMSE and optimal scale, exactly as before the ensemble existed.
+that packing's NRMSE and optimal scale. The optimum between the grid runs comes from the
+interpolated curves (:func:`~mcdem.workflows.calibration.surface.curve_optimum`).
 """
 
 from __future__ import annotations
@@ -17,8 +18,7 @@ from scipy.optimize import minimize
 
 from ...errors import InputError
 from .evaluator import Evaluator, dem_params
-from .surface import (bootstrap_optimum, curve_nrmse, ensemble_nrmse, ensemble_scaled,
-                      surface_optimum)
+from .surface import bootstrap_optimum, curve_nrmse, curve_optimum, ensemble_nrmse, ensemble_scaled
 
 __all__ = ["calibrate_nu", "EnsembleResult"]
 
@@ -126,9 +126,10 @@ def calibrate_nu(spec, nu, ev: Evaluator, ctx: dict, refs: dict, futures: dict) 
             raise InputError(f"calibrate: nu = {nu}: fewer than 3 finite evaluations "
                              f"({[e['failure'] for e in evals]}); reference lost: "
                              f"{[r.get('lost') for r in ref_res]}")
-        g_opt, m_opt, s_opt, sinfo = surface_optimum(
-            [e["gamma"] for e in ok], [e["mpr"] for e in ok], [e["nrmse"] ** 2 for e in ok],
-            [e["e_scale"] for e in ok], spec)
+        keep = [k for k, e in enumerate(evals) if np.isfinite(e["nrmse"])]
+        g_opt, m_opt, s_opt, sinfo = curve_optimum(
+            spec, [evals[k]["gamma"] for k in keep], [evals[k]["mpr"] for k in keep],
+            [np.array([ensembles[k].curves[i] for k in keep], float) for i in range(len(P))], srefs)
         k_opt = {"gamma": g_opt, "mpr": m_opt}
         row["surface"] = sinfo
         row["gamma_opt"], row["e_scale_opt"], row["mpr_opt"] = g_opt, s_opt, m_opt

@@ -1,5 +1,15 @@
-"""The response surface of NRMSE^2 over (gamma, ln MPR), its optimum with the interpolated
-E scale, and the paired bootstrap over replicas that gives the optimum's standard errors."""
+"""Where the best (gamma, MPR, E) lies between the grid runs, and how sure that is.
+
+The estimator (:func:`curve_optimum`): the DEM stress curves, not their errors, are
+interpolated between the grid points — per packing and per phi point a quadratic in
+(gamma, ln MPR) through the grid's ensemble means — and the ensemble NRMSE of the
+interpolated curves, at its closed-form common E scale, is minimised in the sampled box. The
+curves are smooth in gamma while their error is V-shaped around the optimum (with different
+slopes on the two sides), so a quadratic fitted to NRMSE^2 itself (the estimator before,
+until 2026-12-15) is biased towards the shallower side: on a synthetic reference made by
+the engine at gamma = 1.3, E x 0.9 it returned 1.13 and 0.96, the curve surrogate 1.32 and
+0.895. A paired bootstrap over replicas (and packings) gives the standard errors.
+"""
 
 from __future__ import annotations
 
@@ -11,8 +21,8 @@ from scipy.optimize import minimize
 
 from ...analysis.stats import nrmse, optimal_scale
 
-__all__ = ["curve_nrmse", "best_scaled", "quadratic_surface", "surface_optimum",
-           "bootstrap_optimum", "ensemble_nrmse", "ensemble_scaled"]
+__all__ = ["curve_nrmse", "best_scaled", "bootstrap_optimum", "ensemble_nrmse",
+           "ensemble_scaled", "curve_optimum"]
 
 
 def curve_nrmse(stress, ref) -> tuple[float, int]:
@@ -27,47 +37,69 @@ def best_scaled(stress, ref) -> tuple[float, float]:
     return s, curve_nrmse(s * np.asarray(stress, float), ref)[0]
 
 
-def quadratic_surface(g, m, y, bounds_g, bounds_m) -> tuple[float, float, dict]:
-    """Least-squares quadratic y(g, m) (m on a log scale), minimised in the bounds
-    (restricted to the sampled box: no extrapolation)."""
-
-    g, m, y = map(lambda a: np.asarray(a, float), (g, m, y))
-    lm = np.log(m)
-    ug, um = np.unique(g), np.unique(lm)
-
+def _grid_basis(ug_n: int, um_n: int):
+    """The quadratic basis in (gamma, ln MPR) the grid supports (as quadratic_surface)."""
     def basis(gg, ll):
         cols = [np.ones_like(gg), gg]
-        if ug.size >= 3:
+        if ug_n >= 3:
             cols.append(gg**2)
-        if um.size >= 2:
+        if um_n >= 2:
             cols.append(ll)
             cols.append(gg * ll)
-        if um.size >= 3:
+        if um_n >= 3:
             cols.append(ll**2)
         return np.stack(cols, -1)
-
-    coef, *_ = np.linalg.lstsq(basis(g, lm), y, rcond=None)
-    lo_g, hi_g = max(bounds_g[0], ug.min()), min(bounds_g[1], ug.max())
-    lo_m, hi_m = max(math.log(bounds_m[0]), um.min()), min(math.log(bounds_m[1]), um.max())
-    k = int(np.argmin(y))
-    x0 = np.array([np.clip(g[k], lo_g, hi_g), np.clip(lm[k], lo_m, hi_m)])
-    fun = lambda v: float((basis(np.array([v[0]]), np.array([v[1]])) @ coef)[0])  # noqa: E731
-    opt = minimize(fun, x0, method="L-BFGS-B", bounds=[(lo_g, hi_g), (lo_m, hi_m)])
-    pred = basis(g, lm) @ coef
-    ss = float(np.sum((y - y.mean()) ** 2))
-    info = {"coefficients": coef.tolist(), "predicted_min": float(opt.fun),
-            "r2": 1.0 - float(np.sum((y - pred) ** 2)) / ss if ss > 0 else 1.0}
-    return float(opt.x[0]), float(math.exp(opt.x[1])), info
+    return basis
 
 
-def surface_optimum(g, m, nrmse2, scales, spec) -> tuple[float, float, float, dict]:
-    """``(gamma, mpr, e_scale, info)`` at the minimum of the quadratic NRMSE^2 surface; the E
-    scale there is interpolated from the runs' fitted scales (a plane in gamma, ln MPR:
-    they are nearly linear in gamma)."""
-    g_opt, m_opt, info = quadratic_surface(g, m, nrmse2, spec.gamma_bounds, spec.mpr_bounds)
-    A = np.stack([np.ones(len(g)), np.asarray(g, float), np.log(np.asarray(m, float))], -1)
-    cs, *_ = np.linalg.lstsq(A, np.asarray(scales, float), rcond=None)
-    return g_opt, m_opt, float(cs @ [1.0, g_opt, math.log(m_opt)]), info
+def curve_optimum(spec, g, m, curves, srefs, start=None) -> tuple[float, float, float, dict]:
+    """``(gamma, mpr, e_scale, info)`` minimising the ensemble NRMSE of the stress curves
+    interpolated between the grid points (module docstring).
+
+    ``g``, ``m``: the grid points (k); ``curves[p]``: (k, n_phi) ensemble-mean stress of
+    packing p at each grid point (NaN where a run stopped); ``srefs[p]``: its reference.
+    ``start``: index of the grid point to start from (default: the best one)."""
+    g, m = np.asarray(g, float), np.asarray(m, float)
+    lm = np.log(m)
+    basis = _grid_basis(np.unique(g).size, np.unique(lm).size)
+    A = basis(g, lm)
+    coefs = []
+    for C in curves:
+        C = np.asarray(C, float)
+        coef = np.full((A.shape[1], C.shape[1]), np.nan)
+        for j in range(C.shape[1]):
+            ok = np.isfinite(C[:, j])
+            if ok.sum() >= A.shape[1]:
+                coef[:, j] = np.linalg.lstsq(A[ok], C[ok, j], rcond=None)[0]
+        coefs.append(coef)
+
+    def predict(v):
+        b = basis(np.array([v[0]]), np.array([v[1]]))[0]
+        return [b @ c for c in coefs]
+
+    def objective(v):
+        e = ensemble_scaled(predict(v), srefs)[1]
+        return e * e if np.isfinite(e) else 1e6
+
+    lo_g, hi_g = max(spec.gamma_bounds[0], g.min()), min(spec.gamma_bounds[1], g.max())
+    lo_m, hi_m = max(math.log(spec.mpr_bounds[0]), lm.min()), min(math.log(spec.mpr_bounds[1]), lm.max())
+    if start is None:
+        errs = [ensemble_scaled([np.asarray(C, float)[k] for C in curves], srefs)[1] for k in range(g.size)]
+        start = int(np.nanargmin(np.where(np.isfinite(errs), errs, np.inf)))
+    x0 = np.array([np.clip(g[start], lo_g, hi_g), np.clip(lm[start], lo_m, hi_m)])
+    opt = minimize(objective, x0, method="L-BFGS-B", bounds=[(lo_g, hi_g), (lo_m, hi_m)])
+    s, e, _ = ensemble_scaled(predict(opt.x), srefs)
+    # how well the quadratic carries the curves: R^2 of the fit over all (packing, phi, grid)
+    res = tot = 0.0
+    for C, coef in zip(curves, coefs):
+        C = np.asarray(C, float)
+        pred = A @ coef
+        ok = np.isfinite(C) & np.isfinite(pred)
+        res += float(np.sum((C - pred)[ok] ** 2))
+        tot += float(np.sum((C - np.nanmean(C, axis=0))[ok] ** 2))
+    info = {"method": "curve surrogate (quadratic in gamma, ln MPR per phi point)",
+            "predicted_nrmse": float(e), "r2_curves": 1.0 - res / tot if tot > 0 else 1.0}
+    return float(opt.x[0]), float(math.exp(opt.x[1])), float(s), info
 
 
 def ensemble_nrmse(per_packing) -> float:
@@ -111,9 +143,9 @@ def bootstrap_optimum(spec, evals, replica_curves, srefs, nu) -> dict:
     replica k of every grid point started from the same perturbed packing). Several packings:
     the packings are resampled with replacement, and within each drawn packing its replicas
     (paired across grid points), so the errors carry the packing-to-packing spread. For each
-    resample the ensemble means, their common E scale and NRMSE, the surface and its optimum
-    are recomputed; the standard deviations over ``spec.bootstrap`` resamples are the
-    standard errors of gamma, e_scale (and log MPR).
+    resample the ensemble means and their :func:`curve_optimum` are recomputed; the standard
+    deviations over ``spec.bootstrap`` resamples are the standard errors of gamma, e_scale (and
+    log MPR).
 
     ``replica_curves[k]``: per packing, the (replicas, n_phi) stress curves of grid point k."""
     ok = [k for k, e in enumerate(evals) if np.isfinite(e["nrmse"]) and replica_curves[k] is not None
@@ -132,16 +164,10 @@ def bootstrap_optimum(spec, evals, replica_curves, srefs, nu) -> dict:
             draws = [(0, rng.integers(0, reps[0], reps[0]))]
         else:
             draws = [(p, rng.integers(0, reps[p], reps[p])) for p in rng.integers(0, n_pk, n_pk)]
-        sc, y = [], []
-        for Sk in S:
-            s_, e_, _ = ensemble_scaled([_mean_curves(Sk[p], idx) for p, idx in draws],
-                                        [srefs[p] for p, _ in draws])
-            sc.append(s_)
-            y.append(e_ ** 2)
-        y = np.asarray(y)
-        if not np.all(np.isfinite(y)):
+        curves = [np.array([_mean_curves(Sk[p], idx) for Sk in S]) for p, idx in draws]
+        gb, mb, sb, _ = curve_optimum(spec, g, mpr, curves, [srefs[p] for p, _ in draws])
+        if not (np.isfinite(gb) and np.isfinite(sb)):
             continue
-        gb, mb, sb, _ = surface_optimum(g, mpr, y, sc, spec)
         out.append((gb, sb, math.log(mb)))
     if len(out) < 2:
         return {"gamma_se": None, "e_scale_se": None, "mpr_log_se": None, "bootstrap": len(out)}

@@ -23,7 +23,7 @@ import numpy as np
 from ...analysis.stats import linear_fit
 from ...engine.calibration import parameters_from_fits
 from .fit import EnsembleResult
-from .surface import bootstrap_optimum, ensemble_nrmse, surface_optimum
+from .surface import bootstrap_optimum, curve_optimum, ensemble_nrmse
 from .evaluator import dem_params
 
 __all__ = ["fold_optimum", "fit_lines", "validate"]
@@ -32,8 +32,8 @@ MODELS = ("hertz", "mc", "amc")
 
 
 def fold_optimum(spec, nu: float, evals: list, ensembles: list, keep: list[int]) -> dict | None:
-    """Surface optimum and bootstrap errors of one nu from the grid ``ensembles`` restricted
-    to the packings ``keep`` (indices); ``None`` with fewer than 3 finite grid points."""
+    """The optimum and bootstrap errors of one nu from the grid ``ensembles`` restricted to the
+    packings ``keep`` (indices); ``None`` with fewer than 3 finite grid points."""
     pts, sub = [], []
     for e, r in zip(evals, ensembles):
         s = EnsembleResult([r.results[i] for i in keep], [r.refs[i] for i in keep])
@@ -43,11 +43,11 @@ def fold_optimum(spec, nu: float, evals: list, ensembles: list, keep: list[int])
     ok = [k for k, p in enumerate(pts) if np.isfinite(p["nrmse"])]
     if len(ok) < 3:
         return None
-    g, m, s, _ = surface_optimum([pts[k]["gamma"] for k in ok], [pts[k]["mpr"] for k in ok],
-                                 [pts[k]["nrmse"] ** 2 for k in ok], [pts[k]["e_scale"] for k in ok],
-                                 spec)
-    boot = bootstrap_optimum(spec, pts, [r.replica_curves for r in sub],
-                             [sub[0].refs[i] for i in range(len(keep))], nu)
+    srefs = sub[0].refs
+    g, m, s, _ = curve_optimum(spec, [pts[k]["gamma"] for k in ok], [pts[k]["mpr"] for k in ok],
+                               [np.array([sub[k].curves[i] for k in ok], float)
+                                for i in range(len(keep))], srefs)
+    boot = bootstrap_optimum(spec, pts, [r.replica_curves for r in sub], srefs, nu)
     return {"gamma_opt": g, "mpr_opt": m, "e_scale_opt": s, **boot}
 
 
