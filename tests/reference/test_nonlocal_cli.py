@@ -14,6 +14,6 @@ def test_cli_compress_generated(tmp_path, capsys):
                               "--out", str(tmp_path), "--json", "--no-progress"])
     assert cli.main(args) == 0
     out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
-    assert out["converged_steps"] == 2 and out["stress_Pa"][1] > out["stress_Pa"][0]
+    assert out["converged_steps"] == 2 and out["stress"][1] > out["stress"][0]
     for f in ("compress.csv", "compress.png", "compress.json"):
         assert (tmp_path / f).stat().st_size > 0

@@ -37,6 +37,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run the command line; the exit status: 0 success, 1 a numerical failure of a run
+    (:class:`~mcdem.SimulationError`, diagnosed) or failed campaign runs, 2 a user error
+    (bad option, file, key or value: one line naming it, never a traceback), 130 interrupted
+    (the message says how to resume)."""
     parser = build_parser()
     args = parser.parse_args(argv)
     func = getattr(args, "func", None)
@@ -45,11 +49,17 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:
         rc = func(args)
-    except (InputError, SimulationError) as exc:
+    except InputError as exc:
         print(f"mcdem: error: {exc}", file=sys.stderr)
+        return 2
+    except SimulationError as exc:
+        print(f"mcdem: the run failed: {exc}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
-        print("mcdem: interrupted (checkpoints written so far are kept; compress --resume continues)",
+        hint = getattr(args, "resume_hint", None)
+        cmd = "mcdem " + " ".join(argv if argv is not None else sys.argv[1:])
+        print("mcdem: interrupted; what was written so far is kept. "
+              + (hint.format(cmd=cmd) if hint else "Nothing to resume: rerun the command."),
               file=sys.stderr)
         return 130
     return int(rc or 0)

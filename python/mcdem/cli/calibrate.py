@@ -3,7 +3,6 @@ to the nonlocal quasi-static reference (the workflow: :mod:`mcdem.workflows.cali
 
 from __future__ import annotations
 
-import argparse
 import json
 import warnings
 from pathlib import Path
@@ -11,13 +10,14 @@ from pathlib import Path
 from ..engine.calibration import DATA_PATH
 from ..workflows import calibration
 from ..workflows.calibration import CalibrationSpec, format_table, run_calibration, summary
+from ._help import HelpFormatter
 
 __all__ = ["add_parser"]
 
 
 def add_parser(sub) -> None:
     p = sub.add_parser("calibrate", help="fit gamma(nu), E(nu) of MC-DEM to the nonlocal reference",
-                       description=calibration.__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+                       description=calibration.__doc__, formatter_class=HelpFormatter)
     p.add_argument("--poisson", default=None, help="comma-separated nu values (default 0.3,...,0.5)")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--quick", action="store_true",
@@ -59,7 +59,8 @@ def add_parser(sub) -> None:
     p.add_argument("--json", action="store_true", help="print a JSON summary instead of the table")
     p.add_argument("--no-progress", action="store_true")
     p.add_argument("--no-plots", action="store_true")
-    p.set_defaults(func=run)
+    p.set_defaults(func=run, resume_hint="Every finished evaluation is cached in --out: rerun the "
+                   "same command to continue ({cmd}).")
 
 
 def _floats(s):

@@ -19,12 +19,14 @@ from pathlib import Path
 from ..engine import parallel
 from ..scenes.shear import ShearParams, build_simulation, load_packing
 from ..workflows.campaign import analyze, estimate_cost, load_spec, run_campaign
+from ._help import HelpFormatter
 
 
 def add_parser(subparsers) -> None:
     c = subparsers.add_parser("campaign", help="parameter campaigns on dask.distributed")
     cs = c.add_subparsers(dest="campaign_command", metavar="KIND")
-    p = cs.add_parser("shear", help="the dense-shear matrix phi x rate x model x mu x nu")
+    p = cs.add_parser("shear", help="the dense-shear matrix phi x rate x model x mu x nu",
+                      description=__doc__, formatter_class=HelpFormatter)
     p.add_argument("spec", help="TOML spec path, or a packaged spec: default | full | tiny")
     p.add_argument("--dir", default=None, help="campaign directory (default ./campaign_<name>)")
     p.add_argument("--scheduler", default=None, help="address of an existing dask scheduler")
@@ -33,12 +35,14 @@ def add_parser(subparsers) -> None:
     p.add_argument("--estimate", action="store_true",
                    help="print the estimated cost (a short measured run) and exit")
     p.add_argument("--no-progress", action="store_true")
-    p.set_defaults(func=_campaign)
+    p.set_defaults(func=_campaign, resume_hint="Finished runs are kept and unfinished ones resume "
+                   "from their checkpoints: rerun the same command ({cmd}).")
     c.set_defaults(func=lambda a: (c.print_help(), 2)[1])
 
     a = subparsers.add_parser("analyze", help="analysis of campaign results")
     asub = a.add_subparsers(dest="analyze_command", metavar="KIND")
-    q = asub.add_parser("shear", help="figures + quasi-static fit of a shear campaign")
+    q = asub.add_parser("shear", help="figures + quasi-static fit of a shear campaign",
+                        description=__doc__, formatter_class=HelpFormatter)
     q.add_argument("dir", help="campaign directory")
     q.add_argument("--out", default=None, help="figure directory (default DIR/analysis)")
     q.add_argument("--store", action="store_true",

@@ -11,9 +11,10 @@ buoyancy-reduced density, walls E = 50 MPa, e = 0.95, mu = 0.03, dt = 1e-5 s, pi
 
 from __future__ import annotations
 
-import argparse
 import hashlib
 import json
+import math
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -21,43 +22,62 @@ import numpy as np
 from .._plot import pyplot, save_figure
 from ..engine import ContactModel, Hertz, Material, MultiContact, calibrated_multicontact
 from ..engine.timestep import hertz_dt
+from ..errors import InputError
+from ..io.files import to_jsonable
 from ..io.lammps import read_lammps_data
 from ..scenes.compression import compression_scene, uniaxial_compression
-from ..scenes.hydrogel514 import (BOX_XY, DENSITY, MEAN_DIAMETER, POISSON_RATIO, PUBLISHED,
-                                  STD_DIAMETER, YOUNGS_MODULUS)
+from ..scenes.hydrogel514 import (
+    BOX_XY,
+    DENSITY,
+    MEAN_DIAMETER,
+    POISSON_RATIO,
+    PUBLISHED,
+    STD_DIAMETER,
+    YOUNGS_MODULUS,
+)
 from ..scenes.packing import box_packing, cached_arrays
+from ._help import HelpFormatter
 
 
 def add_parser(sub) -> None:
     p = sub.add_parser("compress", help="uniaxial compression of a soft packing",
-                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+                       description=__doc__, formatter_class=HelpFormatter)
     p.add_argument("--model", default="hertz",
-                   help="comma-separated list of hertz, mc, amc (default hertz); all go on one plot")
+                   help="comma-separated list of hertz, mc (standard multi-contact), amc "
+                        "(advanced); all go on one plot")
     p.add_argument("--mode", default="explicit", choices=("explicit", "implicit"),
                    help="multi-contact force lag (mc, amc)")
-    p.add_argument("--gamma", type=float, default=1.0, help="multi-contact prefactor gamma")
-    p.add_argument("--mpr", type=float, default=0.1, help="MPR = delta_max / r of the amc model")
+    p.add_argument("--gamma", type=float, default=1.0, help="multi-contact prefactor gamma [-]")
+    p.add_argument("--mpr", type=float, default=0.1, help="MPR = delta_max / r of the amc model [-]")
     p.add_argument("--mpr-action", default="fallback", choices=("fallback", "cap"),
                    help="amc: past delta_max fall back to the pairwise law (the paper's switch, "
                         "default) or clip the correction at delta_max (smoother; reaches phi = 0.9, "
                         "see benchmarks/README_mc.md)")
     p.add_argument("--calibrated", action="store_true",
                    help="amc: gamma, E and MPR from the stored calibration (mcdem calibrate)")
-    p.add_argument("--friction", type=float, default=0.0, help="Coulomb friction mu")
-    p.add_argument("--restitution", type=float, default=0.5, help="coefficient of restitution")
+    p.add_argument("--friction", type=float, default=0.0, help="Coulomb friction mu [-]")
+    p.add_argument("--restitution", type=float, default=0.5, help="coefficient of restitution e [-]")
     p.add_argument("--youngs-modulus", type=float, default=YOUNGS_MODULUS, help="particle E [Pa]")
-    p.add_argument("--poisson", type=float, default=POISSON_RATIO, help="particle Poisson ratio")
+    p.add_argument("--poisson", type=float, default=POISSON_RATIO, help="particle Poisson ratio [-]")
     p.add_argument("--density", type=float, default=DENSITY, help="particle density [kg/m^3]")
-    p.add_argument("--n", type=int, default=514, help="particles of the generated packing")
-    p.add_argument("--phi-start", type=float, default=0.58, help="solid fraction of the generated packing")
-    p.add_argument("--end-phi", type=float, default=0.75, help="final solid fraction")
-    p.add_argument("--speed", type=float, default=0.002, help="piston speed [m/s]")
+    p.add_argument("--n", type=int, default=514,
+                   help="particles of the generated packing (any N >= 1; the container is the "
+                        "hydrogel experiment's 0.165 m x 0.166 m)")
+    p.add_argument("--phi-start", type=float, default=0.58,
+                   help="solid fraction of the generated packing [-], 0 < phi < 0.64")
+    p.add_argument("--end-phi", type=float, default=0.75, help="final solid fraction [-]")
+    p.add_argument("--speed", type=float, default=0.002,
+                   help="piston speed [m/s] (at most the stability estimate: 2 %% of the smallest "
+                        "radius per step and 5 %% of the wave speed sqrt(E/rho), unless --force)")
     p.add_argument("--dt", type=float, default=None,
                    help="time step [s] (default: 50 steps per period of a contact at 15%% overlap)")
+    p.add_argument("--force", action="store_true",
+                   help="run a piston speed above the stability estimate")
     p.add_argument("--samples", type=int, default=40, help="points on the stress-phi curve")
     p.add_argument("--hold-steps", type=int, default=0, help="relaxation steps after each increment")
     p.add_argument("--seed", type=int, default=0, help="packing seed")
-    p.add_argument("--packing", type=Path, default=None, help="LAMMPS data file (atom_style sphere)")
+    p.add_argument("--packing", type=Path, default=None,
+                   help="LAMMPS/LIGGGHTS data file (atom_style sphere) instead of a generated packing")
     p.add_argument("--published-setup", action="store_true",
                    help="with --packing: the hydrogel experiment's published parameters")
     p.add_argument("--out", type=Path, default=Path("out/compress"), help="output folder")
@@ -65,7 +85,8 @@ def add_parser(sub) -> None:
     p.add_argument("--resume", action="store_true",
                    help="continue interrupted runs from their checkpoints in --out")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.set_defaults(func=run)
+    p.set_defaults(func=run, resume_hint="The compression checkpoints are in --out: rerun with "
+                   "--resume to continue ({cmd} --resume).")
 
 
 def model_for(name: str, args) -> tuple[ContactModel, Material | None]:
@@ -82,7 +103,7 @@ def model_for(name: str, args) -> tuple[ContactModel, Material | None]:
         else:
             mc = MultiContact(gamma=args.gamma, mode=args.mode, mpr=args.mpr, action=args.mpr_action)
     else:
-        raise SystemExit(f"mcdem compress: unknown model {name!r} (hertz, mc, amc)")
+        raise InputError(f"--model: unknown model {name!r} (hertz, mc, amc)")
     return ContactModel(normal=Hertz(), restitution=args.restitution, friction=args.friction,
                         multicontact=mc), mat
 
@@ -90,7 +111,12 @@ def model_for(name: str, args) -> tuple[ContactModel, Material | None]:
 def load_packing(args, progress: bool):
     """(positions, radii, densities or None, lengths_xy, piston start height)."""
     if args.packing is not None:
-        d = read_lammps_data(args.packing)
+        try:
+            d = read_lammps_data(args.packing)
+        except FileNotFoundError:
+            raise InputError(f"--packing {args.packing}: no such file") from None
+        except (OSError, ValueError, UnicodeDecodeError) as exc:
+            raise InputError(f"--packing {args.packing}: not a LAMMPS data file ({exc})") from None
         top = float(np.max(d.positions[:, 2] + d.radii))
         start = PUBLISHED["piston_start"] if args.published_setup else top
         return d.positions, d.radii, d.densities, BOX_XY, start
@@ -105,14 +131,39 @@ def load_packing(args, progress: bool):
     return z["positions"], z["radii"], None, BOX_XY, float(z["height"])
 
 
+def _check_args(args) -> None:
+    if args.dt is not None and not (math.isfinite(args.dt) and args.dt > 0):
+        raise InputError(f"--dt must be > 0, got {args.dt}")
+    if not (math.isfinite(args.speed) and args.speed > 0):
+        raise InputError(f"--speed must be > 0 [m/s], got {args.speed}")
+    if args.n < 1 or args.samples < 1 or args.hold_steps < 0:
+        raise InputError(f"--n and --samples must be >= 1 and --hold-steps >= 0, got "
+                         f"{args.n}, {args.samples}, {args.hold_steps}")
+    if args.packing is None and not (0 < args.phi_start < 0.64):
+        raise InputError(f"--phi-start must lie in (0, 0.64) (a loose generated packing), got "
+                         f"{args.phi_start}")
+    if args.published_setup and args.packing is None:
+        raise InputError("--published-setup needs --packing FILE (the measured hydrogel packing)")
+
+
+def _check_speed(args, speed, dt, r_min, mat) -> None:
+    """The piston may move at most 2 % of the smallest radius per step and 5 % of the wave
+    speed sqrt(E/rho) (beyond, the bed is compressed faster than it can respond)."""
+    limit = min(0.02 * r_min / dt, 0.05 * math.sqrt(mat.youngs_modulus / mat.density))
+    if speed > limit and not args.force:
+        raise InputError(f"--speed {speed:g} m/s exceeds the stability estimate {limit:.3g} m/s "
+                         f"(dt = {dt:.3g} s, smallest radius {r_min:.3g} m); lower it or pass --force")
+
+
 def run(args) -> int:
+    _check_args(args)
     progress = not args.no_progress and not args.json
     names = [m.strip() for m in args.model.split(",") if m.strip()]
+    if not names:
+        raise InputError("--model: give at least one of hertz, mc, amc")
     args.out.mkdir(parents=True, exist_ok=True)
     x, r, rho, lxy, h0 = load_packing(args, progress)
     pub = args.published_setup
-    if pub and args.packing is None:
-        raise SystemExit("mcdem compress: --published-setup needs --packing")
     restitution = PUBLISHED["restitution"] if pub else args.restitution
     friction = PUBLISHED["friction"] if pub else args.friction
     args.restitution, args.friction = restitution, friction
@@ -124,14 +175,20 @@ def run(args) -> int:
         dt = PUBLISHED["dt"] if pub else (args.dt or hertz_dt(float(np.min(r)), rho_ref, mat))
         wall_mat = Material(PUBLISHED["wall_modulus"], PUBLISHED["wall_poisson"], 1000.0) if pub else None
         gravity = (0.0, 0.0, -PUBLISHED["gravity"]) if pub else (0.0, 0.0, 0.0)
+        speed = PUBLISHED["speed"] if pub else args.speed
+        _check_speed(args, speed, dt, float(np.min(r)), mat)
+        ckpt = args.out / f"checkpoint_{name}.h5"
+        if ckpt.exists() and not args.resume:
+            print(f"mcdem compress: {ckpt} holds an earlier run of {name}: starting afresh "
+                  "(--resume would continue it)", file=sys.stderr)
         scene = compression_scene(x, r, lxy, h0, mat, model, dt, densities=rho, gravity=gravity,
-                                  wall_material=wall_mat)
+                                  wall_material=wall_mat, force_dt=args.force)
         end_h = PUBLISHED["piston_end"] if pub else None
         res = uniaxial_compression(scene, end_phi=None if pub else args.end_phi, end_height=end_h,
-                                   speed=PUBLISHED["speed"] if pub else args.speed,
+                                   speed=speed,
                                    samples=args.samples, hold_steps=args.hold_steps,
                                    progress=progress, model_name=name,
-                                   checkpoint=args.out / f"checkpoint_{name}.h5",
+                                   checkpoint=ckpt,
                                    on_failure="truncate", resume=args.resume)
         res.to_csv(args.out / f"compress_{name}.csv")
         res.to_hdf5(args.out / "compress.h5", group=name)
@@ -139,8 +196,10 @@ def run(args) -> int:
     plot_path = args.out / "compress.png"
     plot_curves(results, plot_path)
     if args.json:
-        print(json.dumps({"results": [dict(res.summary(), phi=res.phi.tolist(), stress=res.stress.tolist())
-                                      for res in results], "plot": str(plot_path)}, indent=1))
+        print(json.dumps(to_jsonable({"results": [dict(res.summary(), phi=res.phi.tolist(),
+                                                      stress=res.stress.tolist())
+                                                 for res in results], "plot": str(plot_path)}),
+                         indent=1))
     else:
         print_table(results)
         print(f"\nwrote {args.out}/compress_*.csv, compress.h5 and {plot_path}")

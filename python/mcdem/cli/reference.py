@@ -12,7 +12,6 @@ asks explicitly for a jittered-fcc packing of ~N spheres in a tight walled box.
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import sys
 from pathlib import Path
@@ -21,16 +20,33 @@ import numpy as np
 
 from .._plot import pyplot, save_figure
 from ..errors import InputError
+from ..io.files import to_jsonable, write_csv, write_json
 from ..io.lammps import read_lammps_data
-from ..reference import HalfSpaceKernel, SphereKernel, compress_packing, heights_for_phi, jittered_fcc_packing
+from ..reference import (
+    HalfSpaceKernel,
+    SphereKernel,
+    compress_packing,
+    heights_for_phi,
+    jittered_fcc_packing,
+)
 from ..scenes import hydrogel514
+from ._help import HelpFormatter
 
 __all__ = ["add_parser", "main"]
+
+#: compress.csv: (column, unit); the same names as ``mcdem compress``'s CSV where they mean
+#: the same quantity (``height``, ``phi``, ``stress``)
+CSV_COLUMNS = (("height", "m"), ("phi", "-"), ("stress", "Pa"), ("platen_force", "N"),
+               ("bottom_force", "N"), ("n_contacts", "-"), ("n_wall_contacts", "-"),
+               ("coordination", "-"), ("n_rattlers", "-"), ("converged", ""),
+               ("iterations", "-"), ("gmres_iterations", "-"), ("residuals", "-"),
+               ("seconds", "s"))
+TABLE_KEY = {"height": "heights"}   # ReferenceCompressionResult.table() names
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser("compress", help="quasi-static nonlocal compression (stress vs phi)",
-                              description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+                              description=__doc__, formatter_class=HelpFormatter)
     p.add_argument("--kernel", choices=["halfspace", "sphere", "none"], default="halfspace",
                    help="influence kernel ('none' = plain Hertz)")
     p.add_argument("--poisson", type=float, default=hydrogel514.POISSON_RATIO,
@@ -70,7 +86,12 @@ def main(args) -> int:
     else:
         try:
             if args.packing is not None:
-                d = read_lammps_data(args.packing)
+                try:
+                    d = read_lammps_data(args.packing)
+                except FileNotFoundError:
+                    raise InputError(f"--packing {args.packing}: no such file") from None
+                except (OSError, ValueError, UnicodeDecodeError) as exc:
+                    raise InputError(f"--packing {args.packing}: not a LAMMPS data file ({exc})") from None
                 pos, radii = d.positions, d.radii
             else:
                 pos, radii, _ = hydrogel514.load()
@@ -103,17 +124,15 @@ def main(args) -> int:
         "kernel": res.kernel, "poisson_ratio": res.poisson_ratio, "gamma": res.gamma,
         "youngs_modulus": res.youngs_modulus, "n_particles": int(len(radii)),
         "steps": args.steps, "converged_steps": int(res.converged.sum()), "lost": res.lost,
-        "phi": tab["phi"], "stress_Pa": tab["stress"],
+        "phi": tab["phi"], "stress": tab["stress"], "units": {"stress": "Pa", "youngs_modulus": "Pa"},
     }
     if args.out is not None:
         args.out.mkdir(parents=True, exist_ok=True)
-        with open(args.out / "compress.csv", "w", newline="") as fh:
-            w = csv.writer(fh)
-            keys = list(tab)
-            w.writerow(keys)
-            for row in zip(*[tab[k] for k in keys]):
-                w.writerow(row)
-        (args.out / "compress.json").write_text(json.dumps(summary, indent=2))
+        write_csv(args.out / "compress.csv", CSV_COLUMNS,
+                  zip(*[tab[TABLE_KEY.get(c, c)] for c, _ in CSV_COLUMNS]),
+                  [f"mcdem reference compress: kernel {res.kernel}, nu = {res.poisson_ratio}, "
+                   f"E = {res.youngs_modulus:g} Pa, N = {len(radii)}"])
+        write_json(args.out / "compress.json", summary)
         plt = pyplot()
 
         fig, ax = plt.subplots(figsize=(5, 3.6))
@@ -125,7 +144,7 @@ def main(args) -> int:
         ax.legend()
         save_figure(fig, args.out / "compress.png", 120)
     if args.json:
-        print(json.dumps(summary))
+        print(json.dumps(to_jsonable(summary)))
     else:
         print(f"{'phi':>8} {'sigma_zz[Pa]':>13} {'contacts':>9} {'Z':>6} {'newton':>6}")
         for k in range(len(res.phi)):

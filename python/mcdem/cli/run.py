@@ -7,18 +7,18 @@ and a trajectory with ``--dump`` (``.lammpstrj`` for OVITO, ``.pvd`` for ParaVie
 
 from __future__ import annotations
 
-import argparse
 import json
 
 from ..errors import InputError
 from ..scenes.scene_file import load_scene, run_scene
+from ._help import HelpFormatter
 
 __all__ = ["add_parser"]
 
 
 def add_parser(subparsers) -> None:
     p = subparsers.add_parser("run", help="run a scene file (TOML)", description=__doc__,
-                              formatter_class=argparse.RawDescriptionHelpFormatter)
+                              formatter_class=HelpFormatter)
     p.add_argument("scene", help="scene file, or a packaged scene: compression | shear")
     p.add_argument("--out", default=None,
                    help="output directory (default: the scene's [output] directory, else out/<name>)")

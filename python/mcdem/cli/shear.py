@@ -14,58 +14,125 @@ from __future__ import annotations
 
 import json
 import sys
+from pathlib import Path
 
+import numpy as np
+
+from .._plot import pyplot, save_figure
 from ..engine import parallel
+from ..errors import InputError
 from ..scenes.shear import MODELS, ShearParams, run_shear
+from ._help import HelpFormatter
 
 _KEYS = ("p_star", "p_k_star", "tau_star", "mu_eff", "Z", "Z_nr", "T_star")
 
 
+#: above this reduced rate the flow is a dilute gas (I >> 1) and the time-step rule's
+#: collision overlap dominates; beyond it a run needs --force
+MAX_RATE_STAR = 1.0
+
+
 def add_parser(subparsers) -> None:
     p = subparsers.add_parser("shear", help="dense simple shear with Lees–Edwards boundaries",
-                              description=__doc__.splitlines()[0])
-    p.add_argument("--phi", type=float, required=True, help="solid fraction")
+                              description=__doc__, formatter_class=HelpFormatter)
+    p.add_argument("--phi", type=float, required=True, help="solid fraction phi [-], 0.05-0.95")
     p.add_argument("--shear-rate-star", type=float, required=True,
-                   help="gamma_dot* = gamma_dot sqrt(rho d^3 / k)")
-    p.add_argument("--model", choices=MODELS, default="hertz")
-    p.add_argument("--friction", type=float, default=0.3)
-    p.add_argument("--poisson", type=float, default=0.3)
-    p.add_argument("--restitution", type=float, default=0.7)
+                   help="reduced shear rate gamma_dot* = gamma_dot sqrt(rho d^3 / k) [-]")
+    p.add_argument("--model", choices=MODELS, default="hertz",
+                   help="contact model: hertz (pairwise), mc (standard multi-contact, gamma 1), amc "
+                        "(advanced, gamma 1, MPR 0.1), amc_cal (advanced with the stored "
+                        "calibration at --poisson), hooke (linear spring)")
+    p.add_argument("--friction", type=float, default=0.3, help="Coulomb friction mu [-]")
+    p.add_argument("--poisson", type=float, default=0.3, help="Poisson ratio nu [-]")
+    p.add_argument("--restitution", type=float, default=0.7, help="coefficient of restitution e [-]")
     p.add_argument("--n", type=int, default=2000, help="number of spheres")
-    p.add_argument("--std-diameter", type=float, default=0.0, help="polydispersity (std d / d)")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--pre-strain", type=float, default=1.0)
+    p.add_argument("--std-diameter", type=float, default=0.0,
+                   help="polydispersity: s.d. of the diameter / mean diameter [-]")
+    p.add_argument("--seed", type=int, default=0, help="packing seed")
+    p.add_argument("--preparation", choices=("grow", "compress"), default="grow",
+                   help="packing protocol: frictionless radius growth, or affine compression "
+                        "with the run's friction")
+    p.add_argument("--pre-strain", type=float, default=1.0,
+                   help="strain sheared before the steady-state test [-]")
     p.add_argument("--window-strain", type=float, default=0.5,
-                   help="window of the steady-state test")
-    p.add_argument("--max-transient-strain", type=float, default=3.0)
-    p.add_argument("--strain", type=float, default=2.0, help="sampled strain (after steady)")
-    p.add_argument("--samples-per-strain", type=int, default=100)
+                   help="strain of each window of the steady-state test [-]")
+    p.add_argument("--max-transient-strain", type=float, default=3.0,
+                   help="strain after which sampling starts even if not steady [-]")
+    p.add_argument("--strain", type=float, default=2.0,
+                   help="strain sampled once steady [-]")
+    p.add_argument("--samples-per-strain", type=int, default=100,
+                   help="samples per unit strain")
     p.add_argument("--checkpoint-strain", type=float, default=0.25,
-                   help="strain between checkpoints")
-    p.add_argument("--threads", type=int, default=None, help="OpenMP threads (default: all)")
-    p.add_argument("--out", required=True, help="run directory (resumes if it holds a run)")
+                   help="strain between checkpoints [-]")
+    p.add_argument("--threads", type=int, default=None,
+                   help="OpenMP threads (default: all the machine has)")
+    p.add_argument("--force", action="store_true",
+                   help=f"run a shear rate above {MAX_RATE_STAR:g} (a dilute granular gas)")
+    p.add_argument("--out", required=True,
+                   help="run directory: checkpoint.h5, series.h5, summary.json, series.png "
+                        "(an existing run there is resumed)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
-    p.add_argument("--no-progress", action="store_true")
-    p.set_defaults(func=_main)
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=_main, resume_hint="The run directory holds its checkpoint: rerun the same "
+                   "command to resume ({cmd}).")
 
 
 def _main(args) -> int:
-    params = ShearParams(phi=args.phi, shear_rate_star=args.shear_rate_star, model=args.model,
-                         friction=args.friction, poisson=args.poisson,
-                         restitution=args.restitution, n=args.n,
-                         std_diameter=args.std_diameter, seed=args.seed,
-                         pre_strain=args.pre_strain, window_strain=args.window_strain,
-                         max_transient_strain=args.max_transient_strain,
-                         sample_strain=args.strain, samples_per_strain=args.samples_per_strain)
+    if not (args.shear_rate_star > 0):
+        raise InputError(f"--shear-rate-star must be > 0, got {args.shear_rate_star}")
+    if args.shear_rate_star > MAX_RATE_STAR and not args.force:
+        raise InputError(f"--shear-rate-star {args.shear_rate_star:g} is above {MAX_RATE_STAR:g}: the "
+                         "bed is then a dilute gas far outside the dense regime; pass --force to run it")
+    if args.threads is not None and args.threads < 1:
+        raise InputError(f"--threads must be >= 1, got {args.threads}")
+    kw = dict(phi=args.phi, shear_rate_star=args.shear_rate_star, model=args.model,
+              friction=args.friction, poisson=args.poisson, restitution=args.restitution,
+              n=args.n, std_diameter=args.std_diameter, seed=args.seed,
+              pre_strain=args.pre_strain, window_strain=args.window_strain,
+              max_transient_strain=args.max_transient_strain, sample_strain=args.strain,
+              samples_per_strain=args.samples_per_strain, preparation=args.preparation)
+    params = ShearParams.calibrated(**kw) if args.model == "amc_cal" else ShearParams(**kw)
     if args.threads:
         parallel.set_num_threads(args.threads)
-    s = run_shear(params, args.out, progress=not args.no_progress,
+    s = run_shear(params, args.out, progress=not (args.no_progress or args.json),
                   checkpoint_strain=args.checkpoint_strain)
+    plot = plot_series(Path(args.out), params)
     if args.json:
-        print(json.dumps(s, indent=1))
+        print(json.dumps({**s, "plot": str(plot)}, indent=1))
     else:
         for k in _KEYS:
-            if k in s:
-                print(f"{k:10s} = {s[k]:.6g} +- {s[k + '_err']:.2g}")
-        print(f"steady     = {s['steady']}   (run dir {args.out})", file=sys.stdout)
+            if s.get(k) is not None:
+                print(f"{k:10s} = {s[k]:.6g} +- {s.get(k + '_err') or float('nan'):.2g}")
+        print(f"steady     = {s['steady']}   (run dir {args.out}, time series {plot})")
+        if s.get("failure"):
+            f = s["failure"]
+            print(f"STOPPED at strain {f['strain']:.3g} ({f['kind']}): {f['message']}", file=sys.stderr)
+        elif not s["steady"]:
+            print(f"warning: no steady state within --max-transient-strain "
+                  f"{params.max_transient_strain:g}: the averages are over a drifting signal "
+                  "(raise it, or the pre-strain)", file=sys.stderr)
     return 0
+
+
+def plot_series(out: Path, params) -> Path:
+    """p*, tau*, Z against strain of a run directory's series.h5, phases shaded."""
+    import h5py
+
+    plt = pyplot()
+    with h5py.File(out / "series.h5", "r") as f:
+        s = {k: np.asarray(f[k]) for k in ("strain", "phase", "p", "tau", "Z", "p_k")}
+    fig, axs = plt.subplots(3, 1, figsize=(6.2, 7), sharex=True)
+    for ax, (k, lab) in zip(axs, (("p", "p* = p d / k"), ("tau", "tau* = tau d / k"), ("Z", "Z"))):
+        ax.plot(s["strain"], s[k], lw=0.8)
+        if k == "p":
+            ax.plot(s["strain"], s["p_k"], lw=0.8, label="kinetic p_k*")
+            ax.legend(fontsize=7)
+        sample = s["phase"] == 2
+        if sample.any():
+            ax.axvspan(s["strain"][sample][0], s["strain"][sample][-1], color="0.9", zorder=0)
+        ax.set_ylabel(lab)
+        ax.grid(alpha=0.3)
+    axs[-1].set_xlabel("strain (shaded: sampled, steady window)")
+    axs[0].set_title(f"{params.model}, phi={params.phi:g}, rate*={params.shear_rate_star:g}, "
+                     f"mu={params.friction:g}, nu={params.poisson:g}, N={params.n}", fontsize=9)
+    return save_figure(fig, out / "series.png", 120)

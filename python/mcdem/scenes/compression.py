@@ -13,7 +13,6 @@ reference curves compare point by point):
 
 from __future__ import annotations
 
-import csv
 import json
 import math
 import time
@@ -24,7 +23,7 @@ import numpy as np
 
 from ..engine import Box, ContactModel, Material, Simulation
 from ..errors import InputError, SimulationError
-from ..io.files import atomic_write_text
+from ..io.files import atomic_write_text, to_jsonable, write_csv
 
 __all__ = ["CompressionScene", "CompressionCurve", "compression_scene", "uniaxial_compression"]
 
@@ -90,27 +89,31 @@ class CompressionCurve:
     time: np.ndarray           # [s]
     info: dict = field(default_factory=dict)
 
-    _COLUMNS = ("phi", "stress", "stress_bottom", "pressure", "height", "coordination",
-                "max_overlap", "max_correction", "time")
+    #: the curve's columns and their units
+    COLUMNS = (("phi", "-"), ("stress", "Pa"), ("stress_bottom", "Pa"), ("pressure", "Pa"),
+               ("height", "m"), ("coordination", "-"), ("max_overlap", "-"),
+               ("max_correction", "-"), ("time", "s"))
 
     def to_csv(self, path: str | Path) -> None:
-        with open(path, "w", newline="") as fh:
-            w = csv.writer(fh)
-            w.writerow([f"# mcdem compression, model={self.model}, " + json.dumps(self.info)])
-            w.writerow(self._COLUMNS)
-            for k in range(len(self.phi)):
-                w.writerow([f"{getattr(self, c)[k]:.10g}" for c in self._COLUMNS])
+        """The curve as CSV (:func:`mcdem.io.write_csv`: names, a ``#`` units line, the run's
+        info as a ``#`` JSON line, rows)."""
+        write_csv(path, self.COLUMNS, zip(*[getattr(self, c) for c, _ in self.COLUMNS]),
+                  [f"mcdem compression, model={self.model}",
+                   "info: " + json.dumps(to_jsonable(self.info))])
 
     def to_hdf5(self, path: str | Path, group: str | None = None) -> None:
+        """The curve as the datasets of ``group`` (default: the model name), each with a
+        ``units`` attribute; the run's info as the JSON attribute ``info``."""
         import h5py
 
         with h5py.File(path, "a") as f:
             g = f.require_group(group or self.model)
-            for c in self._COLUMNS:
+            for c, unit in self.COLUMNS:
                 if c in g:
                     del g[c]
                 g[c] = getattr(self, c)
-            g.attrs["info"] = json.dumps(self.info)
+                g[c].attrs["units"] = unit
+            g.attrs["info"] = json.dumps(to_jsonable(self.info))
 
     def at_phi(self, phi_grid) -> np.ndarray:
         """Piston stress interpolated on a phi grid (NaN outside the sampled range)."""
@@ -270,12 +273,12 @@ def uniaxial_compression(scene: CompressionScene, end_phi: float | None = None,
             bar.set_postfix(phi=f"{rows[-1]['phi']:.4f}", stress=f"{rows[-1]['stress']:.3g} Pa")
         if checkpoint is not None:
             sim.save(checkpoint)
-            atomic_write_text(progress_file, json.dumps(
+            atomic_write_text(progress_file, json.dumps(to_jsonable(
                 {"plan": plan, "done": done, "rows": rows, "step0": step0, "sim_step": sim.step,
-                 "wall_time_s": wall_before + time.perf_counter() - t0}))
+                 "wall_time_s": wall_before + time.perf_counter() - t0})))
     if bar is not None:
         bar.close()
-    cols = {c: np.array([r[c] for r in rows]) for c in rows[0]}
+    cols = {c: np.array([np.nan if r[c] is None else r[c] for r in rows], float) for c in rows[0]}
     info = {"n": sim.state.n, "dt": sim.dt, "speed": speed, "steps": int(sim.step - step0),
             "hold_steps": int(hold_steps), "wall_time_s": wall_before + time.perf_counter() - t0,
             "complete": done >= total_steps}
