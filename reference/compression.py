@@ -29,7 +29,7 @@ Modes (each platen moves ``d`` towards the centre):
   (~2.5e5 dofs) exceeds the memory of SuperLU on the dev machine.
 
 Unilateral frictionless contact, node-to-rigid-plane on every P2 surface node (vertex
-and edge midpoint), with the gap measured from the exact sphere surface
+and edge midpoint), with the gap measured from the exact sphere surface::
 
     g = (1 - d) - sqrt(1 - |x_t|^2) - u_n >= 0,    lambda >= 0,    g lambda = 0,
 

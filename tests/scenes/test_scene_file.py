@@ -143,3 +143,58 @@ def test_cli_run(tmp_path, collision, capsys):
     out = capsys.readouterr().out
     assert '"scene": "scene"' in out
     assert (tmp_path / "o" / "t.pvd").is_file() and len(list((tmp_path / "o" / "t").glob("*.vtu"))) == 3
+
+
+@pytest.mark.parametrize("dump", ["t.lammpstrj", "t.pvd"])
+def test_interrupted_run_resumes_bitwise(tmp_path, collision, monkeypatch, dump):
+    """Ctrl-C after the checkpoint at step 200 (and after a frame at 300 that the checkpoint
+    does not cover): rerunning continues from step 200, and observables, trajectory and the
+    final state equal those of an uninterrupted run byte for byte."""
+    from mcdem.io import TrajectoryWriter
+
+    kw = dict(dump=dump, dump_every=100, checkpoint_every=200, observables_every=50)
+    ref = run_scene(collision, out=tmp_path / "ref", **kw)
+    assert ref["resumed_from"] is None
+    write = TrajectoryWriter.write
+
+    def interrupt(self, sim):
+        write(self, sim)
+        if sim.step == 300:
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(TrajectoryWriter, "write", interrupt)
+    with pytest.raises(KeyboardInterrupt):
+        run_scene(collision, out=tmp_path / "cut", **kw)
+    monkeypatch.setattr(TrajectoryWriter, "write", write)
+    res = run_scene(collision, out=tmp_path / "cut", **kw)
+    assert res["resumed_from"] == 200
+    a, b = tmp_path / "ref", tmp_path / "cut"
+    assert (a / "observables.csv").read_bytes() == (b / "observables.csv").read_bytes()
+    if dump.endswith(".pvd"):
+        names = sorted(p.name for p in (a / "t").glob("*.vtu"))
+        assert names == sorted(p.name for p in (b / "t").glob("*.vtu")) and len(names) == 5
+        assert all((a / "t" / n).read_bytes() == (b / "t" / n).read_bytes() for n in names)
+    else:
+        assert (a / dump).read_bytes() == (b / dump).read_bytes()
+    sa = mcdem.Simulation.load(a / "checkpoint.h5")
+    sb = mcdem.Simulation.load(b / "checkpoint.h5")
+    assert sa.step == sb.step == 400
+    for k, v in sa.state.snapshot().items():
+        assert np.array_equal(v, sb.state.snapshot()[k]), k
+    assert np.array_equal(sa.contacts()["force"], sb.contacts()["force"])
+
+
+def test_resume_extends_and_refuses_another_scene(tmp_path, collision):
+    out = tmp_path / "o"
+    run_scene(collision, out=out, steps=200)
+    res = run_scene(collision, out=out, steps=400)              # extend a finished run
+    assert res["resumed_from"] == 200 and res["final"]["step"] == 400
+    data = np.genfromtxt(out / "observables.csv", delimiter=",", comments="#", names=True)
+    assert list(data["step"]) == [0, 100, 200, 300, 400]
+    with pytest.raises(mcdem.InputError, match="already at step 400"):
+        run_scene(collision, out=out, steps=300)
+    other = collision.read_text().replace("friction = 0.3", "friction = 0.5")
+    other_path = _write(tmp_path, other, "other.toml")
+    with pytest.raises(mcdem.InputError, match="another scene"):
+        run_scene(other_path, out=out)
+    assert run_scene(other_path, out=out, force=True)["resumed_from"] is None

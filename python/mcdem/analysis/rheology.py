@@ -15,7 +15,7 @@ mu' = mu / (1 + mu) and dnu = nu - 0.4:
 which is continuous at phi_C (p_QS -> 0, p_I -> infinity). The 13 coefficients are fitted
 per model to ln p* with weights from the runs' relative errors (:func:`fit_surface`); the
 covariance is (J^T W J)^-1 scaled by the reduced chi^2 when that exceeds 1, and the quality is
-the RMS relative error |p_fit / p - 1| over the fitted runs and over held-out runs.
+the RMS relative error ``|p_fit / p - 1|`` over the fitted runs and over held-out runs.
 """
 
 from __future__ import annotations

@@ -195,7 +195,7 @@ class MultiContact:
             on the signed sum, per particle side, falling back to the pairwise law.
         contact_points: ``"lens"`` (deformed surface: lens middle, wall plane; default) or
             ``"surface"`` (undeformed sphere surface), or :class:`MCContactPoints`.
-        tolerance: implicit mode: max |dF| / max F at convergence [-].
+        tolerance: implicit mode: ``max |dF| / max F`` at convergence [-].
         max_iterations: implicit mode: Jacobi iterations per step before a
             :class:`~mcdem.SimulationError` is raised.
         relaxation: implicit mode: under-relaxation factor in (0, 1].

@@ -85,6 +85,48 @@ class TrajectoryWriter:
     def close(self) -> None:
         """Nothing stays open between frames; kept for the context-manager protocol."""
 
+    # ---- resuming -------------------------------------------------------------------------
+    def resume_state(self) -> dict:
+        """What :meth:`resume` needs to continue this file after a restart from a checkpoint
+        taken now (JSON-able): the frame count and the file length (LAMMPS) or the frame
+        index (ParaView)."""
+        st = {"format": self.format, "frames": self.frames}
+        if self.format == "lammps":
+            st["bytes"] = self.path.stat().st_size if self.frames else 0
+        else:
+            st["pvd"] = [list(f) for f in self._pvd]
+        return st
+
+    def resume(self, state: dict) -> None:
+        """Continue a trajectory from :meth:`resume_state`: frames written after that state
+        (by a run that was then interrupted) are removed, so the resumed file holds every
+        frame exactly once."""
+        if state.get("format") != self.format:
+            raise InputError(f"TrajectoryWriter.resume: {self.path} was a {state.get('format')!r} "
+                             f"trajectory, not {self.format!r}")
+        frames = int(state["frames"])
+        if self.format == "lammps":
+            size = int(state["bytes"])
+            if frames and (not self.path.is_file() or self.path.stat().st_size < size):
+                raise InputError(f"TrajectoryWriter.resume: {self.path} is missing or shorter "
+                                 f"than its {frames} checkpointed frames")
+            if self.path.is_file():
+                with open(self.path, "r+b") as f:
+                    f.truncate(size)
+        else:
+            self._pvd = [(float(t), str(f)) for t, f in state["pvd"]]
+            folder = self._frame_dir()
+            keep = {Path(f).name for _, f in self._pvd}
+            missing = [f for f in keep if not (folder / f).is_file()]
+            if missing:
+                raise InputError(f"TrajectoryWriter.resume: frame {folder / missing[0]} is missing")
+            for old in folder.glob(f"{folder.name}_*.vtu"):
+                if old.name not in keep:
+                    old.unlink()
+            if self._pvd:
+                self._write_index()
+        self.frames = frames
+
     # ---- frames ---------------------------------------------------------------------------
     def write(self, sim) -> None:
         """Append the current state of ``sim`` as one frame."""
@@ -142,6 +184,9 @@ class TrajectoryWriter:
         name = f"{folder.name}_{self.frames:06d}.vtu"
         meshio.write(folder / name, mesh, file_format="vtu")
         self._pvd.append((float(sim.time), f"{folder.name}/{name}"))
+        self._write_index()
+
+    def _write_index(self) -> None:
         root = ET.Element("VTKFile", type="Collection", version="0.1", byte_order="LittleEndian")
         coll = ET.SubElement(root, "Collection")
         for t, f in self._pvd:

@@ -6,7 +6,8 @@ built by :func:`compression_scene`. The time step of these scenes comes from
 :func:`mcdem.engine.timestep.hertz_dt`.
 
 Stress measure and solid fraction (shared with ``mcdem.reference``, so that DEM and
-reference curves compare point by point):
+reference curves compare point by point)::
+
     phi   = sum_i (4/3) pi r_i^3 / (L_x L_y h),   h = z_piston - z_bottom
     sigma = F_z(piston) / (L_x L_y)   [Pa], compression positive
 """

@@ -53,6 +53,8 @@ The format (every key is optional unless marked; units SI)::
     dump = "traj.lammpstrj"          # or traj.pvd; relative to directory; default none
     dump_every = 1000                # steps
     observables_every = 100          # steps; observables.csv + observables.png
+    checkpoint_every = 1000          # steps; default steps/10: checkpoint.h5 + run_state.json,
+                                     # from which the same command resumes (run_scene)
 
 Generated particles: in a box periodic on all axes, :func:`~mcdem.scenes.packing.periodic_packing`
 makes a cube whose side follows from n, phi and the diameter (``box.upper`` must not be set);
@@ -67,6 +69,8 @@ naming the key (``box.upper``, ``walls[2].normal``) or, for a TOML syntax error,
 
 from __future__ import annotations
 
+import hashlib
+import json
 import math
 import tomllib
 from dataclasses import dataclass, field
@@ -77,12 +81,12 @@ import numpy as np
 from .._plot import pyplot, save_figure
 from ..engine import Box, ContactModel, Hertz, Hooke, Material, MultiContact, Simulation
 from ..errors import InputError
-from ..io.files import write_csv
+from ..io.files import stable_hash, write_csv, write_json
 from ..io.lammps import read_lammps_data
 from ..io.trajectory import TrajectoryWriter
 from .packing import box_packing, periodic_packing
 
-__all__ = ["Scene", "load_scene", "build_simulation", "run_scene", "SCENE_TABLES",
+__all__ = ["Scene", "load_scene", "build_simulation", "run_scene", "scene_digest", "SCENE_TABLES",
            "OBSERVABLE_COLUMNS", "resolve_scene_path"]
 
 #: the tables of a scene file and their keys (the contract of the format)
@@ -94,7 +98,7 @@ SCENE_TABLES = {
     "particles": {"file", "generate"},
     "walls": {"point", "normal", "velocity", "face"},
     "run": {"steps", "dt", "gravity"},
-    "output": {"directory", "dump", "dump_every", "observables_every"},
+    "output": {"directory", "dump", "dump_every", "observables_every", "checkpoint_every"},
 }
 _GENERATE = {"n", "phi", "diameter", "std_diameter", "seed"}
 _FACES = {"x-": (0, False), "x+": (0, True), "y-": (1, False), "y+": (1, True),
@@ -236,7 +240,7 @@ def _check(d: dict, p: Path) -> Scene:
         raise _err("run.dt", f"must be > 0, got {run['dt']!r}")
     gravity = _vec(run, "gravity", "run", default=(0.0, 0.0, 0.0))
     out = dict(d.get("output", {}))
-    for key in ("dump_every", "observables_every"):
+    for key in ("dump_every", "observables_every", "checkpoint_every"):
         if key in out:
             _number(out, key, "output", integer=True, minimum=1)
     if "dump" in out and not isinstance(out["dump"], str):
@@ -386,33 +390,93 @@ def _observables_row(sim) -> dict:
             "total_energy": o["total_energy"], "max_overlap_ratio": o["max_overlap_ratio"]}
 
 
+#: files of a scene run that :func:`run_scene` resumes from
+CHECKPOINT_FILE = "checkpoint.h5"
+RUN_STATE_FILE = "run_state.json"
+
+
+def scene_digest(scene: Scene) -> str:
+    """Identity of a scene's physics for resuming: every table but ``[output]`` and
+    ``run.steps`` (a resumed run may be extended or write other outputs)."""
+    d = {k: v for k, v in scene.data.items() if k != "output"}
+    d["run"] = {k: v for k, v in d["run"].items() if k != "steps"}
+    if "file" in d["particles"]:        # the data file's content, not its name
+        d["particles"] = {"file_sha": hashlib.sha256(
+            (scene.path.parent / d["particles"]["file"]).read_bytes()).hexdigest()}
+    return stable_hash(d)
+
+
 def run_scene(scene: Scene | str | Path, out: str | Path | None = None, progress: bool = False,
               dump: str | None = None, dump_every: int | None = None, steps: int | None = None,
-              observables_every: int | None = None) -> dict:
+              observables_every: int | None = None, checkpoint_every: int | None = None,
+              force: bool = False) -> dict:
     """Build and run a scene; writes ``observables.csv`` (+ ``observables.png``; every
     ``observables_every`` steps and at the end) and the trajectory the ``[output]`` table (or
     ``dump``, ``dump_every``) asks for into the output directory. The keyword arguments
-    override the scene's values. Returns a summary dict (final observables, files)."""
+    override the scene's values. Returns a summary dict (final observables, files,
+    ``resumed_from``).
+
+    Resuming: every ``checkpoint_every`` steps (``[output] checkpoint_every``, default a
+    tenth of the run) and at the end the directory gets ``checkpoint.h5`` (the simulation,
+    contact history included) and ``run_state.json`` (the observables so far and the
+    trajectory's length). Running the same scene into the same directory again continues
+    from there, bit-identically to an uninterrupted run, and frames an interrupted run wrote
+    after its last checkpoint are dropped; a larger ``steps`` extends a finished run.
+    ``force=True`` starts afresh; a directory holding a run of a different scene (other
+    physics, see :func:`scene_digest`) is an :class:`~mcdem.InputError` unless forced."""
     sc = scene if isinstance(scene, Scene) else load_scene(scene)
     o = sc.output
     d = Path(out or o.get("directory") or Path("out") / sc.name)
     d.mkdir(parents=True, exist_ok=True)
-    sim = build_simulation(sc)
     n = sc.steps if steps is None else int(steps)
+    if n < 0:
+        raise InputError(f"steps must be >= 0, got {n}")
     every = int(observables_every or o.get("observables_every", max(1, n // 100) if n else 1))
-    rows = [_observables_row(sim)]
+    ck_every = int(checkpoint_every or o.get("checkpoint_every", max(1, n // 10) if n else 1))
     dump = dump or o.get("dump")
-    writer = None
-    if dump:
-        writer = TrajectoryWriter(d / dump)
-        dump_every = int(dump_every or o.get("dump_every", max(1, n // 20) if n else 1))
-        writer.write(sim)
+    dump_every = int(dump_every or o.get("dump_every", max(1, n // 20) if n else 1)) if dump else None
+    digest = scene_digest(sc)
+    ck, state_path = d / CHECKPOINT_FILE, d / RUN_STATE_FILE
+    writer = TrajectoryWriter(d / dump) if dump else None
+    prev = None if force else _previous_run(state_path, ck, digest, sc)
+    if prev is not None:
+        sim = Simulation.load(ck)
+        if sim.step != prev["step"]:
+            raise InputError(f"{d}: {CHECKPOINT_FILE} is at step {sim.step} but {RUN_STATE_FILE} "
+                             f"at step {prev['step']} (a save was interrupted); rerun with --force")
+        if sim.step > n:
+            raise InputError(f"{d}: the run there is already at step {sim.step} > steps = {n}; "
+                             f"give more steps or --force to start afresh")
+        rows = prev["rows"]
+        if writer is not None:
+            tr = prev.get("trajectory")
+            if tr is None or tr.get("file") != writer.path.name:
+                raise InputError(f"{d}: the run there wrote no trajectory {writer.path.name}; "
+                                 f"rerun with its outputs or with --force")
+            writer.resume(tr)
+    else:
+        for f in (ck, state_path):
+            f.unlink(missing_ok=True)
+        sim = build_simulation(sc)
+        rows = [_observables_row(sim)]
+        if writer is not None:
+            writer.write(sim)
+    start = sim.step
     hooks = {}
     if writer is not None:
         hooks[dump_every] = [writer]
     hooks.setdefault(every, []).append(lambda s: rows.append(_observables_row(s)))
-    # one hook at the finest cadence dispatching to each at its own multiple
-    base = math.gcd(*hooks) if len(hooks) > 1 else next(iter(hooks))
+
+    def save(s):
+        s.save(ck)
+        write_json(state_path, {"scene": sc.name, "scene_digest": digest, "step": s.step,
+                                "rows": rows, "trajectory": None if writer is None else
+                                dict(writer.resume_state(), file=writer.path.name)})
+
+    hooks.setdefault(ck_every, []).append(save)
+    # one hook at the finest cadence dispatching to each at its own multiple (the step
+    # counter is absolute, so a resumed run keeps the cadence of the first)
+    base = math.gcd(*hooks)
 
     def dispatch(s):
         for k, fs in hooks.items():
@@ -420,16 +484,33 @@ def run_scene(scene: Scene | str | Path, out: str | Path | None = None, progress
                 for f in fs:
                     f(s)
 
-    sim.run(n, progress=progress, every=base, callback=dispatch)
+    sim.run(n - start, progress=progress, every=base, callback=dispatch)
     if rows[-1]["step"] != sim.step:      # the final state is always the last row
         rows.append(_observables_row(sim))
+    save(sim)                             # the end state, its final row included
     csv_path = d / "observables.csv"
     write_csv(csv_path, OBSERVABLE_COLUMNS, rows,
               [f"mcdem run {sc.path.name}: scene {sc.name}, N = {sim.state.n}, dt = {sim.dt:.6g} s"])
     png = _plot(rows, d / "observables.png", sc.name, sim.state.n)
     files = [str(csv_path), str(png)] + ([str(writer.path)] if writer is not None else [])
     return {"scene": sc.name, "n": sim.state.n, "steps": n, "dt": sim.dt, "final": rows[-1],
-            "files": files}
+            "files": files, "resumed_from": start if prev is not None else None}
+
+
+def _previous_run(state_path: Path, ck: Path, digest: str, sc: Scene) -> dict | None:
+    """The run_state.json of a run of this scene in the directory, or None if there is none."""
+    if not state_path.is_file():
+        return None
+    try:
+        prev = json.loads(state_path.read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise InputError(f"{state_path}: unreadable ({exc}); rerun with --force") from None
+    if prev.get("scene_digest") != digest:
+        raise InputError(f"{state_path.parent} holds a run of another scene "
+                         f"({prev.get('scene')!r}, other physics); use another --out or --force")
+    if not ck.is_file():
+        raise InputError(f"{state_path.parent}: {CHECKPOINT_FILE} is missing; rerun with --force")
+    return prev
 
 
 def _plot(rows, path: Path, name: str, n: int) -> Path:

@@ -18,7 +18,7 @@ Every reported quantity is then already dimensionless, but the conversion is wri
 * p* = p d / k, p_k* = p_k d / k, tau* = tau d / k      (stresses)
 * gamma_dot* = gamma_dot sqrt(rho d^3 / k)               (shear rate)
 * I = gamma_dot d / sqrt(p / rho)                        (inertial number)
-* T* = T / (gamma_dot d)^2,  T = sum m |v'|^2 / (3 sum m)  (granular temperature)
+* T* = T / (gamma_dot d)^2,  T = sum m ``|v'|^2`` / (3 sum m)  (granular temperature)
 
 Flow and sign conventions
 -------------------------
@@ -36,7 +36,7 @@ Protocol
 3. Pre-shear: ``pre_strain`` of strain (observables are recorded but not averaged).
 4. Steady-state detection on the pressure series, in windows of ``window_strain``: the run
    is steady when the means of the last two windows agree within two combined standard
-   errors, |m_1 - m_2| <= 2 sqrt(e_1^2 + e_2^2) (errors by blocking, below) *and* within
+   errors, ``|m_1 - m_2| <= 2 sqrt(e_1^2 + e_2^2)`` (errors by blocking, below) *and* within
    ``steady_rtol`` relative (a guard against noisy windows with huge error bars). If not
    steady after ``max_transient_strain``, sampling starts anyway and the result is flagged
    ``steady = False``.
