@@ -14,7 +14,8 @@ Standard library only. Writes a LAMMPS input, runs the wheel's ``lmp`` executabl
 ``lammps_paths`` helper of ``lammps_granular.py``: the mpich wheel's ``libmpi.so.12`` goes on
 ``LD_LIBRARY_PATH``) and writes the thermo series as JSON: ``strain``, ``p``, ``pxx`` ..
 ``pyz`` (compute pressure with the peculiar-velocity temperature ``temp/deform``), ``Z``
-(``compute contact/atom`` summed / N).
+(``compute contact/atom`` summed / N), with ``lammps_version`` (from the log's banner) and
+``input`` (the LAMMPS input script, data file by name).
 
 Set-up: ``atom_style sphere``, the box made triclinic after ``read_data``, ``velocity ramp``
 on the linear profile v_x = G (y - y_lo), ``fix deform 1 xy erate G remap v`` (flow x,
@@ -132,6 +133,9 @@ def main(argv=None) -> int:
     s["strain"] = [st * a.dt * a.shear_rate for st in s["step"]]
     s["Z"] = [z / n for z in s["zsum"]]
     s["n"] = n
+    v = re.search(r"LAMMPS \((.+?)\)", text)
+    s["lammps_version"] = v.group(1) if v else "unknown"
+    s["input"] = script.replace(str(Path(a.data).resolve()), Path(a.data).name)
     Path(a.out).write_text(json.dumps(s))
     return 0
 
