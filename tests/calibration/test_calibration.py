@@ -169,3 +169,44 @@ def test_compress_calibrated_uses_the_stored_fit(tmp_path, capsys):
         assert main(common + extra + ["--out", str(tmp_path / str(len(curves)))]) in (0, None)
         curves.append(json.loads(capsys.readouterr().out)["results"][0]["stress"])
     assert curves[0] == curves[1] and curves[0][-1] > 0
+
+
+def test_calibration_survives_the_loss_of_every_worker(tmp_path, tiny, tiny_kw):
+    """Workers die on real clusters (pre-emption, OOM, a paused node past the heartbeat
+    timeout). Kill every worker process while the tiny calibration runs on a local cluster:
+    the nannies restart them, lost results are recomputed from their lineage, and the result
+    equals the inline one."""
+    import os
+    import signal
+    import threading
+    import time
+
+    distributed = pytest.importorskip("distributed")
+    from mcdem.workflows.calibration import CalibrationSpec
+
+    spec = CalibrationSpec.quick(**tiny_kw)
+    out = tmp_path / "c"
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=":0", silence_logs=50,
+                                  env={"OMP_NUM_THREADS": "1"}) as cluster, \
+            distributed.Client(cluster) as client:
+        killed = []
+
+        def killer():
+            deadline = time.time() + 120
+            while time.time() < deadline and not list((out / "cache" / "dem").glob("*.json")):
+                time.sleep(0.05)
+            pids = client.run(os.getpid)
+            for pid in pids.values():
+                os.kill(pid, signal.SIGKILL)
+            killed.extend(pids.values())
+
+        t = threading.Thread(target=killer)
+        t.start()
+        res = calibrate.run_calibration(spec, out, scheduler=cluster.scheduler_address,
+                                        progress=False, plots=False)
+        t.join()
+    assert len(killed) == 2
+    ref = tiny[2]
+    for a, b in zip(res["per_nu"], ref["per_nu"]):
+        assert a["nrmse"] == pytest.approx(b["nrmse"], rel=1e-12)

@@ -41,10 +41,14 @@ class Evaluator:
         return self.cache_dir / params["kind"] / f"{stable_hash(params)}.json"
 
     def _packing_arg(self, sha: str):
+        # A task, not client.scatter: scattered data dies with the workers holding it (the
+        # scheduler then cancels every task that needs it and the calibration aborts),
+        # whereas a task's result is recomputed from its lineage when a worker is lost.
         if self.client is None:
             return self._pk_payload[sha]
         if sha not in self._pk_futures:
-            self._pk_futures[sha] = self.client.scatter([self._pk_payload[sha]], broadcast=True)[0]
+            self._pk_futures[sha] = self.client.submit(_packing_payload, self._pk_payload[sha],
+                                                       key=f"packing-{sha}")
         return self._pk_futures[sha]
 
     def lookup(self, params: dict):
@@ -95,6 +99,10 @@ class Evaluator:
         if self.bar is not None:
             fut.add_done_callback(lambda _f: self.bar.update(1))
         return fut
+
+
+def _packing_payload(payload: dict) -> dict:
+    return payload
 
 
 class _Done:
