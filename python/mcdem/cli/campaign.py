@@ -2,6 +2,7 @@
 
 Examples::
 
+    mcdem campaign shear paper --dir runs/shear_paper            # the paper's study, N = 2,000
     mcdem campaign shear default --dir runs/shear_default        # packaged reduced-N spec
     mcdem campaign shear my.toml --scheduler tcp://host:8786     # an existing dask cluster
     mcdem campaign shear full --jobqueue slurm                   # dask-jobqueue on Slurm
@@ -19,6 +20,7 @@ from pathlib import Path
 from ..engine import parallel
 from ..scenes.shear import ShearParams, build_simulation, load_packing
 from ..workflows.campaign import analyze, estimate_cost, load_spec, run_campaign
+from ..workflows.campaign.spec import packaged_specs
 from ._help import HelpFormatter
 
 
@@ -27,7 +29,7 @@ def add_parser(subparsers) -> None:
     cs = c.add_subparsers(dest="campaign_command", metavar="KIND")
     p = cs.add_parser("shear", help="the dense-shear matrix phi x rate x model x mu x nu",
                       description=__doc__, formatter_class=HelpFormatter)
-    p.add_argument("spec", help="TOML spec path, or a packaged spec: default | full | tiny")
+    p.add_argument("spec", help="TOML spec path, or a packaged spec: " + " | ".join(packaged_specs()))
     p.add_argument("--dir", default=None, help="campaign directory (default ./campaign_<name>)")
     p.add_argument("--scheduler", default=None, help="address of an existing dask scheduler")
     p.add_argument("--jobqueue", default=None, choices=["slurm"], help="dask-jobqueue cluster")

@@ -65,8 +65,16 @@ def _resolve_spec_path(path: str | Path) -> Path:
         res = resources.files("mcdem") / "data" / cand
         if res.is_file():
             return Path(str(res))
-    raise InputError(f"campaign spec {path!r} not found (a path, or 'default' / 'full' / "
-                     "'tiny' for the packaged specs)")
+    raise InputError(f"campaign spec {path!r} not found (a path, or a packaged spec: "
+                     f"{' | '.join(packaged_specs())})")
+
+
+def packaged_specs() -> list[str]:
+    """Names of the packaged campaign specs (``mcdem/data/shear_<name>.toml``)."""
+    from importlib import resources
+
+    return sorted(f.name[len("shear_"):-len(".toml")] for f in (resources.files("mcdem") / "data").iterdir()
+                  if f.name.startswith("shear_") and f.name.endswith(".toml"))
 
 
 def load_spec(path: str | Path) -> CampaignSpec:
