@@ -78,13 +78,27 @@ def test_force_monotone_and_no_locking(mode):
 @pytest.mark.parametrize("mode", ["simple", "die"])
 def test_mesh_convergence(mode):
     """Refining the graded mesh converges the force (levels 0, 1 against 2; the full study
-    against level 5 is the validate test below). The 3D hydrostatic cell's level 1 costs
-    ~100 s, so its convergence runs under validate only."""
+    against level 5 is the validate test below). The 3D hydrostatic cell: the reduced case
+    below and the full study under validate."""
     d = [0.01, 0.05, 0.1]
     f = [sphere_compression(mode, 0.5, d, refinement=L).force for L in (0, 1, 2)]
     e0 = np.abs(f[0] / f[2] - 1).max()
     e1 = np.abs(f[1] / f[2] - 1).max()
     assert e1 < 0.02 and e1 < e0
+
+
+def test_hydrostatic_mesh_convergence_reduced():
+    """The default level 0 of the 3D hydrostatic wedge against level 1 (6.5x the dofs) at one
+    displacement, d = 0.1: the force moves by less than the 0.16 % the mesh study documents
+    for nu = 0.3 (benchmarks/README_reference.md; measured 0.05 % here). Level 1 costs
+    ~100 s on 2 cores: the one expensive FEM case of the default suite (the full study with
+    more displacements and nu = 0.5 runs under validate)."""
+    f0 = sphere_compression("hydrostatic", 0.3, [0.1], refinement=0)
+    f1 = sphere_compression("hydrostatic", 0.3, [0.1], refinement=1)
+    assert f1.n_dofs > 5 * f0.n_dofs
+    assert abs(f0.force[0] / f1.force[0] - 1) < 0.0016
+    # and the converged force is well above Hertz (the other platens stiffen the contact)
+    assert f1.force[0] > 1.05 * hertz(0.1, 0.3)
 
 
 def test_die_stiffer_than_simple_and_wall_loaded():
