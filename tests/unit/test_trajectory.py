@@ -133,3 +133,47 @@ def test_ovito_reads_the_dump(tmp_path):
                                rtol=0, atol=1e-12)
     np.testing.assert_allclose(np.asarray(data.particles["Radius"]), sim.state.radii[order])
     assert tuple(data.cell.pbc) == (True, True, True)
+
+
+SHEAR = dict(phi=0.62, shear_rate_star=0.02, n=200, pre_strain=0.1, window_strain=0.05,
+             max_transient_strain=0.1, sample_strain=0.1, samples_per_strain=100)
+
+
+@pytest.mark.filterwarnings("ignore:shear run")
+def test_interrupted_shear_run_resumes_its_trajectory(tmp_path):
+    """``mcdem shear --dump``: a run interrupted after a checkpoint and resumed writes the same
+    dump, byte for byte, as an uninterrupted one (frames after the checkpoint are dropped and
+    written again, none twice)."""
+    from mcdem.scenes.shear import ShearParams, run_shear
+
+    p = ShearParams(**SHEAR)
+    ref = TrajectoryWriter(tmp_path / "ref.lammpstrj", every=10)
+    run_shear(p, tmp_path / "a", checkpoint_strain=0.05, packing_dir=tmp_path, trajectory=ref)
+
+    def stop(strain, phase, sample):
+        if strain > 0.18:
+            raise KeyboardInterrupt
+
+    cut = tmp_path / "b" / "t.lammpstrj"
+    cut.parent.mkdir()
+    with pytest.raises(KeyboardInterrupt):
+        run_shear(p, tmp_path / "b", checkpoint_strain=0.05, packing_dir=tmp_path,
+                  trajectory=TrajectoryWriter(cut, every=10), log=stop)
+    run_shear(p, tmp_path / "b", checkpoint_strain=0.05, packing_dir=tmp_path,
+              trajectory=TrajectoryWriter(cut, every=10))
+    steps = [f.step for f in read_lammps_dump(cut)]
+    assert steps == sorted(set(steps)) and steps[0] == 0 and len(steps) > 5
+    assert cut.read_bytes() == ref.path.read_bytes()
+
+
+def test_compress_cli_writes_one_dump_per_model(tmp_path):
+    from mcdem.cli import main
+
+    assert main(["compress", "--n", "200", "--end-phi", "0.6", "--samples", "3", "--model",
+                 "hertz,mc", "--out", str(tmp_path), "--dump", "t.lammpstrj", "--dump-every",
+                 "200", "--no-progress"]) == 0
+    for m in ("hertz", "mc"):
+        frames = read_lammps_dump(tmp_path / f"t_{m}.lammpstrj")
+        assert frames[0].step == 0 and all(f.step % 200 == 0 for f in frames) and len(frames) > 2
+        assert frames[0].boundary == ("ff",) * 3
+    assert main(["compress", "--n", "200", "--out", str(tmp_path), "--dump", "t.xyz"]) == 2

@@ -25,6 +25,7 @@ from ..engine.timestep import hertz_dt
 from ..errors import InputError
 from ..io.files import to_jsonable
 from ..io.lammps import read_lammps_data
+from ..io.trajectory import FORMATS, TrajectoryWriter
 from ..scenes.compression import compression_scene, uniaxial_compression
 from ..scenes.hydrogel514 import (
     BOX_XY,
@@ -81,6 +82,11 @@ def add_parser(sub) -> None:
     p.add_argument("--published-setup", action="store_true",
                    help="with --packing: the hydrogel experiment's published parameters")
     p.add_argument("--out", type=Path, default=Path("out/compress"), help="output folder")
+    p.add_argument("--dump", default=None,
+                   help="trajectory file in --out: NAME.lammpstrj | NAME.dump (OVITO) | NAME.pvd "
+                        "(ParaView); with several models one file per model, NAME_<model>.<ext>")
+    p.add_argument("--dump-every", type=int, default=None,
+                   help="steps between trajectory frames (default: ~100 frames over the run)")
     p.add_argument("--json", action="store_true", help="print a JSON summary instead of the table")
     p.add_argument("--resume", action="store_true",
                    help="continue interrupted runs from their checkpoints in --out")
@@ -142,6 +148,10 @@ def _check_args(args) -> None:
     if args.packing is None and not (0 < args.phi_start < 0.64):
         raise InputError(f"--phi-start must lie in (0, 0.64) (a loose generated packing), got "
                          f"{args.phi_start}")
+    if args.dump_every is not None and args.dump_every < 1:
+        raise InputError(f"--dump-every must be >= 1, got {args.dump_every}")
+    if args.dump is not None and Path(args.dump).suffix.lower() not in FORMATS:
+        raise InputError(f"--dump {args.dump}: unknown trajectory format (use {', '.join(FORMATS)})")
     if args.published_setup and args.packing is None:
         raise InputError("--published-setup needs --packing FILE (the measured hydrogel packing)")
 
@@ -184,12 +194,19 @@ def run(args) -> int:
         scene = compression_scene(x, r, lxy, h0, mat, model, dt, densities=rho, gravity=gravity,
                                   wall_material=wall_mat, force_dt=args.force)
         end_h = PUBLISHED["piston_end"] if pub else None
+        writer = None
+        if args.dump:
+            d = Path(args.dump)
+            name_d = d.name if len(names) == 1 else f"{d.stem}_{name}{d.suffix}"
+            h_end = end_h if end_h is not None else scene.particle_volume / (scene.area * args.end_phi)
+            every = args.dump_every or max(1, int((scene.height - h_end) / (speed * dt)) // 100)
+            writer = TrajectoryWriter(args.out / name_d, every=every)
         res = uniaxial_compression(scene, end_phi=None if pub else args.end_phi, end_height=end_h,
                                    speed=speed,
                                    samples=args.samples, hold_steps=args.hold_steps,
                                    progress=progress, model_name=name,
                                    checkpoint=ckpt,
-                                   on_failure="truncate", resume=args.resume)
+                                   on_failure="truncate", resume=args.resume, trajectory=writer)
         res.to_csv(args.out / f"compress_{name}.csv")
         res.to_hdf5(args.out / "compress.h5", group=name)
         results.append(res)
@@ -202,7 +219,8 @@ def run(args) -> int:
                          indent=1))
     else:
         print_table(results)
-        print(f"\nwrote {args.out}/compress_*.csv, compress.h5 and {plot_path}")
+        print(f"\nwrote {args.out}/compress_*.csv, compress.h5 and {plot_path}"
+              + (f" (trajectory: {args.dump})" if args.dump else ""))
     return 0
 
 

@@ -21,7 +21,8 @@ import numpy as np
 from .._plot import pyplot, save_figure
 from ..engine import parallel
 from ..errors import InputError
-from ..scenes.shear import MODELS, ShearParams, run_shear
+from ..io.trajectory import FORMATS, TrajectoryWriter
+from ..scenes.shear import MODELS, ShearParams, run_shear, shear_timestep
 from ._help import HelpFormatter
 
 _KEYS = ("p_star", "p_k_star", "tau_star", "mu_eff", "Z", "Z_nr", "T_star")
@@ -71,6 +72,11 @@ def add_parser(subparsers) -> None:
     p.add_argument("--out", required=True,
                    help="run directory: checkpoint.h5, series.h5, summary.json, series.png "
                         "(an existing run there is resumed)")
+    p.add_argument("--dump", default=None,
+                   help="trajectory file in the run directory: NAME.lammpstrj | NAME.dump (OVITO) "
+                        "| NAME.pvd (ParaView)")
+    p.add_argument("--dump-every", type=int, default=None,
+                   help="steps between trajectory frames (default: every 0.05 of strain)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_main, resume_hint="The run directory holds its checkpoint: rerun the same "
@@ -83,6 +89,10 @@ def _main(args) -> int:
     if args.shear_rate_star > MAX_RATE_STAR and not args.force:
         raise InputError(f"--shear-rate-star {args.shear_rate_star:g} is above {MAX_RATE_STAR:g}: the "
                          "bed is then a dilute gas far outside the dense regime; pass --force to run it")
+    if args.dump_every is not None and args.dump_every < 1:
+        raise InputError(f"--dump-every must be >= 1, got {args.dump_every}")
+    if args.dump is not None and Path(args.dump).suffix.lower() not in FORMATS:
+        raise InputError(f"--dump {args.dump}: unknown trajectory format (use {', '.join(FORMATS)})")
     if args.threads is not None and args.threads < 1:
         raise InputError(f"--threads must be >= 1, got {args.threads}")
     kw = dict(phi=args.phi, shear_rate_star=args.shear_rate_star, model=args.model,
@@ -94,8 +104,13 @@ def _main(args) -> int:
     params = ShearParams.calibrated(**kw) if args.model == "amc_cal" else ShearParams(**kw)
     if args.threads:
         parallel.set_num_threads(args.threads)
+    writer = None
+    if args.dump:
+        Path(args.out).mkdir(parents=True, exist_ok=True)
+        every = args.dump_every or max(1, round(0.05 / (params.shear_rate_star * shear_timestep(params))))
+        writer = TrajectoryWriter(Path(args.out) / Path(args.dump).name, every=every)
     s = run_shear(params, args.out, progress=not (args.no_progress or args.json),
-                  checkpoint_strain=args.checkpoint_strain)
+                  checkpoint_strain=args.checkpoint_strain, trajectory=writer)
     plot = plot_series(Path(args.out), params)
     if args.json:
         print(json.dumps({**s, "plot": str(plot)}, indent=1))

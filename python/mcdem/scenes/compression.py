@@ -153,7 +153,7 @@ def uniaxial_compression(scene: CompressionScene, end_phi: float | None = None,
                          checkpoint: str | Path | None = None,
                          on_failure: str = "raise", resume: bool = False,
                          max_increments: int | None = None,
-                         sample_heights=None) -> CompressionCurve:
+                         sample_heights=None, trajectory=None) -> CompressionCurve:
     """Move the piston down at ``speed`` [m/s] from its current height to ``end_height``
     (or the height of ``end_phi``), sampling ``samples`` points evenly in height. After each
     increment the piston is optionally held for ``hold_steps`` (relaxation; the sample is
@@ -175,7 +175,15 @@ def uniaxial_compression(scene: CompressionScene, end_phi: float | None = None,
     are then not used). Each increment runs ``ceil(dh / (speed dt))`` steps at the speed
     that lands exactly on its height (the quasi-static protocol of the calibration: sample
     at the reference solver's load steps, after a ``hold_steps`` relaxation each).
+
+    ``trajectory``: a :class:`mcdem.io.TrajectoryWriter` with ``every`` set: the first state
+    and a frame every ``every`` steps (the run hook); on resume its file continues from the
+    checkpoint (frames the interrupted run wrote after it are dropped).
     """
+    if trajectory is not None and getattr(trajectory, "every", None) is None:
+        raise InputError("uniaxial_compression: the trajectory writer needs every=K (steps "
+                         "between frames)")
+    hook = {} if trajectory is None else {"every": trajectory.every, "callback": trajectory}
     if on_failure not in ("raise", "truncate"):
         raise InputError(f"on_failure must be 'raise' or 'truncate', got {on_failure!r}")
     sim = scene.sim
@@ -226,10 +234,17 @@ def uniaxial_compression(scene: CompressionScene, end_phi: float | None = None,
                              f"{saved['sim_step']}) are out of step; rerun without resume")
         scene.sim = sim
         rows, done, step0, wall_before = saved["rows"], saved["done"], saved["step0"], saved["wall_time_s"]
+        if trajectory is not None:
+            if saved.get("trajectory") is None:
+                raise InputError(f"resume: {checkpoint} was written by a run without a "
+                                 "trajectory; resume without one or start afresh")
+            trajectory.resume(saved["trajectory"])
     else:
         step0 = sim.step
+        if trajectory is not None:
+            trajectory.write(sim)
         if settle_steps:
-            sim.run(int(settle_steps))
+            sim.run(int(settle_steps), **hook)
         rows = [_sample(scene)]
         done = 0
     bar = None
@@ -255,7 +270,7 @@ def uniaxial_compression(scene: CompressionScene, end_phi: float | None = None,
         v = (scene.height - h_target) / (k * sim.dt)
         sim.set_wall_velocity(scene.piston, (0.0, 0.0, -v))
         try:
-            sim.run(k)
+            sim.run(k, **hook)
         except SimulationError as exc:
             if on_failure == "raise":
                 raise
@@ -267,7 +282,7 @@ def uniaxial_compression(scene: CompressionScene, end_phi: float | None = None,
         p = sim.wall_point(scene.piston)
         sim.set_wall_point(scene.piston, (p[0], p[1], z_bottom + h_target))
         if hold_steps:
-            sim.run(int(hold_steps))
+            sim.run(int(hold_steps), **hook)
         rows.append(_sample(scene))
         if bar is not None:
             bar.update(k + hold_steps)
@@ -276,7 +291,8 @@ def uniaxial_compression(scene: CompressionScene, end_phi: float | None = None,
             sim.save(checkpoint)
             atomic_write_text(progress_file, json.dumps(to_jsonable(
                 {"plan": plan, "done": done, "rows": rows, "step0": step0, "sim_step": sim.step,
-                 "wall_time_s": wall_before + time.perf_counter() - t0})))
+                 "wall_time_s": wall_before + time.perf_counter() - t0,
+                 "trajectory": None if trajectory is None else trajectory.resume_state()})))
     if bar is not None:
         bar.close()
     cols = {c: np.array([np.nan if r[c] is None else r[c] for r in rows], float) for c in rows[0]}

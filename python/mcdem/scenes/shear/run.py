@@ -41,6 +41,7 @@ class _Progress:
     steady: bool = False
     windows: list = field(default_factory=list)
     wall_time: float = 0.0
+    trajectory: dict | None = None   # TrajectoryWriter.resume_state() at the checkpoint
 
     @classmethod
     def from_json(cls, d: dict) -> "_Progress":
@@ -50,14 +51,20 @@ class _Progress:
 
 def run_shear(params: ShearParams, out_dir: str | Path | None = None, progress: bool = False,
               checkpoint_strain: float = 0.25, packing_dir: str | Path | None = None,
-              log=None) -> dict:
+              log=None, trajectory=None) -> dict:
     """Run (or resume) one shear run and return its summary dict.
 
     With ``out_dir``: ``checkpoint.h5`` (:meth:`Simulation.save`), ``series.h5`` (the time
     series, consistent with the checkpoint), ``progress.json`` and, at the end,
     ``summary.json`` are written there; a second call with the same directory resumes from
     the checkpoint (or returns the summary of a finished run). Parameters must match.
+
+    ``trajectory``: a :class:`mcdem.io.TrajectoryWriter` with ``every`` set; it gets the first
+    state and then a frame every ``every`` steps (the run hook). On resume its file continues
+    from the checkpoint (frames written after it by the interrupted run are dropped).
     """
+    if trajectory is not None and getattr(trajectory, "every", None) is None:
+        raise InputError("run_shear: the trajectory writer needs every=K (steps between frames)")
     t_start = time.perf_counter()
     out = Path(out_dir) if out_dir is not None else None
     if out is not None:
@@ -93,6 +100,11 @@ def run_shear(params: ShearParams, out_dir: str | Path | None = None, progress: 
                              f"({type(exc).__name__}: {exc}); remove the directory to restart "
                              "the run") from None
         resumed = True
+        if trajectory is not None:
+            if prog.trajectory is None:
+                raise InputError(f"{out}: the interrupted run wrote no trajectory; resume it "
+                                 "without one, or remove the directory")
+            trajectory.resume(prog.trajectory)
     else:
         t0 = time.perf_counter()
         x, r, length = load_packing(params, Path(packing_dir) if packing_dir else out,
@@ -100,7 +112,10 @@ def run_shear(params: ShearParams, out_dir: str | Path | None = None, progress: 
         t_pack = time.perf_counter() - t0
         sim = build_simulation(params, x, r, length)
         sim.evaluate_forces()
+        if trajectory is not None:
+            trajectory.write(sim)
     wall_before = prog.wall_time
+    hook = {} if trajectory is None else {"every": trajectory.every, "callback": trajectory}
     dt = sim.dt
     steps_per_sample = max(1, round(1.0 / (params.samples_per_strain * g * dt)))
     ckpt_every = max(1, round(checkpoint_strain * params.samples_per_strain))
@@ -114,6 +129,8 @@ def run_shear(params: ShearParams, out_dir: str | Path | None = None, progress: 
         if out is None:
             return
         prog.wall_time = wall_before + (time.perf_counter() - t_start)
+        if trajectory is not None:
+            prog.trajectory = trajectory.resume_state()
         write_series(out / "series.h5", series, {"key": params.key(),
                                                   "params": json.dumps(params.to_dict())})
         sim.save(ckpt)
@@ -138,7 +155,7 @@ def run_shear(params: ShearParams, out_dir: str | Path | None = None, progress: 
         while prog.phase != "done":
             t0 = time.perf_counter()
             try:
-                sim.run(steps_per_sample)
+                sim.run(steps_per_sample, **hook)
             except SimulationError as exc:   # e.g. a standard-MC runaway: a result, recorded
                 failure = {"kind": exc.kind, "message": str(exc), "step": int(exc.step),
                            "strain": float(exc.step * dt * g), "phase": prog.phase,
