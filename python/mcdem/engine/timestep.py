@@ -6,6 +6,9 @@ the package's time-step rules).
 * :func:`contact_half_period` — t_c = pi sqrt(m*/S) of a linearised contact of stiffness S.
 * :func:`hertz_dt` — dt resolving a Hertz contact at a given overlap with a number of
   steps per oscillation period (the compression scene and the calibration).
+* :func:`contact_time` — the t_c of dt/t_c in the speed/accuracy atlas and its stability
+  map (``mcdem tradeoff``): the half period of a Hertz contact of two equal spheres at
+  1 % overlap.
 
 The shear scene builds its rule (:func:`mcdem.scenes.shear.shear_timestep`) on
 :func:`contact_half_period`; :meth:`mcdem.Simulation.stable_dt` is the set-up check.
@@ -19,7 +22,7 @@ import numpy as np
 
 from .materials import Material, effective_modulus
 
-__all__ = ["rayleigh_time", "hertz_collision_time", "contact_half_period", "hertz_dt"]
+__all__ = ["rayleigh_time", "hertz_collision_time", "contact_half_period", "hertz_dt", "contact_time"]
 
 
 def rayleigh_time(radius, material: Material) -> float:
@@ -57,3 +60,23 @@ def hertz_dt(radius: float, density: float, material: Material, overlap_ratio: f
     e_eff = effective_modulus(material, material)
     s = 2.0 * e_eff * math.sqrt(r_eff * overlap_ratio * r_eff)
     return 2.0 * math.pi / (math.sqrt(s / m_eff) * steps_per_period)
+
+
+def contact_time(radius: float, material: Material, overlap_ratio: float = 0.01) -> float:
+    """t_c = pi sqrt(m*/S_n) [s] of two equal spheres of ``radius`` in contact at
+    delta = ``overlap_ratio`` r: S_n = 2 E* sqrt(R* delta), R* = r/2, m* = m/2 — the time unit
+    of dt/t_c in ``mcdem tradeoff`` (the atlas and its stability map; the same t_c as the
+    older ``benchmarks/mc_tradeoff.py --stability``). The compression rule :func:`hertz_dt`
+    (50 steps per period at delta = 0.15 R*) is dt/t_c = (2/50) (0.02/0.15)^(1/4) = 0.0242 in
+    this unit (delta = 0.01 r = 0.02 R*), for any material and radius.
+
+    Example:
+        >>> from mcdem.engine import Material
+        >>> m = Material(23.3e3, 0.5, 1000.0)
+        >>> round(hertz_dt(0.01, 1000.0, m) / contact_time(0.01, m), 4)
+        0.0242
+    """
+    m = material.density * 4.0 / 3.0 * math.pi * radius**3
+    r_eff, m_eff = 0.5 * radius, 0.5 * m
+    s = 2.0 * effective_modulus(material, material) * math.sqrt(r_eff * overlap_ratio * radius)
+    return contact_half_period(m_eff, s)

@@ -20,11 +20,19 @@ class Evaluator:
     """Submits reference and DEM evaluations to dask (or runs them inline), each cached in
     ``cache_dir`` under the stable hash of its parameters; counts what was computed.
 
-    ``packings``: the packing dicts of :func:`~mcdem.workflows.calibration.spec.load_packing`;
-    an evaluation's ``params["packing"]`` (a packing's ``sha``) selects its packing."""
+    ``packings``: the packing dicts of :func:`~mcdem.workflows.calibration.spec.load_packing`
+    (or any dicts with a ``sha`` and arrays); an evaluation's ``params["packing"]`` (a
+    packing's ``sha``) selects its packing, which is the task's second argument.
+
+    ``tasks``: more kinds of evaluation, ``{kind: function}`` beside ``reference`` and ``dem``
+    (another workflow's tasks; each is called as ``fn(params, [packing,] *args, cache_file,
+    code)`` and writes its cache file); ``code_of(params)`` then gives the code hash stored
+    with a result (default: :func:`code_hash` of :func:`code_kind`)."""
 
     def __init__(self, cache_dir: Path, packings: list[dict], client=None, bar=None,
-                 recompute_stale: bool = False):
+                 recompute_stale: bool = False, tasks: dict | None = None, code_of=None):
+        self.tasks = {"reference": reference_task, "dem": dem_task, **(tasks or {})}
+        self.code_of = code_of or (lambda params: code_hash(code_kind(params)))
         self.cache_dir = Path(cache_dir)
         self.recompute_stale = recompute_stale
         self.stale = 0
@@ -60,22 +68,37 @@ class Evaluator:
                 f.unlink()
         return None
 
+    @staticmethod
+    def expand(params: dict) -> list[dict]:
+        """The cached tasks of one evaluation: a DEM evaluation with ``replicas`` > 1 is one
+        task per replica (replica 0 is the unperturbed run), anything else is itself."""
+        if params["kind"] == "dem" and params.get("replicas", 1) > 1:
+            base = {k: v for k, v in params.items() if k not in ("replicas", "replica_jitter")}
+            return [base] + [{**base, "replica": k, "replica_jitter": params["replica_jitter"]}
+                             for k in range(1, params["replicas"])]
+        return [params]
+
+    def pending(self, params: dict) -> int:
+        """How many tasks of an evaluation :meth:`submit` would compute (not cached, or
+        cached by other code with ``recompute_stale``)."""
+        n = 0
+        for q in self.expand(params):
+            hit = self.lookup(q)
+            n += hit is None or (self.recompute_stale and hit.get("code") != self.code_of(q))
+        return n
+
     def submit(self, params: dict, *args):
         """A future-like object with ``.result()`` (a cached result when there is one).
         A DEM evaluation with ``replicas`` > 1 fans out into one cached task per replica
-        (replica 0 is the unperturbed run) and its result is the ensemble mean."""
-        if params["kind"] == "dem" and params.get("replicas", 1) > 1:
-            base = {k: v for k, v in params.items() if k not in ("replicas", "replica_jitter")}
-            members = [self._submit_one(base, *args)]
-            members += [self._submit_one({**base, "replica": k,
-                                          "replica_jitter": params["replica_jitter"]}, *args)
-                        for k in range(1, params["replicas"])]
-            return _Ensemble(members)
+        (:meth:`expand`) and its result is the ensemble mean."""
+        tasks = self.expand(params)
+        if len(tasks) > 1:
+            return _Ensemble([self._submit_one(q, *args) for q in tasks])
         return self._submit_one(params, *args)
 
     def _submit_one(self, params: dict, *args):
         hit = self.lookup(params)
-        code = code_hash(code_kind(params))
+        code = self.code_of(params)
         if hit is not None and hit.get("code") != code:
             if self.recompute_stale:
                 hit = None
@@ -87,15 +110,17 @@ class Evaluator:
                 self.bar.update(1)
             return _Done(hit)
         self.computed += 1
-        fn = reference_task if params["kind"] == "reference" else dem_task
+        fn = self.tasks[params["kind"]]
         f = str(self._file(params))
+        sha = params.get("packing")
         if self.client is None:
-            out = fn(params, self._pk_payload[params["packing"]], *args, f, code)
+            pk = () if sha is None else (self._pk_payload[sha],)
+            out = fn(params, *pk, *args, f, code)
             if self.bar is not None:
                 self.bar.update(1)
             return _Done(out)
-        fut = self.client.submit(fn, params, self._packing_arg(params["packing"]), *args, f, code,
-                                 pure=False)
+        pk = () if sha is None else (self._packing_arg(sha),)
+        fut = self.client.submit(fn, params, *pk, *args, f, code, pure=False)
         if self.bar is not None:
             fut.add_done_callback(lambda _f: self.bar.update(1))
         return fut
@@ -140,7 +165,9 @@ class _Ensemble:
                 "failures": len(fails),
                 "max_correction": _nanmax(r.get("max_correction") for r in rs),
                 "max_overlap": _nanmax(r.get("max_overlap") for r in rs),
-                "wall_time_s": sum(r.get("wall_time_s", 0.0) for r in rs)}
+                "wall_time_s": sum(r.get("wall_time_s", 0.0) for r in rs),
+                "cpu_time_s": sum(r.get("cpu_time_s", float("nan")) for r in rs),
+                "cpu_times_s": [r.get("cpu_time_s") for r in rs]}
 
 
 def ref_params(spec: CalibrationSpec, nu: float, sha: str, heights) -> dict:

@@ -113,8 +113,11 @@ class CalibrationSpec:
 
 
 def make_kernel(name: str, nu: float):
-    """The reference kernel ``name`` (``halfspace`` | ``sphere``) with gamma = 1: the elastic
-    response itself (nu comes per call)."""
+    """The reference kernel ``name`` (``halfspace`` | ``sphere`` | ``none``) with gamma = 1:
+    the elastic response itself (nu comes per call); ``none`` is plain Hertz (no nonlocal
+    coupling, ``None``)."""
+    if name == "none":
+        return None
     if name == "halfspace":
         return HalfSpaceKernel(1.0)
     return SphereKernel(1.0)

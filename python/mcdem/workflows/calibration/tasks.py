@@ -21,13 +21,15 @@ from ...scenes import compression as compression_protocol
 from ...scenes.compression import compression_scene, uniaxial_compression
 from .spec import make_kernel
 
-__all__ = ["reference_task", "dem_task", "code_hash", "code_kind"]
+__all__ = ["reference_task", "dem_task", "code_hash", "code_kind", "hash_sources", "multicontact_of",
+           "MC_OPTION_DEFAULTS"]
 
 
 def reference_task(params: dict, packing: dict, cache_file: str, code: str | None = None) -> dict:
     """The nonlocal reference curve of one nu (a dask task; writes its cache file)."""
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     t0 = time.perf_counter()
+    c0 = time.process_time()
     lx, ly = packing["lengths_xy"]
     heights = np.asarray(packing["heights"], float)
     box = ReferenceBox([0.0, 0.0, 0.0], [lx, ly, heights[0]])
@@ -38,7 +40,7 @@ def reference_task(params: dict, packing: dict, cache_file: str, code: str | Non
     out = {"kind": "reference", "params": params, "code": code, "phi": ref.phi.tolist(),
            "stress": ref.stress.tolist(), "lost": ref.lost, "lost_step": ref.lost_step,
            "kernel": ref.kernel, "seconds": ref.seconds.tolist(),
-           "wall_time_s": time.perf_counter() - t0}
+           "wall_time_s": time.perf_counter() - t0, "cpu_time_s": time.process_time() - c0}
     write_json(Path(cache_file), out, indent=None)
     return out
 
@@ -56,17 +58,32 @@ def dem_task(params: dict, packing: dict, phi_grid, cache_file: str, code: str |
                             "traceback": traceback.format_exc()}, "max_correction": None}
 
 
+#: multi-contact options a DEM evaluation may carry beyond model/gamma/mpr/mode (the speed/
+#: accuracy atlas varies them); a key is present in ``params`` only when it differs from this
+#: default, so the keys of evaluations that do not set it (every calibration) are unchanged
+MC_OPTION_DEFAULTS = {"action": "fallback", "contact_points": "lens", "kernel_refresh": 1,
+                      "tolerance": 1e-10}
+
+
+def multicontact_of(p: dict) -> MultiContact | None:
+    """The multi-contact model of evaluation parameters ``p`` (``model`` hertz | mc | amc,
+    ``gamma``, ``mpr``, ``mode`` and the optional :data:`MC_OPTION_DEFAULTS` keys)."""
+    if p["model"] == "hertz":
+        return None
+    if p["model"] not in ("mc", "amc"):
+        raise InputError(f"unknown model {p['model']!r}")
+    opt = {k: p.get(k, v) for k, v in MC_OPTION_DEFAULTS.items()}
+    kw = dict(gamma=p["gamma"], mode=p["mode"], contact_points=opt["contact_points"],
+              kernel_refresh=int(opt["kernel_refresh"]), tolerance=float(opt["tolerance"]))
+    if p["model"] == "amc":
+        kw.update(mpr=p["mpr"], action=opt["action"])
+    return MultiContact(**kw)
+
+
 def _dem_run(params: dict, packing: dict, phi_grid, cache_file: str, code) -> dict:
     t0 = time.perf_counter()
     p = params
-    if p["model"] == "hertz":
-        mc = None
-    elif p["model"] == "mc":
-        mc = MultiContact(gamma=p["gamma"], mode=p["mode"])
-    elif p["model"] == "amc":
-        mc = MultiContact(gamma=p["gamma"], mode=p["mode"], mpr=p["mpr"])
-    else:
-        raise InputError(f"unknown model {p['model']!r}")
+    mc = multicontact_of(p)
     model = ContactModel(restitution=p["restitution"], friction=0.0, multicontact=mc)
     mat = Material(p["youngs_modulus"] * p["e_scale"], p["poisson"], p["density"])
     heights = np.asarray(packing["heights"], float)
@@ -76,6 +93,7 @@ def _dem_run(params: dict, packing: dict, phi_grid, cache_file: str, code) -> di
         rng = np.random.default_rng([int(p["replica"]), 20261214])
         x = x + p["replica_jitter"] * float(radii.mean()) * rng.standard_normal(x.shape)
     with parallel.num_threads(1):
+        c0 = time.process_time()   # the DEM part: scene set-up and compression
         scene = compression_scene(x, radii,
                                   packing["lengths_xy"], heights[0], mat, model, p["dt"])
         hold = int(p.get("hold_steps", 0))
@@ -92,10 +110,11 @@ def _dem_run(params: dict, packing: dict, phi_grid, cache_file: str, code) -> di
                                        on_failure="truncate")
             s = res.at_phi(np.asarray(phi_grid, float))
             s[0] = res.stress[0]
+        cpu = time.process_time() - c0
     out = {"kind": "dem", "params": params, "code": code, "stress": s.tolist(), "phi_raw": res.phi.tolist(),
            "stress_raw": res.stress.tolist(), "max_correction": float(np.max(res.max_correction)),
            "max_overlap": float(np.max(res.max_overlap)), "failure": res.info.get("failure"),
-           "steps": res.info["steps"], "wall_time_s": time.perf_counter() - t0}
+           "steps": res.info["steps"], "wall_time_s": time.perf_counter() - t0, "cpu_time_s": cpu}
     write_json(Path(cache_file), out, indent=None)
     return out
 
@@ -133,6 +152,12 @@ def code_hash(kind: str) -> str:
     of the *contents* of the source set, independent of file names and their order, so moving
     code between files of the set without changing it keeps the hash."""
     if kind not in _CODE_HASHES:
-        digests = sorted(hashlib.sha256(f.read_bytes()).digest() for f in _source_set(kind))
-        _CODE_HASHES[kind] = hashlib.sha256(b"".join(digests)).hexdigest()[:16]
+        _CODE_HASHES[kind] = hash_sources(_source_set(kind))
     return _CODE_HASHES[kind]
+
+
+def hash_sources(files) -> str:
+    """The hash of the *contents* of a set of files, independent of their names and order
+    (the code hash of :func:`code_hash`; other workflows hash their own source sets with it)."""
+    digests = sorted(hashlib.sha256(Path(f).read_bytes()).digest() for f in files)
+    return hashlib.sha256(b"".join(digests)).hexdigest()[:16]
