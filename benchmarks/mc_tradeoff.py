@@ -11,7 +11,13 @@
    N = 2000 and 20,000 and the error vs K = 1 (514-sphere compression, single sphere).
 4. (--stability) stability map: a periodic box compressed affinely from a random packing at
    phi = 0.6 to phi = 0.9 (steps of d_phi with relaxation) per mode and dt/t_c; where a mode
-   fails, the engine must stop with a SimulationError (never NaN).
+   fails, the engine must stop with a SimulationError (never NaN). Superseded by
+   ``mcdem tradeoff`` (the same protocol over nu and dt/t_c per model, cached on dask, with
+   its figure); this script keeps the six-mode table of README_mc.md.
+
+The speed/accuracy trade of every knob against a reference (MC mode, kernel_refresh, MPR,
+contact points, piston speed, dt/t_c, FEM level, reference kernel) is ``mcdem tradeoff``
+(mcdem.workflows.tradeoff), which supersedes the ad-hoc error studies 2 and 3 below.
 Writes benchmarks/out/mc_tradeoff.{json,png} (and mc_stability.{json,png}) and prints tables.
 """
 from __future__ import annotations
@@ -98,50 +104,24 @@ MAT = mcdem.Material(1.0, 0.5, 1.0)   # E = 1, nu = 0.5, rho = 1; diameter 1
 
 
 def contact_time(delta_over_r=0.01, r=0.5, mat=MAT):
-    """t_c used for dt/t_c: half period pi sqrt(m*/S_n) of an equal-sphere Hertz contact at
-    delta/R = 0.01 (S_n = 2 E* sqrt(R* delta); ~7.4 for E = 1, rho = 1, d = 1, nu = 0.5)."""
-    e_star = mat.youngs_modulus / (2 * (1 - mat.poisson_ratio ** 2))
-    m_star = 0.5 * mat.density * 4 / 3 * np.pi * r ** 3
-    s_n = 2 * e_star * np.sqrt(0.5 * r * delta_over_r * r)
-    return np.pi * np.sqrt(m_star / s_n)
+    """t_c used for dt/t_c: mcdem.engine.timestep.contact_time (half period pi sqrt(m*/S_n) of
+    an equal-sphere Hertz contact at delta/r = 0.01; ~7.4 for E = 1, rho = 1, d = 1, nu = 0.5)."""
+    from mcdem.engine.timestep import contact_time as tc
+    return tc(r, mat, delta_over_r)
 
 
 def compress(mc, dt_over_tc, n=200, phi0=0.6, phi1=0.9, dphi=0.01, relax_tc=2.0, seed=3):
-    """Affine compression of a periodic random packing from phi0 to phi1 in steps of dphi, each
-    followed by relax_tc contact times of relaxation. Returns phi reached, the outcome ('ok',
-    or the SimulationError kind, or 'nan' if a non-finite state ever escaped) and the largest
-    multi-contact correction / r seen."""
-    pk = mcdem.scenes.packing.periodic_packing(n, phi0, seed=seed)
-    tc = contact_time()
-    sim = mcdem.Simulation(mcdem.Box((0, 0, 0), tuple(pk.upper), (True,) * 3),
-                           mcdem.ContactModel(restitution=0.3, multicontact=mc),
-                           dt=dt_over_tc * tc, force_dt=True, background_damping=0.02 / tc)
-    sim.add_particles(pk.positions, pk.radii, MAT)
-    vol = 4 / 3 * np.pi * np.sum(pk.radii ** 3)
-    L0 = pk.upper[0]
-    steps = max(int(round(relax_tc / dt_over_tc)), 2)
-    phi, out, mx, fmax = phi0, "ok", 0.0, 0.0
-    import warnings
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        while phi < phi1 - 1e-9:
-            target = min(phi + dphi, phi1)
-            L = (vol / target) ** (1 / 3)
-            try:
-                sim.set_box(mcdem.Box((0, 0, 0), (L,) * 3, (True,) * 3), scale_positions=True)
-                for _ in range(steps):
-                    sim.run(1)
-                    d = sim.diagnostics()
-                    mx = max(mx, d.get("max_mc_ratio", 0.0))
-                f = sim.state.forces
-                if not np.all(np.isfinite(f)) or not np.all(np.isfinite(sim.state.positions)):
-                    out = "nan"; break
-                fmax = max(fmax, float(np.abs(f).max()))
-            except mcdem.SimulationError as e:
-                out = e.kind; break
-            phi = target
-    return {"phi_reached": round(phi, 4), "outcome": out, "max_mc_ratio": mx, "max_force": fmax,
-            "L_ratio": L0 / sim.box.lengths[0]}
+    """The stability protocol of ``mcdem tradeoff`` (mcdem.workflows.tradeoff.stability.
+    compress_periodic, which superseded this function's body): a periodic random packing
+    compressed affinely from phi0 to phi1 in steps of dphi, each followed by relax_tc contact
+    times of relaxation. Returns phi reached, the outcome ('ok', or the SimulationError kind;
+    a non-finite state the engine misses raises) and the largest multi-contact correction / r."""
+    from mcdem.workflows.tradeoff.stability import compress_periodic
+    res = compress_periodic(mc, dt_over_tc, MAT.poisson_ratio, n=n, phi0=phi0, phi1=phi1, dphi=dphi,
+                            relax_tc=relax_tc, seed=seed)
+    return {"phi_reached": round(res["phi_reached"], 4),
+            "outcome": "ok" if res["stop_kind"] == "none" else res["stop_kind"],
+            "max_mc_ratio": res["max_mc_ratio"], "max_force": res["max_force"], "L_ratio": res["L_ratio"]}
 
 
 def stability(dts=(0.01, 0.02, 0.05, 0.1, 0.2, 0.3), n=200):

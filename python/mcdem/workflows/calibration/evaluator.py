@@ -71,11 +71,16 @@ class Evaluator:
     @staticmethod
     def expand(params: dict) -> list[dict]:
         """The cached tasks of one evaluation: a DEM evaluation with ``replicas`` > 1 is one
-        task per replica (replica 0 is the unperturbed run), anything else is itself."""
-        if params["kind"] == "dem" and params.get("replicas", 1) > 1:
-            base = {k: v for k, v in params.items() if k not in ("replicas", "replica_jitter")}
-            return [base] + [{**base, "replica": k, "replica_jitter": params["replica_jitter"]}
-                             for k in range(1, params["replicas"])]
+        task per replica (replica 0 is the unperturbed run), anything else is itself. With
+        ``replica_offset`` = o > 0 the members are replicas o, o + 1, ... (all perturbed: a
+        second, independent ensemble of the same setting, even with one replica)."""
+        n, off = int(params.get("replicas", 1)), int(params.get("replica_offset", 0))
+        if params["kind"] == "dem" and (n > 1 or off):
+            base = {k: v for k, v in params.items()
+                    if k not in ("replicas", "replica_jitter", "replica_offset")}
+            return [base if off + k == 0 else
+                    {**base, "replica": off + k, "replica_jitter": params["replica_jitter"]}
+                    for k in range(n)]
         return [params]
 
     def pending(self, params: dict) -> int:
@@ -94,7 +99,7 @@ class Evaluator:
         tasks = self.expand(params)
         if len(tasks) > 1:
             return _Ensemble([self._submit_one(q, *args) for q in tasks])
-        return self._submit_one(params, *args)
+        return self._submit_one(tasks[0], *args)
 
     def _submit_one(self, params: dict, *args):
         hit = self.lookup(params)
