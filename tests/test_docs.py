@@ -28,5 +28,9 @@ def test_docs_build_without_warnings(tmp_path):
     scenes = (tmp_path / "html" / "scenes.html").read_text()
     assert 'id="mcdem.scenes.scene_file.load_scene"' in scenes
     cli = (tmp_path / "html" / "_generated" / "cli.html").read_text()
-    for sub in ("mcdem compress", "mcdem shear", "mcdem calibrate", "mcdem campaign shear"):
+    for sub in ("mcdem compress", "mcdem shear", "mcdem calibrate", "mcdem campaign shear",
+                "mcdem tradeoff"):
         assert sub in cli, sub
+    atlas = (tmp_path / "html" / "tradeoff.html").read_text()
+    assert 'id="mcdem.workflows.tradeoff.stability.compress_periodic"' in atlas
+    assert "quasi-static fixed point" in atlas

@@ -56,6 +56,17 @@ def test_contract_keys_and_finite_numbers(atlas):
         assert (r["stop_kind"] == "none") == (r["phi_reached"] > 0.9 - 1e-9)
 
 
+def test_recommendations_are_the_cheapest_within_each_target(atlas):
+    _, d = atlas
+    for r in d["recommended"]:
+        pts = [p for p in d["points"] if p["scene"] == r["scene"] and p["error"] <= r["target"]]
+        if r["knob"] is None:
+            assert not pts
+        else:
+            assert r["error"] <= r["target"]
+            assert r["cost_ratio"] == min(p["cost_ratio"] for p in pts)
+
+
 def test_every_knob_has_three_settings(atlas):
     _, d = atlas
     for k in KNOBS:

@@ -5,6 +5,7 @@ the kind of stop)."""
 
 from __future__ import annotations
 
+import math
 import textwrap
 from pathlib import Path
 
@@ -40,6 +41,8 @@ def _sort_key(p):
 
 def plot_tradeoff(result: dict, path: Path) -> Path:
     plt = pyplot()
+    from matplotlib import ticker
+
     pts = result["points"]
     scenes = [s for s in result["scenes"] if any(p["scene"] == s for p in pts)]
     ncol = 2 if len(scenes) > 1 else 1
@@ -69,16 +72,23 @@ def plot_tradeoff(result: dict, path: Path) -> Path:
             ax.axhline(info["error_floor"], color="0.5", ls=":", lw=1,
                        label="s.e. of the replica mean (error noise)")
         knobs = list(dict.fromkeys(p["knob"] for p in sp))
+        placed = []   # label anchors in decades: a label near an earlier one moves down
         for j, kn in enumerate(knobs):
             kp = sorted([p for p in sp if p["knob"] == kn], key=_sort_key)
             line, = ax.plot([p["cost_ratio"] for p in kp], [y(p) for p in kp], "-",
                             marker=_MARKERS[j % len(_MARKERS)], ms=6, lw=0.8, alpha=0.9,
                             label=kp[0]["label"])
             for p in kp:
-                if p["default"]:
-                    continue   # the star; its values are in the legend's "default setting"
-                txt = value_text(p["value"]) + (" (ref.)" if p["error"] == 0 else "")
-                ax.annotate(txt, (p["cost_ratio"], y(p)), textcoords="offset points", xytext=(4, 3),
+                if p["default"] and p["error"] > 0:
+                    continue   # the star
+                txt = (value_text(p["value"]) + " (reference: error 0)") if p["error"] == 0 \
+                    else value_text(p["value"])
+                at = (math.log10(p["cost_ratio"]), math.log10(y(p)))
+                k = sum(1 for q in placed if abs(q[0] - at[0]) < 0.06 and abs(q[1] - at[1]) < 0.04)
+                placed.append(at)
+                zero = p["error"] == 0
+                ax.annotate(txt, (p["cost_ratio"], y(p)), textcoords="offset points",
+                            xytext=(-6, 7) if zero else (4, 3 - 7.5 * k), ha="right" if zero else "left",
                             fontsize=6.5, color=line.get_color())
         front = sorted((p for p in result["pareto"] if p["scene"] == sc), key=lambda p: p["cost_ratio"])
         if front:
@@ -91,6 +101,11 @@ def plot_tradeoff(result: dict, path: Path) -> Path:
                     label="default setting", zorder=5)
         ax.set_xscale("log")
         ax.set_yscale("log")
+        ax.xaxis.set_major_formatter(ticker.FuncFormatter(lambda v, _: f"{v:g}"))
+        ax.xaxis.set_minor_formatter(ticker.FuncFormatter(
+            lambda v, _: f"{v:g}" if f"{v:.0e}"[0] in "25" else ""))
+        ax.tick_params(axis="x", which="minor", labelsize=7)
+        ax.margins(x=0.12, y=0.08)
         ax.grid(alpha=0.3, which="both", lw=0.4)
         ax.set_xlabel("cost: CPU time / default setting's")
         ax.set_ylabel(info["error_measure"].replace(" against", "\nagainst"), fontsize=8.5)

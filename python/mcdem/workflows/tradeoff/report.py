@@ -5,7 +5,10 @@ from __future__ import annotations
 
 from .plot import value_text
 
-__all__ = ["format_table", "contract"]
+__all__ = ["format_table", "contract", "recommend", "TARGETS"]
+
+#: the error targets of the recommendations (README "Choosing settings")
+TARGETS = (0.01, 0.03, 0.10)
 
 #: the keys of ``--json`` that are a contract (issue #15)
 CONTRACT = {"points": ("knob", "value", "cost_ratio", "error", "reference"),
@@ -17,6 +20,22 @@ def contract(result: dict) -> dict:
     (the contract keys ``points``, ``pareto``, ``stability`` first)."""
     head = {k: result[k] for k in ("points", "pareto", "stability")}
     return {**head, **{k: v for k, v in result.items() if k not in head}}
+
+
+def recommend(points: list[dict], targets=TARGETS) -> list[dict]:
+    """Per DEM scene and error target: the cheapest measured setting whose error is at most
+    the target (``None`` where none is). The atlas varies one knob at a time, so this is a
+    one-knob change from the default (or the default itself); combinations are not measured."""
+    out = []
+    for sc in ("compression", "single_sphere"):
+        pts = [p for p in points if p["scene"] == sc]
+        for t in targets:
+            ok = [p for p in pts if p["error"] <= t]
+            best = min(ok, key=lambda p: p["cost_ratio"]) if ok else None
+            out.append({"scene": sc, "target": t, **({k: best[k] for k in (
+                "knob", "value", "cost_ratio", "error", "default")} if best else
+                {"knob": None, "value": None, "cost_ratio": None, "error": None, "default": None})})
+    return out
 
 
 def format_table(result: dict) -> str:
@@ -52,6 +71,18 @@ def format_table(result: dict) -> str:
             for nu in sorted({r["nu"] for r in st}):
                 row = [cells.get((m, nu, d)) for d in dts]
                 lines.append(f"  {m:14s} {nu:5.2f} " + " ".join(f"{_cell(r):>17s}" for r in row))
+    rec = result.get("recommended") or []
+    if rec:
+        lines += ["", "cheapest measured setting per error target (one knob changed from the default):"]
+        for r in rec:
+            what = ("unreachable in this atlas" if r["knob"] is None else
+                    "the default" if r["default"] else f"{r['knob']} = {value_text(r['value'])}")
+            tail = "" if r["knob"] is None else f" (cost {r['cost_ratio']:.2g}, error {r['error']:.2g})"
+            lines.append(f"  {r['scene']:14s} error <= {100 * r['target']:4.0f} %: {what}{tail}")
+        en = (result["scenes"].get("compression", {}).get("error_noise") or {}).get("sd")
+        if en:
+            lines.append(f"  (compression: one ensemble's error scatters by +-{100 * en:.1f} % (1 s.d.): "
+                         "closer choices are noise)")
     lines += ["", "* Pareto front, D default setting; cost = CPU time / the scene's default "
                   "(process_time, one thread)"]
     return "\n".join(lines)
