@@ -13,7 +13,6 @@ import shutil
 
 import numpy as np
 import pytest
-
 from mcdem.cli import build_parser, main
 from mcdem.workflows.tradeoff import KNOBS, TradeoffSpec
 from mcdem.workflows.tradeoff.evaluation import pareto_front

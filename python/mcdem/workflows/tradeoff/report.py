@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from .plot import value_text
 
-__all__ = ["format_table", "contract", "recommend", "TARGETS"]
+__all__ = ["format_table", "contract", "recommend", "stability_limits", "TARGETS"]
 
 #: the error targets of the recommendations (README "Choosing settings")
 TARGETS = (0.01, 0.03, 0.10)
@@ -35,6 +35,23 @@ def recommend(points: list[dict], targets=TARGETS) -> list[dict]:
             out.append({"scene": sc, "target": t, **({k: best[k] for k in (
                 "knob", "value", "cost_ratio", "error", "default")} if best else
                 {"knob": None, "value": None, "cost_ratio": None, "error": None, "default": None})})
+    return out
+
+
+def stability_limits(rows: list[dict]) -> list[dict]:
+    """Per model and nu, read off the stability map: the largest dt/t_c that reached the
+    target (``None``: none did), the phi reached at the smallest dt/t_c and how that run
+    stopped."""
+    out = []
+    for m in dict.fromkeys(r["model"] for r in rows):
+        for nu in sorted({r["nu"] for r in rows if r["model"] == m}):
+            rr = sorted((r for r in rows if r["model"] == m and r["nu"] == nu),
+                        key=lambda r: r["dt_over_tc"])
+            ok = [r["dt_over_tc"] for r in rr if r["stop_kind"] == "none"]
+            out.append({"model": m, "nu": nu, "max_stable_dt_over_tc": max(ok) if ok else None,
+                        "phi_at_smallest_dt": rr[0]["phi_reached"],
+                        "stop_at_smallest_dt": rr[0]["stop_kind"],
+                        "smallest_dt_over_tc": rr[0]["dt_over_tc"]})
     return out
 
 

@@ -22,7 +22,7 @@ from ..calibration.spec import dem_dt
 from ..cluster import make_client
 from . import evaluation as ev_
 from .knobs import KNOBS, SCENES, apply, default_settings, knob_names, knob_values
-from .report import recommend
+from .report import recommend, stability_limits
 from .spec import COMPRESS_DEFAULTS, TradeoffSpec, default_dt_over_tc
 from .stability import MODELS, UncaughtNonFinite, make_packing, stability_task
 from .tasks import code_of, dem_task_quiet, fem_task, sphere_task
@@ -294,7 +294,7 @@ def _assemble(spec, ctx, P, results, errors, bugs) -> dict:
     return {
         "schema": SCHEMA, "size": spec.size, "cost_measure": COST_MEASURE,
         "points": points, "pareto": ev_.pareto_front(points), "stability": stability,
-        "recommended": recommend(points),
+        "recommended": recommend(points), "stability_limits": stability_limits(stability),
         "failed": failed, "errors": errors, "bugs": bugs, "scenes": scenes_out,
         "knobs": [{"name": k.name, "scene": k.scene, "label": k.label, "doc": k.doc,
                    "exhaustive": k.exhaustive} for k in _selected_knobs(spec)],

@@ -26,8 +26,8 @@ from ...engine import Box, ContactModel, Material, Simulation, parallel
 from ...errors import SimulationError, TimestepWarning
 from ...io.files import write_json
 from ...reference import compression as fem_compression
-from ...reference import mesh as fem_mesh
 from ...reference import forms as fem_forms
+from ...reference import mesh as fem_mesh
 from ...reference import sphere_compression
 from ..calibration.tasks import code_hash, code_kind, dem_task, hash_sources, multicontact_of
 from . import stability as _stability
