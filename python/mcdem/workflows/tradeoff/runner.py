@@ -60,7 +60,7 @@ def _selected_knobs(spec: TradeoffSpec):
     return [k for k in KNOBS if k.name in spec.knobs]
 
 
-def plan(spec: TradeoffSpec, ctx: dict) -> dict:
+def plan(spec: TradeoffSpec) -> dict:
     """What an atlas run evaluates: ``entries`` (one per knob value: scene, knob, value,
     setting, its id, default flag), the ``settings`` to evaluate per scene (id -> setting)
     and the ``stability`` cells."""
@@ -100,7 +100,7 @@ def run_tradeoff(spec: TradeoffSpec, out: str | Path, scheduler: str | None = No
     pk = load_packing(calspec, spec.packing, out / "packings")
     ctx = {"calspec": calspec, "packing": pk, "dt": dem_dt(calspec, pk["radii"], spec.poisson),
            "tc": contact_time(float(np.min(pk["radii"])), spec.material())}
-    P = plan(spec, ctx)
+    P = plan(spec)
     stab_pk = None
     if stability and P["stability"]:
         z = cached_arrays(out / "packings" / f"periodic_{spec.stability_n}_{spec.stability_phi0:g}_"
