@@ -1,5 +1,5 @@
-"""``mcdem tradeoff`` (issue #15) at the test size (the quick knob values on a 32-sphere fcc
-block, a 50-sphere stability box), through the command line on the default LocalCluster:
+"""``mcdem tradeoff --quick`` (issue #15: the quick run belongs in the default suite; about
+215 s of CPU, ~2-3 min on 2 cores), through the command line on the default LocalCluster:
 the JSON contract is complete and finite, the Pareto front is the non-dominated subset, the
 default lies at cost 1 within its noise, the figures exist, a rerun computes nothing, an
 interrupted run resumes, bad options are one line with exit status 2. Not checked: any
@@ -23,6 +23,7 @@ from mcdem.workflows.tradeoff.stability import MODELS, UncaughtNonFinite, compre
 pytest.importorskip("mcdem.reference")
 
 STOP_KINDS = {"none", "overlap", "multicontact", "nan"}
+SIZE = "quick"   # the --quick atlas; "test" (a 32-sphere block) runs the same checks in ~1 min
 
 
 @pytest.fixture(scope="module")
@@ -33,7 +34,7 @@ def atlas(tmp_path_factory):
 
     buf = io.StringIO()
     with redirect_stdout(buf):
-        rc = main(["tradeoff", "--size", "test", "--json", "--no-progress", "--out", str(out)])
+        rc = main(["tradeoff", "--size", SIZE, "--json", "--no-progress", "--out", str(out)])
     assert rc == 0
     return out, json.loads(buf.getvalue())
 
@@ -74,7 +75,7 @@ def test_every_knob_has_three_settings(atlas):
         want = len(k.quick) if k.exhaustive else 3
         assert n + n_failed >= want, (k.name, k.scene)
         assert n >= min(want, 3 if not k.exhaustive else want) - n_failed, (k.name, k.scene)
-    assert not d["failed"]   # the test size's settings all finish
+    assert not d["failed"]   # the quick settings all finish
 
 
 def test_stability_map_covers_models_nu_and_dt(atlas):
@@ -126,7 +127,7 @@ def test_figures_exist(atlas):
 
 def test_second_call_recomputes_nothing(atlas, capsys):
     out, d = atlas
-    rc = main(["tradeoff", "--size", "test", "--json", "--no-progress", "--no-plots",
+    rc = main(["tradeoff", "--size", SIZE, "--json", "--no-progress", "--no-plots",
                "--scheduler", "inline", "--out", str(out)])
     assert rc == 0
     again = json.loads(capsys.readouterr().out)
@@ -143,7 +144,7 @@ def test_interrupted_run_resumes(atlas, tmp_path, capsys):
     sph = sorted((tmp_path / "cache" / "sphere").glob("*.json"))
     sph[0].unlink()
     sorted((tmp_path / "cache" / "stability").glob("*.json"))[0].write_text("{")
-    rc = main(["tradeoff", "--size", "test", "--json", "--no-progress", "--no-plots",
+    rc = main(["tradeoff", "--size", SIZE, "--json", "--no-progress", "--no-plots",
                "--scheduler", "inline", "--out", str(tmp_path)])
     assert rc == 0
     res = json.loads(capsys.readouterr().out)
