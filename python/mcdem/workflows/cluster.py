@@ -16,7 +16,7 @@ import logging
 
 from ..errors import InputError
 
-__all__ = ["make_client"]
+__all__ = ["make_client", "close_client"]
 
 
 def make_client(scheduler: str | None = None, n_workers: int = 2,
@@ -46,3 +46,12 @@ def make_client(scheduler: str | None = None, n_workers: int = 2,
                            dashboard_address=":0", silence_logs=logging.ERROR,
                            env={"OMP_NUM_THREADS": "1"})
     return Client(cluster), cluster
+
+
+def close_client(client, cluster) -> None:
+    """Close what :func:`make_client` returned (either may be ``None``): the client first, then
+    the cluster this process started."""
+    if client is not None:
+        client.close()
+    if cluster is not None:
+        cluster.close()

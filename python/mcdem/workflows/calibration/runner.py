@@ -16,7 +16,7 @@ from ...analysis.stats import linear_fit
 from ...engine.calibration import SCHEMA
 from ...errors import InputError
 from ...io.files import to_jsonable, write_json
-from ..cluster import make_client
+from ..cluster import close_client, make_client
 from .evaluator import Evaluator, dem_params, ref_params
 from .fit import calibrate_nu
 from .report import make_plots
@@ -99,10 +99,7 @@ def run_calibration(spec: CalibrationSpec, out: str | Path, scheduler: str | Non
     finally:
         if bar is not None:
             bar.close()
-        if client is not None:
-            client.close()
-        if cluster is not None:
-            cluster.close()
+        close_client(client, cluster)
     wall = time.perf_counter() - t0
     ref_wall = sum(r.get("wall_time_s", 0.0) for r in ref_res.values())
     result = {

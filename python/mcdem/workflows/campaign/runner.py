@@ -12,7 +12,7 @@ from pathlib import Path
 from ...engine import parallel
 from ...errors import InputError
 from ...scenes.shear import ShearParams, load_packing, packing_path, run_shear
-from ..cluster import make_client
+from ..cluster import close_client, make_client
 from .spec import CampaignSpec
 from .table import gather_table
 
@@ -107,9 +107,7 @@ def run_campaign(spec: CampaignSpec, directory: str | Path, scheduler: str | Non
             if bar is not None:
                 bar.close()
         finally:
-            client.close()
-            if cluster is not None:
-                cluster.close()
+            close_client(client, cluster)
     fails = d / "failures.json"
     if report["failed"]:
         fails.write_text(json.dumps(report["failed"], indent=1))

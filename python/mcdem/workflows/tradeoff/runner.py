@@ -19,7 +19,7 @@ from ...io.files import stable_hash, to_jsonable, write_json
 from ...scenes.packing import cached_arrays
 from ..calibration import Evaluator, load_packing
 from ..calibration.spec import dem_dt
-from ..cluster import make_client
+from ..cluster import close_client, make_client
 from . import evaluation as ev_
 from .knobs import KNOBS, SCENES, apply, default_settings, knob_names, knob_values
 from .report import recommend, stability_limits
@@ -180,10 +180,7 @@ def run_tradeoff(spec: TradeoffSpec, out: str | Path, scheduler: str | None = No
     finally:
         if bar is not None:
             bar.close()
-        if client is not None:
-            client.close()
-        if cluster is not None:
-            cluster.close()
+        close_client(client, cluster)
     result = _assemble(spec, ctx, P, results, errors, bugs)
     result["provenance"] = {
         "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "git_commit": _git_commit(),
