@@ -143,10 +143,13 @@ int Simulation::add_wall(const Vec3& point, const Vec3& normal, const Vec3& velo
     const std::string who = "wall " + std::to_string(w);
     if (!point.allFinite() || !normal.allFinite() || !velocity.allFinite())
         throw InputError(who + ": non-finite point, normal or velocity");
-    if (!(normal.norm() > 0.0)) throw InputError(who + ": normal must be non-zero");
+    if (!(normal.cwiseAbs().maxCoeff() > 0.0)) throw InputError(who + ": normal must be non-zero");
     if (material >= static_cast<int>(materials_.size()))
         throw InputError(who + ": unknown material index " + std::to_string(material));
-    Wall wl{point, normal.normalized(), velocity, material};
+    // stableNormalized scales by the largest component first: |n|^2 of a normal like
+    // (0, 0, 1e300) overflows (and of (0, 0, 1e-300) underflows), plain normalized() would
+    // store a zero normal
+    Wall wl{point, normal.stableNormalized(), velocity, material};
     // reject a wall that cuts deeper than a radius into any particle
     for (Index k = 0; k < p_.size(); ++k) {
         const double h = (row3(p_.x.data(), k) - wl.point).dot(wl.normal);

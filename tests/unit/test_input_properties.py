@@ -145,3 +145,12 @@ def test_time_step(dt):
 def test_dt_gate_names_the_value(bad):
     with pytest.raises(mcdem.InputError, match="dt"):
         _box_sim(bad)
+
+
+@pytest.mark.parametrize("scale", [1e300, 1e-300, 1e-160, 1.0])
+def test_add_wall_normal_of_any_finite_length_is_unit(scale):
+    """Found by hypothesis: |n|^2 of (0, 0, 1e300) overflowed and a zero normal was stored."""
+    sim = _box_sim()
+    sim.add_wall((0.0, 0.0, 0.0), (0.0, 0.3 * scale, scale), (0.0, 0.0, 0.0))
+    n = np.asarray(sim._core.wall_normal(0))
+    assert np.isfinite(n).all() and math.isclose(float(n @ n), 1.0, rel_tol=1e-12)
