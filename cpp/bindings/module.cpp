@@ -290,8 +290,20 @@ class SimulationError(RuntimeError):
             d["n_pairs"] = s.neighbors().n_pairs();
             d["n_builds"] = s.neighbors().n_builds;
             d["threads"] = g.threads;
+            const StageTimers& t = s.stage_timers();
+            if (t.enabled) {
+                py::dict sec, calls;
+                for (int k = 0; k < kNumStages; ++k) {
+                    sec[kStageNames[k]] = t.seconds[k];
+                    calls[kStageNames[k]] = t.calls[k];
+                }
+                d["stage_seconds"] = sec;
+                d["stage_calls"] = calls;
+            }
             return d;
         })
+        .def_property("stage_timing", [](const Simulation& s) { return s.stage_timers().enabled; },
+                      &Simulation::set_stage_timing)
         // checkpoint support (checkpoint.hpp): the RestartState as a dict of arrays and scalars
         .def("restart_state", [](const Simulation& s) {
             const RestartState r = capture_restart(s);

@@ -99,24 +99,28 @@ void Simulation::multicontact_stage(const Law& law) {
     McPairGeometry& G = mc_geo_;
     const double* X = p_.x.data();
     const double* V = p_.v.data();
+    {
+        StageClock clock(timers_, Stage::mc_geometry);
 #pragma omp parallel for schedule(static) if (n >= parallel::kParallelMin)
-    for (Index i = 0; i < n; ++i) {
-        const Vec3 xi = row3(X, i), vi = row3(V, i);
-        const double ri = p_.radius[i];
-        for (Index q = nl_.offsets[i]; q < nl_.offsets[i + 1]; ++q) {
-            const Index j = nl_.j[q];
-            Vec3 d = xi - row3(X, j);
-            Vec3 dv = vi - row3(V, j);
-            box_.minimum_image(d, dv);
-            const double dist = d.norm();
-            const Vec3 nn = dist > 0.0 ? Vec3(d / dist) : Vec3(Vec3::UnitZ());
-            row3(G.normal.data(), q) = nn;
-            G.overlap[q] = ri + p_.radius[j] - dist;
-            G.normal_velocity[q] = dv.dot(nn);
-            row3(G.rel_velocity.data(), q) = dv;
-            G.distance[q] = dist;
+        for (Index i = 0; i < n; ++i) {
+            const Vec3 xi = row3(X, i), vi = row3(V, i);
+            const double ri = p_.radius[i];
+            for (Index q = nl_.offsets[i]; q < nl_.offsets[i + 1]; ++q) {
+                const Index j = nl_.j[q];
+                Vec3 d = xi - row3(X, j);
+                Vec3 dv = vi - row3(V, j);
+                box_.minimum_image(d, dv);
+                const double dist = d.norm();
+                const Vec3 nn = dist > 0.0 ? Vec3(d / dist) : Vec3(Vec3::UnitZ());
+                row3(G.normal.data(), q) = nn;
+                G.overlap[q] = ri + p_.radius[j] - dist;
+                G.normal_velocity[q] = dv.dot(nn);
+                row3(G.rel_velocity.data(), q) = dv;
+                G.distance[q] = dist;
+            }
         }
     }
+    StageClock clock(timers_, Stage::mc_aggregate);
     if (mc_.mode == MCMode::explicit_lag) {
         mc_aggregate(pair_fn_.data(), wall_fn_.data());
         return;

@@ -271,6 +271,7 @@ void Simulation::resize_pair_arrays() {
 
 void Simulation::rebuild_neighbors() {
     if (p_.size() == 0) return;
+    StageClock clock(timers_, Stage::neighbors);
     nl_.build(p_, box_, pair_fields());
     resize_pair_arrays();
 }
@@ -335,11 +336,19 @@ Index Simulation::kick_check() {
 
 void Simulation::step() {
     if (!forces_valid_) evaluate_forces();
-    kick_drift();
+    {
+        StageClock clock(timers_, Stage::kick_drift);
+        kick_drift();
+    }
     time_ += dt_;
     ++step_;
     evaluate(true);
-    check_guards(kick_check());
+    Index bad;
+    {
+        StageClock clock(timers_, Stage::kick);
+        bad = kick_check();
+    }
+    check_guards(bad);
 }
 
 void Simulation::run(std::int64_t n_steps) {
@@ -394,6 +403,7 @@ void Simulation::evaluate(bool update_history) {
 
 template <class Law, bool Friction, bool MC>
 void Simulation::pair_stage(const Law& law, bool update_history) {
+    StageClock clock(timers_, Stage::pairs);
     const Index n = p_.size();
     const double zeta = zeta_, mu = model_.friction, ktr = model_.kt_ratio,
                  tdamp = model_.tangential_damping, dt = dt_;
@@ -494,6 +504,7 @@ void Simulation::pair_stage(const Law& law, bool update_history) {
 
 template <class Law, bool Friction, bool MC>
 void Simulation::gather_stage(const Law& law, bool update_history) {
+    StageClock clock(timers_, Stage::gather);
     const Index n = p_.size();
     const int nw = static_cast<int>(walls_.size());
     const double zeta = zeta_, mu = model_.friction, ktr = model_.kt_ratio,

@@ -78,6 +78,7 @@ class Simulation:
     dt: float
     skin: float
     max_overlap_ratio: float
+    stage_timing: bool
     background_damping: float
     time: float
     step: int

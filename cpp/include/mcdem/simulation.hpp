@@ -22,6 +22,7 @@
 #include "mcdem/multicontact.hpp"
 #include "mcdem/neighbor.hpp"
 #include "mcdem/particles.hpp"
+#include "mcdem/timers.hpp"
 
 #include <cstdint>
 #include <vector>
@@ -92,6 +93,9 @@ public:
     const MultiContactParams& multicontact() const { return mc_; }
     const NeighborList& neighbors() const { return nl_; }
     const Diagnostics& diagnostics() const { return diag_; }
+    // Stage timers (timers.hpp): off by default; turning them on (or off) resets them.
+    void set_stage_timing(bool on) { timers_.reset(); timers_.enabled = on; }
+    const StageTimers& stage_timers() const { return timers_; }
     double dt() const { return dt_; }
     double time() const { return time_; }
     std::int64_t step_count() const { return step_; }
@@ -164,6 +168,7 @@ private:
     std::vector<Wall> walls_;
     NeighborList nl_;
     Diagnostics diag_;
+    StageTimers timers_;
     Vec3 gravity_ = Vec3::Zero();
     double dt_ = 0.0;
     double time_ = 0.0;

@@ -339,8 +339,24 @@ class Simulation:
 
     # ---- observables -------------------------------------------------------------------
     def diagnostics(self) -> dict:
-        """Largest overlap, stiffest contact, multi-contact statistics of the last step."""
+        """Largest overlap, stiffest contact, multi-contact statistics of the last step; the
+        neighbour list (``n_pairs``, ``n_builds``), the OpenMP team of the gather
+        (``threads``) and, while :attr:`stage_timing` is on, ``stage_seconds`` and
+        ``stage_calls``: accumulated wall time [s] and call count per stage of the step."""
         return self._core.diagnostics()
+
+    @property
+    def stage_timing(self) -> bool:
+        """Per-stage wall-clock timers of the step (off by default; when off they cost one
+        branch per stage and step). Setting it (on or off) resets the timers; the sums
+        appear in :meth:`diagnostics` as ``stage_seconds`` / ``stage_calls``, keyed by stage:
+        ``kick_drift``, ``neighbors`` (list build + history transfer), ``mc_geometry``,
+        ``mc_aggregate`` (multi-contact only), ``pairs``, ``gather``, ``kick``."""
+        return self._core.stage_timing
+
+    @stage_timing.setter
+    def stage_timing(self, on: bool) -> None:
+        self._core.stage_timing = bool(on)
 
     def wall_forces(self) -> np.ndarray:
         """(n_walls, 3) force of the particles on each wall [N], creation order."""
