@@ -289,6 +289,7 @@ class SimulationError(RuntimeError):
             d["implicit_iterations"] = g.implicit_iterations;
             d["n_pairs"] = s.neighbors().n_pairs();
             d["n_builds"] = s.neighbors().n_builds;
+            d["n_sorts"] = s.n_reorders();
             d["threads"] = g.threads;
             const StageTimers& t = s.stage_timers();
             if (t.enabled) {
@@ -302,6 +303,7 @@ class SimulationError(RuntimeError):
             }
             return d;
         })
+        .def_property("spatial_sort", &Simulation::spatial_sort, &Simulation::set_spatial_sort)
         .def_property("stage_timing", [](const Simulation& s) { return s.stage_timers().enabled; },
                       &Simulation::set_stage_timing)
         // checkpoint support (checkpoint.hpp): the RestartState as a dict of arrays and scalars
@@ -310,6 +312,7 @@ class SimulationError(RuntimeError):
             auto flat = [](const auto& v) { return copy_of(v, {static_cast<py::ssize_t>(v.size())}); };
             auto rows3 = [](const std::vector<double>& v) { return copy_of(v, {static_cast<py::ssize_t>(v.size() / 3), 3}); };
             py::dict d;
+            d["order"] = flat(r.order);
             d["forces"] = rows3(r.forces);
             d["torques"] = rows3(r.torques);
             d["nl_offsets"] = flat(r.nl_offsets);
@@ -342,6 +345,8 @@ class SimulationError(RuntimeError):
         })
         .def("set_restart_state", [](Simulation& s, py::dict d) {
             RestartState r;
+            // absent in checkpoints written before the engine sorted: the identity
+            if (d.contains("order")) r.order = vector_of<Index>(d["order"]);
             r.forces = vector_of<double>(d["forces"]);
             r.torques = vector_of<double>(d["torques"]);
             r.nl_offsets = vector_of<Index>(d["nl_offsets"]);

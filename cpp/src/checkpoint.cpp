@@ -24,8 +24,9 @@ void check_finite(const char* field, double v) {
 
 RestartState capture_restart(const Simulation& s) {
     RestartState r;
-    r.forces = s.p_.f;
-    r.torques = s.p_.torque;
+    r.order = s.order_;
+    r.forces = s.work().f;
+    r.torques = s.work().torque;
     r.nl_offsets = s.nl_.offsets;
     r.nl_j = s.nl_.j;
     r.nl_disp = s.nl_.disp;
@@ -64,6 +65,16 @@ void restore_restart(Simulation& s, const RestartState& r) {
     // ---- validate everything before touching the simulation
     const std::size_t n = static_cast<std::size_t>(s.p_.size()), nwc = n * s.walls_.size();
     const bool fr = s.model_.has_friction(), mc = s.mc_.enabled;
+    if (!r.order.empty()) {
+        check_size("order", r.order.size(), n, "N, or empty");
+        std::vector<char> seen(n, 0);
+        for (std::size_t k = 0; k < n; ++k) {
+            const Index u = r.order[k];
+            if (u < 0 || static_cast<std::size_t>(u) >= n || seen[u])
+                bad("order", "not a permutation of 0..N-1 (entry " + std::to_string(k) + ")");
+            seen[u] = 1;
+        }
+    }
     check_size("forces", r.forces.size(), 3 * n, "N x 3");
     check_size("torques", r.torques.size(), 3 * n, "N x 3");
     const bool built = !r.nl_offsets.empty();
@@ -120,8 +131,10 @@ void restore_restart(Simulation& s, const RestartState& r) {
     }
 
     // ---- install
-    s.p_.f = r.forces;
-    s.p_.torque = r.torques;
+    s.adopt_order(r.order);
+    s.work().f = r.forces;
+    s.work().torque = r.torques;
+    s.push();
     NeighborList& nl = s.nl_;
     nl.offsets = r.nl_offsets;
     nl.j = r.nl_j;

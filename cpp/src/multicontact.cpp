@@ -92,19 +92,20 @@ bool row_kernels(Row& R, double k1, double k2, double* __restrict kmat) {
 
 template <class Law>
 void Simulation::multicontact_stage(const Law& law) {
+    const Particles& P = work();
     const Index np = nl_.n_pairs();
-    const Index n = p_.size();
+    const Index n = P.size();
     // geometry of every pair (McPairGeometry, reused by pair_stage); per particle over its CSR
     // row (x_i, v_i loaded once; same arithmetic as pair_geometry)
     McPairGeometry& G = mc_geo_;
-    const double* X = p_.x.data();
-    const double* V = p_.v.data();
+    const double* X = P.x.data();
+    const double* V = P.v.data();
     {
         StageClock clock(timers_, Stage::mc_geometry);
 #pragma omp parallel for schedule(static) if (n >= parallel::kParallelMin)
         for (Index i = 0; i < n; ++i) {
             const Vec3 xi = row3(X, i), vi = row3(V, i);
-            const double ri = p_.radius[i];
+            const double ri = P.radius[i];
             for (Index q = nl_.offsets[i]; q < nl_.offsets[i + 1]; ++q) {
                 const Index j = nl_.j[q];
                 Vec3 d = xi - row3(X, j);
@@ -113,7 +114,7 @@ void Simulation::multicontact_stage(const Law& law) {
                 const double dist = d.norm();
                 const Vec3 nn = dist > 0.0 ? Vec3(d / dist) : Vec3(Vec3::UnitZ());
                 row3(G.normal.data(), q) = nn;
-                G.overlap[q] = ri + p_.radius[j] - dist;
+                G.overlap[q] = ri + P.radius[j] - dist;
                 G.normal_velocity[q] = dv.dot(nn);
                 row3(G.rel_velocity.data(), q) = dv;
                 G.distance[q] = dist;
@@ -159,15 +160,17 @@ void Simulation::multicontact_stage(const Law& law) {
         if (worst >= 0 && worst < np) {
             a = nl_.i[worst];
             b = nl_.j[worst];
-            s << " = particles " << a << " (id " << p_.id[a] << ") and " << b << " (id " << p_.id[b] << ")";
+            s << " = particles " << to_user(a) << " (id " << P.id[a] << ") and " << to_user(b)
+              << " (id " << P.id[b] << ")";
         } else if (worst >= np) {
             const Index nw = static_cast<Index>(walls_.size());
             a = (worst - np) / nw;
             b = -((worst - np) % nw + 1);
-            s << " = particle " << a << " (id " << p_.id[a] << ") and wall " << (-b - 1);
+            s << " = particle " << to_user(a) << " (id " << P.id[a] << ") and wall " << (-b - 1);
         }
         s << ". Use the advanced model (MultiContact(mpr=...)), a smaller load step, or relaxation < 1.";
-        throw SimulationError(s.str(), step_, a, b, "multicontact");
+        throw SimulationError(s.str(), step_, a >= 0 ? to_user(a) : a, b >= 0 ? to_user(b) : b,
+                              "multicontact");
     }
     mc_aggregate(f_it, f_it + np, MCPass::apply);
 }
@@ -175,8 +178,9 @@ void Simulation::multicontact_stage(const Law& law) {
 template <class Law>
 double Simulation::mc_normal_forces(const Law& law, double* fn_pair, double* fn_wall,
                                     Index& worst) const {
+    const Particles& P = work();
     const Index np = nl_.n_pairs();
-    const Index n = p_.size();
+    const Index n = P.size();
     const int nw = static_cast<int>(walls_.size());
     const double zeta = zeta_;
     double fmax = 0.0;
@@ -186,10 +190,10 @@ double Simulation::mc_normal_forces(const Law& law, double* fn_pair, double* fn_
         const double de = mc_geo_.overlap[q] + pair_corr_[2 * q] + pair_corr_[2 * q + 1];
         double f = 0.0;
         if (de > 0.0) {
-            const double ri = p_.radius[i], rj = p_.radius[j];
+            const double ri = P.radius[i], rj = P.radius[j];
             const double r_eff = ri * rj / (ri + rj);
-            const double m_eff = p_.mass[i] * p_.mass[j] / (p_.mass[i] + p_.mass[j]);
-            const PairMaterial mat = pair_mat_[p_.material[i] * materials_.size() + p_.material[j]];
+            const double m_eff = P.mass[i] * P.mass[j] / (P.mass[i] + P.mass[j]);
+            const PairMaterial mat = pair_mat_[P.material[i] * materials_.size() + P.material[j]];
             const double s_n = law.stiffness(mat, r_eff, de);
             f = law.force(mat, r_eff, de) - zeta * std::sqrt(m_eff * s_n) * mc_geo_.normal_velocity[q];
         }
@@ -198,17 +202,17 @@ double Simulation::mc_normal_forces(const Law& law, double* fn_pair, double* fn_
     }
 #pragma omp parallel for schedule(static) reduction(max : fmax) if (n >= parallel::kParallelMin)
     for (Index k = 0; k < n; ++k) {
-        const Vec3 xk = row3(p_.x.data(), k), vk = row3(p_.v.data(), k);
+        const Vec3 xk = row3(P.x.data(), k), vk = row3(P.v.data(), k);
         for (int w = 0; w < nw; ++w) {
             const std::size_t s = static_cast<std::size_t>(k) * nw + w;
             const Wall& wl = walls_[w];
-            const double de = p_.radius[k] - (xk - wl.point).dot(wl.normal) + wall_corr_[s];
+            const double de = P.radius[k] - (xk - wl.point).dot(wl.normal) + wall_corr_[s];
             double f = 0.0;
             if (de > 0.0) {
-                const PairMaterial mat = wall_mat_[p_.material[k] * nw + w];
-                const double s_n = law.stiffness(mat, p_.radius[k], de);
-                f = law.force(mat, p_.radius[k], de) -
-                    zeta * std::sqrt(p_.mass[k] * s_n) * (vk - wl.velocity).dot(wl.normal);
+                const PairMaterial mat = wall_mat_[P.material[k] * nw + w];
+                const double s_n = law.stiffness(mat, P.radius[k], de);
+                f = law.force(mat, P.radius[k], de) -
+                    zeta * std::sqrt(P.mass[k] * s_n) * (vk - wl.velocity).dot(wl.normal);
             }
             fn_wall[s] = f;
             fmax = std::max(fmax, std::abs(f));
@@ -230,7 +234,8 @@ double Simulation::mc_normal_forces(const Law& law, double* fn_pair, double* fn_
 }
 
 void Simulation::mc_aggregate(const double* fn_pair, const double* fn_wall, MCPass pass) {
-    const Index n = p_.size();
+    const Particles& P = work();
+    const Index n = P.size();
     const Index np = nl_.n_pairs();
     const int nw = static_cast<int>(walls_.size());
     const MultiContactParams mc = mc_;
@@ -254,7 +259,7 @@ void Simulation::mc_aggregate(const double* fn_pair, const double* fn_wall, MCPa
     // kgeom = false: the kernel geometry (normals, points, patch radii) is not needed (cached
     // kernel matrix), only the contact list, the sources and the slots
     auto gather = [&](Index k, double pre, Row& R, bool kgeom = true) {
-        const double rk = p_.radius[k];
+        const double rk = P.radius[k];
         R.m = 0;
         auto add = [&](double nx, double ny, double nz, double depth, double delta, double f,
                        double r_eff, double* slot, std::int64_t fi) {
@@ -273,18 +278,18 @@ void Simulation::mc_aggregate(const double* fn_pair, const double* fn_wall, MCPa
         };
         for (Index q = nl_.offsets[k]; q < nl_.offsets[k + 1]; ++q) {
             const double* nq = &mc_geo_.normal[3 * q];
-            const double dq = mc_geo_.overlap[q], rj = p_.radius[nl_.j[q]];
+            const double dq = mc_geo_.overlap[q], rj = P.radius[nl_.j[q]];
             add(nq[0], nq[1], nq[2], rk - 0.5 * lens * dq, dq, fn_pair[q], rk * rj / (rk + rj),
                 &pair_corr_[2 * q], q);
         }
         for (Index s = nl_.t_offsets[k]; s < nl_.t_offsets[k + 1]; ++s) {
             const Index q = nl_.t_pairs[s];
             const double* nq = &mc_geo_.normal[3 * q];
-            const double dq = mc_geo_.overlap[q], ri = p_.radius[nl_.i[q]];
+            const double dq = mc_geo_.overlap[q], ri = P.radius[nl_.i[q]];
             add(-nq[0], -nq[1], -nq[2], rk - 0.5 * lens * dq, dq, fn_pair[q], rk * ri / (rk + ri),
                 &pair_corr_[2 * q + 1], q);
         }
-        const Vec3 xk = row3(p_.x.data(), k);
+        const Vec3 xk = row3(P.x.data(), k);
         for (int w = 0; w < nw; ++w) {
             const std::size_t s = static_cast<std::size_t>(k) * nw + w;
             const Wall& wl = walls_[w];
@@ -358,8 +363,8 @@ void Simulation::mc_aggregate(const double* fn_pair, const double* fn_wall, MCPa
         std::int64_t my_sw = 0;
 #pragma omp for schedule(dynamic, 64)
         for (Index k = 0; k < n; ++k) {
-            const double rk = p_.radius[k];
-            const Material& matk = materials_[p_.material[k]];
+            const double rk = P.radius[k];
+            const Material& matk = materials_[P.material[k]];
             const double nu = matk.poisson_ratio, E = matk.youngs_modulus;
             const double pre = -gamma * (1.0 + nu) / (2.0 * M_PI * E);
             const double k1 = 3.0 - 4.0 * nu, k2 = 1.0 - 2.0 * nu;
@@ -496,7 +501,7 @@ void Simulation::mc_aggregate(const double* fn_pair, const double* fn_wall, MCPa
         std::int64_t sw = 0;
 #pragma omp parallel for schedule(static) reduction(+ : sw) if (np >= parallel::kParallelMin)
         for (Index q = 0; q < np; ++q) {
-            const double dmax = mc.mpr * std::min(p_.radius[nl_.i[q]], p_.radius[nl_.j[q]]);
+            const double dmax = mc.mpr * std::min(P.radius[nl_.i[q]], P.radius[nl_.j[q]]);
             const double w = pair_corr_[2 * q] + pair_corr_[2 * q + 1];
             if (exceeds(w, dmax)) {
                 ++sw;
@@ -507,7 +512,7 @@ void Simulation::mc_aggregate(const double* fn_pair, const double* fn_wall, MCPa
         }
         const std::size_t nwc = wall_corr_.size();
         for (std::size_t s = 0; s < nwc; ++s) {
-            const double dmax = mc.mpr * p_.radius[s / nw];
+            const double dmax = mc.mpr * P.radius[s / nw];
             if (exceeds(wall_corr_[s], dmax)) { wall_corr_[s] = limit(wall_corr_[s], dmax); ++sw; }
         }
         switched[0] += sw;
@@ -527,11 +532,11 @@ void Simulation::mc_aggregate(const double* fn_pair, const double* fn_wall, MCPa
     diag_.n_switched = sw;
     if (best > mc.runaway_ratio) {
         std::ostringstream s;
-        s << "multi-contact runaway at step " << step_ << ": the correction at particle " << best_k
-          << " (id " << p_.id[best_k] << ") reached " << best << " of its radius (limit "
+        s << "multi-contact runaway at step " << step_ << ": the correction at particle "
+          << to_user(best_k) << " (id " << P.id[best_k] << ") reached " << best << " of its radius (limit "
           << mc.runaway_ratio << "); the explicit fixed point of the multi-contact law has no "
           << "solution at this compression. Use the advanced model (MultiContact(mpr=...)).";
-        throw SimulationError(s.str(), step_, best_k, -1, "multicontact");
+        throw SimulationError(s.str(), step_, to_user(best_k), -1, "multicontact");
     }
 }
 

@@ -4,7 +4,9 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <string>
+#include <utility>
 
 namespace mcdem {
 
@@ -222,6 +224,105 @@ void NeighborList::build(const Particles& p, const Box& box, const std::vector<P
     time_since_build = 0.0;
     dirty = false;
     ++n_builds;
+}
+
+void NeighborList::renumber(const std::vector<Index>& new_index,
+                            const std::vector<PairField>& fields) {
+    const Index n = static_cast<Index>(new_index.size());
+    // disp: only while it belongs to these particles (a list built before particles were
+    // added is dirty: the next build resets it)
+    if (disp.size() == 3 * static_cast<std::size_t>(n)) {
+        std::vector<double> d(disp.size());
+        for (Index k = 0; k < n; ++k)
+            for (int c = 0; c < 3; ++c) d[3 * new_index[k] + c] = disp[3 * k + c];
+        disp.swap(d);
+    }
+    if (offsets.empty()) return;  // never built: nothing to carry
+    const Index np = n_pairs();
+    // new ends of every pair, (min, max); reversed when the new i is the old j
+    std::vector<Index> ni(np), nj(np);
+    std::vector<char> flip(np);
+    std::vector<Index> count(n + 1, 0);
+    for (Index q = 0; q < np; ++q) {
+        const Index a = new_index[i[q]], b = new_index[j[q]];
+        flip[q] = a > b;
+        ni[q] = flip[q] ? b : a;
+        nj[q] = flip[q] ? a : b;
+        ++count[ni[q] + 1];
+    }
+    for (Index k = 0; k < n; ++k) count[k + 1] += count[k];
+    // src[t]: the old pair placed at new position t (counting sort by row, then by j)
+    std::vector<Index> src(np);
+    {
+        std::vector<Index> fill(count.begin(), count.end() - 1);
+        for (Index q = 0; q < np; ++q) src[fill[ni[q]]++] = q;
+    }
+#pragma omp parallel for schedule(static) if (n >= parallel::kParallelMin)
+    for (Index k = 0; k < n; ++k)
+        std::sort(src.begin() + count[k], src.begin() + count[k + 1],
+                  [&](Index a, Index b) { return nj[a] < nj[b]; });
+    for (const PairField& f : fields) {
+        const int w = f.width;
+        const std::vector<double>& od = *f.data;
+        std::vector<double> nd(od.size());
+        for (Index t = 0; t < np; ++t) {
+            const Index q = src[t];
+            const bool neg = f.odd && flip[q];
+            for (int c = 0; c < w; ++c) nd[t * w + c] = neg ? -od[q * w + c] : od[q * w + c];
+        }
+        f.data->swap(nd);
+    }
+    std::vector<Index> new_j(np);
+    for (Index t = 0; t < np; ++t) new_j[t] = nj[src[t]];
+    j.swap(new_j);
+    offsets.swap(count);
+    for (Index k = 0; k < n; ++k)
+        for (Index q = offsets[k]; q < offsets[k + 1]; ++q) i[q] = k;
+    build_transpose(n);
+}
+
+namespace {
+// Interleave the low 21 bits of three cell coordinates (Morton / Z-order key).
+std::uint64_t spread3(std::uint64_t v) {
+    v &= 0x1fffff;
+    v = (v | v << 32) & 0x1f00000000ffffULL;
+    v = (v | v << 16) & 0x1f0000ff0000ffULL;
+    v = (v | v << 8) & 0x100f00f00f00f00fULL;
+    v = (v | v << 4) & 0x10c30c30c30c30c3ULL;
+    v = (v | v << 2) & 0x1249249249249249ULL;
+    return v;
+}
+}  // namespace
+
+std::vector<Index> spatial_order(const Particles& p, const Box& box, double skin,
+                                 const std::vector<Index>& visit) {
+    const Index n = p.size();
+    double r_max = 0.0;
+    for (Index k = 0; k < n; ++k) r_max = std::max(r_max, p.radius[k]);
+    const Grid g = make_grid(p, box, 2.0 * r_max + skin);
+    const int n_cells = g.nc[0] * g.nc[1] * g.nc[2];
+    // rank of every cell along the Morton curve
+    std::vector<std::pair<std::uint64_t, int>> key(n_cells);
+    for (int cz = 0; cz < g.nc[2]; ++cz)
+        for (int cy = 0; cy < g.nc[1]; ++cy)
+            for (int cx = 0; cx < g.nc[0]; ++cx) {
+                const int c = g.flat(cx, cy, cz);
+                key[c] = {spread3(cx) | spread3(cy) << 1 | spread3(cz) << 2, c};
+            }
+    std::sort(key.begin(), key.end());
+    std::vector<Index> rank(n_cells);
+    for (int r = 0; r < n_cells; ++r) rank[key[r].second] = r;
+    // counting sort of the particles by cell rank, stable in the visiting order
+    std::vector<Index> cell_of(n), start(n_cells + 1, 0);
+    for (Index k = 0; k < n; ++k) {
+        cell_of[k] = rank[g.flat(g.cell_coord(p.x[3 * k], 0), g.cell_coord(p.x[3 * k + 1], 1),
+                                 g.cell_coord(p.x[3 * k + 2], 2))];
+        ++start[cell_of[k] + 1];
+    }
+    for (int c = 0; c < n_cells; ++c) start[c + 1] += start[c];
+    std::vector<Index> out(n);
+    for (const Index k : visit) out[start[cell_of[k]]++] = k;
+    return out;
 }
 
 void NeighborList::build_transpose(Index n) {

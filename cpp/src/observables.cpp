@@ -12,7 +12,8 @@ namespace {
 template <class Law>
 Observables observe(const Simulation& sim, const Law& law) {
     Observables o;
-    const Particles& p = sim.particles();
+    const Particles& w = sim.working_particles();  // the pairs' (internal) numbering
+    const Particles& p = sim.particles();          // the user's order (current velocities)
     const Box& box = sim.box();
     const NeighborList& nl = sim.neighbors();
     const Index n = p.size(), np = nl.n_pairs();
@@ -34,7 +35,7 @@ Observables observe(const Simulation& sim, const Law& law) {
         for (int r = 0; r < 3; ++r)
             for (int c = 0; c < 3; ++c) a[3 * r + c] += g.d[r] * f[c];
         const Index i = nl.i[q], j = nl.j[q];
-        const double r_eff = p.radius[i] * p.radius[j] / (p.radius[i] + p.radius[j]);
+        const double r_eff = w.radius[i] * w.radius[j] / (w.radius[i] + w.radius[j]);
         const PairMaterial m = s.pair_material(i, j);
         a[9] += law.energy(m, r_eff, dl);
         if (fr) {
@@ -50,7 +51,7 @@ Observables observe(const Simulation& sim, const Law& law) {
     o.tangential_energy = acc[10];
     o.n_pair_contacts = static_cast<std::int64_t>(acc[11]);
 
-    // particles: kinetic virial + energies + wall contacts
+    // particles, in the user's order: kinetic virial + energies + wall contacts
     const int nw = static_cast<int>(sim.walls().size());
     const std::vector<double>& wf = sim.wall_contact_force();
     const std::vector<double>& wc = sim.wall_correction();
@@ -59,6 +60,7 @@ Observables observe(const Simulation& sim, const Law& law) {
     double accp[WP];
     parallel::block_sum<WP>(n, [&](std::int64_t kk, double* a) {
         const Index k = static_cast<Index>(kk);
+        const std::size_t slot0 = static_cast<std::size_t>(sim.to_internal(k)) * nw;
         Vec3 v = row3(p.v.data(), k);
         const Vec3 x = row3(p.x.data(), k);
         v[0] -= box.stream_velocity(x[1]);
@@ -69,7 +71,7 @@ Observables observe(const Simulation& sim, const Law& law) {
         a[19] += 0.5 / p.inv_inertia[k] * row3(p.omega.data(), k).squaredNorm();
         a[20] += -m * g.dot(x);
         for (int w = 0; w < nw; ++w) {
-            const std::size_t s2 = static_cast<std::size_t>(k) * nw + w;
+            const std::size_t s2 = slot0 + w;
             const Wall& wl = sim.walls()[w];
             const double h = (x - wl.point).dot(wl.normal);
             const double dl = p.radius[k] - h + (mc ? wc[s2] : 0.0);
@@ -78,7 +80,7 @@ Observables observe(const Simulation& sim, const Law& law) {
             const Vec3 l = h * wl.normal;
             for (int r = 0; r < 3; ++r)
                 for (int c = 0; c < 3; ++c) a[9 + 3 * r + c] += l[r] * f[c];
-            const PairMaterial pm = s.wall_material(k, w);
+            const PairMaterial pm = s.wall_material(sim.to_internal(k), w);
             a[21] += law.energy(pm, p.radius[k], dl);
             if (fr) {
                 const double kt = law.tangential_stiffness(pm, p.radius[k], dl, ktr);
@@ -114,25 +116,40 @@ ContactTable contact_table(const Simulation& sim) {
     const NeighborList& nl = sim.neighbors();
     const bool mc = sim.multicontact().enabled;
     const std::vector<double>& corr = sim.pair_correction();
+    // pair contacts in the user's numbering, (a, b) with a < b: a pair the internal order
+    // reverses has its force, branch and normal negated (exact)
+    struct Row { Index a, b, q; bool flip; };
+    std::vector<Row> rows;
     for (Index q = 0; q < nl.n_pairs(); ++q) {
         const Simulation::PairGeom g = sim.pair_geometry(q);
         const double c = mc ? corr[2 * q] + corr[2 * q + 1] : 0.0;
         if (!(g.delta + c > 0.0)) continue;
-        t.i.push_back(nl.i[q]);
-        t.j.push_back(nl.j[q]);
+        const Index a = sim.to_user(nl.i[q]), b = sim.to_user(nl.j[q]);
+        rows.push_back(a < b ? Row{a, b, q, false} : Row{b, a, q, true});
+    }
+    if (!sim.order().empty())  // the list's (i, j) order is the user's order already otherwise
+        std::sort(rows.begin(), rows.end(), [](const Row& x, const Row& y) {
+            return x.a < y.a || (x.a == y.a && x.b < y.b);
+        });
+    for (const Row& r : rows) {
+        const Simulation::PairGeom g = sim.pair_geometry(r.q);
+        const double sgn = r.flip ? -1.0 : 1.0;
+        t.i.push_back(r.a);
+        t.j.push_back(r.b);
         for (int a = 0; a < 3; ++a) {
-            t.force.push_back(sim.pair_force()[3 * q + a]);
-            t.branch.push_back(g.d[a]);
-            t.normal.push_back(g.n[a]);
+            t.force.push_back(sgn * sim.pair_force()[3 * r.q + a]);
+            t.branch.push_back(sgn * g.d[a]);
+            t.normal.push_back(sgn * g.n[a]);
         }
         t.overlap.push_back(g.delta);
-        t.correction.push_back(c);
+        t.correction.push_back(mc ? corr[2 * r.q] + corr[2 * r.q + 1] : 0.0);
     }
     const int nw = static_cast<int>(sim.walls().size());
-    for (Index k = 0; k < p.size(); ++k) {
+    for (Index k = 0; k < p.size(); ++k) {  // user order
         const Vec3 x = row3(p.x.data(), k);
+        const std::size_t slot0 = static_cast<std::size_t>(sim.to_internal(k)) * nw;
         for (int w = 0; w < nw; ++w) {
-            const std::size_t s = static_cast<std::size_t>(k) * nw + w;
+            const std::size_t s = slot0 + w;
             const Wall& wl = sim.walls()[w];
             const double h = (x - wl.point).dot(wl.normal);
             const double c = mc ? sim.wall_correction()[s] : 0.0;

@@ -114,6 +114,8 @@ void Simulation::add_particles(Index n, const double* x, const double* r, const 
         if (!(rho > 0.0) || !std::isfinite(rho))
             throw InputError("particle " + std::to_string(n0 + k) + ": density must be finite and > 0, got " + fmt(rho));
     }
+    // new particles join in the user's order; the next rebuild sorts them all again
+    if (sorted_) reorder(rank_);
     p_.resize(n0 + n);
     for (Index k = 0; k < n; ++k) {
         const Index q = n0 + k;
@@ -203,6 +205,7 @@ void Simulation::set_radii(const double* r) {
         p_.inv_mass[k] = 1.0 / p_.mass[k];
         p_.inv_inertia[k] = 1.0 / (0.4 * p_.mass[k] * r[k] * r[k]);
     }
+    copy_statics();
     nl_.dirty = true;
     forces_valid_ = false;
 }
@@ -215,6 +218,18 @@ void Simulation::set_masses(const double* m) {
         p_.mass[k] = m[k];
         p_.inv_mass[k] = 1.0 / m[k];
         p_.inv_inertia[k] = 1.0 / (0.4 * m[k] * p_.radius[k] * p_.radius[k]);
+    }
+    copy_statics();
+}
+
+void Simulation::copy_statics() {
+    if (!sorted_) return;
+    for (Index k = 0; k < p_.size(); ++k) {
+        const Index u = order_[k];
+        w_.radius[k] = p_.radius[u];
+        w_.mass[k] = p_.mass[u];
+        w_.inv_mass[k] = p_.inv_mass[u];
+        w_.inv_inertia[k] = p_.inv_inertia[u];
     }
 }
 
@@ -237,8 +252,8 @@ void Simulation::mark_moved() {
 
 std::vector<PairField> Simulation::pair_fields() {
     std::vector<PairField> f;
-    if (model_.has_friction()) f.push_back({&pair_history_, 3});
-    if (mc_.enabled) f.push_back({&pair_fn_, 1});
+    if (model_.has_friction()) f.push_back({&pair_history_, 3, true});
+    if (mc_.enabled) f.push_back({&pair_fn_, 1, false});
     return f;
 }
 
@@ -270,20 +285,33 @@ void Simulation::resize_pair_arrays() {
 }
 
 void Simulation::rebuild_neighbors() {
-    if (p_.size() == 0) return;
+    const Index n = p_.size();
+    if (n == 0) return;
+    if (spatial_sort_) {
+        StageClock clock(timers_, Stage::sort);
+        std::vector<Index> visit(n);  // by ascending user index
+        for (Index u = 0; u < n; ++u) visit[u] = sorted_ ? rank_[u] : u;
+        const std::vector<Index> src = spatial_order(work(), box_, nl_.skin, visit);
+        bool same = true;
+        for (Index m = 0; m < n && same; ++m) same = src[m] == m;
+        if (!same) reorder(src);
+    } else if (sorted_) {
+        reorder(rank_);  // back to the user's order
+    }
     StageClock clock(timers_, Stage::neighbors);
-    nl_.build(p_, box_, pair_fields());
+    nl_.build(work(), box_, pair_fields());
     resize_pair_arrays();
 }
 
 Simulation::PairGeom Simulation::pair_geometry(Index q) const {
+    const Particles& P = work();
     const Index i = nl_.i[q], j = nl_.j[q];
     PairGeom g;
-    g.d = row3(p_.x.data(), i) - row3(p_.x.data(), j);
-    g.dv = row3(p_.v.data(), i) - row3(p_.v.data(), j);
+    g.d = row3(P.x.data(), i) - row3(P.x.data(), j);
+    g.dv = row3(P.v.data(), i) - row3(P.v.data(), j);
     box_.minimum_image(g.d, g.dv);
     g.dist = g.d.norm();
-    g.delta = p_.radius[i] + p_.radius[j] - g.dist;
+    g.delta = P.radius[i] + P.radius[j] - g.dist;
     g.n = g.dist > 0.0 ? Vec3(g.d / g.dist) : Vec3(Vec3::UnitZ());
     return g;
 }
@@ -293,21 +321,22 @@ Simulation::PairGeom Simulation::pair_geometry(Index q) const {
 // First half of velocity Verlet fused into one pass per particle (one OpenMP region instead
 // of three): kick, drift, wrap, and the neighbour list's displacement bookkeeping.
 void Simulation::kick_drift() {
-    const Index n = p_.size();
+    Particles& P = work();
+    const Index n = P.size();
     const double half_dt = 0.5 * dt_, dt = dt_;
     box_.advance(dt_);
     const Box& box = box_;
     double d2 = 0.0;
 #pragma omp parallel for schedule(static) reduction(max : d2) if (n >= parallel::kParallelMin)
     for (Index k = 0; k < n; ++k) {
-        const double a = half_dt * p_.inv_mass[k], b = half_dt * p_.inv_inertia[k];
+        const double a = half_dt * P.inv_mass[k], b = half_dt * P.inv_inertia[k];
         for (int c = 0; c < 3; ++c) {
-            p_.v[3 * k + c] += a * p_.f[3 * k + c];
-            p_.omega[3 * k + c] += b * p_.torque[3 * k + c];
+            P.v[3 * k + c] += a * P.f[3 * k + c];
+            P.omega[3 * k + c] += b * P.torque[3 * k + c];
         }
-        for (int c = 0; c < 3; ++c) p_.x[3 * k + c] += dt * p_.v[3 * k + c];
-        box.wrap(&p_.x[3 * k], &p_.v[3 * k]);
-        d2 = std::max(d2, nl_.accumulate_one(p_, box, dt, k));
+        for (int c = 0; c < 3; ++c) P.x[3 * k + c] += dt * P.v[3 * k + c];
+        box.wrap(&P.x[3 * k], &P.v[3 * k]);
+        d2 = std::max(d2, nl_.accumulate_one(P, box, dt, k));
     }
     nl_.max_disp2 = std::max(nl_.max_disp2, d2);
     nl_.time_since_build += dt;
@@ -316,18 +345,19 @@ void Simulation::kick_drift() {
 
 // Second half kick fused with the non-finite guard; returns the first bad particle or n.
 Index Simulation::kick_check() {
-    const Index n = p_.size();
+    Particles& P = work();
+    const Index n = P.size();
     const double half_dt = 0.5 * dt_;
     Index bad = n;
 #pragma omp parallel for schedule(static) reduction(min : bad) if (n >= parallel::kParallelMin)
     for (Index k = 0; k < n; ++k) {
-        const double a = half_dt * p_.inv_mass[k], b = half_dt * p_.inv_inertia[k];
+        const double a = half_dt * P.inv_mass[k], b = half_dt * P.inv_inertia[k];
         bool ok = true;
         for (int c = 0; c < 3; ++c) {
-            p_.v[3 * k + c] += a * p_.f[3 * k + c];
-            p_.omega[3 * k + c] += b * p_.torque[3 * k + c];
-            ok = ok && std::isfinite(p_.x[3 * k + c]) && std::isfinite(p_.v[3 * k + c]) &&
-                 std::isfinite(p_.omega[3 * k + c]);
+            P.v[3 * k + c] += a * P.f[3 * k + c];
+            P.omega[3 * k + c] += b * P.torque[3 * k + c];
+            ok = ok && std::isfinite(P.x[3 * k + c]) && std::isfinite(P.v[3 * k + c]) &&
+                 std::isfinite(P.omega[3 * k + c]);
         }
         if (!ok) bad = std::min(bad, k);
     }
@@ -335,7 +365,10 @@ Index Simulation::kick_check() {
 }
 
 void Simulation::step() {
-    if (!forces_valid_) evaluate_forces();
+    if (!forces_valid_) {
+        evaluate(false);
+        forces_valid_ = true;
+    }
     {
         StageClock clock(timers_, Stage::kick_drift);
         kick_drift();
@@ -353,27 +386,193 @@ void Simulation::step() {
 
 void Simulation::run(std::int64_t n_steps) {
     if (n_steps < 0) throw InputError("run: n_steps must be >= 0");
-    for (std::int64_t s = 0; s < n_steps; ++s) step();
+    pull();
+    try {
+        for (std::int64_t s = 0; s < n_steps; ++s) step();
+    } catch (...) {
+        push();  // the user sees the state at the failure
+        throw;
+    }
+    push();
+}
+
+void Simulation::evaluate_forces() {
+    pull();
+    try {
+        evaluate(false);
+    } catch (...) {
+        push();
+        throw;
+    }
+    forces_valid_ = true;
+    push();
+}
+
+// ---- internal order ---------------------------------------------------------------------
+
+void Simulation::set_spatial_sort(bool on) {
+    spatial_sort_ = on;
+    nl_.dirty = true;  // the next rebuild sorts (or restores the user order)
+}
+
+Diagnostics Simulation::diagnostics() const {
+    Diagnostics d = diag_;
+    auto user = [&](Index k) { return k >= 0 ? to_user(k) : k; };
+    d.overlap_a = user(d.overlap_a);
+    d.overlap_b = user(d.overlap_b);
+    d.stiff_a = user(d.stiff_a);
+    d.stiff_b = user(d.stiff_b);
+    d.mc_particle = user(d.mc_particle);
+    return d;
+}
+
+void Simulation::pull() {
+    if (!sorted_) return;
+    StageClock clock(timers_, Stage::sync);
+    const Index n = p_.size();
+#pragma omp parallel for schedule(static) if (n >= parallel::kParallelMin)
+    for (Index k = 0; k < n; ++k) {
+        const Index u = order_[k];
+        for (int c = 0; c < 3; ++c) {
+            w_.x[3 * k + c] = p_.x[3 * u + c];
+            w_.v[3 * k + c] = p_.v[3 * u + c];
+            w_.omega[3 * k + c] = p_.omega[3 * u + c];
+        }
+    }
+}
+
+void Simulation::push() {
+    if (!sorted_) return;
+    StageClock clock(timers_, Stage::sync);
+    const Index n = p_.size();
+#pragma omp parallel for schedule(static) if (n >= parallel::kParallelMin)
+    for (Index u = 0; u < n; ++u) {
+        const Index k = rank_[u];
+        for (int c = 0; c < 3; ++c) {
+            p_.x[3 * u + c] = w_.x[3 * k + c];
+            p_.v[3 * u + c] = w_.v[3 * k + c];
+            p_.omega[3 * u + c] = w_.omega[3 * k + c];
+            p_.f[3 * u + c] = w_.f[3 * k + c];
+            p_.torque[3 * u + c] = w_.torque[3 * k + c];
+        }
+    }
+}
+
+namespace {
+// to[m] = from[src[m]] for every field of the particles
+void gather_particles(const Particles& from, const std::vector<Index>& src, Particles& to) {
+    const Index n = static_cast<Index>(src.size());
+    to.resize(n);
+#pragma omp parallel for schedule(static) if (n >= parallel::kParallelMin)
+    for (Index m = 0; m < n; ++m) {
+        const Index k = src[m];
+        for (int c = 0; c < 3; ++c) {
+            to.x[3 * m + c] = from.x[3 * k + c];
+            to.v[3 * m + c] = from.v[3 * k + c];
+            to.omega[3 * m + c] = from.omega[3 * k + c];
+            to.f[3 * m + c] = from.f[3 * k + c];
+            to.torque[3 * m + c] = from.torque[3 * k + c];
+        }
+        to.radius[m] = from.radius[k];
+        to.mass[m] = from.mass[k];
+        to.inv_mass[m] = from.inv_mass[k];
+        to.inv_inertia[m] = from.inv_inertia[k];
+        to.material[m] = from.material[k];
+        to.id[m] = from.id[k];
+    }
+}
+
+// rows of a (N x width) array: b[m] = a[src[m]]
+void gather_rows(std::vector<double>& a, const std::vector<Index>& src, std::size_t width) {
+    if (a.empty()) return;
+    std::vector<double> b(a.size());
+    for (std::size_t m = 0; m < src.size(); ++m)
+        for (std::size_t c = 0; c < width; ++c) b[m * width + c] = a[src[m] * width + c];
+    a.swap(b);
+}
+}  // namespace
+
+void Simulation::adopt_order(const std::vector<Index>& order) {
+    const Index n = p_.size();
+    bool identity = true;
+    for (Index k = 0; k < static_cast<Index>(order.size()) && identity; ++k) identity = order[k] == k;
+    sorted_ = false;
+    if (identity) {
+        w_ = Particles{};
+        std::vector<Index>().swap(order_);
+        std::vector<Index>().swap(rank_);
+        return;
+    }
+    gather_particles(p_, order, w_);
+    order_ = order;
+    rank_.resize(n);
+    for (Index k = 0; k < n; ++k) rank_[order_[k]] = k;
+    sorted_ = true;
+}
+
+void Simulation::reorder(const std::vector<Index>& src) {
+    const Index n = p_.size();
+    std::vector<Index> new_index(n), new_order(n);
+    bool identity = true;
+    for (Index m = 0; m < n; ++m) {
+        new_index[src[m]] = m;
+        new_order[m] = to_user(src[m]);
+        identity = identity && new_order[m] == m;
+    }
+    if (identity) {
+        if (sorted_) gather_particles(w_, src, p_);  // back to the user's order: p_ is the state
+        w_ = Particles{};
+        std::vector<Index>().swap(order_);
+        std::vector<Index>().swap(rank_);
+        sorted_ = false;
+    } else {
+        Particles next;
+        gather_particles(work(), src, next);
+        w_ = std::move(next);
+        order_ = std::move(new_order);
+        rank_.resize(n);
+        for (Index m = 0; m < n; ++m) rank_[order_[m]] = m;
+        sorted_ = true;
+    }
+    // per (particle, wall) rows follow their particle
+    const std::size_t nw = walls_.size();
+    if (nw > 0) {
+        std::vector<Index> slot_src(static_cast<std::size_t>(n) * nw);
+        for (Index m = 0; m < n; ++m)
+            for (std::size_t w = 0; w < nw; ++w)
+                slot_src[m * nw + w] = static_cast<Index>(src[m] * nw + w);
+        gather_rows(wall_force_, slot_src, 3);
+        gather_rows(wall_fn_, slot_src, 1);
+        gather_rows(wall_history_, slot_src, 3);
+        gather_rows(wall_corr_, slot_src, 1);
+    }
+    // pairs: persistent fields carried to the new numbering; the per-evaluation results
+    // are recomputed by the next evaluation (forces_valid_ is false after a reorder outside
+    // a step, and a reorder inside a step precedes the force stages)
+    nl_.renumber(new_index, pair_fields());
+    resize_pair_arrays();
+    ++n_reorders_;
 }
 
 void Simulation::check_guards(Index bad) {
-    // non-finite state: first offending particle (deterministic: smallest index)
-    const Index n = p_.size();
+    // non-finite state: first offending particle (deterministic: smallest internal index);
+    // messages and the exception name user indices and ids
+    const Particles& P = work();
+    const Index n = P.size();
+    auto who = [&](Index k) {
+        return "particle " + std::to_string(to_user(k)) + " (id " + std::to_string(P.id[k]) + ")";
+    };
     if (bad < n)
-        throw SimulationError("non-finite position/velocity of particle " + std::to_string(bad) +
-                                  " (id " + std::to_string(p_.id[bad]) + ") at step " +
+        throw SimulationError("non-finite position/velocity of " + who(bad) + " at step " +
                                   std::to_string(step_) + "; reduce dt or check the input",
-                              step_, bad, -1, "nan");
+                              step_, to_user(bad), -1, "nan");
     if (diag_.max_overlap_ratio > max_overlap_ratio_) {
         const Index a = diag_.overlap_a, b = diag_.overlap_b;
-        const std::string other = b >= 0 ? "particle " + std::to_string(b) + " (id " + std::to_string(p_.id[b]) + ")"
-                                         : "wall " + std::to_string(-b - 1);
+        const std::string other = b >= 0 ? who(b) : "wall " + std::to_string(-b - 1);
         throw SimulationError("overlap/radius " + fmt(diag_.max_overlap_ratio) +
-                                  " exceeds the guard " + fmt(max_overlap_ratio_) +
-                                  " between particle " + std::to_string(a) + " (id " +
-                                  std::to_string(p_.id[a]) + ") and " + other + " at step " +
-                                  std::to_string(step_),
-                              step_, a, b, "overlap");
+                                  " exceeds the guard " + fmt(max_overlap_ratio_) + " between " +
+                                  who(a) + " and " + other + " at step " + std::to_string(step_),
+                              step_, to_user(a), b >= 0 ? to_user(b) : b, "overlap");
     }
 }
 
@@ -404,12 +603,13 @@ void Simulation::evaluate(bool update_history) {
 template <class Law, bool Friction, bool MC>
 void Simulation::pair_stage(const Law& law, bool update_history) {
     StageClock clock(timers_, Stage::pairs);
-    const Index n = p_.size();
+    Particles& P = work();
+    const Index n = P.size();
     const double zeta = zeta_, mu = model_.friction, ktr = model_.kt_ratio,
                  tdamp = model_.tangential_damping, dt = dt_;
-    const double* X = p_.x.data();
-    const double* V = p_.v.data();
-    const double* W = p_.omega.data();
+    const double* X = P.x.data();
+    const double* V = P.v.data();
+    const double* W = P.omega.data();
     const int nth = parallel::max_threads();
     std::vector<ArgMax> ov(nth), st(nth);
     // a pair not in contact: no force, no torque, history reset
@@ -426,11 +626,11 @@ void Simulation::pair_stage(const Law& law, bool update_history) {
         ArgMax my_ov, my_st;
 #pragma omp for schedule(dynamic, 64)
         for (Index i = 0; i < n; ++i) {
-            const double ri = p_.radius[i], mi = p_.mass[i];
+            const double ri = P.radius[i], mi = P.mass[i];
             const Vec3 xi = row3(X, i), vi = row3(V, i), wi = row3(W, i);
             for (Index q = nl_.offsets[i]; q < nl_.offsets[i + 1]; ++q) {
                 const Index j = nl_.j[q];
-                const double rj = p_.radius[j];
+                const double rj = P.radius[j];
                 const double rsum = ri + rj;
                 Vec3 d, dv;
                 double dist;
@@ -471,9 +671,9 @@ void Simulation::pair_stage(const Law& law, bool update_history) {
                 cs.v_rel = dv;
                 if constexpr (Friction) cs.v_rel -= (li * wi + lj * row3(W, j)).cross(cs.n);
                 cs.r_eff = ri * rj / rsum;
-                const double mj = p_.mass[j];
+                const double mj = P.mass[j];
                 cs.m_eff = mi * mj / (mi + mj);
-                cs.mat = pair_mat_[p_.material[i] * materials_.size() + p_.material[j]];
+                cs.mat = pair_mat_[P.material[i] * materials_.size() + P.material[j]];
                 Vec3 xi_h;
                 Vec3* hist = nullptr;
                 if constexpr (Friction) {
@@ -505,7 +705,8 @@ void Simulation::pair_stage(const Law& law, bool update_history) {
 template <class Law, bool Friction, bool MC>
 void Simulation::gather_stage(const Law& law, bool update_history) {
     StageClock clock(timers_, Stage::gather);
-    const Index n = p_.size();
+    Particles& P = work();
+    const Index n = P.size();
     const int nw = static_cast<int>(walls_.size());
     const double zeta = zeta_, mu = model_.friction, ktr = model_.kt_ratio,
                  tdamp = model_.tangential_damping, dt = dt_;
@@ -517,7 +718,7 @@ void Simulation::gather_stage(const Law& law, bool update_history) {
         if (parallel::thread_id() == 0) diag_.threads = parallel::team_size();
 #pragma omp for schedule(static)
         for (Index k = 0; k < n; ++k) {
-            const double mk = p_.mass[k], rk = p_.radius[k];
+            const double mk = P.mass[k], rk = P.radius[k];
             Vec3 f = mk * gravity_;
             Vec3 t = Vec3::Zero();
             for (Index q = nl_.offsets[k]; q < nl_.offsets[k + 1]; ++q) {
@@ -529,7 +730,7 @@ void Simulation::gather_stage(const Law& law, bool update_history) {
                 f -= row3(pair_force_.data(), q);
                 if constexpr (Friction) t += row3(pair_torque_.data(), 2 * q + 1);
             }
-            const Vec3 xk = row3(p_.x.data(), k), vk = row3(p_.v.data(), k);
+            const Vec3 xk = row3(P.x.data(), k), vk = row3(P.v.data(), k);
             for (int w = 0; w < nw; ++w) {
                 const std::size_t s = static_cast<std::size_t>(k) * nw + w;
                 const Wall& wl = walls_[w];
@@ -547,10 +748,10 @@ void Simulation::gather_stage(const Law& law, bool update_history) {
                 cs.n = wl.normal;
                 cs.delta = delta + corr;
                 cs.v_rel = vk - wl.velocity;
-                if constexpr (Friction) cs.v_rel -= (h * row3(p_.omega.data(), k)).cross(cs.n);
+                if constexpr (Friction) cs.v_rel -= (h * row3(P.omega.data(), k)).cross(cs.n);
                 cs.r_eff = rk;
                 cs.m_eff = mk;
-                cs.mat = wall_mat_[p_.material[k] * nw + w];
+                cs.mat = wall_mat_[P.material[k] * nw + w];
                 Vec3 xi_h;
                 Vec3* hist = nullptr;
                 if constexpr (Friction) {
@@ -572,10 +773,10 @@ void Simulation::gather_stage(const Law& law, bool update_history) {
                 Vec3 vp = vk;  // peculiar velocity (drag must not fight an imposed shear)
                 vp[0] -= box_.stream_velocity(xk[1]);
                 f -= (mk * drag_) * vp;
-                t -= (drag_ / p_.inv_inertia[k]) * row3(p_.omega.data(), k);
+                t -= (drag_ / P.inv_inertia[k]) * row3(P.omega.data(), k);
             }
-            row3(p_.f.data(), k) = f;
-            row3(p_.torque.data(), k) = t;
+            row3(P.f.data(), k) = f;
+            row3(P.torque.data(), k) = t;
         }
         ov[parallel::thread_id()] = my_ov;
         st[parallel::thread_id()] = my_st;
@@ -593,8 +794,8 @@ std::vector<double> Simulation::wall_forces() const {
     const std::int64_t n = p_.size();
     for (int w = 0; w < nw; ++w) {
         double acc[3];
-        parallel::block_sum<3>(n, [&](std::int64_t k, double* a) {
-            const std::size_t s = static_cast<std::size_t>(k) * nw + w;
+        parallel::block_sum<3>(n, [&](std::int64_t u, double* a) {  // in user order
+            const std::size_t s = static_cast<std::size_t>(to_internal(static_cast<Index>(u))) * nw + w;
             for (int c = 0; c < 3; ++c) a[c] -= wall_force_[3 * s + c];
         }, acc);
         for (int c = 0; c < 3; ++c) out[3 * w + c] = acc[c];

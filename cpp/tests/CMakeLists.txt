@@ -9,3 +9,7 @@ add_test(NAME engine COMMAND test_engine)
 add_executable(test_checkpoint test_checkpoint.cpp)
 target_link_libraries(test_checkpoint PRIVATE mcdem_core)
 add_test(NAME checkpoint COMMAND test_checkpoint)
+
+add_executable(test_order test_order.cpp)
+target_link_libraries(test_order PRIVATE mcdem_core)
+add_test(NAME order COMMAND test_order)

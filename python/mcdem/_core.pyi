@@ -79,6 +79,7 @@ class Simulation:
     skin: float
     max_overlap_ratio: float
     stage_timing: bool
+    spatial_sort: bool
     background_damping: float
     time: float
     step: int

@@ -3,7 +3,10 @@ only from ``kParallelMin`` = 2048 items on, so these scenes have 4,913 particles
 pairs), the engine reports the OpenMP team that ran its gather (``diagnostics()["threads"]``),
 and the neighbour list is rebuilt during the run. 1 and 2 threads give bit-identical
 positions, velocities, spins, forces, torques and contact history, for pairwise friction,
-Lees–Edwards shear, walls with a moving platen, and explicit and implicit multi-contact."""
+Lees–Edwards shear, walls with a moving platen, and explicit and implicit multi-contact.
+The ``shuffled_*`` scenes hand the particles in a random index order with sliding layers, so
+the engine's spatial sort (on by default) permutes them and re-sorts during the run
+(asserted)."""
 
 from __future__ import annotations
 
@@ -24,6 +27,12 @@ def scene(kind: str) -> mcdem.Simulation:
     r = 0.5 * A * (1.02 + 0.02 * rng.uniform(-1, 1, n))
     v = rng.uniform(-0.2, 0.2, (n, 3))
     w = rng.uniform(-20, 20, (n, 3))
+    if kind.startswith("shuffled_"):
+        # random index order, and layers sliding along x so that particles change cells
+        perm = rng.permutation(n)
+        x, r, v, w = x[perm], r[perm], v[perm], w[perm]
+        v[:, 0] += 1.5 * np.sin(2 * np.pi * x[:, 2] / (M * A))
+        kind = kind[len("shuffled_"):]
     mc = None
     if kind == "explicit_mc":
         mc = mcdem.MultiContact(gamma=1.0)
@@ -31,7 +40,7 @@ def scene(kind: str) -> mcdem.Simulation:
         mc = mcdem.MultiContact(gamma=1.0, mode="implicit", mpr=0.1)
     model = mcdem.ContactModel(restitution=0.5, friction=0.5, multicontact=mc)
     L = M * A
-    if kind == "walls":
+    if kind.endswith("walls"):
         box = mcdem.Box((0, 0, 0), (L, L, L * 1.02), (True, True, False))
         sim = mcdem.Simulation(box, model, dt=1e-4, skin=3e-4, gravity=(0, 0, -9.81))
         sim.add_wall((0, 0, 0), (0, 0, 1))
@@ -55,23 +64,29 @@ def final_state(kind: str, threads: int, steps: int) -> dict:
         for k in ("pair_history", "pair_fn", "pair_correction", "wall_history"):
             out[k] = np.asarray(rs[k])
         d = sim.diagnostics()
-        out["threads"], out["builds"] = d["threads"], d["n_builds"] - builds0
+        out["threads"], out["builds"], out["sorts"] = d["threads"], d["n_builds"] - builds0, d["n_sorts"]
         out["n_contacts"] = sim.observables()["n_contacts"]
         out["max_mc"] = d["max_mc_ratio"]
     return out
 
 
 @pytest.mark.parametrize("kind, steps", [("pairwise", 60), ("lees_edwards", 60), ("walls", 60),
-                                         ("explicit_mc", 40), ("implicit_mc", 12)])
+                                         ("explicit_mc", 40), ("implicit_mc", 12),
+                                         ("shuffled_pairwise", 60), ("shuffled_lees_edwards", 60),
+                                         ("shuffled_walls", 60), ("shuffled_explicit_mc", 40)])
 def test_one_vs_two_threads_bit_identical_above_the_threshold(kind, steps):
     a, b = final_state(kind, 1, steps), final_state(kind, 2, steps)
     assert a["threads"] == 1 and b["threads"] == 2       # the parallel path really ran
     assert a["positions"].shape[0] > 2 * 2048 and a["n_contacts"] > 4000
     assert a["builds"] >= 2, "the neighbour list must be rebuilt during the run"
+    if kind.startswith("shuffled_"):
+        assert a["sorts"] >= 2, "the engine must re-sort during the run"
+    if kind.endswith("lees_edwards"):
+        assert a["sorts"] >= 3
     assert np.abs(a["pair_history"]).max() > 0
     if kind.endswith("_mc"):
         assert a["max_mc"] > 0 and np.abs(a["pair_correction"]).max() > 0
-    if kind == "walls":
+    if kind.endswith("walls"):
         assert np.abs(a["wall_history"]).max() > 0
     for k in (*FIELDS, "pair_history", "pair_fn", "pair_correction", "wall_history"):
         assert a[k].shape == b[k].shape and a[k].tobytes() == b[k].tobytes(), k

@@ -10,7 +10,9 @@
 // uninterrupted one bit for bit (python/mcdem/simulation.py save/load; ctest checkpoint).
 //
 // Shapes: N particles, W walls, P pairs of the neighbour list (P = nl_j.size()); per
-// (particle, wall) arrays are indexed k*W + w. Arrays are flat and row-major.
+// (particle, wall) arrays are indexed k*W + w. Arrays are flat and row-major. Every particle
+// index k here is internal (Simulation::working_particles): `order` maps it to the user's
+// particle (empty: the identity, as in files written before the engine sorted).
 #pragma once
 
 #include "mcdem/types.hpp"
@@ -23,6 +25,7 @@ namespace mcdem {
 class Simulation;
 
 struct RestartState {
+    std::vector<Index> order;             // (N) internal k -> user index, or empty (identity)
     std::vector<double> forces;           // (N x 3) total force of the last evaluation [N]
     std::vector<double> torques;          // (N x 3) total torque [N m]
     // neighbour list (neighbor.hpp): CSR by i; all three empty when it was never built (it is
@@ -67,9 +70,11 @@ struct RestartState {
 
 RestartState capture_restart(const Simulation& sim);
 
-// Checks every field against sim (N, W, friction and multi-contact of its model) and the
-// list against itself (P, offsets, 0 <= i < j < N), and the kernel cache for consistency;
-// throws InputError naming the first bad field and leaves sim unchanged. Then installs it.
+// Checks every field against sim (N, W, friction and multi-contact of its model), `order`
+// (a permutation of 0..N-1) and the list against itself (P, offsets, 0 <= i < j < N), and the
+// kernel cache for consistency; throws InputError naming the first bad field and leaves sim
+// unchanged. Then installs it: the working copy becomes the user-order particles of sim
+// (added as in the original) permuted by `order`.
 void restore_restart(Simulation& sim, const RestartState& state);
 
 }  // namespace mcdem

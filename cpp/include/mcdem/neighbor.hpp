@@ -22,6 +22,8 @@ namespace mcdem {
 struct PairField {
     std::vector<double>* data;  // (P x width), zero for new pairs
     int width;
+    bool odd;                   // a quantity of i relative to j (the tangential spring): it
+                                //   changes sign when a renumbering reverses the pair to (j, i)
 };
 
 struct NeighborList {
@@ -44,6 +46,13 @@ struct NeighborList {
 
     // Rebuild from scratch, carrying `fields` over by (i, j) key.
     void build(const Particles& p, const Box& box, const std::vector<PairField>& fields);
+
+    // The particles were renumbered, particle k is now new_index[k] (a permutation of the
+    // N particles; a list built before particles were added covers only the first ones): re-key
+    // every pair to (min, max) of its new ends, sort the rows, carry `fields` along (negating
+    // the odd ones of a reversed pair), rebuild the transpose and permute disp. O(P) plus the
+    // row sorts. A following build() then carries the fields by key as usual.
+    void renumber(const std::vector<Index>& new_index, const std::vector<PairField>& fields);
 
     double max_disp2 = 0.0;            // largest |disp|^2, kept current by accumulate [m^2]
 
@@ -73,5 +82,15 @@ struct NeighborList {
     // Rebuild the transpose from (offsets, j).
     void build_transpose(Index n);
 };
+
+// Spatial order for cache locality: the particles sorted by the cell of the neighbour grid
+// (NeighborList::build's cells, edge >= 2 r_max + skin) they lie in, cells along a Morton
+// (Z-order) curve, the particles of one cell in the order of `visit` (a permutation of the
+// particle indices; the caller passes them by ascending user index, so the result is a pure
+// function of the positions — not of the current order, the thread count or the history).
+// Returns the particle indices in their new order (out[m] = the particle placed at m).
+// O(N) plus a sort of the occupied cells' keys.
+std::vector<Index> spatial_order(const Particles& p, const Box& box, double skin,
+                                 const std::vector<Index>& visit);
 
 }  // namespace mcdem

@@ -2,8 +2,9 @@
 //
 // Hot fields are touched by every step; warm ones by the force loop only; cold ones never by
 // the step. All (N x 3) arrays are flat row-major std::vector<double> of length 3N so that
-// Python gets zero-copy (N, 3) float64 views. Index order is the user's insertion order and
-// never changes (no silent re-sorting), so a view row k is always particle k.
+// Python gets zero-copy (N, 3) float64 views. A Simulation holds two of them: the user's
+// (insertion order, never reordered, so a view row k is always particle k) and, while it
+// sorts, a working copy in spatial order (simulation.hpp, "particle order").
 #pragma once
 
 #include "mcdem/types.hpp"

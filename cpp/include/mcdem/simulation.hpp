@@ -76,23 +76,43 @@ public:
     void set_time(double t, std::int64_t step) { time_ = t; step_ = step; }
 
     // ---- running ------------------------------------------------------------------------
+    // Both read the user-order state (the views may have changed velocities) into the working
+    // copy first and write it back at the end, also when they throw.
     void run(std::int64_t n_steps);
-    void step();
     // Force evaluation at the current state without advancing history (used at start-up and
     // by observers); run() calls it itself when needed.
-    void evaluate_forces() { evaluate(false); forces_valid_ = true; }
+    void evaluate_forces();
     void invalidate_forces() { forces_valid_ = false; }
 
+    // ---- particle order -----------------------------------------------------------------
+    // On (default): at every neighbour rebuild the working copy is re-sorted along a Morton
+    // curve of the neighbour cells (spatial_order), so that neighbours in space are
+    // neighbours in memory. Off: the engine works in the user's order (after the next
+    // rebuild), with results bit-identical to an engine that never sorts.
+    void set_spatial_sort(bool on);
+    bool spatial_sort() const { return spatial_sort_; }
+
     // ---- access -------------------------------------------------------------------------
+    // The particles in the user's order (index k = the k-th particle added): the state the
+    // API shows (zero-copy views), current between calls of run / evaluate_forces.
     Particles& particles() { return p_; }
     const Particles& particles() const { return p_; }
+    // The working copy the stages use, in internal order: particle k of the neighbour list,
+    // of the per-pair arrays and of the per-(particle, wall) rows is working_particles()[k],
+    // the user's particle to_user(k). It is particles() itself while the order is the user's.
+    const Particles& working_particles() const { return work(); }
+    Index to_user(Index k) const { return sorted_ ? order_[k] : k; }
+    Index to_internal(Index u) const { return sorted_ ? rank_[u] : u; }
+    // internal -> user index (N), empty while the order is the user's
+    const std::vector<Index>& order() const { return order_; }
+    std::int64_t n_reorders() const { return n_reorders_; }
     const std::vector<Wall>& walls() const { return walls_; }
     const std::vector<Material>& materials() const { return materials_; }
     const Box& box() const { return box_; }
     const ContactModelParams& model() const { return model_; }
     const MultiContactParams& multicontact() const { return mc_; }
     const NeighborList& neighbors() const { return nl_; }
-    const Diagnostics& diagnostics() const { return diag_; }
+    Diagnostics diagnostics() const;  // particle indices are user indices
     // Stage timers (timers.hpp): off by default; turning them on (or off) resets them.
     void set_stage_timing(bool on) { timers_.reset(); timers_.enabled = on; }
     const StageTimers& stage_timers() const { return timers_; }
@@ -105,22 +125,21 @@ public:
     double max_overlap_ratio() const { return max_overlap_ratio_; }
     bool forces_valid() const { return forces_valid_; }
 
-    // per-pair results of the last evaluation (indices of the neighbour list)
+    // per-pair results of the last evaluation (pair indices of the neighbour list, whose
+    // particle indices are internal)
     const std::vector<double>& pair_force() const { return pair_force_; }      // (P x 3) [N]
     const std::vector<double>& pair_fn() const { return pair_fn_; }            // (P) [N]
     const std::vector<double>& pair_history() const { return pair_history_; }  // (P x 3) [m]
     const std::vector<double>& pair_correction() const { return pair_corr_; }  // (P x 2) [m]
-    // per (particle, wall) results, index k * n_walls + w
+    // per (particle, wall) results, index k * n_walls + w (k internal)
     const std::vector<double>& wall_contact_force() const { return wall_force_; }  // (N*W x 3)
     const std::vector<double>& wall_history() const { return wall_history_; }      // (N*W x 3)
     const std::vector<double>& wall_fn() const { return wall_fn_; }                // (N*W)
     const std::vector<double>& wall_correction() const { return wall_corr_; }      // (N*W)
 
-    // Force of the particles on each wall, summed deterministically: (W x 3) [N].
+    // Force of the particles on each wall, summed deterministically in the user's order:
+    // (W x 3) [N].
     std::vector<double> wall_forces() const;
-
-    // Rebuild the neighbour list now, carrying the persistent per-pair fields.
-    void rebuild_neighbors();
 
     // Pair geometry of the current state (minimum image): d = x_i - x_j, overlap, unit n.
     struct PairGeom {
@@ -129,11 +148,12 @@ public:
     };
     PairGeom pair_geometry(Index q) const;
 
+    // mixed constants of internal particles a, b (or a and wall w)
     PairMaterial pair_material(Index a, Index b) const {
-        return pair_mat_[p_.material[a] * materials_.size() + p_.material[b]];
+        return pair_mat_[work().material[a] * materials_.size() + work().material[b]];
     }
     PairMaterial wall_material(Index a, int w) const {
-        return wall_mat_[p_.material[a] * walls_.size() + w];
+        return wall_mat_[work().material[a] * walls_.size() + w];
     }
 
     // checkpoint.hpp: the state beyond particles and walls, captured and restored (validated)
@@ -141,7 +161,23 @@ public:
     friend void restore_restart(Simulation& sim, const RestartState& state);
 
 private:
+    void step();
     void evaluate(bool update_history);
+    // Rebuild the neighbour list now (re-sorting the working copy first when spatial_sort is
+    // on), carrying the persistent per-pair fields.
+    void rebuild_neighbors();
+    // Particle order: src[m] = the internal particle that moves to position m. Permutes the
+    // working copy and the per-(particle, wall) rows, renumbers the neighbour list (history
+    // carried, reversed pairs negated). The identity order drops the working copy.
+    void reorder(const std::vector<Index>& src);
+    // Install an internal order (internal k -> user index; empty = identity) with the working
+    // copy gathered from the user-order particles (checkpoint restore).
+    void adopt_order(const std::vector<Index>& order);
+    Particles& work() { return sorted_ ? w_ : p_; }
+    const Particles& work() const { return sorted_ ? w_ : p_; }
+    void pull();          // user order -> working copy: x, v, omega (the views are writeable)
+    void push();          // working copy -> user order: x, v, omega, f, torque
+    void copy_statics();  // user order -> working copy: radius, mass, inverses
     std::vector<PairField> pair_fields();
     template <class Law>
     void multicontact_stage(const Law& law);
@@ -160,7 +196,13 @@ private:
     void resize_pair_arrays();
     void check_guards(Index first_non_finite);
 
-    Particles p_;
+    Particles p_;                 // the user's order (the API's views)
+    Particles w_;                 // working copy in internal order (only while sorted_)
+    std::vector<Index> order_;    // (N) internal k -> user index (only while sorted_)
+    std::vector<Index> rank_;     // (N) user index -> internal k (only while sorted_)
+    bool sorted_ = false;         // the working copy is in use
+    bool spatial_sort_ = true;
+    std::int64_t n_reorders_ = 0;
     Box box_;
     ContactModelParams model_;
     MultiContactParams mc_;

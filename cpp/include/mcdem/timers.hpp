@@ -14,17 +14,20 @@ namespace mcdem {
 
 enum class Stage : int {
     kick_drift,    // first half kick + drift + wrap + displacement bookkeeping
+    sort,          // spatial re-sort of the working copy at a neighbour rebuild
     neighbors,     // neighbour-list build + history transfer
     mc_geometry,   // multi-contact: pair geometry pass
     mc_aggregate,  // multi-contact: kernel aggregation (and the implicit fixed point)
     pairs,         // pair forces
     gather,        // per-particle force/torque gather + wall contacts
     kick,          // second half kick + non-finite guard
+    sync,          // user-order state <-> working copy at the start and end of run/evaluate
     count
 };
 constexpr int kNumStages = static_cast<int>(Stage::count);
 inline const char* const kStageNames[kNumStages] = {
-    "kick_drift", "neighbors", "mc_geometry", "mc_aggregate", "pairs", "gather", "kick"};
+    "kick_drift", "sort", "neighbors", "mc_geometry", "mc_aggregate", "pairs", "gather", "kick",
+    "sync"};
 
 struct StageTimers {
     bool enabled = false;

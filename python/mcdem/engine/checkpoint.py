@@ -1,17 +1,23 @@
 """The HDF5 checkpoint format of a :class:`~mcdem.Simulation` (``Simulation.save`` /
 ``Simulation.load``).
 
-Layout (format ``mcdem-checkpoint``, version 1)::
+Layout (format ``mcdem-checkpoint``, version 2)::
 
     attrs      format, version, box (JSON), model (JSON), dt [s], time [s], step, gravity
                [m/s^2], skin [m], skin_user, max_overlap_ratio, background_damping [1/s],
-               force_dt
+               force_dt, spatial_sort
     materials  (M, 3) youngs_modulus [Pa], poisson_ratio, density [kg/m^3]
     particles/ positions (N, 3) [m], velocities [m/s], angular_velocities [rad/s],
                radii (N,) [m], masses [kg], ids, material_index
     walls/     point (W, 3) [m], normal, velocity [m/s], material (-1 = rigid)
-    restart/   the engine's restart state (neighbour list, contact history, lagged forces,
-               kernel cache; captured and restored by the core, ``cpp/include/mcdem/checkpoint.hpp``)
+    restart/   the engine's restart state (its particle order, neighbour list, contact
+               history, lagged forces, kernel cache; captured and restored by the core,
+               ``cpp/include/mcdem/checkpoint.hpp``); its per-particle and per-pair arrays
+               are in the engine's internal order, ``restart/order`` maps it to the user's
+
+Version 2 added ``restart/order`` and ``spatial_sort``. Version 1 files (no order: the
+engine then worked in the user's order) load with the identity order and
+``spatial_sort=False``, so a resumed old run continues exactly as the old engine would.
 
 A restart continues bit-identically. The file is written atomically
 (:func:`mcdem.io.atomic_path`) and carries a SHA-256 ``digest`` attribute over all its data and
@@ -37,7 +43,7 @@ from .materials import Material
 __all__ = ["CHECKPOINT_FORMAT", "CHECKPOINT_VERSION", "write_checkpoint", "read_checkpoint"]
 
 CHECKPOINT_FORMAT = "mcdem-checkpoint"
-CHECKPOINT_VERSION = 1
+CHECKPOINT_VERSION = 2
 
 
 def write_checkpoint(sim, path) -> None:
@@ -63,6 +69,7 @@ def write_checkpoint(sim, path) -> None:
             f.attrs["max_overlap_ratio"] = sim._core.max_overlap_ratio
             f.attrs["background_damping"] = sim.background_damping
             f.attrs["force_dt"] = sim._force_dt
+            f.attrs["spatial_sort"] = sim.spatial_sort
             mats = np.array([[m.youngs_modulus, m.poisson_ratio, m.density] for m in sim._materials]).reshape(-1, 3)
             f["materials"] = mats
             g = f.create_group("particles")
@@ -152,7 +159,8 @@ def _read(sim_class, f, path):
                     skin=None if skin_user < 0 else skin_user,
                     max_overlap_ratio=float(f.attrs["max_overlap_ratio"]),
                     background_damping=float(f.attrs["background_damping"]),
-                    force_dt=bool(f.attrs["force_dt"]))
+                    force_dt=bool(f.attrs["force_dt"]),
+                    spatial_sort=bool(f.attrs.get("spatial_sort", False)))
     sim._core.skin = float(f.attrs["skin"])
     sim._skin = float(f.attrs["skin"])
     for e, nu, rho in np.asarray(f["materials"]):
@@ -213,5 +221,7 @@ def _read(sim_class, f, path):
     d["forces_valid"] = bool(d["forces_valid"])
     d["nl_offsets"] = d["nl_offsets"].astype(np.int32)
     d["nl_j"] = d["nl_j"].astype(np.int32)
+    if "order" in d:
+        d["order"] = d["order"].astype(np.int32)
     sim._core.set_restart_state(d)
     return sim

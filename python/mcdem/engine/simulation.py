@@ -37,6 +37,8 @@ class Simulation:
         max_overlap_ratio: guard: a contact overlap above this fraction of the smaller radius
             stops the run with :class:`SimulationError`.
         background_damping: viscous drag rate eta [1/s] (F = -m eta v'); 0 for physics runs.
+        spatial_sort: let the engine keep its working copy of the particles sorted in space
+            (re-sorted at every neighbour rebuild; see :attr:`spatial_sort`). Default on.
 
     The step order (velocity Verlet; see ``cpp/include/mcdem/simulation.hpp``): kick, drift,
     walls move / Lees–Edwards offset advances, wrap, neighbour refresh, multi-contact
@@ -45,7 +47,8 @@ class Simulation:
 
     def __init__(self, box: Box, model: ContactModel, dt: float, gravity=(0.0, 0.0, 0.0),
                  skin: float | None = None, max_overlap_ratio: float = 0.5,
-                 background_damping: float = 0.0, force_dt: bool = False):
+                 background_damping: float = 0.0, force_dt: bool = False,
+                 spatial_sort: bool = True):
         if not isinstance(box, Box):
             raise InputError(f"box must be a mcdem.Box, got {type(box).__name__}")
         if not isinstance(model, ContactModel):
@@ -62,6 +65,7 @@ class Simulation:
         self._core.gravity = list(as_vec3("gravity", gravity))
         self._core.max_overlap_ratio = float(max_overlap_ratio)
         self._core.background_damping = float(background_damping)
+        self._core.spatial_sort = bool(spatial_sort)
         self._skin = skin
         if skin is not None:
             self._core.skin = float(skin)
@@ -201,6 +205,28 @@ class Simulation:
     @property
     def skin(self) -> float:
         return self._core.skin
+
+    @property
+    def spatial_sort(self) -> bool:
+        """Whether the engine re-sorts its working copy of the particles along a Morton curve
+        of the neighbour cells at every neighbour rebuild, so that particles close in space
+        are close in memory (the force loops then hit the cache: 1.4x faster at 20,000
+        particles handed in random order, 2.8x at 200,000; benchmarks/README.md).
+
+        The user's order holds at the API whatever the engine does inside: ``state`` arrays,
+        :meth:`contacts`, wall forces, :meth:`diagnostics`, errors, checkpoints and dumps
+        refer to particles in the order they were added. The physics is the same: a
+        reversed pair's kernel is exactly antisymmetric, only the order in which each
+        particle sums its contact forces changes (rounding), so a run with and without sorting
+        agree statistically, not bit for bit. Results stay bit-identical for any thread
+        count, run chunking and across checkpoints either way. ``False`` works in the user's
+        order (from the next rebuild on) and gives exactly the results of an engine that
+        never sorts. Setting it marks the neighbour list for a rebuild."""
+        return self._core.spatial_sort
+
+    @spatial_sort.setter
+    def spatial_sort(self, on: bool) -> None:
+        self._core.spatial_sort = bool(on)
 
     @property
     def background_damping(self) -> float:
@@ -350,8 +376,10 @@ class Simulation:
         """Per-stage wall-clock timers of the step (off by default; when off they cost one
         branch per stage and step). Setting it (on or off) resets the timers; the sums
         appear in :meth:`diagnostics` as ``stage_seconds`` / ``stage_calls``, keyed by stage:
-        ``kick_drift``, ``neighbors`` (list build + history transfer), ``mc_geometry``,
-        ``mc_aggregate`` (multi-contact only), ``pairs``, ``gather``, ``kick``."""
+        ``kick_drift``, ``sort`` (spatial re-sort at a rebuild), ``neighbors`` (list build +
+        history transfer), ``mc_geometry``, ``mc_aggregate`` (multi-contact only),
+        ``pairs``, ``gather``, ``kick``, ``sync`` (the user-order state copied into and out
+        of the engine's sorted working copy at each call of :meth:`run`)."""
         return self._core.stage_timing
 
     @stage_timing.setter
