@@ -138,8 +138,9 @@ def initial_velocities(n: int, dt: float, seed: int, shear_rate: float, position
 
 def morton_order(x, lo, hi, cell: float) -> np.ndarray:
     """Permutation sorting particles along a Morton (Z-order) curve of cells of size ``cell``:
-    neighbours in space become neighbours in memory (what LAMMPS' ``atom_modify sort`` does
-    and mcdem does not do itself)."""
+    neighbours in space become neighbours in memory (what LAMMPS' ``atom_modify sort`` does;
+    mcdem's default ``spatial_sort=True`` now does it internally, so ``--order morton`` only
+    changes the user order; ``sort_bench.py`` measures the sort itself)."""
     nc = np.maximum(1, np.floor((hi - lo) / cell)).astype(np.int64)
     c = np.clip(np.floor((x - lo) / (hi - lo) * nc).astype(np.int64), 0, nc - 1)
     key = np.zeros(len(x), dtype=np.int64)
