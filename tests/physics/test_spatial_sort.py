@@ -193,6 +193,35 @@ def test_sorted_and_unsorted_initial_forces_agree():
     assert oa["pressure"] == pytest.approx(ob["pressure"], rel=1e-12)
 
 
+def test_every_sorted_step_is_the_unsorted_step_from_the_same_state():
+    """Elastic, frictionless (the state is x, v, omega only): each step of a sorted run,
+    re-sorts included, equals one step of a fresh unsorted simulation started from the same
+    state, to rounding (summation order). Long-run statistics of a chaotic run (the energy
+    error of test_energy) then differ between the two only as two realisations do."""
+    rng = np.random.default_rng(5)
+    a = 0.02
+    mat = mcdem.Material(youngs_modulus=1.0e7, poisson_ratio=0.3, density=1000.0)
+    x = (np.indices((4, 4, 4)).reshape(3, -1).T + 0.5) * a + rng.uniform(-0.05, 0.05, (64, 3)) * a
+    r = 0.49 * a * rng.uniform(0.97, 1.0, 64)
+    v = rng.normal(0.0, 1.0, (64, 3))
+    box = mcdem.Box((0, 0, 0), (4 * a,) * 3, (True, True, True))
+    model = mcdem.ContactModel(restitution=1.0, friction=0.0)
+    dt = 0.01 * mcdem.hertz_collision_time(0.49 * a, mat, 3.0)
+    sim = mcdem.Simulation(box, model, dt=dt, spatial_sort=True)
+    sim.add_particles(x, r, mat, velocities=v)
+    sorts_seen = 0
+    for _ in range(1500):
+        ref = mcdem.Simulation(box, model, dt=dt, spatial_sort=False)
+        ref.add_particles(np.array(sim.state.positions), r, mat, velocities=np.array(sim.state.velocities))
+        s0 = sim.diagnostics()["n_sorts"]
+        sim.run(1)
+        ref.run(1)
+        sorts_seen += sim.diagnostics()["n_sorts"] > s0
+        assert np.abs(np.asarray(sim.state.positions) - ref.state.positions).max() <= 1e-14 * a
+        assert np.abs(np.asarray(sim.state.velocities) - ref.state.velocities).max() <= 1e-14 * np.abs(v).max()
+    assert sorts_seen >= 10
+
+
 def test_sorted_and_unsorted_sheared_pressure_agree_statistically():
     rate = 20.0
     series = {}
