@@ -78,6 +78,8 @@ class Simulation:
     dt: float
     skin: float
     max_overlap_ratio: float
+    stage_timing: bool
+    spatial_sort: bool
     background_damping: float
     time: float
     step: int
