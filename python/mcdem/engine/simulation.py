@@ -140,7 +140,7 @@ class Simulation:
         p = as_vec3("wall point", point)
         nrm = as_vec3("wall normal", normal)
         v = as_vec3("wall velocity", velocity)
-        if np.linalg.norm(nrm) == 0:
+        if not np.any(nrm != 0.0):   # not norm() == 0: |n|^2 underflows for tiny normals
             raise InputError(f"wall {self._core.n_walls}: normal must be non-zero")
         mi = -1 if material is None else self._material_index(material)
         w = self._core.add_wall(list(p), list(nrm), list(v), mi)
