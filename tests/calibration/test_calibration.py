@@ -99,18 +99,29 @@ def test_multicontact_calibrated_returns_stored_values(tmp_path):
 
 
 def test_package_calibration_is_consistent():
-    """The shipped fit: MultiContact.calibrated reproduces its linear fits."""
+    """The shipped fit: MultiContact.calibrated reproduces its stored parametrisation (the
+    per-nu table at its nodes, or the linear fits), and that parametrisation is the one that
+    did better on held-out packings."""
     if not calibrate.DATA_PATH.is_file():
         pytest.skip("no stored calibration yet")
     d = json.loads(calibrate.DATA_PATH.read_text())
+    table = {r["poisson"]: r for r in d.get("table") or []}
     for row in d["per_nu"]:
         nu = row["poisson"]
         mc, e = mcdem.calibrated_multicontact(nu, mode=d["mode"])
-        assert mc.gamma == pytest.approx(d["gamma_fit"]["slope"] * nu + d["gamma_fit"]["intercept"])
-        assert e == pytest.approx(d["E_fit"]["slope"] * nu + d["E_fit"]["intercept"])
-        lo, hi = d["spec"]["mpr_bounds"]
-        assert mc.mpr == pytest.approx(np.clip(d["mpr_fit"]["slope"] * nu + d["mpr_fit"]["intercept"], lo, hi))
+        if d.get("parametrisation") == "table":
+            t = table[nu]
+            assert (mc.gamma, e, mc.mpr) == pytest.approx((t["gamma"], t["e_scale"], t["mpr"]))
+        else:
+            assert mc.gamma == pytest.approx(d["gamma_fit"]["slope"] * nu + d["gamma_fit"]["intercept"])
+            assert e == pytest.approx(d["E_fit"]["slope"] * nu + d["E_fit"]["intercept"])
+            lo, hi = d["spec"]["mpr_bounds"]
+            assert mc.mpr == pytest.approx(np.clip(d["mpr_fit"]["slope"] * nu + d["mpr_fit"]["intercept"], lo, hi))
     assert d["provenance"]["packing"] == "hydrogel514"
+    if "validation" in d:
+        sm = d["validation"]["summary"]
+        if d.get("parametrisation") == "table":
+            assert sm["table_nrmse_out_of_sample_overall"] < sm["nrmse_out_of_sample_overall"]
 
 
 def test_results_of_other_code_versions_are_counted_and_recomputable(tiny, tmp_path):

@@ -12,7 +12,8 @@ from mcdem.analysis.stats import linear_fit
 from mcdem.workflows.calibration import CalibrationSpec, run_calibration
 from mcdem.workflows.calibration.fit import EnsembleResult
 from mcdem.workflows.calibration.surface import curve_nrmse, ensemble_scaled
-from mcdem.workflows.calibration.validate import _boot_rms, fit_lines, fold_optimum
+from mcdem.engine.calibration import parameters_from_fits
+from mcdem.workflows.calibration.validate import _boot_rms, fit_lines, fold_optimum, table_from_optima
 
 RNG = np.random.default_rng(3)
 
@@ -77,6 +78,12 @@ def test_fold_optima_recover_known_parameters(gamma_star, s_true):
         assert o["gamma_se"] is not None and 0 < o["gamma_se"] < 0.05
     own = fold_optimum(spec, 0.4, evals, ens, [2])  # one packing alone
     assert own["gamma_opt"] == pytest.approx(gamma_star, abs=0.05)
+    # the table's setting is the best grid point: the grid gamma nearest the truth, its E
+    best = fold_optimum(spec, 0.4, evals, ens, list(range(n_pk)))["best_grid"]
+    grid = sorted({e["gamma"] for e in evals})
+    assert best["gamma"] == min(grid, key=lambda g: abs(g - gamma_star))
+    assert best["nrmse"] == min(e["nrmse"] for e in evals)
+    assert best["e_scale"] == pytest.approx(s_true, rel=0.05)
 
 
 def test_fit_lines_weights_and_mpr_rule():
@@ -117,3 +124,32 @@ def test_tiny_ensemble_through_the_workflow(tmp_path):
         assert r["nrmse"]["amc_calibrated_out_of_sample"] < 3 * r["nrmse"]["amc_calibrated"] + 0.01
     assert len(res["per_nu"][0]["packings"]) == 3
     assert (tmp_path / "nrmse_validation.png").is_file()
+    # both parametrisations measured out of sample; the stored one is the better of the two
+    sm = v["summary"]
+    assert all(np.isfinite(r["nrmse_packings"]["amc_table_out_of_sample"]).all() for r in v["per_nu"])
+    better = ("table" if sm["table_nrmse_out_of_sample_overall"] < sm["nrmse_out_of_sample_overall"]
+              else "lines")
+    assert v["parametrisation"] == res["parametrisation"] == better
+    if better == "table":
+        assert res["table"] == v["table"] and len(res["table"]) == 2
+
+
+def test_table_parametrisation_interpolates_and_extrapolates_linearly():
+    table = [{"poisson": 0.3, "gamma": 1.2, "e_scale": 0.9, "mpr": 0.1},
+             {"poisson": 0.5, "gamma": 0.8, "e_scale": 1.1, "mpr": 0.3},
+             {"poisson": 0.4, "gamma": 1.0, "e_scale": 1.0, "mpr": 0.1}]   # any order
+    d = {"parametrisation": "table", "table": table}
+    for r in table:                                   # the nodes are the table
+        got = parameters_from_fits(d, r["poisson"])
+        assert got == pytest.approx({k: r[k] for k in ("gamma", "e_scale", "mpr")})
+    assert parameters_from_fits(d, 0.45) == pytest.approx({"gamma": 0.9, "e_scale": 1.05, "mpr": 0.2})
+    # outside: the end segment continued (not clamped)
+    assert parameters_from_fits(d, 0.2) == pytest.approx({"gamma": 1.4, "e_scale": 0.8, "mpr": 0.1})
+    # table_from_optima takes each nu's best grid setting
+    optima = [{"best_grid": {"gamma": r["gamma"], "e_scale": r["e_scale"], "mpr": r["mpr"],
+                             "nrmse": 0.01}} for r in table]
+    assert table_from_optima([r["poisson"] for r in table], optima) == table
+    # without a parametrisation key the lines are used (files stored before the table)
+    lines = {"spec": {"mpr_bounds": [0.01, 0.3]}, "gamma_fit": {"slope": -1.0, "intercept": 1.5},
+             "E_fit": {"slope": 0.0, "intercept": 1.0}, "mpr_fit": {"slope": 0.0, "intercept": 0.5}}
+    assert parameters_from_fits(lines, 0.5) == pytest.approx({"gamma": 1.0, "e_scale": 1.0, "mpr": 0.3})

@@ -3,8 +3,9 @@
 ``mcdem/data/calibration.json`` holds gamma(nu), E_fit(nu)/E and MPR(nu) fitted by the
 calibration workflow (``mcdem calibrate --store``, :mod:`mcdem.workflows.calibration`),
 with its provenance. This module only reads it: :func:`load_calibration` (the whole file,
-``per_nu`` with the in-sample NRMSE) and :func:`calibrated_parameters` (the linear fits
-evaluated at one nu), which :meth:`mcdem.MultiContact.calibrated` uses.
+``per_nu`` with the in-sample NRMSE) and :func:`calibrated_parameters` (the stored
+parametrisation evaluated at one nu: the per-nu table interpolated, or the linear fits),
+which :meth:`mcdem.MultiContact.calibrated` uses.
 
 Example:
     >>> import mcdem
@@ -45,8 +46,21 @@ def load_calibration(path: str | Path | None = None) -> dict:
 
 
 def parameters_from_fits(d: dict, nu: float) -> dict:
-    """``{"gamma", "e_scale", "mpr"}`` of a calibration dict ``d`` (its ``gamma_fit``,
-    ``E_fit``, ``mpr_fit`` lines evaluated at ``nu``; MPR clipped into the spec's bounds)."""
+    """``{"gamma", "e_scale", "mpr"}`` of a calibration dict ``d`` at ``nu``.
+
+    ``d["parametrisation"] == "table"``: piecewise-linear interpolation in nu of the per-nu
+    parameters ``d["table"]`` (``[{"poisson", "gamma", "e_scale", "mpr"}, ...]``, the best
+    measured setting of each calibrated nu), linear extrapolation from the end segment
+    outside them. Otherwise (``"lines"``, the default): the ``gamma_fit``, ``E_fit``,
+    ``mpr_fit`` lines at ``nu``, MPR clipped into the spec's bounds."""
+    if d.get("parametrisation") == "table":
+        t = sorted(d["table"], key=lambda r: r["poisson"])
+        x = np.array([r["poisson"] for r in t], float)
+        if x.size == 1:
+            return {k: float(t[0][k]) for k in ("gamma", "e_scale", "mpr")}
+        j = int(np.clip(np.searchsorted(x, nu) - 1, 0, x.size - 2))
+        w = (nu - x[j]) / (x[j + 1] - x[j])
+        return {k: float((1.0 - w) * t[j][k] + w * t[j + 1][k]) for k in ("gamma", "e_scale", "mpr")}
     line = lambda f: f["slope"] * nu + f["intercept"]  # noqa: E731
     lo, hi = d["spec"]["mpr_bounds"]
     return {"gamma": line(d["gamma_fit"]), "e_scale": line(d["E_fit"]),
@@ -71,4 +85,6 @@ def calibrated_parameters(poisson_ratio: float, path: str | Path | None = None) 
     if extrap:
         warnings.warn(f"calibrated: nu = {nu} is outside the calibrated range "
                       f"[{min(nus)}, {max(nus)}] (linear extrapolation)", stacklevel=3)
+    if d.get("parametrisation") == "table" and not d.get("table"):
+        raise InputError("the stored calibration names the table parametrisation but has no table")
     return {**parameters_from_fits(d, nu), "mode": d["mode"], "extrapolated": extrap}

@@ -50,7 +50,8 @@ def format_table(result: dict) -> str:
 
 
 VALIDATION_COLUMNS = (("hertz", "Hertz"), ("mc", "MC"), ("amc", "AMC"),
-                      ("amc_calibrated", "cal in"), ("amc_calibrated_out_of_sample", "cal out"))
+                      ("amc_calibrated", "lines in"), ("amc_calibrated_out_of_sample", "lines out"),
+                      ("amc_table", "table in"), ("amc_table_out_of_sample", "table out"))
 
 
 def format_validation(v: dict) -> list[str]:
@@ -61,13 +62,19 @@ def format_validation(v: dict) -> list[str]:
              f"{'nu':>5} " + " ".join(f"{lab:>15}" for _, lab in VALIDATION_COLUMNS)
              + f" {'out/in':>6} {'ref spread':>10}"]
     for r in v["per_nu"]:
-        cells = [f"{f(r['nrmse'][k])} +-{f(r['nrmse_se'][k], 5, 3)}" for k, _ in VALIDATION_COLUMNS]
+        cells = [f"{f(r['nrmse'].get(k))} +-{f(r['nrmse_se'].get(k), 5, 3)}" for k, _ in VALIDATION_COLUMNS]
         lines.append(f"{r['poisson']:5.3f} " + " ".join(f"{c:>15}" for c in cells)
                      + f" {f(r['ratio_out_in'], 6, 2)} {f(r['reference_spread'], 10, 3)}")
     sm = v["summary"]
     lines.append(f"calibrated AMC out of sample beats standard MC at every nu: "
                  f"{sm['beats_mc_everywhere']}, Hertz: {sm['beats_hertz_everywhere']}; "
                  f"largest out/in ratio {f(sm['max_ratio_out_in'], 4, 2)}")
+    if "table_beats_mc_everywhere" in sm:
+        lines.append(f"per-nu table out of sample beats standard MC at every nu: "
+                     f"{sm['table_beats_mc_everywhere']}, Hertz: {sm['table_beats_hertz_everywhere']}; "
+                     f"largest out/in ratio {f(sm['table_max_ratio_out_in'], 4, 2)}; overall out of "
+                     f"sample: lines {f(sm['nrmse_out_of_sample_overall'])}, table "
+                     f"{f(sm['table_nrmse_out_of_sample_overall'])} -> stored: {v['parametrisation']}")
     return lines
 
 
@@ -141,21 +148,25 @@ def make_plots(result: dict, out: Path) -> list[Path]:
 def _plot_validation(plt, v: dict, out: Path) -> Path:
     rows = v["per_nu"]
     nus = np.array([r["poisson"] for r in rows])
-    fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    fig, ax = plt.subplots(figsize=(9.2, 4.2))
     labels = {"hertz": "Hertz", "mc": "standard MC", "amc": "advanced MC (gamma 1, MPR 0.1)",
-              "amc_calibrated": "calibrated AMC, in sample",
-              "amc_calibrated_out_of_sample": "calibrated AMC, out of sample (LOPO)"}
+              "amc_calibrated": "calibrated AMC, lines in nu, in sample",
+              "amc_calibrated_out_of_sample": "calibrated AMC, lines in nu, out of sample (LOPO)",
+              "amc_table": "calibrated AMC, per-nu table, in sample",
+              "amc_table_out_of_sample": "calibrated AMC, per-nu table, out of sample (LOPO)"}
+    labels = {k: lab for k, lab in labels.items() if k in rows[0]["nrmse"]}
     for j, (k, lab) in enumerate(labels.items()):
         y = np.array([np.nan if r["nrmse"][k] is None else r["nrmse"][k] for r in rows], float)
         e = np.array([0.0 if r["nrmse_se"][k] is None else r["nrmse_se"][k] for r in rows], float)
-        ax.errorbar(nus + 0.002 * (j - 2), y, yerr=e, marker="os^DP"[j], capsize=3, label=lab,
-                    ls="--" if k == "amc_calibrated" else "-")
+        ax.errorbar(nus + 0.002 * (j - 3), y, yerr=e, marker="os^DPvX"[j], capsize=3, label=lab,
+                    ls="--" if k in ("amc_calibrated", "amc_table") else "-")
     ax.set_xlabel(r"Poisson ratio $\nu$")
     ax.set_ylabel("NRMSE vs nonlocal reference (RMS over packings)")
     ax.set_yscale("log")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=7)
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))   # off the data
     ax.set_title(f"{len(v['packings'])} packings, leave one packing out", fontsize=9)
+    fig.tight_layout()
     return save_figure(fig, out / "nrmse_validation.png")
 
 
@@ -174,7 +185,7 @@ def summary(result: dict) -> dict:
     if "validation" in result:
         v = result["validation"]
         out["validation"] = {"method": v["method"], "packings": v["packings"],
-                             "summary": v["summary"],
+                             "summary": v["summary"], "parametrisation": v.get("parametrisation"),
                              "per_nu": [{k: r[k] for k in ("poisson", "nrmse", "nrmse_se",
                                                            "ratio_out_in", "reference_spread")}
                                         for r in v["per_nu"]]}

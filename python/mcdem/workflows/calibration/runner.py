@@ -126,6 +126,11 @@ def run_calibration(spec: CalibrationSpec, out: str | Path, scheduler: str | Non
         "per_nu": rows,
         **fits,
         **({"validation": validation} if validation is not None else {}),
+        # what calibrated_parameters evaluates: the per-nu table where it transfers better
+        # to held-out packings than the lines (validate), else the lines
+        **({"parametrisation": "table", "table": validation["table"]}
+           if validation is not None and validation.get("parametrisation") == "table"
+           else {"parametrisation": "lines"}),
         "nrmse": dict(rows[int(np.argmax(nus))]["nrmse"]),
         "nrmse_nu": max(nus),
     }

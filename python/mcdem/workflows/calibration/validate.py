@@ -26,7 +26,7 @@ from .fit import EnsembleResult
 from .surface import bootstrap_optimum, curve_optimum, ensemble_nrmse
 from .evaluator import dem_params
 
-__all__ = ["fold_optimum", "fit_lines", "validate"]
+__all__ = ["fold_optimum", "fit_lines", "table_from_optima", "validate"]
 
 MODELS = ("hertz", "mc", "amc")
 
@@ -48,7 +48,16 @@ def fold_optimum(spec, nu: float, evals: list, ensembles: list, keep: list[int])
                                [np.array([sub[k].curves[i] for k in ok], float)
                                 for i in range(len(keep))], srefs)
     boot = bootstrap_optimum(spec, pts, [r.replica_curves for r in sub], srefs, nu)
-    return {"gamma_opt": g, "mpr_opt": m, "e_scale_opt": s, **boot}
+    best = min((pts[k] for k in ok), key=lambda p: p["nrmse"])
+    return {"gamma_opt": g, "mpr_opt": m, "e_scale_opt": s, **boot,
+            "best_grid": {k: float(best[k]) for k in ("gamma", "mpr", "e_scale", "nrmse")}}
+
+
+def table_from_optima(nus, optima: list[dict]) -> list[dict]:
+    """The ``table`` parametrisation: per nu the best measured grid setting (gamma and MPR on
+    the grid, E in closed form over the packings of the fit), no fit across nu."""
+    return [{"poisson": float(nu), **{k: o["best_grid"][k] for k in ("gamma", "e_scale", "mpr")}}
+            for nu, o in zip(nus, optima)]
 
 
 def fit_lines(nus, optima: list[dict], mpr_active: list[bool], mpr0: float) -> dict:
@@ -87,11 +96,16 @@ def validate(spec, ctx: dict, rows: list[dict], works: list[dict], fits: dict, e
                                     "amc", gamma=prm["gamma"], mpr=prm["mpr"],
                                     e_scale=prm["e_scale"]), list(p["phi"]))
 
-    # in-sample: the full lines on every packing
+    # in-sample: the full lines on every packing, and the full table
     full = {nu: parameters_from_fits({**base_spec, **fits}, nu) for nu in nus}
     in_futs = {(i, nu): submit(p, nu, full[nu]) for i, p in enumerate(P) for nu in nus}
-    # out-of-sample: one fold per held-out packing
-    folds, out_futs = [], {}
+    all_optima = [fold_optimum(spec, nu, w["evals"], w["ensembles"], list(range(n_pk)))
+                  for nu, w in zip(nus, works)]
+    table = table_from_optima(nus, all_optima) if all(o is not None for o in all_optima) else None
+    tab_in = ({(i, nu): submit(p, nu, t) for i, p in enumerate(P) for nu, t in zip(nus, table)}
+              if table else {})
+    # out-of-sample: one fold per held-out packing (lines and table of the fold)
+    folds, out_futs, tab_out = [], {}, {}
     active = [bool(r.get("mpr_active")) for r in rows]
     for k in range(n_pk):
         keep = [i for i in range(n_pk) if i != k]
@@ -105,8 +119,11 @@ def validate(spec, ctx: dict, rows: list[dict], works: list[dict], fits: dict, e
         folds.append({"held_out": P[k]["name"], **lines,
                       "optima": [{"poisson": nu, **o} for nu, o in zip(nus, optima)],
                       "parameters": [{"poisson": nu, **prm[nu]} for nu in nus]})
-        for nu in nus:
+        ftab = table_from_optima(nus, optima)
+        folds[-1]["table"] = ftab
+        for nu, t in zip(nus, ftab):
             out_futs[(k, nu)] = submit(P[k], nu, prm[nu])
+            tab_out[(k, nu)] = submit(P[k], nu, t)
     rng = np.random.default_rng(20261215)
     per_nu = []
     for j, (nu, w) in enumerate(zip(nus, works)):
@@ -117,6 +134,12 @@ def validate(spec, ctx: dict, rows: list[dict], works: list[dict], fits: dict, e
         per["amc_calibrated_out_of_sample"] = [
             EnsembleResult([out_futs[(i, nu)].result()], [srefs[i]]).nrmse()
             if (i, nu) in out_futs else float("nan") for i in range(n_pk)]
+        if table:
+            per["amc_table"] = [EnsembleResult([tab_in[(i, nu)].result()], [srefs[i]]).nrmse()
+                                for i in range(n_pk)]
+            per["amc_table_out_of_sample"] = [
+                EnsembleResult([tab_out[(i, nu)].result()], [srefs[i]]).nrmse()
+                if (i, nu) in tab_out else float("nan") for i in range(n_pk)]
         agg = {m: _boot_rms(v, rng) for m, v in per.items()}
         # the best parameters of each packing alone, against their bootstrap errors
         own = [fold_optimum(spec, nu, w["evals"], w["ensembles"], [i]) for i in range(n_pk)]
@@ -142,7 +165,7 @@ def validate(spec, ctx: dict, rows: list[dict], works: list[dict], fits: dict, e
             "max_correction": rows[j].get("max_correction"),
         })
     cal = [r["nrmse"]["amc_calibrated_out_of_sample"] for r in per_nu]
-    summary = {
+    summary = {**(_summary(per_nu, "amc_table_out_of_sample", "table") if table else {}),
         "beats_mc_everywhere": all(r["nrmse"]["amc_calibrated_out_of_sample"] is not None
                                    and r["nrmse"]["amc_calibrated_out_of_sample"] < r["nrmse"]["mc"]
                                    for r in per_nu),
@@ -153,5 +176,30 @@ def validate(spec, ctx: dict, rows: list[dict], works: list[dict], fits: dict, e
         "nrmse_out_of_sample_overall": ensemble_nrmse([c for c in cal if c is not None])
         if any(c is not None for c in cal) else None,
     }
+    # the parametrisation that transfers better: the lower out-of-sample NRMSE over every nu
+    lines_out = summary["nrmse_out_of_sample_overall"]
+    table_out = summary.get("table_nrmse_out_of_sample_overall")
+    chosen = ("table" if table_out is not None and (lines_out is None or table_out < lines_out)
+              else "lines")
     return {"method": "leave-one-packing-out", "packings": [p["name"] for p in P],
-            "per_nu": per_nu, "folds": folds, "summary": summary}
+            "per_nu": per_nu, "folds": folds, "summary": summary, "table": table,
+            "parametrisation": chosen}
+
+
+def _summary(per_nu: list[dict], key: str, prefix: str) -> dict:
+    """Beats-MC/Hertz flags, the largest out/in ratio and the overall out-of-sample NRMSE of
+    the ``key`` column (``prefix``-ed names)."""
+    ins = key.replace("_out_of_sample", "")
+    vals = [r["nrmse"].get(key) for r in per_nu]
+    ratios = [r["nrmse"][key] / r["nrmse"][ins] for r in per_nu
+              if r["nrmse"].get(key) is not None and r["nrmse"].get(ins)]
+    for r in per_nu:
+        if r["nrmse"].get(key) is not None and r["nrmse"].get(ins):
+            r[f"{prefix}_ratio_out_in"] = r["nrmse"][key] / r["nrmse"][ins]
+    return {f"{prefix}_beats_mc_everywhere": all(v is not None and v < r["nrmse"]["mc"]
+                                                 for v, r in zip(vals, per_nu)),
+            f"{prefix}_beats_hertz_everywhere": all(v is not None and v < r["nrmse"]["hertz"]
+                                                    for v, r in zip(vals, per_nu)),
+            f"{prefix}_max_ratio_out_in": max(ratios, default=None),
+            f"{prefix}_nrmse_out_of_sample_overall":
+                ensemble_nrmse([v for v in vals if v is not None]) if any(v is not None for v in vals) else None}
