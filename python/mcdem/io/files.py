@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["atomic_path", "atomic_write_text", "write_json", "to_jsonable", "stable_hash",
+__all__ = ["source_commit", "atomic_path", "atomic_write_text", "write_json", "to_jsonable", "stable_hash",
            "jsonable_default", "write_csv"]
 
 
@@ -123,3 +123,15 @@ def write_csv(path: str | Path, columns, rows, meta=()) -> None:
         vals = [r[c] for c in names] if isinstance(r, dict) else list(r)
         w.writerow([f"{v:.10g}" if isinstance(v, (float, np.floating)) else v for v in vals])
     atomic_write_text(path, buf.getvalue())
+
+
+def source_commit() -> str | None:
+    """The git commit of the source tree this package runs from (an editable install in a
+    checkout), or ``None`` (an installed wheel, no git): for the provenance of results."""
+    import subprocess
+
+    try:
+        return subprocess.run(["git", "rev-parse", "HEAD"], cwd=Path(__file__).parent,
+                              capture_output=True, text=True, timeout=5).stdout.strip() or None
+    except Exception:  # noqa: BLE001 - provenance is best effort
+        return None

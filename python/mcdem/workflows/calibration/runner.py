@@ -3,7 +3,6 @@ and the result file."""
 
 from __future__ import annotations
 
-import subprocess
 import sys
 import time
 from concurrent.futures import ThreadPoolExecutor
@@ -15,7 +14,7 @@ import numpy as np
 from ...analysis.stats import linear_fit
 from ...engine.calibration import SCHEMA
 from ...errors import InputError
-from ...io.files import to_jsonable, write_json
+from ...io.files import source_commit, to_jsonable, write_json
 from ..cluster import close_client, make_client
 from .evaluator import Evaluator, dem_params, ref_params
 from .fit import calibrate_nu
@@ -25,14 +24,6 @@ from .tasks import code_hash, code_kind
 from .validate import validate
 
 __all__ = ["run_calibration"]
-
-
-def _git_commit() -> str | None:
-    try:
-        return subprocess.run(["git", "rev-parse", "HEAD"], cwd=Path(__file__).parent,
-                              capture_output=True, text=True, timeout=5).stdout.strip() or None
-    except Exception:  # noqa: BLE001
-        return None
 
 
 def run_calibration(spec: CalibrationSpec, out: str | Path, scheduler: str | None = None,
@@ -106,7 +97,7 @@ def run_calibration(spec: CalibrationSpec, out: str | Path, scheduler: str | Non
         "schema": SCHEMA,
         "description": "MC-DEM (advanced, MPR switch) parameters fitted per Poisson ratio to the "
                        "nonlocal quasi-static reference; E_fit is E_eff/E (e_scale) vs nu.",
-        "provenance": {"created": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "git_commit": _git_commit(),
+        "provenance": {"created": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "git_commit": source_commit(),
                        "command": " ".join(sys.argv), "packing": spec.packings[0],
                        "packing_sha": packings[0]["sha"],
                        "n_particles": int(packings[0]["radii"].size),

@@ -5,7 +5,6 @@ stability rows, ``tradeoff.json`` and the figures."""
 from __future__ import annotations
 
 import os
-import subprocess
 import sys
 import time
 from dataclasses import asdict
@@ -15,7 +14,7 @@ import numpy as np
 
 from ...engine.timestep import contact_time
 from ...errors import InputError
-from ...io.files import stable_hash, to_jsonable, write_json
+from ...io.files import source_commit, stable_hash, to_jsonable, write_json
 from ...scenes.packing import cached_arrays
 from ..calibration import Evaluator, load_packing
 from ..calibration.spec import dem_dt
@@ -37,14 +36,6 @@ COST_MEASURE = ("CPU time (time.process_time) of the measured part only — the 
                 "of the same scene measured in the same campaign (DEM scenes: the mean of the "
                 "default's repeats; single-sphere runs and short FEM solves: the median of "
                 "repeated identical runs). A cached result keeps the cost it was measured with.")
-
-
-def _git_commit() -> str | None:
-    try:
-        return subprocess.run(["git", "rev-parse", "HEAD"], cwd=Path(__file__).parent,
-                              capture_output=True, text=True, timeout=5).stdout.strip() or None
-    except Exception:  # noqa: BLE001
-        return None
 
 
 def _selected_knobs(spec: TradeoffSpec):
@@ -183,7 +174,7 @@ def run_tradeoff(spec: TradeoffSpec, out: str | Path, scheduler: str | None = No
         close_client(client, cluster)
     result = _assemble(spec, ctx, P, results, errors, bugs)
     result["provenance"] = {
-        "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "git_commit": _git_commit(),
+        "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "git_commit": source_commit(),
         "command": " ".join(sys.argv), "wall_time_s": time.perf_counter() - t0,
         "evaluations": total, "evaluations_computed": ev.computed, "evaluations_cached": ev.cached,
         "evaluations_stale": ev.stale, "task_cpu_s": _task_cpu(results),
