@@ -19,9 +19,9 @@ writes ``DIR/ready`` and then runs repeat k only when ``DIR/go.k`` appears, writ
 ``DIR/done.k`` after it. ``sort_bench.py --trigger DIR`` releases the next repeat and waits
 for it, so that each repeat is one short command::
 
-    .venv/bin/python benchmarks/sort_bench.py --n 20000 --gate /tmp/g --json out.json &
-    # once /tmp/g/ready exists, per repeat:
-    /path/to/pause-others.sh .venv/bin/python benchmarks/sort_bench.py --trigger /tmp/g
+    .venv/bin/python benchmarks/sort_bench.py --n 20000 --gate GATE_DIR --json out.json &
+    # once GATE_DIR/ready exists, per repeat (PAUSE_OTHERS: your script that pauses other jobs):
+    PAUSE_OTHERS .venv/bin/python benchmarks/sort_bench.py --trigger GATE_DIR
 """
 
 from __future__ import annotations
