@@ -51,9 +51,12 @@ The fit (per nu) of the advanced model: gamma, an effective E = e_scale * E and 
 
 Then gamma(nu), e_scale(nu) (= E_fit/E) and MPR(nu) are fitted as straight lines with
 standard errors and R^2 (:func:`linear_fit`; with replicas: through the response-surface
-optima, weighted by their bootstrap standard errors), stored in ``calibration.json`` (package copy:
-``mcdem/data/calibration.json``, used by :meth:`mcdem.MultiContact.calibrated` and
-``mcdem compress --model amc --calibrated``).
+optima, weighted by their bootstrap standard errors). With two or more packings
+:mod:`.validate` also measures a per-nu table (each nu's best measured grid setting,
+interpolated in nu) on held-out packings beside the lines, and the result names the one that
+transfers better (``"parametrisation"``: ``"table"`` or ``"lines"``). It is stored in
+``calibration.json`` (package copy: ``mcdem/data/calibration.json``, used by
+:meth:`mcdem.MultiContact.calibrated` and ``mcdem compress --model amc --calibrated``).
 
 Runs are tasks on dask.distributed (an embedded LocalCluster of 2 single-threaded workers
 with OMP_NUM_THREADS=1 by default, ``--scheduler ADDRESS`` for an existing one,
@@ -63,8 +66,8 @@ it is never recomputed, and an interrupted calibration resumes where it stopped.
 
 Modules: :mod:`.spec` (the spec, kernel, packing, dt), :mod:`.tasks` (the reference and DEM
 tasks, code hashes), :mod:`.evaluator` (submission, cache, replica ensembles), :mod:`.surface`
-(response surface, bootstrap), :mod:`.fit` (the fit of one nu), :mod:`.runner` (the whole
-calibration and its linear fits), :mod:`.report` (table, summary, figures). The command line
+(response surface, bootstrap), :mod:`.fit` (the fit of one nu), :mod:`.validate` (leave one packing out, lines and
+table), :mod:`.runner` (the whole calibration and its linear fits), :mod:`.report` (table, summary, figures). The command line
 is :mod:`mcdem.cli.calibrate`; the stored fit is read by :mod:`mcdem.engine.calibration`.
 """
 
