@@ -152,6 +152,8 @@ def validate(spec, ctx: dict, rows: list[dict], works: list[dict], fits: dict, e
             "nrmse_packings": per,
             "ratio_out_in": (agg["amc_calibrated_out_of_sample"][0] / agg["amc_calibrated"][0]
                              if agg["amc_calibrated"][0] else None),
+            **({"table_ratio_out_in": agg["amc_table_out_of_sample"][0] / agg["amc_table"][0]
+                if agg["amc_table"][0] else None} if table else {}),
             "parameters": full[nu],
             "packing_optima": [None if o is None else
                                {"gamma": o["gamma_opt"], "e_scale": o["e_scale_opt"],
@@ -164,18 +166,8 @@ def validate(spec, ctx: dict, rows: list[dict], works: list[dict], fits: dict, e
             "mpr_active": rows[j].get("mpr_active"),
             "max_correction": rows[j].get("max_correction"),
         })
-    cal = [r["nrmse"]["amc_calibrated_out_of_sample"] for r in per_nu]
-    summary = {**(_summary(per_nu, "amc_table_out_of_sample", "table") if table else {}),
-        "beats_mc_everywhere": all(r["nrmse"]["amc_calibrated_out_of_sample"] is not None
-                                   and r["nrmse"]["amc_calibrated_out_of_sample"] < r["nrmse"]["mc"]
-                                   for r in per_nu),
-        "beats_hertz_everywhere": all(r["nrmse"]["amc_calibrated_out_of_sample"] is not None
-                                      and r["nrmse"]["amc_calibrated_out_of_sample"] < r["nrmse"]["hertz"]
-                                      for r in per_nu),
-        "max_ratio_out_in": max((r["ratio_out_in"] for r in per_nu if r["ratio_out_in"]), default=None),
-        "nrmse_out_of_sample_overall": ensemble_nrmse([c for c in cal if c is not None])
-        if any(c is not None for c in cal) else None,
-    }
+    summary = {**_summary(per_nu, "amc_calibrated_out_of_sample", ""),
+               **(_summary(per_nu, "amc_table_out_of_sample", "table_") if table else {})}
     # the parametrisation that transfers better: the lower out-of-sample NRMSE over every nu
     lines_out = summary["nrmse_out_of_sample_overall"]
     table_out = summary.get("table_nrmse_out_of_sample_overall")
@@ -187,19 +179,16 @@ def validate(spec, ctx: dict, rows: list[dict], works: list[dict], fits: dict, e
 
 
 def _summary(per_nu: list[dict], key: str, prefix: str) -> dict:
-    """Beats-MC/Hertz flags, the largest out/in ratio and the overall out-of-sample NRMSE of
-    the ``key`` column (``prefix``-ed names)."""
-    ins = key.replace("_out_of_sample", "")
+    """Of the out-of-sample column ``key`` (names ``prefix``-ed): does it beat standard MC and
+    Hertz at every nu, its largest out/in ratio (``PREFIXratio_out_in`` of each row) and its
+    overall NRMSE over nu and packings."""
     vals = [r["nrmse"].get(key) for r in per_nu]
-    ratios = [r["nrmse"][key] / r["nrmse"][ins] for r in per_nu
-              if r["nrmse"].get(key) is not None and r["nrmse"].get(ins)]
-    for r in per_nu:
-        if r["nrmse"].get(key) is not None and r["nrmse"].get(ins):
-            r[f"{prefix}_ratio_out_in"] = r["nrmse"][key] / r["nrmse"][ins]
-    return {f"{prefix}_beats_mc_everywhere": all(v is not None and v < r["nrmse"]["mc"]
-                                                 for v, r in zip(vals, per_nu)),
-            f"{prefix}_beats_hertz_everywhere": all(v is not None and v < r["nrmse"]["hertz"]
-                                                    for v, r in zip(vals, per_nu)),
-            f"{prefix}_max_ratio_out_in": max(ratios, default=None),
-            f"{prefix}_nrmse_out_of_sample_overall":
-                ensemble_nrmse([v for v in vals if v is not None]) if any(v is not None for v in vals) else None}
+    return {f"{prefix}beats_mc_everywhere": all(v is not None and v < r["nrmse"]["mc"]
+                                                for v, r in zip(vals, per_nu)),
+            f"{prefix}beats_hertz_everywhere": all(v is not None and v < r["nrmse"]["hertz"]
+                                                   for v, r in zip(vals, per_nu)),
+            f"{prefix}max_ratio_out_in": max((r[f"{prefix}ratio_out_in"] for r in per_nu
+                                              if r.get(f"{prefix}ratio_out_in")), default=None),
+            f"{prefix}nrmse_out_of_sample_overall":
+                ensemble_nrmse([v for v in vals if v is not None])
+                if any(v is not None for v in vals) else None}
