@@ -64,3 +64,54 @@ def test_packaged_specs_and_cost(name):
     est = estimate_cost(spec, atom_steps_per_s=1.5e6)
     if name == "default":
         assert est["wall_hours"] < 1.0
+
+
+def _series(p, n_pre=20):
+    """A series dict with ``n_pre`` transient samples (phase 1) and ``p`` sampled (phase 2)."""
+    p = np.asarray(p, float)
+    return {"phase": [1] * n_pre + [2] * p.size, "p": [9.9] * n_pre + list(p)}
+
+
+def test_sample_halves_measures_drift_and_two_batch_error():
+    from mcdem.scenes.shear.series import sample_halves
+
+    rng = np.random.default_rng(0)
+    flat = sample_halves(_series(1.0 + 0.01 * rng.standard_normal(80)))
+    assert abs(flat["drift"]) < 0.01 and flat["err_halves"] < 0.005
+    ramp = sample_halves(_series(np.linspace(0.9, 1.1, 80)))   # +20 % over the sample
+    # the halves' means are 0.95 and 1.05 (to 1/80): drift 0.10, two-batch error 0.05
+    assert ramp["drift"] == pytest.approx(0.1, rel=0.03)
+    assert ramp["err_halves"] == pytest.approx(0.05, rel=0.03)
+    assert sample_halves(_series(np.linspace(1.1, 0.9, 80)))["drift"] < 0   # sign: later - earlier
+    assert np.isnan(sample_halves(_series([1.0, 1.0, 1.0]))["drift"])
+
+
+def test_table_judges_stationarity_on_the_sampled_interval(tmp_path):
+    """gather_table: a run whose sampled pressure drifts by 10 % is not steady whatever its
+    on-line flag said; a flat one is steady although its on-line detection gave up."""
+    from mcdem.scenes.shear import ShearParams
+    from mcdem.scenes.shear.series import SERIES, write_series
+    from mcdem.workflows.campaign.study import p_star_error
+    from mcdem.workflows.campaign.table import gather_table
+
+    runs = [ShearParams(phi=0.7, shear_rate_star=r, n=200) for r in (1e-3, 1e-2)]
+    shapes = {runs[0].key(): np.linspace(0.95, 1.05, 80), runs[1].key(): np.full(80, 1.0)}
+    online = {runs[0].key(): True, runs[1].key(): False}
+    for p in runs:
+        rd = tmp_path / "runs" / p.key()
+        rd.mkdir(parents=True)
+        ser = _series(shapes[p.key()])
+        full = {k: ser.get(k, [0.0] * len(ser["phase"])) for k in SERIES}
+        write_series(rd / "series.h5", full, {})
+        (rd / "summary.json").write_text(json.dumps(
+            {"status": "done", "steady": online[p.key()], "p_star": 2e-3, "p_star_err": 1e-6}))
+    rows = {r["key"]: r for r in gather_table(tmp_path, runs)}
+    a, b = rows[runs[0].key()], rows[runs[1].key()]
+    assert a["steady_transient"] is True and a["steady"] is False
+    assert a["drift"] == pytest.approx(0.05, rel=0.05)
+    assert a["p_star_err_halves"] == pytest.approx(0.025 * 2e-3, rel=0.05)
+    assert p_star_error(a) == a["p_star_err_halves"]   # the slow error dominates the blocking one
+    assert b["steady_transient"] is False and b["steady"] is True and b["drift"] == 0.0
+    assert p_star_error(b) == 1e-6
+    back = {r["key"]: r for r in read_table(tmp_path)}
+    assert back[runs[0].key()]["steady"] is False and back[runs[1].key()]["steady"] is True

@@ -39,7 +39,10 @@ Protocol
    errors, ``|m_1 - m_2| <= 2 sqrt(e_1^2 + e_2^2)`` (errors by blocking, below) *and* within
    ``steady_rtol`` relative (a guard against noisy windows with huge error bars). If not
    steady after ``max_transient_strain``, sampling starts anyway and the result is flagged
-   ``steady = False``.
+   ``steady = False``. (The campaign table judges stationarity again on the sampled interval
+   itself, :func:`~mcdem.scenes.shear.series.sample_halves`: the blocking error of a
+   0.2-strain window is too small where p fluctuates on strain scales of 0.1-0.5, so this
+   on-line test gives up on runs whose sampled averages do not drift.)
 5. Sampling: ``sample_strain`` of strain, ``samples_per_strain`` samples per unit strain.
    Means carry Flyvbjerg–Petersen blocking errors (:func:`blocking_error`).
 

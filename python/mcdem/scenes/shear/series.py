@@ -12,7 +12,8 @@ from ...analysis.stats import block_mean, ratio_mean
 from ...io.files import atomic_path
 from .params import ShearParams, stiffness_scale
 
-__all__ = ["SERIES", "PHASES", "sample_observables", "write_series", "read_series", "summarize"]
+__all__ = ["SERIES", "PHASES", "sample_observables", "write_series", "read_series", "summarize",
+           "sample_halves"]
 
 SERIES = ("strain", "time", "phase", "p", "p_k", "tau", "sxx", "syy", "szz", "sxy", "syx",
           "sxz", "syz", "Z", "Z_nr", "rattlers", "T", "max_overlap")
@@ -79,3 +80,22 @@ def summarize(params: ShearParams, series: dict, prog, extra: dict) -> dict:
     out["shear_rate_star"] = g
     out["max_overlap_ratio"] = float(np.max(col["max_overlap"]))
     return out
+
+
+def sample_halves(series: dict, key: str = "p") -> dict:
+    """The stationarity of the sampled interval: the means of ``key`` over its first and its
+    second half. ``drift`` = (m_2 - m_1) / |m| (m the mean over the whole interval) and
+    ``err_halves`` = |m_2 - m_1| / 2 / |m|, the batch-means standard error of m with two
+    batches, as a relative error. The blocking error of a 0.8-strain sample underestimates
+    the error where the pressure fluctuates on strain scales of 0.1-0.5 (near phi_C, and
+    the slow decay after the overshoot at high rates): the half difference carries those
+    slow fluctuations. NaN for fewer than 4 samples."""
+    ph = np.asarray(series["phase"])
+    x = np.asarray(series[key], float)[ph == PHASES["sample"]]
+    if x.size < 4:
+        return {"drift": math.nan, "err_halves": math.nan}
+    h = x.size // 2
+    m, m1, m2 = float(np.mean(x)), float(np.mean(x[:h])), float(np.mean(x[h:]))
+    if m == 0.0:
+        return {"drift": math.nan, "err_halves": math.nan}
+    return {"drift": (m2 - m1) / abs(m), "err_halves": abs(m2 - m1) / 2.0 / abs(m)}

@@ -17,8 +17,8 @@ from ...errors import InputError
 from ...io.files import to_jsonable, write_json
 from ...rheology import DATA_PATH as RHEOLOGY_PATH
 from .spec import FULL_N
-from .study import (fit_rheology, format_qs_table, plot_qs_parameters, plot_surface,
-                    preparation_spread, qs_table, store_document, study_points)
+from .study import (MODEL_LABELS, fit_rheology, format_qs_table, p_star_error, plot_qs_parameters,
+                    plot_surface, preparation_spread, qs_table, store_document, study_points)
 from .table import read_table
 
 __all__ = ["quasistatic_branch", "analyze"]
@@ -53,6 +53,60 @@ def quasistatic_branch(rows: list[dict], plateau_rtol: float = 0.25) -> list[dic
     return out
 
 
+#: (column, axis label, log axis) of the figures against the shear rate
+_QUANTITIES = (("p_star", "p* = p d / k", True), ("p_k_star", "p_k* = p_k d / k", True),
+               ("Z", "Z (all; dashed: without rattlers)", False), ("mu_eff", "mu_eff = tau / p", False))
+
+
+def _phi_colors(rows, cmap) -> dict:
+    """One colour per solid fraction of ``rows``, the same in every panel."""
+    phis = sorted({r["phi"] for r in rows})
+    return {phi: cmap(k / max(1, len(phis) - 1)) for k, phi in enumerate(phis)}
+
+
+def _draw_vs_rate(ax, rs, qty, colors: dict) -> None:
+    """``qty`` against gamma_dot*, one line per phi (hollow: not steady; Z: dashed Z_nr)."""
+    for phi in sorted({r["phi"] for r in rs}):
+        sel = sorted((r for r in rs if r["phi"] == phi), key=lambda r: r["shear_rate_star"])
+        x = [r["shear_rate_star"] for r in sel]
+        c = colors[phi]
+        ax.errorbar(x, [r[qty] for r in sel], yerr=[r[qty + "_err"] for r in sel],
+                    marker="o", ms=3, color=c, label=f"phi={phi:g}", capsize=2)
+        un = [r for r in sel if r.get("steady") is not True]
+        if un:   # not steady: hollow
+            ax.plot([r["shear_rate_star"] for r in un], [r[qty] for r in un], "o",
+                    mfc="white", mec=c, ms=6)
+        if qty == "Z":
+            ax.plot(x, [r["Z_nr"] for r in sel], ls="--", color=c)
+    ax.set_xscale("log")
+    if dict((q, lg) for q, _, lg in _QUANTITIES)[qty]:
+        ax.set_yscale("log")
+
+
+def _overview(plt, groups: dict, model: str, mu: float, path, tag: str, cmap):
+    """The paper's figure for one model and mu: p*, p_k* and Z against gamma_dot*, one row
+    per nu, one line per phi."""
+    nus = sorted(nu for (m, f, nu) in groups if m == model and f == mu)
+    colors = _phi_colors([r for nu in nus for r in groups[(model, mu, nu)]], cmap)
+    fig, axs = plt.subplots(len(nus), 3, figsize=(13, 3.1 * len(nus)), squeeze=False,
+                            sharex=True)
+    for i, nu in enumerate(nus):
+        for j, (qty, ylab, _) in enumerate(_QUANTITIES[:3]):
+            ax = axs[i, j]
+            _draw_vs_rate(ax, groups[(model, mu, nu)], qty, colors)
+            ax.set_ylabel(ylab, fontsize=8)
+            ax.set_title(f"nu = {nu:g}", fontsize=8)
+            ax.grid(alpha=0.3, which="both")
+            if i == len(nus) - 1:
+                ax.set_xlabel(r"$\dot\gamma^* = \dot\gamma \sqrt{\rho d^3 / k}$")
+    for phi, c in colors.items():   # one legend for every phi of the figure
+        axs[0, 2].plot([], [], "o-", ms=3, color=c, label=f"phi={phi:g}")
+    axs[0, 2].legend(fontsize=6, ncol=2)
+    fig.suptitle(f"{MODEL_LABELS.get(model, model)}, mu = {mu:g}: pressure, kinetic pressure and "
+                 f"coordination against the shear rate{tag}; hollow: not steady", fontsize=10)
+    return save_figure(fig, path, 110)
+
+
 def _group_key(r) -> tuple:
     return (r["model"], r["friction"], r["poisson"])
 
@@ -64,8 +118,10 @@ def analyze(directory: str | Path, out: str | Path | None = None, store: bool = 
     returns its content. ``store`` also writes the study into the package data
     (:mod:`mcdem.rheology`).
 
-    Only the runs of the default preparation (``grow``) enter the groups and fits; runs that
-    never reached a steady state are drawn hollow and counted; runs that stopped on a
+    The error of p* is :func:`~.study.p_star_error` (the larger of the blocking and the
+    two-batch error). Only the runs of the default preparation (``grow``) enter the groups
+    and fits; runs whose sampled interval drifts by more than steady_rtol are drawn hollow
+    and counted; runs that stopped on a
     numerical failure (a standard-MC runaway) are listed with their kind and strain and drawn
     on the runaway map."""
     plt = pyplot()
@@ -77,6 +133,9 @@ def analyze(directory: str | Path, out: str | Path | None = None, store: bool = 
     o = Path(out) if out is not None else d / "analysis"
     o.mkdir(parents=True, exist_ok=True)
     all_rows = read_table(d)
+    for r in all_rows:   # the study's error of p* everywhere below (figures, fits, table)
+        r["p_star_err_blocking"] = r.get("p_star_err", math.nan)
+        r["p_star_err"] = p_star_error(r)
     rows = [r for r in all_rows if r["status"] == "done" and r.get("preparation", "grow") in ("grow", "")]
     if not rows:
         raise InputError(f"{d}: no finished runs in results.csv")
@@ -100,26 +159,9 @@ def analyze(directory: str | Path, out: str | Path | None = None, store: bool = 
         label = f"{model}, mu={mu:g}, nu={nu:g}"
         slug = f"{model}_mu{mu:g}_nu{nu:g}"
         phis = sorted({r["phi"] for r in rs})
-        for qty, ylab, logy in (("p_star", "p* = p d / k", True),
-                                ("p_k_star", "p_k* = p_k d / k", True),
-                                ("Z", "Z (all; dashed: without rattlers)", False),
-                                ("mu_eff", "mu_eff = tau / p", False)):
+        for qty, ylab, logy in _QUANTITIES:
             fig, ax = plt.subplots(figsize=(5.5, 4.2))
-            for k, phi in enumerate(phis):
-                sel = sorted((r for r in rs if r["phi"] == phi), key=lambda r: r["shear_rate_star"])
-                x = [r["shear_rate_star"] for r in sel]
-                c = cmap(k / max(1, len(phis) - 1))
-                ax.errorbar(x, [r[qty] for r in sel], yerr=[r[qty + "_err"] for r in sel],
-                            marker="o", ms=3, color=c, label=f"phi={phi:g}", capsize=2)
-                un = [r for r in sel if r.get("steady") is not True]
-                if un:   # not steady: hollow
-                    ax.plot([r["shear_rate_star"] for r in un], [r[qty] for r in un], "o",
-                            mfc="white", mec=c, ms=6)
-                if qty == "Z":
-                    ax.plot(x, [r["Z_nr"] for r in sel], ls="--", color=c)
-            ax.set_xscale("log")
-            if logy:
-                ax.set_yscale("log")
+            _draw_vs_rate(ax, rs, qty, _phi_colors(rs, cmap))
             ax.set_xlabel("gamma_dot* = gamma_dot sqrt(rho d^3 / k)")
             ax.set_ylabel(ylab)
             ax.set_title(label + tag + "; hollow: not steady", fontsize=9)
@@ -131,26 +173,37 @@ def analyze(directory: str | Path, out: str | Path | None = None, store: bool = 
                                                                       "reason": "no plateau"}
         result["groups"].append({"model": model, "friction": mu, "poisson": nu,
                                  "plateau": qs, "fit": fit})
-    # p_QS vs nu, per (model, mu), one curve per phi
+    for model, mu in sorted({(m, f) for (m, f, _) in groups}):
+        if len([k for k in groups if k[:2] == (model, mu)]) > 1:
+            result["figures"].append(str(_overview(plt, groups, model, mu,
+                                                   o / f"overview_{model}_mu{mu:g}.png", tag, cmap)))
+    # p_QS vs nu: one figure per mu, one panel per model, one curve per phi
     by_mm: dict = {}
     for g in result["groups"]:
         by_mm.setdefault((g["model"], g["friction"]), []).append(g)
-    for (model, mu), gs in sorted(by_mm.items()):
-        fig, ax = plt.subplots(figsize=(5.5, 4.2))
-        phis = sorted({q["phi"] for g in gs for q in g["plateau"]})
-        for k, phi in enumerate(phis):
-            pts = sorted((g["poisson"], q["p_qs"], q["p_qs_err"]) for g in gs
-                         for q in g["plateau"] if q["phi"] == phi)
-            if pts:
-                ax.errorbar(*zip(*pts), marker="o", capsize=2, label=f"phi={phi:g}",
-                            color=cmap(k / max(1, len(phis) - 1)))
-        ax.set_xlabel("nu")
-        ax.set_ylabel("p_QS* (low-rate plateau)")
-        ax.set_yscale("log")
-        ax.set_title(f"{model}, mu={mu:g}" + tag, fontsize=9)
-        if phis:
-            ax.legend(fontsize=7)
-        result["figures"].append(str(save_figure(fig, o / f"p_qs_vs_nu_{model}_mu{mu:g}.png", 120)))
+    for mu in sorted({m for _, m in by_mm}):
+        models = sorted((m for m, f in by_mm if f == mu),
+                        key=lambda m: (list(MODEL_LABELS).index(m) if m in MODEL_LABELS else 99, m))
+        fig, axs = plt.subplots(1, len(models), figsize=(4.6 * len(models), 4.0), squeeze=False)
+        qphis = sorted({q["phi"] for m in models for g in by_mm[(m, mu)] for q in g["plateau"]})
+        colors = {phi: cmap(k / max(1, len(qphis) - 1)) for k, phi in enumerate(qphis)}
+        for ax, model in zip(axs[0], models):
+            gs = by_mm[(model, mu)]
+            for phi in qphis:
+                pts = sorted((g["poisson"], q["p_qs"], q["p_qs_err"]) for g in gs
+                             for q in g["plateau"] if q["phi"] == phi)
+                if pts:
+                    ax.errorbar(*zip(*pts), marker="o", capsize=2, label=f"phi={phi:g}",
+                                color=colors[phi])
+            ax.set_xlabel("nu")
+            ax.set_ylabel("p_QS* (low-rate plateau)")
+            ax.set_yscale("log")
+            ax.grid(alpha=0.3, which="both")
+            ax.set_title(f"{MODEL_LABELS.get(model, model)}, mu={mu:g}", fontsize=9)
+            if qphis:
+                ax.legend(fontsize=6)
+        fig.suptitle("quasi-static pressure against the Poisson ratio" + tag, fontsize=10)
+        result["figures"].append(str(save_figure(fig, o / f"p_qs_vs_nu_mu{mu:g}.png", 120)))
     # fit figure per group
     for g in result["groups"]:
         if not g["plateau"]:

@@ -4,8 +4,10 @@ dense phi; the response surface p*(phi, gamma_dot*, mu, nu) per model (:mod:`mcd
 rheology`) with its quality on fitted and held-out runs; and the package data of
 :mod:`mcdem.rheology` (``--store``).
 
-Which runs enter the surface: finished (``status = done``), steady, the study's preparation
-(``grow``), p* > 0. Their weights: the blocking error of p* and, at phi >= ``SPREAD_PHI``, the
+Which runs enter the surface: finished (``status = done``), steady (the sampled interval's
+halves agree within steady_rtol, :func:`~mcdem.workflows.campaign.table.gather_table`), the
+study's preparation (``grow``), p* > 0. Their weights: the error of p* (:func:`p_star_error`:
+the larger of the blocking and the two-batch error) and, at phi >= ``SPREAD_PHI``, the
 measured relative preparation spread in quadrature (the dense steady state remembers the
 preparation; design.md §1.6). Held out from the fit that measures the quality: every run at
 gamma_dot* = 3e-3 (interpolation in rate) and every run at nu = 0.45 (interpolation in nu);
@@ -23,7 +25,7 @@ from ..._plot import save_figure
 from ...analysis.rheology import PARAMS, fit_surface, rms_relative_error, surface
 from ...errors import InputError
 
-__all__ = ["MODEL_LABELS", "qs_table", "format_qs_table", "preparation_spread", "fit_rheology",
+__all__ = ["MODEL_LABELS", "p_star_error", "qs_table", "format_qs_table", "preparation_spread", "fit_rheology",
            "study_points", "plot_qs_parameters", "plot_surface", "HELD_OUT_RATE", "HELD_OUT_NU",
            "SPREAD_PHI"]
 
@@ -93,6 +95,15 @@ def preparation_spread(rows: list[dict]) -> dict:
             "from_phi": SPREAD_PHI}
 
 
+def p_star_error(r: dict) -> float:
+    """The study's standard error of a run's p*: the larger of the blocking error and the
+    two-batch (half-difference) error, which carries fluctuations slower than the blocking
+    can resolve in 0.8 strain (NaN parts are ignored; NaN when both are)."""
+    es = [e for e in (r.get("p_star_err"), r.get("p_star_err_halves"))
+          if isinstance(e, (int, float)) and math.isfinite(e)]
+    return max(es) if es else math.nan
+
+
 def _usable(rows):
     return [r for r in rows if r["status"] == "done" and r.get("steady") is True
             and r.get("preparation", "grow") == "grow" and r["p_star"] > 0
@@ -105,7 +116,7 @@ def _arrays(rs, spread):
     mu = np.array([r["friction"] for r in rs])
     nu = np.array([r["poisson"] for r in rs])
     p = np.array([r["p_star"] for r in rs])
-    err = np.array([r["p_star_err"] for r in rs])
+    err = np.array([p_star_error(r) for r in rs])
     err = np.where(np.isfinite(err), err, 0.0)
     err = np.sqrt(err**2 + np.where(phi >= SPREAD_PHI, (spread * p) ** 2, 0.0))
     return phi, rate, mu, nu, p, err
@@ -154,10 +165,12 @@ def study_points(rows: list[dict]) -> list[dict]:
         out.append({"model": MODEL_LABELS[r["model"]], "phi": r["phi"],
                     "shear_rate_star": r["shear_rate_star"], "friction": r["friction"],
                     "poisson_ratio": r["poisson"], "p_star": r["p_star"],
-                    "p_star_err": r["p_star_err"], "p_k_star": r["p_k_star"],
+                    "p_star_err": p_star_error(r), "p_star_err_blocking": r.get("p_star_err_blocking", r["p_star_err"]),
+                    "p_k_star": r["p_k_star"],
                     "p_k_star_err": r["p_k_star_err"], "z": r["Z"], "z_no_rattlers": r["Z_nr"],
                     "mu_eff": r["mu_eff"], "mu_eff_err": r["mu_eff_err"],
                     "inertial_number": r["inertial_number"], "steady": bool(r.get("steady")),
+                    "steady_transient": bool(r.get("steady_transient")), "drift": r.get("drift"),
                     "status": r["status"], "preparation": r.get("preparation", "grow"),
                     "failure": r.get("failure_kind") or None,
                     "failure_strain": r.get("failure_strain"), "n": r["n"],

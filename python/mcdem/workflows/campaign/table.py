@@ -11,6 +11,7 @@ import numpy as np
 
 from ...io.files import atomic_path, write_csv
 from ...scenes.shear import ShearParams
+from ...scenes.shear.series import read_series, sample_halves
 
 __all__ = ["TABLE_COLUMNS", "COLUMNS", "TEXT_COLUMNS", "gather_table", "read_table"]
 
@@ -19,8 +20,8 @@ __all__ = ["TABLE_COLUMNS", "COLUMNS", "TEXT_COLUMNS", "gather_table", "read_tab
 COLUMNS = (("key", ""), ("phi", "-"), ("shear_rate_star", "-"), ("model", ""), ("friction", "-"),
            ("poisson", "-"), ("restitution", "-"), ("gamma", "-"), ("mpr", "-"), ("e_scale", "-"),
            ("preparation", ""), ("n", "-"), ("seed", "-"), ("status", ""), ("steady", ""),
-           ("failure_kind", ""), ("failure_strain", "-"),
-           ("p_star", "-"), ("p_star_err", "-"), ("p_k_star", "-"), ("p_k_star_err", "-"),
+           ("steady_transient", ""), ("drift", "-"), ("failure_kind", ""), ("failure_strain", "-"),
+           ("p_star", "-"), ("p_star_err", "-"), ("p_star_err_halves", "-"), ("p_k_star", "-"), ("p_k_star_err", "-"),
            ("tau_star", "-"), ("tau_star_err", "-"), ("mu_eff", "-"), ("mu_eff_err", "-"),
            ("Z", "-"), ("Z_err", "-"), ("Z_nr", "-"), ("Z_nr_err", "-"), ("rattler_fraction", "-"),
            ("T_star", "-"), ("T_star_err", "-"), ("inertial_number", "-"),
@@ -34,8 +35,18 @@ TEXT_COLUMNS = ("key", "model", "status", "preparation", "failure_kind")
 def gather_table(directory: Path, runs: list[ShearParams]) -> list[dict]:
     """Collect the summaries of ``runs`` into results.csv and results.h5. ``status``:
     ``done``, ``stopped`` (the run ended on a numerical failure, e.g. a multi-contact
-    runaway: ``failure_kind``, ``failure_strain``) or ``missing``; ``steady`` False marks a
-    run that never reached a steady state (its averages are over a drifting signal)."""
+    runaway: ``failure_kind``, ``failure_strain``) or ``missing``.
+
+    Stationarity, judged on the sampled interval itself (``series.h5``,
+    :func:`~mcdem.scenes.shear.series.sample_halves`): ``drift`` is the relative difference
+    of the mean pressure between its second and first half, and ``steady`` is True when
+    ``|drift| <= steady_rtol`` (the run's relative tolerance, 5 % by default).
+    ``steady_transient`` is the run's own on-line detection, which decided when sampling
+    began (two windows within two blocking errors *and* steady_rtol); it is stricter than
+    its purpose where the pressure fluctuates slowly, because the blocking error of a
+    0.2-strain window is then too small. ``p_star_err`` is the blocking error and
+    ``p_star_err_halves`` the two-batch error (absolute, p* units) that carries the slow
+    fluctuations."""
     rows = []
     for p in runs:
         sp = directory / "runs" / p.key() / "summary.json"
@@ -47,12 +58,15 @@ def gather_table(directory: Path, runs: list[ShearParams]) -> list[dict]:
             fail = s.get("failure") or {}
             row["failure_kind"] = fail.get("kind", "")
             row["failure_strain"] = fail.get("strain", "")
+            row["steady_transient"] = bool(s.get("steady"))
+            row.update(_stationarity(directory / "runs" / p.key() / "series.h5", p, row))
         else:
             row["status"] = "missing"
         rows.append({k: ("" if row.get(k) is None else row.get(k, "")) for k in TABLE_COLUMNS})
     write_csv(directory / "results.csv", COLUMNS, rows,
               [f"mcdem campaign: {len(rows)} runs; status done | stopped (failure_kind, "
-               "failure_strain) | missing; steady = False: no steady state reached"])
+               "failure_strain) | missing; steady: |drift| (p, second vs first half of the "
+               "sample) <= steady_rtol; steady_transient: the run's own detection"])
     import h5py
 
     with atomic_path(directory / "results.h5") as tmp:
@@ -66,6 +80,16 @@ def gather_table(directory: Path, runs: list[ShearParams]) -> list[dict]:
                     f[k] = np.asarray([str(v) for v in vals], dtype=h5py.string_dtype())
                 f[k].attrs["units"] = unit
     return rows
+
+
+def _stationarity(series_path: Path, params: ShearParams, row: dict) -> dict:
+    """``steady``, ``drift`` and ``p_star_err_halves`` of a run from its sampled interval."""
+    if row["status"] != "done" or not series_path.is_file():
+        return {"steady": False, "drift": math.nan, "p_star_err_halves": math.nan}
+    h = sample_halves(read_series(series_path, math.inf))
+    p = row.get("p_star", math.nan)
+    return {"steady": bool(abs(h["drift"]) <= params.steady_rtol),
+            "drift": h["drift"], "p_star_err_halves": h["err_halves"] * abs(p)}
 
 
 def read_table(directory: str | Path) -> list[dict]:
