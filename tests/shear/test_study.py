@@ -63,6 +63,27 @@ def test_surface_quality_and_spread(campaign):
     assert "| model | mu | nu |" in (d / "analysis" / "qs_table.md").read_text()
 
 
+def test_findings_report_the_nu_effect_and_the_runaways(campaign):
+    """The headline numbers: the p_QS ratio nu 0.5 / 0.3 at phi 0.85 is the synthetic
+    surface's at the plateau rates (the low-rate mean; 2 % noise), the modulus ratio is
+    Hertz's E* ratio, and the runaways are the standard-MC points made to stop."""
+    d, res = campaign
+    f = res["findings"]
+    for model, label in (("hertz", "hertz"), ("amc_cal", "amc")):
+        e = f["models"][label]["nu_effect"]
+        want = float(surface(THETA[model], 0.85, 1e-4, 0.3, 0.5) / surface(THETA[model], 0.85, 1e-4, 0.3, 0.3))
+        assert e["ratio"] == pytest.approx(want, rel=0.05), model
+        assert e["modulus_ratio"] == pytest.approx((1 - 0.09) / (1 - 0.25), rel=1e-12)
+        assert e["ratio_beyond_modulus"] == pytest.approx(e["ratio"] / e["modulus_ratio"])
+        assert f["models"][label]["runaways"]["n_stopped"] == 0
+    r = f["models"]["mc"]["runaways"]
+    assert r["n_stopped"] == 2 * 3 * 7 and r["kinds"] == ["multicontact"]
+    assert r["lowest_phi_stopped"] == 0.85 and r["phis_all_ran"] == [0.625, 0.65, 0.7, 0.75, 0.8]
+    assert "nu_effect" not in f["models"]["mc"]   # no plateau: its slow points all stopped
+    md = (d / "analysis" / "findings.md").read_text()
+    assert "| hertz |" in md and "multicontact" in md
+
+
 def test_rheology_module_reads_the_document(campaign):
     d, _ = campaign
     path = d / "analysis" / "rheology.json"

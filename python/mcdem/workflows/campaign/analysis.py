@@ -17,7 +17,7 @@ from ...errors import InputError
 from ...io.files import to_jsonable, write_json
 from ...rheology import DATA_PATH as RHEOLOGY_PATH
 from .spec import FULL_N
-from .study import (MODEL_LABELS, fit_rheology, format_qs_table, p_star_error, plot_qs_parameters,
+from .study import (MODEL_LABELS, findings, fit_rheology, format_findings, format_qs_table, p_star_error, plot_qs_parameters,
                     plot_surface, preparation_spread, qs_table, store_document, study_points)
 from .table import read_table
 
@@ -240,6 +240,8 @@ def _study(plt, result, all_rows, rows, stopped, o, d, tag, store) -> None:
         result["figures"].append(str(plot_qs_parameters(plt, qs, o / "qs_parameters.png", tag)))
     spread = preparation_spread(all_rows)
     result["preparation_spread"] = spread
+    result["findings"] = findings(result["groups"], all_rows, spread)
+    (o / "findings.md").write_text(format_findings(result["findings"]) + "\n")
     if stopped or any(r["model"] in ("mc", "amc_cal", "amc") for r in rows):
         result["figures"].append(str(_runaway_map(plt, all_rows, o / "runaway_map.png", tag)))
     fits = fit_rheology(all_rows, spread["relative"])
@@ -248,6 +250,7 @@ def _study(plt, result, all_rows, rows, stopped, o, d, tag, store) -> None:
         mu, nu = _reference_point(rows)
         result["figures"].append(str(plot_surface(plt, all_rows, fits, o / "surface.png", tag, mu, nu)))
         doc = store_document(study_points(all_rows), fits, qs, spread, tag, d)
+        doc["findings"] = result["findings"]
         write_json(o / "rheology.json", doc)
         if store:
             write_json(RHEOLOGY_PATH, doc)

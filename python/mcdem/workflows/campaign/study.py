@@ -25,7 +25,7 @@ from ..._plot import save_figure
 from ...analysis.rheology import PARAMS, fit_surface, rms_relative_error, surface
 from ...errors import InputError
 
-__all__ = ["MODEL_LABELS", "p_star_error", "qs_table", "format_qs_table", "preparation_spread", "fit_rheology",
+__all__ = ["MODEL_LABELS", "p_star_error", "findings", "format_findings", "qs_table", "format_qs_table", "preparation_spread", "fit_rheology",
            "study_points", "plot_qs_parameters", "plot_surface", "HELD_OUT_RATE", "HELD_OUT_NU",
            "SPREAD_PHI"]
 
@@ -176,6 +176,89 @@ def study_points(rows: list[dict]) -> list[dict]:
                     "failure_strain": r.get("failure_strain"), "n": r["n"],
                     "gamma": r.get("gamma"), "mpr": r.get("mpr"), "e_scale": r.get("e_scale")})
     return out
+
+
+def _estar_scale(model_rows: list[dict], nu: float) -> float:
+    """E*/E of the runs at ``nu``: e_scale / (2 (1 - nu^2)) (e_scale: the calibrated E_fit/E
+    of the advanced MC, 1 otherwise)."""
+    es = [r.get("e_scale") for r in model_rows if r["poisson"] == nu]
+    e = next((v for v in es if isinstance(v, (int, float)) and math.isfinite(v)), 1.0)
+    return e / (2.0 * (1.0 - nu * nu))
+
+
+def findings(groups: list[dict], rows: list[dict], spread: dict, phi: float = 0.85,
+             nu_pair: tuple = (0.3, 0.5), friction: float = 0.3) -> dict:
+    """The study's headline numbers (README "Results: dense shear"), per model:
+
+    * ``nu_effect``: p_QS at ``phi`` (the low-rate plateau) at the two Poisson ratios of
+      ``nu_pair`` and mu = ``friction``, their ratio, and the ratio left after dividing out
+      the contact modulus E* = e_scale E / (2 (1 - nu^2)) (what a Hertz contact alone would
+      give; > 1 means the pressure rises with nu beyond the modulus);
+    * ``runaways``: runs that stopped (kind, phi, rate), the lowest phi that stopped, and the
+      densest phi every rate of which ran to the end;
+    * ``qs``: (mu, nu) -> alpha_QS, phi_C, beta with errors (fitted groups only);
+    * ``preparation_spread``: the RMS relative p* difference between the two protocols."""
+    out: dict = {"phi": phi, "nu_pair": list(nu_pair), "friction": friction, "models": {},
+                 "preparation_spread": spread.get("relative")}
+    for model, label in MODEL_LABELS.items():
+        mrows = [r for r in rows if r["model"] == model and r.get("preparation", "grow") == "grow"]
+        if not mrows:
+            continue
+        m: dict = {}
+        plateau = {g["poisson"]: {q["phi"]: q for q in g["plateau"]} for g in groups
+                   if g["model"] == model and g["friction"] == friction}
+        a, b = (plateau.get(nu, {}).get(phi) for nu in nu_pair)
+        if a and b:
+            ratio = b["p_qs"] / a["p_qs"]
+            err = ratio * math.hypot(a["p_qs_err"] / a["p_qs"], b["p_qs_err"] / b["p_qs"])
+            mod = _estar_scale(mrows, nu_pair[1]) / _estar_scale(mrows, nu_pair[0])
+            m["nu_effect"] = {"p_qs": [a["p_qs"], b["p_qs"]], "p_qs_err": [a["p_qs_err"], b["p_qs_err"]],
+                              "ratio": ratio, "ratio_err": err, "modulus_ratio": mod,
+                              "ratio_beyond_modulus": ratio / mod, "ratio_beyond_modulus_err": err / mod}
+        stopped = [r for r in mrows if r["status"] == "stopped"]
+        done = [r for r in mrows if r["status"] == "done"]
+        clean = sorted({r["phi"] for r in done} - {r["phi"] for r in stopped})
+        m["runaways"] = {"n_stopped": len(stopped), "n_done": len(done),
+                         "kinds": sorted({r.get("failure_kind") or "?" for r in stopped}),
+                         "lowest_phi_stopped": min((r["phi"] for r in stopped), default=None),
+                         "phis_all_ran": clean,
+                         "stopped": [{k: r.get(k) for k in ("phi", "shear_rate_star", "friction",
+                                                            "poisson", "failure_kind", "failure_strain")}
+                                     for r in sorted(stopped, key=lambda r: (r["phi"], r["shear_rate_star"]))]}
+        m["qs"] = [{k: g["fit"].get(k) for k in ("alpha_qs", "alpha_qs_err", "phi_c", "phi_c_err",
+                                                 "beta", "beta_err")} | {"friction": g["friction"],
+                                                                         "poisson": g["poisson"]}
+                   for g in groups if g["model"] == model and g["fit"].get("ok")]
+        out["models"][label] = m
+    return out
+
+
+def format_findings(f: dict) -> str:
+    """The findings as Markdown (the README's table is pasted from this)."""
+    lines = [f"p_QS at phi = {f['phi']:g}, mu = {f['friction']:g}: nu = {f['nu_pair'][0]:g} -> "
+             f"{f['nu_pair'][1]:g}", "",
+             "| model | p_QS* (nu lo) | p_QS* (nu hi) | ratio | E* ratio | ratio / E* ratio |",
+             "|---|---|---|---|---|---|"]
+    for label, m in f["models"].items():
+        e = m.get("nu_effect")
+        if e:
+            lines.append(f"| {label} | {e['p_qs'][0]:.4g} ± {e['p_qs_err'][0]:.2g} | {e['p_qs'][1]:.4g} ± "
+                         f"{e['p_qs_err'][1]:.2g} | {e['ratio']:.3f} ± {e['ratio_err']:.3f} | "
+                         f"{e['modulus_ratio']:.3f} | {e['ratio_beyond_modulus']:.3f} ± "
+                         f"{e['ratio_beyond_modulus_err']:.3f} |")
+        else:
+            lines.append(f"| {label} | - | - | - | - | - |")
+    lines += ["", "| model | runs done | stopped | kinds | lowest phi stopped | phi where every run ran |",
+              "|---|---|---|---|---|---|"]
+    for label, m in f["models"].items():
+        r = m["runaways"]
+        lo = "-" if r["lowest_phi_stopped"] is None else f"{r['lowest_phi_stopped']:g}"
+        lines.append(f"| {label} | {r['n_done']} | {r['n_stopped']} | {', '.join(r['kinds']) or '-'} | {lo} "
+                     f"| {', '.join(f'{x:g}' for x in r['phis_all_ran'])} |")
+    if f.get("preparation_spread") is not None:
+        lines += ["", f"preparation spread (RMS relative p*, compress vs grow): "
+                      f"{f['preparation_spread']:.3f}"]
+    return "\n".join(lines)
 
 
 def store_document(points, fits, qs, spread, tag, directory) -> dict:
