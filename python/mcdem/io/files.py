@@ -30,6 +30,17 @@ __all__ = ["source_commit", "atomic_path", "atomic_write_text", "write_json", "t
            "jsonable_default", "write_csv"]
 
 
+def _read_umask() -> int:
+    """The process umask (read once, at import: os.umask can only be read by setting it,
+    which is not thread-safe later)."""
+    m = os.umask(0o022)
+    os.umask(m)
+    return m
+
+
+_UMASK = _read_umask()
+
+
 @contextlib.contextmanager
 def atomic_path(path: str | Path, suffix: str = ".tmp", make_parents: bool = True):
     """Yield a temporary path next to ``path``; on success it replaces ``path``, on any
@@ -46,6 +57,9 @@ def atomic_path(path: str | Path, suffix: str = ".tmp", make_parents: bool = Tru
     os.close(fd)
     try:
         yield Path(tmp)
+        # mkstemp makes the file 0600; the result gets the mode a plain open() would give
+        # (0666 less the umask), so results and package data stay readable by others
+        os.chmod(tmp, 0o666 & ~_UMASK)
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):

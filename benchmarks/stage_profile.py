@@ -1,0 +1,138 @@
+#!/usr/bin/env python
+"""Per-stage profile of the step: ns per neighbour pair, per contact and per particle of each
+stage (the engine's stage timers, ``Simulation.stage_timing``), for the pairwise Hertz–Mindlin
+step, the explicit standard and advanced multi-contact step and the implicit one, in a static
+box and sheared (Lees–Edwards); and the memory per particle of each case. Measures, never
+asserts.
+
+The scene is ``engine_bench.py``'s (phi = 0.65 Hertz + Mindlin, mu = 0.3, e = 0.5, nu = 0.3,
+particles in random order, the packing cached in ``benchmarks/.cache``). Every case runs in a
+fresh worker process (so that the memory figure, the VmHWM growth over the RSS before the
+Simulation exists, belongs to it), warmed, then timed over ``--repeats`` runs of ``--steps``;
+the table reports medians.
+
+    .venv/bin/python benchmarks/stage_profile.py                      # N = 20,000, 1 thread
+    .venv/bin/python benchmarks/stage_profile.py --n 2000 --threads 2 --json out.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+import engine_bench as eb  # noqa: E402
+
+#: case -> (multi-contact settings or None, sheared)
+CASES = {
+    "pairwise": (None, False),
+    "pairwise_le": (None, True),
+    "mc_explicit": ({}, False),
+    "amc_explicit": ({"mpr": 0.1, "action": "cap"}, False),
+    "mc_implicit": ({"mode": "implicit", "tolerance": 1e-6}, False),
+    "amc_explicit_le": ({"mpr": 0.1, "action": "cap"}, True),
+}
+
+
+def worker(case: str, n: int, threads: int, steps: int, warmup: int, repeats: int, seed: int) -> dict:
+    import mcdem
+    from mcdem import Box, ContactModel, Hertz, Simulation
+    from mcdem.engine.parallel import num_threads
+
+    mc, sheared = CASES[case]
+    x, r, lo, hi = eb.get_packing(n, seed, log=lambda s: print(s, file=sys.stderr))
+    dt = eb.time_step()
+    g = eb.SHEAR_STRAIN_PER_STEP / dt if sheared else 0.0
+    v = eb.initial_velocities(n, dt, seed, g, x, lo)
+    rss0 = eb._proc_status_kb("VmRSS")
+    model = ContactModel(normal=Hertz(), restitution=eb.RESTITUTION, friction=eb.FRICTION,
+                         multicontact=None if mc is None else mcdem.MultiContact(**mc))
+    sim = Simulation(Box(lower=tuple(lo), upper=tuple(hi), periodic=(True, True, True), shear_rate=g),
+                     model, dt, skin=eb.default_skin(r))
+    sim.add_particles(x, r, eb.material(), velocities=v)
+    with num_threads(threads):
+        sim.run(warmup)
+        per_rep, totals = [], []
+        for _ in range(repeats):
+            sim.stage_timing = True          # resets the timers
+            t0 = time.perf_counter()
+            sim.run(steps)
+            totals.append(time.perf_counter() - t0)
+            per_rep.append(dict(sim.diagnostics()["stage_seconds"]))
+        sim.stage_timing = False
+    hwm1 = eb._proc_status_kb("VmHWM")
+    d = sim.diagnostics()
+    o = sim.observables()
+    n_pairs = d["n_pairs"]
+    contacts = o["coordination"] * n / 2.0
+    med = {k: statistics.median(r[k] for r in per_rep) for k in per_rep[0]}
+    return {"case": case, "n": n, "threads": threads, "steps": steps, "repeats": repeats,
+            "seconds_per_step": statistics.median(totals) / steps,
+            "atom_steps_per_s": n * steps / statistics.median(totals),
+            "stage_ns_per_particle": {k: 1e9 * s / steps / n for k, s in med.items()},
+            "stage_ns_per_pair": {k: 1e9 * s / steps / n_pairs for k, s in med.items()},
+            "n_pairs_per_particle": n_pairs / n, "contacts_per_particle": contacts / n,
+            "peak_bytes_per_particle": 1024.0 * (hwm1 - rss0) / n}
+
+
+def table(results: list[dict]) -> str:
+    stages = [s for s in ("kick_drift", "sort", "neighbors", "mc_geometry", "mc_aggregate", "pairs",
+                          "gather", "kick", "sync")
+              if any(r["stage_ns_per_particle"].get(s, 0) > 0 for r in results)]
+    base = next((r for r in results if r["case"] == "pairwise"), results[0])
+    head = ["case", "atom-steps/s", "cost / pairwise"] + [f"{s} ns/particle" for s in stages] + \
+        ["ns per pair (pairs stage)", "bytes/particle"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in results:
+        cells = [r["case"], f"{r['atom_steps_per_s']:.3g}",
+                 f"{r['seconds_per_step'] / base['seconds_per_step']:.2f}"]
+        cells += [f"{r['stage_ns_per_particle'].get(s, 0.0):.0f}" for s in stages]
+        cells += [f"{r['stage_ns_per_pair'].get('pairs', 0.0):.1f}", f"{r['peak_bytes_per_particle']:.0f}"]
+        lines.append("| " + " | ".join(cells) + " |")
+    r0 = results[0]
+    lines.append(f"\nN = {r0['n']}, {r0['threads']} thread(s), {r0['steps']} steps x {r0['repeats']} "
+                 f"(median); {r0['n_pairs_per_particle']:.1f} neighbour pairs and "
+                 f"{r0['contacts_per_particle']:.2f} contacts per particle")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--n", type=int, default=20000)
+    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--steps", type=int, default=300)
+    ap.add_argument("--warmup", type=int, default=100)
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--cases", default=",".join(CASES), help="comma-separated (default: all)")
+    ap.add_argument("--json", default=None)
+    ap.add_argument("--worker", default=None, help=argparse.SUPPRESS)
+    a = ap.parse_args(argv)
+    if a.worker:
+        print(json.dumps(worker(a.worker, a.n, a.threads, a.steps, a.warmup, a.repeats, a.seed)))
+        return 0
+    eb.get_packing(a.n, a.seed)   # build/cache the packing once, outside the timed workers
+    results = []
+    for case in a.cases.split(","):
+        cmd = [sys.executable, __file__, "--worker", case, "--n", str(a.n), "--threads", str(a.threads),
+               "--steps", str(a.steps), "--warmup", str(a.warmup), "--repeats", str(a.repeats),
+               "--seed", str(a.seed)]
+        out = subprocess.run(cmd, capture_output=True, text=True, check=True).stdout
+        results.append(json.loads(out.strip().splitlines()[-1]))
+        print(f"  {case}: {results[-1]['atom_steps_per_s']:.3g} atom-steps/s", file=sys.stderr)
+    print(table(results))
+    if a.json:
+        Path(a.json).write_text(json.dumps(results, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
