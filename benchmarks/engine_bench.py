@@ -232,8 +232,11 @@ def write_lammps_input_data(path: Path, n: int, seed: int, shear: float) -> dict
     return {"dt": dt, "skin": default_skin(r)}
 
 
+LAMMPS_STYLES = ("gran/hertz/history", "granular")
+
+
 def run_lammps(lmp_python: str, n: int, ranks: list[int], repeats: int, steps: int, warmup: int,
-               seed: int, timeout: float) -> dict:
+               seed: int, timeout: float, style: str = "granular") -> dict:
     with tempfile.TemporaryDirectory(prefix="mcdem_lmp_") as tmp:
         data = Path(tmp) / "packing.data"
         p = write_lammps_input_data(data, n, seed, 0.0)
@@ -243,7 +246,8 @@ def run_lammps(lmp_python: str, n: int, ranks: list[int], repeats: int, steps: i
                    "--dt", repr(p["dt"]), "--skin", repr(p["skin"]), "--steps", str(steps),
                    "--warmup", str(warmup), "--repeats", str(repeats), "--ranks", str(np_),
                    "--youngs", repr(YOUNGS), "--poisson", repr(POISSON),
-                   "--restitution", repr(RESTITUTION), "--friction", repr(FRICTION)]
+                   "--restitution", repr(RESTITUTION), "--friction", repr(FRICTION),
+                   "--style", style]
             res = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
             if res.returncode != 0:
                 out[str(np_)] = {"error": (res.stderr or res.stdout)[-2000:]}
@@ -320,9 +324,10 @@ def main(argv=None) -> int:
             r = json.loads(res.stdout.strip().splitlines()[-1])
             results.append(r)
             _print_mcdem(r, threads)
-        if lmp_py:
-            lr = run_lammps(lmp_py, n, threads, a.repeats, steps, warm, a.seed, timeout=3600)
-            r = {"engine": "lammps", "n": n, "by_ranks": lr}
+        for style in (LAMMPS_STYLES if lmp_py else ()):
+            lr = run_lammps(lmp_py, n, threads, a.repeats, steps, warm, a.seed, timeout=3600,
+                            style=style)
+            r = {"engine": "lammps", "style": style, "n": n, "by_ranks": lr}
             results.append(r)
             _print_lammps(r, [x for x in results if x["engine"] == "mcdem" and x["n"] == n
                               and x["shear_rate"] == 0.0 and x["order"] == orders[0]][0], threads)
@@ -362,7 +367,7 @@ def _print_lammps(r: dict, m: dict, threads) -> None:
             print(f"    LAMMPS {t} rank(s): failed: {x['error'].strip().splitlines()[-1] if x['error'].strip() else '?'}")
             continue
         ratio = m["median"][str(t)] / x["median"]
-        print(f"    LAMMPS {t} MPI rank(s): {_fmt(x['median'])} atom-steps/s (all "
+        print(f"    LAMMPS {r.get('style', 'granular')}, {t} MPI rank(s): {_fmt(x['median'])} atom-steps/s (all "
               f"{', '.join(_fmt(v) for v in x['rates'])}), rebuilds/1000 steps "
               f"{x['builds_per_1000']:.1f}  ->  mcdem/LAMMPS = {ratio:.2f}", flush=True)
 
@@ -370,8 +375,9 @@ def _print_lammps(r: dict, m: dict, threads) -> None:
 def _print_table(results, threads) -> None:
     print("\nSummary (atom-steps/s, median):")
     hdr = "| N | variant | " + " | ".join(f"{t} thr" for t in threads) + " | speed-up | rebuilds/1000 | peak B/particle |"
-    if any(r["engine"] == "lammps" for r in results):
-        hdr += " " + " | ".join(f"LAMMPS {t}" for t in threads) + " | " + " | ".join(f"ratio {t}" for t in threads) + " |"
+    styles = [st for st in LAMMPS_STYLES if any(r.get("style") == st for r in results)]
+    for st in styles:
+        hdr += " " + " | ".join(f"{st} {t}" for t in threads) + " | " + " | ".join(f"ratio {t}" for t in threads) + " |"
     print(hdr)
     print("|" + "---|" * (hdr.count("|") - 1))
     for r in results:
@@ -380,11 +386,12 @@ def _print_table(results, threads) -> None:
         s = [str(t) for t in threads]
         row = f"| {r['n']} | {'shear' if r['shear_rate'] else 'static'}, {r['order']} | " + " | ".join(_fmt(r["median"][t]) for t in s)
         row += f" | {r['median'][s[-1]] / r['median'][s[0]]:.2f} | {r['builds_per_1000'][s[0]]:.1f} | {r['peak_bytes_per_particle']:.0f} |"
-        lm = [x for x in results if x["engine"] == "lammps" and x["n"] == r["n"]]
-        if lm and not r["shear_rate"] and r["order"] == results[0].get("order"):
-            b = lm[0]["by_ranks"]
-            row += " " + " | ".join(_fmt(b[t]["median"]) if "median" in b.get(t, {}) else "-" for t in s)
-            row += " | " + " | ".join(f"{r['median'][t] / b[t]['median']:.2f}" if "median" in b.get(t, {}) else "-" for t in s) + " |"
+        for st in styles:
+            lm = [x for x in results if x["engine"] == "lammps" and x["n"] == r["n"] and x.get("style") == st]
+            if lm and not r["shear_rate"] and r["order"] == results[0].get("order"):
+                b = lm[0]["by_ranks"]
+                row += " " + " | ".join(_fmt(b[t]["median"]) if "median" in b.get(t, {}) else "-" for t in s)
+                row += " | " + " | ".join(f"{r['median'][t] / b[t]['median']:.2f}" if "median" in b.get(t, {}) else "-" for t in s) + " |"
         print(row)
 
 

@@ -14,11 +14,18 @@ executable (under the wheel's ``mpiexec`` for ``--ranks`` > 1: the granular pair
 OpenMP variant, so LAMMPS' parallelism here is MPI) and parses the ``Loop time`` and
 ``Neighbor list builds`` lines. Prints one JSON line.
 
-Model: ``pair_style granular`` with ``hertz/material E e nu`` (e is the restitution because of
+Model (``--style granular``, the default): ``pair_style granular`` with ``hertz/material E e nu`` (e is the restitution because of
 ``damping tsuji``), ``tangential mindlin NULL 1.0 mu`` (k_t = 8 G* a from the material,
 tangential damping ratio 1), no rolling/twisting resistance; ``fix nve/sphere``; ``neighbor
 SKIN bin`` with ``neigh_modify delay 0 every 1 check yes`` (rebuild when an atom moved more
 than skin/2: the same rule as mcdem's 2 d_max >= skin).
+
+``--style gran/hertz/history`` runs LAMMPS's fastest granular style instead (the peer the
+performance targets name): ``pair_style gran/hertz/history Kn Kt gamma_n gamma_t mu 1`` with
+Kn = 4/3 E* (so that its F_n = Kn sqrt(R* delta) delta is the same Hertz force), Kt = 2/7 Kn,
+gamma_n = 0.2 / dt and gamma_t = gamma_n / 2. The damping constants are for timing only (not
+matched to e, which does not change the work per contact); the pairs and contacts are those
+of the same packing.
 """
 
 from __future__ import annotations
@@ -56,8 +63,7 @@ atom_modify     map array
 boundary        p p p
 comm_modify     vel yes
 read_data       {data}
-pair_style      granular
-pair_coeff      * * hertz/material {E!r} {e!r} {nu!r} tangential mindlin NULL 1.0 {mu!r} damping tsuji
+{pair}
 neighbor        {skin!r} bin
 neigh_modify    delay 0 every 1 check yes
 fix             integrate all nve/sphere
@@ -117,6 +123,8 @@ def main(argv=None) -> int:
     ap.add_argument("--restitution", type=float, required=True)
     ap.add_argument("--friction", type=float, required=True)
     ap.add_argument("--keep-log", default=None, help="copy the LAMMPS log here")
+    ap.add_argument("--style", choices=["granular", "gran/hertz/history"], default="granular",
+                    help="LAMMPS pair style (default: %(default)s)")
     a = ap.parse_args(argv)
 
     lmp, mpiexec, lib = lammps_paths()
@@ -124,8 +132,16 @@ def main(argv=None) -> int:
     env["LD_LIBRARY_PATH"] = f"{lib}:{env.get('LD_LIBRARY_PATH', '')}"  # libmpi.so.12 of the mpich wheel
     env["OMP_NUM_THREADS"] = "1"
     cmd = [str(lmp)] if a.ranks <= 1 else [str(mpiexec), "-n", str(a.ranks), str(lmp)]
-    script = INPUT.format(data=a.data, E=a.youngs, e=a.restitution, nu=a.poisson, mu=a.friction,
-                          skin=a.skin, dt=a.dt, warmup=a.warmup,
+    if a.style == "granular":
+        pair = ("pair_style      granular\n"
+                f"pair_coeff      * * hertz/material {a.youngs!r} {a.restitution!r} {a.poisson!r} "
+                f"tangential mindlin NULL 1.0 {a.friction!r} damping tsuji")
+    else:
+        kn = 4.0 / 3.0 * a.youngs / (2.0 * (1.0 - a.poisson**2))
+        gn = 0.2 / a.dt
+        pair = (f"pair_style      gran/hertz/history {kn!r} {2.0 / 7.0 * kn!r} {gn!r} {0.5 * gn!r} "
+                f"{a.friction!r} 1\npair_coeff      * *")
+    script = INPUT.format(data=a.data, pair=pair, skin=a.skin, dt=a.dt, warmup=a.warmup,
                           runs="\n".join(f"run             {a.steps}" for _ in range(a.repeats)))
     text = run_lammps(cmd, env, script, "lmp_gran_", a.keep_log)
     if text is None:
@@ -139,7 +155,7 @@ def main(argv=None) -> int:
     n_atoms = int(timed[0][3])
     rates = [n_atoms * int(s) / float(t) for t, _, s, _ in timed]
     print(json.dumps({
-        "engine": "lammps", "ranks": a.ranks, "n": n_atoms, "steps": a.steps,
+        "engine": "lammps", "style": a.style, "ranks": a.ranks, "n": n_atoms, "steps": a.steps,
         "rates": rates, "median": statistics.median(rates),
         "builds_per_1000": 1000.0 * sum(builds[1:]) / (a.steps * a.repeats),
         "warmup_builds": builds[0],
