@@ -31,10 +31,12 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 import engine_bench as eb  # noqa: E402
 
-#: case -> (multi-contact settings or None, sheared)
+#: case -> (multi-contact settings or None, sheared[, friction])
 CASES = {
     "pairwise": (None, False),
     "pairwise_le": (None, True),
+    "frictionless": (None, False, 0.0),
+    "frictionless_le": (None, True, 0.0),
     "mc_explicit": ({}, False),
     "amc_explicit": ({"mpr": 0.1, "action": "cap"}, False),
     "mc_implicit": ({"mode": "implicit", "tolerance": 1e-6}, False),
@@ -47,13 +49,14 @@ def worker(case: str, n: int, threads: int, steps: int, warmup: int, repeats: in
     from mcdem import Box, ContactModel, Hertz, Simulation
     from mcdem.engine.parallel import num_threads
 
-    mc, sheared = CASES[case]
+    mc, sheared, *fr = CASES[case]
+    friction = fr[0] if fr else eb.FRICTION
     x, r, lo, hi = eb.get_packing(n, seed, log=lambda s: print(s, file=sys.stderr))
     dt = eb.time_step()
     g = eb.SHEAR_STRAIN_PER_STEP / dt if sheared else 0.0
     v = eb.initial_velocities(n, dt, seed, g, x, lo)
     rss0 = eb._proc_status_kb("VmRSS")
-    model = ContactModel(normal=Hertz(), restitution=eb.RESTITUTION, friction=eb.FRICTION,
+    model = ContactModel(normal=Hertz(), restitution=eb.RESTITUTION, friction=friction,
                          multicontact=None if mc is None else mcdem.MultiContact(**mc))
     sim = Simulation(Box(lower=tuple(lo), upper=tuple(hi), periodic=(True, True, True), shear_rate=g),
                      model, dt, skin=eb.default_skin(r))
