@@ -270,27 +270,36 @@ def _reference_point(rows) -> tuple[float, float]:
 
 
 def _runaway_map(plt, all_rows, path, tag):
-    """Per model, the (gamma_dot*, phi) points that ran to the end and those that stopped
-    (with the strain at the stop)."""
-    models = sorted({r["model"] for r in all_rows})
-    fig, axs = plt.subplots(1, len(models), figsize=(4.2 * len(models), 3.8), squeeze=False)
+    """Per model, every run on the (gamma_dot*, phi) plane: the (mu, nu) variants of one
+    point side by side (offset in rate, one colour each); grey dot: ran to the end, red
+    cross: stopped (the strain at the stop written beside it)."""
+    models = [m for m in MODEL_LABELS if any(r["model"] == m for r in all_rows)]
+    models += sorted({r["model"] for r in all_rows} - set(models))
+    variants = sorted({(r["friction"], r["poisson"]) for r in all_rows})
+    cmap = plt.get_cmap("tab10")
+    shift = {v: 10 ** (0.07 * (k - (len(variants) - 1) / 2)) for k, v in enumerate(variants)}
+    fig, axs = plt.subplots(1, len(models), figsize=(4.6 * len(models), 4.0), squeeze=False)
     for ax, model in zip(axs[0], models):
-        rs = [r for r in all_rows if r["model"] == model and r["status"] != "missing"]
-        done = [r for r in rs if r["status"] == "done"]
-        stop = [r for r in rs if r["status"] == "stopped"]
-        ax.plot([r["shear_rate_star"] for r in done], [r["phi"] for r in done], "o", color="0.6",
-                ms=4, label=f"ran to the end ({len(done)})")
-        if stop:
-            ax.plot([r["shear_rate_star"] for r in stop], [r["phi"] for r in stop], "rx", ms=7,
-                    label=f"stopped ({len(stop)})")
+        rs = [r for r in all_rows if r["model"] == model and r["status"] != "missing"
+              and r.get("preparation", "grow") in ("grow", "")]
+        for k, v in enumerate(variants):
+            sel = [r for r in rs if (r["friction"], r["poisson"]) == v]
+            done = [r for r in sel if r["status"] == "done"]
+            stop = [r for r in sel if r["status"] == "stopped"]
+            c = cmap(k % 10)
+            ax.plot([r["shear_rate_star"] * shift[v] for r in done], [r["phi"] for r in done], "o",
+                    color=c, ms=3, alpha=0.6, label=f"mu={v[0]:g}, nu={v[1]:g}")
+            ax.plot([r["shear_rate_star"] * shift[v] for r in stop], [r["phi"] for r in stop], "x",
+                    color="red", ms=6, mew=1.5)
             for r in stop:
-                ax.annotate(f"{r['failure_strain']:.2g}", (r["shear_rate_star"], r["phi"]),
-                            fontsize=5, xytext=(2, 2), textcoords="offset points")
+                ax.annotate(f"{r['failure_strain']:.2g}", (r["shear_rate_star"] * shift[v], r["phi"]),
+                            fontsize=4, xytext=(1, 3), textcoords="offset points", rotation=60)
+        n_stop = len([r for r in rs if r["status"] == "stopped"])
         ax.set_xscale("log")
-        ax.set_xlabel(r"$\dot\gamma^*$")
+        ax.set_xlabel(r"$\dot\gamma^*$ (the variants of a point side by side)")
         ax.set_ylabel(r"$\phi$")
-        ax.set_title(model, fontsize=9)
-        ax.legend(fontsize=6)
+        ax.set_title(f"{MODEL_LABELS.get(model, model)}: {n_stop} of {len(rs)} runs stopped", fontsize=9)
         ax.grid(alpha=0.3)
-    fig.suptitle("runs that ran away (strain at the stop), all mu and nu" + tag, fontsize=9)
-    return save_figure(fig, path, 120)
+    axs[0, 0].legend(fontsize=5, ncol=2, title="dot: ran, red x: stopped", title_fontsize=6)
+    fig.suptitle("runs that ran away (strain at the stop)" + tag, fontsize=9)
+    return save_figure(fig, path, 130)
