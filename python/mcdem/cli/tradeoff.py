@@ -4,7 +4,8 @@ workflow: :mod:`mcdem.workflows.tradeoff`).
 
 Writes OUT/tradeoff.json, OUT/tradeoff.png (error against cost, one series per knob, the
 Pareto front, the default marked) and OUT/stability.png; prints a table (or the JSON with
---json). The full atlas takes an hour or more on 2 cores; --quick a few minutes. Every
+--json). The full atlas takes about 12 minutes on 2 idle cores (375 evaluations; measured 697 s);
+--quick 1.5 min (81 evaluations, 88 s). Every
 finished evaluation is cached in OUT/cache: rerunning the command resumes.
 """
 
@@ -30,7 +31,7 @@ def add_parser(sub) -> None:
                        + tradeoff.__doc__.split("\n\n")[1], formatter_class=HelpFormatter)
     g = p.add_mutually_exclusive_group()
     g.add_argument("--quick", action="store_true",
-                   help="reduced atlas (a few minutes): hydrogel514 to phi 0.66, 1 replica, 3 values "
+                   help="reduced atlas (1.5 min on 2 idle cores): hydrogel514 to phi 0.66, 1 replica, 3 values "
                         "per knob, stability map of 200 spheres over 3 nu x 3 dt/t_c")
     g.add_argument("--size", choices=SIZES, default="full",
                    help="full, quick (= --quick) or test (the quick values on a 32-sphere block: "

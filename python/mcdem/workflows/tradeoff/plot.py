@@ -113,7 +113,8 @@ def plot_tradeoff(result: dict, path: Path) -> Path:
                      fontsize=8.5)
         ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=3, frameon=False)
     fig.suptitle(f"mcdem tradeoff ({result['size']}): error against cost, one series per knob "
-                 f"(preliminary: timings on a shared machine)", fontsize=10)
+                 f"(cost: CPU time of one-threaded workers relative to each scene's default)",
+                 fontsize=10)
     return save_figure(fig, path)
 
 
