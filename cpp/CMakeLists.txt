@@ -8,7 +8,7 @@ add_library(mcdem_core STATIC
   src/checkpoint.cpp)
 target_include_directories(mcdem_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(mcdem_core PUBLIC Eigen3::Eigen OpenMP::OpenMP_CXX)
-target_compile_options(mcdem_core PRIVATE -Wall -Wextra -Wno-unknown-pragmas)
+target_compile_options(mcdem_core PRIVATE -Wall -Wextra -Wno-unknown-pragmas -fno-math-errno)
 if(MCDEM_WERROR)
   target_compile_options(mcdem_core PRIVATE -Werror)
 endif()

@@ -41,11 +41,11 @@ RestartState capture_restart(const Simulation& s) {
     r.wall_history = s.wall_history_;
     r.pair_force = s.pair_force_;
     r.wall_force = s.wall_force_;
-    r.pair_correction = s.pair_corr_;
-    r.wall_correction = s.wall_corr_;
+    r.pair_correction = s.mc_.pair_corr();
+    r.wall_correction = s.mc_.wall_corr();
     r.shear_offset = s.box_.shear_offset;
     r.forces_valid = s.forces_valid_;
-    const MCKernelCache& C = s.mc_kcache_;
+    const MCKernelCache& C = s.mc_.kernel_cache();
     if (C.valid) {
         RestartState::KernelCache& K = r.mc_kernel_cache;
         K.valid = true;
@@ -64,7 +64,7 @@ RestartState capture_restart(const Simulation& s) {
 void restore_restart(Simulation& s, const RestartState& r) {
     // ---- validate everything before touching the simulation
     const std::size_t n = static_cast<std::size_t>(s.p_.size()), nwc = n * s.walls_.size();
-    const bool fr = s.model_.has_friction(), mc = s.mc_.enabled;
+    const bool fr = s.model_.has_friction(), mc = s.mc_.enabled();
     if (!r.order.empty()) {
         check_size("order", r.order.size(), n, "N, or empty");
         std::vector<char> seen(n, 0);
@@ -159,10 +159,10 @@ void restore_restart(Simulation& s, const RestartState& r) {
     s.wall_history_ = r.wall_history;
     s.pair_force_ = r.pair_force;
     s.wall_force_ = r.wall_force;
-    s.pair_corr_ = r.pair_correction;
-    s.wall_corr_ = r.wall_correction;
+    s.mc_.pair_corr() = r.pair_correction;
+    s.mc_.wall_corr() = r.wall_correction;
     s.forces_valid_ = r.forces_valid;
-    MCKernelCache& C = s.mc_kcache_;
+    MCKernelCache& C = s.mc_.kernel_cache();
     C = MCKernelCache{};
     if (K.valid) {
         C.n_builds = K.n_builds; C.n = K.n; C.n_pairs = K.n_pairs; C.n_walls = K.n_walls;

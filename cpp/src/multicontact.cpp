@@ -3,7 +3,6 @@
 
 #include "mcdem/contact/registry.hpp"
 #include "mcdem/parallel.hpp"
-#include "mcdem/simulation.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -88,114 +87,130 @@ bool row_kernels(Row& R, double k1, double k2, double* __restrict kmat) {
     }
     return d2min > 0.0;
 }
+
+Index user_index(const McContext& ctx, Index k) { return ctx.order.empty() ? k : ctx.order[k]; }
 }  // namespace
 
-template <class Law>
-void Simulation::multicontact_stage(const Law& law) {
-    const Particles& P = work();
-    const Index np = nl_.n_pairs();
+void MultiContactStage::resize(std::size_t np, std::size_t nwc) {
+    if (!params_.enabled) {
+        *this = MultiContactStage(params_);  // frees every array
+        return;
+    }
+    geo_.resize(np);
+    pair_corr_.resize(2 * np, 0.0);
+    wall_corr_.resize(nwc, 0.0);
+}
+
+// Geometry of every pair (McPairGeometry, reused by the pair forces): per particle over its
+// CSR row (x_i, v_i loaded once; the arithmetic of Simulation::pair_geometry).
+void MultiContactStage::compute_geometry(const McContext& ctx) {
+    const Particles& P = ctx.p;
     const Index n = P.size();
-    // geometry of every pair (McPairGeometry, reused by pair_stage); per particle over its CSR
-    // row (x_i, v_i loaded once; same arithmetic as pair_geometry)
-    McPairGeometry& G = mc_geo_;
+    McPairGeometry& G = geo_;
     const double* X = P.x.data();
     const double* V = P.v.data();
-    {
-        StageClock clock(timers_, Stage::mc_geometry);
 #pragma omp parallel for schedule(static) if (n >= parallel::kParallelMin)
-        for (Index i = 0; i < n; ++i) {
-            const Vec3 xi = row3(X, i), vi = row3(V, i);
-            const double ri = P.radius[i];
-            for (Index q = nl_.offsets[i]; q < nl_.offsets[i + 1]; ++q) {
-                const Index j = nl_.j[q];
-                Vec3 d = xi - row3(X, j);
-                Vec3 dv = vi - row3(V, j);
-                box_.minimum_image(d, dv);
-                const double dist = d.norm();
-                const Vec3 nn = dist > 0.0 ? Vec3(d / dist) : Vec3(Vec3::UnitZ());
-                row3(G.normal.data(), q) = nn;
-                G.overlap[q] = ri + P.radius[j] - dist;
-                G.normal_velocity[q] = dv.dot(nn);
-                row3(G.rel_velocity.data(), q) = dv;
-                G.distance[q] = dist;
-            }
+    for (Index i = 0; i < n; ++i) {
+        const Vec3 xi = row3(X, i), vi = row3(V, i);
+        const double ri = P.radius[i];
+        for (Index q = ctx.nl.offsets[i]; q < ctx.nl.offsets[i + 1]; ++q) {
+            const Index j = ctx.nl.j[q];
+            Vec3 d = xi - row3(X, j);
+            Vec3 dv = vi - row3(V, j);
+            ctx.box.minimum_image(d, dv);
+            const double dist = d.norm();
+            const Vec3 nn = dist > 0.0 ? Vec3(d / dist) : Vec3(Vec3::UnitZ());
+            row3(G.normal.data(), q) = nn;
+            G.overlap[q] = ri + P.radius[j] - dist;
+            G.normal_velocity[q] = dv.dot(nn);
+            row3(G.rel_velocity.data(), q) = dv;
+            G.distance[q] = dist;
         }
     }
-    StageClock clock(timers_, Stage::mc_aggregate);
-    if (mc_.mode == MCMode::explicit_lag) {
-        mc_aggregate(pair_fn_.data(), wall_fn_.data());
+}
+
+template <class Law>
+void MultiContactStage::run(const Law& law, const McContext& ctx, StageTimers& timers) {
+    const Index np = ctx.nl.n_pairs();
+    {
+        StageClock clock(timers, Stage::mc_geometry);
+        compute_geometry(ctx);
+    }
+    StageClock clock(timers, Stage::mc_aggregate);
+    if (params_.mode == MCMode::explicit_lag) {
+        aggregate(ctx, ctx.pair_fn.data(), ctx.wall_fn.data());
         return;
     }
     // implicit: Jacobi fixed point F <- f(delta + K F), started from the last step's forces
-    const std::size_t nwc = wall_fn_.size();
-    mc_scratch_.resize(2 * (np + nwc));
-    double* f_it = mc_scratch_.data();
+    const std::size_t nwc = ctx.wall_fn.size();
+    scratch_.resize(2 * (np + nwc));
+    double* f_it = scratch_.data();
     double* f_new = f_it + np + nwc;
-    std::copy(pair_fn_.begin(), pair_fn_.end(), f_it);
-    std::copy(wall_fn_.begin(), wall_fn_.end(), f_it + np);
+    std::copy(ctx.pair_fn.begin(), ctx.pair_fn.end(), f_it);
+    std::copy(ctx.wall_fn.begin(), ctx.wall_fn.end(), f_it + np);
     double res = 0.0;
     Index worst = -1;
     int it = 0;
     // the geometry is fixed within the step: the kernels are evaluated once (build) and every
     // iteration is a per-particle mat-vec (apply)
-    for (; it < mc_.max_iterations; ++it) {
-        mc_aggregate(f_it, f_it + np, it == 0 ? MCPass::build : MCPass::apply);
-        const double fmax = mc_normal_forces(law, f_new, f_new + np, worst);
+    for (; it < params_.max_iterations; ++it) {
+        aggregate(ctx, f_it, f_it + np, it == 0 ? MCPass::build : MCPass::apply);
+        const double fmax = normal_forces(law, ctx, f_new, f_new + np, worst);
         double dmax = 0.0;
         for (std::size_t q = 0; q < np + nwc; ++q) dmax = std::max(dmax, std::abs(f_new[q] - f_it[q]));
         res = fmax > 0.0 ? dmax / fmax : 0.0;
-        for (std::size_t q = 0; q < np + nwc; ++q) f_it[q] += mc_.relaxation * (f_new[q] - f_it[q]);
-        if (res <= mc_.tolerance) { ++it; break; }
+        for (std::size_t q = 0; q < np + nwc; ++q) f_it[q] += params_.relaxation * (f_new[q] - f_it[q]);
+        if (res <= params_.tolerance) { ++it; break; }
         if (!std::isfinite(res)) break;
     }
     diag_.implicit_residual = res;
     diag_.implicit_iterations = it;
-    if (!(res <= mc_.tolerance)) {
+    if (!(res <= params_.tolerance)) {
         std::ostringstream s;
-        s << "implicit multi-contact fixed point did not converge at step " << step_ << " after "
-          << it << " iterations (relative residual " << res << " > tolerance " << mc_.tolerance
+        s << "implicit multi-contact fixed point did not converge at step " << ctx.step << " after "
+          << it << " iterations (relative residual " << res << " > tolerance " << params_.tolerance
           << "): the multi-contact law has no equilibrium here (runaway). Largest change at pair "
           << worst;
         Index a = -1, b = -1;
         if (worst >= 0 && worst < np) {
-            a = nl_.i[worst];
-            b = nl_.j[worst];
-            s << " = particles " << to_user(a) << " (id " << P.id[a] << ") and " << to_user(b)
-              << " (id " << P.id[b] << ")";
+            a = ctx.nl.i[worst];
+            b = ctx.nl.j[worst];
+            s << " = particles " << user_index(ctx, a) << " (id " << ctx.p.id[a] << ") and " << user_index(ctx, b)
+              << " (id " << ctx.p.id[b] << ")";
         } else if (worst >= np) {
-            const Index nw = static_cast<Index>(walls_.size());
+            const Index nw = static_cast<Index>(ctx.walls.size());
             a = (worst - np) / nw;
             b = -((worst - np) % nw + 1);
-            s << " = particle " << to_user(a) << " (id " << P.id[a] << ") and wall " << (-b - 1);
+            s << " = particle " << user_index(ctx, a) << " (id " << ctx.p.id[a] << ") and wall " << (-b - 1);
         }
         s << ". Use the advanced model (MultiContact(mpr=...)), a smaller load step, or relaxation < 1.";
-        throw SimulationError(s.str(), step_, a >= 0 ? to_user(a) : a, b >= 0 ? to_user(b) : b,
+        throw SimulationError(s.str(), ctx.step, a >= 0 ? user_index(ctx, a) : a, b >= 0 ? user_index(ctx, b) : b,
                               "multicontact");
     }
-    mc_aggregate(f_it, f_it + np, MCPass::apply);
+    aggregate(ctx, f_it, f_it + np, MCPass::apply);
 }
 
 template <class Law>
-double Simulation::mc_normal_forces(const Law& law, double* fn_pair, double* fn_wall,
-                                    Index& worst) const {
-    const Particles& P = work();
-    const Index np = nl_.n_pairs();
+double MultiContactStage::normal_forces(const Law& law, const McContext& ctx, double* fn_pair,
+                                        double* fn_wall, Index& worst) const {
+    const Particles& P = ctx.p;
+    const Index np = ctx.nl.n_pairs();
     const Index n = P.size();
-    const int nw = static_cast<int>(walls_.size());
-    const double zeta = zeta_;
+    const int nw = static_cast<int>(ctx.walls.size());
+    const double zeta = ctx.zeta;
     double fmax = 0.0;
 #pragma omp parallel for schedule(static) reduction(max : fmax) if (np >= parallel::kParallelMin)
     for (Index q = 0; q < np; ++q) {
-        const Index i = nl_.i[q], j = nl_.j[q];
-        const double de = mc_geo_.overlap[q] + pair_corr_[2 * q] + pair_corr_[2 * q + 1];
+        const Index i = ctx.nl.i[q], j = ctx.nl.j[q];
+        const double de = geo_.overlap[q] + pair_corr_[2 * q] + pair_corr_[2 * q + 1];
         double f = 0.0;
         if (de > 0.0) {
             const double ri = P.radius[i], rj = P.radius[j];
             const double r_eff = ri * rj / (ri + rj);
             const double m_eff = P.mass[i] * P.mass[j] / (P.mass[i] + P.mass[j]);
-            const PairMaterial mat = pair_mat_[P.material[i] * materials_.size() + P.material[j]];
+            const PairMaterial mat = ctx.pair_mat[P.material[i] * ctx.materials.size() + P.material[j]];
             const double s_n = law.stiffness(mat, r_eff, de);
-            f = law.force(mat, r_eff, de) - zeta * std::sqrt(m_eff * s_n) * mc_geo_.normal_velocity[q];
+            f = law.force(mat, r_eff, de) - zeta * std::sqrt(m_eff * s_n) * geo_.normal_velocity[q];
         }
         fn_pair[q] = f;
         fmax = std::max(fmax, std::abs(f));
@@ -205,11 +220,11 @@ double Simulation::mc_normal_forces(const Law& law, double* fn_pair, double* fn_
         const Vec3 xk = row3(P.x.data(), k), vk = row3(P.v.data(), k);
         for (int w = 0; w < nw; ++w) {
             const std::size_t s = static_cast<std::size_t>(k) * nw + w;
-            const Wall& wl = walls_[w];
+            const Wall& wl = ctx.walls[w];
             const double de = P.radius[k] - (xk - wl.point).dot(wl.normal) + wall_corr_[s];
             double f = 0.0;
             if (de > 0.0) {
-                const PairMaterial mat = wall_mat_[P.material[k] * nw + w];
+                const PairMaterial mat = ctx.wall_mat[P.material[k] * nw + w];
                 const double s_n = law.stiffness(mat, P.radius[k], de);
                 f = law.force(mat, P.radius[k], de) -
                     zeta * std::sqrt(P.mass[k] * s_n) * (vk - wl.velocity).dot(wl.normal);
@@ -221,7 +236,7 @@ double Simulation::mc_normal_forces(const Law& law, double* fn_pair, double* fn_
     // worst changer (diagnosis only; serial argmax is deterministic)
     worst = -1;
     double best = -1.0;
-    const double* f_it = mc_scratch_.data();
+    const double* f_it = scratch_.data();
     for (Index q = 0; q < np; ++q) {
         const double d = std::abs(fn_pair[q] - f_it[q]);
         if (d > best) { best = d; worst = q; }
@@ -233,12 +248,13 @@ double Simulation::mc_normal_forces(const Law& law, double* fn_pair, double* fn_
     return fmax;
 }
 
-void Simulation::mc_aggregate(const double* fn_pair, const double* fn_wall, MCPass pass) {
-    const Particles& P = work();
+void MultiContactStage::aggregate(const McContext& ctx, const double* fn_pair, const double* fn_wall,
+                                  MCPass pass) {
+    const Particles& P = ctx.p;
     const Index n = P.size();
-    const Index np = nl_.n_pairs();
-    const int nw = static_cast<int>(walls_.size());
-    const MultiContactParams mc = mc_;
+    const Index np = ctx.nl.n_pairs();
+    const int nw = static_cast<int>(ctx.walls.size());
+    const MultiContactParams mc = params_;
     const bool adv = mc.advanced();
     const bool combined = adv && mc.side == MprSide::combined;
     const bool per_term = adv && mc.scope == MprScope::term;
@@ -276,23 +292,23 @@ void Simulation::mc_aggregate(const double* fn_pair, const double* fn_wall, MCPa
             R.src[c] = f > 0.0 ? pre * f : 0.0;
             R.f[c] = fi; R.slot[c] = slot; R.pos[c] = delta > 0.0;
         };
-        for (Index q = nl_.offsets[k]; q < nl_.offsets[k + 1]; ++q) {
-            const double* nq = &mc_geo_.normal[3 * q];
-            const double dq = mc_geo_.overlap[q], rj = P.radius[nl_.j[q]];
+        for (Index q = ctx.nl.offsets[k]; q < ctx.nl.offsets[k + 1]; ++q) {
+            const double* nq = &geo_.normal[3 * q];
+            const double dq = geo_.overlap[q], rj = P.radius[ctx.nl.j[q]];
             add(nq[0], nq[1], nq[2], rk - 0.5 * lens * dq, dq, fn_pair[q], rk * rj / (rk + rj),
                 &pair_corr_[2 * q], q);
         }
-        for (Index s = nl_.t_offsets[k]; s < nl_.t_offsets[k + 1]; ++s) {
-            const Index q = nl_.t_pairs[s];
-            const double* nq = &mc_geo_.normal[3 * q];
-            const double dq = mc_geo_.overlap[q], ri = P.radius[nl_.i[q]];
+        for (Index s = ctx.nl.t_offsets[k]; s < ctx.nl.t_offsets[k + 1]; ++s) {
+            const Index q = ctx.nl.t_pairs[s];
+            const double* nq = &geo_.normal[3 * q];
+            const double dq = geo_.overlap[q], ri = P.radius[ctx.nl.i[q]];
             add(-nq[0], -nq[1], -nq[2], rk - 0.5 * lens * dq, dq, fn_pair[q], rk * ri / (rk + ri),
                 &pair_corr_[2 * q + 1], q);
         }
         const Vec3 xk = row3(P.x.data(), k);
         for (int w = 0; w < nw; ++w) {
             const std::size_t s = static_cast<std::size_t>(k) * nw + w;
-            const Wall& wl = walls_[w];
+            const Wall& wl = ctx.walls[w];
             const double delta = rk - (xk - wl.point).dot(wl.normal);
             add(wl.normal[0], wl.normal[1], wl.normal[2], rk - lens * delta, delta, fn_wall[s], rk,
                 &wall_corr_[s], np + static_cast<std::int64_t>(s));
@@ -308,26 +324,26 @@ void Simulation::mc_aggregate(const double* fn_pair, const double* fn_wall, MCPa
     if (pass == MCPass::build) {
         // count the real contacts per particle, then the row and matrix offsets (serial prefix
         // sums: the layout is a pure function of the state)
-        mc_row_.assign(n + 1, 0);
-        mc_kofs_.assign(n + 1, 0);
+        row_.assign(n + 1, 0);
+        kofs_.assign(n + 1, 0);
 #pragma omp parallel if (n >= parallel::kParallelMin)
         {
             Row R;
 #pragma omp for schedule(static)
             for (Index k = 0; k < n; ++k) {
                 gather(k, 0.0, R);
-                mc_row_[k + 1] = R.m >= 2 ? static_cast<std::int64_t>(R.m) : 0;
+                row_[k + 1] = R.m >= 2 ? static_cast<std::int64_t>(R.m) : 0;
             }
         }
         for (Index k = 0; k < n; ++k) {
-            const std::int64_t m = mc_row_[k + 1];
-            mc_kofs_[k + 1] = mc_kofs_[k] + m * m;
-            mc_row_[k + 1] += mc_row_[k];
+            const std::int64_t m = row_[k + 1];
+            kofs_[k + 1] = kofs_[k] + m * m;
+            row_[k + 1] += row_[k];
         }
-        mc_inc_f_.resize(mc_row_[n]);
-        mc_inc_slot_.resize(mc_row_[n]);
-        mc_inc_pos_.resize(mc_row_[n]);
-        mc_k_.resize(mc_kofs_[n]);
+        inc_f_.resize(row_[n]);
+        inc_slot_.resize(row_[n]);
+        inc_pos_.resize(row_[n]);
+        k_.resize(kofs_[n]);
     }
     // explicit mode with kernel_refresh > 1: kernel matrices kept across steps (see
     // MCKernelCache). All rows are rebuilt when the cache does not belong to this neighbour
@@ -338,15 +354,15 @@ void Simulation::mc_aggregate(const double* fn_pair, const double* fn_wall, MCPa
                         mc.mode == MCMode::explicit_lag;
     bool refresh_all = false;
     if (xcache) {
-        MCKernelCache& C = mc_kcache_;
-        const bool match = C.valid && C.n_builds == nl_.n_builds && C.n == n && C.n_pairs == np &&
+        MCKernelCache& C = kcache_;
+        const bool match = C.valid && C.n_builds == ctx.nl.n_builds && C.n == n && C.n_pairs == np &&
                            C.n_walls == nw && C.gamma == gamma &&
                            C.contact_points == static_cast<int>(mc.contact_points);
-        refresh_all = !match || step_ % mc.kernel_refresh == 0;
+        refresh_all = !match || ctx.step % mc.kernel_refresh == 0;
         if (!match) {
             C.f.assign(n, {});
             C.k.assign(n, {});
-            C.n_builds = nl_.n_builds; C.n = n; C.n_pairs = np; C.n_walls = nw;
+            C.n_builds = ctx.nl.n_builds; C.n = n; C.n_pairs = np; C.n_walls = nw;
             C.gamma = gamma; C.contact_points = static_cast<int>(mc.contact_points);
         }
         C.valid = true;
@@ -364,7 +380,7 @@ void Simulation::mc_aggregate(const double* fn_pair, const double* fn_wall, MCPa
 #pragma omp for schedule(dynamic, 64)
         for (Index k = 0; k < n; ++k) {
             const double rk = P.radius[k];
-            const Material& matk = materials_[P.material[k]];
+            const Material& matk = ctx.materials[P.material[k]];
             const double nu = matk.poisson_ratio, E = matk.youngs_modulus;
             const double pre = -gamma * (1.0 + nu) / (2.0 * M_PI * E);
             const double k1 = 3.0 - 4.0 * nu, k2 = 1.0 - 2.0 * nu;
@@ -391,8 +407,8 @@ void Simulation::mc_aggregate(const double* fn_pair, const double* fn_wall, MCPa
             if (xcache) {
                 gather(k, pre, R, refresh_all);
                 m = R.m;
-                std::vector<std::int64_t>& cf = mc_kcache_.f[k];
-                std::vector<double>& ck = mc_kcache_.k[k];
+                std::vector<std::int64_t>& cf = kcache_.f[k];
+                std::vector<double>& ck = kcache_.k[k];
                 if (m < 2) { cf.clear(); ck.clear(); continue; }
                 const bool same = !refresh_all && cf.size() == m &&
                                   std::equal(cf.begin(), cf.end(), R.f.begin());
@@ -420,24 +436,24 @@ void Simulation::mc_aggregate(const double* fn_pair, const double* fn_wall, MCPa
                 slot = R.slot.data();
             } else if (pass == MCPass::apply) {
                 // cached row: w_c = sum_s K(s -> c) F_s over positive F_s (targets: real contacts)
-                const std::int64_t r0 = mc_row_[k];
-                m = static_cast<std::size_t>(mc_row_[k + 1] - r0);
+                const std::int64_t r0 = row_[k];
+                m = static_cast<std::size_t>(row_[k + 1] - r0);
                 if (m < 2) continue;
                 if (m > R.cap) { while (R.cap < m) R.grow(); }
-                const std::int64_t* fi = &mc_inc_f_[r0];
+                const std::int64_t* fi = &inc_f_[r0];
                 double* __restrict src = R.src.data();
                 for (std::size_t c = 0; c < m; ++c) {
                     const double f = force(fi[c]);
                     src[c] = f > 0.0 ? f : 0.0;
                 }
                 w = R.w.data();
-                const double* K = &mc_k_[mc_kofs_[k]];
+                const double* K = &k_[kofs_[k]];
                 for (std::size_t c = 0; c < m; ++c)
-                    w[c] = (mc_inc_pos_[r0 + c] || src[c] > 0.0) ? row_dot(K + c * m, src, m, c) : 0.0;
-                slot = &mc_inc_slot_[r0];
+                    w[c] = (inc_pos_[r0 + c] || src[c] > 0.0) ? row_dot(K + c * m, src, m, c) : 0.0;
+                slot = &inc_slot_[r0];
                 // a contact that dropped out (no overlap, no force) keeps a zero correction
                 for (std::size_t c = 0; c < m; ++c)
-                    if (!(mc_inc_pos_[r0 + c] || src[c] > 0.0)) *slot[c] = 0.0;
+                    if (!(inc_pos_[r0 + c] || src[c] > 0.0)) *slot[c] = 0.0;
             } else {
                 gather(k, pre, R);
                 m = R.m;
@@ -445,12 +461,12 @@ void Simulation::mc_aggregate(const double* fn_pair, const double* fn_wall, MCPa
                 w = R.w.data();
                 slot = R.slot.data();
                 if (pass == MCPass::build) {
-                    const std::int64_t r0 = mc_row_[k];
-                    double* K = &mc_k_[mc_kofs_[k]];
+                    const std::int64_t r0 = row_[k];
+                    double* K = &k_[kofs_[k]];
                     for (std::size_t c = 0; c < m; ++c) {
-                        mc_inc_f_[r0 + c] = R.f[c];
-                        mc_inc_slot_[r0 + c] = R.slot[c];
-                        mc_inc_pos_[r0 + c] = R.pos[c];
+                        inc_f_[r0 + c] = R.f[c];
+                        inc_slot_[r0 + c] = R.slot[c];
+                        inc_pos_[r0 + c] = R.pos[c];
                     }
                     // kernels per unit force: sources all = pre
                     for (std::size_t c = 0; c < m; ++c) R.src[c] = pre;
@@ -483,7 +499,7 @@ void Simulation::mc_aggregate(const double* fn_pair, const double* fn_wall, MCPa
                 }
             }
             for (std::size_t c = 0; c < m; ++c) {
-                if (pass == MCPass::apply && !(mc_inc_pos_[mc_row_[k] + c] || R.src[c] > 0.0)) continue;
+                if (pass == MCPass::apply && !(inc_pos_[row_[k] + c] || R.src[c] > 0.0)) continue;
                 double wc = w[c];
                 if (adv && mc.scope == MprScope::sum && !combined && exceeds(wc, dmax)) {
                     wc = limit(wc, dmax);
@@ -501,7 +517,7 @@ void Simulation::mc_aggregate(const double* fn_pair, const double* fn_wall, MCPa
         std::int64_t sw = 0;
 #pragma omp parallel for schedule(static) reduction(+ : sw) if (np >= parallel::kParallelMin)
         for (Index q = 0; q < np; ++q) {
-            const double dmax = mc.mpr * std::min(P.radius[nl_.i[q]], P.radius[nl_.j[q]]);
+            const double dmax = mc.mpr * std::min(P.radius[ctx.nl.i[q]], P.radius[ctx.nl.j[q]]);
             const double w = pair_corr_[2 * q] + pair_corr_[2 * q + 1];
             if (exceeds(w, dmax)) {
                 ++sw;
@@ -527,21 +543,22 @@ void Simulation::mc_aggregate(const double* fn_pair, const double* fn_wall, MCPa
         }
         sw += switched[t];
     }
-    diag_.max_mc_ratio = best;
-    diag_.mc_particle = best_k;
+    diag_.max_ratio = best;
+    diag_.particle = best_k;
     diag_.n_switched = sw;
     if (best > mc.runaway_ratio) {
         std::ostringstream s;
-        s << "multi-contact runaway at step " << step_ << ": the correction at particle "
-          << to_user(best_k) << " (id " << P.id[best_k] << ") reached " << best << " of its radius (limit "
+        s << "multi-contact runaway at step " << ctx.step << ": the correction at particle "
+          << user_index(ctx, best_k) << " (id " << P.id[best_k] << ") reached " << best << " of its radius (limit "
           << mc.runaway_ratio << "); the explicit fixed point of the multi-contact law has no "
           << "solution at this compression. Use the advanced model (MultiContact(mpr=...)).";
-        throw SimulationError(s.str(), step_, to_user(best_k), -1, "multicontact");
+        throw SimulationError(s.str(), ctx.step, user_index(ctx, best_k), -1, "multicontact");
     }
 }
 
 // one instantiation per registered normal law (called from Simulation::evaluate)
-#define MCDEM_MC_STAGE(name, Law) template void Simulation::multicontact_stage<Law>(const Law&);
+#define MCDEM_MC_STAGE(name, Law) \
+    template void MultiContactStage::run<Law>(const Law&, const McContext&, StageTimers&);
 MCDEM_NORMAL_LAWS(MCDEM_MC_STAGE)
 #undef MCDEM_MC_STAGE
 

@@ -30,13 +30,14 @@ struct ArgMax {
     }
     void merge(const ArgMax& o) { offer(o.value, o.a, o.b); }
 };
+
 }  // namespace
 
 Simulation::Simulation(const Box& box, const ContactModelParams& model,
                        const MultiContactParams& mc, double dt)
     : box_(box), model_(model), mc_(mc) {
     model_.validate();
-    mc_.validate();
+    mc.validate();
     set_dt(dt);
     zeta_ = damping_ratio_from_restitution(model_.normal, model_.restitution);
     nl_.skin = 0.0;
@@ -66,7 +67,7 @@ void Simulation::set_model(const ContactModelParams& m, const MultiContactParams
     mc.validate();
     const bool hist_change = m.has_friction() != model_.has_friction();
     model_ = m;
-    mc_ = mc;
+    mc_.set_params(mc);
     zeta_ = damping_ratio_from_restitution(model_.normal, model_.restitution);
     if (hist_change) nl_.dirty = true;
     resize_pair_arrays();
@@ -174,7 +175,7 @@ int Simulation::add_wall(const Vec3& point, const Vec3& normal, const Vec3& velo
     remap(wall_force_, 3);
     remap(wall_fn_, 1);
     remap(wall_history_, 3);
-    remap(wall_corr_, 1);
+    remap(mc_.wall_corr(), 1);
     walls_.push_back(wl);
     refresh_tables();
     resize_pair_arrays();
@@ -253,10 +254,16 @@ void Simulation::mark_moved() {
     forces_valid_ = false;
 }
 
+McContext Simulation::mc_context() const {
+    static const std::vector<Index> identity;  // empty: internal = user order
+    return McContext{work(), nl_, box_, walls_, materials_, pair_mat_, wall_mat_, pair_fn_,
+                     wall_fn_, zeta_, step_, sorted_ ? order_ : identity};
+}
+
 std::vector<PairField> Simulation::pair_fields() {
     std::vector<PairField> f;
     if (model_.has_friction()) f.push_back({&pair_history_, 3, true});
-    if (mc_.enabled) f.push_back({&pair_fn_, 1, false});
+    if (mc_.enabled()) f.push_back({&pair_fn_, 1, false});
     return f;
 }
 
@@ -267,22 +274,14 @@ void Simulation::resize_pair_arrays() {
     pair_fn_.resize(np, 0.0);
     if (model_.has_friction()) {
         pair_history_.resize(3 * np, 0.0);
-        pair_torque_.resize(6 * np, 0.0);
+        pair_torque_.resize(3 * np, 0.0);
         wall_history_.resize(3 * nwc, 0.0);
     } else {
         std::vector<double>().swap(pair_history_);
         std::vector<double>().swap(pair_torque_);
         std::vector<double>().swap(wall_history_);
     }
-    if (mc_.enabled) {
-        pair_corr_.resize(2 * np, 0.0);
-        mc_geo_.resize(np);
-        wall_corr_.resize(nwc, 0.0);
-    } else {
-        std::vector<double>().swap(pair_corr_);
-        mc_geo_ = McPairGeometry{};
-        std::vector<double>().swap(wall_corr_);
-    }
+    mc_.resize(np, nwc);
     wall_force_.resize(3 * nwc, 0.0);
     wall_fn_.resize(nwc, 0.0);
 }
@@ -425,7 +424,12 @@ Diagnostics Simulation::diagnostics() const {
     d.overlap_b = user(d.overlap_b);
     d.stiff_a = user(d.stiff_a);
     d.stiff_b = user(d.stiff_b);
-    d.mc_particle = user(d.mc_particle);
+    const McDiagnostics& m = mc_.diagnostics();
+    d.max_mc_ratio = m.max_ratio;
+    d.mc_particle = user(m.particle);
+    d.n_switched = m.n_switched;
+    d.implicit_residual = m.implicit_residual;
+    d.implicit_iterations = m.implicit_iterations;
     return d;
 }
 
@@ -547,7 +551,7 @@ void Simulation::reorder(const std::vector<Index>& src) {
         gather_rows(wall_force_, slot_src, 3);
         gather_rows(wall_fn_, slot_src, 1);
         gather_rows(wall_history_, slot_src, 3);
-        gather_rows(wall_corr_, slot_src, 1);
+        gather_rows(mc_.wall_corr(), slot_src, 1);
     }
     // pairs: persistent fields carried to the new numbering; the per-evaluation results
     // are recomputed by the next evaluation (forces_valid_ is false after a reorder outside
@@ -591,8 +595,8 @@ void Simulation::evaluate(bool update_history) {
     auto run_law = [&](const auto& law) {
         using Law = std::decay_t<decltype(law)>;
         const bool fr = model_.has_friction();
-        if (mc_.enabled) {
-            multicontact_stage(law);
+        if (mc_.enabled()) {
+            mc_.run(law, mc_context(), timers_);
             if (fr) { pair_stage<Law, true, true>(law, update_history); gather_stage<Law, true, true>(law, update_history); }
             else { pair_stage<Law, false, true>(law, update_history); gather_stage<Law, false, true>(law, update_history); }
         } else {
@@ -615,15 +619,6 @@ void Simulation::pair_stage(const Law& law, bool update_history) {
     const double* W = P.omega.data();
     const int nth = parallel::max_threads();
     std::vector<ArgMax> ov(nth), st(nth);
-    // a pair not in contact: no force, no torque, history reset
-    auto open_pair = [&](Index q) {
-        pair_force_[3 * q] = pair_force_[3 * q + 1] = pair_force_[3 * q + 2] = 0.0;
-        pair_fn_[q] = 0.0;
-        if constexpr (Friction) {
-            if (update_history) pair_history_[3 * q] = pair_history_[3 * q + 1] = pair_history_[3 * q + 2] = 0.0;
-            for (int c = 0; c < 6; ++c) pair_torque_[6 * q + c] = 0.0;
-        }
-    };
 #pragma omp parallel num_threads(nth) if (n >= parallel::kParallelMin)
     {
         ArgMax my_ov, my_st;
@@ -631,6 +626,9 @@ void Simulation::pair_stage(const Law& law, bool update_history) {
         for (Index i = 0; i < n; ++i) {
             const double ri = P.radius[i], mi = P.mass[i];
             const Vec3 xi = row3(X, i), vi = row3(V, i), wi = row3(W, i);
+            // i's own side of its row, summed here in row order (the gather adds the rest)
+            Vec3 fi = mi * gravity_;
+            Vec3 ti = Vec3::Zero();
             for (Index q = nl_.offsets[i]; q < nl_.offsets[i + 1]; ++q) {
                 const Index j = nl_.j[q];
                 const double rj = P.radius[j];
@@ -638,36 +636,36 @@ void Simulation::pair_stage(const Law& law, bool update_history) {
                 Vec3 d, dv;
                 double dist;
                 double corr = 0.0;
+                bool open;
                 if constexpr (MC) {
                     // the multi-contact stage computed this geometry already (same state)
-                    corr = pair_corr_[2 * q] + pair_corr_[2 * q + 1];
-                    dist = mc_geo_.distance[q];
-                    if (!(rsum - dist > 0.0) && !(corr > 0.0)) {
-                        open_pair(q);
-                        continue;
-                    }
-                    dv = row3(mc_geo_.rel_velocity.data(), q);
+                    corr = mc_.pair_correction(q);
+                    dist = mc_.geometry().distance[q];
+                    open = !(rsum - dist > 0.0) && !(corr > 0.0);
+                    if (!open) dv = row3(mc_.geometry().rel_velocity.data(), q);
                 } else {
                     d = xi - row3(X, j);
                     dv = vi - row3(V, j);
                     box_.minimum_image(d, dv);
                     const double dist2 = d.squaredNorm();
-                    // quick reject: no geometric contact
-                    if (dist2 >= rsum * rsum) {
-                        open_pair(q);
-                        continue;
-                    }
-                    dist = std::sqrt(dist2);
+                    open = dist2 >= rsum * rsum;  // quick reject: no geometric contact
+                    dist = open ? 0.0 : std::sqrt(dist2);
                 }
                 const double delta = rsum - dist;
                 const double delta_law = delta + corr;
-                if (!(delta_law > 0.0) || !(dist > 0.0)) {
-                    open_pair(q);
-                    if (!(dist > 0.0)) my_ov.offer(std::numeric_limits<double>::infinity(), i, j);
+                if (open || !(delta_law > 0.0) || !(dist > 0.0)) {
+                    // not in contact: no force, no torque, history reset
+                    pair_force_[3 * q] = pair_force_[3 * q + 1] = pair_force_[3 * q + 2] = 0.0;
+                    pair_fn_[q] = 0.0;
+                    if constexpr (Friction) {
+                        if (update_history) pair_history_[3 * q] = pair_history_[3 * q + 1] = pair_history_[3 * q + 2] = 0.0;
+                        pair_torque_[3 * q] = pair_torque_[3 * q + 1] = pair_torque_[3 * q + 2] = 0.0;
+                    }
+                    if (!open && !(dist > 0.0)) my_ov.offer(std::numeric_limits<double>::infinity(), i, j);
                     continue;
                 }
                 ContactState cs;
-                if constexpr (MC) cs.n = row3(mc_geo_.normal.data(), q);
+                if constexpr (MC) cs.n = row3(mc_.geometry().normal.data(), q);
                 else cs.n = d / dist;
                 cs.delta = delta_law;
                 const double li = ri - 0.5 * delta, lj = rj - 0.5 * delta;
@@ -685,16 +683,19 @@ void Simulation::pair_stage(const Law& law, bool update_history) {
                 }
                 const ContactResult r = contact_force<Law, Friction>(law, cs, zeta, mu, ktr, tdamp, hist, dt);
                 row3(pair_force_.data(), q) = r.force;
+                fi += r.force;
                 pair_fn_[q] = r.fn;
                 if constexpr (Friction) {
                     if (update_history) row3(pair_history_.data(), q) = xi_h;
                     const Vec3 nxf = cs.n.cross(r.force);
-                    row3(pair_torque_.data(), 2 * q) = -li * nxf;
-                    row3(pair_torque_.data(), 2 * q + 1) = -lj * nxf;
+                    ti += -li * nxf;
+                    row3(pair_torque_.data(), q) = -lj * nxf;
                 }
                 my_ov.offer(delta / std::min(ri, rj), i, j);
                 my_st.offer(dt * std::sqrt(r.stiffness / cs.m_eff), i, j);
             }
+            row3(P.f.data(), i) = fi;
+            row3(P.torque.data(), i) = ti;
         }
         ov[parallel::thread_id()] = my_ov;
         st[parallel::thread_id()] = my_st;
@@ -722,16 +723,13 @@ void Simulation::gather_stage(const Law& law, bool update_history) {
 #pragma omp for schedule(static)
         for (Index k = 0; k < n; ++k) {
             const double mk = P.mass[k], rk = P.radius[k];
-            Vec3 f = mk * gravity_;
-            Vec3 t = Vec3::Zero();
-            for (Index q = nl_.offsets[k]; q < nl_.offsets[k + 1]; ++q) {
-                f += row3(pair_force_.data(), q);
-                if constexpr (Friction) t += row3(pair_torque_.data(), 2 * q);
-            }
+            // gravity + k's own row (pair stage), then the pairs where k is the j side
+            Vec3 f = row3(P.f.data(), k);
+            Vec3 t = row3(P.torque.data(), k);
             for (Index s = nl_.t_offsets[k]; s < nl_.t_offsets[k + 1]; ++s) {
                 const Index q = nl_.t_pairs[s];
                 f -= row3(pair_force_.data(), q);
-                if constexpr (Friction) t += row3(pair_torque_.data(), 2 * q + 1);
+                if constexpr (Friction) t += row3(pair_torque_.data(), q);
             }
             const Vec3 xk = row3(P.x.data(), k), vk = row3(P.v.data(), k);
             for (int w = 0; w < nw; ++w) {
@@ -740,7 +738,7 @@ void Simulation::gather_stage(const Law& law, bool update_history) {
                 const double h = (xk - wl.point).dot(wl.normal);
                 const double delta = rk - h;
                 double corr = 0.0;
-                if constexpr (MC) corr = wall_corr_[s];
+                if constexpr (MC) corr = mc_.wall_corr()[s];
                 if (!(delta + corr > 0.0)) {
                     wall_force_[3 * s] = wall_force_[3 * s + 1] = wall_force_[3 * s + 2] = 0.0;
                     wall_fn_[s] = 0.0;

@@ -40,13 +40,28 @@
 //     positive force in the source forces (so a contact held open by the correction alone
 //     stays in); neighbour-list pairs that are merely within the skin cost nothing.
 //
-// Cost (mc_aggregate): per particle with m real contacts, m(m-1)/2 kernel geometries (d, u,
-// n_k.n_c are shared by k->c and c->k), one sqrt and one or two divisions each, no allocation.
+// The stage (MultiContactStage, below) runs between the neighbour refresh and the pair forces:
+//   1. geometry: per pair, the minimum-image normal, overlap, relative and normal velocity and
+//      distance (McPairGeometry), reused by the pair forces (one pass over the pairs);
+//   2. aggregation: per particle, its real contacts (row pairs, transposed pairs, walls) are
+//      gathered into SoA scratch and every unordered pair of them gets the kernel in both
+//      directions; each particle writes only its own side's correction slots (pair_corr(q, 0)
+//      on the i side, (q, 1) on the j side, wall_corr(k*W + w)), so no atomics;
+//   3. implicit mode: a Jacobi fixed point F <- f(delta + K F) over the whole system, the
+//      kernel matrices cached for the step (the geometry is fixed), each iteration a
+//      per-particle mat-vec plus one pass over the pairs for the normal forces.
+// Cost of 2: per particle with m real contacts, m(m-1)/2 kernel geometries (d, u, n_k.n_c are
+// shared by k->c and c->k), one sqrt and one to three divisions each, no allocation.
 //
 // Closed form on a sphere (both contacts on the surface at angle theta, s = sin(theta/2)):
 //   delta_{k->c} = -gamma (1+nu) F_k B / (4 pi E R s),  B = 2-2nu + 2(1-2nu)s - (7-8nu)s^2.
 #pragma once
 
+#include "mcdem/box.hpp"
+#include "mcdem/materials.hpp"
+#include "mcdem/neighbor.hpp"
+#include "mcdem/particles.hpp"
+#include "mcdem/timers.hpp"
 #include "mcdem/types.hpp"
 
 #include <cmath>
@@ -144,6 +159,97 @@ struct McPairGeometry {
         rel_velocity.resize(3 * np, 0.0);
         distance.resize(np, 0.0);
     }
+};
+
+// What the last evaluation of the stage found (Simulation::diagnostics reports it).
+struct McDiagnostics {
+    double max_ratio = 0.0;          // max correction / r over contact sides [-]
+    Index particle = -1;             // where (internal index)
+    std::int64_t n_switched = 0;     // contact sides that fell back to pairwise (MPR switch)
+    double implicit_residual = 0.0;  // last fixed-point residual (implicit mode)
+    int implicit_iterations = 0;
+};
+
+// What the stage reads from the simulation, all in internal order (Simulation's working copy).
+struct McContext {
+    const Particles& p;
+    const NeighborList& nl;
+    const Box& box;
+    const std::vector<Wall>& walls;
+    const std::vector<Material>& materials;
+    const std::vector<PairMaterial>& pair_mat;  // (M x M) mixed constants
+    const std::vector<PairMaterial>& wall_mat;  // (M x W)
+    const std::vector<double>& pair_fn;         // (P) normal force of each pair at the last
+                                                //   evaluation [N]: the explicit mode's (lagged)
+                                                //   sources, the implicit mode's start
+    const std::vector<double>& wall_fn;         // (N*W) the same for the wall contacts [N]
+    double zeta;                                // damping ratio of the normal law [-]
+    std::int64_t step;
+    const std::vector<Index>& order;            // internal -> user index (empty: identity), for
+                                                //   the particles an error names
+};
+
+// The multi-contact stage: its options and every array it owns, by name. Sizes: P pairs of
+// the neighbour list, N*W (particle, wall) slots (index k*W + w); all empty while disabled.
+// Its sources, the normal forces of the last evaluation, are the force stages' output
+// (Simulation, McContext::pair_fn / wall_fn).
+//   pair_corr (P x 2)  correction of the i side and of the j side of each pair [m]
+//   wall_corr (N*W)    correction of each wall contact [m]
+//   geometry           McPairGeometry of the current state
+//   the implicit mode's per-step kernel cache and iterate forces, the explicit mode's
+//   kernel cache across steps (kernel_refresh > 1)
+class MultiContactStage {
+public:
+    MultiContactStage() = default;
+    explicit MultiContactStage(const MultiContactParams& p) : params_(p) {}
+
+    const MultiContactParams& params() const { return params_; }
+    bool enabled() const { return params_.enabled; }
+    void set_params(const MultiContactParams& p) { params_ = p; }
+    // Size the arrays for np pairs and nwc (particle, wall) slots (new entries 0); all freed
+    // when disabled.
+    void resize(std::size_t np, std::size_t nwc);
+
+    // Geometry, corrections (and, implicit, the fixed point) for the current state. Throws
+    // SimulationError (kind "multicontact") on a runaway or a failed fixed point.
+    template <class Law>
+    void run(const Law& law, const McContext& ctx, StageTimers& timers);
+
+    const McPairGeometry& geometry() const { return geo_; }
+    double pair_correction(Index q) const { return pair_corr_[2 * q] + pair_corr_[2 * q + 1]; }
+    std::vector<double>& pair_corr() { return pair_corr_; }
+    const std::vector<double>& pair_corr() const { return pair_corr_; }
+    std::vector<double>& wall_corr() { return wall_corr_; }
+    const std::vector<double>& wall_corr() const { return wall_corr_; }
+    MCKernelCache& kernel_cache() { return kcache_; }
+    const MCKernelCache& kernel_cache() const { return kcache_; }
+    const McDiagnostics& diagnostics() const { return diag_; }
+
+private:
+    void compute_geometry(const McContext& ctx);
+    // One aggregation pass: corrections from source forces fn_pair (P), fn_wall (N*W); pass:
+    // direct, or build / apply the per-step kernel cache (implicit).
+    void aggregate(const McContext& ctx, const double* fn_pair, const double* fn_wall,
+                   MCPass pass = MCPass::direct);
+    // Implicit mode: normal forces f(delta + corrections) of every pair and wall contact;
+    // returns the largest |F| and the index with the largest change against the iterate.
+    template <class Law>
+    double normal_forces(const Law& law, const McContext& ctx, double* fn_pair,
+                         double* fn_wall, Index& worst) const;
+
+    MultiContactParams params_;
+    McPairGeometry geo_;
+    std::vector<double> pair_corr_, wall_corr_;
+    std::vector<double> scratch_;                 // implicit: iterate forces (2 (P + N*W)) [N]
+    // implicit kernel cache of one step: per particle with >= 2 real contacts, its contacts
+    // (force index, correction slot, overlap > 0) and kernel matrix
+    std::vector<std::int64_t> row_, kofs_;        // (N + 1) offsets into the two below
+    std::vector<std::int64_t> inc_f_;             // q < P: pair, P + k*W + w: wall
+    std::vector<double*> inc_slot_;
+    std::vector<char> inc_pos_;
+    std::vector<double> k_;                       // row c of particle k: K(s -> c) [m/N]
+    MCKernelCache kcache_;                        // explicit mode, across steps
+    McDiagnostics diag_;
 };
 
 // delta_{k->c} / F_k [m/N]: Boussinesq kernel of the formula above. x_k, x_c are the contact

@@ -110,7 +110,8 @@ public:
     const std::vector<Material>& materials() const { return materials_; }
     const Box& box() const { return box_; }
     const ContactModelParams& model() const { return model_; }
-    const MultiContactParams& multicontact() const { return mc_; }
+    const MultiContactParams& multicontact() const { return mc_.params(); }
+    const MultiContactStage& multicontact_stage() const { return mc_; }
     const NeighborList& neighbors() const { return nl_; }
     Diagnostics diagnostics() const;  // particle indices are user indices
     // Stage timers (timers.hpp): off by default; turning them on (or off) resets them.
@@ -128,14 +129,15 @@ public:
     // per-pair results of the last evaluation (pair indices of the neighbour list, whose
     // particle indices are internal)
     const std::vector<double>& pair_force() const { return pair_force_; }      // (P x 3) [N]
-    const std::vector<double>& pair_fn() const { return pair_fn_; }            // (P) [N]
     const std::vector<double>& pair_history() const { return pair_history_; }  // (P x 3) [m]
-    const std::vector<double>& pair_correction() const { return pair_corr_; }  // (P x 2) [m]
+    const std::vector<double>& pair_fn() const { return pair_fn_; }            // (P) [N]
+    // multi-contact only (empty otherwise): correction of the i and j sides (P x 2) [m]
+    const std::vector<double>& pair_correction() const { return mc_.pair_corr(); }
     // per (particle, wall) results, index k * n_walls + w (k internal)
     const std::vector<double>& wall_contact_force() const { return wall_force_; }  // (N*W x 3)
     const std::vector<double>& wall_history() const { return wall_history_; }      // (N*W x 3)
     const std::vector<double>& wall_fn() const { return wall_fn_; }                // (N*W)
-    const std::vector<double>& wall_correction() const { return wall_corr_; }      // (N*W)
+    const std::vector<double>& wall_correction() const { return mc_.wall_corr(); } // (N*W), MC
 
     // Force of the particles on each wall, summed deterministically in the user's order:
     // (W x 3) [N].
@@ -179,13 +181,7 @@ private:
     void push();          // working copy -> user order: x, v, omega, f, torque
     void copy_statics();  // user order -> working copy: radius, mass, inverses
     std::vector<PairField> pair_fields();
-    template <class Law>
-    void multicontact_stage(const Law& law);
-    // One aggregation pass: corrections from source forces fn_pair (P), fn_wall (N*W).
-    // pass (multicontact.hpp): direct, or build / apply the per-step kernel cache (implicit).
-    void mc_aggregate(const double* fn_pair, const double* fn_wall, MCPass pass = MCPass::direct);
-    template <class Law>
-    double mc_normal_forces(const Law& law, double* fn_pair, double* fn_wall, Index& worst) const;
+    McContext mc_context() const;
     template <class Law, bool Friction, bool MC>
     void pair_stage(const Law& law, bool update_history);
     template <class Law, bool Friction, bool MC>
@@ -205,7 +201,7 @@ private:
     std::int64_t n_reorders_ = 0;
     Box box_;
     ContactModelParams model_;
-    MultiContactParams mc_;
+    MultiContactStage mc_;        // the multi-contact stage and its arrays (multicontact.hpp)
     std::vector<Material> materials_;
     std::vector<Wall> walls_;
     NeighborList nl_;
@@ -223,27 +219,16 @@ private:
     std::vector<PairMaterial> pair_mat_;  // (M x M)
     std::vector<PairMaterial> wall_mat_;  // (M x W)
 
-    // per pair (neighbour-list index)
-    std::vector<double> pair_force_;    // (P x 3) force on i [N]
-    std::vector<double> pair_torque_;   // (P x 6) torque on i, on j [N m]  (friction only)
+    // per pair (neighbour-list index); the per-particle sums of i's own row go straight into
+    // the working copy's f and torque in the pair stage, so the gather reads only what j needs
+    std::vector<double> pair_force_;    // (P x 3) force on i by j [N] (j gets -force)
+    std::vector<double> pair_torque_;   // (P x 3) torque on j [N m]             (friction only)
     std::vector<double> pair_fn_;       // (P) normal force of the last evaluation [N]
-    std::vector<double> pair_history_;  // (P x 3) tangential spring [m]     (friction only)
-    std::vector<double> pair_corr_;     // (P x 2) MC correction of the i and j sides [m]
-    McPairGeometry mc_geo_;             // geometry of the MC stage (MC only)
+    std::vector<double> pair_history_;  // (P x 3) tangential spring [m]         (friction only)
     // per (particle, wall)
     std::vector<double> wall_force_;    // (N*W x 3) force of wall w on particle k [N]
     std::vector<double> wall_fn_;       // (N*W) [N]
     std::vector<double> wall_history_;  // (N*W x 3) [m]                        (friction only)
-    std::vector<double> wall_corr_;     // (N*W) MC correction [m]
-    std::vector<double> mc_scratch_;    // implicit MC: iterate forces (P + N*W) [N]
-    // implicit MC kernel cache of one step (multicontact.cpp): per particle with >= 2 real
-    // contacts, its contacts (force index, correction slot, overlap > 0) and kernel matrix
-    std::vector<std::int64_t> mc_row_, mc_kofs_;  // (N + 1) offsets into the two below
-    std::vector<std::int64_t> mc_inc_f_;          // q < P: pair, P + k*W + w: wall
-    std::vector<double*> mc_inc_slot_;
-    std::vector<char> mc_inc_pos_;
-    std::vector<double> mc_k_;                    // row c of particle k: K(s -> c) [m/N]
-    MCKernelCache mc_kcache_;                     // explicit mode, across steps (kernel_refresh)
 
 };
 
