@@ -65,7 +65,13 @@ def test_closed_form_under_random_rotation(seed, nu, gamma):
     x_k, x_c = rot.apply(x_k) * R[:, None], rot.apply(x_c) * R[:, None]
     got = HalfSpaceKernel(gamma)(n_k, n_c, x_k, x_c, R, E, nu)
     want = sphere_closed_form(theta, R, E, nu, gamma)
-    np.testing.assert_allclose(got, want, rtol=1e-12, atol=0)
+    # relative to the size of B's terms, not of B: near the angle where B(theta) = 0 the
+    # kernel is a difference of O(1) terms and a relative test of it measures cancellation
+    # (hypothesis found -2.4526325474e-15 vs -2.4526325473981e-15, 3e-12 relative, there)
+    s = np.sin(0.5 * theta)
+    terms = np.abs(2 - 2 * nu) + np.abs(2 * (1 - 2 * nu) * s) + np.abs((7 - 8 * nu) * s**2)
+    scale = gamma * abs(1 + nu) * terms / (4 * np.pi * E * R * s)
+    assert np.all(np.abs(got - want) <= 1e-12 * np.abs(want) + 1e-13 * scale), (got, want)
 
 
 def test_linear_in_gamma_and_compliance():
