@@ -27,11 +27,13 @@ __all__ = ["quasistatic_branch", "analyze"]
 def quasistatic_branch(rows: list[dict], plateau_rtol: float = 0.25) -> list[dict]:
     """p_QS(phi) from the low-rate plateau: at each phi the two lowest rates must agree
     within ``plateau_rtol`` (relative; a rate-independent, quasi-static response; below
-    phi_C p* falls ~ rate^2 instead); p_QS is then their error-weighted mean."""
+    phi_C p* falls ~ rate^2 instead); p_QS is then their error-weighted mean. Only steady
+    runs count (their sample does not drift by more than steady_rtol) when a table says
+    which are; a phi without two steady runs has no plateau."""
     out = []
     by_phi: dict = {}
     for r in rows:
-        if r.get("status") == "done" and r["p_star"] == r["p_star"]:
+        if r.get("status") == "done" and r["p_star"] == r["p_star"] and r.get("steady", True) is not False:
             by_phi.setdefault(r["phi"], []).append(r)
     for phi, rs in sorted(by_phi.items()):
         rs = sorted(rs, key=lambda r: r["shear_rate_star"])
