@@ -115,3 +115,13 @@ def test_table_judges_stationarity_on_the_sampled_interval(tmp_path):
     assert p_star_error(b) == 1e-6
     back = {r["key"]: r for r in read_table(tmp_path)}
     assert back[runs[0].key()]["steady"] is False and back[runs[1].key()]["steady"] is True
+
+
+def test_analyze_prints_fits_without_an_error_estimate():
+    """A QS fit through exactly 3 plateau points has no error estimate (None): the summary
+    line says so instead of failing (it raised TypeError on the first partial study)."""
+    from mcdem.cli.campaign import value_pm
+
+    assert value_pm(0.0538, None, ".4g") == "0.0538 (no error estimate)"
+    assert value_pm(0.5993, float("nan"), ".4f") == "0.5993 (no error estimate)"
+    assert value_pm(1.919, 0.092, ".3f") == "1.919 +- 0.092"

@@ -13,6 +13,7 @@ Examples::
 from __future__ import annotations
 
 import json
+import math
 import sys
 import time
 from pathlib import Path
@@ -90,20 +91,30 @@ def _campaign(args) -> int:
     return 1 if rep["failed"] else 0
 
 
+def value_pm(v, err, fmt: str) -> str:
+    """``v +- err`` in ``fmt``; the error is left out when it is unknown (None or NaN: a fit
+    through as many points as parameters has no error estimate)."""
+    if err is None or not math.isfinite(err):
+        return f"{v:{fmt}} (no error estimate)"
+    return f"{v:{fmt}} +- {err:.2g}"
+
+
 def _analyze(args) -> int:
     res = analyze(args.dir, args.out, store=args.store)
     for g in res["groups"]:
         f = g["fit"]
         head = f"{g['model']:7s} mu={g['friction']:g} nu={g['poisson']:g}:"
         if f.get("ok"):
-            print(f"{head} p_QS/k = alpha |phi - phi_C|^beta: alpha = {f['alpha_qs']:.4g} "
-                  f"+- {f['alpha_qs_err']:.2g}, phi_C = {f['phi_c']:.4f} +- {f['phi_c_err']:.2g}, "
-                  f"beta = {f['beta']:.3f} +- {f['beta_err']:.2g} ({f['n']} plateau points)")
+            print(f"{head} p_QS/k = alpha |phi - phi_C|^beta: alpha = "
+                  f"{value_pm(f['alpha_qs'], f.get('alpha_qs_err'), '.4g')}, phi_C = "
+                  f"{value_pm(f['phi_c'], f.get('phi_c_err'), '.4f')}, beta = "
+                  f"{value_pm(f['beta'], f.get('beta_err'), '.3f')} ({f['n']} plateau points)")
         else:
             print(f"{head} no fit ({f.get('reason')})")
     runs = res["runs"]
     print(f"runs: {runs['done']} done, {runs['stopped']} stopped (numerical failure), "
-          f"{runs['missing']} missing; {runs['not_steady']} never steady (hollow in the figures)")
+          f"{runs['missing']} missing; {runs['not_steady']} not steady (the sample drifts by more "
+          "than steady_rtol; hollow in the figures)")
     for m, f in res.get("rheology", {}).items():
         q = f["quality"]
         print(f"surface {m}: RMS relative error {q['rms_relative_error_all']:.3f} over {f['n']} runs"
