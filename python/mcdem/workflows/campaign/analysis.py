@@ -81,7 +81,7 @@ def _draw_vs_rate(ax, rs, qty, colors: dict) -> None:
         if qty == "Z":
             ax.plot(x, [r["Z_nr"] for r in sel], ls="--", color=c)
     ax.set_xscale("log")
-    if dict((q, lg) for q, _, lg in _QUANTITIES)[qty]:
+    if next(lg for q, _, lg in _QUANTITIES if q == qty):
         ax.set_yscale("log")
 
 
@@ -187,8 +187,8 @@ def analyze(directory: str | Path, out: str | Path | None = None, store: bool = 
         models = sorted((m for m, f in by_mm if f == mu),
                         key=lambda m: (list(MODEL_LABELS).index(m) if m in MODEL_LABELS else 99, m))
         fig, axs = plt.subplots(1, len(models), figsize=(4.6 * len(models), 4.0), squeeze=False)
-        qphis = sorted({q["phi"] for m in models for g in by_mm[(m, mu)] for q in g["plateau"]})
-        colors = {phi: cmap(k / max(1, len(qphis) - 1)) for k, phi in enumerate(qphis)}
+        colors = _phi_colors([q for m in models for g in by_mm[(m, mu)] for q in g["plateau"]], cmap)
+        qphis = list(colors)
         for ax, model in zip(axs[0], models):
             gs = by_mm[(model, mu)]
             for phi in qphis:
