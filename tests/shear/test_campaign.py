@@ -125,3 +125,39 @@ def test_analyze_prints_fits_without_an_error_estimate():
     assert value_pm(0.0538, None, ".4g") == "0.0538 (no error estimate)"
     assert value_pm(0.5993, float("nan"), ".4f") == "0.5993 (no error estimate)"
     assert value_pm(1.919, 0.092, ".3f") == "1.919 +- 0.092"
+
+
+def test_both_preparation_protocols_at_one_phi_get_their_own_packing(tmp_path):
+    """Runs that share (n, phi, std, seed) but not the preparation protocol need two packing
+    tasks: the paper study's compress block once hung every dense run on the compress packing."""
+    from mcdem.scenes.packing import solid_fraction
+
+    spec_file = tmp_path / "two_protocols.toml"
+    spec_file.write_text("""
+[campaign]
+name = "two_protocols"
+[base]
+n = 200
+pre_strain = 0.05
+window_strain = 0.05
+max_transient_strain = 0.05
+sample_strain = 0.1
+samples_per_strain = 60
+[matrix]
+phi = [0.85]
+shear_rate_star = [0.03]
+model = ["hertz"]
+friction = [0.3]
+poisson = [0.3]
+preparation = ["grow", "compress"]
+""")
+    d = tmp_path / "camp"
+    msgs = []
+    rep = run_campaign(load_spec(spec_file), d, progress=False, echo=msgs.append)
+    assert not rep["failed"] and not rep["retried"] and msgs == []
+    packs = sorted(p.name for p in (d / "packings").glob("*.npz"))
+    assert len(packs) == 2 and any("_compress_mu0.3" in n for n in packs)
+    for name in packs:
+        z = np.load(d / "packings" / name)
+        assert solid_fraction(z["radii"], (float(z["length"]),) * 3) == pytest.approx(0.85, rel=1e-9)
+    assert {r["preparation"] for r in read_table(d)} == {"grow", "compress"}

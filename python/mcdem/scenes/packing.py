@@ -246,7 +246,7 @@ def compressed_packing(n: int, phi: float, diameter: float = 1.0, std_diameter: 
                        steps_per_stage: int = 400, relax_steps: int = 6000,
                        progress: bool = False) -> Packing:
     """A packing of n spheres in a cubic periodic box at phi made the way LAMMPS users often
-    do it: the spheres (final radii) are inserted at phi = 0.3 and the box is compressed
+    do it: the spheres (final radii) are inserted at phi = 0.25 and the box is compressed
     affinely to phi in ``stages`` steps with a dissipative Hertz–Mindlin run (friction
     ``friction``, e = 0.3, background drag; reduced units as :func:`grow_packing`), then
     relaxed. With friction it jams looser and differently from :func:`periodic_packing`'s
@@ -256,7 +256,9 @@ def compressed_packing(n: int, phi: float, diameter: float = 1.0, std_diameter: 
     r = sample_radii(n, diameter, std_diameter, seed)
     vol = float(np.sum(4.0 / 3.0 * np.pi * r**3))
     L1 = (vol / phi) ** (1.0 / 3.0)
-    phi0 = min(phi, 0.3)
+    # random sequential insertion of 2,000 equal spheres fails at phi = 0.3 (the last one or
+    # two find no room in 2,000 rounds); 0.25 is periodic_packing's insertion fraction
+    phi0 = min(phi, 0.25)
     L0 = (vol / phi0) ** (1.0 / 3.0)
     x = random_insertion(r, (0.0, 0.0, 0.0), (L0, L0, L0), (True, True, True), seed=seed)
     scale = 2.0 * float(np.mean(r))

@@ -7,7 +7,7 @@ Preparation protocols (``ShearParams.preparation``):
   insertion at phi = 0.25, frictionless radius growth to phi in a dissipative run, relaxation;
 * ``"compress"`` (the second protocol, for the preparation spread at dense phi):
   :func:`mcdem.scenes.packing.compressed_packing` — insertion of the final spheres at
-  phi = 0.3, affine compression of the box with the run's friction, relaxation.
+  phi = 0.25, affine compression of the box with the run's friction, relaxation.
 
 Above phi ~ 0.8 the sheared steady state remembers the preparation for several strain units
 (design.md §1.6), so a study fixes one and measures the spread of the other.

@@ -20,7 +20,7 @@ Spec (TOML, read with :mod:`tomllib`)::
 Layout of a campaign directory::
 
     DIR/spec.toml             copy of the spec
-    DIR/packings/*.npz        one packing per (n, phi, std, seed), shared by its runs
+    DIR/packings/*.npz        one packing per (n, phi, std, seed, protocol), shared by its runs
     DIR/runs/<key>/           one run (mcdem.scenes.shear.run_shear): checkpoint, series, summary
     DIR/results.csv, .h5      the gathered table (one row per run)
     DIR/failures.json         runs that failed twice (with their tracebacks)

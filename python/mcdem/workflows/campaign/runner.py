@@ -64,17 +64,18 @@ def run_campaign(spec: CampaignSpec, directory: str | Path, scheduler: str | Non
                                       int(n_workers or spec.cluster.get("n_workers", 2)),
                                       slurm_options=spec.cluster.get("slurm"))
         try:
+            # one packing task per packing file: the file name carries everything the packing
+            # depends on (n, phi, std, seed and, for the second protocol, its friction)
             packs = {}
             for p in todo:
-                pk = (p.n, p.phi, p.std_diameter, p.seed)
+                pk = packing_path(d / "packings", p).name
                 if pk not in packs:
                     packs[pk] = client.submit(_packing_task, p.to_dict(), str(d / "packings"),
                                               key=f"packing-{p.key()}", pure=False)
             futs = {}
             for p in todo:
                 f = client.submit(_run_task, p.to_dict(), str(d / "runs" / p.key()),
-                                  str(d / "packings"),
-                                  packs[(p.n, p.phi, p.std_diameter, p.seed)],
+                                  str(d / "packings"), packs[packing_path(d / "packings", p).name],
                                   key=f"shear-{p.key()}", pure=False)
                 futs[f] = (p, 0)
             bar = None
