@@ -53,6 +53,35 @@ def test_fit_quasistatic_recovers_parameters():
         assert abs(f[k] - v) < 4 * f[k + "_err"] + 1e-9, (k, f[k], f[k + "_err"])
 
 
+def test_relative_floor_keeps_the_densest_points_from_fixing_the_fit():
+    """The study's plateau errors fall from ~10 % near phi_C to ~0.1 % at phi = 0.9. A 4 %
+    systematic bump on one dense point then drags an unfloored fit's phi_C and beta away; with
+    the 5 % floor the fit recovers the law within its errors."""
+    from mcdem.errors import InputError
+    from mcdem.workflows.campaign.study import QS_REL_FLOOR, qs_errors
+
+    phi = np.array([0.625, 0.65, 0.7, 0.75, 0.8, 0.85, 0.9])
+    p = qs_law(phi, 0.3, 0.585, 1.8)
+    rel = np.array([0.1, 0.05, 0.03, 0.01, 0.01, 0.001, 0.001])
+    rng = np.random.default_rng(3)
+    noisy = p * (1 + 0.03 * rng.normal(size=phi.size))
+    noisy[-2] *= 1.04
+    raw = fit_quasistatic(phi, noisy, rel * p)
+    floored = fit_quasistatic(phi, noisy, rel * p, rel_floor=QS_REL_FLOOR)
+    assert floored["ok"] and raw["ok"]
+    for k, v in (("alpha_qs", 0.3), ("phi_c", 0.585), ("beta", 1.8)):
+        assert abs(floored[k] - v) < 3 * floored[k + "_err"], (k, floored[k], floored[k + "_err"])
+    assert abs(raw["phi_c"] - 0.585) > abs(floored["phi_c"] - 0.585)
+    with pytest.raises(InputError, match="rel_floor"):
+        fit_quasistatic(phi, p, rel * p, rel_floor=-0.1)
+    # the preparation spread enters from phi = 0.8 on, in quadrature
+    plateau = [{"phi": a, "p_qs": b, "p_qs_err": 0.01 * b} for a, b in zip(phi, p)]
+    e = qs_errors(plateau, 0.08)
+    np.testing.assert_allclose(e[phi < 0.8], 0.01 * p[phi < 0.8])
+    np.testing.assert_allclose(e[phi >= 0.8], np.hypot(0.01, 0.08) * p[phi >= 0.8])
+    np.testing.assert_allclose(qs_errors(plateau, None), 0.01 * p)
+
+
 @pytest.mark.parametrize("name", ["default", "full"])
 def test_packaged_specs_and_cost(name):
     spec = load_spec(name)

@@ -108,7 +108,8 @@ def _analyze(args) -> int:
             print(f"{head} p_QS/k = alpha |phi - phi_C|^beta: alpha = "
                   f"{value_pm(f['alpha_qs'], f.get('alpha_qs_err'), '.4g')}, phi_C = "
                   f"{value_pm(f['phi_c'], f.get('phi_c_err'), '.4f')}, beta = "
-                  f"{value_pm(f['beta'], f.get('beta_err'), '.3f')} ({f['n']} plateau points)")
+                  f"{value_pm(f['beta'], f.get('beta_err'), '.3f')} ({f['n']} plateau points"
+                  + (f"; {f['note']}" if f.get("note") and "phi_C at" in f["note"] else "") + ")")
         else:
             print(f"{head} no fit ({f.get('reason')})")
     runs = res["runs"]

@@ -18,7 +18,7 @@ from ...io.files import to_jsonable, write_json
 from ...rheology import DATA_PATH as RHEOLOGY_PATH
 from .spec import FULL_N
 from .study import (MODEL_LABELS, findings, fit_rheology, format_findings, format_qs_table, p_star_error, plot_qs_parameters,
-                    plot_surface, preparation_spread, qs_table, store_document, study_points)
+                    plot_surface, preparation_spread, qs_errors, qs_table, QS_REL_FLOOR, store_document, study_points)
 from .table import read_table
 
 __all__ = ["quasistatic_branch", "analyze"]
@@ -156,6 +156,7 @@ def analyze(directory: str | Path, out: str | Path | None = None, store: bool = 
                                                  "poisson", "failure_kind", "failure_strain")}
                           for r in stopped]}
     cmap = plt.get_cmap("viridis")
+    spread = result["preparation_spread"] = preparation_spread(all_rows)
     for gk, rs in sorted(groups.items()):
         model, mu, nu = gk
         label = f"{model}, mu={mu:g}, nu={nu:g}"
@@ -171,8 +172,8 @@ def analyze(directory: str | Path, out: str | Path | None = None, store: bool = 
             result["figures"].append(str(save_figure(fig, o / f"{qty}_vs_rate_{slug}.png", 120)))
         qs = quasistatic_branch(rs)
         fit = fit_quasistatic([q["phi"] for q in qs], [q["p_qs"] for q in qs],
-                              [q["p_qs_err"] for q in qs]) if qs else {"ok": False,
-                                                                      "reason": "no plateau"}
+                              qs_errors(qs, spread["relative"]), rel_floor=QS_REL_FLOOR) \
+            if qs else {"ok": False, "reason": "no plateau"}
         result["groups"].append({"model": model, "friction": mu, "poisson": nu,
                                  "plateau": qs, "fit": fit})
     for model, mu in sorted({(m, f) for (m, f, _) in groups}):
@@ -240,13 +241,12 @@ def _study(plt, result, all_rows, rows, stopped, o, d, tag, store) -> None:
     (o / "qs_table.md").write_text(format_qs_table(qs) + "\n")
     if len(qs) > 1:
         result["figures"].append(str(plot_qs_parameters(plt, qs, o / "qs_parameters.png", tag)))
-    spread = preparation_spread(all_rows)
-    result["preparation_spread"] = spread
+    spread = result["preparation_spread"]  # the one the QS fits used
     result["findings"] = findings(result["groups"], all_rows, spread)
     (o / "findings.md").write_text(format_findings(result["findings"]) + "\n")
     if stopped or any(r["model"] in ("mc", "amc_cal", "amc") for r in rows):
         result["figures"].append(str(_runaway_map(plt, all_rows, o / "runaway_map.png", tag)))
-    fits = fit_rheology(all_rows, spread["relative"])
+    fits = fit_rheology(all_rows, spread["relative"] or 0.0)
     result["rheology"] = {k: {kk: v for kk, v in f.items() if kk != "covariance"} for k, f in fits.items()}
     if fits:
         mu, nu = _reference_point(rows)

@@ -27,7 +27,7 @@ from ...errors import InputError
 
 __all__ = ["MODEL_LABELS", "p_star_error", "findings", "format_findings", "qs_table", "format_qs_table", "preparation_spread", "fit_rheology",
            "study_points", "plot_qs_parameters", "plot_surface", "HELD_OUT_RATE", "HELD_OUT_NU",
-           "SPREAD_PHI"]
+           "SPREAD_PHI", "QS_REL_FLOOR", "qs_errors"]
 
 #: campaign model -> the study's (and mcdem.rheology's) model name
 MODEL_LABELS = {"hertz": "hertz", "mc": "mc", "amc_cal": "amc"}
@@ -35,6 +35,8 @@ HELD_OUT_RATE = 3e-3
 HELD_OUT_NU = 0.45
 #: the preparation spread enters the errors from this phi on
 SPREAD_PHI = 0.8
+#: relative error floor of every plateau point in the quasi-static fits (fits.fit_quasistatic)
+QS_REL_FLOOR = 0.05
 
 
 def qs_table(groups: list[dict]) -> list[dict]:
@@ -91,8 +93,19 @@ def preparation_spread(rows: list[dict]) -> dict:
                       "p_star_err_grow": g["p_star_err"], "p_star_err_compress": r["p_star_err"],
                       "z_grow": g["Z"], "z_compress": r["Z"], "relative": rel})
     rel = [p["relative"] for p in pairs if math.isfinite(p["relative"])]
-    return {"pairs": pairs, "relative": float(np.sqrt(np.mean(np.square(rel)))) if rel else 0.0,
+    return {"pairs": pairs, "relative": float(np.sqrt(np.mean(np.square(rel)))) if rel else None,
             "from_phi": SPREAD_PHI}
+
+
+def qs_errors(plateau: list[dict], spread: float | None) -> np.ndarray:
+    """The errors the quasi-static fit weighs the plateau points with: the statistical error
+    and, at phi >= ``SPREAD_PHI``, the relative preparation spread in quadrature (the
+    surface's rule); ``fit_quasistatic`` then adds the ``QS_REL_FLOOR`` floor."""
+    phi = np.array([q["phi"] for q in plateau], float)
+    p = np.array([q["p_qs"] for q in plateau], float)
+    e = np.array([q["p_qs_err"] for q in plateau], float)
+    s = float(spread or 0.0)
+    return np.sqrt(e**2 + np.where(phi >= SPREAD_PHI, (s * p) ** 2, 0.0))
 
 
 def p_star_error(r: dict) -> float:
@@ -255,9 +268,9 @@ def format_findings(f: dict) -> str:
         lo = "-" if r["lowest_phi_stopped"] is None else f"{r['lowest_phi_stopped']:g}"
         lines.append(f"| {label} | {r['n_done']} | {r['n_stopped']} | {', '.join(r['kinds']) or '-'} | {lo} "
                      f"| {', '.join(f'{x:g}' for x in r['phis_all_ran'])} |")
-    if f.get("preparation_spread") is not None:
-        lines += ["", f"preparation spread (RMS relative p*, compress vs grow): "
-                      f"{f['preparation_spread']:.3f}"]
+    sp = f.get("preparation_spread")
+    lines += ["", "preparation spread (RMS relative p*, compress vs grow): "
+              + ("not measured (no pair of finished compress and grow runs)" if sp is None else f"{sp:.3f}")]
     return "\n".join(lines)
 
 
