@@ -13,6 +13,7 @@ the table reports medians.
 
     .venv/bin/python benchmarks/stage_profile.py                      # N = 20,000, 1 thread
     .venv/bin/python benchmarks/stage_profile.py --n 2000 --threads 2 --json out.json
+    .venv/bin/python benchmarks/stage_profile.py --builds default=.venv/bin/python,native=PY --rounds 3
 """
 
 from __future__ import annotations
@@ -41,6 +42,9 @@ CASES = {
     "amc_explicit": ({"mpr": 0.1, "action": "cap"}, False),
     "mc_implicit": ({"mode": "implicit", "tolerance": 1e-6}, False),
     "amc_explicit_le": ({"mpr": 0.1, "action": "cap"}, True),
+    # the speed knob of README "Choosing settings": kernel matrices kept for 10 steps
+    "mc_explicit_refresh10": ({"kernel_refresh": 10}, False),
+    "amc_explicit_refresh10": ({"mpr": 0.1, "action": "cap", "kernel_refresh": 10}, False),
 }
 
 
@@ -90,19 +94,27 @@ def table(results: list[dict]) -> str:
     stages = [s for s in ("kick_drift", "sort", "neighbors", "mc_geometry", "mc_aggregate", "pairs",
                           "gather", "kick", "sync")
               if any(r["stage_ns_per_particle"].get(s, 0) > 0 for r in results)]
-    base = next((r for r in results if r["case"] == "pairwise"), results[0])
+    builds = list(dict.fromkeys(r.get("build", "") for r in results))
     head = ["case", "atom-steps/s", "cost / pairwise"] + [f"{s} ns/particle" for s in stages] + \
         ["ns per pair (pairs stage)", "bytes/particle"]
+    if len(builds) > 1:
+        head[1:1] = ["build", f"speed / {builds[0]}"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in results:
+        same = [q for q in results if q.get("build", "") == r.get("build", "")]
+        base = next((q for q in same if q["case"] == "pairwise"), same[0])
         cells = [r["case"], f"{r['atom_steps_per_s']:.3g}",
                  f"{r['seconds_per_step'] / base['seconds_per_step']:.2f}"]
+        if len(builds) > 1:
+            ref = next(q for q in results if q["case"] == r["case"] and q.get("build", "") == builds[0])
+            cells[1:1] = [r["build"], f"{r['atom_steps_per_s'] / ref['atom_steps_per_s']:.3f}"]
         cells += [f"{r['stage_ns_per_particle'].get(s, 0.0):.0f}" for s in stages]
         cells += [f"{r['stage_ns_per_pair'].get('pairs', 0.0):.1f}", f"{r['peak_bytes_per_particle']:.0f}"]
         lines.append("| " + " | ".join(cells) + " |")
     r0 = results[0]
+    rounds = f", the median of {r0['rounds']} interleaved rounds" if r0.get("rounds", 1) > 1 else ""
     lines.append(f"\nN = {r0['n']}, {r0['threads']} thread(s), {r0['steps']} steps x {r0['repeats']} "
-                 f"(median); {r0['n_pairs_per_particle']:.1f} neighbour pairs and "
+                 f"(median{rounds}); {r0['n_pairs_per_particle']:.1f} neighbour pairs and "
                  f"{r0['contacts_per_particle']:.2f} contacts per particle")
     return "\n".join(lines)
 
@@ -116,6 +128,13 @@ def main(argv=None) -> int:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--cases", default=",".join(CASES), help="comma-separated (default: all)")
+    ap.add_argument("--builds", default=None,
+                    help="LABEL=PYTHON,... : run every case under each interpreter (another build "
+                         "of mcdem, e.g. one configured with -DMCDEM_NATIVE=ON), interleaved; the "
+                         "first is the reference (default: this interpreter only)")
+    ap.add_argument("--rounds", type=int, default=1,
+                    help="interleaved rounds over cases and builds; the table takes, per case and "
+                         "build, the round with the median speed")
     ap.add_argument("--json", default=None)
     ap.add_argument("--worker", default=None, help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
@@ -123,14 +142,26 @@ def main(argv=None) -> int:
         print(json.dumps(worker(a.worker, a.n, a.threads, a.steps, a.warmup, a.repeats, a.seed)))
         return 0
     eb.get_packing(a.n, a.seed)   # build/cache the packing once, outside the timed workers
+    builds = dict(b.split("=", 1) for b in a.builds.split(",")) if a.builds else {"": sys.executable}
+    cases = a.cases.split(",")
+    runs: dict = {}
+    for k in range(a.rounds):
+        for case in cases:
+            for label, python in builds.items():
+                cmd = [python, __file__, "--worker", case, "--n", str(a.n), "--threads", str(a.threads),
+                       "--steps", str(a.steps), "--warmup", str(a.warmup), "--repeats", str(a.repeats),
+                       "--seed", str(a.seed)]
+                out = subprocess.run(cmd, capture_output=True, text=True, check=True).stdout
+                r = json.loads(out.strip().splitlines()[-1])
+                r.update(build=label, rounds=a.rounds)
+                runs.setdefault((case, label), []).append(r)
+                print(f"  round {k + 1} {case} {label}: {r['atom_steps_per_s']:.3g} atom-steps/s",
+                      file=sys.stderr)
     results = []
-    for case in a.cases.split(","):
-        cmd = [sys.executable, __file__, "--worker", case, "--n", str(a.n), "--threads", str(a.threads),
-               "--steps", str(a.steps), "--warmup", str(a.warmup), "--repeats", str(a.repeats),
-               "--seed", str(a.seed)]
-        out = subprocess.run(cmd, capture_output=True, text=True, check=True).stdout
-        results.append(json.loads(out.strip().splitlines()[-1]))
-        print(f"  {case}: {results[-1]['atom_steps_per_s']:.3g} atom-steps/s", file=sys.stderr)
+    for case in cases:
+        for label in builds:
+            rs = sorted(runs[(case, label)], key=lambda r: r["atom_steps_per_s"])
+            results.append(rs[(len(rs) - 1) // 2])
     print(table(results))
     if a.json:
         Path(a.json).write_text(json.dumps(results, indent=1))
