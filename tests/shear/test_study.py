@@ -75,13 +75,17 @@ def test_findings_report_the_nu_effect_and_the_runaways(campaign):
         assert e["ratio"] == pytest.approx(want, rel=0.05), model
         assert e["modulus_ratio"] == pytest.approx((1 - 0.09) / (1 - 0.25), rel=1e-12)
         assert e["ratio_beyond_modulus"] == pytest.approx(e["ratio"] / e["modulus_ratio"])
+        by_phi = {float(k): v for k, v in f["models"][label]["nu_ratio_by_phi"].items()}
+        assert by_phi[0.85] == pytest.approx(e["ratio"], rel=1e-12) and len(by_phi) >= 4
+        want = float(surface(THETA[model], 0.75, 1e-4, 0.3, 0.5) / surface(THETA[model], 0.75, 1e-4, 0.3, 0.3))
+        assert by_phi[0.75] == pytest.approx(want, rel=0.05), model
         assert f["models"][label]["runaways"]["n_stopped"] == 0
     r = f["models"]["mc"]["runaways"]
     assert r["n_stopped"] == 2 * 3 * 7 and r["kinds"] == ["multicontact"]
     assert r["lowest_phi_stopped"] == 0.85 and r["phis_all_ran"] == [0.625, 0.65, 0.7, 0.75, 0.8]
     assert "nu_effect" not in f["models"]["mc"]   # no plateau: its slow points all stopped
     md = (d / "analysis" / "findings.md").read_text()
-    assert "| hertz |" in md and "multicontact" in md
+    assert "| hertz |" in md and "multicontact" in md and "per phi" in md
 
 
 def test_rheology_module_reads_the_document(campaign):

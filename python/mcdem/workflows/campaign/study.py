@@ -207,6 +207,7 @@ def findings(groups: list[dict], rows: list[dict], spread: dict, phi: float = 0.
       ``nu_pair`` and mu = ``friction``, their ratio, and the ratio left after dividing out
       the contact modulus E* = e_scale E / (2 (1 - nu^2)) (what a Hertz contact alone would
       give; > 1 means the pressure rises with nu beyond the modulus);
+    * ``nu_ratio_by_phi``: that ratio at every phi with a plateau at both Poisson ratios;
     * ``runaways``: runs that stopped (kind, phi, rate), the lowest phi that stopped, and the
       densest phi every rate of which ran to the end;
     * ``qs``: (mu, nu) -> alpha_QS, phi_C, beta with errors (fitted groups only);
@@ -220,14 +221,23 @@ def findings(groups: list[dict], rows: list[dict], spread: dict, phi: float = 0.
         m: dict = {}
         plateau = {g["poisson"]: {q["phi"]: q for q in g["plateau"]} for g in groups
                    if g["model"] == model and g["friction"] == friction}
-        a, b = (plateau.get(nu, {}).get(phi) for nu in nu_pair)
-        if a and b:
+        mod = _estar_scale(mrows, nu_pair[1]) / _estar_scale(mrows, nu_pair[0])
+
+        def nu_effect(at):
+            a, b = (plateau.get(nu, {}).get(at) for nu in nu_pair)
+            if not (a and b):
+                return None
             ratio = b["p_qs"] / a["p_qs"]
             err = ratio * math.hypot(a["p_qs_err"] / a["p_qs"], b["p_qs_err"] / b["p_qs"])
-            mod = _estar_scale(mrows, nu_pair[1]) / _estar_scale(mrows, nu_pair[0])
-            m["nu_effect"] = {"p_qs": [a["p_qs"], b["p_qs"]], "p_qs_err": [a["p_qs_err"], b["p_qs_err"]],
-                              "ratio": ratio, "ratio_err": err, "modulus_ratio": mod,
-                              "ratio_beyond_modulus": ratio / mod, "ratio_beyond_modulus_err": err / mod}
+            return {"p_qs": [a["p_qs"], b["p_qs"]], "p_qs_err": [a["p_qs_err"], b["p_qs_err"]],
+                    "ratio": ratio, "ratio_err": err, "modulus_ratio": mod,
+                    "ratio_beyond_modulus": ratio / mod, "ratio_beyond_modulus_err": err / mod}
+
+        if nu_effect(phi):
+            m["nu_effect"] = nu_effect(phi)
+        # the same ratio at every phi with a plateau at both Poisson ratios
+        m["nu_ratio_by_phi"] = {at: nu_effect(at)["ratio"] for at in sorted(
+            set(plateau.get(nu_pair[0], {})) & set(plateau.get(nu_pair[1], {})))}
         stopped = [r for r in mrows if r["status"] == "stopped"]
         done = [r for r in mrows if r["status"] == "done"]
         clean = sorted({r["phi"] for r in done} - {r["phi"] for r in stopped})
@@ -261,6 +271,18 @@ def format_findings(f: dict) -> str:
                          f"{e['ratio_beyond_modulus_err']:.3f} |")
         else:
             lines.append(f"| {label} | - | - | - | - | - |")
+    phis = sorted({float(p) for m in f["models"].values() for p in m.get("nu_ratio_by_phi", {})})
+    if phis:
+        labels = list(f["models"])
+        lines += ["", f"p_QS(nu = {f['nu_pair'][1]:g}) / p_QS(nu = {f['nu_pair'][0]:g}) at mu = "
+                      f"{f['friction']:g} per phi ('-': no plateau at one of them)", "",
+                  "| phi | " + " | ".join(labels) + " |", "|---|" + "---|" * len(labels)]
+        for at in phis:
+            cells = []
+            for label in labels:
+                r = {float(k): v for k, v in f["models"][label].get("nu_ratio_by_phi", {}).items()}.get(at)
+                cells.append("-" if r is None else f"{r:.3f}")
+            lines.append(f"| {at:g} | " + " | ".join(cells) + " |")
     lines += ["", "| model | runs done | stopped | kinds | lowest phi stopped | phi where every run ran |",
               "|---|---|---|---|---|---|"]
     for label, m in f["models"].items():

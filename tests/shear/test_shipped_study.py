@@ -1,0 +1,53 @@
+"""The shear study shipped as package data (python/mcdem/data/rheology.json, written by
+``mcdem analyze shear DIR --store``): its contract, and that ``mcdem.rheology.pressure``
+evaluated over the stored runs reproduces the quality the analysis recorded (a change of the
+closed form or of the coefficient order without a refit fails here)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import mcdem
+from mcdem.rheology import DATA_PATH, load_study, pressure
+from mcdem.workflows.campaign.study import MODEL_LABELS
+
+NEED = {"model", "phi", "shear_rate_star", "friction", "poisson_ratio", "p_star", "p_star_err",
+        "p_k_star", "z", "mu_eff", "steady"}
+
+
+def test_the_package_ships_the_paper_study():
+    assert DATA_PATH.is_file(), "mcdem/data/rheology.json is package data of this repository"
+    s = load_study()
+    assert s["schema"] == "mcdem.rheology/1"
+    pts = s["points"]
+    assert len(pts) >= 844 and all(NEED <= set(p) for p in pts)
+    assert {p["model"] for p in pts} == set(MODEL_LABELS.values())
+    assert {p["poisson_ratio"] for p in pts} >= {0.3, 0.4, 0.45, 0.5}
+    assert {p["friction"] for p in pts} >= {0.0, 0.3, 1.0}
+    # a run that ran away is a result, kept with its kind and strain
+    stopped = [p for p in pts if p["status"] == "stopped"]
+    assert stopped and all(p["failure"] and p["failure_strain"] is not None for p in stopped)
+    assert {p["failure"] for p in stopped if p["model"] == "mc"} == {"multicontact"}
+
+
+@pytest.mark.parametrize("model", sorted(set(MODEL_LABELS.values())))
+def test_pressure_reproduces_the_recorded_quality(model):
+    s = load_study()
+    f = s["fit"][model]
+    used = [p for p in s["points"] if p["model"] == model and p["status"] == "done"
+            and p["steady"] is True and p.get("preparation", "grow") == "grow" and p["p_star"] > 0]
+    assert len(used) == f["n"]
+    cols = {k: np.array([p[k] for p in used]) for k in ("phi", "shear_rate_star", "friction", "poisson_ratio")}
+    pred = pressure(cols["phi"], cols["shear_rate_star"], cols["friction"], cols["poisson_ratio"], model=model)
+    rms = float(np.sqrt(np.mean((pred / np.array([p["p_star"] for p in used]) - 1.0) ** 2)))
+    assert rms == pytest.approx(f["quality"]["rms_relative_error_all"], rel=1e-9)
+    assert rms < 0.25
+    # monotone in phi on the quasi-static branch at the study's reference point
+    phi = np.linspace(max(0.7, f["domain"]["phi"][0]), f["domain"]["phi"][1], 12)
+    assert np.all(np.diff(pressure(phi, 3e-4, 0.3, 0.5, model=model)) > 0)
+    lo, hi = f["domain"]["phi"]
+    with pytest.raises(mcdem.InputError, match="phi"):
+        pressure(hi + 0.02, 3e-4, 0.3, 0.5, model=model)
+    with pytest.raises(mcdem.InputError, match="phi"):
+        pressure(lo - 0.02, 3e-4, 0.3, 0.5, model=model)
