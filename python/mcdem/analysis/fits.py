@@ -53,10 +53,11 @@ def fit_quasistatic(phi, p, err, rel_floor: float = 0.0) -> dict:
     notes = []
     if phi.size == 3 or not np.all(np.isfinite(perr)):
         notes.append(f"errors undetermined (dof = {phi.size - 3})")
-    if popt[1] > hi_c - 1e-3 or popt[1] < lo_c + 1e-3:
+    at_bound = bool(popt[1] > hi_c - 1e-3 or popt[1] < lo_c + 1e-3)
+    if at_bound:
         notes.append(f"phi_C at its bound [{lo_c:g}, lowest plateau phi]: the points do not "
                      "follow one power law")
     return {"ok": True, "alpha_qs": popt[0], "alpha_qs_err": perr[0], "phi_c": popt[1],
             "phi_c_err": perr[1], "beta": popt[2], "beta_err": perr[2], "chi2": chi2,
             "dof": int(phi.size - 3), "n": int(phi.size), "rel_floor": float(rel_floor),
-            "note": "; ".join(notes)}
+            "phi_c_at_bound": at_bound, "note": "; ".join(notes)}

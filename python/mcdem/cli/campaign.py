@@ -109,7 +109,7 @@ def _analyze(args) -> int:
                   f"{value_pm(f['alpha_qs'], f.get('alpha_qs_err'), '.4g')}, phi_C = "
                   f"{value_pm(f['phi_c'], f.get('phi_c_err'), '.4f')}, beta = "
                   f"{value_pm(f['beta'], f.get('beta_err'), '.3f')} ({f['n']} plateau points"
-                  + (f"; {f['note']}" if f.get("note") and "phi_C at" in f["note"] else "") + ")")
+                  + (f"; {f['note']}" if f.get("phi_c_at_bound") else "") + ")")
         else:
             print(f"{head} no fit ({f.get('reason')})")
     runs = res["runs"]

@@ -66,17 +66,16 @@ def run_campaign(spec: CampaignSpec, directory: str | Path, scheduler: str | Non
         try:
             # one packing task per packing file: the file name carries everything the packing
             # depends on (n, phi, std, seed and, for the second protocol, its friction)
+            pack_of = [packing_path(d / "packings", p).name for p in todo]
             packs = {}
-            for p in todo:
-                pk = packing_path(d / "packings", p).name
+            for p, pk in zip(todo, pack_of):
                 if pk not in packs:
                     packs[pk] = client.submit(_packing_task, p.to_dict(), str(d / "packings"),
                                               key=f"packing-{p.key()}", pure=False)
             futs = {}
-            for p in todo:
+            for p, pk in zip(todo, pack_of):
                 f = client.submit(_run_task, p.to_dict(), str(d / "runs" / p.key()),
-                                  str(d / "packings"), packs[packing_path(d / "packings", p).name],
-                                  key=f"shear-{p.key()}", pure=False)
+                                  str(d / "packings"), packs[pk], key=f"shear-{p.key()}", pure=False)
                 futs[f] = (p, 0)
             bar = None
             if progress:

@@ -97,15 +97,20 @@ def preparation_spread(rows: list[dict]) -> dict:
             "from_phi": SPREAD_PHI}
 
 
+def _with_spread(phi, p, err, spread: float | None) -> np.ndarray:
+    """err with the relative preparation spread added in quadrature at phi >= SPREAD_PHI
+    (None: not measured, nothing added); the one rule of the surface and the QS fits."""
+    s = float(spread or 0.0)
+    return np.sqrt(err**2 + np.where(phi >= SPREAD_PHI, (s * p) ** 2, 0.0))
+
+
 def qs_errors(plateau: list[dict], spread: float | None) -> np.ndarray:
     """The errors the quasi-static fit weighs the plateau points with: the statistical error
     and, at phi >= ``SPREAD_PHI``, the relative preparation spread in quadrature (the
     surface's rule); ``fit_quasistatic`` then adds the ``QS_REL_FLOOR`` floor."""
-    phi = np.array([q["phi"] for q in plateau], float)
-    p = np.array([q["p_qs"] for q in plateau], float)
-    e = np.array([q["p_qs_err"] for q in plateau], float)
-    s = float(spread or 0.0)
-    return np.sqrt(e**2 + np.where(phi >= SPREAD_PHI, (s * p) ** 2, 0.0))
+    return _with_spread(np.array([q["phi"] for q in plateau], float),
+                        np.array([q["p_qs"] for q in plateau], float),
+                        np.array([q["p_qs_err"] for q in plateau], float), spread)
 
 
 def p_star_error(r: dict) -> float:
@@ -130,8 +135,7 @@ def _arrays(rs, spread):
     nu = np.array([r["poisson"] for r in rs])
     p = np.array([r["p_star"] for r in rs])
     err = np.array([p_star_error(r) for r in rs])
-    err = np.where(np.isfinite(err), err, 0.0)
-    err = np.sqrt(err**2 + np.where(phi >= SPREAD_PHI, (spread * p) ** 2, 0.0))
+    err = _with_spread(phi, p, np.where(np.isfinite(err), err, 0.0), spread)
     return phi, rate, mu, nu, p, err
 
 
@@ -233,8 +237,9 @@ def findings(groups: list[dict], rows: list[dict], spread: dict, phi: float = 0.
                     "ratio": ratio, "ratio_err": err, "modulus_ratio": mod,
                     "ratio_beyond_modulus": ratio / mod, "ratio_beyond_modulus_err": err / mod}
 
-        if nu_effect(phi):
-            m["nu_effect"] = nu_effect(phi)
+        effect = nu_effect(phi)
+        if effect:
+            m["nu_effect"] = effect
         # the same ratio at every phi with a plateau at both Poisson ratios
         m["nu_ratio_by_phi"] = {at: nu_effect(at)["ratio"] for at in sorted(
             set(plateau.get(nu_pair[0], {})) & set(plateau.get(nu_pair[1], {})))}
@@ -277,11 +282,11 @@ def format_findings(f: dict) -> str:
         lines += ["", f"p_QS(nu = {f['nu_pair'][1]:g}) / p_QS(nu = {f['nu_pair'][0]:g}) at mu = "
                       f"{f['friction']:g} per phi ('-': no plateau at one of them)", "",
                   "| phi | " + " | ".join(labels) + " |", "|---|" + "---|" * len(labels)]
+        # keys are floats in memory, strings once the findings went through JSON
+        ratios = {label: {float(k): v for k, v in f["models"][label].get("nu_ratio_by_phi", {}).items()}
+                  for label in labels}
         for at in phis:
-            cells = []
-            for label in labels:
-                r = {float(k): v for k, v in f["models"][label].get("nu_ratio_by_phi", {}).items()}.get(at)
-                cells.append("-" if r is None else f"{r:.3f}")
+            cells = ["-" if ratios[label].get(at) is None else f"{ratios[label][at]:.3f}" for label in labels]
             lines.append(f"| {at:g} | " + " | ".join(cells) + " |")
     lines += ["", "| model | runs done | stopped | kinds | lowest phi stopped | phi where every run ran |",
               "|---|---|---|---|---|---|"]
