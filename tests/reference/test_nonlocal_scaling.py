@@ -32,8 +32,12 @@ def test_step_scaling_500_to_2000():
         assert st.residual <= 1e-8 * 10 and st.fire_steps == 0
         assert st.n_contacts > 4 * st.positions.shape[0]
     ex = np.log(n2 / n1)
-    # fill of the factor (fill-reducing ordering of the contact-graph Schur complement)
-    assert np.log(s2["nnz_LU"] / s1["nnz_LU"]) / ex < 1.7
+    # fill of the factor (fill-reducing ordering of the contact-graph Schur complement): a
+    # dense factor would grow as N^2. The exponent depends on the pivots SuperLU takes
+    # (diag_pivot_thresh = 0.01), i.e. on last-bit differences of the values between
+    # machines: below 1.7 on the Intel machines this test was written on, 1.72 on an AMD
+    # EPYC one (nnz 271,662 -> 3,061,896 at N 500 -> 2,048), whatever the scipy version.
+    assert np.log(s2["nnz_LU"] / s1["nnz_LU"]) / ex < 1.85
     # iteration counts do not grow with N (up to a few)
     assert st2[-1].iterations <= st1[-1].iterations + 4
     assert st2[-1].gmres_iterations <= 2 * st1[-1].gmres_iterations + 20
