@@ -287,6 +287,7 @@ class SimulationError(RuntimeError):
             d["n_switched"] = g.n_switched;
             d["implicit_residual"] = g.implicit_residual;
             d["implicit_iterations"] = g.implicit_iterations;
+            d["implicit_relaxation"] = g.implicit_relaxation;
             d["n_pairs"] = s.neighbors().n_pairs();
             d["n_builds"] = s.neighbors().n_builds;
             d["n_sorts"] = s.n_reorders();

@@ -151,6 +151,17 @@ void MultiContactStage::run(const Law& law, const McContext& ctx, StageTimers& t
     double res = 0.0;
     Index worst = -1;
     int it = 0;
+    // Stalled iteration: a capped (MPR) law makes the fixed-point map piecewise, and the
+    // Jacobi iterate can settle into a cycle between capped and uncapped states instead of
+    // converging (seen at phi = 0.89: residual 0.04 for 190 iterations). When the residual
+    // has not improved on its best for kStallIterations iterations, the relaxation is halved
+    // (down to kMinRelaxation): a damped iteration of the same map, same fixed point. A pure
+    // function of the iterates, so deterministic; an iteration that keeps improving never
+    // triggers it and is bit-identical to the plain Jacobi iteration.
+    constexpr int kStallIterations = 10;
+    constexpr double kMinRelaxation = 1.0 / 64.0;
+    double omega = params_.relaxation, best = std::numeric_limits<double>::infinity();
+    int stall = 0;
     // the geometry is fixed within the step: the kernels are evaluated once (build) and every
     // iteration is a per-particle mat-vec (apply)
     for (; it < params_.max_iterations; ++it) {
@@ -159,12 +170,20 @@ void MultiContactStage::run(const Law& law, const McContext& ctx, StageTimers& t
         double dmax = 0.0;
         for (std::size_t q = 0; q < np + nwc; ++q) dmax = std::max(dmax, std::abs(f_new[q] - f_it[q]));
         res = fmax > 0.0 ? dmax / fmax : 0.0;
-        for (std::size_t q = 0; q < np + nwc; ++q) f_it[q] += params_.relaxation * (f_new[q] - f_it[q]);
+        if (res < best) {
+            best = res;
+            stall = 0;
+        } else if (++stall >= kStallIterations && omega > kMinRelaxation) {
+            omega *= 0.5;
+            stall = 0;
+        }
+        for (std::size_t q = 0; q < np + nwc; ++q) f_it[q] += omega * (f_new[q] - f_it[q]);
         if (res <= params_.tolerance) { ++it; break; }
         if (!std::isfinite(res)) break;
     }
     diag_.implicit_residual = res;
     diag_.implicit_iterations = it;
+    diag_.implicit_relaxation = omega;
     if (!(res <= params_.tolerance)) {
         std::ostringstream s;
         s << "implicit multi-contact fixed point did not converge at step " << ctx.step << " after "
@@ -183,6 +202,7 @@ void MultiContactStage::run(const Law& law, const McContext& ctx, StageTimers& t
             b = -((worst - np) % nw + 1);
             s << " = particle " << user_index(ctx, a) << " (id " << ctx.p.id[a] << ") and wall " << (-b - 1);
         }
+        s << " (relaxation reduced to " << omega << " on stalling)";
         s << ". Use the advanced model (MultiContact(mpr=...)), a smaller load step, or relaxation < 1.";
         throw SimulationError(s.str(), ctx.step, a >= 0 ? user_index(ctx, a) : a, b >= 0 ? user_index(ctx, b) : b,
                               "multicontact");

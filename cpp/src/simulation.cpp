@@ -430,6 +430,7 @@ Diagnostics Simulation::diagnostics() const {
     d.n_switched = m.n_switched;
     d.implicit_residual = m.implicit_residual;
     d.implicit_iterations = m.implicit_iterations;
+    d.implicit_relaxation = m.implicit_relaxation;
     return d;
 }
 

@@ -168,6 +168,35 @@ def test_fcc_advanced_carries_on(action):
         assert np.isfinite(fmax) and fmax <= (4 / 3) * (1 / 1.5) * np.sqrt(0.5) * (ov + 0.2) ** 1.5 + 1e-12
 
 
+def _implicit_capped(tol):
+    pk = jittered_fcc(2, 0.74)
+    mc = mcdem.MultiContact(mode="implicit", tolerance=tol, mpr=0.1, action="cap")
+    sim = mcdem.Simulation(mcdem.Box(pk.lower, pk.upper, pk.periodic),
+                           mcdem.ContactModel(restitution=0.5, multicontact=mc), dt=0.02, force_dt=True)
+    sim.add_particles(pk.positions, pk.radii, MAT,
+                      velocities=np.random.default_rng(0).normal(scale=1e-3, size=(pk.n, 3)))
+    return sim
+
+
+def test_implicit_iteration_that_improves_keeps_its_relaxation():
+    sim = _implicit_capped(1e-10)
+    sim.run(5)
+    d = sim.diagnostics()
+    assert d["implicit_residual"] <= 1e-10 and d["implicit_relaxation"] == 1.0
+
+
+def test_implicit_stalled_iteration_halves_relaxation_then_stops_with_it_in_the_message():
+    """A tolerance below round-off can never be met: the residual stalls at ~1e-16, the
+    relaxation is halved every 10 stalled iterations down to 1/64 (a capped law's cycling
+    iterate is what this is for: see MultiContactStage::run), then the run stops with a
+    diagnosis that says so."""
+    sim = _implicit_capped(1e-17)
+    with pytest.raises(mcdem.SimulationError) as e:
+        sim.run(3)
+    assert e.value.kind == "multicontact"
+    assert "did not converge" in str(e.value) and "relaxation reduced to 0.015625" in str(e.value)
+
+
 @pytest.mark.parametrize("dt", [0.05, 0.5, 5.0])
 def test_large_dt_is_caught(dt):
     """dt sweep on a dense jittered fcc (phi = 0.8): small dt runs, large dt must end in a

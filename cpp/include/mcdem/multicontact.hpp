@@ -168,6 +168,7 @@ struct McDiagnostics {
     std::int64_t n_switched = 0;     // contact sides that fell back to pairwise (MPR switch)
     double implicit_residual = 0.0;  // last fixed-point residual (implicit mode)
     int implicit_iterations = 0;
+    double implicit_relaxation = 1.0;  // relaxation the last step ended with (halved on stalls)
 };
 
 // What the stage reads from the simulation, all in internal order (Simulation's working copy).

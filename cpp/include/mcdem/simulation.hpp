@@ -42,6 +42,7 @@ struct Diagnostics {
     std::int64_t n_switched = 0;     // contact sides that fell back to pairwise (MPR switch)
     double implicit_residual = 0.0;  // last fixed-point residual (implicit MC)
     int implicit_iterations = 0;
+    double implicit_relaxation = 1.0;  // relaxation the last step ended with (implicit MC)
     int threads = 1;                 // OpenMP team of the per-particle gather (1: it ran serially,
                                      //   below parallel::kParallelMin particles or 1 thread)
 };

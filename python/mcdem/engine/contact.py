@@ -198,7 +198,10 @@ class MultiContact:
         tolerance: implicit mode: ``max |dF| / max F`` at convergence [-].
         max_iterations: implicit mode: Jacobi iterations per step before a
             :class:`~mcdem.SimulationError` is raised.
-        relaxation: implicit mode: under-relaxation factor in (0, 1].
+        relaxation: implicit mode: under-relaxation factor in (0, 1] each step starts
+            with; halved (down to 1/64) whenever the residual has not improved for 10
+            iterations (a capped law can make the plain iteration cycle), the value a step
+            ended with in ``diagnostics()["implicit_relaxation"]``.
         runaway_ratio: any correction above this fraction of the radius stops the run with
             a diagnosis (the explicit fixed point has no solution) [-].
         kernel_refresh: explicit mode: recompute each particle's kernel matrix every this
