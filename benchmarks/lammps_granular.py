@@ -35,6 +35,7 @@ import importlib.util
 import json
 import os
 import re
+import shlex
 import statistics
 import subprocess
 import sys
@@ -123,6 +124,8 @@ def main(argv=None) -> int:
     ap.add_argument("--restitution", type=float, required=True)
     ap.add_argument("--friction", type=float, required=True)
     ap.add_argument("--keep-log", default=None, help="copy the LAMMPS log here")
+    ap.add_argument("--wrap", default=None,
+                    help="command prefix for the LAMMPS run, e.g. a valgrind call (instr_profile.py)")
     ap.add_argument("--style", choices=["granular", "gran/hertz/history"], default="granular",
                     help="LAMMPS pair style (default: %(default)s)")
     a = ap.parse_args(argv)
@@ -132,6 +135,8 @@ def main(argv=None) -> int:
     env["LD_LIBRARY_PATH"] = f"{lib}:{env.get('LD_LIBRARY_PATH', '')}"  # libmpi.so.12 of the mpich wheel
     env["OMP_NUM_THREADS"] = "1"
     cmd = [str(lmp)] if a.ranks <= 1 else [str(mpiexec), "-n", str(a.ranks), str(lmp)]
+    if a.wrap:
+        cmd = shlex.split(a.wrap) + cmd
     if a.style == "granular":
         pair = ("pair_style      granular\n"
                 f"pair_coeff      * * hertz/material {a.youngs!r} {a.restitution!r} {a.poisson!r} "

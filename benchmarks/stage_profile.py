@@ -14,12 +14,16 @@ the table reports medians.
     .venv/bin/python benchmarks/stage_profile.py                      # N = 20,000, 1 thread
     .venv/bin/python benchmarks/stage_profile.py --n 2000 --threads 2 --json out.json
     .venv/bin/python benchmarks/stage_profile.py --builds default=.venv/bin/python,native=PY --rounds 3
+    .venv/bin/python benchmarks/stage_profile.py --builds a=PY_A,b=PY_B --rounds 6 --concurrent
+
+(On a machine whose speed drifts between runs, instr_profile.py counts instructions instead.)
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
 import subprocess
 import sys
@@ -135,6 +139,11 @@ def main(argv=None) -> int:
     ap.add_argument("--rounds", type=int, default=1,
                     help="interleaved rounds over cases and builds; the table takes, per case and "
                          "build, the round with the median speed")
+    ap.add_argument("--concurrent", action="store_true",
+                    help="with --threads 1: run the builds' workers of one case at the same time, "
+                         "each pinned to its own core (swapped every round), so that both see the "
+                         "same machine; the table adds the median of the per-round paired ratios "
+                         "(for a machine whose speed drifts between runs)")
     ap.add_argument("--json", default=None)
     ap.add_argument("--worker", default=None, help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
@@ -145,24 +154,54 @@ def main(argv=None) -> int:
     builds = dict(b.split("=", 1) for b in a.builds.split(",")) if a.builds else {"": sys.executable}
     cases = a.cases.split(",")
     runs: dict = {}
+    paired: dict = {}
+    if a.concurrent and (a.threads != 1 or len(builds) > (os.cpu_count() or 1)):
+        ap.error("--concurrent needs --threads 1 and a core per build")
     for k in range(a.rounds):
         for case in cases:
-            for label, python in builds.items():
-                cmd = [python, __file__, "--worker", case, "--n", str(a.n), "--threads", str(a.threads),
-                       "--steps", str(a.steps), "--warmup", str(a.warmup), "--repeats", str(a.repeats),
-                       "--seed", str(a.seed)]
-                out = subprocess.run(cmd, capture_output=True, text=True, check=True).stdout
+            cmds = {label: [python, __file__, "--worker", case, "--n", str(a.n), "--threads", str(a.threads),
+                            "--steps", str(a.steps), "--warmup", str(a.warmup), "--repeats", str(a.repeats),
+                            "--seed", str(a.seed)] for label, python in builds.items()}
+            if a.concurrent:
+                # build b on core (b + k) mod ncores: every build visits every core
+                nc = os.cpu_count() or 1
+                procs = {label: subprocess.Popen(["taskset", "-c", str((b + k) % nc)] + cmd, text=True,
+                                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+                         for b, (label, cmd) in enumerate(cmds.items())}
+                outs = {}
+                for label, pr in procs.items():
+                    out, err = pr.communicate()
+                    if pr.returncode:
+                        raise RuntimeError(f"worker {case} {label} failed:\n{err}")
+                    outs[label] = out
+            else:
+                outs = {label: subprocess.run(cmd, capture_output=True, text=True, check=True).stdout
+                        for label, cmd in cmds.items()}
+            this = {}
+            for label, out in outs.items():
                 r = json.loads(out.strip().splitlines()[-1])
                 r.update(build=label, rounds=a.rounds)
                 runs.setdefault((case, label), []).append(r)
+                this[label] = r["atom_steps_per_s"]
                 print(f"  round {k + 1} {case} {label}: {r['atom_steps_per_s']:.3g} atom-steps/s",
                       file=sys.stderr)
+            ref = next(iter(builds))
+            for label in builds:
+                paired.setdefault((case, label), []).append(this[label] / this[ref])
     results = []
     for case in cases:
         for label in builds:
             rs = sorted(runs[(case, label)], key=lambda r: r["atom_steps_per_s"])
             results.append(rs[(len(rs) - 1) // 2])
     print(table(results))
+    if len(builds) > 1:
+        ref = next(iter(builds))
+        print(f"\nper-round paired speed ratios against {ref}"
+              f"{' (run concurrently, one core each)' if a.concurrent else ''}: median (all rounds)")
+        for case in cases:
+            for label in list(builds)[1:]:
+                v = paired[(case, label)]
+                print(f"  {case} {label}: {statistics.median(v):.3f} ({', '.join(f'{x:.3f}' for x in v)})")
     if a.json:
         Path(a.json).write_text(json.dumps(results, indent=1))
     return 0
