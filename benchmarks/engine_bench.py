@@ -43,7 +43,7 @@ CACHE = HERE / ".cache"
 # The scene (SI units): soft 1 mm spheres, 10% diameter dispersion.
 DIAMETER = 1e-3          # mean diameter [m]
 STD_DIAMETER = 0.1e-3    # diameter standard deviation [m]
-PHI = 0.65               # solid fraction [-]
+PHI = float(os.environ.get("MCDEM_BENCH_PHI", 0.65))  # solid fraction [-] (env: another phi)
 YOUNGS = 1e6             # E [Pa]
 POISSON = 0.3            # nu [-]
 DENSITY = 1000.0         # rho [kg/m^3]

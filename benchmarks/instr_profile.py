@@ -19,6 +19,9 @@ outside ``run`` are not counted). The stage functions need symbols: build each m
     .venv/bin/python benchmarks/instr_profile.py --cases pairwise,mc_explicit --n 2000 --steps 20
     .venv/bin/python benchmarks/instr_profile.py --cases pairwise --lammps   # + both LAMMPS styles
 
+``MCDEM_BENCH_PHI=0.75`` (read by engine_bench.py, so by every worker) runs the scene at
+another solid fraction (its own cached packing).
+
 The LAMMPS rows count inside ``Verlet::run`` (the set-up of each ``run``, its first neighbour
 build and force evaluation, is outside, as mcdem's ``Simulation`` set-up is).
 """
@@ -158,7 +161,7 @@ def main(argv=None) -> int:
         if c.startswith("LAMMPS"):
             cells = [c, "-"] + [f"{r.get(s, 0.0):.0f}" for s in stages] + (["-"] if len(builds) > 1 else [])
             print("| " + " | ".join(cells) + " |")
-    print(f"\ninstructions per particle and step (callgrind, inclusive), N = {a.n}, 1 thread, "
+    print(f"\ninstructions per particle and step (callgrind, inclusive), N = {a.n}, phi = {eb.PHI}, 1 thread, "
           f"{a.warmup} + {a.steps} steps")
     return 0
 
