@@ -202,7 +202,7 @@ void MultiContactStage::run(const Law& law, const McContext& ctx, StageTimers& t
             b = -((worst - np) % nw + 1);
             s << " = particle " << user_index(ctx, a) << " (id " << ctx.p.id[a] << ") and wall " << (-b - 1);
         }
-        s << " (relaxation reduced to " << omega << " on stalling)";
+        if (omega < params_.relaxation) s << " (relaxation reduced to " << omega << " on stalling)";
         s << ". Use the advanced model (MultiContact(mpr=...)), a smaller load step, or relaxation < 1.";
         throw SimulationError(s.str(), ctx.step, a >= 0 ? user_index(ctx, a) : a, b >= 0 ? user_index(ctx, b) : b,
                               "multicontact");
