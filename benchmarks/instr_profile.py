@@ -63,17 +63,14 @@ LMP_STAGES = {
 LMP_RUN = r"^LAMMPS_NS::Verlet::run\(int\)$"
 
 
-def callgrind(cmd: list, toggle: str, env: dict | None = None) -> str:
-    """callgrind_annotate's inclusive table of ``cmd`` with collection inside ``toggle``."""
+def callgrind(command, toggle: str) -> str:
+    """callgrind_annotate's inclusive table of the run ``command(vg)`` (``vg``: the valgrind
+    prefix, for the command to place) with collection inside ``toggle``."""
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "cg.out"
         vg = ["valgrind", "--tool=callgrind", f"--callgrind-out-file={out}", "--collect-atstart=no",
               f"--toggle-collect={toggle}"]
-        if cmd[0] == "WRAP":   # the command takes the valgrind prefix as an argument
-            cmd = [c if c != "{vg}" else shlex.join(vg) for c in cmd[1:]]
-        else:
-            cmd = vg + cmd
-        subprocess.run(cmd, check=True, capture_output=True, text=True, env=env)
+        subprocess.run(command(vg), check=True, capture_output=True, text=True)
         return subprocess.run(["callgrind_annotate", "--inclusive=yes", "--threshold=100", str(out)],
                               check=True, capture_output=True, text=True).stdout
 
@@ -103,8 +100,9 @@ def per_stage(ann: str, stages: dict, run: str, atom_steps: int) -> dict:
 
 
 def count(python: str, case: str, n: int, steps: int, warmup: int) -> dict:
-    ann = callgrind([python, str(HERE / "stage_profile.py"), "--worker", case, "--n", str(n),
-                     "--threads", "1", "--steps", str(steps), "--warmup", str(warmup), "--repeats", "1"],
+    ann = callgrind(lambda vg: vg + [python, str(HERE / "stage_profile.py"), "--worker", case,
+                                     "--n", str(n), "--threads", "1", "--steps", str(steps),
+                                     "--warmup", str(warmup), "--repeats", "1"],
                     "mcdem::Simulation::run(long)")
     return per_stage(ann, STAGES, RUN, n * (steps + warmup))
 
@@ -114,12 +112,13 @@ def count_lammps(lmp_python: str, style: str, n: int, steps: int, warmup: int) -
     with tempfile.TemporaryDirectory() as tmp:
         data = Path(tmp) / "packing.data"
         p = eb.write_lammps_input_data(data, n, 0, 0.0)
-        cmd = ["WRAP", lmp_python, str(HERE / "lammps_granular.py"), "--data", str(data),
+        cmd = [lmp_python, str(HERE / "lammps_granular.py"), "--data", str(data),
                "--dt", repr(p["dt"]), "--skin", repr(p["skin"]), "--steps", str(steps),
                "--warmup", str(warmup), "--repeats", "1", "--youngs", repr(eb.YOUNGS),
                "--poisson", repr(eb.POISSON), "--restitution", repr(eb.RESTITUTION),
-               "--friction", repr(eb.FRICTION), "--style", style, "--wrap", "{vg}"]
-        ann = callgrind(cmd, "LAMMPS_NS::Verlet::run(int)")
+               "--friction", repr(eb.FRICTION), "--style", style]
+        # valgrind wraps the lmp executable, not the python that starts it
+        ann = callgrind(lambda vg: cmd + ["--wrap", shlex.join(vg)], "LAMMPS_NS::Verlet::run(int)")
     return per_stage(ann, LMP_STAGES, LMP_RUN, n * (steps + warmup))
 
 

@@ -153,6 +153,7 @@ def main(argv=None) -> int:
     eb.get_packing(a.n, a.seed)   # build/cache the packing once, outside the timed workers
     builds = dict(b.split("=", 1) for b in a.builds.split(",")) if a.builds else {"": sys.executable}
     cases = a.cases.split(",")
+    ref = next(iter(builds))   # the reference build of the paired ratios
     runs: dict = {}
     paired: dict = {}
     if a.concurrent and (a.threads != 1 or len(builds) > (os.cpu_count() or 1)):
@@ -185,7 +186,6 @@ def main(argv=None) -> int:
                 this[label] = r["atom_steps_per_s"]
                 print(f"  round {k + 1} {case} {label}: {r['atom_steps_per_s']:.3g} atom-steps/s",
                       file=sys.stderr)
-            ref = next(iter(builds))
             for label in builds:
                 paired.setdefault((case, label), []).append(this[label] / this[ref])
     results = []
@@ -195,7 +195,6 @@ def main(argv=None) -> int:
             results.append(rs[(len(rs) - 1) // 2])
     print(table(results))
     if len(builds) > 1:
-        ref = next(iter(builds))
         print(f"\nper-round paired speed ratios against {ref}"
               f"{' (run concurrently, one core each)' if a.concurrent else ''}: median (all rounds)")
         for case in cases:
