@@ -38,24 +38,26 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 from lammps_granular import find_lammps_python  # noqa: E402
+
 CACHE = HERE / ".cache"
 
 # The scene (SI units): soft 1 mm spheres, 10% diameter dispersion.
-DIAMETER = 1e-3          # mean diameter [m]
-STD_DIAMETER = 0.1e-3    # diameter standard deviation [m]
+DIAMETER = 1e-3  # mean diameter [m]
+STD_DIAMETER = 0.1e-3  # diameter standard deviation [m]
 PHI = float(os.environ.get("MCDEM_BENCH_PHI", 0.65))  # solid fraction [-] (env: another phi)
-YOUNGS = 1e6             # E [Pa]
-POISSON = 0.3            # nu [-]
-DENSITY = 1000.0         # rho [kg/m^3]
-FRICTION = 0.3           # mu [-]
-RESTITUTION = 0.5        # e [-]
+YOUNGS = 1e6  # E [Pa]
+POISSON = 0.3  # nu [-]
+DENSITY = 1000.0  # rho [kg/m^3]
+FRICTION = 0.3  # mu [-]
+RESTITUTION = 0.5  # e [-]
 STEPS_PER_PERIOD = 50.0  # dt = hertz_dt(..., steps_per_period=50)
-TILE_ABOVE = 5_000       # larger N: tile a packing of N/k^3 <= TILE_ABOVE particles k x k x k
-V_REL = 1e-4             # random velocity scale: V_REL * mean diameter per time step
+TILE_ABOVE = 5_000  # larger N: tile a packing of N/k^3 <= TILE_ABOVE particles k x k x k
+V_REL = 1e-4  # random velocity scale: V_REL * mean diameter per time step
 SHEAR_STRAIN_PER_STEP = 1e-4  # --shear default: shear_rate * dt
 
 
 # ---- scene --------------------------------------------------------------------------------
+
 
 def _packing_path(n: int, seed: int) -> Path:
     return CACHE / f"periodic_n{n}_phi{PHI}_d{DIAMETER:g}_sd{STD_DIAMETER:g}_s{seed}.npz"
@@ -68,8 +70,10 @@ def tiling(n: int) -> int:
     for k in range(2, 50):
         if n % k**3 == 0 and n // k**3 <= TILE_ABOVE:
             return k
-    raise SystemExit(f"--sizes: N = {n} > {TILE_ABOVE} is built by tiling N/k^3 <= {TILE_ABOVE} "
-                     "particles k x k x k, so it must be divisible by such a cube")
+    raise SystemExit(
+        f"--sizes: N = {n} > {TILE_ABOVE} is built by tiling N/k^3 <= {TILE_ABOVE} "
+        "particles k x k x k, so it must be divisible by such a cube"
+    )
 
 
 def get_packing(n: int, seed: int = 0, log=print):
@@ -86,7 +90,9 @@ def get_packing(n: int, seed: int = 0, log=print):
     if k > 1:
         x0, r0, lo0, hi0 = get_packing(n // k**3, seed, log)
         L0 = hi0 - lo0
-        shifts = np.array([[a, b, c] for a in range(k) for b in range(k) for c in range(k)], float) * L0
+        shifts = (
+            np.array([[a, b, c] for a in range(k) for b in range(k) for c in range(k)], float) * L0
+        )
         x = np.concatenate([x0 + s for s in shifts])
         r = np.tile(r0, k**3)
         # A generated packing has a random index order (random insertion); plain tiling
@@ -152,6 +158,7 @@ def morton_order(x, lo, hi, cell: float) -> np.ndarray:
 
 # ---- measurement (worker process) ---------------------------------------------------------
 
+
 def _proc_status_kb(key: str) -> int:
     with open("/proc/self/status") as f:
         for line in f:
@@ -160,8 +167,16 @@ def _proc_status_kb(key: str) -> int:
     return -1
 
 
-def worker(n: int, threads: list[int], repeats: int, steps: int, warmup: int, shear: float,
-           seed: int, order: str = "random") -> dict:
+def worker(
+    n: int,
+    threads: list[int],
+    repeats: int,
+    steps: int,
+    warmup: int,
+    shear: float,
+    seed: int,
+    order: str = "random",
+) -> dict:
     import mcdem
     from mcdem import Box, ContactModel, Hertz, Simulation
     from mcdem.engine.parallel import num_threads
@@ -176,8 +191,12 @@ def worker(n: int, threads: list[int], repeats: int, steps: int, warmup: int, sh
     model = ContactModel(normal=Hertz(), restitution=RESTITUTION, friction=FRICTION)
     rss0 = _proc_status_kb("VmRSS")
     hwm0 = _proc_status_kb("VmHWM")
-    sim = Simulation(Box(lower=tuple(lo), upper=tuple(hi), periodic=(True, True, True),
-                         shear_rate=g), model, dt, skin=default_skin(r))
+    sim = Simulation(
+        Box(lower=tuple(lo), upper=tuple(hi), periodic=(True, True, True), shear_rate=g),
+        model,
+        dt,
+        skin=default_skin(r),
+    )
     sim.add_particles(x, r, material(), velocities=v)
     del v
     with num_threads(max(threads)):
@@ -200,20 +219,32 @@ def worker(n: int, threads: list[int], repeats: int, steps: int, warmup: int, sh
     o = sim.observables()
     n_pairs = int(np.asarray(sim._core.restart_state()["nl_j"]).size)
     return {
-        "engine": "mcdem", "n": n, "order": order, "shear_rate": g, "shear_strain_per_step": shear, "dt": dt,
-        "skin": sim.skin, "steps": steps, "warmup": warmup, "repeats": repeats,
+        "engine": "mcdem",
+        "n": n,
+        "order": order,
+        "shear_rate": g,
+        "shear_strain_per_step": shear,
+        "dt": dt,
+        "skin": sim.skin,
+        "steps": steps,
+        "warmup": warmup,
+        "repeats": repeats,
         "rates": {str(t): rates[t] for t in threads},
         "median": {str(t): statistics.median(rates[t]) for t in threads},
         "builds_per_1000": {str(t): 1000.0 * builds[t] / done[t] for t in threads},
         "rss_bytes_per_particle": 1024.0 * (rss1 - rss0) / n,
         "peak_bytes_per_particle": 1024.0 * (max(hwm1, rss1) - max(rss0, 0)) / n,
-        "hwm_before_kb": hwm0, "rss_before_kb": rss0,
-        "coordination": o["coordination"], "neighbour_pairs_per_particle": n_pairs / n,
-        "max_overlap_ratio": o["max_overlap_ratio"], "mcdem_version": getattr(mcdem, "__version__", "?"),
+        "hwm_before_kb": hwm0,
+        "rss_before_kb": rss0,
+        "coordination": o["coordination"],
+        "neighbour_pairs_per_particle": n_pairs / n,
+        "max_overlap_ratio": o["max_overlap_ratio"],
+        "mcdem_version": getattr(mcdem, "__version__", "?"),
     }
 
 
 # ---- LAMMPS -------------------------------------------------------------------------------
+
 
 def write_lammps_input_data(path: Path, n: int, seed: int, shear: float) -> dict:
     from mcdem.io import write_lammps_data
@@ -235,19 +266,50 @@ def write_lammps_input_data(path: Path, n: int, seed: int, shear: float) -> dict
 LAMMPS_STYLES = ("gran/hertz/history", "granular")
 
 
-def run_lammps(lmp_python: str, n: int, ranks: list[int], repeats: int, steps: int, warmup: int,
-               seed: int, timeout: float, style: str = "granular") -> dict:
+def run_lammps(
+    lmp_python: str,
+    n: int,
+    ranks: list[int],
+    repeats: int,
+    steps: int,
+    warmup: int,
+    seed: int,
+    timeout: float,
+    style: str = "granular",
+) -> dict:
     with tempfile.TemporaryDirectory(prefix="mcdem_lmp_") as tmp:
         data = Path(tmp) / "packing.data"
         p = write_lammps_input_data(data, n, seed, 0.0)
         out = {}
         for np_ in ranks:
-            cmd = [lmp_python, str(HERE / "lammps_granular.py"), "--data", str(data),
-                   "--dt", repr(p["dt"]), "--skin", repr(p["skin"]), "--steps", str(steps),
-                   "--warmup", str(warmup), "--repeats", str(repeats), "--ranks", str(np_),
-                   "--youngs", repr(YOUNGS), "--poisson", repr(POISSON),
-                   "--restitution", repr(RESTITUTION), "--friction", repr(FRICTION),
-                   "--style", style]
+            cmd = [
+                lmp_python,
+                str(HERE / "lammps_granular.py"),
+                "--data",
+                str(data),
+                "--dt",
+                repr(p["dt"]),
+                "--skin",
+                repr(p["skin"]),
+                "--steps",
+                str(steps),
+                "--warmup",
+                str(warmup),
+                "--repeats",
+                str(repeats),
+                "--ranks",
+                str(np_),
+                "--youngs",
+                repr(YOUNGS),
+                "--poisson",
+                repr(POISSON),
+                "--restitution",
+                repr(RESTITUTION),
+                "--friction",
+                repr(FRICTION),
+                "--style",
+                style,
+            ]
             res = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
             if res.returncode != 0:
                 out[str(np_)] = {"error": (res.stderr or res.stdout)[-2000:]}
@@ -258,29 +320,58 @@ def run_lammps(lmp_python: str, n: int, ranks: list[int], repeats: int, steps: i
 
 # ---- driver -------------------------------------------------------------------------------
 
+
 def default_steps(n: int, work: float) -> int:
     return max(50, int(round(work / n)))
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--sizes", default="2000,20000,200000", help="comma-separated N (default: %(default)s)")
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    ap.add_argument(
+        "--sizes", default="2000,20000,200000", help="comma-separated N (default: %(default)s)"
+    )
     ap.add_argument("--threads", default="1,2", help="thread counts (default: %(default)s)")
-    ap.add_argument("--repeats", type=int, default=3, help="timed repeats per thread count (>= 3 for a median)")
-    ap.add_argument("--work", type=float, default=1e7,
-                    help="atom-steps per timed repeat: steps = max(50, work / N) (default: %(default)g)")
-    ap.add_argument("--steps", type=int, default=None, help="timed steps per repeat (overrides --work)")
-    ap.add_argument("--warmup", type=int, default=None, help="warm-up steps (default: max(50, steps / 4))")
-    ap.add_argument("--shear", nargs="?", const=SHEAR_STRAIN_PER_STEP, type=float, default=None,
-                    metavar="G_DT", help="also run the Lees–Edwards sheared variant with shear_rate * dt = "
-                                         f"G_DT (default {SHEAR_STRAIN_PER_STEP:g})")
+    ap.add_argument(
+        "--repeats", type=int, default=3, help="timed repeats per thread count (>= 3 for a median)"
+    )
+    ap.add_argument(
+        "--work",
+        type=float,
+        default=1e7,
+        help="atom-steps per timed repeat: steps = max(50, work / N) (default: %(default)g)",
+    )
+    ap.add_argument(
+        "--steps", type=int, default=None, help="timed steps per repeat (overrides --work)"
+    )
+    ap.add_argument(
+        "--warmup", type=int, default=None, help="warm-up steps (default: max(50, steps / 4))"
+    )
+    ap.add_argument(
+        "--shear",
+        nargs="?",
+        const=SHEAR_STRAIN_PER_STEP,
+        type=float,
+        default=None,
+        metavar="G_DT",
+        help="also run the Lees–Edwards sheared variant with shear_rate * dt = "
+        f"G_DT (default {SHEAR_STRAIN_PER_STEP:g})",
+    )
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--order", choices=["random", "morton", "both"], default="random",
-                    help="particle index order handed to mcdem: random (as generated; default), "
-                         "morton (pre-sorted along a Z curve, as LAMMPS sorts its atoms), both")
+    ap.add_argument(
+        "--order",
+        choices=["random", "morton", "both"],
+        default="random",
+        help="particle index order handed to mcdem: random (as generated; default), "
+        "morton (pre-sorted along a Z curve, as LAMMPS sorts its atoms), both",
+    )
     ap.add_argument("--no-lammps", action="store_true", help="skip the LAMMPS comparison")
-    ap.add_argument("--lammps-python", default=None,
-                    help="python of a venv with the PyPI `lammps` package (default: this python if it imports lammps, else $MCDEM_LAMMPS_PYTHON)")
+    ap.add_argument(
+        "--lammps-python",
+        default=None,
+        help="python of a venv with the PyPI `lammps` package (default: this python if it imports lammps, else $MCDEM_LAMMPS_PYTHON)",
+    )
     ap.add_argument("--json", default=None, help="write all results to this JSON file")
     ap.add_argument("--worker", type=int, default=None, help=argparse.SUPPRESS)
     ap.add_argument("--worker-shear", type=float, default=0.0, help=argparse.SUPPRESS)
@@ -300,10 +391,14 @@ def main(argv=None) -> int:
     lmp_py = None if a.no_lammps else find_lammps_python(a.lammps_python, include_current=True)
     with open("/proc/loadavg") as f:
         load = f.read().split()[:3]
-    print(f"mcdem engine benchmark: Hertz + Mindlin friction (mu = {FRICTION}, e = {RESTITUTION}, "
-          f"nu = {POISSON}), periodic, phi = {PHI}")
-    print(f"cpus: {os.cpu_count()}   load average (1/5/15 min): {' '.join(load)}   "
-          f"LAMMPS: {lmp_py or 'not available'}")
+    print(
+        f"mcdem engine benchmark: Hertz + Mindlin friction (mu = {FRICTION}, e = {RESTITUTION}, "
+        f"nu = {POISSON}), periodic, phi = {PHI}"
+    )
+    print(
+        f"cpus: {os.cpu_count()}   load average (1/5/15 min): {' '.join(load)}   "
+        f"LAMMPS: {lmp_py or 'not available'}"
+    )
     # Generate packings in this process first (worker logs would be hidden otherwise).
     for n in sizes:
         get_packing(n, a.seed)
@@ -314,9 +409,26 @@ def main(argv=None) -> int:
         steps = a.steps or default_steps(n, a.work)
         warm = a.warmup if a.warmup is not None else max(50, steps // 4)
         for sh, order in variants:
-            cmd = [sys.executable, __file__, "--worker", str(n), "--worker-shear", repr(sh), "--order", order,
-                   "--threads", a.threads, "--repeats", str(a.repeats), "--steps", str(steps),
-                   "--warmup", str(warm), "--seed", str(a.seed)]
+            cmd = [
+                sys.executable,
+                __file__,
+                "--worker",
+                str(n),
+                "--worker-shear",
+                repr(sh),
+                "--order",
+                order,
+                "--threads",
+                a.threads,
+                "--repeats",
+                str(a.repeats),
+                "--steps",
+                str(steps),
+                "--warmup",
+                str(warm),
+                "--seed",
+                str(a.seed),
+            ]
             res = subprocess.run(cmd, capture_output=True, text=True)
             if res.returncode != 0:
                 print(res.stderr, file=sys.stderr)
@@ -324,17 +436,29 @@ def main(argv=None) -> int:
             r = json.loads(res.stdout.strip().splitlines()[-1])
             results.append(r)
             _print_mcdem(r, threads)
-        for style in (LAMMPS_STYLES if lmp_py else ()):
-            lr = run_lammps(lmp_py, n, threads, a.repeats, steps, warm, a.seed, timeout=3600,
-                            style=style)
+        for style in LAMMPS_STYLES if lmp_py else ():
+            lr = run_lammps(
+                lmp_py, n, threads, a.repeats, steps, warm, a.seed, timeout=3600, style=style
+            )
             r = {"engine": "lammps", "style": style, "n": n, "by_ranks": lr}
             results.append(r)
-            _print_lammps(r, [x for x in results if x["engine"] == "mcdem" and x["n"] == n
-                              and x["shear_rate"] == 0.0 and x["order"] == orders[0]][0], threads)
+            _print_lammps(
+                r,
+                [
+                    x
+                    for x in results
+                    if x["engine"] == "mcdem"
+                    and x["n"] == n
+                    and x["shear_rate"] == 0.0
+                    and x["order"] == orders[0]
+                ][0],
+                threads,
+            )
     _print_table(results, threads)
     if a.json:
-        Path(a.json).write_text(json.dumps({"load_average": load, "cpus": os.cpu_count(),
-                                            "results": results}, indent=1))
+        Path(a.json).write_text(
+            json.dumps({"load_average": load, "cpus": os.cpu_count(), "results": results}, indent=1)
+        )
     return 0
 
 
@@ -346,17 +470,23 @@ def _print_mcdem(r: dict, threads) -> None:
     kind = f"sheared (g dt = {r['shear_strain_per_step']:g})" if r["shear_rate"] else "static"
     kind += f", {r['order']} order"
     t1 = str(threads[0])
-    line = [f"mcdem N = {r['n']:>7d} {kind}: steps {r['steps']} x {r['repeats']}, "
-            f"dt = {r['dt']:.3g} s, skin = {r['skin']:.3g} m, Z = {r['coordination']:.2f}, "
-            f"pairs/particle = {r['neighbour_pairs_per_particle']:.2f}"]
+    line = [
+        f"mcdem N = {r['n']:>7d} {kind}: steps {r['steps']} x {r['repeats']}, "
+        f"dt = {r['dt']:.3g} s, skin = {r['skin']:.3g} m, Z = {r['coordination']:.2f}, "
+        f"pairs/particle = {r['neighbour_pairs_per_particle']:.2f}"
+    ]
     for t in threads:
         s = str(t)
         sp = r["median"][s] / r["median"][t1]
-        line.append(f"    {t} thread(s): {_fmt(r['median'][s])} atom-steps/s (median; all "
-                    f"{', '.join(_fmt(x) for x in r['rates'][s])}), speed-up {sp:.2f}, "
-                    f"rebuilds/1000 steps {r['builds_per_1000'][s]:.1f}")
-    line.append(f"    memory: peak {r['peak_bytes_per_particle']:.0f} B/particle, "
-                f"resident after run {r['rss_bytes_per_particle']:.0f} B/particle")
+        line.append(
+            f"    {t} thread(s): {_fmt(r['median'][s])} atom-steps/s (median; all "
+            f"{', '.join(_fmt(x) for x in r['rates'][s])}), speed-up {sp:.2f}, "
+            f"rebuilds/1000 steps {r['builds_per_1000'][s]:.1f}"
+        )
+    line.append(
+        f"    memory: peak {r['peak_bytes_per_particle']:.0f} B/particle, "
+        f"resident after run {r['rss_bytes_per_particle']:.0f} B/particle"
+    )
     print("\n".join(line), flush=True)
 
 
@@ -364,34 +494,67 @@ def _print_lammps(r: dict, m: dict, threads) -> None:
     for t in threads:
         x = r["by_ranks"].get(str(t), {})
         if "error" in x:
-            print(f"    LAMMPS {t} rank(s): failed: {x['error'].strip().splitlines()[-1] if x['error'].strip() else '?'}")
+            print(
+                f"    LAMMPS {t} rank(s): failed: {x['error'].strip().splitlines()[-1] if x['error'].strip() else '?'}"
+            )
             continue
         ratio = m["median"][str(t)] / x["median"]
-        print(f"    LAMMPS {r.get('style', 'granular')}, {t} MPI rank(s): {_fmt(x['median'])} atom-steps/s (all "
-              f"{', '.join(_fmt(v) for v in x['rates'])}), rebuilds/1000 steps "
-              f"{x['builds_per_1000']:.1f}  ->  mcdem/LAMMPS = {ratio:.2f}", flush=True)
+        print(
+            f"    LAMMPS {r.get('style', 'granular')}, {t} MPI rank(s): {_fmt(x['median'])} atom-steps/s (all "
+            f"{', '.join(_fmt(v) for v in x['rates'])}), rebuilds/1000 steps "
+            f"{x['builds_per_1000']:.1f}  ->  mcdem/LAMMPS = {ratio:.2f}",
+            flush=True,
+        )
 
 
 def _print_table(results, threads) -> None:
     print("\nSummary (atom-steps/s, median):")
-    hdr = "| N | variant | " + " | ".join(f"{t} thr" for t in threads) + " | speed-up | rebuilds/1000 | peak B/particle |"
+    hdr = (
+        "| N | variant | "
+        + " | ".join(f"{t} thr" for t in threads)
+        + " | speed-up | rebuilds/1000 | peak B/particle |"
+    )
     styles = [st for st in LAMMPS_STYLES if any(r.get("style") == st for r in results)]
     for st in styles:
-        hdr += " " + " | ".join(f"{st} {t}" for t in threads) + " | " + " | ".join(f"ratio {t}" for t in threads) + " |"
+        hdr += (
+            " "
+            + " | ".join(f"{st} {t}" for t in threads)
+            + " | "
+            + " | ".join(f"ratio {t}" for t in threads)
+            + " |"
+        )
     print(hdr)
     print("|" + "---|" * (hdr.count("|") - 1))
     for r in results:
         if r["engine"] != "mcdem":
             continue
         s = [str(t) for t in threads]
-        row = f"| {r['n']} | {'shear' if r['shear_rate'] else 'static'}, {r['order']} | " + " | ".join(_fmt(r["median"][t]) for t in s)
+        row = (
+            f"| {r['n']} | {'shear' if r['shear_rate'] else 'static'}, {r['order']} | "
+            + " | ".join(_fmt(r["median"][t]) for t in s)
+        )
         row += f" | {r['median'][s[-1]] / r['median'][s[0]]:.2f} | {r['builds_per_1000'][s[0]]:.1f} | {r['peak_bytes_per_particle']:.0f} |"
         for st in styles:
-            lm = [x for x in results if x["engine"] == "lammps" and x["n"] == r["n"] and x.get("style") == st]
+            lm = [
+                x
+                for x in results
+                if x["engine"] == "lammps" and x["n"] == r["n"] and x.get("style") == st
+            ]
             if lm and not r["shear_rate"] and r["order"] == results[0].get("order"):
                 b = lm[0]["by_ranks"]
-                row += " " + " | ".join(_fmt(b[t]["median"]) if "median" in b.get(t, {}) else "-" for t in s)
-                row += " | " + " | ".join(f"{r['median'][t] / b[t]['median']:.2f}" if "median" in b.get(t, {}) else "-" for t in s) + " |"
+                row += " " + " | ".join(
+                    _fmt(b[t]["median"]) if "median" in b.get(t, {}) else "-" for t in s
+                )
+                row += (
+                    " | "
+                    + " | ".join(
+                        f"{r['median'][t] / b[t]['median']:.2f}"
+                        if "median" in b.get(t, {})
+                        else "-"
+                        for t in s
+                    )
+                    + " |"
+                )
         print(row)
 
 

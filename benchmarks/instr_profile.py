@@ -68,11 +68,20 @@ def callgrind(command, toggle: str) -> str:
     prefix, for the command to place) with collection inside ``toggle``."""
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "cg.out"
-        vg = ["valgrind", "--tool=callgrind", f"--callgrind-out-file={out}", "--collect-atstart=no",
-              f"--toggle-collect={toggle}"]
+        vg = [
+            "valgrind",
+            "--tool=callgrind",
+            f"--callgrind-out-file={out}",
+            "--collect-atstart=no",
+            f"--toggle-collect={toggle}",
+        ]
         subprocess.run(command(vg), check=True, capture_output=True, text=True)
-        return subprocess.run(["callgrind_annotate", "--inclusive=yes", "--threshold=100", str(out)],
-                              check=True, capture_output=True, text=True).stdout
+        return subprocess.run(
+            ["callgrind_annotate", "--inclusive=yes", "--threshold=100", str(out)],
+            check=True,
+            capture_output=True,
+            text=True,
+        ).stdout
 
 
 def per_stage(ann: str, stages: dict, run: str, atom_steps: int) -> dict:
@@ -100,10 +109,28 @@ def per_stage(ann: str, stages: dict, run: str, atom_steps: int) -> dict:
 
 
 def count(python: str, case: str, n: int, steps: int, warmup: int) -> dict:
-    ann = callgrind(lambda vg: vg + [python, str(HERE / "stage_profile.py"), "--worker", case,
-                                     "--n", str(n), "--threads", "1", "--steps", str(steps),
-                                     "--warmup", str(warmup), "--repeats", "1"],
-                    "mcdem::Simulation::run(long)")
+    ann = callgrind(
+        lambda vg: (
+            vg
+            + [
+                python,
+                str(HERE / "stage_profile.py"),
+                "--worker",
+                case,
+                "--n",
+                str(n),
+                "--threads",
+                "1",
+                "--steps",
+                str(steps),
+                "--warmup",
+                str(warmup),
+                "--repeats",
+                "1",
+            ]
+        ),
+        "mcdem::Simulation::run(long)",
+    )
     return per_stage(ann, STAGES, RUN, n * (steps + warmup))
 
 
@@ -112,31 +139,64 @@ def count_lammps(lmp_python: str, style: str, n: int, steps: int, warmup: int) -
     with tempfile.TemporaryDirectory() as tmp:
         data = Path(tmp) / "packing.data"
         p = eb.write_lammps_input_data(data, n, 0, 0.0)
-        cmd = [lmp_python, str(HERE / "lammps_granular.py"), "--data", str(data),
-               "--dt", repr(p["dt"]), "--skin", repr(p["skin"]), "--steps", str(steps),
-               "--warmup", str(warmup), "--repeats", "1", "--youngs", repr(eb.YOUNGS),
-               "--poisson", repr(eb.POISSON), "--restitution", repr(eb.RESTITUTION),
-               "--friction", repr(eb.FRICTION), "--style", style]
+        cmd = [
+            lmp_python,
+            str(HERE / "lammps_granular.py"),
+            "--data",
+            str(data),
+            "--dt",
+            repr(p["dt"]),
+            "--skin",
+            repr(p["skin"]),
+            "--steps",
+            str(steps),
+            "--warmup",
+            str(warmup),
+            "--repeats",
+            "1",
+            "--youngs",
+            repr(eb.YOUNGS),
+            "--poisson",
+            repr(eb.POISSON),
+            "--restitution",
+            repr(eb.RESTITUTION),
+            "--friction",
+            repr(eb.FRICTION),
+            "--style",
+            style,
+        ]
         # valgrind wraps the lmp executable, not the python that starts it
         ann = callgrind(lambda vg: cmd + ["--wrap", shlex.join(vg)], "LAMMPS_NS::Verlet::run(int)")
     return per_stage(ann, LMP_STAGES, LMP_RUN, n * (steps + warmup))
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--builds", default=None, help="LABEL=PYTHON,... (default: this interpreter); "
-                                                   "the first is the reference")
-    ap.add_argument("--cases", default="pairwise,mc_explicit", help=f"comma-separated, of {', '.join(sp.CASES)}")
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    ap.add_argument(
+        "--builds",
+        default=None,
+        help="LABEL=PYTHON,... (default: this interpreter); the first is the reference",
+    )
+    ap.add_argument(
+        "--cases", default="pairwise,mc_explicit", help=f"comma-separated, of {', '.join(sp.CASES)}"
+    )
     ap.add_argument("--n", type=int, default=2000)
     ap.add_argument("--steps", type=int, default=20)
     ap.add_argument("--warmup", type=int, default=5)
-    ap.add_argument("--lammps", action="store_true",
-                    help="also count LAMMPS gran/hertz/history and pair granular on the same scene "
-                         "(a LAMMPS python from --lammps-python or $MCDEM_LAMMPS_PYTHON)")
+    ap.add_argument(
+        "--lammps",
+        action="store_true",
+        help="also count LAMMPS gran/hertz/history and pair granular on the same scene "
+        "(a LAMMPS python from --lammps-python or $MCDEM_LAMMPS_PYTHON)",
+    )
     ap.add_argument("--lammps-python", default=None)
     a = ap.parse_args(argv)
     eb.get_packing(a.n, 0)
-    builds = dict(b.split("=", 1) for b in a.builds.split(",")) if a.builds else {"": sys.executable}
+    builds = (
+        dict(b.split("=", 1) for b in a.builds.split(",")) if a.builds else {"": sys.executable}
+    )
     cases = a.cases.split(",")
     res = {(c, b): count(py, c, a.n, a.steps, a.warmup) for c in cases for b, py in builds.items()}
     if a.lammps:
@@ -145,9 +205,17 @@ def main(argv=None) -> int:
             ap.error("--lammps: no LAMMPS python found")
         for style in ("gran/hertz/history", "granular"):
             res[(f"LAMMPS {style}", "")] = count_lammps(lp, style, a.n, a.steps, a.warmup)
-    stages = [s for s in dict.fromkeys((*STAGES, *LMP_STAGES, "total")) if any(s in r for r in res.values())]
+    stages = [
+        s
+        for s in dict.fromkeys((*STAGES, *LMP_STAGES, "total"))
+        if any(s in r for r in res.values())
+    ]
     ref = next(iter(builds))
-    head = ["case", "build"] + [f"{s}" for s in stages] + ([f"total / {ref}"] if len(builds) > 1 else [])
+    head = (
+        ["case", "build"]
+        + [f"{s}" for s in stages]
+        + ([f"total / {ref}"] if len(builds) > 1 else [])
+    )
     print("| " + " | ".join(head) + " |\n|" + "---|" * len(head))
     for c in cases:
         for b in builds:
@@ -158,10 +226,16 @@ def main(argv=None) -> int:
             print("| " + " | ".join(cells) + " |")
     for (c, b), r in res.items():
         if c.startswith("LAMMPS"):
-            cells = [c, "-"] + [f"{r.get(s, 0.0):.0f}" for s in stages] + (["-"] if len(builds) > 1 else [])
+            cells = (
+                [c, "-"]
+                + [f"{r.get(s, 0.0):.0f}" for s in stages]
+                + (["-"] if len(builds) > 1 else [])
+            )
             print("| " + " | ".join(cells) + " |")
-    print(f"\ninstructions per particle and step (callgrind, inclusive), N = {a.n}, phi = {eb.PHI}, 1 thread, "
-          f"{a.warmup} + {a.steps} steps")
+    print(
+        f"\ninstructions per particle and step (callgrind, inclusive), N = {a.n}, phi = {eb.PHI}, 1 thread, "
+        f"{a.warmup} + {a.steps} steps"
+    )
     return 0
 
 

@@ -51,11 +51,14 @@ def find_lammps_python(arg: str | None = None, include_current: bool = False) ->
     cand = [arg] if arg else [os.environ.get("MCDEM_LAMMPS_PYTHON")]
     for c in cand:
         if c and Path(c).exists():
-            ok = subprocess.run([c, "-c", "import importlib.util as u; assert u.find_spec('lammps')"],
-                                capture_output=True)
+            ok = subprocess.run(
+                [c, "-c", "import importlib.util as u; assert u.find_spec('lammps')"],
+                capture_output=True,
+            )
             if ok.returncode == 0:
                 return c
     return None
+
 
 INPUT = """\
 units           si
@@ -90,16 +93,22 @@ def lammps_paths() -> tuple[Path, Path, Path]:
     return lmp, venv / "bin" / "mpiexec", venv / "lib"
 
 
-def run_lammps(cmd: list, env: dict, script: str, prefix: str, keep_log=None,
-               err_tail: int = 1000) -> str | None:
+def run_lammps(
+    cmd: list, env: dict, script: str, prefix: str, keep_log=None, err_tail: int = 1000
+) -> str | None:
     """Run LAMMPS (``cmd`` + ``-in/-log/-screen none``) on ``script`` in a temporary folder and
     return its log text; on failure print its last ERROR line (or the stderr tail) and return
     None. ``keep_log``: copy the log there."""
     with tempfile.TemporaryDirectory(prefix=prefix) as tmp:
         inp, log = Path(tmp) / "in.lammps", Path(tmp) / "log.lammps"
         inp.write_text(script)
-        res = subprocess.run(cmd + ["-in", str(inp), "-log", str(log), "-screen", "none"],
-                             capture_output=True, text=True, env=env, cwd=tmp)
+        res = subprocess.run(
+            cmd + ["-in", str(inp), "-log", str(log), "-screen", "none"],
+            capture_output=True,
+            text=True,
+            env=env,
+            cwd=tmp,
+        )
         text = log.read_text() if log.exists() else ""
     if keep_log:
         Path(keep_log).write_text(text)
@@ -111,7 +120,9 @@ def run_lammps(cmd: list, env: dict, script: str, prefix: str, keep_log=None,
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     ap.add_argument("--data", required=True, help="atom_style sphere data file (with Velocities)")
     ap.add_argument("--dt", type=float, required=True)
     ap.add_argument("--skin", type=float, required=True)
@@ -124,30 +135,49 @@ def main(argv=None) -> int:
     ap.add_argument("--restitution", type=float, required=True)
     ap.add_argument("--friction", type=float, required=True)
     ap.add_argument("--keep-log", default=None, help="copy the LAMMPS log here")
-    ap.add_argument("--wrap", default=None,
-                    help="command prefix for the LAMMPS run, e.g. a valgrind call (instr_profile.py)")
-    ap.add_argument("--style", choices=["granular", "gran/hertz/history"], default="granular",
-                    help="LAMMPS pair style (default: %(default)s)")
+    ap.add_argument(
+        "--wrap",
+        default=None,
+        help="command prefix for the LAMMPS run, e.g. a valgrind call (instr_profile.py)",
+    )
+    ap.add_argument(
+        "--style",
+        choices=["granular", "gran/hertz/history"],
+        default="granular",
+        help="LAMMPS pair style (default: %(default)s)",
+    )
     a = ap.parse_args(argv)
 
     lmp, mpiexec, lib = lammps_paths()
     env = dict(os.environ)
-    env["LD_LIBRARY_PATH"] = f"{lib}:{env.get('LD_LIBRARY_PATH', '')}"  # libmpi.so.12 of the mpich wheel
+    env["LD_LIBRARY_PATH"] = (
+        f"{lib}:{env.get('LD_LIBRARY_PATH', '')}"  # libmpi.so.12 of the mpich wheel
+    )
     env["OMP_NUM_THREADS"] = "1"
     cmd = [str(lmp)] if a.ranks <= 1 else [str(mpiexec), "-n", str(a.ranks), str(lmp)]
     if a.wrap:
         cmd = shlex.split(a.wrap) + cmd
     if a.style == "granular":
-        pair = ("pair_style      granular\n"
-                f"pair_coeff      * * hertz/material {a.youngs!r} {a.restitution!r} {a.poisson!r} "
-                f"tangential mindlin NULL 1.0 {a.friction!r} damping tsuji")
+        pair = (
+            "pair_style      granular\n"
+            f"pair_coeff      * * hertz/material {a.youngs!r} {a.restitution!r} {a.poisson!r} "
+            f"tangential mindlin NULL 1.0 {a.friction!r} damping tsuji"
+        )
     else:
         kn = 4.0 / 3.0 * a.youngs / (2.0 * (1.0 - a.poisson**2))
         gn = 0.2 / a.dt
-        pair = (f"pair_style      gran/hertz/history {kn!r} {2.0 / 7.0 * kn!r} {gn!r} {0.5 * gn!r} "
-                f"{a.friction!r} 1\npair_coeff      * *")
-    script = INPUT.format(data=a.data, pair=pair, skin=a.skin, dt=a.dt, warmup=a.warmup,
-                          runs="\n".join(f"run             {a.steps}" for _ in range(a.repeats)))
+        pair = (
+            f"pair_style      gran/hertz/history {kn!r} {2.0 / 7.0 * kn!r} {gn!r} {0.5 * gn!r} "
+            f"{a.friction!r} 1\npair_coeff      * *"
+        )
+    script = INPUT.format(
+        data=a.data,
+        pair=pair,
+        skin=a.skin,
+        dt=a.dt,
+        warmup=a.warmup,
+        runs="\n".join(f"run             {a.steps}" for _ in range(a.repeats)),
+    )
     text = run_lammps(cmd, env, script, "lmp_gran_", a.keep_log)
     if text is None:
         return 1
@@ -159,12 +189,21 @@ def main(argv=None) -> int:
     timed = loops[1:]
     n_atoms = int(timed[0][3])
     rates = [n_atoms * int(s) / float(t) for t, _, s, _ in timed]
-    print(json.dumps({
-        "engine": "lammps", "style": a.style, "ranks": a.ranks, "n": n_atoms, "steps": a.steps,
-        "rates": rates, "median": statistics.median(rates),
-        "builds_per_1000": 1000.0 * sum(builds[1:]) / (a.steps * a.repeats),
-        "warmup_builds": builds[0],
-    }))
+    print(
+        json.dumps(
+            {
+                "engine": "lammps",
+                "style": a.style,
+                "ranks": a.ranks,
+                "n": n_atoms,
+                "steps": a.steps,
+                "rates": rates,
+                "median": statistics.median(rates),
+                "builds_per_1000": 1000.0 * sum(builds[1:]) / (a.steps * a.repeats),
+                "warmup_builds": builds[0],
+            }
+        )
+    )
     return 0
 
 

@@ -104,10 +104,20 @@ def parse_thermo(text: str) -> dict:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    for name in ("length", "shear-rate", "dt", "skin", "youngs", "poisson", "friction",
-                 "tsuji-e", "tangential-damping"):
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    for name in (
+        "length",
+        "shear-rate",
+        "dt",
+        "skin",
+        "youngs",
+        "poisson",
+        "friction",
+        "tsuji-e",
+        "tangential-damping",
+    ):
         ap.add_argument(f"--{name}", type=float, required=True)
     ap.add_argument("--data", required=True, help="atom_style sphere data file, box [0, L)^3")
     ap.add_argument("--steps", type=int, required=True)
@@ -118,9 +128,20 @@ def main(argv=None) -> int:
 
     cmd, env = lmp_command()
     script = INPUT.format(
-        data=Path(a.data).resolve(), E=a.youngs, e=a.tsuji_e, nu=a.poisson,
-        xt=a.tangential_damping, mu=a.friction, skin=a.skin, vtop=a.shear_rate * a.length,
-        L=a.length, G=a.shear_rate, dt=a.dt, every=a.every, steps=a.steps)
+        data=Path(a.data).resolve(),
+        E=a.youngs,
+        e=a.tsuji_e,
+        nu=a.poisson,
+        xt=a.tangential_damping,
+        mu=a.friction,
+        skin=a.skin,
+        vtop=a.shear_rate * a.length,
+        L=a.length,
+        G=a.shear_rate,
+        dt=a.dt,
+        every=a.every,
+        steps=a.steps,
+    )
     text = run_lammps(cmd, env, script, "lmp_shear_", a.keep_log, err_tail=2000)
     if text is None:
         return 1

@@ -32,10 +32,10 @@ from pathlib import Path
 
 import numpy as np
 
-from mcdem.reference.kernels import HalfSpaceKernel
-from mcdem.reference.nonlocal_solver import NonlocalSolver
 from mcdem.reference.geometry import ReferenceBox as Box
 from mcdem.reference.geometry import jittered_fcc_packing
+from mcdem.reference.kernels import HalfSpaceKernel
+from mcdem.reference.nonlocal_solver import NonlocalSolver
 from mcdem.scenes import hydrogel514
 
 E = 23.3e3
@@ -65,13 +65,15 @@ def case_setup(name: str, kernel_opt: str):
         return pos, rad, box, kern, "piston"
     kind, n = name.rsplit("-", 1)
     cells = fcc_cells(int(n))
-    if kind == "lattice-walled":   # on the lattice sites (as test_nonlocal_scaling): no FIRE
-        pos, rad, box = jittered_fcc_packing(cells, 0.01, polydispersity=0.02, jitter=0.0,
-                                             overlap=0.01, seed=1)
+    if kind == "lattice-walled":  # on the lattice sites (as test_nonlocal_scaling): no FIRE
+        pos, rad, box = jittered_fcc_packing(
+            cells, 0.01, polydispersity=0.02, jitter=0.0, overlap=0.01, seed=1
+        )
         return pos, rad, box, kern, "piston"
     periodic = kind == "fcc-periodic"
-    pos, rad, box = jittered_fcc_packing(cells, 0.01, polydispersity=0.03, jitter=0.02,
-                                         overlap=0.01, seed=0, periodic=periodic)
+    pos, rad, box = jittered_fcc_packing(
+        cells, 0.01, polydispersity=0.03, jitter=0.02, overlap=0.01, seed=0, periodic=periodic
+    )
     return pos, rad, box, kern, ("iso" if periodic else "piston")
 
 
@@ -99,14 +101,26 @@ def run_case(name: str, steps: int, kernel_opt: str, dz: float | None, verbose=T
     la0 = loadavg()
 
     def cb(k, st, dt):
-        rows.append(dict(step=k, seconds=dt, newton=st.iterations, gmres=st.gmres_iterations,
-                         fire=st.fire_steps, contacts=st.n_contacts,
-                         wall_contacts=st.n_wall_contacts, residual=st.residual,
-                         factorizations=solver.stats["factorizations"]))
+        rows.append(
+            dict(
+                step=k,
+                seconds=dt,
+                newton=st.iterations,
+                gmres=st.gmres_iterations,
+                fire=st.fire_steps,
+                contacts=st.n_contacts,
+                wall_contacts=st.n_wall_contacts,
+                residual=st.residual,
+                factorizations=solver.stats["factorizations"],
+            )
+        )
         if verbose:
-            print(f"  {name} step {k}: {dt:.2f} s, Newton {st.iterations}, GMRES "
-                  f"{st.gmres_iterations}, FIRE {st.fire_steps}, contacts {st.n_contacts}, "
-                  f"factorisations so far {solver.stats['factorizations']}", flush=True)
+            print(
+                f"  {name} step {k}: {dt:.2f} s, Newton {st.iterations}, GMRES "
+                f"{st.gmres_iterations}, FIRE {st.fire_steps}, contacts {st.n_contacts}, "
+                f"factorisations so far {solver.stats['factorizations']}",
+                flush=True,
+            )
 
     t0 = time.perf_counter()
     states, lost = solver.solve_path(pos, boxes, callback=cb, on_lost="stop")
@@ -114,22 +128,40 @@ def run_case(name: str, steps: int, kernel_opt: str, dz: float | None, verbose=T
     sec = [r["seconds"] for r in rows]
     cont = sec[1:] if len(sec) > 1 else sec
     return dict(
-        case=name, n=int(rad.size), kernel="halfspace(1.0)" if kern is not None else "none",
-        steps=len(rows), lost=None if lost is None else str(lost), total_seconds=total,
+        case=name,
+        n=int(rad.size),
+        kernel="halfspace(1.0)" if kern is not None else "none",
+        steps=len(rows),
+        lost=None if lost is None else str(lost),
+        total_seconds=total,
         median_step_seconds=float(np.median(cont)) if cont else None,
         first_step_seconds=sec[0] if sec else None,
-        newton_per_step=[r["newton"] for r in rows], gmres_per_step=[r["gmres"] for r in rows],
-        fire_per_step=[r["fire"] for r in rows], contacts=rows[-1]["contacts"] if rows else None,
-        factorizations=solver.stats["factorizations"], nnz_S=solver.stats["nnz_S"],
-        nnz_LU=solver.stats["nnz_LU"], loadavg_before=la0, loadavg_after=loadavg(), rows=rows,
+        newton_per_step=[r["newton"] for r in rows],
+        gmres_per_step=[r["gmres"] for r in rows],
+        fire_per_step=[r["fire"] for r in rows],
+        contacts=rows[-1]["contacts"] if rows else None,
+        factorizations=solver.stats["factorizations"],
+        nnz_S=solver.stats["nnz_S"],
+        nnz_LU=solver.stats["nnz_LU"],
+        loadavg_before=la0,
+        loadavg_after=loadavg(),
+        rows=rows,
     )
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--cases", default="hydro514-hertz,hydro514-hs,fcc-walled-10000,fcc-periodic-10000")
-    ap.add_argument("--steps", type=int, default=4, help="load steps per case (first + continuation)")
-    ap.add_argument("--kernel", default="none", choices=["none", "hs"], help="kernel of the fcc cases")
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    ap.add_argument(
+        "--cases", default="hydro514-hertz,hydro514-hs,fcc-walled-10000,fcc-periodic-10000"
+    )
+    ap.add_argument(
+        "--steps", type=int, default=4, help="load steps per case (first + continuation)"
+    )
+    ap.add_argument(
+        "--kernel", default="none", choices=["none", "hs"], help="kernel of the fcc cases"
+    )
     ap.add_argument("--dz", type=float, default=None, help="piston step [m] (hydro514: 0.4 mm)")
     ap.add_argument("--out", default=str(Path(__file__).parent / "out" / "reference_bench.json"))
     a = ap.parse_args(argv)
@@ -137,10 +169,13 @@ def main(argv=None):
     for name in a.cases.split(","):
         print(f"{name}: load {loadavg()}", flush=True)
         r = run_case(name.strip(), a.steps, a.kernel, a.dz)
-        print(f"{name}: N={r['n']} median {r['median_step_seconds']:.2f} s/step (first "
-              f"{r['first_step_seconds']:.2f} s), Newton {r['newton_per_step']}, GMRES "
-              f"{r['gmres_per_step']}, FIRE {r['fire_per_step']}, LU {r['factorizations']}, "
-              f"nnz(LU) {r['nnz_LU']}, lost {r['lost']}", flush=True)
+        print(
+            f"{name}: N={r['n']} median {r['median_step_seconds']:.2f} s/step (first "
+            f"{r['first_step_seconds']:.2f} s), Newton {r['newton_per_step']}, GMRES "
+            f"{r['gmres_per_step']}, FIRE {r['fire_per_step']}, LU {r['factorizations']}, "
+            f"nnz(LU) {r['nnz_LU']}, lost {r['lost']}",
+            flush=True,
+        )
         results.append(r)
     out = Path(a.out)
     out.parent.mkdir(parents=True, exist_ok=True)

@@ -36,13 +36,18 @@ def _clone_plain(sim, shear_rate: float = 0.0):
     """The same particles in a plain periodic box (no shear), with peculiar velocities;
     ``shear_rate`` > 0 keeps the LE code paths on at a negligible rate (machinery only)."""
     box = mcdem.Box(sim.box.lower, sim.box.upper, (True, True, True), shear_rate=shear_rate)
-    s = mcdem.Simulation(box, sim.model, dt=sim.dt, skin=sim.skin, max_overlap_ratio=0.9,
-                         force_dt=True)
+    s = mcdem.Simulation(
+        box, sim.model, dt=sim.dt, skin=sim.skin, max_overlap_ratio=0.9, force_dt=True
+    )
     v = np.array(sim.state.velocities)
     v[:, 0] -= sim.box.shear_rate * (np.asarray(sim.state.positions)[:, 1] - sim.box.lower[1])
-    s.add_particles(np.array(sim.state.positions), np.array(sim.state.radii),
-                    sim._materials[0], velocities=v,
-                    angular_velocities=np.array(sim.state.angular_velocities))
+    s.add_particles(
+        np.array(sim.state.positions),
+        np.array(sim.state.radii),
+        sim._materials[0],
+        velocities=v,
+        angular_velocities=np.array(sim.state.angular_velocities),
+    )
     s.evaluate_forces()
     return s
 
@@ -73,21 +78,31 @@ def bench(n: int, phi: float, steps: int, repeats: int, threads: list[int], cach
                     sim.run(steps)
                     times.setdefault((name, th), []).append(time.perf_counter() - t)
     nsteps = repeats * len(threads) * steps
-    builds = {k: (_builds(s) - builds0[k]) / nsteps * 1000
-              for k, s in variants}
-    out = {"n": n, "phi": phi, "rebuilds_per_1000_steps": builds, "dt": le.dt, "steps_per_repeat": steps, "repeats": repeats,
-           "packing_s": t_pack}
+    builds = {k: (_builds(s) - builds0[k]) / nsteps * 1000 for k, s in variants}
+    out = {
+        "n": n,
+        "phi": phi,
+        "rebuilds_per_1000_steps": builds,
+        "dt": le.dt,
+        "steps_per_repeat": steps,
+        "repeats": repeats,
+        "packing_s": t_pack,
+    }
     for (name, th), ts in times.items():
         med = statistics.median(ts)
         out[f"{name}_{th}t_atom_steps_per_s"] = n * steps / med
     for th in threads:
-        out[f"le_overhead_{th}t"] = statistics.median(times[("le", th)]) / \
-            statistics.median(times[("plain", th)]) - 1.0
-        out[f"le_machinery_overhead_{th}t"] = statistics.median(times[("le_machinery", th)]) / \
-            statistics.median(times[("plain", th)]) - 1.0
+        out[f"le_overhead_{th}t"] = (
+            statistics.median(times[("le", th)]) / statistics.median(times[("plain", th)]) - 1.0
+        )
+        out[f"le_machinery_overhead_{th}t"] = (
+            statistics.median(times[("le_machinery", th)]) / statistics.median(times[("plain", th)])
+            - 1.0
+        )
     if len(threads) > 1:
-        out["speedup_le_2t"] = statistics.median(times[("le", 1)]) / \
-            statistics.median(times[("le", threads[1])])
+        out["speedup_le_2t"] = statistics.median(times[("le", 1)]) / statistics.median(
+            times[("le", threads[1])]
+        )
     rate = out["le_1t_atom_steps_per_s"]
     out["steps_per_unit_strain"] = 1.0 / (p.shear_rate_star * le.dt)
     out["wall_per_unit_strain_s_1t"] = n / rate * out["steps_per_unit_strain"]
@@ -105,8 +120,12 @@ def main(argv=None) -> int:
     ap.add_argument("--cache", default=str(Path.home() / ".cache" / "mcdem"))
     ap.add_argument("--json", default=None, help="also write the results here")
     a = ap.parse_args(argv)
-    res = {"host": platform.node(), "cpu_count": __import__("os").cpu_count(),
-           "date": time.strftime("%Y-%m-%d %H:%M"), "runs": []}
+    res = {
+        "host": platform.node(),
+        "cpu_count": __import__("os").cpu_count(),
+        "date": time.strftime("%Y-%m-%d %H:%M"),
+        "runs": [],
+    }
     for phi in a.phi:
         r = bench(a.n, phi, a.steps, a.repeats, a.threads, Path(a.cache))
         res["runs"].append(r)

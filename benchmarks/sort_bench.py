@@ -58,8 +58,16 @@ def trigger(gate: Path, timeout: float = 85.0) -> int:
     return 0
 
 
-def measure(n: int, threads: list[int], repeats: int, steps: int, warmup: int, seed: int,
-            gate: Path | None, log=print) -> dict:
+def measure(
+    n: int,
+    threads: list[int],
+    repeats: int,
+    steps: int,
+    warmup: int,
+    seed: int,
+    gate: Path | None,
+    log=print,
+) -> dict:
     from mcdem import Box, ContactModel, Hertz, Simulation
     from mcdem.engine.parallel import num_threads
 
@@ -69,8 +77,13 @@ def measure(n: int, threads: list[int], repeats: int, steps: int, warmup: int, s
     model = ContactModel(normal=Hertz(), restitution=eb.RESTITUTION, friction=eb.FRICTION)
     sims = {}
     for sort in (False, True):
-        s = Simulation(Box(lower=tuple(lo), upper=tuple(hi), periodic=(True, True, True)),
-                       model, dt, skin=eb.default_skin(r), spatial_sort=sort)
+        s = Simulation(
+            Box(lower=tuple(lo), upper=tuple(hi), periodic=(True, True, True)),
+            model,
+            dt,
+            skin=eb.default_skin(r),
+            spatial_sort=sort,
+        )
         s.add_particles(x, r, eb.material(), velocities=v)
         with num_threads(max(threads)):
             s.run(warmup)
@@ -110,28 +123,42 @@ def measure(n: int, threads: list[int], repeats: int, steps: int, warmup: int, s
     with open("/proc/loadavg") as f:
         load = f.read().split()[:3]
     return {
-        "n": n, "steps": steps, "warmup": warmup, "repeats": repeats, "seed": seed,
-        "dt": dt, "skin": eb.default_skin(r), "load_average_end": load,
+        "n": n,
+        "steps": steps,
+        "warmup": warmup,
+        "repeats": repeats,
+        "seed": seed,
+        "dt": dt,
+        "skin": eb.default_skin(r),
+        "load_average_end": load,
         "rates": {key(c): rates[c] for c in cases},
         "median": {key(c): med[c] for c in cases},
         "ratio_on_off": {f"{t}t": med[(t, True)] / med[(t, False)] for t in threads},
         "builds_per_1000": {key(c): 1000.0 * builds[c] / (steps * repeats) for c in cases},
         "sorts_per_1000": {key(c): 1000.0 * sorts[c] / (steps * repeats) for c in cases},
-        "coordination": {key((threads[0], s)): sims[s].observables()["coordination"] for s in (False, True)},
+        "coordination": {
+            key((threads[0], s)): sims[s].observables()["coordination"] for s in (False, True)
+        },
         "pressure_sort_off_on": [float(sims[s].observables()["pressure"]) for s in (False, True)],
     }
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     ap.add_argument("--n", type=int, default=20000, help="particles (default: %(default)s)")
     ap.add_argument("--threads", default="1,2", help="thread counts (default: %(default)s)")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--steps", type=int, default=1000, help="timed steps per case and repeat")
     ap.add_argument("--warmup", type=int, default=200)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--gate", type=Path, default=None, help="run each repeat on DIR/go.k (see above)")
-    ap.add_argument("--trigger", type=Path, default=None, help="release the next repeat of a gated worker")
+    ap.add_argument(
+        "--gate", type=Path, default=None, help="run each repeat on DIR/go.k (see above)"
+    )
+    ap.add_argument(
+        "--trigger", type=Path, default=None, help="release the next repeat of a gated worker"
+    )
     ap.add_argument("--json", default=None, help="write the result to this JSON file")
     a = ap.parse_args(argv)
     if a.trigger is not None:
@@ -141,10 +168,12 @@ def main(argv=None) -> int:
     res = measure(a.n, threads, a.repeats, a.steps, a.warmup, a.seed, a.gate, log)
     print(f"N = {res['n']}, {res['steps']} steps x {res['repeats']} repeats (atom-steps/s, median)")
     for t in threads:
-        print(f"  {t} thread(s): sort off {res['median'][f'{t}t_off'] / 1e6:.3f} M, "
-              f"sort on {res['median'][f'{t}t_on'] / 1e6:.3f} M, on/off = {res['ratio_on_off'][f'{t}t']:.2f}; "
-              f"rebuilds/1000 {res['builds_per_1000'][f'{t}t_on']:.1f}, "
-              f"re-sorts/1000 {res['sorts_per_1000'][f'{t}t_on']:.1f}")
+        print(
+            f"  {t} thread(s): sort off {res['median'][f'{t}t_off'] / 1e6:.3f} M, "
+            f"sort on {res['median'][f'{t}t_on'] / 1e6:.3f} M, on/off = {res['ratio_on_off'][f'{t}t']:.2f}; "
+            f"rebuilds/1000 {res['builds_per_1000'][f'{t}t_on']:.1f}, "
+            f"re-sorts/1000 {res['sorts_per_1000'][f'{t}t_on']:.1f}"
+        )
     if a.json:
         Path(a.json).write_text(json.dumps(res, indent=1))
     return 0

@@ -30,8 +30,6 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 import engine_bench as eb  # noqa: E402
@@ -52,7 +50,9 @@ CASES = {
 }
 
 
-def worker(case: str, n: int, threads: int, steps: int, warmup: int, repeats: int, seed: int) -> dict:
+def worker(
+    case: str, n: int, threads: int, steps: int, warmup: int, repeats: int, seed: int
+) -> dict:
     import mcdem
     from mcdem import Box, ContactModel, Hertz, Simulation
     from mcdem.engine.parallel import num_threads
@@ -64,16 +64,24 @@ def worker(case: str, n: int, threads: int, steps: int, warmup: int, repeats: in
     g = eb.SHEAR_STRAIN_PER_STEP / dt if sheared else 0.0
     v = eb.initial_velocities(n, dt, seed, g, x, lo)
     rss0 = eb._proc_status_kb("VmRSS")
-    model = ContactModel(normal=Hertz(), restitution=eb.RESTITUTION, friction=friction,
-                         multicontact=None if mc is None else mcdem.MultiContact(**mc))
-    sim = Simulation(Box(lower=tuple(lo), upper=tuple(hi), periodic=(True, True, True), shear_rate=g),
-                     model, dt, skin=eb.default_skin(r))
+    model = ContactModel(
+        normal=Hertz(),
+        restitution=eb.RESTITUTION,
+        friction=friction,
+        multicontact=None if mc is None else mcdem.MultiContact(**mc),
+    )
+    sim = Simulation(
+        Box(lower=tuple(lo), upper=tuple(hi), periodic=(True, True, True), shear_rate=g),
+        model,
+        dt,
+        skin=eb.default_skin(r),
+    )
     sim.add_particles(x, r, eb.material(), velocities=v)
     with num_threads(threads):
         sim.run(warmup)
         per_rep, totals = [], []
         for _ in range(repeats):
-            sim.stage_timing = True          # resets the timers
+            sim.stage_timing = True  # resets the timers
             t0 = time.perf_counter()
             sim.run(steps)
             totals.append(time.perf_counter() - t0)
@@ -85,46 +93,80 @@ def worker(case: str, n: int, threads: int, steps: int, warmup: int, repeats: in
     n_pairs = d["n_pairs"]
     contacts = o["coordination"] * n / 2.0
     med = {k: statistics.median(r[k] for r in per_rep) for k in per_rep[0]}
-    return {"case": case, "n": n, "threads": threads, "steps": steps, "repeats": repeats,
-            "seconds_per_step": statistics.median(totals) / steps,
-            "atom_steps_per_s": n * steps / statistics.median(totals),
-            "stage_ns_per_particle": {k: 1e9 * s / steps / n for k, s in med.items()},
-            "stage_ns_per_pair": {k: 1e9 * s / steps / n_pairs for k, s in med.items()},
-            "n_pairs_per_particle": n_pairs / n, "contacts_per_particle": contacts / n,
-            "peak_bytes_per_particle": 1024.0 * (hwm1 - rss0) / n}
+    return {
+        "case": case,
+        "n": n,
+        "threads": threads,
+        "steps": steps,
+        "repeats": repeats,
+        "seconds_per_step": statistics.median(totals) / steps,
+        "atom_steps_per_s": n * steps / statistics.median(totals),
+        "stage_ns_per_particle": {k: 1e9 * s / steps / n for k, s in med.items()},
+        "stage_ns_per_pair": {k: 1e9 * s / steps / n_pairs for k, s in med.items()},
+        "n_pairs_per_particle": n_pairs / n,
+        "contacts_per_particle": contacts / n,
+        "peak_bytes_per_particle": 1024.0 * (hwm1 - rss0) / n,
+    }
 
 
 def table(results: list[dict]) -> str:
-    stages = [s for s in ("kick_drift", "sort", "neighbors", "mc_geometry", "mc_aggregate", "pairs",
-                          "gather", "kick", "sync")
-              if any(r["stage_ns_per_particle"].get(s, 0) > 0 for r in results)]
+    stages = [
+        s
+        for s in (
+            "kick_drift",
+            "sort",
+            "neighbors",
+            "mc_geometry",
+            "mc_aggregate",
+            "pairs",
+            "gather",
+            "kick",
+            "sync",
+        )
+        if any(r["stage_ns_per_particle"].get(s, 0) > 0 for r in results)
+    ]
     builds = list(dict.fromkeys(r.get("build", "") for r in results))
-    head = ["case", "atom-steps/s", "cost / pairwise"] + [f"{s} ns/particle" for s in stages] + \
-        ["ns per pair (pairs stage)", "bytes/particle"]
+    head = (
+        ["case", "atom-steps/s", "cost / pairwise"]
+        + [f"{s} ns/particle" for s in stages]
+        + ["ns per pair (pairs stage)", "bytes/particle"]
+    )
     if len(builds) > 1:
         head[1:1] = ["build", f"speed / {builds[0]}"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in results:
         same = [q for q in results if q.get("build", "") == r.get("build", "")]
         base = next((q for q in same if q["case"] == "pairwise"), same[0])
-        cells = [r["case"], f"{r['atom_steps_per_s']:.3g}",
-                 f"{r['seconds_per_step'] / base['seconds_per_step']:.2f}"]
+        cells = [
+            r["case"],
+            f"{r['atom_steps_per_s']:.3g}",
+            f"{r['seconds_per_step'] / base['seconds_per_step']:.2f}",
+        ]
         if len(builds) > 1:
-            ref = next(q for q in results if q["case"] == r["case"] and q.get("build", "") == builds[0])
+            ref = next(
+                q for q in results if q["case"] == r["case"] and q.get("build", "") == builds[0]
+            )
             cells[1:1] = [r["build"], f"{r['atom_steps_per_s'] / ref['atom_steps_per_s']:.3f}"]
         cells += [f"{r['stage_ns_per_particle'].get(s, 0.0):.0f}" for s in stages]
-        cells += [f"{r['stage_ns_per_pair'].get('pairs', 0.0):.1f}", f"{r['peak_bytes_per_particle']:.0f}"]
+        cells += [
+            f"{r['stage_ns_per_pair'].get('pairs', 0.0):.1f}",
+            f"{r['peak_bytes_per_particle']:.0f}",
+        ]
         lines.append("| " + " | ".join(cells) + " |")
     r0 = results[0]
     rounds = f", the median of {r0['rounds']} interleaved rounds" if r0.get("rounds", 1) > 1 else ""
-    lines.append(f"\nN = {r0['n']}, {r0['threads']} thread(s), {r0['steps']} steps x {r0['repeats']} "
-                 f"(median{rounds}); {r0['n_pairs_per_particle']:.1f} neighbour pairs and "
-                 f"{r0['contacts_per_particle']:.2f} contacts per particle")
+    lines.append(
+        f"\nN = {r0['n']}, {r0['threads']} thread(s), {r0['steps']} steps x {r0['repeats']} "
+        f"(median{rounds}); {r0['n_pairs_per_particle']:.1f} neighbour pairs and "
+        f"{r0['contacts_per_particle']:.2f} contacts per particle"
+    )
     return "\n".join(lines)
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     ap.add_argument("--n", type=int, default=20000)
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--steps", type=int, default=300)
@@ -132,43 +174,79 @@ def main(argv=None) -> int:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--cases", default=",".join(CASES), help="comma-separated (default: all)")
-    ap.add_argument("--builds", default=None,
-                    help="LABEL=PYTHON,... : run every case under each interpreter (another build "
-                         "of mcdem, e.g. one configured with -DMCDEM_NATIVE=ON), interleaved; the "
-                         "first is the reference (default: this interpreter only)")
-    ap.add_argument("--rounds", type=int, default=1,
-                    help="interleaved rounds over cases and builds; the table takes, per case and "
-                         "build, the round with the median speed")
-    ap.add_argument("--concurrent", action="store_true",
-                    help="with --threads 1: run the builds' workers of one case at the same time, "
-                         "each pinned to its own core (swapped every round), so that both see the "
-                         "same machine; the table adds the median of the per-round paired ratios "
-                         "(for a machine whose speed drifts between runs)")
+    ap.add_argument(
+        "--builds",
+        default=None,
+        help="LABEL=PYTHON,... : run every case under each interpreter (another build "
+        "of mcdem, e.g. one configured with -DMCDEM_NATIVE=ON), interleaved; the "
+        "first is the reference (default: this interpreter only)",
+    )
+    ap.add_argument(
+        "--rounds",
+        type=int,
+        default=1,
+        help="interleaved rounds over cases and builds; the table takes, per case and "
+        "build, the round with the median speed",
+    )
+    ap.add_argument(
+        "--concurrent",
+        action="store_true",
+        help="with --threads 1: run the builds' workers of one case at the same time, "
+        "each pinned to its own core (swapped every round), so that both see the "
+        "same machine; the table adds the median of the per-round paired ratios "
+        "(for a machine whose speed drifts between runs)",
+    )
     ap.add_argument("--json", default=None)
     ap.add_argument("--worker", default=None, help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
     if a.worker:
         print(json.dumps(worker(a.worker, a.n, a.threads, a.steps, a.warmup, a.repeats, a.seed)))
         return 0
-    eb.get_packing(a.n, a.seed)   # build/cache the packing once, outside the timed workers
-    builds = dict(b.split("=", 1) for b in a.builds.split(",")) if a.builds else {"": sys.executable}
+    eb.get_packing(a.n, a.seed)  # build/cache the packing once, outside the timed workers
+    builds = (
+        dict(b.split("=", 1) for b in a.builds.split(",")) if a.builds else {"": sys.executable}
+    )
     cases = a.cases.split(",")
-    ref = next(iter(builds))   # the reference build of the paired ratios
+    ref = next(iter(builds))  # the reference build of the paired ratios
     runs: dict = {}
     paired: dict = {}
     if a.concurrent and (a.threads != 1 or len(builds) > (os.cpu_count() or 1)):
         ap.error("--concurrent needs --threads 1 and a core per build")
     for k in range(a.rounds):
         for case in cases:
-            cmds = {label: [python, __file__, "--worker", case, "--n", str(a.n), "--threads", str(a.threads),
-                            "--steps", str(a.steps), "--warmup", str(a.warmup), "--repeats", str(a.repeats),
-                            "--seed", str(a.seed)] for label, python in builds.items()}
+            cmds = {
+                label: [
+                    python,
+                    __file__,
+                    "--worker",
+                    case,
+                    "--n",
+                    str(a.n),
+                    "--threads",
+                    str(a.threads),
+                    "--steps",
+                    str(a.steps),
+                    "--warmup",
+                    str(a.warmup),
+                    "--repeats",
+                    str(a.repeats),
+                    "--seed",
+                    str(a.seed),
+                ]
+                for label, python in builds.items()
+            }
             if a.concurrent:
                 # build b on core (b + k) mod ncores: every build visits every core
                 nc = os.cpu_count() or 1
-                procs = {label: subprocess.Popen(["taskset", "-c", str((b + k) % nc)] + cmd, text=True,
-                                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-                         for b, (label, cmd) in enumerate(cmds.items())}
+                procs = {
+                    label: subprocess.Popen(
+                        ["taskset", "-c", str((b + k) % nc)] + cmd,
+                        text=True,
+                        stdout=subprocess.PIPE,
+                        stderr=subprocess.PIPE,
+                    )
+                    for b, (label, cmd) in enumerate(cmds.items())
+                }
                 outs = {}
                 for label, pr in procs.items():
                     out, err = pr.communicate()
@@ -176,16 +254,20 @@ def main(argv=None) -> int:
                         raise RuntimeError(f"worker {case} {label} failed:\n{err}")
                     outs[label] = out
             else:
-                outs = {label: subprocess.run(cmd, capture_output=True, text=True, check=True).stdout
-                        for label, cmd in cmds.items()}
+                outs = {
+                    label: subprocess.run(cmd, capture_output=True, text=True, check=True).stdout
+                    for label, cmd in cmds.items()
+                }
             this = {}
             for label, out in outs.items():
                 r = json.loads(out.strip().splitlines()[-1])
                 r.update(build=label, rounds=a.rounds)
                 runs.setdefault((case, label), []).append(r)
                 this[label] = r["atom_steps_per_s"]
-                print(f"  round {k + 1} {case} {label}: {r['atom_steps_per_s']:.3g} atom-steps/s",
-                      file=sys.stderr)
+                print(
+                    f"  round {k + 1} {case} {label}: {r['atom_steps_per_s']:.3g} atom-steps/s",
+                    file=sys.stderr,
+                )
             for label in builds:
                 paired.setdefault((case, label), []).append(this[label] / this[ref])
     results = []
@@ -195,12 +277,16 @@ def main(argv=None) -> int:
             results.append(rs[(len(rs) - 1) // 2])
     print(table(results))
     if len(builds) > 1:
-        print(f"\nper-round paired speed ratios against {ref}"
-              f"{' (run concurrently, one core each)' if a.concurrent else ''}: median (all rounds)")
+        print(
+            f"\nper-round paired speed ratios against {ref}"
+            f"{' (run concurrently, one core each)' if a.concurrent else ''}: median (all rounds)"
+        )
         for case in cases:
             for label in list(builds)[1:]:
                 v = paired[(case, label)]
-                print(f"  {case} {label}: {statistics.median(v):.3f} ({', '.join(f'{x:.3f}' for x in v)})")
+                print(
+                    f"  {case} {label}: {statistics.median(v):.3f} ({', '.join(f'{x:.3f}' for x in v)})"
+                )
     if a.json:
         Path(a.json).write_text(json.dumps(results, indent=1))
     return 0

@@ -35,9 +35,14 @@ def _cli_reference(app):
     from mcdem.cli import build_parser
 
     parser = build_parser()
-    out = ["Command line", "============", "",
-           "Every option of every ``mcdem`` sub-command, generated from the parser "
-           "(``mcdem COMMAND --help`` prints the same).", ""]
+    out = [
+        "Command line",
+        "============",
+        "",
+        "Every option of every ``mcdem`` sub-command, generated from the parser "
+        "(``mcdem COMMAND --help`` prints the same).",
+        "",
+    ]
 
     def walk(p, prefix):
         subs = [a for a in p._actions if isinstance(a, argparse._SubParsersAction)]

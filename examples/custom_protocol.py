@@ -26,8 +26,11 @@ def main(quick: bool = False, out: Path = Path(".")) -> dict:
     n = 80 if quick else 400
     pk = box_packing(n, 0.62, (0.1, 0.1), 0.012, 0.001, seed=3)
     mat = mcdem.Material(youngs_modulus=1.0e6, poisson_ratio=0.4, density=1000.0)
-    sim = mcdem.Simulation(mcdem.Box((0, 0, 0), (0.1, 0.1, pk.upper[2]), (True, True, False)),
-                           mcdem.ContactModel(restitution=0.5, friction=0.3), dt=2e-5)
+    sim = mcdem.Simulation(
+        mcdem.Box((0, 0, 0), (0.1, 0.1, pk.upper[2]), (True, True, False)),
+        mcdem.ContactModel(restitution=0.5, friction=0.3),
+        dt=2e-5,
+    )
     sim.add_wall((0, 0, 0), (0, 0, 1))
     top = sim.add_wall((0, 0, pk.upper[2]), (0, 0, -1))
     sim.add_particles(pk.positions, pk.radii, mat)
@@ -53,7 +56,7 @@ def main(quick: bool = False, out: Path = Path(".")) -> dict:
     ax.set_title(f"cyclic loading of {n} spheres through the run hook", fontsize=9)
     save_figure(fig, Path(out) / "custom_protocol.png")
     last = slice(len(d) - len(d) // cycles, None)
-    work = float(np.trapezoid(f[last], d[last]))   # loop area: dissipated per cycle [J]
+    work = float(np.trapezoid(f[last], d[last]))  # loop area: dissipated per cycle [J]
     print(f"{len(samples)} samples, max force {f.max():.3g} N, dissipated per cycle {work:.3g} J")
     return {"max_force": float(f.max()), "dissipated": work}
 

@@ -30,8 +30,14 @@ def packing(quick: bool):
         x, r, _ = hydrogel514.load()
         return x, r, hydrogel514.PISTON_START, "measured hydrogel514"
     n = 120 if quick else 514
-    pk = box_packing(n, 0.587, hydrogel514.BOX_XY if not quick else (0.1, 0.1),
-                     hydrogel514.MEAN_DIAMETER, hydrogel514.STD_DIAMETER, seed=1)
+    pk = box_packing(
+        n,
+        0.587,
+        hydrogel514.BOX_XY if not quick else (0.1, 0.1),
+        hydrogel514.MEAN_DIAMETER,
+        hydrogel514.STD_DIAMETER,
+        seed=1,
+    )
     return pk.positions, pk.radii, float(pk.upper[2]), f"generated, N = {n}"
 
 
@@ -39,18 +45,32 @@ def main(quick: bool = False, out: Path = Path(".")) -> dict:
     x, r, h0, label = packing(quick)
     lxy = hydrogel514.BOX_XY if not quick or label.startswith("measured") else (0.1, 0.1)
     nu = hydrogel514.POISSON_RATIO
-    models = {"Hertz": (mcdem.ContactModel(restitution=0.3), 1.0),
-              "standard MC": (mcdem.ContactModel(restitution=0.3, multicontact=mcdem.MultiContact()), 1.0)}
+    models = {
+        "Hertz": (mcdem.ContactModel(restitution=0.3), 1.0),
+        "standard MC": (
+            mcdem.ContactModel(restitution=0.3, multicontact=mcdem.MultiContact()),
+            1.0,
+        ),
+    }
     mc, e_scale = mcdem.calibrated_multicontact(nu)
-    models["calibrated advanced MC"] = (mcdem.ContactModel(restitution=0.3, multicontact=mc), e_scale)
+    models["calibrated advanced MC"] = (
+        mcdem.ContactModel(restitution=0.3, multicontact=mc),
+        e_scale,
+    )
     curves = {}
     for name, (model, scale) in models.items():
         mat = mcdem.Material(hydrogel514.YOUNGS_MODULUS * scale, nu, hydrogel514.DENSITY)
         dt = hertz_dt(float(np.min(r)), mat.density, mcdem.Material(hydrogel514.YOUNGS_MODULUS, nu))
         scene = compression_scene(x, r, lxy, h0, mat, model, dt)
-        res = uniaxial_compression(scene, end_phi=0.66 if quick else 0.70, speed=0.008 if quick else 0.004,
-                                   samples=10 if quick else 30, settle_steps=500, on_failure="truncate",
-                                   model_name=name)
+        res = uniaxial_compression(
+            scene,
+            end_phi=0.66 if quick else 0.70,
+            speed=0.008 if quick else 0.004,
+            samples=10 if quick else 30,
+            settle_steps=500,
+            on_failure="truncate",
+            model_name=name,
+        )
         curves[name] = res
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(5.5, 4))

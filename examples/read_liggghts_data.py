@@ -28,8 +28,14 @@ def data_file(quick: bool, out: Path) -> Path:
     rng = np.random.default_rng(0)
     g = (np.indices((4, 4, 3)).reshape(3, -1).T + 0.5) * 0.022
     path = Path(out) / "small.data"
-    write_lammps_data(path, g + rng.uniform(-1e-3, 1e-3, g.shape), np.full(len(g), 0.01), 11.5,
-                      (0, 0, 0), (0.088, 0.088, 0.1))
+    write_lammps_data(
+        path,
+        g + rng.uniform(-1e-3, 1e-3, g.shape),
+        np.full(len(g), 0.01),
+        11.5,
+        (0, 0, 0),
+        (0.088, 0.088, 0.1),
+    )
     return path
 
 
@@ -38,9 +44,16 @@ def main(quick: bool = False, out: Path = Path("."), path: str | None = None) ->
     d = read_lammps_data(f)
     lo, hi = d.positions.min(0) - d.radii.max(), d.positions.max(0) + d.radii.max()
     box = mcdem.Box(lo, hi + [0, 0, 0.05], (True, True, False))
-    mat = mcdem.Material(youngs_modulus=23.3e3, poisson_ratio=0.5, density=float(d.densities.mean()))
-    sim = mcdem.Simulation(box, mcdem.ContactModel(restitution=0.3, friction=0.3), dt=2e-4,
-                           gravity=(0, 0, -9.81), background_damping=5.0)
+    mat = mcdem.Material(
+        youngs_modulus=23.3e3, poisson_ratio=0.5, density=float(d.densities.mean())
+    )
+    sim = mcdem.Simulation(
+        box,
+        mcdem.ContactModel(restitution=0.3, friction=0.3),
+        dt=2e-4,
+        gravity=(0, 0, -9.81),
+        background_damping=5.0,
+    )
     floor = sim.add_wall((0, 0, float(np.min(d.positions[:, 2] - d.radii))), (0, 0, 1))
     sim.add_particles(d.positions, d.radii, mat, densities=d.densities, ids=d.ids)
     sim.run(1500 if quick else 6000)
@@ -52,5 +65,7 @@ def main(quick: bool = False, out: Path = Path("."), path: str | None = None) ->
 
 
 if __name__ == "__main__":
-    main(path=sys.argv[1] if len(sys.argv) > 1 and not sys.argv[1].startswith("-") else None,
-         quick="--quick" in sys.argv)
+    main(
+        path=sys.argv[1] if len(sys.argv) > 1 and not sys.argv[1].startswith("-") else None,
+        quick="--quick" in sys.argv,
+    )

@@ -75,8 +75,10 @@ def main(quick: bool = False, out: Path = Path("examples_out")) -> dict:
     path.write_text(SCENE.format(n=150 if quick else 600, steps=1000 if quick else 8000))
     res = run_scene(load_scene(path), out=out)
     f = res["final"]
-    print(f"{res['n']} spheres, {res['steps']} steps: p = {f['pressure']:.3g} Pa, "
-          f"Z = {f['coordination']:.2f}; wrote {', '.join(res['files'])}")
+    print(
+        f"{res['n']} spheres, {res['steps']} steps: p = {f['pressure']:.3g} Pa, "
+        f"Z = {f['coordination']:.2f}; wrote {', '.join(res['files'])}"
+    )
     return res
 
 

@@ -23,7 +23,7 @@ from mcdem.scenes.packing import periodic_packing
 
 def main(quick: bool = False, out: Path = Path(".")) -> dict:
     n, phi, rate = (300, 0.64, 0.02) if quick else (2000, 0.68, 1e-2)
-    pk = periodic_packing(n, phi, diameter=1.0, seed=2)         # reduced units: d = 1
+    pk = periodic_packing(n, phi, diameter=1.0, seed=2)  # reduced units: d = 1
     box = mcdem.Box(pk.lower, pk.upper, (True, True, True), shear_rate=rate)
     model = mcdem.ContactModel(restitution=0.7, friction=0.3)
     mat = mcdem.Material(youngs_modulus=1.0, poisson_ratio=0.3, density=1.0)
@@ -32,13 +32,17 @@ def main(quick: bool = False, out: Path = Path(".")) -> dict:
     sim.state.velocities[:, 0] += rate * np.asarray(sim.state.positions)[:, 1]
     steps = 1000 if quick else 10000
     out = Path(out)
-    with TrajectoryWriter(out / "sheared_bed.lammpstrj") as dump, \
-            TrajectoryWriter(out / "sheared_bed.pvd", contacts=True) as pvd:
+    with (
+        TrajectoryWriter(out / "sheared_bed.lammpstrj") as dump,
+        TrajectoryWriter(out / "sheared_bed.pvd", contacts=True) as pvd,
+    ):
         sim.run(steps, every=200, callback=[dump, pvd], progress=not quick)
     o = sim.observables()
     strain = rate * sim.time
-    print(f"strain {strain:.2f}: p* = {o['pressure']:.3g}, tau* = {-o['stress'][0, 1]:.3g}, "
-          f"Z = {o['coordination']:.2f}; {dump.frames} frames in {dump.path}")
+    print(
+        f"strain {strain:.2f}: p* = {o['pressure']:.3g}, tau* = {-o['stress'][0, 1]:.3g}, "
+        f"Z = {o['coordination']:.2f}; {dump.frames} frames in {dump.path}"
+    )
     return {"frames": dump.frames, "pressure": o["pressure"], "strain": strain}
 
 

@@ -18,18 +18,45 @@ hydrogel514 packing) live in :mod:`mcdem.scenes`, the command line in :mod:`mcde
 
 from .compress_packing import ReferenceCompressionResult, compress_packing, heights_for_phi
 from .compression import Mode as CompressionMode
-from .compression import SphereCompressionResult, compression_mesh, default_refinement, sphere_compression
+from .compression import (
+    SphereCompressionResult,
+    compression_mesh,
+    default_refinement,
+    sphere_compression,
+)
 from .geometry import ReferenceBox, jittered_fcc_packing, volume_fraction
 from .influence import boussinesq_sphere, influence_function
 from .kernels import HalfSpaceKernel, KernelGeometryError, sphere_closed_form
-from .nonlocal_solver import EquilibriumLost, EquilibriumState, NonlocalSolver, SolverOptions, wall_code
+from .nonlocal_solver import (
+    EquilibriumLost,
+    EquilibriumState,
+    NonlocalSolver,
+    SolverOptions,
+    wall_code,
+)
 from .sphere_kernel import SphereKernel
 
 __all__ = [
-    "ReferenceCompressionResult", "compress_packing", "heights_for_phi", "CompressionMode",
-    "SphereCompressionResult", "compression_mesh", "default_refinement", "sphere_compression",
-    "ReferenceBox", "jittered_fcc_packing", "volume_fraction", "boussinesq_sphere",
-    "influence_function", "HalfSpaceKernel", "KernelGeometryError", "sphere_closed_form",
-    "EquilibriumLost", "EquilibriumState", "NonlocalSolver", "SolverOptions", "wall_code",
+    "ReferenceCompressionResult",
+    "compress_packing",
+    "heights_for_phi",
+    "CompressionMode",
+    "SphereCompressionResult",
+    "compression_mesh",
+    "default_refinement",
+    "sphere_compression",
+    "ReferenceBox",
+    "jittered_fcc_packing",
+    "volume_fraction",
+    "boussinesq_sphere",
+    "influence_function",
+    "HalfSpaceKernel",
+    "KernelGeometryError",
+    "sphere_closed_form",
+    "EquilibriumLost",
+    "EquilibriumState",
+    "NonlocalSolver",
+    "SolverOptions",
+    "wall_code",
     "SphereKernel",
 ]

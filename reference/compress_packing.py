@@ -17,9 +17,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .geometry import ReferenceBox, volume_fraction
 from .kernels import HalfSpaceKernel
 from .nonlocal_solver import EquilibriumState, NonlocalSolver, SolverOptions
-from .geometry import ReferenceBox, volume_fraction
 
 __all__ = ["ReferenceCompressionResult", "compress_packing", "heights_for_phi"]
 
@@ -72,9 +72,22 @@ class ReferenceCompressionResult:
 
     def table(self) -> dict:
         """Columns as a dict of lists (CSV/JSON friendly)."""
-        keys = ["heights", "phi", "stress", "platen_force", "bottom_force", "n_contacts",
-                "n_wall_contacts", "coordination", "n_rattlers", "converged", "iterations",
-                "gmres_iterations", "residuals", "seconds"]
+        keys = [
+            "heights",
+            "phi",
+            "stress",
+            "platen_force",
+            "bottom_force",
+            "n_contacts",
+            "n_wall_contacts",
+            "coordination",
+            "n_rattlers",
+            "converged",
+            "iterations",
+            "gmres_iterations",
+            "residuals",
+            "seconds",
+        ]
         return {k: np.asarray(getattr(self, k)).tolist() for k in keys}
 
 
@@ -85,10 +98,22 @@ def heights_for_phi(radii, box: ReferenceBox, phi) -> np.ndarray:
     return box.lower[2] + vol / (area * np.asarray(phi, dtype=float))
 
 
-def compress_packing(positions, radii, box: ReferenceBox, youngs_modulus, poisson_ratio,
-                     kernel=_DEFAULT, platen_heights=None, *,
-                     wall_youngs_modulus=None, wall_poisson_ratio=0.5, contact_points="lens",
-                     options: SolverOptions | None = None, on_lost="stop", progress=None):
+def compress_packing(
+    positions,
+    radii,
+    box: ReferenceBox,
+    youngs_modulus,
+    poisson_ratio,
+    kernel=_DEFAULT,
+    platen_heights=None,
+    *,
+    wall_youngs_modulus=None,
+    wall_poisson_ratio=0.5,
+    contact_points="lens",
+    options: SolverOptions | None = None,
+    on_lost="stop",
+    progress=None,
+):
     """Quasi-static uniaxial compression with the nonlocal reference solver.
 
     Args:
@@ -118,10 +143,16 @@ def compress_packing(positions, radii, box: ReferenceBox, youngs_modulus, poisso
         raise ValueError("platen_heights must be a non-empty 1-D sequence")
     if np.any(heights <= box.lower[2]):
         raise ValueError("platen heights must lie above the bottom wall")
-    solver = NonlocalSolver(radii, youngs_modulus, poisson_ratio, kernel,
-                            wall_youngs_modulus=wall_youngs_modulus,
-                            wall_poisson_ratio=wall_poisson_ratio,
-                            contact_points=contact_points, options=options)
+    solver = NonlocalSolver(
+        radii,
+        youngs_modulus,
+        poisson_ratio,
+        kernel,
+        wall_youngs_modulus=wall_youngs_modulus,
+        wall_poisson_ratio=wall_poisson_ratio,
+        contact_points=contact_points,
+        options=options,
+    )
     boxes = [box.with_top(h) for h in heights]
     states, lost = solver.solve_path(positions, boxes, on_lost=on_lost, progress=progress)
     S = heights.size

@@ -53,16 +53,21 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.sparse as sp
 from scipy.linalg import cholesky, solve_triangular
 from scipy.optimize import nnls
-import scipy.sparse as sp
 from scipy.sparse.linalg import splu
 
 from .forms import dof_components, mixed_bases, mixed_matrix
 from .mesh import graded_ball_cell, graded_ball_wedge, plane_normals, sphere_facets
 
-__all__ = ["Mode", "SphereCompressionResult", "sphere_compression", "default_refinement",
-           "compression_mesh"]
+__all__ = [
+    "Mode",
+    "SphereCompressionResult",
+    "sphere_compression",
+    "default_refinement",
+    "compression_mesh",
+]
 
 
 class Mode(str, enum.Enum):
@@ -138,16 +143,22 @@ def _check_inputs(mode, poisson_ratio, displacements, refinement):
         raise ValueError(f"displacements must be a non-empty 1D sequence, got {displacements!r}")
     bad = ~np.isfinite(d) | (d <= 0.0) | (d >= 0.5)
     if bad.any():
-        raise ValueError(f"displacements (d/R) must be finite and in (0, 0.5); bad value "
-                         f"{d[bad][0]!r} at index {int(np.argmax(bad))}")
+        raise ValueError(
+            f"displacements (d/R) must be finite and in (0, 0.5); bad value "
+            f"{d[bad][0]!r} at index {int(np.argmax(bad))}"
+        )
     if np.any(np.diff(d) <= 0.0):
         i = int(np.argmax(np.diff(d) <= 0.0)) + 1
-        raise ValueError(f"displacements must be strictly increasing; {d[i]!r} at index {i} "
-                         f"follows {d[i - 1]!r}")
+        raise ValueError(
+            f"displacements must be strictly increasing; {d[i]!r} at index {i} follows {d[i - 1]!r}"
+        )
     if refinement is None:
         refinement = _DEFAULT_REFINEMENT[mode]
-    if isinstance(refinement, bool) or not isinstance(refinement, (int, np.integer)) \
-            or refinement < 0:
+    if (
+        isinstance(refinement, bool)
+        or not isinstance(refinement, (int, np.integer))
+        or refinement < 0
+    ):
         raise ValueError(f"refinement must be a non-negative integer, got {refinement!r}")
     return mode, nu, d, int(refinement)
 
@@ -156,6 +167,7 @@ def _target_size(centres, kappa, rho0, hmax):
     def h(x):
         rho = np.min([np.linalg.norm(x - c[:, None], axis=0) for c in centres], axis=0)
         return np.minimum(hmax, kappa * np.maximum(rho, rho0))
+
     return h
 
 
@@ -174,13 +186,14 @@ def compression_mesh(mode, refinement, d_min=0.01):
         return graded_ball_wedge(_hydrostatic_size(np.eye(3)[:1], refinement, d_min))
     centres = np.array([[0.0, 1.0]] + ([[1.0, 0.0]] if mode is Mode.DIE else []))
     rho0 = min(0.05, 0.5 * math.sqrt(d_min))
-    return graded_ball_cell(2, _target_size(centres, 2.0 ** -refinement, rho0, 0.25))
+    return graded_ball_cell(2, _target_size(centres, 2.0**-refinement, rho0, 0.25))
 
 
 def _hydrostatic_size(centres, refinement, d_min):
     """Target size of the 3D cells (wedge and octant grade alike)."""
-    return _target_size(centres, _HYDRO_KAPPA0 * 2.0 ** -refinement,
-                        min(0.08, 0.5 * math.sqrt(d_min)), 0.3)
+    return _target_size(
+        centres, _HYDRO_KAPPA0 * 2.0**-refinement, min(0.08, 0.5 * math.sqrt(d_min)), 0.3
+    )
 
 
 def _octant_mesh(refinement, d_min=0.01):
@@ -190,8 +203,17 @@ def _octant_mesh(refinement, d_min=0.01):
 
 #: basis vectors tried first for the tangential space of a node on mirror planes, so
 #: that u_x stays one reduced dof wherever possible
-_PREFERRED = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0],
-                       [1.0, 1.0, 0.0], [0.0, 1.0, 1.0], [1.0, 0.0, 1.0], [1.0, 1.0, 1.0]])
+_PREFERRED = np.array(
+    [
+        [1.0, 0.0, 0.0],
+        [0.0, 1.0, 0.0],
+        [0.0, 0.0, 1.0],
+        [1.0, 1.0, 0.0],
+        [0.0, 1.0, 1.0],
+        [1.0, 0.0, 1.0],
+        [1.0, 1.0, 1.0],
+    ]
+)
 
 
 def _tangent_basis(normals):
@@ -203,7 +225,7 @@ def _tangent_basis(normals):
             break
         if all(abs(v @ m) < 1e-12 for m in normals) and all(abs(v @ b) < 1e-12 for b in basis):
             basis.append(v)
-    if len(basis) < k:                            # not reached for the planes used here
+    if len(basis) < k:  # not reached for the planes used here
         raise ValueError("no preferred tangential basis for these mirror planes")
     return np.array(basis).reshape(k, 3).T
 
@@ -217,11 +239,16 @@ def _symmetry_reduction(ub, pb_n, planes, tol=1e-12):
     For coordinate planes x_i = 0 this is the elimination of u_i."""
     dim = ub.mesh.dim()
     normals = plane_normals(planes, dim)
-    nodes = np.hstack([getattr(ub, a) for a in ("nodal_dofs", "edge_dofs", "facet_dofs",
-                                                 "interior_dofs") if getattr(ub, a).size])
+    nodes = np.hstack(
+        [
+            getattr(ub, a)
+            for a in ("nodal_dofs", "edge_dofs", "facet_dofs", "interior_dofs")
+            if getattr(ub, a).size
+        ]
+    )
     assert nodes.shape[0] == dim and np.unique(nodes).size == ub.N  # (dim, n_nodes)
     x = ub.doflocs[:, nodes[0]]
-    on = np.abs(normals @ x) < tol                # (n_planes, n_nodes)
+    on = np.abs(normals @ x) < tol  # (n_planes, n_nodes)
     key = on.T @ (2 ** np.arange(normals.shape[0]))
     rows, cols, vals = [], [], []
     ncol = 0
@@ -230,7 +257,7 @@ def _symmetry_reduction(ub, pb_n, planes, tol=1e-12):
         mask = ((int(k) >> np.arange(normals.shape[0])) & 1).astype(bool)
         if dim == 3:
             Q = _tangent_basis(normals[mask])
-        else:                                     # 2D: coordinate lines only
+        else:  # 2D: coordinate lines only
             Q = np.eye(dim)[:, ~np.any(np.abs(normals[mask]) > 0.5, axis=0)]
         for j in range(Q.shape[1]):
             c = ncol + np.arange(sel.size)
@@ -244,8 +271,10 @@ def _symmetry_reduction(ub, pb_n, planes, tol=1e-12):
     rows.append(nu_ + np.arange(pb_n))
     cols.append(ncol + np.arange(pb_n))
     vals.append(np.ones(pb_n))
-    return sp.csc_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
-                         shape=(nu_ + pb_n, ncol + pb_n))
+    return sp.csc_matrix(
+        (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+        shape=(nu_ + pb_n, ncol + pb_n),
+    )
 
 
 class _Model:
@@ -282,13 +311,13 @@ class _Model:
         dofs, g_shape, group, rho = [], [], [], []
         for i in axes:
             s = surf[comp[surf] == i]
-            s = s[np.sum(x[:, s] ** 2, axis=0) - x[i, s] ** 2 < self.rho_cap ** 2]
+            s = s[np.sum(x[:, s] ** 2, axis=0) - x[i, s] ** 2 < self.rho_cap**2]
             xt2 = np.sum(x[:, s] ** 2, axis=0) - x[i, s] ** 2
             dofs.append(s)
             g_shape.append(1.0 - np.sqrt(np.clip(1.0 - xt2, 0.0, None)))
             group.append(np.full(s.size, 0 if i == axes[-1] else 2))  # 0: force platen
             rho.append(np.sqrt(xt2))
-        if mode is Mode.DIE:          # cylinder r = 1: g = 1 - sqrt(1 - z^2) - u_r
+        if mode is Mode.DIE:  # cylinder r = 1: g = 1 - sqrt(1 - z^2) - u_r
             s = surf[(comp[surf] == 0) & (np.abs(x[1, surf]) < self.rho_cap)]
             dofs.append(s)
             g_shape.append(1.0 - np.sqrt(np.clip(1.0 - x[1, s] ** 2, 0.0, None)))
@@ -302,7 +331,7 @@ class _Model:
         self.g_shape = np.concatenate(g_shape)[keep]
         self.group = np.concatenate(group)[keep]
         self.rho = np.concatenate(rho)[keep]
-        self.moving = self.group != 1        # platens move by d, the die wall does not
+        self.moving = self.group != 1  # platens move by d, the die wall does not
         self.n_dofs = self.K.shape[0]
         # platen force = scale x (sum of the cell's candidate reactions)
         self.scale = 2.0 * np.pi if self.axi else (4.0 if octant else 8.0)
@@ -381,5 +410,6 @@ def _solve(model, mode, nu, d, refinement):
             if np.any(active & sel) and model.rho[active & sel].max() >= model.rho[sel].max():
                 raise RuntimeError(f"contact reached the candidate cap at d/R = {di}")
     arr = lambda v: np.asarray(v, dtype=float)  # noqa: E731
-    return SphereCompressionResult(mode.value, nu, d, arr(force), arr(radius), arr(lateral),
-                             refinement, model.n_dofs)
+    return SphereCompressionResult(
+        mode.value, nu, d, arr(force), arr(radius), arr(lateral), refinement, model.n_dofs
+    )

@@ -20,8 +20,16 @@ restored by the caller), hoop strain eps_tt = u_r / r.
 
 import numpy as np
 import scipy.sparse as sp
-from skfem import Basis, BilinearForm, ElementTetP1, ElementTetP2, ElementTriP1, \
-    ElementTriP2, ElementVector, asm
+from skfem import (
+    Basis,
+    BilinearForm,
+    ElementTetP1,
+    ElementTetP2,
+    ElementTriP1,
+    ElementTriP2,
+    ElementVector,
+    asm,
+)
 
 __all__ = ["lame", "mixed_bases", "mixed_matrix", "dof_components"]
 

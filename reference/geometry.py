@@ -39,7 +39,9 @@ class ReferenceBox:
         bad = np.flatnonzero(~(hi > lo))
         if bad.size:
             a = "xyz"[bad[0]]
-            raise ValueError(f"ReferenceBox: upper {a} = {hi[bad[0]]} must exceed lower {a} = {lo[bad[0]]}")
+            raise ValueError(
+                f"ReferenceBox: upper {a} = {hi[bad[0]]} must exceed lower {a} = {lo[bad[0]]}"
+            )
         lo.setflags(write=False)
         hi.setflags(write=False)
         object.__setattr__(self, "lower", lo)
@@ -56,23 +58,29 @@ class ReferenceBox:
     def volume(self) -> float:
         return float(np.prod(self.lengths))
 
-    def with_bounds(self, lower=None, upper=None) -> "ReferenceBox":
-        return ReferenceBox(self.lower if lower is None else lower,
-                   self.upper if upper is None else upper, self.periodic)
+    def with_bounds(self, lower=None, upper=None) -> ReferenceBox:
+        return ReferenceBox(
+            self.lower if lower is None else lower,
+            self.upper if upper is None else upper,
+            self.periodic,
+        )
 
-    def with_top(self, z: float) -> "ReferenceBox":
+    def with_top(self, z: float) -> ReferenceBox:
         """The same box with the upper z wall (the piston) at height ``z``."""
         hi = self.upper.copy()
         hi[2] = z
         return self.with_bounds(upper=hi)
 
-    def interpolate(self, other: "ReferenceBox", t: float) -> "ReferenceBox":
+    def interpolate(self, other: ReferenceBox, t: float) -> ReferenceBox:
         if other.periodic != self.periodic:
             raise ValueError("ReferenceBox.interpolate: boxes differ in periodicity")
-        return ReferenceBox(self.lower + t * (other.lower - self.lower),
-                   self.upper + t * (other.upper - self.upper), self.periodic)
+        return ReferenceBox(
+            self.lower + t * (other.lower - self.lower),
+            self.upper + t * (other.upper - self.upper),
+            self.periodic,
+        )
 
-    def affine_map(self, positions: np.ndarray, other: "ReferenceBox") -> np.ndarray:
+    def affine_map(self, positions: np.ndarray, other: ReferenceBox) -> np.ndarray:
         """Map positions affinely from this box onto ``other`` (load-step predictor)."""
         s = other.lengths / self.lengths
         return other.lower + (np.asarray(positions) - self.lower) * s
@@ -83,9 +91,16 @@ def volume_fraction(radii: np.ndarray, box: ReferenceBox) -> float:
     return float((4.0 / 3.0) * np.pi * np.sum(np.asarray(radii) ** 3) / box.volume)
 
 
-def jittered_fcc_packing(cells=(4, 4, 4), radius: float = 0.01, *, polydispersity: float = 0.03,
-                         jitter: float = 0.02, overlap: float = 0.01, seed: int = 0,
-                         periodic: bool = False):
+def jittered_fcc_packing(
+    cells=(4, 4, 4),
+    radius: float = 0.01,
+    *,
+    polydispersity: float = 0.03,
+    jitter: float = 0.02,
+    overlap: float = 0.01,
+    seed: int = 0,
+    periodic: bool = False,
+):
     """A reproducible fcc packing with random radii and random displacements.
 
     Spheres of mean radius ``radius`` on an fcc lattice with nearest-neighbour distance

@@ -25,11 +25,11 @@ Dimensionless: E = R = 1.  Mixed P2-P1 u-p (no locking at nu = 1/2).
 import math
 
 import numpy as np
+from scipy.sparse.linalg import spsolve
 from skfem import LinearForm, asm
 
 from .forms import dof_components, mixed_bases, mixed_matrix
 from .mesh import graded_ball_cell, sphere_facets
-from scipy.sparse.linalg import spsolve
 
 __all__ = ["boussinesq_sphere", "influence_function"]
 
@@ -39,16 +39,18 @@ def boussinesq_sphere(theta, poisson_ratio):
     force, E = 1, sign as :func:`influence_function` (negative near the load)."""
     s = np.sin(0.5 * np.asarray(theta, dtype=float))
     nu = poisson_ratio
-    b = 2.0 - 2.0 * nu + 2.0 * (1.0 - 2.0 * nu) * s - (7.0 - 8.0 * nu) * s ** 2
+    b = 2.0 - 2.0 * nu + 2.0 * (1.0 - 2.0 * nu) * s - (7.0 - 8.0 * nu) * s**2
     return -(1.0 + nu) * b / (4.0 * math.pi * s)
 
 
 def influence_mesh(kappa=0.08, rho_min=2e-5, hmax=0.12):
     """Half disc r >= 0, |z| <= 1 graded geometrically towards the north pole:
     h = min(hmax, kappa max(rho, rho_min)), rho = distance to the pole."""
+
     def h(x):
         rho = np.hypot(x[0], x[1] - 1.0)
         return np.minimum(hmax, kappa * np.maximum(rho, rho_min))
+
     return graded_ball_cell(2, h, full_z=True, max_passes=80)
 
 
@@ -74,17 +76,17 @@ def influence_function(poisson_ratio, kappa=0.08, rho_min=2e-5):
     N = K.shape[0]
     f = np.zeros(N)
     bz = asm(_unit_body_force_z, ub)
-    f[:ub.N] = bz / bz.sum() / (2.0 * np.pi)              # total +1 (exactly discrete)
+    f[: ub.N] = bz / bz.sum() / (2.0 * np.pi)  # total +1 (exactly discrete)
     pole = np.nonzero((comp == 1) & (np.hypot(x[0], x[1] - 1.0) < 1e-12))[0]
     centre = np.nonzero((comp == 1) & (np.hypot(x[0], x[1]) < 1e-12))[0]
-    f[pole] -= 1.0 / (2.0 * np.pi)                        # ring weight r: 2 pi r -> 2 pi
+    f[pole] -= 1.0 / (2.0 * np.pi)  # ring weight r: 2 pi r -> 2 pi
     fixed = np.concatenate([np.nonzero((comp == 0) & (np.abs(x[0]) < 1e-12))[0], centre])
     free = np.setdiff1d(np.arange(N), fixed)
     u = np.zeros(N)
     u[free] = spsolve(K[free][:, free].tocsc(), f[free])
-    uz = u[:ub.N][comp == 1]
+    uz = u[: ub.N][comp == 1]
     wz = bz[comp == 1]
-    u[np.nonzero(comp == 1)[0]] -= np.dot(wz, uz) / wz.sum()   # volume mean u_z = 0
+    u[np.nonzero(comp == 1)[0]] -= np.dot(wz, uz) / wz.sum()  # volume mean u_z = 0
     surf = ub.get_dofs(facets=sphere_facets(mesh, planes)).all()
     sr, sz = surf[comp[surf] == 0], surf[comp[surf] == 1]
     order = np.lexsort((x[1, sr], x[0, sr]))

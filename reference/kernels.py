@@ -96,8 +96,9 @@ class HalfSpaceKernel:
 
     name = "halfspace"
 
-    def __init__(self, gamma: float = 1.0, *, min_distance: float = 1e-9,
-                 min_denominator: float = 1e-6):
+    def __init__(
+        self, gamma: float = 1.0, *, min_distance: float = 1e-9, min_denominator: float = 1e-6
+    ):
         gamma = float(gamma)
         if not np.isfinite(gamma) or gamma < 0:
             raise ValueError(f"gamma must be finite and >= 0, got {gamma}")

@@ -24,13 +24,20 @@ origin, hence the three symmetry planes, are kept) and then graded as above.
 import numpy as np
 from skfem import MeshTet, MeshTri
 
-__all__ = ["graded_ball_cell", "graded_ball_wedge", "element_diameters", "sphere_facets",
-           "WEDGE_NORMALS", "plane_normals", "min_dihedral_angles"]
+__all__ = [
+    "graded_ball_cell",
+    "graded_ball_wedge",
+    "element_diameters",
+    "sphere_facets",
+    "WEDGE_NORMALS",
+    "plane_normals",
+    "min_dihedral_angles",
+]
 
 #: unit normals of the three mirror planes of the wedge x >= y >= z >= 0
-WEDGE_NORMALS = np.array([[0.0, 0.0, 1.0],
-                          [0.0, 1.0, -1.0],
-                          [1.0, -1.0, 0.0]]) / np.sqrt([[1.0], [2.0], [2.0]])
+WEDGE_NORMALS = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, -1.0], [1.0, -1.0, 0.0]]) / np.sqrt(
+    [[1.0], [2.0], [2.0]]
+)
 
 _EDGES = {3: ((0, 1), (1, 2), (0, 2)), 4: ((0, 1), (1, 2), (0, 2), (0, 3), (1, 3), (2, 3))}
 
@@ -38,8 +45,9 @@ _EDGES = {3: ((0, 1), (1, 2), (0, 2)), 4: ((0, 1), (1, 2), (0, 2), (0, 3), (1, 3
 def element_diameters(mesh):
     """Longest edge of each element, shape (nelems,)."""
     p, t = mesh.p, mesh.t
-    return np.max([np.linalg.norm(p[:, t[i]] - p[:, t[j]], axis=0)
-                   for i, j in _EDGES[t.shape[0]]], axis=0)
+    return np.max(
+        [np.linalg.norm(p[:, t[i]] - p[:, t[j]], axis=0) for i, j in _EDGES[t.shape[0]]], axis=0
+    )
 
 
 def plane_normals(planes, dim):
@@ -61,7 +69,7 @@ def sphere_facets(mesh, planes, tol=1e-10):
     """Boundary facets on the sphere: not lying in any symmetry plane (``planes``: axis
     indices i of the planes x_i = 0, or plane normals, see :func:`plane_normals`)."""
     bf = mesh.boundary_facets()
-    xf = mesh.p[:, mesh.facets[:, bf]]            # (dim, nverts_per_facet, nbf)
+    xf = mesh.p[:, mesh.facets[:, bf]]  # (dim, nverts_per_facet, nbf)
     on_plane = np.zeros(bf.size, dtype=bool)
     for m in plane_normals(planes, mesh.dim()):
         on_plane |= np.all(np.abs(np.einsum("i,ijk->jk", m, xf)) < tol, axis=0)
@@ -70,9 +78,13 @@ def sphere_facets(mesh, planes, tol=1e-10):
 
 def min_dihedral_angles(mesh):
     """Smallest dihedral angle (degrees) of each tetrahedron, and its signed volume."""
-    p = mesh.p[:, mesh.t]                         # (3, 4, nelems)
-    vol = np.einsum("ik,ik->k", np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0], axis=0),
-                    p[:, 3] - p[:, 0]) / 6.0
+    p = mesh.p[:, mesh.t]  # (3, 4, nelems)
+    vol = (
+        np.einsum(
+            "ik,ik->k", np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0], axis=0), p[:, 3] - p[:, 0]
+        )
+        / 6.0
+    )
     faces = ((1, 2, 3), (0, 2, 3), (0, 1, 3), (0, 1, 2))
     normals = []
     for a, b, c in faces:
@@ -145,18 +157,23 @@ def graded_ball_wedge(h, n_uniform=2, max_passes=60):
     planes z = 0, y = z and x = y (:data:`WEDGE_NORMALS`).  ``n_uniform`` uniform
     refinements of the straight tetrahedron precede the radial map onto the ball.
     """
-    verts = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 1.0, 0.0] / np.sqrt(2.0),
-                      [1.0, 1.0, 1.0] / np.sqrt(3.0)]).T
+    verts = np.array(
+        [
+            [0.0, 0.0, 0.0],
+            [1.0, 0.0, 0.0],
+            [1.0, 1.0, 0.0] / np.sqrt(2.0),
+            [1.0, 1.0, 1.0] / np.sqrt(3.0),
+        ]
+    ).T
     mesh = MeshTet(np.ascontiguousarray(verts), np.array([[0], [1], [2], [3]]))
     mesh = mesh.refined(int(n_uniform))
     a, b, c = verts[:, 1], verts[:, 2], verts[:, 3]
     n = np.cross(b - a, c - a)
     n /= np.linalg.norm(n)
-    c0 = float(n @ a)                             # outer flat face: n.x = c0
+    c0 = float(n @ a)  # outer flat face: n.x = c0
     p = mesh.p
     r = np.linalg.norm(p, axis=0)
     scale = np.divide(p.T @ n, c0 * r, out=np.ones_like(r), where=r > 0)
     planes = WEDGE_NORMALS
-    mesh = _project(MeshTet(np.ascontiguousarray(p * scale), np.ascontiguousarray(mesh.t)),
-                    planes)
+    mesh = _project(MeshTet(np.ascontiguousarray(p * scale), np.ascontiguousarray(mesh.t)), planes)
     return _grade(mesh, planes, h, max_passes, "graded_ball_wedge"), planes

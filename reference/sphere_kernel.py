@@ -102,17 +102,21 @@ class SphereKernel:
         if np.any(~(R > 0)) or np.any(~(E > 0)):
             raise ValueError("radius and youngs_modulus must be > 0")
         cosang = np.einsum("ij,ij->i", n_k, n_c) / (
-            np.linalg.norm(n_k, axis=1) * np.linalg.norm(n_c, axis=1))
+            np.linalg.norm(n_k, axis=1) * np.linalg.norm(n_c, axis=1)
+        )
         theta = np.arccos(np.clip(cosang, -1.0, 1.0))
         if np.any(theta == 0.0):
-            raise ValueError("coincident contacts (theta = 0): use self_term for a "
-                             "contact's own load")
+            raise ValueError(
+                "coincident contacts (theta = 0): use self_term for a contact's own load"
+            )
         return self.gamma * self.dimensionless(theta, poisson_ratio) / (E * R)
 
     def self_term(self, radius, youngs_modulus, poisson_ratio, contact_radius=None):
-        R, E, nu = np.broadcast_arrays(np.atleast_1d(np.asarray(radius, dtype=float)),
-                                       np.asarray(youngs_modulus, dtype=float),
-                                       np.asarray(poisson_ratio, dtype=float))
+        R, E, nu = np.broadcast_arrays(
+            np.atleast_1d(np.asarray(radius, dtype=float)),
+            np.asarray(youngs_modulus, dtype=float),
+            np.asarray(poisson_ratio, dtype=float),
+        )
         nu = self._nu(nu, R.size)
         uniq, inv = np.unique(nu, return_inverse=True)
         out = np.array([self._at_nu(float(v))[2] for v in uniq])[inv.reshape(-1)]

@@ -17,8 +17,9 @@ HYDROGEL = SHARED / "data" / "hydrogel514" / "input.data"
 
 
 def pytest_addoption(parser):
-    parser.addoption("--regenerate", action="store_true", default=False,
-                     help="rewrite regression reference data")
+    parser.addoption(
+        "--regenerate", action="store_true", default=False, help="rewrite regression reference data"
+    )
 
 
 @pytest.fixture

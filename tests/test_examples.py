@@ -20,14 +20,20 @@ def load(name: str):
 
 
 def test_every_example_is_tested():
-    tested = {"hydrogel_compression", "sheared_bed_for_ovito", "restitution_collision",
-              "custom_protocol", "read_liggghts_data", "scene_file"}
+    tested = {
+        "hydrogel_compression",
+        "sheared_bed_for_ovito",
+        "restitution_collision",
+        "custom_protocol",
+        "read_liggghts_data",
+        "scene_file",
+    }
     assert {p.stem for p in EXAMPLES.glob("*.py")} == tested
 
 
 def test_hydrogel_compression(tmp_path):
     r = load("hydrogel_compression").main(quick=True, out=tmp_path)
-    assert r["mc_over_hertz"] > 1.2          # multi-contact stiffens the dense packing
+    assert r["mc_over_hertz"] > 1.2  # multi-contact stiffens the dense packing
     assert (tmp_path / "hydrogel_compression.png").is_file()
 
 
@@ -46,7 +52,7 @@ def test_restitution_collision():
 
 def test_custom_protocol(tmp_path):
     r = load("custom_protocol").main(quick=True, out=tmp_path)
-    assert r["max_force"] > 0 and r["dissipated"] > 0     # a hysteresis loop dissipates
+    assert r["max_force"] > 0 and r["dissipated"] > 0  # a hysteresis loop dissipates
 
 
 def test_read_liggghts_data(tmp_path):

@@ -5,6 +5,7 @@ from typing import Any
 import numpy as np
 
 class InputError(ValueError): ...
+
 class SimulationError(RuntimeError):
     step: int
     particles: tuple[int, ...]
@@ -13,18 +14,23 @@ class SimulationError(RuntimeError):
 class NormalLaw:
     hooke: NormalLaw
     hertz: NormalLaw
+
 class MCMode:
     explicit: MCMode
     implicit: MCMode
+
 class MprScope:
     sum: MprScope
     term: MprScope
+
 class MprSide:
     per_side: MprSide
     combined: MprSide
+
 class MprSign:
     signed: MprSign
     absolute: MprSign
+
 class MprAction:
     fallback: MprAction
     cap: MprAction
@@ -68,8 +74,16 @@ class Box:
 
 def damping_ratio_from_restitution(law: NormalLaw, restitution: float) -> float: ...
 def restitution_from_damping_ratio(law: NormalLaw, zeta: float) -> float: ...
-def boussinesq_influence(n_k: Any, n_c: Any, x_k: Any, x_c: Any, a_k: float,
-                         youngs_modulus: float, poisson_ratio: float, gamma: float) -> float: ...
+def boussinesq_influence(
+    n_k: Any,
+    n_c: Any,
+    x_k: Any,
+    x_c: Any,
+    a_k: float,
+    youngs_modulus: float,
+    poisson_ratio: float,
+    gamma: float,
+) -> float: ...
 def set_num_threads(n: int) -> None: ...
 def get_max_threads() -> int: ...
 
@@ -89,11 +103,20 @@ class Simulation:
     box: Box
     model: ContactModelParams
     multicontact: MultiContactParams
-    def __init__(self, box: Box, model: ContactModelParams, mc: MultiContactParams, dt: float) -> None: ...
+    def __init__(
+        self, box: Box, model: ContactModelParams, mc: MultiContactParams, dt: float
+    ) -> None: ...
     def add_material(self, m: Material) -> int: ...
-    def add_particles(self, positions: np.ndarray, radii: np.ndarray, velocities: np.ndarray | None = ...,
-                      angular_velocities: np.ndarray | None = ..., densities: np.ndarray | None = ...,
-                      material: int = ..., ids: np.ndarray | None = ...) -> None: ...
+    def add_particles(
+        self,
+        positions: np.ndarray,
+        radii: np.ndarray,
+        velocities: np.ndarray | None = ...,
+        angular_velocities: np.ndarray | None = ...,
+        densities: np.ndarray | None = ...,
+        material: int = ...,
+        ids: np.ndarray | None = ...,
+    ) -> None: ...
     def add_wall(self, point: Any, normal: Any, velocity: Any, material: int) -> int: ...
     def set_wall_velocity(self, w: int, v: Any) -> None: ...
     def set_wall_point(self, w: int, p: Any) -> None: ...

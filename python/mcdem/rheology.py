@@ -48,8 +48,10 @@ def load_study(path: str | Path | None = None) -> dict:
     key = str(p)
     if key not in _CACHE:
         if not p.is_file():
-            raise InputError(f"no shear study at {p} (run: mcdem campaign shear paper, then "
-                             "mcdem analyze shear DIR --store)")
+            raise InputError(
+                f"no shear study at {p} (run: mcdem campaign shear paper, then "
+                "mcdem analyze shear DIR --store)"
+            )
         d = json.loads(p.read_text())
         if d.get("schema") != SCHEMA:
             raise InputError(f"{p}: unknown rheology schema {d.get('schema')!r}")
@@ -68,8 +70,12 @@ def pressure(phi, shear_rate_star, friction, poisson_ratio, model: str = "amc", 
     if model not in fits:
         raise InputError(f"rheology.pressure: unknown model {model!r} (fitted: {', '.join(fits)})")
     f = fits[model]
-    args = {"phi": phi, "shear_rate_star": shear_rate_star, "friction": friction,
-            "poisson_ratio": poisson_ratio}
+    args = {
+        "phi": phi,
+        "shear_rate_star": shear_rate_star,
+        "friction": friction,
+        "poisson_ratio": poisson_ratio,
+    }
     arrs = {}
     for name, v in args.items():
         a = np.asarray(v, dtype=float)
@@ -77,9 +83,13 @@ def pressure(phi, shear_rate_star, friction, poisson_ratio, model: str = "amc", 
             raise InputError(f"rheology.pressure: {name} must be finite, got {v!r}")
         lo, hi = f["domain"][name]
         if np.any(a < lo * (1 - 1e-12)) or np.any(a > hi * (1 + 1e-12)):
-            raise InputError(f"rheology.pressure: {name} = {v!r} is outside the fitted domain "
-                             f"[{lo:g}, {hi:g}] of model {model!r}")
+            raise InputError(
+                f"rheology.pressure: {name} = {v!r} is outside the fitted domain "
+                f"[{lo:g}, {hi:g}] of model {model!r}"
+            )
         arrs[name] = a
     theta = [f["coefficients"][k] for k in PARAMS]
-    out = surface(theta, arrs["phi"], arrs["shear_rate_star"], arrs["friction"], arrs["poisson_ratio"])
+    out = surface(
+        theta, arrs["phi"], arrs["shear_rate_star"], arrs["friction"], arrs["poisson_ratio"]
+    )
     return float(out) if np.ndim(out) == 0 else out

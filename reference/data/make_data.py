@@ -17,14 +17,16 @@ import sys
 import numpy as np
 
 KAPPA = 0.1
-THETA_GRID = np.radians(np.concatenate([np.linspace(0.0, 10.0, 41)[:-1],
-                                        np.linspace(10.0, 180.0, 171)]))
+THETA_GRID = np.radians(
+    np.concatenate([np.linspace(0.0, 10.0, 41)[:-1], np.linspace(10.0, 180.0, 171)])
+)
 NU_GRID = np.array([0.0, 0.1, 0.2, 0.3, 0.4, 0.45, 0.49, 0.5])
 FIT_RANGE = (2e-3, 3e-2)
 
 
 def tabulate(nu, kappa=KAPPA):
     from mcdem.reference.influence import boussinesq_sphere, influence_function
+
     th, g, n = influence_function(nu, kappa=kappa)
     rem = g - boussinesq_sphere(th, nu)
     s = np.sin(0.5 * th)
@@ -42,6 +44,7 @@ def tabulate(nu, kappa=KAPPA):
 def main(path=None):
     import scipy
     import skfem
+
     path = path or os.path.join(os.path.dirname(os.path.abspath(__file__)), "sphere_kernel.npz")
     rows, clogs, ndofs = [], [], []
     for nu in NU_GRID:
@@ -51,11 +54,20 @@ def main(path=None):
         ndofs.append(n)
         print(f"nu={nu:.2f} c_log={c:+.5f} self={t[0]:+.5f} g(180)-gB={t[-1]:+.5f} dofs={n}")
     np.savez_compressed(
-        path, theta=THETA_GRID, nu=NU_GRID, smooth=np.array(rows), c_log=np.array(clogs),
-        n_dofs=np.array(ndofs), kappa=KAPPA, fit_range=np.array(FIT_RANGE),
-        created=datetime.date.today().isoformat(), skfem_version=skfem.__version__,
-        scipy_version=scipy.__version__, numpy_version=np.__version__,
-        python=sys.version.split()[0])
+        path,
+        theta=THETA_GRID,
+        nu=NU_GRID,
+        smooth=np.array(rows),
+        c_log=np.array(clogs),
+        n_dofs=np.array(ndofs),
+        kappa=KAPPA,
+        fit_range=np.array(FIT_RANGE),
+        created=datetime.date.today().isoformat(),
+        skfem_version=skfem.__version__,
+        scipy_version=scipy.__version__,
+        numpy_version=np.__version__,
+        python=sys.version.split()[0],
+    )
     return path
 
 

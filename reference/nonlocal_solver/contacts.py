@@ -28,8 +28,10 @@ class Contacts:
         r = s.radii
         cut = 2.0 * r.max() + s.skin
         if np.any(per & (cut >= 0.5 * L)):
-            raise ValueError("periodic box is too small for the contact cutoff "
-                             f"({cut:.3e} m vs lengths {L.tolist()})")
+            raise ValueError(
+                "periodic box is too small for the contact cutoff "
+                f"({cut:.3e} m vs lengths {L.tolist()})"
+            )
         if per.any():
             # cKDTree's periodic mode wants coordinates in [0, boxsize) on every axis;
             # non-periodic axes get a boxsize far larger than the data extent
@@ -63,7 +65,7 @@ class Contacts:
                 wc.append(np.full(idx.size, wall_code(a, upper)))
                 wa.append(np.full(idx.size, a))
                 wu.append(np.full(idx.size, upper))
-        cat = (lambda v, dt: np.concatenate(v).astype(dt) if v else np.zeros(0, dt))
+        cat = lambda v, dt: np.concatenate(v).astype(dt) if v else np.zeros(0, dt)
         wi, wc = cat(wi, np.int64), cat(wc, np.int64)
         wa, wu = cat(wa, np.int64), cat(wu, bool)
         self.n_pair = i.size
@@ -115,9 +117,11 @@ class Contacts:
             # log-singular part of the own-load term (finite-sphere kernel, nu < 1/2):
             # self(a) = self_K + sum_sides clog_side ln(a / 2 r_side), a the contact radius
             try:
-                st_e = s.kernel.self_term(r[sp_], E[sp_], nu[sp_], contact_radius=2.0 * np.e * r[sp_])
+                st_e = s.kernel.self_term(
+                    r[sp_], E[sp_], nu[sp_], contact_radius=2.0 * np.e * r[sp_]
+                )
                 clog = np.asarray(st_e, dtype=float) - st
-            except TypeError:   # kernels without a contact-radius dependence (half-space)
+            except TypeError:  # kernels without a contact-radius dependence (half-space)
                 clog = np.zeros(sp_.size)
             self.self_clog = clog if np.any(clog) else None
             self.self_lnr = np.log(2.0 * r[sp_])
@@ -178,8 +182,9 @@ class Contacts:
         live = a > a_min
         a = np.where(live, a, a_min)
         sc = self.side_contact
-        S = self.self_K + np.bincount(sc, weights=self.self_clog * (np.log(a[sc]) - self.self_lnr),
-                                      minlength=self.m)
+        S = self.self_K + np.bincount(
+            sc, weights=self.self_clog * (np.log(a[sc]) - self.self_lnr), minlength=self.m
+        )
         csum = np.bincount(sc, weights=self.self_clog, minlength=self.m)
         dS = np.where(live, csum / (3.0 * np.maximum(F, 1e-300)), 0.0)  # d ln a / dF = 1/(3F)
         return S, dS
@@ -189,16 +194,18 @@ class Contacts:
         out = self.self_terms(F)[0] * F
         if kv.size:
             sc = self.side_contact
-            out = out + np.bincount(sc[self.pair_c], weights=kv * F[sc[self.pair_k]],
-                                    minlength=self.m)
+            out = out + np.bincount(
+                sc[self.pair_c], weights=kv * F[sc[self.pair_k]], minlength=self.m
+            )
         return out
 
     def kmatrix(self, kv, F):
         """d w / d F (geometry fixed): the kernel matrix plus the own-load diagonal
         ``S + F dS/dF``."""
         m = self.m
-        K = sp.coo_matrix((kv, (self.side_contact[self.pair_c], self.side_contact[self.pair_k])),
-                          shape=(m, m)).tocsr()
+        K = sp.coo_matrix(
+            (kv, (self.side_contact[self.pair_c], self.side_contact[self.pair_k])), shape=(m, m)
+        ).tocsr()
         S, dS = self.self_terms(F)
         diag = S if dS is None else S + F * dS
         if np.any(diag):
@@ -212,7 +219,7 @@ def residual(s, C: Contacts, x0, z, full=False):
     ``x0 + ell z_x``, forces ``fscale z_F``); ``full`` also returns the geometry."""
     n = s.n
     x = x0 + s.ell * z[: 3 * n].reshape(n, 3)
-    F = s.fscale * z[3 * n:]
+    F = s.fscale * z[3 * n :]
     delta, nrm, dist, wdist = C.geometry(s, x)
     kv = C.kernel_values(s, delta, nrm, wdist)
     deff = delta + C.w(kv, F)
@@ -229,6 +236,7 @@ def residual(s, C: Contacts, x0, z, full=False):
         return R, dict(x=x, F=F, delta=delta, n=nrm, dist=dist, wdist=wdist, kv=kv, deff=deff)
     return R
 
+
 def jacobian0(s, C: Contacts, g):
     """Blocks of the scaled analytic Jacobian without the geometric dependence of the
     kernel: ``(A, B, Cb, D)`` = (d R_x/d x, d R_x/d F, d R_F/d x, d R_F/d F), CSR."""
@@ -238,20 +246,24 @@ def jacobian0(s, C: Contacts, g):
     i, j = C.pi, C.pj[:npair]
     ar = np.arange(m)
     # B = J_xF: rows 3p+a, col c: +n (i side), -n (j side)
-    rows = np.concatenate([(3 * i[:, None] + np.arange(3)).ravel(),
-                           (3 * j[:, None] + np.arange(3)).ravel()])
+    rows = np.concatenate(
+        [(3 * i[:, None] + np.arange(3)).ravel(), (3 * j[:, None] + np.arange(3)).ravel()]
+    )
     cols = np.concatenate([np.repeat(ar, 3), np.repeat(ar[:npair], 3)])
     vals = np.concatenate([nrm.ravel(), -nrm[:npair].ravel()])
     B = sp.csr_matrix((vals, (rows, cols)), shape=(3 * n, m))
     # Cb = J_Fx: row c, cols 3p+a: f' * n_side, scaled by ell/fscale
     sc = s.ell / s.fscale
-    vals_c = np.concatenate([(sc * fp[:, None] * nrm).ravel(),
-                             -(sc * fp[:npair, None] * nrm[:npair]).ravel()])
+    vals_c = np.concatenate(
+        [(sc * fp[:, None] * nrm).ravel(), -(sc * fp[:npair, None] * nrm[:npair]).ravel()]
+    )
     Cb = sp.csr_matrix((vals_c, (cols, rows)), shape=(m, 3 * n))
     # A = J_xx: geometric stiffness of pair contacts P = F (I - n n^T)/d
     if npair:
         nn = nrm[:npair]
-        P = (F[:npair] / g["dist"])[:, None, None] * (np.eye(3)[None] - nn[:, :, None] * nn[:, None, :])
+        P = (F[:npair] / g["dist"])[:, None, None] * (
+            np.eye(3)[None] - nn[:, :, None] * nn[:, None, :]
+        )
         P = (P * sc).reshape(npair, 9)
         a_, b_ = np.divmod(np.arange(9), 3)
         ri = (3 * i[:npair, None] + a_).ravel()
@@ -259,9 +271,13 @@ def jacobian0(s, C: Contacts, g):
         ci = (3 * i[:npair, None] + b_).ravel()
         cj = (3 * j[:, None] + b_).ravel()
         pv = P.ravel()
-        A = sp.csr_matrix((np.concatenate([pv, -pv, -pv, pv]),
-                           (np.concatenate([ri, ri, rj, rj]), np.concatenate([ci, cj, ci, cj]))),
-                          shape=(3 * n, 3 * n))
+        A = sp.csr_matrix(
+            (
+                np.concatenate([pv, -pv, -pv, pv]),
+                (np.concatenate([ri, ri, rj, rj]), np.concatenate([ci, cj, ci, cj])),
+            ),
+            shape=(3 * n, 3 * n),
+        )
     else:
         A = sp.csr_matrix((3 * n, 3 * n))
     # D = J_FF = I - diag(f') K

@@ -45,9 +45,14 @@ def fire(s, x, box, prev, step, fire_rtol):
         bad = deff / C.rmin > o.max_overlap
         if bad.any() or not np.all(np.isfinite(F)):
             worst = np.argsort(-np.nan_to_num(deff / C.rmin, nan=np.inf))[:10]
-            raise EquilibriumLost(step, box, C.pairs[worst], np.unique(C.pi[worst]),
-                                  float(np.nanmax(deff / C.rmin)),
-                                  "divergence of the nonlocal fixed point during relaxation")
+            raise EquilibriumLost(
+                step,
+                box,
+                C.pairs[worst],
+                np.unique(C.pi[worst]),
+                float(np.nanmax(deff / C.rmin)),
+                "divergence of the nonlocal fixed point during relaxation",
+            )
         RF = F - C.khertz * np.maximum(delta + C.w(kv, F), 0.0) ** 1.5
         f = F[:, None] * nrm
         Rx = np.zeros((s.n, 3))
@@ -56,7 +61,9 @@ def fire(s, x, box, prev, step, fire_rtol):
             Rx[:, a] -= np.bincount(C.pj[: C.n_pair], weights=f[: C.n_pair, a], minlength=s.n)
         Rx /= fs
         tol = max(o.rtol * F.max(initial=0.0) / fs, o.atol_force)
-        if max(np.abs(Rx).max(), np.abs(RF).max() / fs) <= max(fire_rtol * F.max(initial=0.0) / fs, 100 * tol):
+        if max(np.abs(Rx).max(), np.abs(RF).max() / fs) <= max(
+            fire_rtol * F.max(initial=0.0) / fs, 100 * tol
+        ):
             break
         if dt is None:
             fp = 1.5 * C.khertz * np.sqrt(np.maximum(deff, 0.01 * C.rmin))

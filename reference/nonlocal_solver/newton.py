@@ -23,18 +23,24 @@ def schur(blocks):
     A, B, Cb, D = blocks
     return (A - B @ sp.diags(1.0 / D.diagonal()) @ Cb).tocsc()
 
+
 def factor(s, S0, mu):
     """Sparse LU of the shifted Schur complement ``S0 - mu I`` (symmetric pattern:
     minimum degree on A^T + A, diagonal pivots preferred)."""
     S = (S0 - sp.diags(np.full(S0.shape[0], mu))).tocsc()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", sp.SparseEfficiencyWarning)
-        lu = spla.splu(S, permc_spec=s.options.ordering, diag_pivot_thresh=0.01,
-                       options=dict(SymmetricMode=True))
+        lu = spla.splu(
+            S,
+            permc_spec=s.options.ordering,
+            diag_pivot_thresh=0.01,
+            options=dict(SymmetricMode=True),
+        )
     s.stats["factorizations"] += 1
     s.stats["nnz_S"] = S.nnz
     s.stats["nnz_LU"] = lu.L.nnz + lu.U.nnz
     return lu
+
 
 def preconditioner(s, blocks, lu):
     """Block-LU preconditioner of the shifted Jacobian [[A - mu I, B], [Cb, D]].
@@ -69,6 +75,7 @@ def preconditioner(s, blocks, lu):
 
     return solve
 
+
 # -- one equilibrium ---------------------------------------------------------------
 def solve_fixed_list(s, C: Contacts, x0, z):
     """Newton-Krylov with a Levenberg-Marquardt shift and an Armijo line search on one fixed
@@ -100,16 +107,24 @@ def solve_fixed_list(s, C: Contacts, x0, z):
             return z, R, g, it, gm_total
         hist.append(rn)
         if it >= o.newton_budget and rn > 0.1 * hist[0] and rn > 0.5 * hist[-o.newton_budget]:
-            raise StepFailed(f"slow Newton iteration (residual not 10x smaller after "
-                              f"{o.newton_budget} iterations)", (C, best[1], best[2]))
+            raise StepFailed(
+                f"slow Newton iteration (residual not 10x smaller after "
+                f"{o.newton_budget} iterations)",
+                (C, best[1], best[2]),
+            )
         if it >= 10 and rn > 0.5 * hist[-9]:
             raise StepFailed("stagnation of the Newton iteration", (C, best[1], best[2]))
         if it >= o.max_newton:
-            raise StepFailed(f"no convergence in {o.max_newton} Newton iterations", (C, best[1], best[2]))
+            raise StepFailed(
+                f"no convergence in {o.max_newton} Newton iterations", (C, best[1], best[2])
+            )
         if np.max(g["deff"] / C.rmin, initial=0.0) > o.max_overlap:
-            raise StepFailed("divergence of the nonlocal fixed point (effective overlap "
-                              f"> {o.max_overlap} x the smaller radius)", (C, z, R),
-                              divergence=True)
+            raise StepFailed(
+                "divergence of the nonlocal fixed point (effective overlap "
+                f"> {o.max_overlap} x the smaller radius)",
+                (C, z, R),
+                divergence=True,
+            )
         # Eisenstat-Walker forcing term (choice 2) for the inexact Newton step
         r2 = float(np.linalg.norm(R))
         if rprev is not None:
@@ -147,9 +162,10 @@ def solve_fixed_list(s, C: Contacts, x0, z):
                 Ab, Bb, Cbb, Db = blocks
 
                 def matvec(v, mu=mu, Ab=Ab, Bb=Bb, Cbb=Cbb, Db=Db):
-                    vx, vF = v[: 3 * n], v[3 * n:]
+                    vx, vF = v[: 3 * n], v[3 * n :]
                     return np.concatenate([Ab @ vx - mu * vx + Bb @ vF, Cbb @ vx + Db @ vF])
             else:
+
                 def matvec(v, z=z, R=R, mu=mu):
                     nv = np.linalg.norm(v)
                     if nv == 0:
@@ -166,9 +182,17 @@ def solve_fixed_list(s, C: Contacts, x0, z):
             def cb(_):
                 count[0] += 1
 
-            p, info = spla.gmres(A, -R, M=M, rtol=eta, atol=0.0, restart=40,
-                                 maxiter=max(1, o.gmres_maxiter // 40), callback=cb,
-                                 callback_type="pr_norm")
+            p, info = spla.gmres(
+                A,
+                -R,
+                M=M,
+                rtol=eta,
+                atol=0.0,
+                restart=40,
+                maxiter=max(1, o.gmres_maxiter // 40),
+                callback=cb,
+                callback_type="pr_norm",
+            )
             gm_total += count[0]
             s.stats["gmres"] += count[0]
             if count[0] > o.refactor_gmres or info != 0:
@@ -203,6 +227,9 @@ def solve_fixed_list(s, C: Contacts, x0, z):
             mu = max(mu * 100.0, o.mu_jump * kscale)
             rungs += 1
         if not accepted:
-            raise StepFailed("stagnation: no descent step even with the largest "
-                              "Levenberg-Marquardt shift (no equilibrium nearby)", (C, best[1], best[2]))
+            raise StepFailed(
+                "stagnation: no descent step even with the largest "
+                "Levenberg-Marquardt shift (no equilibrium nearby)",
+                (C, best[1], best[2]),
+            )
         z, R, g = zt, Rt, gt

@@ -52,6 +52,7 @@ def solve_path(s, positions, boxes, *, progress=None, on_lost="raise", callback=
             progress(k)
     return states, None
 
+
 def advance(s, prev: EquilibriumState, box: ReferenceBox, step: int) -> EquilibriumState:
     """One load step from the previous equilibrium: affine predictor, bisected increments."""
     o = s.options

@@ -37,9 +37,18 @@ class NonlocalSolver:
         options: :class:`SolverOptions`.
     """
 
-    def __init__(self, radii, youngs_modulus=23.3e3, poisson_ratio=0.5, kernel=None, *,
-                 wall_youngs_modulus=None, wall_poisson_ratio=0.5, contact_points="lens",
-                 options=None):
+    def __init__(
+        self,
+        radii,
+        youngs_modulus=23.3e3,
+        poisson_ratio=0.5,
+        kernel=None,
+        *,
+        wall_youngs_modulus=None,
+        wall_poisson_ratio=0.5,
+        contact_points="lens",
+        options=None,
+    ):
         r = np.asarray(radii, dtype=float).reshape(-1)
         n = r.size
         bad = np.flatnonzero(~(r > 0) | ~np.isfinite(r))
@@ -71,8 +80,10 @@ class NonlocalSolver:
         # Newton-alone phase stalled far from the root; the next relaxes first unless 4 | count
         self._fire_count = 0
         if self.options.fire_first not in ("auto", "always", "never"):
-            raise ValueError(f"options.fire_first must be 'auto', 'always' or 'never', got "
-                             f"{self.options.fire_first!r}")
+            raise ValueError(
+                f"options.fire_first must be 'auto', 'always' or 'never', got "
+                f"{self.options.fire_first!r}"
+            )
         self.stats = dict(factorizations=0, gmres=0, nnz_S=0, nnz_LU=0)
 
     # -- one equilibrium ---------------------------------------------------------------
@@ -87,14 +98,17 @@ class NonlocalSolver:
         x0 = np.array(positions, dtype=float, copy=True)
         if x0.shape != (self.n, 3) or not np.all(np.isfinite(x0)):
             bad = np.flatnonzero(~np.isfinite(x0).all(axis=1)) if x0.shape == (self.n, 3) else []
-            raise ValueError(f"positions must be finite with shape ({self.n}, 3); bad rows {list(bad)[:5]}")
+            raise ValueError(
+                f"positions must be finite with shape ({self.n}, 3); bad rows {list(bad)[:5]}"
+            )
         o = self.options
         x = x0
         prev = forces_guess
         its = gms = fire_steps = 0
         relaxed = 0
-        fire_first = o.fire_first == "always" or (o.fire_first == "auto"
-                                                   and self._fire_count % 4 != 0)
+        fire_first = o.fire_first == "always" or (
+            o.fire_first == "auto" and self._fire_count % 4 != 0
+        )
         newton_far = False
         if fire_first:
             # the previous solve needed the relaxation: do it first (a failed Newton phase
@@ -112,9 +126,9 @@ class NonlocalSolver:
                 if e.divergence or relaxed >= 2:
                     raise self._lost(step, box, Cb, Rb, e.reason) from None
                 # globalisation fallback: FIRE relaxation (loose, then tight), then Newton again
-                if relaxed == 0:   # Newton alone failed: far from the root, or stalled near it?
+                if relaxed == 0:  # Newton alone failed: far from the root, or stalled near it?
                     # best residual relative to the force scale (the convergence test's F_ref)
-                    f_ref = max(float(zb[3 * self.n:].max(initial=0.0)), o.atol_force / o.rtol)
+                    f_ref = max(float(zb[3 * self.n :].max(initial=0.0)), o.atol_force / o.rtol)
                     newton_far = float(np.abs(Rb).max(initial=0.0)) > o.fire_first_rtol * f_ref
                 relaxed += 1
                 x, Fr, nfire = fire(self, x, box, prev, step, o.fire_rtol if relaxed == 1 else 0.0)
@@ -130,8 +144,9 @@ class NonlocalSolver:
             if new.size == 0:
                 break
             F2 = self._guess_forces(C2, x, (C.pairs, g["F"]))
-            _, g2 = residual(self, C2, x, np.concatenate([np.zeros(3 * self.n), F2 / self.fscale]),
-                                   full=True)
+            _, g2 = residual(
+                self, C2, x, np.concatenate([np.zeros(3 * self.n), F2 / self.fscale]), full=True
+            )
             if np.all(g2["deff"][new] <= 0.0):
                 break
             prev = (C.pairs, g["F"])
@@ -141,12 +156,15 @@ class NonlocalSolver:
         # modes; a stall close to it, e.g. one slow contact, costs little), and keep doing so
         # while solves need FIRE; every 4th solve tries Newton alone again
         self._fire_count = self._fire_count + 1 if fire_first else int(newton_far)
-        return replace(self._state(C, g, box, its, float(np.abs(R).max(initial=0.0)), gms),
-                       fire_steps=fire_steps)
+        return replace(
+            self._state(C, g, box, its, float(np.abs(R).max(initial=0.0)), gms),
+            fire_steps=fire_steps,
+        )
 
     def _missing(self, C, C2):
         def keys(Cx):
             return Cx.pi * (self.n + 7) + (Cx.pj + 7)
+
         k1, k2 = keys(C), keys(C2)
         return np.flatnonzero(~np.isin(k2, k1))
 
@@ -169,13 +187,14 @@ class NonlocalSolver:
     def _lost(self, step, box, C, R, reason):
         n = self.n
         if R is None or R.size == 0:
-            return EquilibriumLost(step, box, np.zeros((0, 2), int), np.zeros(0, int), np.nan, reason)
+            return EquilibriumLost(
+                step, box, np.zeros((0, 2), int), np.zeros(0, int), np.nan, reason
+            )
         Rx = np.linalg.norm(R[: 3 * n].reshape(n, 3), axis=1)
-        RF = np.abs(R[3 * n:])
+        RF = np.abs(R[3 * n :])
         worst_c = np.argsort(-RF)[:10]
         worst_p = np.argsort(-Rx)[:10]
-        return EquilibriumLost(step, box, C.pairs[worst_c], worst_p,
-                               float(np.abs(R).max()), reason)
+        return EquilibriumLost(step, box, C.pairs[worst_c], worst_p, float(np.abs(R).max()), reason)
 
     def _state(self, C, g, box, its, res, gms):
         # report the contact law evaluated at the converged effective overlaps: within the
@@ -191,14 +210,24 @@ class NonlocalSolver:
         for arr in (g["x"], F):
             arr.setflags(write=False)
         return EquilibriumState(
-            positions=g["x"], box=box, pairs=C.pairs, forces=F, overlaps=g["delta"],
-            effective_overlaps=g["deff"], normals=g["n"], wall_forces=wall_forces,
-            n_contacts=int(active[:npair].sum()), n_wall_contacts=int(active[npair:].sum()),
-            n_rattlers=int(np.sum(cnt < 4)), iterations=its, residual=res, gmres_iterations=gms,
+            positions=g["x"],
+            box=box,
+            pairs=C.pairs,
+            forces=F,
+            overlaps=g["delta"],
+            effective_overlaps=g["deff"],
+            normals=g["n"],
+            wall_forces=wall_forces,
+            n_contacts=int(active[:npair].sum()),
+            n_wall_contacts=int(active[npair:].sum()),
+            n_rattlers=int(np.sum(cnt < 4)),
+            iterations=its,
+            residual=res,
+            gmres_iterations=gms,
         )
-
 
     def solve_path(self, positions, boxes, *, progress=None, on_lost="raise", callback=None):
         """Follow a sequence of boxes (load steps): :func:`mcdem.reference.nonlocal_solver.path.solve_path`."""
-        return solve_path(self, positions, boxes, progress=progress, on_lost=on_lost,
-                          callback=callback)
+        return solve_path(
+            self, positions, boxes, progress=progress, on_lost=on_lost, callback=callback
+        )

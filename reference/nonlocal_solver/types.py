@@ -45,9 +45,7 @@ class EquilibriumLost(RuntimeError):
         self.particles = np.asarray(particles)
         self.residual = float(residual)
         self.reason = reason
-        names = ", ".join(
-            f"({i}, {j if j >= 0 else _wall_name(j)})" for i, j in self.contacts[:5]
-        )
+        names = ", ".join(f"({i}, {j if j >= 0 else _wall_name(j)})" for i, j in self.contacts[:5])
         super().__init__(
             f"equilibrium lost at load step {step} (box upper {np.round(box.upper, 6).tolist()}): "
             f"{reason}; scaled residual {residual:.3e}; worst contacts [{names}]; worst "
@@ -82,7 +80,9 @@ class SolverOptions:
     fire_first_rtol: float = 1e-2  # "auto": a Newton stall above this relative residual
     #                                makes the next solve relax first
     ordering: str = "MMD_AT_PLUS_A"  # SuperLU column ordering of the 3N x 3N Schur complement
-    mu_jump: float = 1e-4  # first LM shift after a failed step, x median |diag| of the Schur complement
+    mu_jump: float = (
+        1e-4  # first LM shift after a failed step, x median |diag| of the Schur complement
+    )
     refactor_gmres: int = 12  # refresh the (reused) LU when GMRES needs more iterations
     d_sweeps: int = 2  # Jacobi sweeps on the nonlocal contact block inside the preconditioner
 

@@ -7,8 +7,15 @@ import pytest
 
 pytest.importorskip("mcdem.reference")
 
-TINY = dict(packings=("fcc:2,2,2",), replicas=4, poisson=(0.3, 0.5), n_phi=3, speed=0.004,
-            settle_steps=1000, kernel="halfspace")
+TINY = dict(
+    packings=("fcc:2,2,2",),
+    replicas=4,
+    poisson=(0.3, 0.5),
+    n_phi=3,
+    speed=0.004,
+    settle_steps=1000,
+    kernel="halfspace",
+)
 
 
 @pytest.fixture(scope="session")

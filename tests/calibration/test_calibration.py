@@ -16,8 +16,10 @@ def test_second_call_recomputes_nothing(tiny):
     assert first["provenance"]["evaluations_computed"] > 0
     again = calibrate.run_calibration(spec, out, scheduler="inline", progress=False, plots=False)
     assert again["provenance"]["evaluations_computed"] == 0
-    assert again["provenance"]["evaluations_cached"] == first["provenance"]["evaluations_computed"] \
-        + first["provenance"]["evaluations_cached"]
+    assert (
+        again["provenance"]["evaluations_cached"]
+        == first["provenance"]["evaluations_computed"] + first["provenance"]["evaluations_cached"]
+    )
     assert again["per_nu"][-1]["nrmse"] == first["per_nu"][-1]["nrmse"]
 
 
@@ -59,10 +61,28 @@ def test_quick_json_schema_via_cli(tmp_path, capsys, tiny, tiny_kw):
     sorted((tmp_path / "cache" / "dem").glob("*.json"))[0].unlink()
     sorted((tmp_path / "cache" / "reference").glob("*.json"))[0].unlink()
 
-    rc = main(["calibrate", "--quick", "--json", "--packings", tiny_kw["packings"][0], "--poisson", "0.3,0.5",
-               "--n-phi", "3", "--speed", str(tiny_kw["speed"]), "--kernel", "halfspace",
-               "--replicas", str(tiny_kw["replicas"]),
-               "--out", str(tmp_path), "--no-plots"])
+    rc = main(
+        [
+            "calibrate",
+            "--quick",
+            "--json",
+            "--packings",
+            tiny_kw["packings"][0],
+            "--poisson",
+            "0.3,0.5",
+            "--n-phi",
+            "3",
+            "--speed",
+            str(tiny_kw["speed"]),
+            "--kernel",
+            "halfspace",
+            "--replicas",
+            str(tiny_kw["replicas"]),
+            "--out",
+            str(tmp_path),
+            "--no-plots",
+        ]
+    )
     assert rc == 0
     d = json.loads(capsys.readouterr().out)
     assert set(d["nrmse"]) >= {"hertz", "mc", "amc", "amc_calibrated"}
@@ -77,10 +97,15 @@ def test_quick_json_schema_via_cli(tmp_path, capsys, tiny, tiny_kw):
 
 
 def _fake_calibration(path):
-    d = {"schema": calibrate.SCHEMA, "mode": "explicit", "spec": {"mpr_bounds": [0.01, 0.3]},
-         "per_nu": [{"poisson": 0.3}, {"poisson": 0.5}],
-         "gamma_fit": {"slope": -1.0, "intercept": 1.5}, "E_fit": {"slope": 2.0, "intercept": 0.1},
-         "mpr_fit": {"slope": 0.0, "intercept": 0.08}}
+    d = {
+        "schema": calibrate.SCHEMA,
+        "mode": "explicit",
+        "spec": {"mpr_bounds": [0.01, 0.3]},
+        "per_nu": [{"poisson": 0.3}, {"poisson": 0.5}],
+        "gamma_fit": {"slope": -1.0, "intercept": 1.5},
+        "E_fit": {"slope": 2.0, "intercept": 0.1},
+        "mpr_fit": {"slope": 0.0, "intercept": 0.08},
+    }
     path.write_text(json.dumps(d))
 
 
@@ -113,10 +138,14 @@ def test_package_calibration_is_consistent():
             t = table[nu]
             assert (mc.gamma, e, mc.mpr) == pytest.approx((t["gamma"], t["e_scale"], t["mpr"]))
         else:
-            assert mc.gamma == pytest.approx(d["gamma_fit"]["slope"] * nu + d["gamma_fit"]["intercept"])
+            assert mc.gamma == pytest.approx(
+                d["gamma_fit"]["slope"] * nu + d["gamma_fit"]["intercept"]
+            )
             assert e == pytest.approx(d["E_fit"]["slope"] * nu + d["E_fit"]["intercept"])
             lo, hi = d["spec"]["mpr_bounds"]
-            assert mc.mpr == pytest.approx(np.clip(d["mpr_fit"]["slope"] * nu + d["mpr_fit"]["intercept"], lo, hi))
+            assert mc.mpr == pytest.approx(
+                np.clip(d["mpr_fit"]["slope"] * nu + d["mpr_fit"]["intercept"], lo, hi)
+            )
     assert d["provenance"]["packing"] == "hydrogel514"
     if "validation" in d:
         sm = d["validation"]["summary"]
@@ -134,10 +163,17 @@ def test_results_of_other_code_versions_are_counted_and_recomputable(tiny, tmp_p
     d["code"] = "older-engine"
     f.write_text(json.dumps(d))
     res = calibrate.run_calibration(spec, tmp_path, scheduler="inline", progress=False, plots=False)
-    assert res["provenance"]["evaluations_computed"] == 0 and res["provenance"]["evaluations_stale"] == 1
-    res = calibrate.run_calibration(spec, tmp_path, scheduler="inline", progress=False, plots=False,
-                                    recompute_stale=True)
-    assert res["provenance"]["evaluations_computed"] == 1 and res["provenance"]["evaluations_stale"] == 0
+    assert (
+        res["provenance"]["evaluations_computed"] == 0
+        and res["provenance"]["evaluations_stale"] == 1
+    )
+    res = calibrate.run_calibration(
+        spec, tmp_path, scheduler="inline", progress=False, plots=False, recompute_stale=True
+    )
+    assert (
+        res["provenance"]["evaluations_computed"] == 1
+        and res["provenance"]["evaluations_stale"] == 0
+    )
 
 
 def test_replicas_are_distinct_runs_and_give_an_uncertainty(tiny):
@@ -152,8 +188,10 @@ def test_replicas_are_distinct_runs_and_give_an_uncertainty(tiny):
     assert len(members) == 3 * (len(runs) // 4)
     by_key = {}
     for r in runs:
-        key = json.dumps({k: v for k, v in r["params"].items() if k not in ("replica", "replica_jitter")},
-                         sort_keys=True)
+        key = json.dumps(
+            {k: v for k, v in r["params"].items() if k not in ("replica", "replica_jitter")},
+            sort_keys=True,
+        )
         by_key.setdefault(key, []).append(np.asarray(r["stress"], float))
     assert all(len(v) == 4 for v in by_key.values())
     assert any(not np.array_equal(v[0], v[1]) for v in by_key.values())
@@ -171,12 +209,37 @@ def test_compress_calibrated_uses_the_stored_fit(tmp_path, capsys):
         pytest.skip("no stored calibration")
     nu = 0.4
     p = calibrate.calibrated_parameters(nu)
-    common = ["compress", "--model", "amc", "--poisson", str(nu), "--n", "200", "--phi-start", "0.5",
-              "--end-phi", "0.6", "--speed", "0.05", "--samples", "5", "--json", "--no-progress"]
+    common = [
+        "compress",
+        "--model",
+        "amc",
+        "--poisson",
+        str(nu),
+        "--n",
+        "200",
+        "--phi-start",
+        "0.5",
+        "--end-phi",
+        "0.6",
+        "--speed",
+        "0.05",
+        "--samples",
+        "5",
+        "--json",
+        "--no-progress",
+    ]
     curves = []
-    for extra in (["--calibrated"],
-                  ["--gamma", repr(p["gamma"]), "--mpr", repr(p["mpr"]),
-                   "--youngs-modulus", repr(23.3e3 * p["e_scale"])]):
+    for extra in (
+        ["--calibrated"],
+        [
+            "--gamma",
+            repr(p["gamma"]),
+            "--mpr",
+            repr(p["mpr"]),
+            "--youngs-modulus",
+            repr(23.3e3 * p["e_scale"]),
+        ],
+    ):
         assert main(common + extra + ["--out", str(tmp_path / str(len(curves)))]) in (0, None)
         curves.append(json.loads(capsys.readouterr().out)["results"][0]["stress"])
     assert curves[0] == curves[1] and curves[0][-1] > 0
@@ -197,10 +260,17 @@ def test_calibration_survives_the_loss_of_every_worker(tmp_path, tiny, tiny_kw):
 
     spec = CalibrationSpec.quick(**tiny_kw)
     out = tmp_path / "c"
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  dashboard_address=":0", silence_logs=50,
-                                  env={"OMP_NUM_THREADS": "1"}) as cluster, \
-            distributed.Client(cluster) as client:
+    with (
+        distributed.LocalCluster(
+            n_workers=2,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=":0",
+            silence_logs=50,
+            env={"OMP_NUM_THREADS": "1"},
+        ) as cluster,
+        distributed.Client(cluster) as client,
+    ):
         killed = []
 
         def killer():
@@ -214,8 +284,9 @@ def test_calibration_survives_the_loss_of_every_worker(tmp_path, tiny, tiny_kw):
 
         t = threading.Thread(target=killer)
         t.start()
-        res = calibrate.run_calibration(spec, out, scheduler=cluster.scheduler_address,
-                                        progress=False, plots=False)
+        res = calibrate.run_calibration(
+            spec, out, scheduler=cluster.scheduler_address, progress=False, plots=False
+        )
         t.join()
     assert len(killed) == 2
     ref = tiny[2]

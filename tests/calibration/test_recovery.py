@@ -19,22 +19,56 @@ GAMMA, E_SCALE = 1.3, 0.9
 
 
 def synthetic_calibration(tmp_path, packing, replicas, bootstrap, poisson=0.4):
-    spec = CalibrationSpec.quick(packings=(packing,), poisson=(poisson,), n_phi=5, speed=0.004,
-                                 settle_steps=1000, kernel="halfspace", replicas=replicas,
-                                 gamma_grid=(0.7, 1.0, 1.3, 1.6, 1.9), mpr_grid=(0.1, 0.3),
-                                 bootstrap=bootstrap)
+    spec = CalibrationSpec.quick(
+        packings=(packing,),
+        poisson=(poisson,),
+        n_phi=5,
+        speed=0.004,
+        settle_steps=1000,
+        kernel="halfspace",
+        replicas=replicas,
+        gamma_grid=(0.7, 1.0, 1.3, 1.6, 1.9),
+        mpr_grid=(0.1, 0.3),
+        bootstrap=bootstrap,
+    )
     pk = load_packing(spec, packing, tmp_path / "packings")
     ev = Evaluator(tmp_path / "cache", [pk])
     dt = dem_dt(spec, pk["radii"], poisson)
-    truth = ev.submit(dem_params(spec, poisson, pk["sha"], pk["heights"], dt, "amc", gamma=GAMMA,
-                                 mpr=0.3, e_scale=E_SCALE), list(pk["phi"])).result()
+    truth = ev.submit(
+        dem_params(
+            spec,
+            poisson,
+            pk["sha"],
+            pk["heights"],
+            dt,
+            "amc",
+            gamma=GAMMA,
+            mpr=0.3,
+            e_scale=E_SCALE,
+        ),
+        list(pk["phi"]),
+    ).result()
     rp = ref_params(spec, poisson, pk["sha"], pk["heights"])
     # the cache is the interface: the "reference" of this packing and nu is the synthetic curve
-    write_json(ev._file(rp), {"kind": "reference", "params": rp, "code": "synthetic",
-                              "phi": pk["phi"].tolist(), "stress": truth["stress"], "lost": None,
-                              "lost_step": None, "kernel": "synthetic", "seconds": [],
-                              "wall_time_s": 0.0}, indent=None)
-    return run_calibration(spec, tmp_path, scheduler="inline", progress=False, plots=False)["per_nu"][0]
+    write_json(
+        ev._file(rp),
+        {
+            "kind": "reference",
+            "params": rp,
+            "code": "synthetic",
+            "phi": pk["phi"].tolist(),
+            "stress": truth["stress"],
+            "lost": None,
+            "lost_step": None,
+            "kernel": "synthetic",
+            "seconds": [],
+            "wall_time_s": 0.0,
+        },
+        indent=None,
+    )
+    return run_calibration(spec, tmp_path, scheduler="inline", progress=False, plots=False)[
+        "per_nu"
+    ][0]
 
 
 def test_recovers_a_synthetic_reference(tmp_path):
@@ -66,10 +100,13 @@ def test_stored_lines_go_through_the_stored_optima():
     rows = d["per_nu"]
     for key, fit in (("gamma", "gamma_fit"), ("e_scale", "E_fit")):
         q = d[fit]
-        resid = [(q["slope"] * r["poisson"] + q["intercept"] - r[f"{key}_opt"]) / r[f"{key}_se"]
-                 for r in rows if r.get(f"{key}_se")]
+        resid = [
+            (q["slope"] * r["poisson"] + q["intercept"] - r[f"{key}_opt"]) / r[f"{key}_se"]
+            for r in rows
+            if r.get(f"{key}_se")
+        ]
         assert np.sqrt(np.mean(np.square(resid))) <= 3 * max(1.0, np.sqrt(q.get("chi2_red", 1.0)))
-    for r in rows:          # calibrated beats Hertz in sample at every nu
+    for r in rows:  # calibrated beats Hertz in sample at every nu
         assert r["nrmse"]["amc_calibrated"] < r["nrmse"]["hertz"]
     p = mcdem.calibrated_parameters(0.45)
     assert p == {**parameters_from_fits(d, 0.45), "mode": d["mode"], "extrapolated": False}
@@ -85,15 +122,28 @@ def test_stored_fit_reproduces_its_nrmse_on_hydrogel514(tmp_path, hydrogel_path)
     import dataclasses
 
     known = {f.name for f in dataclasses.fields(CalibrationSpec)}
-    spec = CalibrationSpec(**{**{k: tuple(v) if isinstance(v, list) else v
-                                 for k, v in d["spec"].items() if k in known},
-                              "packings": ("hydrogel514",), "poisson": (0.5,), "replicas": 4,
-                              "packing_path": str(hydrogel_path)})
+    spec = CalibrationSpec(
+        **{
+            **{
+                k: tuple(v) if isinstance(v, list) else v
+                for k, v in d["spec"].items()
+                if k in known
+            },
+            "packings": ("hydrogel514",),
+            "poisson": (0.5,),
+            "replicas": 4,
+            "packing_path": str(hydrogel_path),
+        }
+    )
     pk = load_packing(spec, "hydrogel514")
     prm = parameters_from_fits(d, 0.5)
     ev = Evaluator(tmp_path / "cache", [pk])
-    r = ev.submit(dem_params(spec, 0.5, pk["sha"], pk["heights"], dem_dt(spec, pk["radii"], 0.5),
-                             "amc", **prm), list(pk["phi"])).result()
+    r = ev.submit(
+        dem_params(
+            spec, 0.5, pk["sha"], pk["heights"], dem_dt(spec, pk["radii"], 0.5), "amc", **prm
+        ),
+        list(pk["phi"]),
+    ).result()
     from mcdem.analysis.stats import nrmse
 
     err = nrmse(np.asarray(r["stress"], float), np.asarray(row["reference"], float))

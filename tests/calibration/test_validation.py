@@ -9,11 +9,16 @@ import pytest
 from scipy.optimize import minimize_scalar
 
 from mcdem.analysis.stats import linear_fit
+from mcdem.engine.calibration import parameters_from_fits
 from mcdem.workflows.calibration import CalibrationSpec, run_calibration
 from mcdem.workflows.calibration.fit import EnsembleResult
 from mcdem.workflows.calibration.surface import curve_nrmse, ensemble_scaled
-from mcdem.engine.calibration import parameters_from_fits
-from mcdem.workflows.calibration.validate import _boot_rms, fit_lines, fold_optimum, table_from_optima
+from mcdem.workflows.calibration.validate import (
+    _boot_rms,
+    fit_lines,
+    fold_optimum,
+    table_from_optima,
+)
 
 RNG = np.random.default_rng(3)
 
@@ -41,12 +46,15 @@ def test_common_scale_minimises_the_ensemble_error():
 def _synthetic_grid(gamma_star, s_true, n_pk=5, reps=6, noise=0.2):
     """Grid ensembles whose packings all have their best gamma at ``gamma_star`` and their
     best E scale at ``s_true`` (MPR does not matter), with replica noise."""
-    spec = CalibrationSpec.quick(packings=tuple(f"fcc:2,2,2:{k}" for k in range(n_pk)),
-                                 gamma_grid=(0.4, 0.7, 1.0, 1.3, 1.6), mpr_grid=(0.03, 0.1, 0.3),
-                                 bootstrap=40)
+    spec = CalibrationSpec.quick(
+        packings=tuple(f"fcc:2,2,2:{k}" for k in range(n_pk)),
+        gamma_grid=(0.4, 0.7, 1.0, 1.3, 1.6),
+        mpr_grid=(0.03, 0.1, 0.3),
+        bootstrap=40,
+    )
     refs = _refs(n_pk)
-    shape = []                 # a deviation orthogonal to the reference, 10 % of its norm:
-    for r in refs:             # NRMSE^2 is then quadratic in gamma - gamma_star to 1 %
+    shape = []  # a deviation orthogonal to the reference, 10 % of its norm:
+    for r in refs:  # NRMSE^2 is then quadratic in gamma - gamma_star to 1 %
         u = np.sin(np.linspace(0, 3, r.size))
         u -= (u @ r) / (r @ r) * r
         shape.append(0.1 * np.linalg.norm(r) / np.linalg.norm(u) * u)
@@ -57,8 +65,14 @@ def _synthetic_grid(gamma_star, s_true, n_pk=5, reps=6, noise=0.2):
             for r, u in zip(refs, shape):
                 mean = (r + (g - gamma_star) * u) / s_true
                 R = mean + RNG.normal(0, noise, (reps, r.size))
-                res.append({"stress": R.mean(0).tolist(), "stress_replicas": R.tolist(),
-                            "failure": None, "max_correction": 0.01})
+                res.append(
+                    {
+                        "stress": R.mean(0).tolist(),
+                        "stress_replicas": R.tolist(),
+                        "failure": None,
+                        "max_correction": 0.01,
+                    }
+                )
             e = EnsembleResult(res, refs)
             sc, err, _ = e.scaled()
             evals.append({"gamma": g, "mpr": m, "e_scale": sc, "nrmse": err})
@@ -70,7 +84,7 @@ def _synthetic_grid(gamma_star, s_true, n_pk=5, reps=6, noise=0.2):
 def test_fold_optima_recover_known_parameters(gamma_star, s_true):
     spec, evals, ens = _synthetic_grid(gamma_star, s_true)
     n_pk = len(ens[0].results)
-    for k in range(n_pk):                          # every leave-one-out fold
+    for k in range(n_pk):  # every leave-one-out fold
         keep = [i for i in range(n_pk) if i != k]
         o = fold_optimum(spec, 0.4, evals, ens, keep)
         assert o["gamma_opt"] == pytest.approx(gamma_star, abs=0.03)
@@ -88,8 +102,16 @@ def test_fold_optima_recover_known_parameters(gamma_star, s_true):
 
 def test_fit_lines_weights_and_mpr_rule():
     nus = [0.3, 0.4, 0.5]
-    optima = [{"gamma_opt": 1.0 - 0.5 * (nu - 0.3), "e_scale_opt": 1.0 + 0.1 * nu,
-               "mpr_opt": 0.05, "gamma_se": 0.02, "e_scale_se": 0.01} for nu in nus]
+    optima = [
+        {
+            "gamma_opt": 1.0 - 0.5 * (nu - 0.3),
+            "e_scale_opt": 1.0 + 0.1 * nu,
+            "mpr_opt": 0.05,
+            "gamma_se": 0.02,
+            "e_scale_se": 0.01,
+        }
+        for nu in nus
+    ]
     lines = fit_lines(nus, optima, [True, False, False], mpr0=0.1)
     assert lines["gamma_fit"]["slope"] == pytest.approx(-0.5)
     assert lines["E_fit"]["intercept"] == pytest.approx(1.0)
@@ -109,9 +131,15 @@ def test_tiny_ensemble_through_the_workflow(tmp_path):
     """Three jittered fcc blocks, half-space reference (the engine's own physics): every fold
     recovers E ~ E, the out-of-sample errors exist for every (nu, packing) and are of the size
     of the in-sample ones."""
-    spec = CalibrationSpec.quick(packings=("fcc:2,2,2:1", "fcc:2,2,2:2", "fcc:2,2,2:3"),
-                                 poisson=(0.3, 0.5), n_phi=3, speed=0.004, settle_steps=1000,
-                                 kernel="halfspace", bootstrap=20)
+    spec = CalibrationSpec.quick(
+        packings=("fcc:2,2,2:1", "fcc:2,2,2:2", "fcc:2,2,2:3"),
+        poisson=(0.3, 0.5),
+        n_phi=3,
+        speed=0.004,
+        settle_steps=1000,
+        kernel="halfspace",
+        bootstrap=20,
+    )
     res = run_calibration(spec, tmp_path, scheduler="inline", progress=False, plots=True)
     v = res["validation"]
     assert v["packings"] == list(spec.packings) and len(v["folds"]) == 3
@@ -126,30 +154,54 @@ def test_tiny_ensemble_through_the_workflow(tmp_path):
     assert (tmp_path / "nrmse_validation.png").is_file()
     # both parametrisations measured out of sample; the stored one is the better of the two
     sm = v["summary"]
-    assert all(np.isfinite(r["nrmse_packings"]["amc_table_out_of_sample"]).all() for r in v["per_nu"])
-    better = ("table" if sm["table_nrmse_out_of_sample_overall"] < sm["nrmse_out_of_sample_overall"]
-              else "lines")
+    assert all(
+        np.isfinite(r["nrmse_packings"]["amc_table_out_of_sample"]).all() for r in v["per_nu"]
+    )
+    better = (
+        "table"
+        if sm["table_nrmse_out_of_sample_overall"] < sm["nrmse_out_of_sample_overall"]
+        else "lines"
+    )
     assert v["parametrisation"] == res["parametrisation"] == better
     if better == "table":
         assert res["table"] == v["table"] and len(res["table"]) == 2
 
 
 def test_table_parametrisation_interpolates_and_extrapolates_linearly():
-    table = [{"poisson": 0.3, "gamma": 1.2, "e_scale": 0.9, "mpr": 0.1},
-             {"poisson": 0.5, "gamma": 0.8, "e_scale": 1.1, "mpr": 0.3},
-             {"poisson": 0.4, "gamma": 1.0, "e_scale": 1.0, "mpr": 0.1}]   # any order
+    table = [
+        {"poisson": 0.3, "gamma": 1.2, "e_scale": 0.9, "mpr": 0.1},
+        {"poisson": 0.5, "gamma": 0.8, "e_scale": 1.1, "mpr": 0.3},
+        {"poisson": 0.4, "gamma": 1.0, "e_scale": 1.0, "mpr": 0.1},
+    ]  # any order
     d = {"parametrisation": "table", "table": table}
-    for r in table:                                   # the nodes are the table
+    for r in table:  # the nodes are the table
         got = parameters_from_fits(d, r["poisson"])
         assert got == pytest.approx({k: r[k] for k in ("gamma", "e_scale", "mpr")})
-    assert parameters_from_fits(d, 0.45) == pytest.approx({"gamma": 0.9, "e_scale": 1.05, "mpr": 0.2})
+    assert parameters_from_fits(d, 0.45) == pytest.approx(
+        {"gamma": 0.9, "e_scale": 1.05, "mpr": 0.2}
+    )
     # outside: the end segment continued (not clamped)
     assert parameters_from_fits(d, 0.2) == pytest.approx({"gamma": 1.4, "e_scale": 0.8, "mpr": 0.1})
     # table_from_optima takes each nu's best grid setting
-    optima = [{"best_grid": {"gamma": r["gamma"], "e_scale": r["e_scale"], "mpr": r["mpr"],
-                             "nrmse": 0.01}} for r in table]
+    optima = [
+        {
+            "best_grid": {
+                "gamma": r["gamma"],
+                "e_scale": r["e_scale"],
+                "mpr": r["mpr"],
+                "nrmse": 0.01,
+            }
+        }
+        for r in table
+    ]
     assert table_from_optima([r["poisson"] for r in table], optima) == table
     # without a parametrisation key the lines are used (files stored before the table)
-    lines = {"spec": {"mpr_bounds": [0.01, 0.3]}, "gamma_fit": {"slope": -1.0, "intercept": 1.5},
-             "E_fit": {"slope": 0.0, "intercept": 1.0}, "mpr_fit": {"slope": 0.0, "intercept": 0.5}}
-    assert parameters_from_fits(lines, 0.5) == pytest.approx({"gamma": 1.0, "e_scale": 1.0, "mpr": 0.3})
+    lines = {
+        "spec": {"mpr_bounds": [0.01, 0.3]},
+        "gamma_fit": {"slope": -1.0, "intercept": 1.5},
+        "E_fit": {"slope": 0.0, "intercept": 1.0},
+        "mpr_fit": {"slope": 0.0, "intercept": 0.5},
+    }
+    assert parameters_from_fits(lines, 0.5) == pytest.approx(
+        {"gamma": 1.0, "e_scale": 1.0, "mpr": 0.3}
+    )

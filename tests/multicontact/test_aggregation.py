@@ -76,7 +76,8 @@ def python_correction(sim, forces, contact_points="lens"):
             nk, xk, ak = geo[k]
             nc, xc, _ = geo[ci]
             out[ci] += forces[rows[k]] * _core.boussinesq_influence(
-                list(nk), list(nc), list(xk), list(xc), ak, E, NU, 1.0)
+                list(nk), list(nc), list(xk), list(xc), ak, E, NU, 1.0
+            )
     return rows, out
 
 
@@ -111,8 +112,9 @@ def test_hooke_and_hertz_use_the_same_corrections_for_equal_sources():
     fa = np.einsum("ij,ij->i", a.contacts()["force"], a.contacts()["normal"])
     a.evaluate_forces()
     rows, want = python_correction(a, fa)
-    np.testing.assert_allclose(a.contacts()["correction"][rows], want, rtol=1e-12,
-                               atol=1e-12 * np.abs(want).max())
+    np.testing.assert_allclose(
+        a.contacts()["correction"][rows], want, rtol=1e-12, atol=1e-12 * np.abs(want).max()
+    )
 
 
 def test_zero_force_contact_contributes_nothing():
@@ -134,13 +136,25 @@ def test_api_modes_and_errors():
     assert mcdem.MultiContact(mode="implicit").mode is mcdem.MCMode.IMPLICIT
     assert mcdem.MultiContact(mode=mcdem.MCMode.EXPLICIT).mode is mcdem.MCMode.EXPLICIT
     assert mcdem.MultiContact(mpr=0.1, action="cap").advanced
-    for bad in ({"mode": "semi"}, {"gamma": -1.0}, {"mpr": 0.0}, {"mpr": float("nan")},
-                {"scope": "x"}, {"side": "x"}, {"sign": "x"}, {"action": "x"},
-                {"contact_points": "x"}, {"tolerance": 0.0}, {"max_iterations": 0},
-                {"relaxation": 1.5}):
+    for bad in (
+        {"mode": "semi"},
+        {"gamma": -1.0},
+        {"mpr": 0.0},
+        {"mpr": float("nan")},
+        {"scope": "x"},
+        {"side": "x"},
+        {"sign": "x"},
+        {"action": "x"},
+        {"contact_points": "x"},
+        {"tolerance": 0.0},
+        {"max_iterations": 0},
+        {"relaxation": 1.5},
+    ):
         with pytest.raises(mcdem.InputError):
             mcdem.MultiContact(**bad)
-    m = mcdem.ContactModel(normal=mcdem.Hertz(), multicontact=mcdem.MultiContact(gamma=1.0, mode="explicit"))
+    m = mcdem.ContactModel(
+        normal=mcdem.Hertz(), multicontact=mcdem.MultiContact(gamma=1.0, mode="explicit")
+    )
     assert mcdem.ContactModel.from_dict(m.to_dict()) == m
 
 
@@ -173,19 +187,33 @@ def dense():
 
 def _run_dense(pk, mc, threads):
     box = mcdem.Box(pk.lower, pk.upper, pk.periodic)
-    sim = mcdem.Simulation(box, mcdem.ContactModel(restitution=0.5, friction=0.3, multicontact=mc),
-                           dt=0.02, force_dt=True)
-    sim.add_particles(pk.positions, pk.radii, mcdem.Material(1.0, 0.5, 1.0),
-                      velocities=np.random.default_rng(0).normal(scale=1e-3, size=(pk.n, 3)))
+    sim = mcdem.Simulation(
+        box,
+        mcdem.ContactModel(restitution=0.5, friction=0.3, multicontact=mc),
+        dt=0.02,
+        force_dt=True,
+    )
+    sim.add_particles(
+        pk.positions,
+        pk.radii,
+        mcdem.Material(1.0, 0.5, 1.0),
+        velocities=np.random.default_rng(0).normal(scale=1e-3, size=(pk.n, 3)),
+    )
     with mcdem.parallel.num_threads(threads):
         sim.run(30)
     return sim.state.positions.copy(), sim.contacts()["correction"].copy(), sim.diagnostics()
 
 
-@pytest.mark.parametrize("mc", [mcdem.MultiContact(), mcdem.MultiContact(mpr=0.05, action="cap"),
-                                mcdem.MultiContact(mode="implicit", mpr=0.1, tolerance=1e-9),
-                                mcdem.MultiContact(mpr=0.05, side="combined", scope="term")],
-                         ids=["std-explicit", "adv-cap", "adv-implicit", "adv-combined-term"])
+@pytest.mark.parametrize(
+    "mc",
+    [
+        mcdem.MultiContact(),
+        mcdem.MultiContact(mpr=0.05, action="cap"),
+        mcdem.MultiContact(mode="implicit", mpr=0.1, tolerance=1e-9),
+        mcdem.MultiContact(mpr=0.05, side="combined", scope="term"),
+    ],
+    ids=["std-explicit", "adv-cap", "adv-implicit", "adv-combined-term"],
+)
 def test_bit_identical_1_vs_2_threads(dense, mc):
     x1, c1, d1 = _run_dense(dense, mc, 1)
     x2, c2, d2 = _run_dense(dense, mc, 2)

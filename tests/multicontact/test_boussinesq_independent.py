@@ -28,7 +28,7 @@ def boussinesq_cylindrical(n_k, x_k, x_c, n_c, P, E, nu):
     """u(x_c) . n_c for a point load P at x_k pressing along n_k, from the cylindrical form."""
     G = E / (2.0 * (1.0 + nu))
     r = np.asarray(x_c, float) - np.asarray(x_k, float)
-    z = float(r @ n_k)                       # depth below the loaded surface
+    z = float(r @ n_k)  # depth below the loaded surface
     rho_vec = r - z * np.asarray(n_k, float)  # radial direction in the surface plane
     rho = float(np.linalg.norm(rho_vec))
     e_rho = rho_vec / rho if rho > 0 else np.zeros(3)
@@ -48,8 +48,9 @@ def random_geometry(rng, radius):
     phi = rng.uniform(0, 2 * math.pi)
     centre = rng.normal(size=3)
     out_k = rot.apply([0.0, 0.0, 1.0])
-    out_c = rot.apply([math.sin(theta) * math.cos(phi), math.sin(theta) * math.sin(phi),
-                       math.cos(theta)])
+    out_c = rot.apply(
+        [math.sin(theta) * math.cos(phi), math.sin(theta) * math.sin(phi), math.cos(theta)]
+    )
     return -out_k, -out_c, centre + radius * out_k, centre + radius * out_c
 
 
@@ -63,11 +64,12 @@ def test_engine_and_reference_equal_the_cylindrical_field(seed):
         radius = 10.0 ** rng.uniform(-3, 0)
         gamma = rng.uniform(0.5, 1.5)
         n_k, n_c, x_k, x_c = random_geometry(rng, radius)
-        want = -gamma * boussinesq_cylindrical(n_k, x_k, x_c, n_c, 1.0, E, nu)   # [m/N]
-        got_engine = _core.boussinesq_influence(list(n_k), list(n_c), list(x_k), list(x_c),
-                                                1e-9 * radius, E, nu, gamma)
+        want = -gamma * boussinesq_cylindrical(n_k, x_k, x_c, n_c, 1.0, E, nu)  # [m/N]
+        got_engine = _core.boussinesq_influence(
+            list(n_k), list(n_c), list(x_k), list(x_c), 1e-9 * radius, E, nu, gamma
+        )
         got_ref = gamma * ref_kernel(n_k[None], n_c[None], x_k[None], x_c[None], radius, E, nu)[0]
-        scale = abs(want) + 1e-3 / (E * radius)   # near the sign change the value crosses 0
+        scale = abs(want) + 1e-3 / (E * radius)  # near the sign change the value crosses 0
         assert abs(got_engine - want) <= 1e-10 * scale
         assert abs(got_ref - want) <= 1e-10 * scale
 
@@ -81,10 +83,12 @@ def test_interior_points_off_the_sphere():
         n_k = Rotation.random(random_state=rng.integers(1 << 31)).apply([0, 0, 1.0])
         x_k = rng.normal(size=3)
         d = rng.normal(size=3)
-        d += abs(d @ n_k) * n_k + 0.05 * n_k        # a point inside the half-space
+        d += abs(d @ n_k) * n_k + 0.05 * n_k  # a point inside the half-space
         x_c = x_k + d
         n_c = rng.normal(size=3)
         n_c /= np.linalg.norm(n_c)
         want = -boussinesq_cylindrical(n_k, x_k, x_c, n_c, 1.0, 1e6, nu)
-        got = _core.boussinesq_influence(list(n_k), list(n_c), list(x_k), list(x_c), 0.0, 1e6, nu, 1.0)
+        got = _core.boussinesq_influence(
+            list(n_k), list(n_c), list(x_k), list(x_c), 0.0, 1e6, nu, 1.0
+        )
         assert got == pytest.approx(want, rel=1e-10, abs=1e-16)

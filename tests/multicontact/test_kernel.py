@@ -55,8 +55,10 @@ def test_closed_form_any_rotation(theta_deg, nu):
         assert abs(got - want) <= 1e-12 * max(abs(want), scale)
 
 
-@pytest.mark.parametrize("theta_deg, nu, value", [(180, 0.3, 0.2483), (180, 0.5, 0.2387),
-                                                   (30, 0.3, -0.5192), (30, 0.5, -0.3685)])
+@pytest.mark.parametrize(
+    "theta_deg, nu, value",
+    [(180, 0.3, 0.2483), (180, 0.5, 0.2387), (30, 0.3, -0.5192), (30, 0.5, -0.3685)],
+)
 def test_quoted_values(theta_deg, nu, value):
     n_k, n_c, x_k, x_c = sphere_pair(math.radians(theta_deg), ROTS[0], np.zeros(3))
     assert engine(n_k, n_c, x_k, x_c, 0.0, nu) * E * R == pytest.approx(value, abs=6e-5)
@@ -86,9 +88,14 @@ def test_against_reference_kernel():
     nu[:40] = 0.5
     Em = rng.uniform(1e3, 1e6, m)
     want = ref(-e_k, -e_c, x_k, x_c, r, Em, nu)
-    got = np.array([_core.boussinesq_influence(list(-e_k[q]), list(-e_c[q]), list(x_k[q]),
-                                               list(x_c[q]), 0.0, Em[q], nu[q], 1.125)
-                    for q in range(m)])
+    got = np.array(
+        [
+            _core.boussinesq_influence(
+                list(-e_k[q]), list(-e_c[q]), list(x_k[q]), list(x_c[q]), 0.0, Em[q], nu[q], 1.125
+            )
+            for q in range(m)
+        ]
+    )
     scale = np.abs(want).max()
     np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-13 * scale)
 
@@ -111,7 +118,9 @@ def test_coincident_points_regularised_by_patch():
     a = 0.05 * R
     vals = []
     for d in (1e-1 * R, 1e-2 * R, 1e-4 * R, 1e-8 * R, 0.0):
-        x_c = x_k + d * np.cross(n_k, [0.3, 0.5, 0.8]) / np.linalg.norm(np.cross(n_k, [0.3, 0.5, 0.8]))
+        x_c = x_k + d * np.cross(n_k, [0.3, 0.5, 0.8]) / np.linalg.norm(
+            np.cross(n_k, [0.3, 0.5, 0.8])
+        )
         v = engine(n_k, n_c, x_k, x_c, a, 0.3)
         assert math.isfinite(v)
         vals.append(v)
@@ -141,4 +150,5 @@ def test_denominator_singularity_is_floored():
 def test_gamma_scales_linearly():
     n_k, n_c, x_k, x_c = sphere_pair(math.radians(120), ROTS[4], np.zeros(3))
     assert engine(n_k, n_c, x_k, x_c, 0.0, 0.3, 1.125) == pytest.approx(
-        1.125 * engine(n_k, n_c, x_k, x_c, 0.0, 0.3, 1.0), rel=1e-14)
+        1.125 * engine(n_k, n_c, x_k, x_c, 0.0, 0.3, 1.0), rel=1e-14
+    )

@@ -6,9 +6,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from test_aggregation import jittered_fcc
 
 import mcdem
-from test_aggregation import jittered_fcc
 
 E, R = 1.0, 0.5
 MAT = mcdem.Material(E, 0.5, 1.0)
@@ -18,8 +18,9 @@ TARGETS_HERTZ = {0.01: 0.00178, 0.05: 0.01988, 0.10: 0.05622, 0.20: 0.15901}
 
 def platens(x, mc, axes=(2,), dt=0.05, speed=0.0, eta=0.0):
     model = mcdem.ContactModel(restitution=0.5, multicontact=mc)
-    sim = mcdem.Simulation(mcdem.Box((-2,) * 3, (2,) * 3), model, dt=dt, force_dt=True,
-                           background_damping=eta)
+    sim = mcdem.Simulation(
+        mcdem.Box((-2,) * 3, (2,) * 3), model, dt=dt, force_dt=True, background_damping=eta
+    )
     sim.add_particles([[0.0, 0.0, 0.0]], [R], MAT)
     for a in axes:
         for s in (-1.0, 1.0):
@@ -62,8 +63,7 @@ def test_moving_platens_quasi_static(mode, tol):
     periods), dt = 0.05. Measured deviation from the quasi-static target at x = 0.1: implicit
     ~0.1%, explicit ~0.1% (the one-step lag costs ~dF/dt dt ~ 1e-5 relative)."""
     speed, dt = 2e-4, 0.05
-    sim = platens(0.0, mcdem.MultiContact(mode=mode, contact_points="surface"), dt=dt,
-                  speed=speed)
+    sim = platens(0.0, mcdem.MultiContact(mode=mode, contact_points="surface"), dt=dt, speed=speed)
     n = int(round(0.1 * R / speed / dt))
     sim.run(n)
     x = 1 - sim.wall_point(1)[2] / R
@@ -105,8 +105,9 @@ def compress_fcc(mc, overlaps, nc=2, steps=40):
     r = np.full(pk.n, R)
     a0 = pk.upper[0] / nc
     model = mcdem.ContactModel(restitution=0.5, multicontact=mc)
-    sim = mcdem.Simulation(mcdem.Box(pk.lower, pk.upper, pk.periodic), model, dt=0.05,
-                           force_dt=True)
+    sim = mcdem.Simulation(
+        mcdem.Box(pk.lower, pk.upper, pk.periodic), model, dt=0.05, force_dt=True
+    )
     sim.add_particles(pk.positions / pk.upper[0] * a0 * nc, r, MAT)
     for ov in overlaps:
         a = R * (2 - ov) * np.sqrt(2)  # nearest neighbour distance a/sqrt(2) = 2R - ov R
@@ -130,15 +131,20 @@ def fcc_loss_of_fixed_point(nu=0.5) -> float:
 
     from mcdem import _core
 
-    dirs = np.array([v for v in itertools.product([-1, 0, 1], repeat=3)
-                     if sum(abs(c) for c in v) == 2], float)
+    dirs = np.array(
+        [v for v in itertools.product([-1, 0, 1], repeat=3) if sum(abs(c) for c in v) == 2], float
+    )
     dirs /= np.linalg.norm(dirs, axis=1)[:, None]
     a = 4 / 3 * E / (2 * (1 - nu**2)) * np.sqrt(R / 2)
 
     def gap(ov):
         d, c0 = ov * R, dirs[0]
-        S = sum(_core.boussinesq_influence(list(-e), list(-c0), list((R - d / 2) * e),
-                                           list((R - d / 2) * c0), 0.0, E, nu, 1.0) for e in dirs[1:])
+        S = sum(
+            _core.boussinesq_influence(
+                list(-e), list(-c0), list((R - d / 2) * e), list((R - d / 2) * c0), 0.0, E, nu, 1.0
+            )
+            for e in dirs[1:]
+        )
         return d - 4 / (27 * a**2 * (2 * S) ** 2)
 
     return brentq(gap, 0.02, 0.3)
@@ -152,7 +158,7 @@ def test_fcc_standard_runaway_at_the_loss_of_the_fixed_point():
     assert e.value.kind == "multicontact"
     assert e.value.particles[0] >= 0 and e.value.step > 0
     last = max(seen, default=0)
-    crit = fcc_loss_of_fixed_point()                     # 0.1133 for nu = 0.5, gamma = 1
+    crit = fcc_loss_of_fixed_point()  # 0.1133 for nu = 0.5, gamma = 1
     print("fcc standard MC: last good overlap/R", last, "closed form", crit, "step", e.value.step)
     # the run stops in the compression stage that crosses the closed-form value (stages 0.01)
     assert last <= crit + 1e-9 < last + 0.01 + 1e-9
@@ -161,20 +167,33 @@ def test_fcc_standard_runaway_at_the_loss_of_the_fixed_point():
 
 @pytest.mark.parametrize("action", ["fallback", "cap"])
 def test_fcc_advanced_carries_on(action):
-    out = list(compress_fcc(mcdem.MultiContact(mpr=0.1, action=action), np.arange(0.02, 0.21, 0.02)))
+    out = list(
+        compress_fcc(mcdem.MultiContact(mpr=0.1, action=action), np.arange(0.02, 0.21, 0.02))
+    )
     assert out[-1][0] == pytest.approx(0.2)
     for ov, fmax in out:
         # bounded: below a Hertz contact at delta + 2 delta_max (both sides capped)
-        assert np.isfinite(fmax) and fmax <= (4 / 3) * (1 / 1.5) * np.sqrt(0.5) * (ov + 0.2) ** 1.5 + 1e-12
+        assert (
+            np.isfinite(fmax)
+            and fmax <= (4 / 3) * (1 / 1.5) * np.sqrt(0.5) * (ov + 0.2) ** 1.5 + 1e-12
+        )
 
 
 def _implicit_capped(tol):
     pk = jittered_fcc(2, 0.74)
     mc = mcdem.MultiContact(mode="implicit", tolerance=tol, mpr=0.1, action="cap")
-    sim = mcdem.Simulation(mcdem.Box(pk.lower, pk.upper, pk.periodic),
-                           mcdem.ContactModel(restitution=0.5, multicontact=mc), dt=0.02, force_dt=True)
-    sim.add_particles(pk.positions, pk.radii, MAT,
-                      velocities=np.random.default_rng(0).normal(scale=1e-3, size=(pk.n, 3)))
+    sim = mcdem.Simulation(
+        mcdem.Box(pk.lower, pk.upper, pk.periodic),
+        mcdem.ContactModel(restitution=0.5, multicontact=mc),
+        dt=0.02,
+        force_dt=True,
+    )
+    sim.add_particles(
+        pk.positions,
+        pk.radii,
+        MAT,
+        velocities=np.random.default_rng(0).normal(scale=1e-3, size=(pk.n, 3)),
+    )
     return sim
 
 
@@ -202,9 +221,16 @@ def test_large_dt_is_caught(dt):
     """dt sweep on a dense jittered fcc (phi = 0.8): small dt runs, large dt must end in a
     SimulationError (never NaN). Full sweep: benchmarks/mc_tradeoff.py."""
     pk = jittered_fcc(2, 0.8, seed=1)
-    for mc in (mcdem.MultiContact(mpr=0.1, action="cap"), mcdem.MultiContact(mode="implicit", mpr=0.1)):
-        sim = mcdem.Simulation(mcdem.Box(pk.lower, pk.upper, pk.periodic),
-                               mcdem.ContactModel(restitution=0.5, multicontact=mc), dt=dt, force_dt=True)
+    for mc in (
+        mcdem.MultiContact(mpr=0.1, action="cap"),
+        mcdem.MultiContact(mode="implicit", mpr=0.1),
+    ):
+        sim = mcdem.Simulation(
+            mcdem.Box(pk.lower, pk.upper, pk.periodic),
+            mcdem.ContactModel(restitution=0.5, multicontact=mc),
+            dt=dt,
+            force_dt=True,
+        )
         sim.add_particles(pk.positions, pk.radii, MAT)
         try:
             sim.run(200)

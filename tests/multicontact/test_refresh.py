@@ -12,10 +12,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from test_aggregation import jittered_fcc
 
 import mcdem
 import mcdem.scenes.packing
-from test_aggregation import jittered_fcc
 
 HERE = Path(__file__).parent
 REF = HERE / "data" / "mc_k1_reference.npz"
@@ -26,9 +26,15 @@ def dense_sim(mc, nc=2, phi=0.74, friction=0.3, walls=False):
     pk = jittered_fcc(nc, phi, jitter=0.02)
     x, r, L = pk.positions, pk.radii, pk.upper[0]
     box = mcdem.Box((0, 0, 0), (L,) * 3, (not walls,) * 3 if walls else (True,) * 3)
-    sim = mcdem.Simulation(box, mcdem.ContactModel(restitution=0.5, friction=friction, multicontact=mc),
-                           dt=0.02, force_dt=True)
-    sim.add_particles(x, r, MAT, velocities=np.random.default_rng(0).normal(scale=1e-3, size=(len(r), 3)))
+    sim = mcdem.Simulation(
+        box,
+        mcdem.ContactModel(restitution=0.5, friction=friction, multicontact=mc),
+        dt=0.02,
+        force_dt=True,
+    )
+    sim.add_particles(
+        x, r, MAT, velocities=np.random.default_rng(0).normal(scale=1e-3, size=(len(r), 3))
+    )
     return sim
 
 
@@ -80,7 +86,7 @@ def test_validation_and_serialisation():
     assert d["multicontact"]["kernel_refresh"] == 7
     assert mcdem.ContactModel.from_dict(d) == m
     # the engine validates too
-    from mcdem import _core
+
     p = mcdem.MultiContact()._to_core()
     p.kernel_refresh = 0
     sim = dense_sim(None)
@@ -93,7 +99,8 @@ def test_validation_and_serialisation():
 @pytest.mark.parametrize("K", [2, 5, 10])
 def test_k_close_to_k1(K):
     a, b = dense_sim(mcdem.MultiContact()), dense_sim(mcdem.MultiContact(kernel_refresh=K))
-    a.run(40); b.run(40)
+    a.run(40)
+    b.run(40)
     ca, cb = a.contacts()["correction"], b.contacts()["correction"]
     assert ca.shape == cb.shape and np.any(ca != 0)
     err = np.abs(cb - ca).max() / np.abs(ca).max()
@@ -104,13 +111,19 @@ def approaching_contact(K):
     """Sphere A pressed by four platens (x, y) has a 4-contact row; sphere C comes down along
     z and touches A at step 25 (not a refresh step of K = 20). Returns the sim stepped to
     the first step at which A-C overlaps, and that step."""
-    sim = mcdem.Simulation(mcdem.Box((-3,) * 3, (3,) * 3),
-                           mcdem.ContactModel(restitution=0.5, multicontact=mcdem.MultiContact(kernel_refresh=K)),
-                           dt=0.05, force_dt=True)
-    sim.add_particles([[0, 0, 0], [0, 0, 1.0123]], [0.5, 0.5], MAT, velocities=[[0, 0, 0], [0, 0, -0.01]])
+    sim = mcdem.Simulation(
+        mcdem.Box((-3,) * 3, (3,) * 3),
+        mcdem.ContactModel(restitution=0.5, multicontact=mcdem.MultiContact(kernel_refresh=K)),
+        dt=0.05,
+        force_dt=True,
+    )
+    sim.add_particles(
+        [[0, 0, 0], [0, 0, 1.0123]], [0.5, 0.5], MAT, velocities=[[0, 0, 0], [0, 0, -0.01]]
+    )
     for a in (0, 1):
         for s in (-1.0, 1.0):
-            p = np.zeros(3); p[a] = s * 0.45
+            p = np.zeros(3)
+            p[a] = s * 0.45
             sim.add_wall(p, -s * np.eye(3)[a])
     sim.run(1)
     builds = sim.diagnostics()["n_builds"]
@@ -148,9 +161,14 @@ def test_restart_bit_identical(tmp_path):
     assert np.array_equal(a.contacts()["correction"], b.contacts()["correction"])
 
 
-@pytest.mark.parametrize("mc", [mcdem.MultiContact(kernel_refresh=5),
-                                mcdem.MultiContact(mpr=0.05, scope="term", kernel_refresh=3)],
-                         ids=["std-K5", "adv-term-K3"])
+@pytest.mark.parametrize(
+    "mc",
+    [
+        mcdem.MultiContact(kernel_refresh=5),
+        mcdem.MultiContact(mpr=0.05, scope="term", kernel_refresh=3),
+    ],
+    ids=["std-K5", "adv-term-K3"],
+)
 def test_bit_identical_1_vs_2_threads(mc):
     # nc = 8: 2048 particles, at the parallel threshold (parallel::kParallelMin)
     out = []

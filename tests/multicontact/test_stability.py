@@ -6,6 +6,7 @@ SimulationError(kind="multicontact") before, never with a non-finite state. The 
 the stability map's (mcdem.workflows.tradeoff.stability.compress_periodic: 200 spheres,
 nu = 0.5); the full map over nu, dt/t_c and models is ``mcdem tradeoff``
 (tests/workflows/test_tradeoff.py)."""
+
 import numpy as np
 import pytest
 
@@ -13,14 +14,18 @@ import mcdem
 from mcdem.workflows.tradeoff.stability import compress_periodic
 
 
-@pytest.mark.parametrize("mc, dt", [(mcdem.MultiContact(mpr=0.1, action="cap"), 0.02),
-                                    (mcdem.MultiContact(mpr=0.1, action="cap", mode="implicit",
-                                                        tolerance=1e-6), 0.1)])
+@pytest.mark.parametrize(
+    "mc, dt",
+    [
+        (mcdem.MultiContact(mpr=0.1, action="cap"), 0.02),
+        (mcdem.MultiContact(mpr=0.1, action="cap", mode="implicit", tolerance=1e-6), 0.1),
+    ],
+)
 def test_advanced_cap_reaches_phi_09_with_bounded_corrections(mc, dt):
     r = compress_periodic(mc, dt)
     assert r["stop_kind"] == "none" and r["phi_reached"] == pytest.approx(0.9)
     assert r["max_mc_ratio"] <= 0.1 * (1 + 1e-12)
-    assert np.isfinite(r["max_force"]) and r["max_force"] < 1.0   # E R^2 ~ 0.25: bounded
+    assert np.isfinite(r["max_force"]) and r["max_force"] < 1.0  # E R^2 ~ 0.25: bounded
 
 
 @pytest.mark.parametrize("mode", ["explicit", "implicit"])

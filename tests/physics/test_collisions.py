@@ -51,7 +51,9 @@ def pair_collision(e: float, v: float, steps_per_tc: float = 50.0):
     x = np.array([[-R, 0, 0], [R, 0, 0]])
     sim.add_particles(x, np.full(2, R), MAT, velocities=[[0.5 * v, 0, 0], [-0.5 * v, 0, 0]])
     gap = lambda: float(np.linalg.norm(np.diff(sim.state.positions, axis=0))) - 2 * R  # noqa: E731
-    return _measure(sim, gap, lambda: sim.state.velocities[0, 0] - sim.state.velocities[1, 0], v, dt)
+    return _measure(
+        sim, gap, lambda: sim.state.velocities[0, 0] - sim.state.velocities[1, 0], v, dt
+    )
 
 
 def wall_collision(e: float, v: float, steps_per_tc: float = 50.0):

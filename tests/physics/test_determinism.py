@@ -9,7 +9,6 @@
 from __future__ import annotations
 
 import numpy as np
-import pytest
 
 import mcdem
 
@@ -21,11 +20,20 @@ def dense_box(n: int = 2000, seed: int = 42) -> mcdem.Simulation:
     rng = np.random.default_rng(seed)
     m, a = 13, 0.019
     box = mcdem.Box(lower=(0, 0, 0), upper=(m * a,) * 3, periodic=(True, True, True))
-    sim = mcdem.Simulation(box, mcdem.ContactModel(restitution=0.5, friction=0.5), dt=1e-4, skin=3e-4)
-    x = (np.indices((m, m, m)).reshape(3, -1).T[:n] + 0.5) * a + rng.uniform(-0.02, 0.02, (n, 3)) * a
+    sim = mcdem.Simulation(
+        box, mcdem.ContactModel(restitution=0.5, friction=0.5), dt=1e-4, skin=3e-4
+    )
+    x = (np.indices((m, m, m)).reshape(3, -1).T[:n] + 0.5) * a + rng.uniform(
+        -0.02, 0.02, (n, 3)
+    ) * a
     r = 0.5 * a * (1.02 + 0.02 * rng.uniform(-1, 1, n))
-    sim.add_particles(x, r, MAT, velocities=rng.uniform(-0.2, 0.2, (n, 3)),
-                      angular_velocities=rng.uniform(-20, 20, (n, 3)))
+    sim.add_particles(
+        x,
+        r,
+        MAT,
+        velocities=rng.uniform(-0.2, 0.2, (n, 3)),
+        angular_velocities=rng.uniform(-20, 20, (n, 3)),
+    )
     return sim
 
 
@@ -55,13 +63,18 @@ def platen_box() -> mcdem.Simulation:
     rng = np.random.default_rng(5)
     r0 = 0.005
     box = mcdem.Box(lower=(0, 0, 0), upper=(0.04, 0.04, 0.06), periodic=(True, True, False))
-    sim = mcdem.Simulation(box, mcdem.ContactModel(restitution=0.6, friction=0.4), dt=2e-5,
-                           gravity=(0, 0, -9.81))
+    sim = mcdem.Simulation(
+        box, mcdem.ContactModel(restitution=0.6, friction=0.4), dt=2e-5, gravity=(0, 0, -9.81)
+    )
     sim.add_wall(point=(0, 0, 0), normal=(0, 0, 1))
     sim.add_wall(point=(0, 0, 0.0403), normal=(0, 0, -1), velocity=(0, 0, -0.15))  # moving platen
     g = (np.indices((4, 4, 4)).reshape(3, -1).T + 0.5) * 0.01
-    sim.add_particles(g + rng.uniform(-5e-4, 5e-4, g.shape), r0 * rng.uniform(0.9, 1.0, len(g)), MAT,
-                      velocities=rng.uniform(-0.1, 0.1, g.shape))
+    sim.add_particles(
+        g + rng.uniform(-5e-4, 5e-4, g.shape),
+        r0 * rng.uniform(0.9, 1.0, len(g)),
+        MAT,
+        velocities=rng.uniform(-0.1, 0.1, g.shape),
+    )
     return sim
 
 

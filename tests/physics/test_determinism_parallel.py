@@ -16,7 +16,7 @@ import pytest
 import mcdem
 
 MAT = mcdem.Material(youngs_modulus=1.0e6, poisson_ratio=0.3, density=1000.0)
-M, A = 17, 0.019                     # 17^3 = 4913 lattice sites
+M, A = 17, 0.019  # 17^3 = 4913 lattice sites
 FIELDS = ("positions", "velocities", "angular_velocities", "forces", "torques")
 
 
@@ -32,7 +32,7 @@ def scene(kind: str) -> mcdem.Simulation:
         perm = rng.permutation(n)
         x, r, v, w = x[perm], r[perm], v[perm], w[perm]
         v[:, 0] += 1.5 * np.sin(2 * np.pi * x[:, 2] / (M * A))
-        kind = kind[len("shuffled_"):]
+        kind = kind[len("shuffled_") :]
     mc = None
     if kind == "explicit_mc":
         mc = mcdem.MultiContact(gamma=1.0)
@@ -64,19 +64,33 @@ def final_state(kind: str, threads: int, steps: int) -> dict:
         for k in ("pair_history", "pair_fn", "pair_correction", "wall_history"):
             out[k] = np.asarray(rs[k])
         d = sim.diagnostics()
-        out["threads"], out["builds"], out["sorts"] = d["threads"], d["n_builds"] - builds0, d["n_sorts"]
+        out["threads"], out["builds"], out["sorts"] = (
+            d["threads"],
+            d["n_builds"] - builds0,
+            d["n_sorts"],
+        )
         out["n_contacts"] = sim.observables()["n_contacts"]
         out["max_mc"] = d["max_mc_ratio"]
     return out
 
 
-@pytest.mark.parametrize("kind, steps", [("pairwise", 60), ("lees_edwards", 60), ("walls", 60),
-                                         ("explicit_mc", 40), ("implicit_mc", 12),
-                                         ("shuffled_pairwise", 60), ("shuffled_lees_edwards", 60),
-                                         ("shuffled_walls", 60), ("shuffled_explicit_mc", 40)])
+@pytest.mark.parametrize(
+    "kind, steps",
+    [
+        ("pairwise", 60),
+        ("lees_edwards", 60),
+        ("walls", 60),
+        ("explicit_mc", 40),
+        ("implicit_mc", 12),
+        ("shuffled_pairwise", 60),
+        ("shuffled_lees_edwards", 60),
+        ("shuffled_walls", 60),
+        ("shuffled_explicit_mc", 40),
+    ],
+)
 def test_one_vs_two_threads_bit_identical_above_the_threshold(kind, steps):
     a, b = final_state(kind, 1, steps), final_state(kind, 2, steps)
-    assert a["threads"] == 1 and b["threads"] == 2       # the parallel path really ran
+    assert a["threads"] == 1 and b["threads"] == 2  # the parallel path really ran
     assert a["positions"].shape[0] > 2 * 2048 and a["n_contacts"] > 4000
     assert a["builds"] >= 2, "the neighbour list must be rebuilt during the run"
     if kind.startswith("shuffled_"):

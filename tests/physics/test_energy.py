@@ -44,8 +44,9 @@ def energy_deviation(dt_fraction: float, n_steps: int, seed: int, sort: bool = F
     v = rng.normal(0.0, 1.0, x.shape)
     v -= v.mean(axis=0)
     dt = dt_fraction * mcdem.hertz_collision_time(0.49 * A, MAT, 3.0)
-    sim = mcdem.Simulation(box, mcdem.ContactModel(restitution=1.0, friction=0.0), dt=dt,
-                           spatial_sort=sort)
+    sim = mcdem.Simulation(
+        box, mcdem.ContactModel(restitution=1.0, friction=0.0), dt=dt, spatial_sort=sort
+    )
     sim.add_particles(x, r, MAT, velocities=v)
     e0 = sim.observables()["total_energy"]
     n_samples = 500
@@ -60,7 +61,9 @@ def energy_deviation(dt_fraction: float, n_steps: int, seed: int, sort: bool = F
 @pytest.fixture(scope="module")
 def runs():
     with mcdem.parallel.num_threads(1):
-        return {(f, s): energy_deviation(f, int(1e3 / f), s) for f in (1 / 100, 1 / 200) for s in (3, 4)}
+        return {
+            (f, s): energy_deviation(f, int(1e3 / f), s) for f in (1 / 100, 1 / 200) for s in (3, 4)
+        }
 
 
 @pytest.fixture(scope="module")
@@ -78,6 +81,9 @@ def test_energy_drift_1e5_steps(runs, sorted_runs, sort):
 
 
 def test_energy_error_scales_as_dt_squared(runs):
-    rms = {f: np.sqrt(np.mean([np.mean(runs[(f, s)] ** 2) for s in (3, 4)])) for f in (1 / 100, 1 / 200)}
+    rms = {
+        f: np.sqrt(np.mean([np.mean(runs[(f, s)] ** 2) for s in (3, 4)]))
+        for f in (1 / 100, 1 / 200)
+    }
     ratio = rms[1 / 100] / rms[1 / 200]
     assert 3.0 <= ratio <= 7.5, (rms, ratio)

@@ -35,12 +35,16 @@ def rolling_run(skin: float, steps: int = 3000, sort: bool = False):
     sim = mcdem.Simulation(box, model, dt=2e-5, gravity=(0, 0, -9.81), skin=skin, spatial_sort=sort)
     sim.add_wall(point=(0, 0, 0), normal=(0, 0, 1))
     row = np.array([[(k + 0.5) * 2 * R, 0, R * 0.999] for k in range(n_row)])
-    top = np.array([[2 * R, 0, R * (1 + np.sqrt(3)) * 0.999], [8 * R, 0, R * (1 + np.sqrt(3)) * 0.999]])
+    top = np.array(
+        [[2 * R, 0, R * (1 + np.sqrt(3)) * 0.999], [8 * R, 0, R * (1 + np.sqrt(3)) * 0.999]]
+    )
     v = np.zeros((n_row + 2, 3))
     v[n_row:, 0] = [0.3, -0.2]
     w = np.zeros((n_row + 2, 3))
     w[n_row:, 1] = [10.0, -40.0]
-    sim.add_particles(np.vstack([row, top]), np.full(n_row + 2, R), MAT, velocities=v, angular_velocities=w)
+    sim.add_particles(
+        np.vstack([row, top]), np.full(n_row + 2, R), MAT, velocities=v, angular_velocities=w
+    )
     hist_norm = []
     for _ in range(steps // 100):
         sim.run(100)
@@ -66,9 +70,15 @@ def test_history_survives_rebuilds(sort, rtol):
         assert h_small > 0 and h_small == h_large  # history was active and identical
     assert np.array_equal(c_small["i"], c_large["i"]) and np.array_equal(c_small["j"], c_large["j"])
     assert len(c_small["i"]) >= 8
-    for a, b in ((small.state.forces, large.state.forces), (small.state.torques, large.state.torques),
-                 (c_small["force"], c_large["force"]), (small.state.positions, large.state.positions)):
+    for a, b in (
+        (small.state.forces, large.state.forces),
+        (small.state.torques, large.state.torques),
+        (c_small["force"], c_large["force"]),
+        (small.state.positions, large.state.positions),
+    ):
         scale = np.max(np.abs(b))
         assert np.max(np.abs(a - b)) <= rtol * scale
-    print(f"rebuilds: skin 1e-6 r -> {n_small}, skin 0.5 r -> {n_large} in {steps} steps; "
-          f"bitwise equal forces: {np.array_equal(small.state.forces, large.state.forces)}")
+    print(
+        f"rebuilds: skin 1e-6 r -> {n_small}, skin 0.5 r -> {n_large} in {steps} steps; "
+        f"bitwise equal forces: {np.array_equal(small.state.forces, large.state.forces)}"
+    )

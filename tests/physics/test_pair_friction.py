@@ -35,10 +35,19 @@ G_STAR = E / (2.0 * (1.0 + NU)) / (2.0 * (2.0 - NU))
 
 
 def _two_spheres(mu, e, dt, x, v, w):
-    sim = mcdem.Simulation(mcdem.Box((-1, -1, -1), (1, 1, 1)),
-                           mcdem.ContactModel(restitution=e, friction=mu), dt=dt, force_dt=True)
-    sim.add_particles(np.asarray(x, float), np.full(2, R), MAT, velocities=np.asarray(v, float),
-                      angular_velocities=np.asarray(w, float))
+    sim = mcdem.Simulation(
+        mcdem.Box((-1, -1, -1), (1, 1, 1)),
+        mcdem.ContactModel(restitution=e, friction=mu),
+        dt=dt,
+        force_dt=True,
+    )
+    sim.add_particles(
+        np.asarray(x, float),
+        np.full(2, R),
+        MAT,
+        velocities=np.asarray(v, float),
+        angular_velocities=np.asarray(w, float),
+    )
     return sim
 
 
@@ -48,11 +57,12 @@ def test_pure_rolling_has_no_tangential_force(spin_sign, slips):
     tilt), both drifting along y at V, spinning about z: with omega_1 = -omega_0 their
     contact points move together (two meshing gears: pure rolling); with omega_1 = +omega_0
     they slip at 2 omega r."""
-    w, V = 5.0, 0.03                     # surface speed 0.05 m/s
+    w, V = 5.0, 0.03  # surface speed 0.05 m/s
     delta0 = 2e-4
     x = [[-(R - 0.5 * delta0), 0, 0], [R - 0.5 * delta0, 0, 0]]
-    sim = _two_spheres(0.5, 0.9, 1e-6, x, [[0.01, V, 0], [-0.01, V, 0]],
-                       [[0, 0, w], [0, 0, spin_sign * w]])
+    sim = _two_spheres(
+        0.5, 0.9, 1e-6, x, [[0.01, V, 0], [-0.01, V, 0]], [[0, 0, w], [0, 0, spin_sign * w]]
+    )
     ft_max = fn_max = 0.0
     for _ in range(400):
         sim.run(10)
@@ -67,7 +77,9 @@ def test_pure_rolling_has_no_tangential_force(spin_sign, slips):
         assert ft_max > 0.1 * 0.5 * fn_max
     else:
         assert ft_max <= 1e-12 * fn_max
-        np.testing.assert_allclose(sim.state.angular_velocities, [[0, 0, w], [0, 0, -w]], rtol=1e-12)
+        np.testing.assert_allclose(
+            sim.state.angular_velocities, [[0, 0, w], [0, 0, -w]], rtol=1e-12
+        )
 
 
 def test_oblique_pair_impact_gross_sliding():
@@ -75,16 +87,24 @@ def test_oblique_pair_impact_gross_sliding():
     while they slide past each other during the contact; velocities are read in the frame of
     the final line of centres."""
     mu, e = 0.1, 0.8
-    v_n, v_t = 0.2, 0.5                                   # tan(theta) = 2.5 > (7/2) mu (1 + e) = 0.63
+    v_n, v_t = 0.2, 0.5  # tan(theta) = 2.5 > (7/2) mu (1 + e) = 0.63
     stiff = mcdem.Material(youngs_modulus=1.0e11, poisson_ratio=NU, density=RHO)
     e_star = stiff.youngs_modulus / (2.0 * (1.0 - NU**2))
     t_c = 2.868 * ((0.5 * MASS) ** 2 / (0.5 * R * e_star**2 * v_n)) ** 0.2
-    sim = mcdem.Simulation(mcdem.Box((-1, -1, -1), (1, 1, 1)),
-                           mcdem.ContactModel(restitution=e, friction=mu), dt=t_c / 200, force_dt=True)
-    sim.add_particles(np.array([[-R, 0, 0], [R, 0, 0]]), np.full(2, R), stiff,
-                      velocities=[[0.5 * v_n, 0.5 * v_t, 0], [-0.5 * v_n, -0.5 * v_t, 0]])
+    sim = mcdem.Simulation(
+        mcdem.Box((-1, -1, -1), (1, 1, 1)),
+        mcdem.ContactModel(restitution=e, friction=mu),
+        dt=t_c / 200,
+        force_dt=True,
+    )
+    sim.add_particles(
+        np.array([[-R, 0, 0], [R, 0, 0]]),
+        np.full(2, R),
+        stiff,
+        velocities=[[0.5 * v_n, 0.5 * v_t, 0], [-0.5 * v_n, -0.5 * v_t, 0]],
+    )
     touched = False
-    for _ in range(3 * 200):                              # step to the end of the contact
+    for _ in range(3 * 200):  # step to the end of the contact
         sim.run(1)
         in_contact = len(sim.contacts()["i"]) > 0
         touched |= in_contact
@@ -93,11 +113,11 @@ def test_oblique_pair_impact_gross_sliding():
     assert touched and not in_contact
     x, vel = np.asarray(sim.state.positions), np.asarray(sim.state.velocities)
     w = np.asarray(sim.state.angular_velocities)
-    n = (x[1] - x[0]) / np.linalg.norm(x[1] - x[0])       # from 0 to 1 at separation
-    t = np.cross([0, 0, 1.0], n)                          # y at the start
+    n = (x[1] - x[0]) / np.linalg.norm(x[1] - x[0])  # from 0 to 1 at separation
+    t = np.cross([0, 0, 1.0], n)  # y at the start
     e_meas = (vel[1] - vel[0]) @ n / v_n
     assert e_meas == pytest.approx(e, rel=2e-3)
-    dv_t = 0.5 * v_t - vel[0] @ t                         # tangential velocity lost by sphere 0
+    dv_t = 0.5 * v_t - vel[0] @ t  # tangential velocity lost by sphere 0
     assert dv_t == pytest.approx(mu * (1 + e) * v_n / 2, rel=5e-3)
     assert vel[1] @ t == pytest.approx(-(vel[0] @ t), rel=1e-9)
     # spin: friction on sphere 0 acts along -t at its contact point (+R n): torque along -z
@@ -122,19 +142,24 @@ def test_small_tangential_oscillation_frequency_is_mindlins():
     omega = math.sqrt(4.0 * (k_t - f_n / pitch) / MASS)
     period = 2 * math.pi / omega
     box = mcdem.Box((0, 0, 0), (L, 0.1, 0.1), (True, False, False))
-    sim = mcdem.Simulation(box, mcdem.ContactModel(restitution=1.0, friction=1.0),
-                           dt=period / 400, force_dt=True, skin=1e-3)
+    sim = mcdem.Simulation(
+        box,
+        mcdem.ContactModel(restitution=1.0, friction=1.0),
+        dt=period / 400,
+        force_dt=True,
+        skin=1e-3,
+    )
     sim.add_particles(x, np.full(4, R), MAT, velocities=v)
     # sticking: spring force stays far below mu F_n (F_n = (4/3) E* sqrt(R*) delta^1.5)
     assert k_t * 2 * v_y / omega < 0.1 * f_n
     t, vy = [], []
-    for _ in range(1600):                                  # four periods
+    for _ in range(1600):  # four periods
         sim.run(1)
         t.append(sim.time)
         vy.append(sim.state.velocities[0, 1])
     t, vy = np.asarray(t), np.asarray(vy)
     s = np.flatnonzero(np.diff(np.sign(vy)) != 0)
-    zeros = t[s] - vy[s] * (t[s + 1] - t[s]) / (vy[s + 1] - vy[s])   # linear interpolation
+    zeros = t[s] - vy[s] * (t[s + 1] - t[s]) / (vy[s + 1] - vy[s])  # linear interpolation
     measured = 2.0 * float(np.mean(np.diff(zeros)))
     assert measured == pytest.approx(period, rel=2e-3)
-    assert np.abs(sim.state.angular_velocities).max() < 1e-9 * omega   # torques cancel
+    assert np.abs(sim.state.angular_velocities).max() < 1e-9 * omega  # torques cancel

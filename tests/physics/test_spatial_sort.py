@@ -16,8 +16,6 @@ must hold at the API and the physics must not change:
 
 from __future__ import annotations
 
-import json
-
 import h5py
 import numpy as np
 import pytest
@@ -52,16 +50,25 @@ def box_with_walls(m: int = 12, sort: bool = True, seed: int = 3) -> mcdem.Simul
     L = m * A
     v[:, 0] += 1.5 * np.sin(2 * np.pi * x[:, 2] / L)
     box = mcdem.Box((0, 0, 0), (L, L, 1.05 * L), (True, True, False))
-    sim = mcdem.Simulation(box, mcdem.ContactModel(restitution=0.5, friction=0.5), dt=1e-4,
-                           skin=3e-4, gravity=(0, 0, -9.81), spatial_sort=sort)
+    sim = mcdem.Simulation(
+        box,
+        mcdem.ContactModel(restitution=0.5, friction=0.5),
+        dt=1e-4,
+        skin=3e-4,
+        gravity=(0, 0, -9.81),
+        spatial_sort=sort,
+    )
     sim.add_wall((0, 0, 0), (0, 0, 1))
     sim.add_wall((0, 0, 1.01 * L), (0, 0, -1), velocity=(0, 0, -0.3))
-    sim.add_particles(x, r, MAT, velocities=v, angular_velocities=w, ids=np.arange(x.shape[0]) + 100)
+    sim.add_particles(
+        x, r, MAT, velocities=v, angular_velocities=w, ids=np.arange(x.shape[0]) + 100
+    )
     return sim
 
 
-def periodic_box(m: int = 12, sort: bool = True, shear_rate: float = 0.0, mc=None,
-                 seed: int = 3) -> mcdem.Simulation:
+def periodic_box(
+    m: int = 12, sort: bool = True, shear_rate: float = 0.0, mc=None, seed: int = 3
+) -> mcdem.Simulation:
     x, r, v, w = shuffled_lattice(m, seed)
     L = m * A
     box = mcdem.Box((0, 0, 0), (L, L, L), (True, True, True), shear_rate=shear_rate)
@@ -96,6 +103,7 @@ def assert_identical(a: dict, b: dict) -> None:
 
 # ---- the user's order at the API ----------------------------------------------------------
 
+
 def test_user_order_holds_at_the_api_through_re_sorts(tmp_path):
     sim = box_with_walls()
     n = sim.state.n
@@ -104,7 +112,7 @@ def test_user_order_holds_at_the_api_through_re_sorts(tmp_path):
     writer = TrajectoryWriter(dump)
     sim.run(400, every=100, callback=writer)
     d = sim.diagnostics()
-    assert d["n_sorts"] >= 3 and d["n_builds"] >= 4, d   # re-sorted many times
+    assert d["n_sorts"] >= 3 and d["n_builds"] >= 4, d  # re-sorted many times
     assert np.array_equal(sim.state.ids, ids0) and np.array_equal(sim.state.radii, r0)
     order = np.asarray(sim._core.restart_state()["order"])
     assert sorted(order) == list(range(n)) and not np.array_equal(order, np.arange(n))
@@ -127,7 +135,9 @@ def test_user_order_holds_at_the_api_through_re_sorts(tmp_path):
     br = x[i] - x[j]
     br[:, :2] -= L[:2] * np.round(br[:, :2] / L[:2])
     assert np.allclose(br, c["branch"][pp], rtol=0, atol=1e-12)
-    assert np.allclose(r[i] + r[j] - np.linalg.norm(br, axis=1), c["overlap"][pp], rtol=0, atol=1e-12)
+    assert np.allclose(
+        r[i] + r[j] - np.linalg.norm(br, axis=1), c["overlap"][pp], rtol=0, atol=1e-12
+    )
     # Newton's third law through the contact table: particle sums of the table's pair and
     # wall forces (plus gravity) are the engine's total forces
     f = np.zeros((n, 3))
@@ -143,15 +153,22 @@ def test_user_order_holds_at_the_api_through_re_sorts(tmp_path):
         assert sel.any()
         h = (x[wi[sel]] - sim.wall_point(wall)) @ np.asarray(sim._core.wall_normal(wall))
         assert np.allclose(r[wi[sel]] - h, c["overlap"][~pp][sel], rtol=0, atol=1e-12)
-        assert np.allclose(-c["force"][~pp][sel].sum(axis=0), sim.wall_forces()[wall], rtol=1e-12, atol=0)
+        assert np.allclose(
+            -c["force"][~pp][sel].sum(axis=0), sim.wall_forces()[wall], rtol=1e-12, atol=0
+        )
 
     # diagnostics name user particles: the largest overlap is that pair's overlap
     d = sim.diagnostics()
     a, b = d["overlap_pair"]
     other = r[b] if b >= 0 else np.inf
-    ov = c["overlap"][(c["i"] == min(a, b)) & (c["j"] == max(a, b))] if b >= 0 else \
-        c["overlap"][(c["i"] == a) & (c["j"] == b)]
-    assert ov.size == 1 and ov[0] / min(r[a], other) == pytest.approx(d["max_overlap_ratio"], rel=1e-12)
+    ov = (
+        c["overlap"][(c["i"] == min(a, b)) & (c["j"] == max(a, b))]
+        if b >= 0
+        else c["overlap"][(c["i"] == a) & (c["j"] == b)]
+    )
+    assert ov.size == 1 and ov[0] / min(r[a], other) == pytest.approx(
+        d["max_overlap_ratio"], rel=1e-12
+    )
 
     # dumps: the frames are the user's particles (ids and positions)
     frames = read_lammps_dump(dump)
@@ -174,6 +191,7 @@ def test_errors_name_user_particles():
 
 # ---- the same physics ------------------------------------------------------------------------
 
+
 def test_sorted_and_unsorted_initial_forces_agree():
     a, b = box_with_walls(sort=True), box_with_walls(sort=False)
     a.evaluate_forces()
@@ -181,11 +199,14 @@ def test_sorted_and_unsorted_initial_forces_agree():
     assert a.diagnostics()["n_sorts"] == 1 and b.diagnostics()["n_sorts"] == 0
     fa, fb = np.asarray(a.state.forces), np.asarray(b.state.forces)
     scale = np.abs(fb).max()
-    assert np.abs(fa - fb).max() <= 1e-13 * scale           # summation order only
-    assert np.abs(np.asarray(a.state.torques) - b.state.torques).max() <= 1e-13 * np.abs(b.state.torques).max()
+    assert np.abs(fa - fb).max() <= 1e-13 * scale  # summation order only
+    assert (
+        np.abs(np.asarray(a.state.torques) - b.state.torques).max()
+        <= 1e-13 * np.abs(b.state.torques).max()
+    )
     ca, cb = canonical(a.contacts()), canonical(b.contacts())
     assert np.array_equal(ca["i"], cb["i"]) and np.array_equal(ca["j"], cb["j"])
-    for k in ("force", "branch", "normal", "overlap"):      # per-contact: the same arithmetic
+    for k in ("force", "branch", "normal", "overlap"):  # per-contact: the same arithmetic
         assert np.array_equal(ca[k], cb[k]), k
     assert np.allclose(a.wall_forces(), b.wall_forces(), rtol=1e-12, atol=0)
     oa, ob = a.observables(), b.observables()
@@ -212,13 +233,18 @@ def test_every_sorted_step_is_the_unsorted_step_from_the_same_state():
     sorts_seen = 0
     for _ in range(1500):
         ref = mcdem.Simulation(box, model, dt=dt, spatial_sort=False)
-        ref.add_particles(np.array(sim.state.positions), r, mat, velocities=np.array(sim.state.velocities))
+        ref.add_particles(
+            np.array(sim.state.positions), r, mat, velocities=np.array(sim.state.velocities)
+        )
         s0 = sim.diagnostics()["n_sorts"]
         sim.run(1)
         ref.run(1)
         sorts_seen += sim.diagnostics()["n_sorts"] > s0
         assert np.abs(np.asarray(sim.state.positions) - ref.state.positions).max() <= 1e-14 * a
-        assert np.abs(np.asarray(sim.state.velocities) - ref.state.velocities).max() <= 1e-14 * np.abs(v).max()
+        assert (
+            np.abs(np.asarray(sim.state.velocities) - ref.state.velocities).max()
+            <= 1e-14 * np.abs(v).max()
+        )
     assert sorts_seen >= 10
 
 
@@ -227,7 +253,7 @@ def test_sorted_and_unsorted_sheared_pressure_agree_statistically():
     series = {}
     for sort in (True, False):
         sim = periodic_box(m=12, sort=sort, shear_rate=rate)
-        sim.run(300)   # leave the start-up transient
+        sim.run(300)  # leave the start-up transient
         p = []
         for _ in range(60):
             sim.run(10)
@@ -241,6 +267,7 @@ def test_sorted_and_unsorted_sheared_pressure_agree_statistically():
 
 
 # ---- determinism with sorting on -------------------------------------------------------------
+
 
 def test_run_chunking_does_not_change_a_sorted_run():
     a, b = box_with_walls(), box_with_walls()
@@ -258,7 +285,7 @@ def test_restart_across_a_re_sort_is_bit_identical(tmp_path):
     a.save(path)
     sorts = a.diagnostics()["n_sorts"]
     a.run(250)
-    assert a.diagnostics()["n_sorts"] > sorts        # re-sorted after the checkpoint
+    assert a.diagnostics()["n_sorts"] > sorts  # re-sorted after the checkpoint
     b = mcdem.Simulation.load(path)
     assert b.spatial_sort and b.step == 150
     b.run(250)
@@ -291,7 +318,7 @@ def test_switching_sort_off_returns_to_the_user_order():
     sim.run(50)
     assert np.asarray(sim._core.restart_state()["order"]).size == sim.state.n
     sim.spatial_sort = False
-    sim.run(1)   # the next rebuild restores the identity
+    sim.run(1)  # the next rebuild restores the identity
     assert np.asarray(sim._core.restart_state()["order"]).size == 0
     c = canonical(sim.contacts())
     pp = c["j"] >= 0

@@ -31,18 +31,22 @@ def _contact_virial(c):
 def test_contact_part_is_the_sum_over_contacts():
     pk = periodic_packing(300, 0.68, diameter=0.02, std_diameter=0.002, seed=4)
     model = mcdem.ContactModel(restitution=0.5, friction=0.4)
-    sim = mcdem.Simulation(mcdem.Box(pk.lower, pk.upper, pk.periodic, shear_rate=2.0), model,
-                           dt=2e-5, force_dt=True)
+    sim = mcdem.Simulation(
+        mcdem.Box(pk.lower, pk.upper, pk.periodic, shear_rate=2.0), model, dt=2e-5, force_dt=True
+    )
     sim.add_particles(pk.positions, pk.radii, MAT)
     sim.state.velocities[:, 0] += 2.0 * (np.asarray(sim.state.positions)[:, 1] - pk.lower[1])
     sim.run(300)
     obs, c = sim.observables(), sim.contacts()
     assert len(c["i"]) > 300
     want = _contact_virial(c) / sim.box.volume
-    np.testing.assert_allclose(obs["stress_contact"], want, rtol=1e-10,
-                               atol=1e-12 * np.abs(want).max())
+    np.testing.assert_allclose(
+        obs["stress_contact"], want, rtol=1e-10, atol=1e-12 * np.abs(want).max()
+    )
     assert obs["pressure"] == pytest.approx(np.trace(obs["stress"]) / 3.0, rel=1e-14)
-    assert not np.allclose(want, want.T, rtol=1e-3)   # friction: an asymmetric virial, compared as is
+    assert not np.allclose(
+        want, want.T, rtol=1e-3
+    )  # friction: an asymmetric virial, compared as is
 
 
 def _relaxed_box(wall_friction: float):
@@ -51,8 +55,17 @@ def _relaxed_box(wall_friction: float):
     pk = box_packing(150, 0.60, lxy, 0.02, 0.002, seed=2)
     wall = None if wall_friction == 0 else mcdem.Material(1.0e8, 0.3, 1000.0)
     model = mcdem.ContactModel(restitution=0.3, friction=wall_friction)
-    sc = compression_scene(pk.positions, pk.radii, lxy, pk.upper[2], MAT, model, 2e-5,
-                           wall_material=wall, force_dt=True)
+    sc = compression_scene(
+        pk.positions,
+        pk.radii,
+        lxy,
+        pk.upper[2],
+        MAT,
+        model,
+        2e-5,
+        wall_material=wall,
+        force_dt=True,
+    )
     sc.sim.background_damping = 30.0
     uniaxial_compression(sc, end_phi=0.66, speed=0.05, samples=2)
     sc.sim.run(20000)
@@ -72,7 +85,7 @@ def test_static_contact_virial_equals_the_boundary_term(friction):
     j = np.asarray(c["j"])
     wall = j < 0
     x = np.asarray(sim.state.positions)
-    f_wall = -np.asarray(c["force"])[wall]                       # particles on the walls
+    f_wall = -np.asarray(c["force"])[wall]  # particles on the walls
     x_c = x[np.asarray(c["i"])[wall]] - np.asarray(c["branch"])[wall]  # contact points
     boundary = np.einsum("ci,cj->ij", x_c, f_wall)
     W = obs["stress_contact"] * vol
@@ -86,7 +99,7 @@ def test_static_contact_virial_equals_the_boundary_term(friction):
         side = ~np.isin(-j[wall] - 1, [sc.bottom, sc.piston])
         janssen = float(np.sum((x_c[side, 2] - z0) * f_wall[side, 2]))
         assert W[2, 2] == pytest.approx(sc.height * F_piston + janssen, rel=1e-6)
-        assert abs(janssen) > 1e-3 * abs(sc.height * F_piston)   # friction matters here
+        assert abs(janssen) > 1e-3 * abs(sc.height * F_piston)  # friction matters here
 
 
 @pytest.mark.parametrize("shear_rate", [0.0, 3.0])
@@ -95,12 +108,16 @@ def test_kinetic_part_of_a_gas_with_a_known_velocity_field(shear_rate):
     L = 1.0
     n = 400
     x = rng.uniform(0, L, (n, 3))
-    r = np.full(n, 1e-4)                                          # dilute: no contacts
-    sim = mcdem.Simulation(mcdem.Box((0, 0, 0), (L, L, L), (True, True, True), shear_rate=shear_rate),
-                           mcdem.ContactModel(restitution=0.9), dt=1e-6, force_dt=True)
+    r = np.full(n, 1e-4)  # dilute: no contacts
+    sim = mcdem.Simulation(
+        mcdem.Box((0, 0, 0), (L, L, L), (True, True, True), shear_rate=shear_rate),
+        mcdem.ContactModel(restitution=0.9),
+        dt=1e-6,
+        force_dt=True,
+    )
     sim.add_particles(x, r, MAT)
     u = np.zeros((n, 3))
-    u[:, 0] = shear_rate * x[:, 1]                                # the imposed flow
+    u[:, 0] = shear_rate * x[:, 1]  # the imposed flow
     thermal = rng.normal(0, 0.1, (n, 3)) * np.array([1.0, 0.5, 2.0])
     sim.state.velocities[...] = u + thermal
     obs = sim.observables()

@@ -8,7 +8,6 @@ d = 0.01.
 """
 
 import dataclasses
-import math
 
 import numpy as np
 import pytest
@@ -18,21 +17,24 @@ from mcdem.reference.mesh import element_diameters, min_dihedral_angles, sphere_
 
 
 def hertz(d, nu):
-    return 4.0 / 3.0 / (1.0 - nu ** 2) * np.asarray(d) ** 1.5
+    return 4.0 / 3.0 / (1.0 - nu**2) * np.asarray(d) ** 1.5
 
 
-@pytest.mark.parametrize("bad, match", [
-    (dict(mode="triaxial"), "triaxial"),
-    (dict(poisson_ratio=0.51), "0.51"),
-    (dict(poisson_ratio=-0.1), "-0.1"),
-    (dict(poisson_ratio=float("nan")), "nan"),
-    (dict(displacements=[0.01, -0.02]), "-0.02"),
-    (dict(displacements=[0.02, 0.01]), "0.01"),
-    (dict(displacements=[0.01, float("inf")]), "inf"),
-    (dict(displacements=[]), "non-empty"),
-    (dict(refinement=-1), "-1"),
-    (dict(refinement=1.5), "1.5"),
-])
+@pytest.mark.parametrize(
+    "bad, match",
+    [
+        (dict(mode="triaxial"), "triaxial"),
+        (dict(poisson_ratio=0.51), "0.51"),
+        (dict(poisson_ratio=-0.1), "-0.1"),
+        (dict(poisson_ratio=float("nan")), "nan"),
+        (dict(displacements=[0.01, -0.02]), "-0.02"),
+        (dict(displacements=[0.02, 0.01]), "0.01"),
+        (dict(displacements=[0.01, float("inf")]), "inf"),
+        (dict(displacements=[]), "non-empty"),
+        (dict(refinement=-1), "-1"),
+        (dict(refinement=1.5), "1.5"),
+    ],
+)
 def test_bad_input_names_the_value(bad, match):
     args = dict(mode="simple", poisson_ratio=0.3, displacements=[0.01], refinement=0)
     args.update(bad)
@@ -51,9 +53,9 @@ def test_hertz_limit_with_sqrt_d_finite_size_correction():
     d = np.array([1e-4, 1e-3, 1e-2])
     r = sphere_compression("simple", 0.5, d, refinement=2)
     dev = r.force / hertz(d, 0.5) - 1.0
-    assert np.all(dev > 0)                      # finite sphere is stiffer
-    assert dev[0] < 0.006                       # Hertz recovered as d -> 0
-    c = dev / np.sqrt(d)                        # deviation ~ c sqrt(d): c nearly constant
+    assert np.all(dev > 0)  # finite sphere is stiffer
+    assert dev[0] < 0.006  # Hertz recovered as d -> 0
+    c = dev / np.sqrt(d)  # deviation ~ c sqrt(d): c nearly constant
     assert np.ptp(c) < 0.15 * c.mean()
     # regression data (level 2, measured 2026-12-15: c = 0.394, 0.342, 0.385 at d = 1e-4, 1e-3,
     # 1e-2, mean 0.374), not a literature value
@@ -65,14 +67,13 @@ def test_hertz_limit_with_sqrt_d_finite_size_correction():
 @pytest.mark.parametrize("mode", ["simple", "die"])
 def test_force_monotone_and_no_locking(mode):
     d = [0.01, 0.03, 0.1]
-    f = {nu: sphere_compression(mode, nu, d, refinement=1).force
-         for nu in (0.3, 0.45, 0.49, 0.5)}
+    f = {nu: sphere_compression(mode, nu, d, refinement=1).force for nu in (0.3, 0.45, 0.49, 0.5)}
     for nu, fn in f.items():
         assert np.all(np.isfinite(fn)) and np.all(np.diff(fn) > 0), nu
         # locking would make nu -> 0.5 grossly too stiff; F/F_H stays near 1 at small d
         assert 1.0 < fn[0] / hertz(0.01, nu) < 1.08, nu
     # continuous in nu up to 0.5: F(0.49) -> F(0.5) like (1 - nu^2)^-1
-    np.testing.assert_allclose(f[0.49] / f[0.5], (1 - 0.5 ** 2) / (1 - 0.49 ** 2), rtol=0.01)
+    np.testing.assert_allclose(f[0.49] / f[0.5], (1 - 0.5**2) / (1 - 0.49**2), rtol=0.01)
 
 
 @pytest.mark.parametrize("mode", ["simple", "die"])
@@ -121,7 +122,7 @@ def test_wedge_mesh_is_the_cubic_symmetry_cell():
     nodes = np.unique(mesh.facets[:, sphere_facets(mesh, normals)])
     np.testing.assert_allclose(np.linalg.norm(mesh.p[:, nodes], axis=0), 1.0, atol=1e-12)
     angle, vol = min_dihedral_angles(mesh)
-    assert angle.min() > 25.0                     # no slivers after grading + projection
+    assert angle.min() > 25.0  # no slivers after grading + projection
     # 48 wedges fill the ball up to the polyhedral approximation of the sphere
     assert 0.98 < 48.0 * np.abs(vol).sum() / (4.0 / 3.0 * np.pi) < 1.0
     # graded towards the pole e_x: smallest elements there
@@ -133,18 +134,20 @@ def test_wedge_mesh_is_the_cubic_symmetry_cell():
 
 def test_hydrostatic_stiffer_than_simple_monotone_no_locking():
     d = [0.01, 0.03, 0.1]
-    f = {nu: sphere_compression("hydrostatic", nu, d, refinement=0).force
-         for nu in (0.3, 0.45, 0.49, 0.5)}
+    f = {
+        nu: sphere_compression("hydrostatic", nu, d, refinement=0).force
+        for nu in (0.3, 0.45, 0.49, 0.5)
+    }
     for nu, fn in f.items():
         assert np.all(np.isfinite(fn)) and np.all(np.diff(fn) > 0), nu
         # the other five platens stiffen each contact. Regression data (level 0, measured
         # 2026-12-15: F/F_H = 1.145 at nu = 0.3, d = 0.01), not a literature value
         assert 1.05 < fn[0] / hertz(0.01, nu) < 1.25, nu
-    np.testing.assert_allclose(f[0.49] / f[0.5], (1 - 0.5 ** 2) / (1 - 0.49 ** 2), rtol=0.01)
+    np.testing.assert_allclose(f[0.49] / f[0.5], (1 - 0.5**2) / (1 - 0.49**2), rtol=0.01)
     for nu in (0.3, 0.5):
         s = sphere_compression("simple", nu, d, refinement=1).force
         assert np.all(f[nu] > s), nu
-        assert np.all(np.diff(f[nu] / s) > 0), nu   # the stiffening grows with d
+        assert np.all(np.diff(f[nu] / s) > 0), nu  # the stiffening grows with d
 
 
 def test_hydrostatic_hertz_limit():
@@ -165,15 +168,19 @@ def test_hydrostatic_wedge_equals_octant():
     """The 1/48 wedge and the octant are both exact symmetry cells: equal up to the mesh
     error (different meshes of equal grading)."""
     from mcdem.reference.compression import Mode, _Model, _solve
+
     d = np.array([0.01, 0.02, 0.05, 0.1])
-    f = {cell: _solve(_Model(Mode.HYDROSTATIC, 0.3, 0, d[0], d[-1], cell=cell),
-                      Mode.HYDROSTATIC, 0.3, d, 0).force for cell in ("wedge", "octant")}
+    f = {
+        cell: _solve(
+            _Model(Mode.HYDROSTATIC, 0.3, 0, d[0], d[-1], cell=cell), Mode.HYDROSTATIC, 0.3, d, 0
+        ).force
+        for cell in ("wedge", "octant")
+    }
     np.testing.assert_allclose(f["wedge"], f["octant"], rtol=0.006)
 
 
 @pytest.mark.validate
-@pytest.mark.parametrize("mode, reference_level", [("simple", 5), ("die", 5),
-                                                    ("hydrostatic", 1)])
+@pytest.mark.parametrize("mode, reference_level", [("simple", 5), ("die", 5), ("hydrostatic", 1)])
 def test_default_refinement_within_one_percent(mode, reference_level):
     d = [0.01, 0.05, 0.1, 0.2]
     for nu in (0.3, 0.5):

@@ -33,8 +33,9 @@ def test_table_values(theta_deg, nu, expected):
     args = sphere_pair(np.radians(theta_deg), R)
     val = k(*args, R, E, nu)[0] * F * E * R / F
     assert val == pytest.approx(expected, abs=5e-5)
-    assert val == pytest.approx(sphere_closed_form(np.radians(theta_deg), R, E, nu) * E * R,
-                                rel=1e-12)
+    assert val == pytest.approx(
+        sphere_closed_form(np.radians(theta_deg), R, E, nu) * E * R, rel=1e-12
+    )
 
 
 @pytest.mark.parametrize("nu, theta0_deg", [(0.5, 70.53), (0.0, 88.2)])
@@ -125,6 +126,13 @@ def test_self_term_zero_and_bad_input():
         k(*args, 1.0, -1.0, 0.3)
     with pytest.raises(ValueError, match="gamma"):
         HalfSpaceKernel(gamma=float("nan"))
-    assert k(np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 3)),
-             np.zeros(0), 1.0, 0.3).shape == (0,)
+    assert k(
+        np.zeros((0, 3)),
+        np.zeros((0, 3)),
+        np.zeros((0, 3)),
+        np.zeros((0, 3)),
+        np.zeros(0),
+        1.0,
+        0.3,
+    ).shape == (0,)
     assert k.name == "halfspace"

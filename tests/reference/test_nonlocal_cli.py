@@ -10,8 +10,21 @@ def test_cli_compress_generated(tmp_path, capsys):
     parser = argparse.ArgumentParser()
     sub = parser.add_subparsers(dest="command")
     cli.add_parser(sub)
-    args = parser.parse_args(["compress", "--generate", "32", "--kernel", "none", "--steps", "2",
-                              "--out", str(tmp_path), "--json", "--no-progress"])
+    args = parser.parse_args(
+        [
+            "compress",
+            "--generate",
+            "32",
+            "--kernel",
+            "none",
+            "--steps",
+            "2",
+            "--out",
+            str(tmp_path),
+            "--json",
+            "--no-progress",
+        ]
+    )
     assert cli.main(args) == 0
     out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert out["converged_steps"] == 2 and out["stress"][1] > out["stress"][0]

@@ -9,14 +9,15 @@ from __future__ import annotations
 
 import numpy as np
 
-from mcdem.reference.nonlocal_solver import NonlocalSolver
 from mcdem.reference.geometry import jittered_fcc_packing
+from mcdem.reference.nonlocal_solver import NonlocalSolver
 
 
 def step(cells):
     # polydisperse fcc on its lattice sites in a tight walled box, then 0.2 % piston strain
-    pos, rad, box = jittered_fcc_packing(cells, 0.01, polydispersity=0.02, jitter=0.0,
-                                         overlap=0.01, seed=1)
+    pos, rad, box = jittered_fcc_packing(
+        cells, 0.01, polydispersity=0.02, jitter=0.0, overlap=0.01, seed=1
+    )
     s = NonlocalSolver(rad, 23.3e3, 0.5, None)
     boxes = [box, box.with_top(box.upper[2] - 0.002 * (box.upper[2] - box.lower[2]))]
     states, lost = s.solve_path(boxes=boxes, positions=pos)
@@ -44,5 +45,7 @@ def test_step_scaling_500_to_2000():
     # wall time of the continuation step is reported, not asserted: on the 2 shared cores
     # one refresh of the LU (a few seconds at N = 2000) in one run and not the other swings
     # the ratio by 10x (measured exponents 1.25 to 2.5)
-    print(f"N {n1} -> {n2}: step {st1[-1].seconds:.2f} s -> {st2[-1].seconds:.2f} s, "
-          f"nnz(LU) {s1['nnz_LU']} -> {s2['nnz_LU']}")
+    print(
+        f"N {n1} -> {n2}: step {st1[-1].seconds:.2f} s -> {st2[-1].seconds:.2f} s, "
+        f"nnz(LU) {s1['nnz_LU']} -> {s2['nnz_LU']}"
+    )

@@ -8,12 +8,12 @@ import pytest
 from scipy.optimize import brentq
 
 from mcdem.reference.compress_packing import compress_packing
-from mcdem.scenes.hydrogel514 import find_data as find_hydrogel514
-from mcdem.scenes.hydrogel514 import reference_compression as compress_hydrogel514
-from mcdem.reference.kernels import HalfSpaceKernel, sphere_closed_form
-from mcdem.reference.nonlocal_solver import EquilibriumLost, NonlocalSolver
 from mcdem.reference.geometry import ReferenceBox as Box
 from mcdem.reference.geometry import jittered_fcc_packing
+from mcdem.reference.kernels import HalfSpaceKernel, sphere_closed_form
+from mcdem.reference.nonlocal_solver import EquilibriumLost, NonlocalSolver
+from mcdem.scenes.hydrogel514 import find_data as find_hydrogel514
+from mcdem.scenes.hydrogel514 import reference_compression as compress_hydrogel514
 
 E = 23.3e3
 R = 0.01
@@ -37,8 +37,9 @@ def test_one_sphere_plain_hertz(x):
     np.testing.assert_allclose(st.positions[0, 2], R * (1 - x), rtol=1e-10)
 
 
-@pytest.mark.parametrize("x, target", [(0.01, 0.00190), (0.05, 0.02328), (0.10, 0.07113),
-                                       (0.20, 0.22823)])
+@pytest.mark.parametrize(
+    "x, target", [(0.01, 0.00190), (0.05, 0.02328), (0.10, 0.07113), (0.20, 0.22823)]
+)
 def test_one_sphere_halfspace_self_consistent_targets(x, target):
     st = one_sphere(x, HalfSpaceKernel(1.0))
     assert st.wall_forces[5] / (E * R * R) == pytest.approx(target, rel=5e-3)
@@ -69,8 +70,9 @@ def fcc_fixed_point(x, nu=0.5, gamma=1.0):
 
 
 def fcc_periodic(kernel, xs, nu=0.5, contact_points="surface"):
-    pos, rad, box = jittered_fcc_packing((2, 2, 2), R, polydispersity=0.0, jitter=0.0,
-                                         overlap=0.0, periodic=True)
+    pos, rad, box = jittered_fcc_packing(
+        (2, 2, 2), R, polydispersity=0.0, jitter=0.0, overlap=0.0, periodic=True
+    )
     boxes = [Box(box.lower, box.upper * (1 - x / 2), box.periodic) for x in xs]
     s = NonlocalSolver(rad, E, nu, kernel, contact_points=contact_points)
     return s.solve_path(pos, boxes)
@@ -90,8 +92,9 @@ def test_fcc_plain_hertz_uniaxial():
     # pre-compressed periodic fcc (nearest-neighbour distance 2R(1 - 0.01)), then 2 %
     # uniaxial strain along z: by symmetry the affine state is the equilibrium, with two
     # families of contacts (4 in-plane, 8 with a z component per particle)
-    pos, rad, box = jittered_fcc_packing((2, 2, 2), R, polydispersity=0.0, jitter=0.0,
-                                         overlap=0.01, periodic=True)
+    pos, rad, box = jittered_fcc_packing(
+        (2, 2, 2), R, polydispersity=0.0, jitter=0.0, overlap=0.01, periodic=True
+    )
     boxes = [box, Box(box.lower, box.upper * np.array([1.0, 1.0, 0.98]), box.periodic)]
     nu = 0.3
     st = NonlocalSolver(rad, E, nu, None).solve_path(pos, boxes)[0][1]
@@ -118,10 +121,12 @@ def test_fcc_lost_equilibrium_is_detected():
 
 
 def small_packing(kernel, nu=0.5):
-    pos, rad, box = jittered_fcc_packing((2, 2, 2), R, polydispersity=0.04, jitter=0.03,
-                                         overlap=0.02, seed=3)
-    res = compress_packing(pos, rad, box, E, nu, kernel,
-                           [box.upper[2], box.upper[2] * 0.99], on_lost="raise")
+    pos, rad, box = jittered_fcc_packing(
+        (2, 2, 2), R, polydispersity=0.04, jitter=0.03, overlap=0.02, seed=3
+    )
+    res = compress_packing(
+        pos, rad, box, E, nu, kernel, [box.upper[2], box.upper[2] * 0.99], on_lost="raise"
+    )
     return res
 
 
@@ -200,14 +205,19 @@ def test_fire_first_policy_reaches_the_same_equilibrium_with_fewer_factorisation
     box = hydrogel514.reference_box()
     boxes = [box, box.with_top(box.upper[2] - 4e-4), box.with_top(box.upper[2] - 8e-4)]
     runs = {}
-    for name, opt in (("auto", SolverOptions()),
-                      ("never", SolverOptions(fire_first="never", newton_budget=60, lm_rungs=99))):
+    for name, opt in (
+        ("auto", SolverOptions()),
+        ("never", SolverOptions(fire_first="never", newton_budget=60, lm_rungs=99)),
+    ):
         s = NonlocalSolver(rad, 23.3e3, 0.5, None, options=opt)
         states, lost = s.solve_path(pos, boxes)
         assert lost is None and all(st.residual <= 1e-7 for st in states)
-        runs[name] = (np.array([st.wall_forces[5] for st in states]), s.stats["factorizations"],
-                      [st.fire_steps for st in states])
+        runs[name] = (
+            np.array([st.wall_forces[5] for st in states]),
+            s.stats["factorizations"],
+            [st.fire_steps for st in states],
+        )
     (fa, na, fira), (fn, nn, firn) = runs["auto"], runs["never"]
-    assert min(fira) > 0 and min(firn) > 0          # this packing needs the relaxation
-    np.testing.assert_allclose(fa, fn, rtol=1e-6)    # same equilibrium (same FIRE start)
+    assert min(fira) > 0 and min(firn) > 0  # this packing needs the relaxation
+    np.testing.assert_allclose(fa, fn, rtol=1e-6)  # same equilibrium (same FIRE start)
     assert na < nn

@@ -25,7 +25,7 @@ def test_closed_form_half_space_values():
 def test_small_angle_half_space_limit(kern, nu):
     th = np.array([1e-3, 1e-2])
     ratio = kern.dimensionless(th, nu) / boussinesq_sphere(th, nu)
-    assert np.all(np.abs(ratio - 1) < 20 * th)   # remainder O(1 + ln s) vs 1/theta
+    assert np.all(np.abs(ratio - 1) < 20 * th)  # remainder O(1 + ln s) vs 1/theta
 
 
 def test_continuous_and_smooth_in_theta(kern):
@@ -33,8 +33,8 @@ def test_continuous_and_smooth_in_theta(kern):
     for nu in (0.0, 0.3, 0.5):
         r = kern.remainder(th, nu) - kern._clog_nu(nu) * np.log(np.sin(th / 2))
         assert np.all(np.isfinite(r))
-        assert np.abs(np.diff(r)).max() < 5e-3             # no jumps
-        assert np.abs(np.diff(r, 2)).max() < 1e-4         # no kinks
+        assert np.abs(np.diff(r)).max() < 5e-3  # no jumps
+        assert np.abs(np.diff(r, 2)).max() < 1e-4  # no kinks
 
 
 def test_smooth_in_nu(kern):
@@ -48,7 +48,7 @@ def test_smooth_in_nu(kern):
 
 
 def test_call_interface_units_and_sign(kern):
-    n = np.array([[0.0, 0.0, -1.0], [0.0, -1.0, 0.0]])      # into the particle
+    n = np.array([[0.0, 0.0, -1.0], [0.0, -1.0, 0.0]])  # into the particle
     nc = np.array([[0.0, 0.0, 1.0], [0.0, 0.0, -1.0]])
     R, E = np.array([2.0, 2.0]), 3.0
     k = kern(n, nc, -n * 2, -nc * 2, R, E, 0.5)
@@ -66,13 +66,13 @@ def test_kernel_reproduces_fem_simple_compression(kern):
     nu = 0.5
     d = np.array([1e-3, 1e-2])
     r = sphere_compression("simple", nu, d, refinement=3)
-    fh = 4 / 3 / (1 - nu ** 2) * d ** 1.5
+    fh = 4 / 3 / (1 - nu**2) * d**1.5
     c_fem = (r.force / fh - 1) / np.sqrt(d)
     ks = kern.dimensionless(np.array([np.pi]), nu)[0] + kern.self_term(1.0, 1.0, nu)[0]
-    c_kernel = 1.5 * ks * 4 / 3 / (1 - nu ** 2)
+    c_kernel = 1.5 * ks * 4 / 3 / (1 - nu**2)
     np.testing.assert_allclose(c_fem, c_kernel, rtol=0.05)
-    c_half = 1.5 * boussinesq_sphere(np.pi, nu) * 4 / 3 / (1 - nu ** 2)
-    assert c_half > 1.5 * c_kernel      # the half-space kernel overestimates it
+    c_half = 1.5 * boussinesq_sphere(np.pi, nu) * 4 / 3 / (1 - nu**2)
+    assert c_half > 1.5 * c_kernel  # the half-space kernel overestimates it
 
 
 @pytest.mark.parametrize("nu", [0.3, 0.5])
@@ -82,8 +82,8 @@ def test_one_sphere_between_platens_matches_fem(kern, nu):
     Measured (%, d = 0.01 / 0.05): simple 0.6 / 2.6 (nu 0.3), 0.2 / 0.8 (nu 0.5); hydrostatic
     0.7 / 5.0, 0.4 / 2.9. Without the log part (constant self term) nu = 0.3 was 3.0 / 7.3
     and 3.4 / 11.7 % too stiff."""
-    from mcdem.reference.nonlocal_solver import NonlocalSolver
     from mcdem.reference.geometry import ReferenceBox as Box
+    from mcdem.reference.nonlocal_solver import NonlocalSolver
 
     d = np.array([0.01, 0.05])
     for mode, tol in (("simple", (0.015, 0.04)), ("hydrostatic", (0.015, 0.07))):

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 import mcdem
-from mcdem.errors import InputError
 from mcdem.engine.timestep import hertz_dt
+from mcdem.errors import InputError
 from mcdem.scenes.compression import compression_scene, uniaxial_compression
 
 reference = pytest.importorskip("mcdem.reference")
@@ -15,8 +15,9 @@ MAT = mcdem.Material(23.3e3, 0.5, 1000.0)
 def _scene():
     x, r, box = reference.jittered_fcc_packing((2, 2, 2), 0.01, seed=3)
     model = mcdem.ContactModel(restitution=0.5, friction=0.2)
-    return compression_scene(x, r, tuple(box.lengths[:2]), float(box.upper[2]), MAT, model,
-                             hertz_dt(0.0097, 1000.0, MAT)), float(box.upper[2])
+    return compression_scene(
+        x, r, tuple(box.lengths[:2]), float(box.upper[2]), MAT, model, hertz_dt(0.0097, 1000.0, MAT)
+    ), float(box.upper[2])
 
 
 def test_resume_is_bit_identical(tmp_path):

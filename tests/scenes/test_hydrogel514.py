@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 import mcdem
-from mcdem.scenes.hydrogel514 import BOX_XY, PUBLISHED
 from mcdem.io import read_lammps_data
 from mcdem.scenes.compression import compression_scene
+from mcdem.scenes.hydrogel514 import BOX_XY, PUBLISHED
 
 
 @pytest.fixture(scope="module")
@@ -22,11 +22,21 @@ def scene(request):
     d = read_lammps_data(HYDROGEL)
     mat = mcdem.Material(23.3e3, 0.5, 1000.0)
     wall = mcdem.Material(PUBLISHED["wall_modulus"], PUBLISHED["wall_poisson"], 1000.0)
-    model = mcdem.ContactModel(normal=mcdem.Hertz(), restitution=PUBLISHED["restitution"],
-                               friction=PUBLISHED["friction"])
-    sc = compression_scene(d.positions, d.radii, BOX_XY, PUBLISHED["piston_start"], mat, model,
-                           PUBLISHED["dt"], densities=d.densities,
-                           gravity=(0, 0, -PUBLISHED["gravity"]), wall_material=wall)
+    model = mcdem.ContactModel(
+        normal=mcdem.Hertz(), restitution=PUBLISHED["restitution"], friction=PUBLISHED["friction"]
+    )
+    sc = compression_scene(
+        d.positions,
+        d.radii,
+        BOX_XY,
+        PUBLISHED["piston_start"],
+        mat,
+        model,
+        PUBLISHED["dt"],
+        densities=d.densities,
+        gravity=(0, 0, -PUBLISHED["gravity"]),
+        wall_material=wall,
+    )
     return sc, d
 
 

@@ -15,8 +15,9 @@ def test_compressed_packing_inserts_the_study_size():
     """2,000 equal spheres: the insertion stage must succeed (at phi = 0.3 it left one or two
     spheres unplaced for every seed tried, which failed the paper study's compress block)."""
     for seed in (0, 1):
-        pk = compressed_packing(2000, 0.85, seed=seed, friction=0.3, stages=1, steps_per_stage=1,
-                                relax_steps=0)
+        pk = compressed_packing(
+            2000, 0.85, seed=seed, friction=0.3, stages=1, steps_per_stage=1, relax_steps=0
+        )
         L = np.asarray(pk.upper) - np.asarray(pk.lower)
         assert solid_fraction(pk.radii, L) == pytest.approx(0.85, rel=1e-12)
         assert np.all(np.isfinite(pk.positions))

@@ -43,17 +43,30 @@ def _write(tmp_path, text, name="scene.toml"):
 
 @pytest.fixture
 def collision(tmp_path):
-    write_lammps_data(tmp_path / "pair.data", np.array([[-0.0101, 0, 0], [0.0101, 0.002, 0]]),
-                      np.full(2, 0.01), 1000.0, (-1, -1, -1), (1, 1, 1))
+    write_lammps_data(
+        tmp_path / "pair.data",
+        np.array([[-0.0101, 0, 0], [0.0101, 0.002, 0]]),
+        np.full(2, 0.01),
+        1000.0,
+        (-1, -1, -1),
+        (1, 1, 1),
+    )
     return _write(tmp_path, COLLISION)
 
 
 def test_scene_equals_the_python_script(collision):
     sim = build_simulation(load_scene(collision))
-    ref = mcdem.Simulation(mcdem.Box((-1, -1, -1), (1, 1, 1)),
-                           mcdem.ContactModel(restitution=0.8, friction=0.3), dt=2e-6)
-    ref.add_particles([[-0.0101, 0, 0], [0.0101, 0.002, 0]], [0.01, 0.01],
-                      mcdem.Material(1.0e7, 0.3, 1000.0), densities=[1000.0, 1000.0])
+    ref = mcdem.Simulation(
+        mcdem.Box((-1, -1, -1), (1, 1, 1)),
+        mcdem.ContactModel(restitution=0.8, friction=0.3),
+        dt=2e-6,
+    )
+    ref.add_particles(
+        [[-0.0101, 0, 0], [0.0101, 0.002, 0]],
+        [0.01, 0.01],
+        mcdem.Material(1.0e7, 0.3, 1000.0),
+        densities=[1000.0, 1000.0],
+    )
     sim.state.velocities[...] = ref.state.velocities[...] = [[0.3, 0, 0], [-0.3, 0, 0]]
     sim.run(400)
     ref.run(400)
@@ -73,19 +86,22 @@ def test_only_the_named_physics(tmp_path, collision):
     assert sim.gravity[2] == -9.81
 
 
-@pytest.mark.parametrize("edit, match", [
-    (("[box]", "[box\n"), "line"),                                     # TOML syntax error
-    (("upper = [1.0, 1.0, 1.0]", "upper = [1.0, 1.0]"), r"box\.upper"),
-    (("restitution = 0.8", "restitution = 1.8"), r"contact.*restitution"),
-    (("restitution = 0.8", "restitution = \"high\""), r"contact\.restitution"),
-    (("density = 1000.0", "density = -1.0"), r"material"),
-    (("steps = 400", "steps = 4.5"), r"run\.steps"),
-    (("dt = 2e-6", "dt = 0"), r"run\.dt"),
-    (("[run]", "[runs]"), r"unknown table"),
-    (("friction = 0.3", "frction = 0.3"), r"contact\.frction: unknown key"),
-    (("file = \"pair.data\"", "file = \"missing.data\""), r"particles\.file"),
-    (("observables_every = 100", "dump = \"traj.xyz\""), r"output\.dump"),
-])
+@pytest.mark.parametrize(
+    "edit, match",
+    [
+        (("[box]", "[box\n"), "line"),  # TOML syntax error
+        (("upper = [1.0, 1.0, 1.0]", "upper = [1.0, 1.0]"), r"box\.upper"),
+        (("restitution = 0.8", "restitution = 1.8"), r"contact.*restitution"),
+        (("restitution = 0.8", 'restitution = "high"'), r"contact\.restitution"),
+        (("density = 1000.0", "density = -1.0"), r"material"),
+        (("steps = 400", "steps = 4.5"), r"run\.steps"),
+        (("dt = 2e-6", "dt = 0"), r"run\.dt"),
+        (("[run]", "[runs]"), r"unknown table"),
+        (("friction = 0.3", "frction = 0.3"), r"contact\.frction: unknown key"),
+        (('file = "pair.data"', 'file = "missing.data"'), r"particles\.file"),
+        (("observables_every = 100", 'dump = "traj.xyz"'), r"output\.dump"),
+    ],
+)
 def test_errors_name_the_key(tmp_path, collision, edit, match):
     p = _write(tmp_path, COLLISION.replace(*edit), "bad.toml")
     with pytest.raises(mcdem.InputError, match=match) as err:
@@ -119,16 +135,24 @@ def test_walls_by_face_and_generated_box(tmp_path):
     sim = build_simulation(load_scene(_write(tmp_path, text)))
     assert sim.n_walls == 3
     top = sim.wall_point(1)[2]
-    assert top == pytest.approx(sim.box.upper[2]) and top < 1.0   # the computed height
+    assert top == pytest.approx(sim.box.upper[2]) and top < 1.0  # the computed height
     vol = float(np.sum(4 / 3 * np.pi * sim.state.radii**3))
     assert vol / (0.01 * top) == pytest.approx(0.4)
     assert np.allclose(sim._core.wall_normal(1), (0, 0, -1))
 
 
 def test_packaged_scenes_run_and_write_readable_outputs(tmp_path):
-    res = run_scene("compression", out=tmp_path / "c", steps=300, dump="t.lammpstrj", dump_every=100,
-                    observables_every=75)
-    data = np.genfromtxt(tmp_path / "c" / "observables.csv", delimiter=",", comments="#", names=True)
+    res = run_scene(
+        "compression",
+        out=tmp_path / "c",
+        steps=300,
+        dump="t.lammpstrj",
+        dump_every=100,
+        observables_every=75,
+    )
+    data = np.genfromtxt(
+        tmp_path / "c" / "observables.csv", delimiter=",", comments="#", names=True
+    )
     assert data.dtype.names == tuple(c for c, _ in OBSERVABLE_COLUMNS)
     assert np.all(np.isfinite(data["pressure"])) and list(data["step"]) == [0, 75, 150, 225, 300]
     frames = read_lammps_dump(tmp_path / "c" / "t.lammpstrj")
@@ -138,11 +162,27 @@ def test_packaged_scenes_run_and_write_readable_outputs(tmp_path):
 
 
 def test_cli_run(tmp_path, collision, capsys):
-    assert main(["run", str(collision), "--out", str(tmp_path / "o"), "--json", "--dump", "t.pvd",
-                 "--dump-every", "200"]) == 0
+    assert (
+        main(
+            [
+                "run",
+                str(collision),
+                "--out",
+                str(tmp_path / "o"),
+                "--json",
+                "--dump",
+                "t.pvd",
+                "--dump-every",
+                "200",
+            ]
+        )
+        == 0
+    )
     out = capsys.readouterr().out
     assert '"scene": "scene"' in out
-    assert (tmp_path / "o" / "t.pvd").is_file() and len(list((tmp_path / "o" / "t").glob("*.vtu"))) == 3
+    assert (tmp_path / "o" / "t.pvd").is_file() and len(
+        list((tmp_path / "o" / "t").glob("*.vtu"))
+    ) == 3
 
 
 @pytest.mark.parametrize("dump", ["t.lammpstrj", "t.pvd"])
@@ -187,7 +227,7 @@ def test_interrupted_run_resumes_bitwise(tmp_path, collision, monkeypatch, dump)
 def test_resume_extends_and_refuses_another_scene(tmp_path, collision):
     out = tmp_path / "o"
     run_scene(collision, out=out, steps=200)
-    res = run_scene(collision, out=out, steps=400)              # extend a finished run
+    res = run_scene(collision, out=out, steps=400)  # extend a finished run
     assert res["resumed_from"] == 200 and res["final"]["step"] == 400
     data = np.genfromtxt(out / "observables.csv", delimiter=",", comments="#", names=True)
     assert list(data["step"]) == [0, 100, 200, 300, 400]

@@ -107,11 +107,11 @@ def test_sample_halves_measures_drift_and_two_batch_error():
     rng = np.random.default_rng(0)
     flat = sample_halves(_series(1.0 + 0.01 * rng.standard_normal(80)))
     assert abs(flat["drift"]) < 0.01 and flat["err_halves"] < 0.005
-    ramp = sample_halves(_series(np.linspace(0.9, 1.1, 80)))   # +20 % over the sample
+    ramp = sample_halves(_series(np.linspace(0.9, 1.1, 80)))  # +20 % over the sample
     # the halves' means are 0.95 and 1.05 (to 1/80): drift 0.10, two-batch error 0.05
     assert ramp["drift"] == pytest.approx(0.1, rel=0.03)
     assert ramp["err_halves"] == pytest.approx(0.05, rel=0.03)
-    assert sample_halves(_series(np.linspace(1.1, 0.9, 80)))["drift"] < 0   # sign: later - earlier
+    assert sample_halves(_series(np.linspace(1.1, 0.9, 80)))["drift"] < 0  # sign: later - earlier
     assert np.isnan(sample_halves(_series([1.0, 1.0, 1.0]))["drift"])
 
 
@@ -132,14 +132,17 @@ def test_table_judges_stationarity_on_the_sampled_interval(tmp_path):
         ser = _series(shapes[p.key()])
         full = {k: ser.get(k, [0.0] * len(ser["phase"])) for k in SERIES}
         write_series(rd / "series.h5", full, {})
-        (rd / "summary.json").write_text(json.dumps(
-            {"status": "done", "steady": online[p.key()], "p_star": 2e-3, "p_star_err": 1e-6}))
+        (rd / "summary.json").write_text(
+            json.dumps(
+                {"status": "done", "steady": online[p.key()], "p_star": 2e-3, "p_star_err": 1e-6}
+            )
+        )
     rows = {r["key"]: r for r in gather_table(tmp_path, runs)}
     a, b = rows[runs[0].key()], rows[runs[1].key()]
     assert a["steady_transient"] is True and a["steady"] is False
     assert a["drift"] == pytest.approx(0.05, rel=0.05)
     assert a["p_star_err_halves"] == pytest.approx(0.025 * 2e-3, rel=0.05)
-    assert p_star_error(a) == a["p_star_err_halves"]   # the slow error dominates the blocking one
+    assert p_star_error(a) == a["p_star_err_halves"]  # the slow error dominates the blocking one
     assert b["steady_transient"] is False and b["steady"] is True and b["drift"] == 0.0
     assert p_star_error(b) == 1e-6
     back = {r["key"]: r for r in read_table(tmp_path)}
@@ -188,5 +191,7 @@ preparation = ["grow", "compress"]
     assert len(packs) == 2 and any("_compress_mu0.3" in n for n in packs)
     for name in packs:
         z = np.load(d / "packings" / name)
-        assert solid_fraction(z["radii"], (float(z["length"]),) * 3) == pytest.approx(0.85, rel=1e-9)
+        assert solid_fraction(z["radii"], (float(z["length"]),) * 3) == pytest.approx(
+            0.85, rel=1e-9
+        )
     assert {r["preparation"] for r in read_table(d)} == {"grow", "compress"}

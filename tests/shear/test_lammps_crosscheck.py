@@ -90,8 +90,15 @@ def lammps_python() -> str | None:
 
 def tsuji_alpha(e: float) -> float:
     """LAMMPS' ``damping tsuji`` coefficient alpha(e) (Tsuji et al. 1992 polynomial fit)."""
-    return (1.2728 - 4.2783 * e + 11.087 * e**2 - 22.348 * e**3 + 27.467 * e**4
-            - 18.022 * e**5 + 4.8218 * e**6)
+    return (
+        1.2728
+        - 4.2783 * e
+        + 11.087 * e**2
+        - 22.348 * e**3
+        + 27.467 * e**4
+        - 18.022 * e**5
+        + 4.8218 * e**6
+    )
 
 
 def tsuji_e_for(alpha: float) -> float:
@@ -113,9 +120,21 @@ def test_tsuji_mapping_reproduces_mcdem_damping():
     assert 0.55 < e_l < 0.65  # Tsuji's fit is off: alpha(0.7) would be e = 0.78
 
 
-PARAMS = ShearParams(phi=0.65, shear_rate_star=1e-2, model="hertz", friction=0.3, poisson=0.3,
-                     restitution=0.7, n=1000, seed=0, pre_strain=1.0, window_strain=0.5,
-                     max_transient_strain=1.0, sample_strain=3.0, samples_per_strain=100)
+PARAMS = ShearParams(
+    phi=0.65,
+    shear_rate_star=1e-2,
+    model="hertz",
+    friction=0.3,
+    poisson=0.3,
+    restitution=0.7,
+    n=1000,
+    seed=0,
+    pre_strain=1.0,
+    window_strain=0.5,
+    max_transient_strain=1.0,
+    sample_strain=3.0,
+    samples_per_strain=100,
+)
 
 
 def lammps_inputs(p: ShearParams, length: float) -> dict:
@@ -123,19 +142,28 @@ def lammps_inputs(p: ShearParams, length: float) -> dict:
     step, skin, sample spacing as :func:`run_shear`; damping mapped, module docstring)."""
     g, nu = p.shear_rate_star, p.poisson
     dt = shear_timestep(p)
-    every = max(1, round(1.0 / (p.samples_per_strain * g * dt)))      # run_shear's spacing
+    every = max(1, round(1.0 / (p.samples_per_strain * g * dt)))  # run_shear's spacing
     total = p.pre_strain + p.max_transient_strain + p.sample_strain
     zeta = make_model(p).damping_ratio()
-    return {"length": length, "shear-rate": g, "dt": dt, "skin": 0.1,
-            "steps": every * math.ceil(total / (g * dt * every) + 1), "every": every,
-            "youngs": 1.0, "poisson": nu, "friction": p.friction,
-            "tsuji-e": tsuji_e_for(zeta * math.sqrt(1.5)),
-            "tangential-damping": math.sqrt(2 * (1 - nu) / (2 - nu))}
+    return {
+        "length": length,
+        "shear-rate": g,
+        "dt": dt,
+        "skin": 0.1,
+        "steps": every * math.ceil(total / (g * dt * every) + 1),
+        "every": every,
+        "youngs": 1.0,
+        "poisson": nu,
+        "friction": p.friction,
+        "tsuji-e": tsuji_e_for(zeta * math.sqrt(1.5)),
+        "tangential-damping": math.sqrt(2 * (1 - nu) / (2 - nu)),
+    }
 
 
 def packing_sha(x, r) -> str:
-    return hashlib.sha256(np.ascontiguousarray(x, "<f8").tobytes()
-                          + np.ascontiguousarray(r, "<f8").tobytes()).hexdigest()
+    return hashlib.sha256(
+        np.ascontiguousarray(x, "<f8").tobytes() + np.ascontiguousarray(r, "<f8").tobytes()
+    ).hexdigest()
 
 
 def lammps_summary(series: dict, start: float, end: float) -> dict:
@@ -144,20 +172,36 @@ def lammps_summary(series: dict, start: float, end: float) -> dict:
     sel = (st > start + 1e-9) & (st <= end + 1e-9)
     p = np.asarray(series["p"])[sel]
     tau = -np.asarray(series["pxy"])[sel]
-    return {"p": block_mean(p), "tau": block_mean(tau), "mu_eff": ratio_mean(tau, p),
-            "Z": block_mean(np.asarray(series["Z"])[sel]), "n_samples": int(sel.sum())}
+    return {
+        "p": block_mean(p),
+        "tau": block_mean(tau),
+        "mu_eff": ratio_mean(tau, p),
+        "Z": block_mean(np.asarray(series["Z"])[sel]),
+        "n_samples": int(sel.sum()),
+    }
 
 
 def compare(mc: dict, lm: dict) -> dict:
     """Assert mcdem's steady state equals LAMMPS' within 3 combined errors + the extras."""
-    ours = {"p": (mc["p_star"], mc["p_star_err"]), "tau": (mc["tau_star"], mc["tau_star_err"]),
-            "mu_eff": (mc["mu_eff"], mc["mu_eff_err"]), "Z": (mc["Z"], mc["Z_err"])}
-    report = {"mcdem": ours, "lammps": lm, "strain_window": (mc["sample_start_strain"],
-                                                             mc["total_strain"])}
+    ours = {
+        "p": (mc["p_star"], mc["p_star_err"]),
+        "tau": (mc["tau_star"], mc["tau_star_err"]),
+        "mu_eff": (mc["mu_eff"], mc["mu_eff_err"]),
+        "Z": (mc["Z"], mc["Z_err"]),
+    }
+    report = {
+        "mcdem": ours,
+        "lammps": lm,
+        "strain_window": (mc["sample_start_strain"], mc["total_strain"]),
+    }
     print(json.dumps(report))
     assert abs(lm["n_samples"] - mc["n_samples"]) <= 1, report
-    extra = {"p": P_RTOL * abs(lm["p"][0]), "tau": TAU_RTOL * abs(lm["tau"][0]),
-             "mu_eff": MU_ATOL, "Z": Z_ATOL}
+    extra = {
+        "p": P_RTOL * abs(lm["p"][0]),
+        "tau": TAU_RTOL * abs(lm["tau"][0]),
+        "mu_eff": MU_ATOL,
+        "Z": Z_ATOL,
+    }
     for k, (v, e) in ours.items():
         tol = 3 * math.hypot(e, lm[k][1]) + extra[k]
         assert abs(v - lm[k][0]) <= tol, (k, report)
@@ -188,7 +232,8 @@ def test_steady_shear_matches_stored_lammps_run(tmp_path):
     now = lammps_inputs(PARAMS, length)
     assert now == pytest.approx(ref["inputs"], rel=1e-12), (
         "the shear protocol changed what LAMMPS would be given: regenerate the stored run "
-        "(MCDEM_UPDATE_LAMMPS_REFERENCE=1 pytest -m lammps tests/shear/test_lammps_crosscheck.py)")
+        "(MCDEM_UPDATE_LAMMPS_REFERENCE=1 pytest -m lammps tests/shear/test_lammps_crosscheck.py)"
+    )
     assert ref["series"]["n"] == PARAMS.n and ref["lammps_version"]
     mc = run_mcdem(x, r, length, tmp_path)
     compare(mc, lammps_summary(ref["series"], mc["sample_start_strain"], mc["total_strain"]))
@@ -224,11 +269,21 @@ def test_steady_shear_matches_live_lammps(tmp_path):
         DATA.mkdir(exist_ok=True)
         np.savez_compressed(PACKING, positions=x, radii=r, length=np.asarray(length))
         version, script = series.pop("lammps_version"), series.pop("input")
-        REFERENCE.write_text(json.dumps({
-            "what": "LAMMPS side of tests/shear/test_lammps_crosscheck.py (regression data: "
+        REFERENCE.write_text(
+            json.dumps(
+                {
+                    "what": "LAMMPS side of tests/shear/test_lammps_crosscheck.py (regression data: "
                     "compared with a fresh mcdem run in the default suite)",
-            "lammps_version": version, "generated_by": "benchmarks/lammps_shear.py",
-            "params": PARAMS.to_dict(), "inputs": inputs,
-            "packing": PACKING.name, "packing_sha256": packing_sha(x, r),
-            "lammps_input": script, "comparison_when_stored": report,
-            "series": series}, indent=0))
+                    "lammps_version": version,
+                    "generated_by": "benchmarks/lammps_shear.py",
+                    "params": PARAMS.to_dict(),
+                    "inputs": inputs,
+                    "packing": PACKING.name,
+                    "packing_sha256": packing_sha(x, r),
+                    "lammps_input": script,
+                    "comparison_when_stored": report,
+                    "series": series,
+                },
+                indent=0,
+            )
+        )

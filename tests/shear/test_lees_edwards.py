@@ -32,9 +32,9 @@ def test_free_particle_images_and_crossings_over_long_times():
     for c in range(40):
         sim.run(250)
         t = 250 * (c + 1) * dt  # exact; sim.time accumulates dt with round-off
-        xu = x0[0] + v0[0] * t                        # unfolded lab-frame trajectory
+        xu = x0[0] + v0[0] * t  # unfolded lab-frame trajectory
         x = np.asarray(sim.state.positions)[0]
-        k = np.round((xu[1] - x[1]) / L)                # images crossed upwards
+        k = np.round((xu[1] - x[1]) / L)  # images crossed upwards
         assert 0.0 <= x[1] <= L and abs(xu[1] - k * L - x[1]) < 1e-9
         offset = (g * L * t) % L
         expect = np.array([(xu[0] - k * offset) % L, xu[1] - k * L, xu[2] % L])
@@ -67,7 +67,7 @@ def test_contact_across_y_boundary_equals_interior_contact():
     off = (g * L * t_off) % L
     # i near the top, j near the bottom; j's image (+L_y) sits at x_j + off, v_j + g L
     xi = np.array([3.0, L - 0.3, 3.0])
-    rel = np.array([0.15, -0.95, 0.1])                 # x_j(image) - x_i, overlap ~0.03
+    rel = np.array([0.15, -0.95, 0.1])  # x_j(image) - x_i, overlap ~0.03
     img = xi + rel
     xj = np.array([(img[0] - off) % L, img[1] - L, img[2]])
     vi = np.array([0.02, -0.03, 0.01])
@@ -83,8 +83,12 @@ def test_contact_across_y_boundary_equals_interior_contact():
         fa, fb = np.asarray(a.state.forces), np.asarray(b.state.forces)
         assert np.abs(fa[0]).max() > 0 or step > 0
         np.testing.assert_allclose(fa, fb, rtol=1e-8, atol=1e-12 * np.abs(fb).max() + 1e-16)
-        np.testing.assert_allclose(a.state.torques, b.state.torques, rtol=1e-8,
-                                   atol=1e-12 * (np.abs(b.state.torques).max() + 1e-30))
+        np.testing.assert_allclose(
+            a.state.torques,
+            b.state.torques,
+            rtol=1e-8,
+            atol=1e-12 * (np.abs(b.state.torques).max() + 1e-30),
+        )
         a.run(1)
         b.run(1)
     ca, cb = a.contacts(), b.contacts()

@@ -52,12 +52,21 @@ def test_timestep_rule_resolves_contacts():
     a = shear_timestep(ShearParams(phi=0.65, shear_rate_star=1e-3))
     b = shear_timestep(ShearParams(phi=0.9, shear_rate_star=1e-3))
     assert b < a
-    assert shear_timestep(ShearParams(phi=0.65, shear_rate_star=1e-3, model="hooke")) == \
-        pytest.approx(math.pi * math.sqrt(0.5 * math.pi / 6) / 50)
+    assert shear_timestep(
+        ShearParams(phi=0.65, shear_rate_star=1e-3, model="hooke")
+    ) == pytest.approx(math.pi * math.sqrt(0.5 * math.pi / 6) / 50)
 
 
-TINY = dict(phi=0.7, shear_rate_star=0.02, n=200, pre_strain=0.2, window_strain=0.1,
-            max_transient_strain=0.2, sample_strain=0.3, samples_per_strain=50)
+TINY = dict(
+    phi=0.7,
+    shear_rate_star=0.02,
+    n=200,
+    pre_strain=0.2,
+    window_strain=0.1,
+    max_transient_strain=0.2,
+    sample_strain=0.3,
+    samples_per_strain=50,
+)
 
 
 def test_resume_from_checkpoint_is_bit_identical(tmp_path):
@@ -78,7 +87,10 @@ def test_resume_from_checkpoint_is_bit_identical(tmp_path):
     assert res["resumed"]
     import h5py
 
-    with h5py.File(tmp_path / "a" / "series.h5") as fa, h5py.File(tmp_path / "b" / "series.h5") as fb:
+    with (
+        h5py.File(tmp_path / "a" / "series.h5") as fa,
+        h5py.File(tmp_path / "b" / "series.h5") as fb,
+    ):
         for k in ("strain", "p", "tau", "Z"):
             np.testing.assert_array_equal(fa[k][...], fb[k][...])
     for k in ("p_star", "tau_star", "mu_eff", "Z", "Z_nr"):
@@ -97,10 +109,31 @@ def test_summary_physics_and_cli(tmp_path, capsys):
     range, Z above the frictional isostatic 4 at phi = 0.7 > phi_J."""
     from mcdem.cli import main
 
-    rc = main(["shear", "--phi", "0.7", "--shear-rate-star", "0.02", "--n", "200",
-               "--pre-strain", "0.2", "--window-strain", "0.1", "--max-transient-strain", "0.2",
-               "--strain", "0.3", "--samples-per-strain", "50", "--out", str(tmp_path / "c"),
-               "--json", "--no-progress"])
+    rc = main(
+        [
+            "shear",
+            "--phi",
+            "0.7",
+            "--shear-rate-star",
+            "0.02",
+            "--n",
+            "200",
+            "--pre-strain",
+            "0.2",
+            "--window-strain",
+            "0.1",
+            "--max-transient-strain",
+            "0.2",
+            "--strain",
+            "0.3",
+            "--samples-per-strain",
+            "50",
+            "--out",
+            str(tmp_path / "c"),
+            "--json",
+            "--no-progress",
+        ]
+    )
     assert rc == 0
     s = json.loads(capsys.readouterr().out)
     assert s["p_star"] > 0 and s["tau_star"] > 0
@@ -119,8 +152,9 @@ def test_summary_physics_and_cli(tmp_path, capsys):
 def test_other_models_run(model):
     """The multi-contact and Hooke variants run through the same protocol (kept apart from
     the Hertz tests so that a failure of the MC model never hides them)."""
-    base = dict(TINY, pre_strain=0.1, window_strain=0.05, max_transient_strain=0.1,
-                sample_strain=0.1)
+    base = dict(
+        TINY, pre_strain=0.1, window_strain=0.05, max_transient_strain=0.1, sample_strain=0.1
+    )
     s = run_shear(ShearParams(**base, model=model))
     h = run_shear(ShearParams(**base, model="hertz"))
     assert s["p_star"] > 0 and s["Z"] > 4

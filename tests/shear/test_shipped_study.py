@@ -12,8 +12,19 @@ import mcdem
 from mcdem.rheology import DATA_PATH, load_study, pressure
 from mcdem.workflows.campaign.study import MODEL_LABELS
 
-NEED = {"model", "phi", "shear_rate_star", "friction", "poisson_ratio", "p_star", "p_star_err",
-        "p_k_star", "z", "mu_eff", "steady"}
+NEED = {
+    "model",
+    "phi",
+    "shear_rate_star",
+    "friction",
+    "poisson_ratio",
+    "p_star",
+    "p_star_err",
+    "p_k_star",
+    "z",
+    "mu_eff",
+    "steady",
+}
 
 
 def test_the_package_ships_the_paper_study():
@@ -35,11 +46,23 @@ def test_the_package_ships_the_paper_study():
 def test_pressure_reproduces_the_recorded_quality(model):
     s = load_study()
     f = s["fit"][model]
-    used = [p for p in s["points"] if p["model"] == model and p["status"] == "done"
-            and p["steady"] is True and p.get("preparation", "grow") == "grow" and p["p_star"] > 0]
+    used = [
+        p
+        for p in s["points"]
+        if p["model"] == model
+        and p["status"] == "done"
+        and p["steady"] is True
+        and p.get("preparation", "grow") == "grow"
+        and p["p_star"] > 0
+    ]
     assert len(used) == f["n"]
-    cols = {k: np.array([p[k] for p in used]) for k in ("phi", "shear_rate_star", "friction", "poisson_ratio")}
-    pred = pressure(cols["phi"], cols["shear_rate_star"], cols["friction"], cols["poisson_ratio"], model=model)
+    cols = {
+        k: np.array([p[k] for p in used])
+        for k in ("phi", "shear_rate_star", "friction", "poisson_ratio")
+    }
+    pred = pressure(
+        cols["phi"], cols["shear_rate_star"], cols["friction"], cols["poisson_ratio"], model=model
+    )
     rms = float(np.sqrt(np.mean((pred / np.array([p["p_star"] for p in used]) - 1.0) ** 2)))
     assert rms == pytest.approx(f["quality"]["rms_relative_error_all"], rel=1e-9)
     assert rms < 0.25

@@ -12,14 +12,16 @@ import pytest
 
 import mcdem
 from mcdem.analysis.rheology import PARAMS, surface
+from mcdem.io import write_csv
 from mcdem.rheology import load_study, pressure
 from mcdem.workflows.campaign import analyze
-from mcdem.workflows.campaign.table import COLUMNS, TEXT_COLUMNS
-from mcdem.io import write_csv
+from mcdem.workflows.campaign.table import COLUMNS
 
-THETA = {"hertz": [0.64, -0.12, 0.02, -1.8, 0.6, -0.5, 1.55, 0.4, -1.2, 0.3, 0.55, 0.5, 0.8],
-         "mc": [0.63, -0.10, 0.00, -1.5, 0.5, 0.3, 1.7, 0.2, -1.1, 0.3, 0.55, 0.5, 0.8],
-         "amc_cal": [0.63, -0.10, 0.01, -1.4, 0.5, 0.6, 1.8, 0.5, -1.1, 0.3, 0.55, 0.5, 0.8]}
+THETA = {
+    "hertz": [0.64, -0.12, 0.02, -1.8, 0.6, -0.5, 1.55, 0.4, -1.2, 0.3, 0.55, 0.5, 0.8],
+    "mc": [0.63, -0.10, 0.00, -1.5, 0.5, 0.3, 1.7, 0.2, -1.1, 0.3, 0.55, 0.5, 0.8],
+    "amc_cal": [0.63, -0.10, 0.01, -1.4, 0.5, 0.6, 1.8, 0.5, -1.1, 0.3, 0.55, 0.5, 0.8],
+}
 
 
 @pytest.fixture(scope="module")
@@ -29,23 +31,50 @@ def campaign(tmp_path_factory):
     rows = []
     cross = [(0.3, 0.3), (0.3, 0.45), (0.3, 0.5), (0.0, 0.5), (1.0, 0.5), (0.0, 0.3), (1.0, 0.3)]
     for model, phi, rate, (mu, nu) in itertools.product(
-            THETA, [0.625, 0.65, 0.7, 0.75, 0.8, 0.85, 0.9], [1e-4, 3e-4, 1e-3, 3e-3, 1e-2, 1e-1],
-            cross):
+        THETA, [0.625, 0.65, 0.7, 0.75, 0.8, 0.85, 0.9], [1e-4, 3e-4, 1e-3, 3e-3, 1e-2, 1e-1], cross
+    ):
         p = float(surface(THETA[model], phi, rate, mu, nu)) * float(np.exp(rng.normal(0, 0.02)))
         stopped = model == "mc" and phi >= 0.85 and rate <= 1e-3
         row = {c: "" for c, _ in COLUMNS}
-        row.update(key=f"k{len(rows)}", phi=phi, shear_rate_star=rate, model=model, friction=mu,
-                   poisson=nu, restitution=0.7, n=2000, seed=0, preparation="grow",
-                   status="stopped" if stopped else "done", steady=not stopped,
-                   p_star=np.nan if stopped else p, p_star_err=0.02 * p, p_k_star=0.01 * p,
-                   p_k_star_err=0.001 * p, Z=5.0, Z_nr=5.5, mu_eff=0.3, mu_eff_err=0.01,
-                   inertial_number=rate / np.sqrt(p), failure_kind="multicontact" if stopped else "",
-                   failure_strain=0.2 if stopped else "")
+        row.update(
+            key=f"k{len(rows)}",
+            phi=phi,
+            shear_rate_star=rate,
+            model=model,
+            friction=mu,
+            poisson=nu,
+            restitution=0.7,
+            n=2000,
+            seed=0,
+            preparation="grow",
+            status="stopped" if stopped else "done",
+            steady=not stopped,
+            p_star=np.nan if stopped else p,
+            p_star_err=0.02 * p,
+            p_k_star=0.01 * p,
+            p_k_star_err=0.001 * p,
+            Z=5.0,
+            Z_nr=5.5,
+            mu_eff=0.3,
+            mu_eff_err=0.01,
+            inertial_number=rate / np.sqrt(p),
+            failure_kind="multicontact" if stopped else "",
+            failure_strain=0.2 if stopped else "",
+        )
         rows.append(row)
-    for phi, model in itertools.product([0.85, 0.9], ["hertz", "amc_cal"]):   # second protocol
-        g = next(r for r in rows if r["model"] == model and r["phi"] == phi and r["shear_rate_star"] == 3e-4
-                 and r["friction"] == 0.3 and r["poisson"] == 0.5)
-        rows.append({**g, "key": g["key"] + "c", "preparation": "compress", "p_star": 1.08 * g["p_star"]})
+    for phi, model in itertools.product([0.85, 0.9], ["hertz", "amc_cal"]):  # second protocol
+        g = next(
+            r
+            for r in rows
+            if r["model"] == model
+            and r["phi"] == phi
+            and r["shear_rate_star"] == 3e-4
+            and r["friction"] == 0.3
+            and r["poisson"] == 0.5
+        )
+        rows.append(
+            {**g, "key": g["key"] + "c", "preparation": "compress", "p_star": 1.08 * g["p_star"]}
+        )
     write_csv(d / "results.csv", COLUMNS, [[r[c] for c, _ in COLUMNS] for r in rows])
     return d, analyze(d)
 
@@ -59,7 +88,9 @@ def test_surface_quality_and_spread(campaign):
         assert q["n_held_out"] > 0
     assert res["preparation_spread"]["relative"] == pytest.approx(0.08, rel=1e-6)
     assert res["runs"]["stopped"] == 2 * 3 * 7 and len(res["stopped"]) == res["runs"]["stopped"]
-    assert (d / "analysis" / "surface.png").is_file() and (d / "analysis" / "runaway_map.png").is_file()
+    assert (d / "analysis" / "surface.png").is_file() and (
+        d / "analysis" / "runaway_map.png"
+    ).is_file()
     assert "| model | mu | nu |" in (d / "analysis" / "qs_table.md").read_text()
 
 
@@ -71,19 +102,25 @@ def test_findings_report_the_nu_effect_and_the_runaways(campaign):
     f = res["findings"]
     for model, label in (("hertz", "hertz"), ("amc_cal", "amc")):
         e = f["models"][label]["nu_effect"]
-        want = float(surface(THETA[model], 0.85, 1e-4, 0.3, 0.5) / surface(THETA[model], 0.85, 1e-4, 0.3, 0.3))
+        want = float(
+            surface(THETA[model], 0.85, 1e-4, 0.3, 0.5)
+            / surface(THETA[model], 0.85, 1e-4, 0.3, 0.3)
+        )
         assert e["ratio"] == pytest.approx(want, rel=0.05), model
         assert e["modulus_ratio"] == pytest.approx((1 - 0.09) / (1 - 0.25), rel=1e-12)
         assert e["ratio_beyond_modulus"] == pytest.approx(e["ratio"] / e["modulus_ratio"])
         by_phi = {float(k): v for k, v in f["models"][label]["nu_ratio_by_phi"].items()}
         assert by_phi[0.85] == pytest.approx(e["ratio"], rel=1e-12) and len(by_phi) >= 4
-        want = float(surface(THETA[model], 0.75, 1e-4, 0.3, 0.5) / surface(THETA[model], 0.75, 1e-4, 0.3, 0.3))
+        want = float(
+            surface(THETA[model], 0.75, 1e-4, 0.3, 0.5)
+            / surface(THETA[model], 0.75, 1e-4, 0.3, 0.3)
+        )
         assert by_phi[0.75] == pytest.approx(want, rel=0.05), model
         assert f["models"][label]["runaways"]["n_stopped"] == 0
     r = f["models"]["mc"]["runaways"]
     assert r["n_stopped"] == 2 * 3 * 7 and r["kinds"] == ["multicontact"]
     assert r["lowest_phi_stopped"] == 0.85 and r["phis_all_ran"] == [0.625, 0.65, 0.7, 0.75, 0.8]
-    assert "nu_effect" not in f["models"]["mc"]   # no plateau: its slow points all stopped
+    assert "nu_effect" not in f["models"]["mc"]  # no plateau: its slow points all stopped
     md = (d / "analysis" / "findings.md").read_text()
     assert "| hertz |" in md and "multicontact" in md and "per phi" in md
 
@@ -93,19 +130,37 @@ def test_rheology_module_reads_the_document(campaign):
     path = d / "analysis" / "rheology.json"
     study = load_study(path)
     assert {p["model"] for p in study["points"]} == {"hertz", "mc", "amc"}
-    need = {"model", "phi", "shear_rate_star", "friction", "poisson_ratio", "p_star", "p_star_err",
-            "p_k_star", "z", "mu_eff", "steady"}
+    need = {
+        "model",
+        "phi",
+        "shear_rate_star",
+        "friction",
+        "poisson_ratio",
+        "p_star",
+        "p_star_err",
+        "p_k_star",
+        "z",
+        "mu_eff",
+        "steady",
+    }
     assert need <= set(study["points"][0])
     f = study["fit"]["amc"]
     theta = [f["coefficients"][k] for k in PARAMS]
     phi, rate = np.array([0.7, 0.8, 0.9]), np.array([1e-3, 3e-4, 1e-2])
-    np.testing.assert_allclose(pressure(phi, rate, 0.3, 0.45, path=path),
-                               surface(theta, phi, rate, 0.3, 0.45), rtol=1e-12)
+    np.testing.assert_allclose(
+        pressure(phi, rate, 0.3, 0.45, path=path), surface(theta, phi, rate, 0.3, 0.45), rtol=1e-12
+    )
     assert isinstance(pressure(0.8, 1e-3, 0.3, 0.5, path=path), float)
     # the fitted surface is close to the true one
     assert pressure(0.8, 1e-3, 0.3, 0.5, path=path) == pytest.approx(
-        float(surface(THETA["amc_cal"], 0.8, 1e-3, 0.3, 0.5)), rel=0.03)
-    for bad in (dict(phi=0.95), dict(poisson_ratio=0.2), dict(friction=1.5), dict(shear_rate_star=1.0)):
+        float(surface(THETA["amc_cal"], 0.8, 1e-3, 0.3, 0.5)), rel=0.03
+    )
+    for bad in (
+        dict(phi=0.95),
+        dict(poisson_ratio=0.2),
+        dict(friction=1.5),
+        dict(shear_rate_star=1.0),
+    ):
         args = {"phi": 0.8, "shear_rate_star": 1e-3, "friction": 0.3, "poisson_ratio": 0.5, **bad}
         with pytest.raises(mcdem.InputError, match=next(iter(bad))):
             pressure(**args, path=path)

@@ -13,16 +13,23 @@ def test_api_contract(tmp_path):
     model = mcdem.ContactModel(normal=mcdem.Hertz(), restitution=0.8, friction=0.3)
     box = mcdem.Box(lower=(0.0, 0.0, 0.0), upper=(0.1, 0.1, 0.1), periodic=(False, False, False))
     sim = mcdem.Simulation(box=box, model=model, dt=1.0e-6)
-    sim.add_particles(positions=np.array([[0.035, 0.05, 0.05], [0.065, 0.05, 0.05]]),
-                      radii=np.array([0.01, 0.01]), material=mat,
-                      velocities=np.array([[0.5, 0.0, 0.0], [-0.5, 0.0, 0.0]]))
-    sim.add_wall(point=(0.0, 0.0, 0.0), normal=(0.0, 0.0, 1.0))                       # fixed plane
-    sim.add_wall(point=(0.0, 0.0, 0.1), normal=(0.0, 0.0, -1.0), velocity=(0.0, 0.0, -0.01))  # platen moving down
+    sim.add_particles(
+        positions=np.array([[0.035, 0.05, 0.05], [0.065, 0.05, 0.05]]),
+        radii=np.array([0.01, 0.01]),
+        material=mat,
+        velocities=np.array([[0.5, 0.0, 0.0], [-0.5, 0.0, 0.0]]),
+    )
+    sim.add_wall(point=(0.0, 0.0, 0.0), normal=(0.0, 0.0, 1.0))  # fixed plane
+    sim.add_wall(
+        point=(0.0, 0.0, 0.1), normal=(0.0, 0.0, -1.0), velocity=(0.0, 0.0, -0.01)
+    )  # platen moving down
     sim.run(20000)
-    x = sim.state.positions          # (N, 3) numpy view, no copy
-    v = sim.state.velocities         # (N, 3)
-    obs = sim.observables()          # dict: "stress" (3x3, Pa), "coordination", "kinetic_energy", ...
-    fw = sim.wall_forces()           # (n_walls, 3) [N], force of the particles on each wall, in order of creation
+    x = sim.state.positions  # (N, 3) numpy view, no copy
+    v = sim.state.velocities  # (N, 3)
+    obs = sim.observables()  # dict: "stress" (3x3, Pa), "coordination", "kinetic_energy", ...
+    fw = (
+        sim.wall_forces()
+    )  # (n_walls, 3) [N], force of the particles on each wall, in order of creation
     sim.save(tmp_path / "state.h5")
     sim2 = mcdem.Simulation.load(tmp_path / "state.h5")
     print(x, v, obs["stress"], obs["coordination"], fw, sim2.state.positions)

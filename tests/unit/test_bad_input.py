@@ -96,12 +96,15 @@ def test_dt_above_stability_estimate():
     assert sim().stable_dt([0.01], MAT) < 1.0
 
 
-@pytest.mark.parametrize("x, r, name", [
-    (np.zeros((3, 2)), [0.01] * 3, "positions"),
-    (np.zeros((3,)), [0.01] * 3, "positions"),
-    (X3, [0.01] * 2, "positions"),
-    (X3, np.full((3, 1), 0.01), "radii"),
-])
+@pytest.mark.parametrize(
+    "x, r, name",
+    [
+        (np.zeros((3, 2)), [0.01] * 3, "positions"),
+        (np.zeros((3,)), [0.01] * 3, "positions"),
+        (X3, [0.01] * 2, "positions"),
+        (X3, np.full((3, 1), 0.01), "radii"),
+    ],
+)
 def test_wrong_shapes(x, r, name):
     with pytest.raises(mcdem.InputError, match=rf"{name}.*shape"):
         sim().add_particles(x, r, MAT)
@@ -121,7 +124,9 @@ def test_wrong_dtype_positions(x):
 def test_wrong_dtype_radii():
     with pytest.raises(mcdem.InputTypeError, match=r"radii.*dtype"):
         sim().add_particles(X3, np.array(["a", "b", "c"]), MAT)
-    assert issubclass(mcdem.InputTypeError, TypeError) and issubclass(mcdem.InputTypeError, mcdem.InputError)
+    assert issubclass(mcdem.InputTypeError, TypeError) and issubclass(
+        mcdem.InputTypeError, mcdem.InputError
+    )
 
 
 @pytest.mark.parametrize("e", [0.0, -0.5, 1.0001, float("nan")])

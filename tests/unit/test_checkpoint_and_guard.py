@@ -13,12 +13,17 @@ MAT2 = mcdem.Material(youngs_modulus=4.0e6, poisson_ratio=0.45, density=1500.0)
 
 
 def test_save_load_round_trip(tmp_path):
-    model = mcdem.ContactModel(normal=mcdem.Hooke(2.0e3, 0.3), restitution=0.7, friction=0.25,
-                               multicontact=mcdem.MultiContact(gamma=1.125, mode="implicit", mpr=0.1,
-                                                               side="combined"),
-                               tangential_damping=0.5)
+    model = mcdem.ContactModel(
+        normal=mcdem.Hooke(2.0e3, 0.3),
+        restitution=0.7,
+        friction=0.25,
+        multicontact=mcdem.MultiContact(gamma=1.125, mode="implicit", mpr=0.1, side="combined"),
+        tangential_damping=0.5,
+    )
     box = mcdem.Box(lower=(0, 0, 0), upper=(0.1, 0.1, 0.2), periodic=(True, True, False))
-    sim = mcdem.Simulation(box, model, dt=1e-5, gravity=(0, 0, -9.81), skin=1e-3, max_overlap_ratio=0.3)
+    sim = mcdem.Simulation(
+        box, model, dt=1e-5, gravity=(0, 0, -9.81), skin=1e-3, max_overlap_ratio=0.3
+    )
     sim.add_wall(point=(0, 0, 0), normal=(0, 0, 1))
     sim.add_wall(point=(0, 0, 0.1), normal=(0, 0, -2), velocity=(0, 0, -0.01), material=MAT2)
     sim.add_particles([[0.05, 0.05, 0.02], [0.03, 0.05, 0.05]], [0.01, 0.012], MAT)
@@ -28,7 +33,9 @@ def test_save_load_round_trip(tmp_path):
     sim.save(path)
     back = mcdem.Simulation.load(path)
     assert back.model == model and back.box == box
-    assert back._materials == sim._materials == [MAT2, MAT]  # creation order (the wall's came first)
+    assert (
+        back._materials == sim._materials == [MAT2, MAT]
+    )  # creation order (the wall's came first)
     assert back.n_walls == 2
     for k in range(2):
         assert np.array_equal(back.wall_point(k), sim.wall_point(k))
@@ -56,10 +63,15 @@ def test_load_rejects_foreign_file(tmp_path):
 
 def crash_scene(guard=0.05):
     """Two spheres colliding head-on fast enough to overlap past the guard at some step."""
-    sim = mcdem.Simulation(mcdem.Box(lower=(-1, -1, -1), upper=(1, 1, 1)), mcdem.ContactModel(restitution=0.9),
-                           dt=2e-6, max_overlap_ratio=guard)
-    sim.add_particles([[-0.0105, 0, 0], [0.0105, 0, 0]], [0.01, 0.01], MAT,
-                      velocities=[[3.0, 0, 0], [-3.0, 0, 0]])
+    sim = mcdem.Simulation(
+        mcdem.Box(lower=(-1, -1, -1), upper=(1, 1, 1)),
+        mcdem.ContactModel(restitution=0.9),
+        dt=2e-6,
+        max_overlap_ratio=guard,
+    )
+    sim.add_particles(
+        [[-0.0105, 0, 0], [0.0105, 0, 0]], [0.01, 0.01], MAT, velocities=[[3.0, 0, 0], [-3.0, 0, 0]]
+    )
     return sim
 
 

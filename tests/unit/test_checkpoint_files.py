@@ -68,7 +68,7 @@ def test_byte_corruption_never_escapes_as_another_error(saved):
             sim = mcdem.Simulation.load(p)
         except mcdem.InputError as exc:
             assert str(p) in str(exc)
-        else:                           # the bytes hit unused space (padding, free blocks)
+        else:  # the bytes hit unused space (padding, free blocks)
             survived += 1
             for k, a in good.items():
                 assert np.array_equal(a, getattr(sim.state, k)), k
@@ -131,5 +131,5 @@ def test_kill_during_save_leaves_the_previous_checkpoint(tmp_path):
         proc.wait()
         sim = mcdem.Simulation.load(path)
         assert sim.state.n == 20000
-        for leftover in tmp_path.glob("state.h5.*"):   # the killed save's temporary file
+        for leftover in tmp_path.glob("state.h5.*"):  # the killed save's temporary file
             leftover.unlink()

@@ -18,12 +18,12 @@ def files(tmp_path):
     (tmp_path / "syntax.toml").write_text("[campaign\nname = 'x'\n")
     (tmp_path / "typed.toml").write_text(
         "[matrix]\nphi = ['dense']\nshear_rate_star = [1e-3]\nmodel = ['hertz']\n"
-        "friction = [0.3]\npoisson = [0.3]\n")
+        "friction = [0.3]\npoisson = [0.3]\n"
+    )
     (tmp_path / "scene.toml").write_text("[box]\nlower = [0, 0\n")
     run = tmp_path / "shear_run"
     run.mkdir()
-    (run / "params.json").write_text(json.dumps(
-        {"phi": 0.7, "shear_rate_star": 1e-3, "n": 100}))
+    (run / "params.json").write_text(json.dumps({"phi": 0.7, "shear_rate_star": 1e-3, "n": 100}))
     (run / "checkpoint.h5").write_bytes(b"\x89HDF\r\n\x1a\n" + b"\x00" * 64)
     (run / "progress.json").write_text("{")
     return tmp_path
@@ -46,8 +46,20 @@ CASES = [
     (["analyze", "shear", "{d}/no_such_campaign"], "no_such_campaign"),
     (["shear", "--phi", "0.7", "--shear-rate-star", "5", "--out", "{d}/s5"], "--force"),
     (["shear", "--phi", "2", "--shear-rate-star", "1e-3", "--out", "{d}/s2"], "phi"),
-    (["shear", "--phi", "0.7", "--shear-rate-star", "1e-3", "--n", "100", "--out", "{d}/shear_run"],
-     "shear_run"),
+    (
+        [
+            "shear",
+            "--phi",
+            "0.7",
+            "--shear-rate-star",
+            "1e-3",
+            "--n",
+            "100",
+            "--out",
+            "{d}/shear_run",
+        ],
+        "shear_run",
+    ),
     (["run", "{d}/scene.toml"], "line"),
     (["run", "{d}/missing.toml"], "missing.toml"),
     (["calibrate", "--packings", "hydrogel514,foo:1"], "foo:1"),
@@ -67,7 +79,7 @@ def test_user_errors_are_one_line_and_exit_2(files, tmp_path, capsys, argv, name
     lines = [line for line in err.strip().splitlines() if line.strip()]
     assert len(lines) == 1 and names in lines[0], err
     if argv[0] == "analyze":
-        assert not (files / "no_such_campaign").exists()   # not created on the way
+        assert not (files / "no_such_campaign").exists()  # not created on the way
 
 
 def test_every_option_documents_its_default():

@@ -17,10 +17,13 @@ import mcdem
 
 SETTINGS = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 MAT = mcdem.Material(youngs_modulus=1.0e6, poisson_ratio=0.3, density=1000.0)
-WILD = st.one_of(st.floats(allow_nan=True, allow_infinity=True, width=64),
-                 st.sampled_from([0.0, -1.0, 1e-300, 1e300, -0.0, 1e-3, 0.01, 0.5]))
-DTYPES = st.sampled_from([np.float64, np.float32, np.int64, np.int32, np.bool_, np.complex128,
-                          np.uint8, object])
+WILD = st.one_of(
+    st.floats(allow_nan=True, allow_infinity=True, width=64),
+    st.sampled_from([0.0, -1.0, 1e-300, 1e300, -0.0, 1e-3, 0.01, 0.5]),
+)
+DTYPES = st.sampled_from(
+    [np.float64, np.float32, np.int64, np.int32, np.bool_, np.complex128, np.uint8, object]
+)
 
 
 def _array(shape_st, dtype_st=DTYPES):
@@ -33,13 +36,17 @@ def _array(shape_st, dtype_st=DTYPES):
             return hnp.arrays(np.bool_, shape)
         if np.issubdtype(dtype, np.integer):
             return hnp.arrays(dtype, shape, elements=st.integers(0, 3))
-        return hnp.arrays(dtype, shape, elements=st.floats(-2.0, 2.0, width=32) | WILD.map(
-            lambda v: _cast(v, dtype)))
+        return hnp.arrays(
+            dtype,
+            shape,
+            elements=st.floats(-2.0, 2.0, width=32) | WILD.map(lambda v: _cast(v, dtype)),
+        )
+
     return st.tuples(shape_st, dtype_st).flatmap(lambda a: build(*a))
 
 
 def _cast(v, dtype):
-    with np.errstate(over="ignore"):     # 1e300 as float32 is inf: another bad value
+    with np.errstate(over="ignore"):  # 1e300 as float32 is inf: another bad value
         return float(np.asarray(v, dtype=dtype))
 
 
@@ -53,8 +60,12 @@ def _outcome(fn):
 
 
 def _box_sim(dt=1e-5):
-    return mcdem.Simulation(mcdem.Box((-1, -1, -1), (1, 1, 1)), mcdem.ContactModel(restitution=0.8),
-                            dt=dt, force_dt=True)
+    return mcdem.Simulation(
+        mcdem.Box((-1, -1, -1), (1, 1, 1)),
+        mcdem.ContactModel(restitution=0.8),
+        dt=dt,
+        force_dt=True,
+    )
 
 
 def _assert_finite(sim):
@@ -62,13 +73,22 @@ def _assert_finite(sim):
         assert np.all(np.isfinite(np.asarray(a, float))), name
 
 
-SHAPES = st.one_of(st.just((4, 3)), st.just((4,)), st.just((3, 4)), st.just((0, 3)), st.just((4, 3, 1)),
-                   st.tuples(st.integers(0, 5), st.integers(0, 4)))
+SHAPES = st.one_of(
+    st.just((4, 3)),
+    st.just((4,)),
+    st.just((3, 4)),
+    st.just((0, 3)),
+    st.just((4, 3, 1)),
+    st.tuples(st.integers(0, 5), st.integers(0, 4)),
+)
 
 
 @SETTINGS
-@given(positions=_array(SHAPES), radii=_array(st.one_of(st.just((4,)), st.just((3,)), st.just((4, 1)))),
-       velocities=st.none() | _array(SHAPES))
+@given(
+    positions=_array(SHAPES),
+    radii=_array(st.one_of(st.just((4,)), st.just((3,)), st.just((4, 1)))),
+    velocities=st.none() | _array(SHAPES),
+)
 def test_add_particles(positions, radii, velocities):
     sim = _box_sim()
 
@@ -79,14 +99,17 @@ def test_add_particles(positions, radii, velocities):
         assert sim.state.n == np.asarray(radii).shape[0]
         try:
             sim.run(3)
-        except mcdem.SimulationError:   # e.g. huge overlaps of random positions: a diagnosis
+        except mcdem.SimulationError:  # e.g. huge overlaps of random positions: a diagnosis
             return
         _assert_finite(sim)
 
 
 @SETTINGS
-@given(point=_array(st.sampled_from([(3,), (2,), (3, 1)])),
-       normal=_array(st.sampled_from([(3,), (4,)])), velocity=_array(st.just((3,))))
+@given(
+    point=_array(st.sampled_from([(3,), (2,), (3, 1)])),
+    normal=_array(st.sampled_from([(3,), (4,)])),
+    velocity=_array(st.just((3,))),
+)
 def test_add_wall(point, normal, velocity):
     sim = _box_sim()
     if _outcome(lambda: sim.add_wall(point, normal, velocity)) == "accepted":
@@ -103,12 +126,18 @@ def test_material(e, nu, rho):
 
 
 @SETTINGS
-@given(lo=st.lists(WILD, min_size=3, max_size=3), hi=st.lists(WILD, min_size=3, max_size=3),
-       rate=WILD, per=st.lists(st.booleans(), min_size=3, max_size=3))
+@given(
+    lo=st.lists(WILD, min_size=3, max_size=3),
+    hi=st.lists(WILD, min_size=3, max_size=3),
+    rate=WILD,
+    per=st.lists(st.booleans(), min_size=3, max_size=3),
+)
 def test_box(lo, hi, rate, per):
     if _outcome(lambda: mcdem.Box(lo, hi, per, shear_rate=rate)) == "accepted":
         b = mcdem.Box(lo, hi, per, shear_rate=rate)
-        assert np.all(np.isfinite(b.lengths)) and np.all(b.lengths > 0) and math.isfinite(b.shear_rate)
+        assert (
+            np.all(np.isfinite(b.lengths)) and np.all(b.lengths > 0) and math.isfinite(b.shear_rate)
+        )
 
 
 @SETTINGS
@@ -128,8 +157,9 @@ def test_models(e, mu, gamma, mpr, tol, kr):
 def test_time_step(dt):
     def build():
         sim = _box_sim(dt)
-        sim.add_particles([[0, 0, 0], [0.021, 0, 0]], [0.01, 0.01], MAT,
-                          velocities=[[0.1, 0, 0], [-0.1, 0, 0]])
+        sim.add_particles(
+            [[0, 0, 0], [0.021, 0, 0]], [0.01, 0.01], MAT, velocities=[[0.1, 0, 0], [-0.1, 0, 0]]
+        )
         return sim
 
     if _outcome(build) == "accepted":

@@ -12,8 +12,15 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
 PACKAGES = {"mcdem": ROOT / "python" / "mcdem", "mcdem.reference": ROOT / "reference"}
-LEAVES = {"mcdem._core", "mcdem.errors", "mcdem._arrays", "mcdem._plot", "mcdem.io", "mcdem.analysis",
-          "mcdem.rheology"}
+LEAVES = {
+    "mcdem._core",
+    "mcdem.errors",
+    "mcdem._arrays",
+    "mcdem._plot",
+    "mcdem.io",
+    "mcdem.analysis",
+    "mcdem.rheology",
+}
 #: layer -> the layers it may import (besides itself)
 ALLOWED = {
     "leaf": {"leaf"},
@@ -22,7 +29,7 @@ ALLOWED = {
     "scenes": {"engine", "reference", "leaf"},
     "workflows": {"scenes", "engine", "reference", "leaf"},
     "cli": {"workflows", "scenes", "engine", "reference", "leaf", "package"},
-    "package": {"engine", "leaf"},   # mcdem/__init__.py: the public engine API
+    "package": {"engine", "leaf"},  # mcdem/__init__.py: the public engine API
 }
 
 
@@ -35,8 +42,9 @@ def layer(module: str) -> str:
     top = module.split(".")[1]
     if top in ("engine", "reference", "scenes", "workflows", "cli"):
         return top
-    raise AssertionError(f"{module}: module outside the layer table (add it to ARCHITECTURE.md "
-                         "and this test)")
+    raise AssertionError(
+        f"{module}: module outside the layer table (add it to ARCHITECTURE.md and this test)"
+    )
 
 
 def modules():
@@ -81,7 +89,7 @@ def test_imports_go_down(module):
         if not (target == "mcdem" or target.startswith("mcdem.")):
             continue
         if target != "mcdem._core" and target not in MODULES:
-            target = target.rpartition(".")[0]          # `from pkg import name`
+            target = target.rpartition(".")[0]  # `from pkg import name`
         other = layer(target)
         if other != own and other not in ALLOWED[own]:
             bad.append(f"{target} ({other})")

@@ -17,8 +17,19 @@ def sim():
     return s
 
 
-@pytest.mark.parametrize("name", ["positions", "velocities", "angular_velocities", "forces", "torques",
-                                  "radii", "masses", "ids"])
+@pytest.mark.parametrize(
+    "name",
+    [
+        "positions",
+        "velocities",
+        "angular_velocities",
+        "forces",
+        "torques",
+        "radii",
+        "masses",
+        "ids",
+    ],
+)
 def test_views_share_engine_memory(sim, name):
     a, b = getattr(sim.state, name), getattr(sim.state, name)
     assert np.shares_memory(a, b)
@@ -66,7 +77,9 @@ def test_view_tracks_the_run(sim):
 def test_snapshot_copies(sim):
     snap = sim.state.snapshot()
     for k, a in snap.items():
-        assert a.flags.owndata or a.base is None or not np.shares_memory(a, getattr(sim.state, k)), k
+        assert (
+            a.flags.owndata or a.base is None or not np.shares_memory(a, getattr(sim.state, k))
+        ), k
         assert not np.shares_memory(a, getattr(sim.state, k)), k
     snap["positions"][0, 0] = 123.0
     assert sim.state.positions[0, 0] == 0.3
@@ -89,7 +102,9 @@ def test_set_positions_and_edit(sim):
 def test_observables_before_first_step_count_initial_contacts():
     # regression: observables()/contacts() before any step used to see no contacts (no force
     # evaluation yet), reporting zero elastic energy for an overlapping initial state
-    s = mcdem.Simulation(mcdem.Box(lower=(-1, -1, -1), upper=(1, 1, 1)), mcdem.ContactModel(), dt=1e-6)
+    s = mcdem.Simulation(
+        mcdem.Box(lower=(-1, -1, -1), upper=(1, 1, 1)), mcdem.ContactModel(), dt=1e-6
+    )
     s.add_particles([[0, 0, 0], [0.019, 0, 0]], [0.01, 0.01], MAT)
     o = s.observables()
     assert o["n_contacts"] == 1 and o["elastic_energy"] > 0

@@ -19,16 +19,24 @@ MAT = mcdem.Material(youngs_modulus=1.0e6, poisson_ratio=0.3, density=1000.0)
 
 def sheared_box():
     pk = periodic_packing(120, 0.62, diameter=0.02, seed=3)
-    sim = mcdem.Simulation(mcdem.Box(pk.lower, pk.upper, pk.periodic, shear_rate=2.0),
-                           mcdem.ContactModel(restitution=0.5, friction=0.3), dt=2e-5, force_dt=True)
+    sim = mcdem.Simulation(
+        mcdem.Box(pk.lower, pk.upper, pk.periodic, shear_rate=2.0),
+        mcdem.ContactModel(restitution=0.5, friction=0.3),
+        dt=2e-5,
+        force_dt=True,
+    )
     sim.add_particles(pk.positions, pk.radii, MAT, ids=np.arange(120) * 10 + 7)
     sim.state.velocities[:, 0] += 2.0 * np.asarray(sim.state.positions)[:, 1]
     return sim
 
 
 def walled_box():
-    sim = mcdem.Simulation(mcdem.Box((0, 0, 0), (0.1, 0.1, 0.1)), mcdem.ContactModel(restitution=0.5),
-                           dt=1e-5, gravity=(0, 0, -9.81))
+    sim = mcdem.Simulation(
+        mcdem.Box((0, 0, 0), (0.1, 0.1, 0.1)),
+        mcdem.ContactModel(restitution=0.5),
+        dt=1e-5,
+        gravity=(0, 0, -9.81),
+    )
     sim.add_wall((0, 0, 0), (0, 0, 1))
     g = (np.indices((3, 3, 2)).reshape(3, -1).T + 0.5) * 0.025
     sim.add_particles(g, np.full(len(g), 0.01), MAT)
@@ -40,8 +48,10 @@ def test_callback_is_called_at_multiples_of_every():
     seen = []
     sim.run(350, every=100, callback=lambda s: seen.append(s.step))
     assert seen == [100, 200, 300]
-    sim.run(120, every=100, callback=[lambda s: seen.append(s.step), lambda s: seen.append(-s.step)])
-    assert seen[3:] == [400, -400]   # the step counter, not the steps of this call
+    sim.run(
+        120, every=100, callback=[lambda s: seen.append(s.step), lambda s: seen.append(-s.step)]
+    )
+    assert seen[3:] == [400, -400]  # the step counter, not the steps of this call
 
 
 def test_callback_may_change_the_simulation():
@@ -50,8 +60,15 @@ def test_callback_may_change_the_simulation():
     assert np.all(sim.state.velocities == 0.0)
 
 
-@pytest.mark.parametrize("kw", [dict(every=10), dict(callback=print, every=0),
-                                dict(callback=3, every=5), dict(callback=print, every=2.5)])
+@pytest.mark.parametrize(
+    "kw",
+    [
+        dict(every=10),
+        dict(callback=print, every=0),
+        dict(callback=3, every=5),
+        dict(callback=print, every=2.5),
+    ],
+)
 def test_bad_hook_arguments(kw):
     with pytest.raises(mcdem.InputError):
         sheared_box().run(10, **kw)
@@ -61,8 +78,10 @@ def test_lammps_dump_frames_hold_the_state(tmp_path):
     sim = sheared_box()
     want = {}
     with TrajectoryWriter(tmp_path / "t.lammpstrj", every=50) as dump:
+
         def keep(s):
             want[s.step] = {k: np.array(v) for k, v in s.state.snapshot().items()}
+
         sim.run(200, callback=[dump, keep])
     frames = read_lammps_dump(tmp_path / "t.lammpstrj")
     assert [f.step for f in frames] == [50, 100, 150, 200]
@@ -72,8 +91,9 @@ def test_lammps_dump_frames_hold_the_state(tmp_path):
         assert f.boundary == ("pp", "pp", "pp")
         np.testing.assert_array_equal(f.columns["id"], st["ids"][order])
         np.testing.assert_array_equal(f.positions, st["positions"][order])
-        np.testing.assert_array_equal(np.column_stack([f.columns[c] for c in ("fx", "fy", "fz")]),
-                                      st["forces"][order])
+        np.testing.assert_array_equal(
+            np.column_stack([f.columns[c] for c in ("fx", "fy", "fz")]), st["forces"][order]
+        )
         np.testing.assert_array_equal(f.columns["omegaz"], st["angular_velocities"][order, 2])
         np.testing.assert_array_equal(f.columns["radius"], st["radii"][order])
         assert np.abs(f.columns["fx"]).max() > 0
@@ -106,7 +126,9 @@ def test_pvd_collection_with_contact_network(tmp_path):
     np.testing.assert_allclose(fn, want, rtol=1e-12)
     # every line has the contact's length (its partner, or the partner's periodic image)
     length = np.linalg.norm(m.points[lines[:, 0]] - m.points[lines[:, 1]], axis=1)
-    np.testing.assert_allclose(length, np.linalg.norm(np.asarray(c["branch"])[pp], axis=1), rtol=1e-12)
+    np.testing.assert_allclose(
+        length, np.linalg.norm(np.asarray(c["branch"])[pp], axis=1), rtol=1e-12
+    )
     np.testing.assert_array_equal(m.point_data["radius"][:120], sim.state.radii)
 
 
@@ -129,14 +151,23 @@ def test_ovito_reads_the_dump(tmp_path):
     assert pipe.source.num_frames == 2
     data = pipe.compute(1)
     order = np.argsort(sim.state.ids)
-    np.testing.assert_allclose(np.asarray(data.particles.positions), sim.state.positions[order],
-                               rtol=0, atol=1e-12)
+    np.testing.assert_allclose(
+        np.asarray(data.particles.positions), sim.state.positions[order], rtol=0, atol=1e-12
+    )
     np.testing.assert_allclose(np.asarray(data.particles["Radius"]), sim.state.radii[order])
     assert tuple(data.cell.pbc) == (True, True, True)
 
 
-SHEAR = dict(phi=0.62, shear_rate_star=0.02, n=200, pre_strain=0.1, window_strain=0.05,
-             max_transient_strain=0.1, sample_strain=0.1, samples_per_strain=100)
+SHEAR = dict(
+    phi=0.62,
+    shear_rate_star=0.02,
+    n=200,
+    pre_strain=0.1,
+    window_strain=0.05,
+    max_transient_strain=0.1,
+    sample_strain=0.1,
+    samples_per_strain=100,
+)
 
 
 @pytest.mark.filterwarnings("ignore:shear run")
@@ -157,10 +188,21 @@ def test_interrupted_shear_run_resumes_its_trajectory(tmp_path):
     cut = tmp_path / "b" / "t.lammpstrj"
     cut.parent.mkdir()
     with pytest.raises(KeyboardInterrupt):
-        run_shear(p, tmp_path / "b", checkpoint_strain=0.05, packing_dir=tmp_path,
-                  trajectory=TrajectoryWriter(cut, every=10), log=stop)
-    run_shear(p, tmp_path / "b", checkpoint_strain=0.05, packing_dir=tmp_path,
-              trajectory=TrajectoryWriter(cut, every=10))
+        run_shear(
+            p,
+            tmp_path / "b",
+            checkpoint_strain=0.05,
+            packing_dir=tmp_path,
+            trajectory=TrajectoryWriter(cut, every=10),
+            log=stop,
+        )
+    run_shear(
+        p,
+        tmp_path / "b",
+        checkpoint_strain=0.05,
+        packing_dir=tmp_path,
+        trajectory=TrajectoryWriter(cut, every=10),
+    )
     steps = [f.step for f in read_lammps_dump(cut)]
     assert steps == sorted(set(steps)) and steps[0] == 0 and len(steps) > 5
     assert cut.read_bytes() == ref.path.read_bytes()
@@ -169,9 +211,29 @@ def test_interrupted_shear_run_resumes_its_trajectory(tmp_path):
 def test_compress_cli_writes_one_dump_per_model(tmp_path):
     from mcdem.cli import main
 
-    assert main(["compress", "--n", "200", "--end-phi", "0.6", "--samples", "3", "--model",
-                 "hertz,mc", "--out", str(tmp_path), "--dump", "t.lammpstrj", "--dump-every",
-                 "200", "--no-progress"]) == 0
+    assert (
+        main(
+            [
+                "compress",
+                "--n",
+                "200",
+                "--end-phi",
+                "0.6",
+                "--samples",
+                "3",
+                "--model",
+                "hertz,mc",
+                "--out",
+                str(tmp_path),
+                "--dump",
+                "t.lammpstrj",
+                "--dump-every",
+                "200",
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     for m in ("hertz", "mc"):
         frames = read_lammps_dump(tmp_path / f"t_{m}.lammpstrj")
         assert frames[0].step == 0 and all(f.step % 200 == 0 for f in frames) and len(frames) > 2

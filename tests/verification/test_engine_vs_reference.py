@@ -34,8 +34,9 @@ def test_dem_converges_to_reference_as_speed_goes_to_zero(block, name):
         mc, kernel = mcdem.MultiContact(gamma=1.0, mode="implicit"), reference.HalfSpaceKernel(1.0)
     model = mcdem.ContactModel(restitution=0.3, multicontact=mc)
     with mcdem.parallel.num_threads(1):
-        res = compare_with_reference(x, r, lxy, heights, MAT, model, [0.004, 0.001], kernel,
-                                     settle_steps=3000)
+        res = compare_with_reference(
+            x, r, lxy, heights, MAT, model, [0.004, 0.001], kernel, settle_steps=3000
+        )
     assert np.all(np.isfinite(res.reference)) and np.all(np.diff(res.reference) > 0)
     fast, slow = res.nrmse
     # measured: hertz 0.39% -> 0.097%, mc implicit 0.37% -> 0.091% (first order in speed)
@@ -45,15 +46,32 @@ def test_dem_converges_to_reference_as_speed_goes_to_zero(block, name):
 
 @pytest.mark.validate
 def test_hydrogel514_mc_implicit_converges_to_reference(hydrogel_path):
-    from mcdem.scenes.hydrogel514 import BOX_XY
     from mcdem.io import read_lammps_data
+    from mcdem.scenes.hydrogel514 import BOX_XY
 
     d = read_lammps_data(hydrogel_path)
     heights = np.linspace(0.1676430125, 0.150, 6)
-    model = mcdem.ContactModel(restitution=0.3, multicontact=mcdem.MultiContact(gamma=1.0, mode="implicit"))
-    res = compare_with_reference(d.positions, d.radii, BOX_XY, heights, MAT, model,
-                                 [0.02, 0.005, 0.00125], reference.HalfSpaceKernel(1.0),
-                                 settle_steps=5000)
-    print("phi", res.phi, "\nref", res.reference, "\nNRMSE per speed", dict(zip(res.speeds, res.nrmse)))
+    model = mcdem.ContactModel(
+        restitution=0.3, multicontact=mcdem.MultiContact(gamma=1.0, mode="implicit")
+    )
+    res = compare_with_reference(
+        d.positions,
+        d.radii,
+        BOX_XY,
+        heights,
+        MAT,
+        model,
+        [0.02, 0.005, 0.00125],
+        reference.HalfSpaceKernel(1.0),
+        settle_steps=5000,
+    )
+    print(
+        "phi",
+        res.phi,
+        "\nref",
+        res.reference,
+        "\nNRMSE per speed",
+        dict(zip(res.speeds, res.nrmse)),
+    )
     assert res.nrmse[-1] < res.nrmse[0]
     assert res.nrmse[-1] < 0.05

@@ -13,6 +13,7 @@ import shutil
 
 import numpy as np
 import pytest
+
 from mcdem.cli import build_parser, main
 from mcdem.workflows.tradeoff import KNOBS, TradeoffSpec
 from mcdem.workflows.tradeoff.evaluation import pareto_front
@@ -23,7 +24,7 @@ from mcdem.workflows.tradeoff.stability import MODELS, UncaughtNonFinite, compre
 pytest.importorskip("mcdem.reference")
 
 STOP_KINDS = {"none", "overlap", "multicontact", "nan"}
-SIZE = "quick"   # the --quick atlas; "test" (a 32-sphere block) runs the same checks in ~1 min
+SIZE = "quick"  # the --quick atlas; "test" (a 32-sphere block) runs the same checks in ~1 min
 
 
 @pytest.fixture(scope="module")
@@ -75,7 +76,7 @@ def test_every_knob_has_three_settings(atlas):
         want = len(k.quick) if k.exhaustive else 3
         assert n + n_failed >= want, (k.name, k.scene)
         assert n >= min(want, 3 if not k.exhaustive else want) - n_failed, (k.name, k.scene)
-    assert not d["failed"]   # the quick settings all finish
+    assert not d["failed"]  # the quick settings all finish
 
 
 def test_stability_map_covers_models_nu_and_dt(atlas):
@@ -95,13 +96,20 @@ def test_pareto_front_is_the_non_dominated_subset(atlas):
     assert front and all(p in pts for p in front)
     for p in front:
         rivals = [q for q in pts if q["scene"] == p["scene"] and q["setting"] != p["setting"]]
-        assert not any(q["cost_ratio"] <= p["cost_ratio"] and q["error"] <= p["error"]
-                       and (q["cost_ratio"] < p["cost_ratio"] or q["error"] < p["error"])
-                       for q in rivals), p
-    for q in pts:   # and every point off the front is dominated by one on it
+        assert not any(
+            q["cost_ratio"] <= p["cost_ratio"]
+            and q["error"] <= p["error"]
+            and (q["cost_ratio"] < p["cost_ratio"] or q["error"] < p["error"])
+            for q in rivals
+        ), p
+    for q in pts:  # and every point off the front is dominated by one on it
         if not any(q["setting"] == p["setting"] and q["scene"] == p["scene"] for p in front):
-            assert any(p["scene"] == q["scene"] and p["cost_ratio"] <= q["cost_ratio"]
-                       and p["error"] <= q["error"] for p in front), q
+            assert any(
+                p["scene"] == q["scene"]
+                and p["cost_ratio"] <= q["cost_ratio"]
+                and p["error"] <= q["error"]
+                for p in front
+            ), q
 
 
 def test_default_point_costs_one_within_noise(atlas):
@@ -127,8 +135,20 @@ def test_figures_exist(atlas):
 
 def test_second_call_recomputes_nothing(atlas, capsys):
     out, d = atlas
-    rc = main(["tradeoff", "--size", SIZE, "--json", "--no-progress", "--no-plots",
-               "--scheduler", "inline", "--out", str(out)])
+    rc = main(
+        [
+            "tradeoff",
+            "--size",
+            SIZE,
+            "--json",
+            "--no-progress",
+            "--no-plots",
+            "--scheduler",
+            "inline",
+            "--out",
+            str(out),
+        ]
+    )
     assert rc == 0
     again = json.loads(capsys.readouterr().out)
     assert again["provenance"]["evaluations_computed"] == 0
@@ -144,8 +164,20 @@ def test_interrupted_run_resumes(atlas, tmp_path, capsys):
     sph = sorted((tmp_path / "cache" / "sphere").glob("*.json"))
     sph[0].unlink()
     sorted((tmp_path / "cache" / "stability").glob("*.json"))[0].write_text("{")
-    rc = main(["tradeoff", "--size", SIZE, "--json", "--no-progress", "--no-plots",
-               "--scheduler", "inline", "--out", str(tmp_path)])
+    rc = main(
+        [
+            "tradeoff",
+            "--size",
+            SIZE,
+            "--json",
+            "--no-progress",
+            "--no-plots",
+            "--scheduler",
+            "inline",
+            "--out",
+            str(tmp_path),
+        ]
+    )
     assert rc == 0
     res = json.loads(capsys.readouterr().out)
     assert res["provenance"]["evaluations_computed"] == 2
@@ -154,18 +186,21 @@ def test_interrupted_run_resumes(atlas, tmp_path, capsys):
         assert (a["knob"], a["value"], a["error"]) == (b["knob"], b["value"], b["error"])
 
 
-@pytest.mark.parametrize("argv, names", [
-    (["--workers", "0"], "--workers"),
-    (["--workers", "x"], "--workers"),
-    (["--knobs", "model,foo"], "foo"),
-    (["--replicas", "0"], "replicas"),
-    (["--size", "huge"], "--size"),
-    (["--quick", "--size", "test"], "--size"),
-])
+@pytest.mark.parametrize(
+    "argv, names",
+    [
+        (["--workers", "0"], "--workers"),
+        (["--workers", "x"], "--workers"),
+        (["--knobs", "model,foo"], "foo"),
+        (["--replicas", "0"], "replicas"),
+        (["--size", "huge"], "--size"),
+        (["--quick", "--size", "test"], "--size"),
+    ],
+)
 def test_bad_options_are_one_line_exit_2(tmp_path, capsys, argv, names):
     try:
         rc = main(["tradeoff", *argv, "--out", str(tmp_path / "o"), "--no-progress"])
-    except SystemExit as exc:   # argparse errors exit from the parser
+    except SystemExit as exc:  # argparse errors exit from the parser
         rc = exc.code
     err = capsys.readouterr().err
     assert rc == 2, err
@@ -178,7 +213,10 @@ def test_defaults_are_those_of_mcdem_compress():
     """The atlas's default setting is what ``mcdem compress --model amc --calibrated`` runs."""
     sub = next(a for a in build_parser()._actions if a.dest == "command").choices["compress"]
     ns = sub.parse_args([])
-    assert ns.speed == COMPRESS_DEFAULTS["speed"] and ns.restitution == COMPRESS_DEFAULTS["restitution"]
+    assert (
+        ns.speed == COMPRESS_DEFAULTS["speed"]
+        and ns.restitution == COMPRESS_DEFAULTS["restitution"]
+    )
     assert ns.mode == COMPRESS_DEFAULTS["mode"] and ns.mpr_action == COMPRESS_DEFAULTS["action"]
     from mcdem.cli.compress import model_for
 
@@ -187,9 +225,21 @@ def test_defaults_are_those_of_mcdem_compress():
     spec = TradeoffSpec.of_size("test")
     dflt = default_settings(spec)["compression"]
     mc = model.multicontact
-    assert (mc.gamma, mc.mpr, mc.mode.value, mc.action.value, mc.contact_points.value,
-            mc.kernel_refresh) == (dflt["gamma"], dflt["mpr"], dflt["mode"], dflt["action"],
-                                   dflt["contact_points"], dflt["kernel_refresh"])
+    assert (
+        mc.gamma,
+        mc.mpr,
+        mc.mode.value,
+        mc.action.value,
+        mc.contact_points.value,
+        mc.kernel_refresh,
+    ) == (
+        dflt["gamma"],
+        dflt["mpr"],
+        dflt["mode"],
+        dflt["action"],
+        dflt["contact_points"],
+        dflt["kernel_refresh"],
+    )
     assert mat.youngs_modulus == pytest.approx(spec.youngs_modulus * dflt["e_scale"])
 
 
@@ -207,9 +257,17 @@ def test_quick_and_full_values_have_three_per_knob():
 
 
 def test_pareto_front_of_synthetic_points():
-    pts = [{"scene": "a", "setting": s, "cost_ratio": c, "error": e}
-           for s, c, e in (("p", 1.0, 0.1), ("q", 0.5, 0.2), ("r", 2.0, 0.05), ("s", 2.0, 0.3),
-                           ("t", 0.5, 0.25), ("p", 1.0, 0.1))]
+    pts = [
+        {"scene": "a", "setting": s, "cost_ratio": c, "error": e}
+        for s, c, e in (
+            ("p", 1.0, 0.1),
+            ("q", 0.5, 0.2),
+            ("r", 2.0, 0.05),
+            ("s", 2.0, 0.3),
+            ("t", 0.5, 0.25),
+            ("p", 1.0, 0.1),
+        )
+    ]
     pts.append({"scene": "b", "setting": "u", "cost_ratio": 9.0, "error": 9.0})
     front = pareto_front(pts)
     assert [p["setting"] for p in front] == ["q", "p", "r", "u"]
@@ -221,13 +279,13 @@ def test_a_nan_the_engine_misses_is_raised_not_recorded(monkeypatch):
     import mcdem
     from mcdem.workflows.tradeoff.stability import make_packing
 
-    pk = make_packing(20, 0.6, 3)   # before the patch: its generation runs the engine too
+    pk = make_packing(20, 0.6, 3)  # before the patch: its generation runs the engine too
     real_run = mcdem.Simulation.run
 
     def run_then_poison(self, n, **kw):
         real_run(self, n, **kw)
         if self.step > 20:
-            self.state.velocities[0, 0] = np.nan   # behind the engine's back
+            self.state.velocities[0, 0] = np.nan  # behind the engine's back
 
     monkeypatch.setattr(mcdem.Simulation, "run", run_then_poison)
     with pytest.raises(UncaughtNonFinite, match="reproduce: R"):

@@ -43,9 +43,16 @@ def fit_quasistatic(phi, p, err, rel_floor: float = 0.0) -> dict:
         with warnings.catch_warnings():
             # three points (dof = 0): no covariance; reported in "note" instead
             warnings.simplefilter("ignore", OptimizeWarning)
-            popt, pcov = curve_fit(qs_law, phi, p, p0=[alpha0, phic0, beta0], sigma=err,
-                                   absolute_sigma=False, bounds=([0, lo_c, 0.1], [np.inf, hi_c, 6.0]),
-                                   maxfev=20000)
+            popt, pcov = curve_fit(
+                qs_law,
+                phi,
+                p,
+                p0=[alpha0, phic0, beta0],
+                sigma=err,
+                absolute_sigma=False,
+                bounds=([0, lo_c, 0.1], [np.inf, hi_c, 6.0]),
+                maxfev=20000,
+            )
     except (RuntimeError, ValueError) as exc:
         return {"ok": False, "reason": str(exc), "n": int(phi.size)}
     perr = np.sqrt(np.diag(pcov)) if np.all(np.isfinite(pcov)) else np.full(3, np.inf)
@@ -55,9 +62,22 @@ def fit_quasistatic(phi, p, err, rel_floor: float = 0.0) -> dict:
         notes.append(f"errors undetermined (dof = {phi.size - 3})")
     at_bound = bool(popt[1] > hi_c - 1e-3 or popt[1] < lo_c + 1e-3)
     if at_bound:
-        notes.append(f"phi_C at its bound [{lo_c:g}, lowest plateau phi]: the points do not "
-                     "follow one power law")
-    return {"ok": True, "alpha_qs": popt[0], "alpha_qs_err": perr[0], "phi_c": popt[1],
-            "phi_c_err": perr[1], "beta": popt[2], "beta_err": perr[2], "chi2": chi2,
-            "dof": int(phi.size - 3), "n": int(phi.size), "rel_floor": float(rel_floor),
-            "phi_c_at_bound": at_bound, "note": "; ".join(notes)}
+        notes.append(
+            f"phi_C at its bound [{lo_c:g}, lowest plateau phi]: the points do not "
+            "follow one power law"
+        )
+    return {
+        "ok": True,
+        "alpha_qs": popt[0],
+        "alpha_qs_err": perr[0],
+        "phi_c": popt[1],
+        "phi_c_err": perr[1],
+        "beta": popt[2],
+        "beta_err": perr[2],
+        "chi2": chi2,
+        "dof": int(phi.size - 3),
+        "n": int(phi.size),
+        "rel_floor": float(rel_floor),
+        "phi_c_at_bound": at_bound,
+        "note": "; ".join(notes),
+    }

@@ -95,7 +95,9 @@ def fit_surface(phi, rate, mu, nu, p, p_err=None, rel_floor: float = 0.01, theta
         sig = np.full(p.shape, rel_floor)
     else:
         e = np.asarray(p_err, float)
-        sig = np.maximum(np.where(np.isfinite(e), e / np.where(p > 0, p, 1.0), rel_floor), rel_floor)
+        sig = np.maximum(
+            np.where(np.isfinite(e), e / np.where(p > 0, p, 1.0), rel_floor), rel_floor
+        )
     phi, rate, mu, nu, p, sig = (v[ok] for v in (phi, rate, mu, nu, p, sig))
     if p.size < len(PARAMS) + 2:
         raise InputError(f"fit_surface: {p.size} usable runs for {len(PARAMS)} coefficients")
@@ -117,8 +119,9 @@ def fit_surface(phi, rate, mu, nu, p, p_err=None, rel_floor: float = 0.01, theta
         starts = [np.asarray(theta0, float)]
     res = None
     for x0 in starts:
-        r = least_squares(resid, np.clip(x0, lo + 1e-9, hi - 1e-9), bounds=(lo, hi), method="trf",
-                          max_nfev=20000)   # x_scale="jac" crawls here: 20x the evaluations
+        r = least_squares(
+            resid, np.clip(x0, lo + 1e-9, hi - 1e-9), bounds=(lo, hi), method="trf", max_nfev=20000
+        )  # x_scale="jac" crawls here: 20x the evaluations
         if res is None or r.cost < res.cost:
             res = r
     dof = max(1, p.size - len(PARAMS))
@@ -128,13 +131,24 @@ def fit_surface(phi, rate, mu, nu, p, p_err=None, rel_floor: float = 0.01, theta
     rank = int(np.linalg.matrix_rank(JTJ))
     cov = np.linalg.pinv(JTJ) * max(1.0, chi2_red)
     err = np.sqrt(np.clip(np.diag(cov), 0, None))
-    if rank < len(PARAMS):   # some coefficient the data do not constrain (e.g. no run below phi_C)
+    if rank < len(PARAMS):  # some coefficient the data do not constrain (e.g. no run below phi_C)
         null = np.linalg.svd(JTJ)[2][rank:]
         err[np.any(np.abs(null) > 1e-3, axis=0)] = np.inf
-    at_bound = [PARAMS[k] for k in range(len(PARAMS))
-                if math.isclose(res.x[k], lo[k], abs_tol=1e-6) or math.isclose(res.x[k], hi[k], abs_tol=1e-6)]
-    return {"ok": bool(res.success), "message": str(res.message),
-            "coefficients": dict(zip(PARAMS, map(float, res.x))),
-            "errors": dict(zip(PARAMS, map(float, err))), "covariance": cov.tolist(),
-            "chi2_red": chi2_red, "n": int(p.size), "at_bounds": at_bound, "rank": rank,
-            "rms_relative_error": rms_relative_error(res.x, phi, rate, mu, nu, p)}
+    at_bound = [
+        PARAMS[k]
+        for k in range(len(PARAMS))
+        if math.isclose(res.x[k], lo[k], abs_tol=1e-6)
+        or math.isclose(res.x[k], hi[k], abs_tol=1e-6)
+    ]
+    return {
+        "ok": bool(res.success),
+        "message": str(res.message),
+        "coefficients": dict(zip(PARAMS, map(float, res.x))),
+        "errors": dict(zip(PARAMS, map(float, err))),
+        "covariance": cov.tolist(),
+        "chi2_red": chi2_red,
+        "n": int(p.size),
+        "at_bounds": at_bound,
+        "rank": rank,
+        "rms_relative_error": rms_relative_error(res.x, phi, rate, mu, nu, p),
+    }

@@ -66,9 +66,16 @@ def _weighted_linear_fit(x, y, sigma) -> dict:
     ym = float(np.sum(w * y) / np.sum(w))
     sst = float(np.sum(w * (y - ym) ** 2))
     r2 = 1.0 - float(np.sum(w * res**2)) / sst if sst > 0 else 1.0
-    return {"slope": float(a), "intercept": float(b), "slope_se": float(math.sqrt(cov[0, 0])),
-            "intercept_se": float(math.sqrt(cov[1, 1])), "r2": r2, "n": int(n),
-            "chi2_red": chi2_red, "weighted": True}
+    return {
+        "slope": float(a),
+        "intercept": float(b),
+        "slope_se": float(math.sqrt(cov[0, 0])),
+        "intercept_se": float(math.sqrt(cov[1, 1])),
+        "r2": r2,
+        "n": int(n),
+        "chi2_red": chi2_red,
+        "weighted": True,
+    }
 
 
 def optimal_scale(model, reference) -> float:

@@ -59,9 +59,11 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         hint = getattr(args, "resume_hint", None)
         cmd = "mcdem " + " ".join(argv if argv is not None else sys.argv[1:])
-        print("mcdem: interrupted; what was written so far is kept. "
-              + (hint.format(cmd=cmd) if hint else "Nothing to resume: rerun the command."),
-              file=sys.stderr)
+        print(
+            "mcdem: interrupted; what was written so far is kept. "
+            + (hint.format(cmd=cmd) if hint else "Nothing to resume: rerun the command."),
+            file=sys.stderr,
+        )
         return 130
     return int(rc or 0)
 

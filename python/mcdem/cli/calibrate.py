@@ -16,51 +16,100 @@ __all__ = ["add_parser"]
 
 
 def add_parser(sub) -> None:
-    p = sub.add_parser("calibrate", help="fit gamma(nu), E(nu) of MC-DEM to the nonlocal reference",
-                       description=calibration.__doc__, formatter_class=HelpFormatter)
-    p.add_argument("--poisson", default=None, help="comma-separated nu values (default 0.3,...,0.5)")
+    p = sub.add_parser(
+        "calibrate",
+        help="fit gamma(nu), E(nu) of MC-DEM to the nonlocal reference",
+        description=calibration.__doc__,
+        formatter_class=HelpFormatter,
+    )
+    p.add_argument(
+        "--poisson", default=None, help="comma-separated nu values (default 0.3,...,0.5)"
+    )
     g = p.add_mutually_exclusive_group()
-    g.add_argument("--quick", action="store_true",
-                   help="reduced calibration: nu 0.3, 0.5; 5 load steps to phi 0.68; 2x faster "
-                        "piston; hydrogel514 + one generated packing, 2 replicas each")
-    g.add_argument("--paper", action="store_true",
-                   help="the paper's set-up: hydrogel514 only, 8 replicas (no out-of-sample error)")
-    p.add_argument("--kernel", choices=("sphere", "halfspace"), default="sphere",
-                   help="reference kernel: sphere (finite sphere, default) or halfspace (Boussinesq)")
-    p.add_argument("--packings", default=None,
-                   help="comma-separated packing ensemble (default hydrogel514 and box:1..box:5): "
-                        "hydrogel514, box:SEED[:STD_MM] (generated, hydrogel514 statistics), "
-                        "fcc:NX,NY,NZ[:SEED]")
-    p.add_argument("--packing-path", default=None, help="LAMMPS data file of the hydrogel514 packing")
+    g.add_argument(
+        "--quick",
+        action="store_true",
+        help="reduced calibration: nu 0.3, 0.5; 5 load steps to phi 0.68; 2x faster "
+        "piston; hydrogel514 + one generated packing, 2 replicas each",
+    )
+    g.add_argument(
+        "--paper",
+        action="store_true",
+        help="the paper's set-up: hydrogel514 only, 8 replicas (no out-of-sample error)",
+    )
+    p.add_argument(
+        "--kernel",
+        choices=("sphere", "halfspace"),
+        default="sphere",
+        help="reference kernel: sphere (finite sphere, default) or halfspace (Boussinesq)",
+    )
+    p.add_argument(
+        "--packings",
+        default=None,
+        help="comma-separated packing ensemble (default hydrogel514 and box:1..box:5): "
+        "hydrogel514, box:SEED[:STD_MM] (generated, hydrogel514 statistics), "
+        "fcc:NX,NY,NZ[:SEED]",
+    )
+    p.add_argument(
+        "--packing-path", default=None, help="LAMMPS data file of the hydrogel514 packing"
+    )
     p.add_argument("--phi-end", type=float, default=None, help="last phi of the grid")
     p.add_argument("--n-phi", type=int, default=None, help="reference load steps (phi grid points)")
     p.add_argument("--speed", type=float, default=None, help="DEM piston speed [m/s]")
-    p.add_argument("--steps-per-period", type=float, default=None,
-                   help="DEM dt: steps per period of a contact at 15%% overlap (default 50)")
+    p.add_argument(
+        "--steps-per-period",
+        type=float,
+        default=None,
+        help="DEM dt: steps per period of a contact at 15%% overlap (default 50)",
+    )
     p.add_argument("--mode", choices=("explicit", "implicit"), default="explicit")
-    p.add_argument("--replicas", type=int, default=None,
-                   help="DEM runs per evaluation and packing, averaged (default 4, --quick 2, "
-                        "--paper 8; 1 = single run)")
-    p.add_argument("--hold-steps", type=int, default=None,
-                   help="quasi-static DEM: sample at the reference heights after a hold of N steps")
-    p.add_argument("--bootstrap", type=int, default=None,
-                   help="bootstrap resamples (packings, replicas) for the uncertainties (default 200)")
+    p.add_argument(
+        "--replicas",
+        type=int,
+        default=None,
+        help="DEM runs per evaluation and packing, averaged (default 4, --quick 2, "
+        "--paper 8; 1 = single run)",
+    )
+    p.add_argument(
+        "--hold-steps",
+        type=int,
+        default=None,
+        help="quasi-static DEM: sample at the reference heights after a hold of N steps",
+    )
+    p.add_argument(
+        "--bootstrap",
+        type=int,
+        default=None,
+        help="bootstrap resamples (packings, replicas) for the uncertainties (default 200)",
+    )
     p.add_argument("--optimizer", choices=("surface", "scipy"), default=None)
     p.add_argument("--gamma-grid", default=None, help="comma-separated gamma values (surface)")
     p.add_argument("--mpr-grid", default=None, help="comma-separated MPR values (surface)")
-    p.add_argument("--scheduler", default=None,
-                   help="dask scheduler address; 'inline' runs in this process (default: LocalCluster)")
+    p.add_argument(
+        "--scheduler",
+        default=None,
+        help="dask scheduler address; 'inline' runs in this process (default: LocalCluster)",
+    )
     p.add_argument("--workers", type=int, default=2, help="LocalCluster workers (1 thread each)")
     p.add_argument("--out", type=Path, default=Path("out/calibrate"), help="output + cache folder")
-    p.add_argument("--store", action="store_true",
-                   help=f"also write the fit to the package ({DATA_PATH.name}, used by MultiContact.calibrated)")
-    p.add_argument("--recompute-stale", action="store_true",
-                   help="recompute cached evaluations made by another engine/solver version")
+    p.add_argument(
+        "--store",
+        action="store_true",
+        help=f"also write the fit to the package ({DATA_PATH.name}, used by MultiContact.calibrated)",
+    )
+    p.add_argument(
+        "--recompute-stale",
+        action="store_true",
+        help="recompute cached evaluations made by another engine/solver version",
+    )
     p.add_argument("--json", action="store_true", help="print a JSON summary instead of the table")
     p.add_argument("--no-progress", action="store_true")
     p.add_argument("--no-plots", action="store_true")
-    p.set_defaults(func=run, resume_hint="Every finished evaluation is cached in --out: rerun the "
-                   "same command to continue ({cmd}).")
+    p.set_defaults(
+        func=run,
+        resume_hint="Every finished evaluation is cached in --out: rerun the "
+        "same command to continue ({cmd}).",
+    )
 
 
 def _floats(s):
@@ -74,8 +123,17 @@ def spec_from_args(args) -> CalibrationSpec:
             kw[name] = _floats(getattr(args, name))
     if args.packings:
         kw["packings"] = tuple(v.strip() for v in _split_packings(args.packings))
-    for name in ("packing_path", "phi_end", "n_phi", "speed", "steps_per_period",
-                 "optimizer", "replicas", "hold_steps", "bootstrap"):
+    for name in (
+        "packing_path",
+        "phi_end",
+        "n_phi",
+        "speed",
+        "steps_per_period",
+        "optimizer",
+        "replicas",
+        "hold_steps",
+        "bootstrap",
+    ):
         if getattr(args, name) is not None:
             kw[name] = getattr(args, name)
     if args.quick:
@@ -99,9 +157,15 @@ def run(args) -> int:
     with warnings.catch_warnings():
         if args.json:
             warnings.simplefilter("ignore")
-        result = run_calibration(spec, args.out, scheduler=args.scheduler, n_workers=args.workers,
-                                 progress=not (args.no_progress or args.json), plots=not args.no_plots,
-                                 recompute_stale=args.recompute_stale)
+        result = run_calibration(
+            spec,
+            args.out,
+            scheduler=args.scheduler,
+            n_workers=args.workers,
+            progress=not (args.no_progress or args.json),
+            plots=not args.no_plots,
+            recompute_stale=args.recompute_stale,
+        )
     if args.store:
         DATA_PATH.parent.mkdir(parents=True, exist_ok=True)
         DATA_PATH.write_text((Path(args.out) / "calibration.json").read_text())
@@ -109,9 +173,12 @@ def run(args) -> int:
         print(json.dumps(summary(result), indent=1))
     else:
         print(format_table(result))
-        print(f"\nkernel {result['kernel']}, mode {result['mode']}; "
-              f"{result['provenance']['evaluations_computed']} evaluations computed, "
-              f"{result['provenance']['evaluations_cached']} from the cache; "
-              f"wall {result['provenance']['wall_time_s']:.0f} s\nwrote {args.out}/calibration.json, "
-              f"nrmse.png, stress_phi.png, gamma_E_fit.png" + (f"; stored {DATA_PATH}" if args.store else ""))
+        print(
+            f"\nkernel {result['kernel']}, mode {result['mode']}; "
+            f"{result['provenance']['evaluations_computed']} evaluations computed, "
+            f"{result['provenance']['evaluations_cached']} from the cache; "
+            f"wall {result['provenance']['wall_time_s']:.0f} s\nwrote {args.out}/calibration.json, "
+            f"nrmse.png, stress_phi.png, gamma_E_fit.png"
+            + (f"; stored {DATA_PATH}" if args.store else "")
+        )
     return 0

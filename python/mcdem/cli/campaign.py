@@ -28,29 +28,48 @@ from ._help import HelpFormatter
 def add_parser(subparsers) -> None:
     c = subparsers.add_parser("campaign", help="parameter campaigns on dask.distributed")
     cs = c.add_subparsers(dest="campaign_command", metavar="KIND")
-    p = cs.add_parser("shear", help="the dense-shear matrix phi x rate x model x mu x nu",
-                      description=__doc__, formatter_class=HelpFormatter)
-    p.add_argument("spec", help="TOML spec path, or a packaged spec: " + " | ".join(packaged_specs()))
+    p = cs.add_parser(
+        "shear",
+        help="the dense-shear matrix phi x rate x model x mu x nu",
+        description=__doc__,
+        formatter_class=HelpFormatter,
+    )
+    p.add_argument(
+        "spec", help="TOML spec path, or a packaged spec: " + " | ".join(packaged_specs())
+    )
     p.add_argument("--dir", default=None, help="campaign directory (default ./campaign_<name>)")
     p.add_argument("--scheduler", default=None, help="address of an existing dask scheduler")
     p.add_argument("--jobqueue", default=None, choices=["slurm"], help="dask-jobqueue cluster")
     p.add_argument("--workers", type=int, default=None, help="workers (default spec, 2)")
-    p.add_argument("--estimate", action="store_true",
-                   help="print the estimated cost (a short measured run) and exit")
+    p.add_argument(
+        "--estimate",
+        action="store_true",
+        help="print the estimated cost (a short measured run) and exit",
+    )
     p.add_argument("--no-progress", action="store_true")
-    p.set_defaults(func=_campaign, resume_hint="Finished runs are kept and unfinished ones resume "
-                   "from their checkpoints: rerun the same command ({cmd}).")
+    p.set_defaults(
+        func=_campaign,
+        resume_hint="Finished runs are kept and unfinished ones resume "
+        "from their checkpoints: rerun the same command ({cmd}).",
+    )
     c.set_defaults(func=lambda a: (c.print_help(), 2)[1])
 
     a = subparsers.add_parser("analyze", help="analysis of campaign results")
     asub = a.add_subparsers(dest="analyze_command", metavar="KIND")
-    q = asub.add_parser("shear", help="figures + quasi-static fit of a shear campaign",
-                        description=__doc__, formatter_class=HelpFormatter)
+    q = asub.add_parser(
+        "shear",
+        help="figures + quasi-static fit of a shear campaign",
+        description=__doc__,
+        formatter_class=HelpFormatter,
+    )
     q.add_argument("dir", help="campaign directory")
     q.add_argument("--out", default=None, help="figure directory (default DIR/analysis)")
-    q.add_argument("--store", action="store_true",
-                   help="also write the study table and response surface into the package "
-                        "(mcdem/data/rheology.json, read by mcdem.rheology)")
+    q.add_argument(
+        "--store",
+        action="store_true",
+        help="also write the study table and response surface into the package "
+        "(mcdem/data/rheology.json, read by mcdem.rheology)",
+    )
     q.set_defaults(func=_analyze)
     a.set_defaults(func=lambda a_: (a.print_help(), 2)[1])
 
@@ -81,13 +100,21 @@ def _campaign(args) -> int:
         print(json.dumps(est, indent=1))
         return 0
     d = Path(args.dir or f"campaign_{spec.name}")
-    rep = run_campaign(spec, d, scheduler=args.scheduler, jobqueue=args.jobqueue,
-                       n_workers=args.workers, progress=not args.no_progress,
-                       echo=lambda s: print(s, file=sys.stderr))
-    print(f"{spec.name}: {rep['n_runs']} runs, {len(rep['computed'])} computed, "
-          f"{len(rep['skipped'])} already done, {len(rep['retried'])} retried, "
-          f"{len(rep['failed'])} failed; table {rep['table']} "
-          f"({rep['wall_time_s']:.1f} s)")
+    rep = run_campaign(
+        spec,
+        d,
+        scheduler=args.scheduler,
+        jobqueue=args.jobqueue,
+        n_workers=args.workers,
+        progress=not args.no_progress,
+        echo=lambda s: print(s, file=sys.stderr),
+    )
+    print(
+        f"{spec.name}: {rep['n_runs']} runs, {len(rep['computed'])} computed, "
+        f"{len(rep['skipped'])} already done, {len(rep['retried'])} retried, "
+        f"{len(rep['failed'])} failed; table {rep['table']} "
+        f"({rep['wall_time_s']:.1f} s)"
+    )
     return 1 if rep["failed"] else 0
 
 
@@ -105,27 +132,42 @@ def _analyze(args) -> int:
         f = g["fit"]
         head = f"{g['model']:7s} mu={g['friction']:g} nu={g['poisson']:g}:"
         if f.get("ok"):
-            print(f"{head} p_QS/k = alpha |phi - phi_C|^beta: alpha = "
-                  f"{value_pm(f['alpha_qs'], f.get('alpha_qs_err'), '.4g')}, phi_C = "
-                  f"{value_pm(f['phi_c'], f.get('phi_c_err'), '.4f')}, beta = "
-                  f"{value_pm(f['beta'], f.get('beta_err'), '.3f')} ({f['n']} plateau points"
-                  + (f"; {f['note']}" if f.get("phi_c_at_bound") else "") + ")")
+            print(
+                f"{head} p_QS/k = alpha |phi - phi_C|^beta: alpha = "
+                f"{value_pm(f['alpha_qs'], f.get('alpha_qs_err'), '.4g')}, phi_C = "
+                f"{value_pm(f['phi_c'], f.get('phi_c_err'), '.4f')}, beta = "
+                f"{value_pm(f['beta'], f.get('beta_err'), '.3f')} ({f['n']} plateau points"
+                + (f"; {f['note']}" if f.get("phi_c_at_bound") else "")
+                + ")"
+            )
         else:
             print(f"{head} no fit ({f.get('reason')})")
     runs = res["runs"]
-    print(f"runs: {runs['done']} done, {runs['stopped']} stopped (numerical failure), "
-          f"{runs['missing']} missing; {runs['not_steady']} not steady (the sample drifts by more "
-          "than steady_rtol; hollow in the figures)")
+    print(
+        f"runs: {runs['done']} done, {runs['stopped']} stopped (numerical failure), "
+        f"{runs['missing']} missing; {runs['not_steady']} not steady (the sample drifts by more "
+        "than steady_rtol; hollow in the figures)"
+    )
     for m, f in res.get("rheology", {}).items():
         q = f["quality"]
-        print(f"surface {m}: RMS relative error {q['rms_relative_error_all']:.3f} over {f['n']} runs"
-              + (f", {q['rms_relative_error_held_out']:.3f} on {q['n_held_out']} held-out runs "
-                 f"({q['held_out']})" if "rms_relative_error_held_out" in q else ""))
+        print(
+            f"surface {m}: RMS relative error {q['rms_relative_error_all']:.3f} over {f['n']} runs"
+            + (
+                f", {q['rms_relative_error_held_out']:.3f} on {q['n_held_out']} held-out runs "
+                f"({q['held_out']})"
+                if "rms_relative_error_held_out" in q
+                else ""
+            )
+        )
     sp = res.get("preparation_spread", {})
     if sp.get("pairs"):
-        print(f"preparation spread (compress vs grow, phi >= {sp['from_phi']}): RMS "
-              f"{100 * sp['relative']:.1f} % over {len(sp['pairs'])} pairs")
-    print(f"figures and fit.json in {args.out or Path(args.dir) / 'analysis'}"
-          + ("  [reduced N]" if res["reduced_n"] else "")
-          + (f"; stored {res['stored']}" if "stored" in res else ""))
+        print(
+            f"preparation spread (compress vs grow, phi >= {sp['from_phi']}): RMS "
+            f"{100 * sp['relative']:.1f} % over {len(sp['pairs'])} pairs"
+        )
+    print(
+        f"figures and fit.json in {args.out or Path(args.dir) / 'analysis'}"
+        + ("  [reduced N]" if res["reduced_n"] else "")
+        + (f"; stored {res['stored']}" if "stored" in res else "")
+    )
     return 0

@@ -41,58 +41,121 @@ from ._help import HelpFormatter
 
 
 def add_parser(sub) -> None:
-    p = sub.add_parser("compress", help="uniaxial compression of a soft packing",
-                       description=__doc__, formatter_class=HelpFormatter)
-    p.add_argument("--model", default="hertz",
-                   help="comma-separated list of hertz, mc (standard multi-contact), amc "
-                        "(advanced); all go on one plot")
-    p.add_argument("--mode", default="explicit", choices=("explicit", "implicit"),
-                   help="multi-contact force lag (mc, amc)")
+    p = sub.add_parser(
+        "compress",
+        help="uniaxial compression of a soft packing",
+        description=__doc__,
+        formatter_class=HelpFormatter,
+    )
+    p.add_argument(
+        "--model",
+        default="hertz",
+        help="comma-separated list of hertz, mc (standard multi-contact), amc "
+        "(advanced); all go on one plot",
+    )
+    p.add_argument(
+        "--mode",
+        default="explicit",
+        choices=("explicit", "implicit"),
+        help="multi-contact force lag (mc, amc)",
+    )
     p.add_argument("--gamma", type=float, default=1.0, help="multi-contact prefactor gamma [-]")
-    p.add_argument("--mpr", type=float, default=0.1, help="MPR = delta_max / r of the amc model [-]")
-    p.add_argument("--mpr-action", default="fallback", choices=("fallback", "cap"),
-                   help="amc: past delta_max fall back to the pairwise law (the paper's switch, "
-                        "default) or clip the correction at delta_max (smoother; reaches phi = 0.9, "
-                        "see benchmarks/README_mc.md)")
-    p.add_argument("--calibrated", action="store_true",
-                   help="amc: gamma, E and MPR from the stored calibration (mcdem calibrate)")
+    p.add_argument(
+        "--mpr", type=float, default=0.1, help="MPR = delta_max / r of the amc model [-]"
+    )
+    p.add_argument(
+        "--mpr-action",
+        default="fallback",
+        choices=("fallback", "cap"),
+        help="amc: past delta_max fall back to the pairwise law (the paper's switch, "
+        "default) or clip the correction at delta_max (smoother; reaches phi = 0.9, "
+        "see benchmarks/README_mc.md)",
+    )
+    p.add_argument(
+        "--calibrated",
+        action="store_true",
+        help="amc: gamma, E and MPR from the stored calibration (mcdem calibrate)",
+    )
     p.add_argument("--friction", type=float, default=0.0, help="Coulomb friction mu [-]")
-    p.add_argument("--restitution", type=float, default=0.5, help="coefficient of restitution e [-]")
+    p.add_argument(
+        "--restitution", type=float, default=0.5, help="coefficient of restitution e [-]"
+    )
     p.add_argument("--youngs-modulus", type=float, default=YOUNGS_MODULUS, help="particle E [Pa]")
-    p.add_argument("--poisson", type=float, default=POISSON_RATIO, help="particle Poisson ratio [-]")
+    p.add_argument(
+        "--poisson", type=float, default=POISSON_RATIO, help="particle Poisson ratio [-]"
+    )
     p.add_argument("--density", type=float, default=DENSITY, help="particle density [kg/m^3]")
-    p.add_argument("--n", type=int, default=514,
-                   help="particles of the generated packing (any N >= 1; the container is the "
-                        "hydrogel experiment's 0.165 m x 0.166 m)")
-    p.add_argument("--phi-start", type=float, default=0.58,
-                   help="solid fraction of the generated packing [-], 0 < phi < 0.64")
+    p.add_argument(
+        "--n",
+        type=int,
+        default=514,
+        help="particles of the generated packing (any N >= 1; the container is the "
+        "hydrogel experiment's 0.165 m x 0.166 m)",
+    )
+    p.add_argument(
+        "--phi-start",
+        type=float,
+        default=0.58,
+        help="solid fraction of the generated packing [-], 0 < phi < 0.64",
+    )
     p.add_argument("--end-phi", type=float, default=0.75, help="final solid fraction [-]")
-    p.add_argument("--speed", type=float, default=0.002,
-                   help="piston speed [m/s] (at most the stability estimate: 2 %% of the smallest "
-                        "radius per step and 5 %% of the wave speed sqrt(E/rho), unless --force)")
-    p.add_argument("--dt", type=float, default=None,
-                   help="time step [s] (default: 50 steps per period of a contact at 15%% overlap)")
-    p.add_argument("--force", action="store_true",
-                   help="run a piston speed above the stability estimate")
+    p.add_argument(
+        "--speed",
+        type=float,
+        default=0.002,
+        help="piston speed [m/s] (at most the stability estimate: 2 %% of the smallest "
+        "radius per step and 5 %% of the wave speed sqrt(E/rho), unless --force)",
+    )
+    p.add_argument(
+        "--dt",
+        type=float,
+        default=None,
+        help="time step [s] (default: 50 steps per period of a contact at 15%% overlap)",
+    )
+    p.add_argument(
+        "--force", action="store_true", help="run a piston speed above the stability estimate"
+    )
     p.add_argument("--samples", type=int, default=40, help="points on the stress-phi curve")
-    p.add_argument("--hold-steps", type=int, default=0, help="relaxation steps after each increment")
+    p.add_argument(
+        "--hold-steps", type=int, default=0, help="relaxation steps after each increment"
+    )
     p.add_argument("--seed", type=int, default=0, help="packing seed")
-    p.add_argument("--packing", type=Path, default=None,
-                   help="LAMMPS/LIGGGHTS data file (atom_style sphere) instead of a generated packing")
-    p.add_argument("--published-setup", action="store_true",
-                   help="with --packing: the hydrogel experiment's published parameters")
+    p.add_argument(
+        "--packing",
+        type=Path,
+        default=None,
+        help="LAMMPS/LIGGGHTS data file (atom_style sphere) instead of a generated packing",
+    )
+    p.add_argument(
+        "--published-setup",
+        action="store_true",
+        help="with --packing: the hydrogel experiment's published parameters",
+    )
     p.add_argument("--out", type=Path, default=Path("out/compress"), help="output folder")
-    p.add_argument("--dump", default=None,
-                   help="trajectory file in --out: NAME.lammpstrj | NAME.dump (OVITO) | NAME.pvd "
-                        "(ParaView); with several models one file per model, NAME_<model>.<ext>")
-    p.add_argument("--dump-every", type=int, default=None,
-                   help="steps between trajectory frames (default: ~100 frames over the run)")
+    p.add_argument(
+        "--dump",
+        default=None,
+        help="trajectory file in --out: NAME.lammpstrj | NAME.dump (OVITO) | NAME.pvd "
+        "(ParaView); with several models one file per model, NAME_<model>.<ext>",
+    )
+    p.add_argument(
+        "--dump-every",
+        type=int,
+        default=None,
+        help="steps between trajectory frames (default: ~100 frames over the run)",
+    )
     p.add_argument("--json", action="store_true", help="print a JSON summary instead of the table")
-    p.add_argument("--resume", action="store_true",
-                   help="continue interrupted runs from their checkpoints in --out")
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue interrupted runs from their checkpoints in --out",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.set_defaults(func=run, resume_hint="The compression checkpoints are in --out: rerun with "
-                   "--resume to continue ({cmd} --resume).")
+    p.set_defaults(
+        func=run,
+        resume_hint="The compression checkpoints are in --out: rerun with "
+        "--resume to continue ({cmd} --resume).",
+    )
 
 
 def model_for(name: str, args) -> tuple[ContactModel, Material | None]:
@@ -107,11 +170,14 @@ def model_for(name: str, args) -> tuple[ContactModel, Material | None]:
             mc, e_scale = calibrated_multicontact(args.poisson, mode=args.mode)
             mat = Material(args.youngs_modulus * e_scale, args.poisson, args.density)
         else:
-            mc = MultiContact(gamma=args.gamma, mode=args.mode, mpr=args.mpr, action=args.mpr_action)
+            mc = MultiContact(
+                gamma=args.gamma, mode=args.mode, mpr=args.mpr, action=args.mpr_action
+            )
     else:
         raise InputError(f"--model: unknown model {name!r} (hertz, mc, amc)")
-    return ContactModel(normal=Hertz(), restitution=args.restitution, friction=args.friction,
-                        multicontact=mc), mat
+    return ContactModel(
+        normal=Hertz(), restitution=args.restitution, friction=args.friction, multicontact=mc
+    ), mat
 
 
 def load_packing(args, progress: bool):
@@ -126,11 +192,20 @@ def load_packing(args, progress: bool):
         top = float(np.max(d.positions[:, 2] + d.radii))
         start = PUBLISHED["piston_start"] if args.published_setup else top
         return d.positions, d.radii, d.densities, BOX_XY, start
-    key = hashlib.sha1(json.dumps([args.n, args.phi_start, args.seed, BOX_XY]).encode()).hexdigest()[:10]
+    key = hashlib.sha1(
+        json.dumps([args.n, args.phi_start, args.seed, BOX_XY]).encode()
+    ).hexdigest()[:10]
 
     def make():
-        pk = box_packing(args.n, args.phi_start, BOX_XY, MEAN_DIAMETER, STD_DIAMETER,
-                         seed=args.seed, progress=progress)
+        pk = box_packing(
+            args.n,
+            args.phi_start,
+            BOX_XY,
+            MEAN_DIAMETER,
+            STD_DIAMETER,
+            seed=args.seed,
+            progress=progress,
+        )
         return {"positions": pk.positions, "radii": pk.radii, "height": np.asarray(pk.upper[2])}
 
     z = cached_arrays(args.out / f"packing_{key}.npz", make)
@@ -143,15 +218,20 @@ def _check_args(args) -> None:
     if not (math.isfinite(args.speed) and args.speed > 0):
         raise InputError(f"--speed must be > 0 [m/s], got {args.speed}")
     if args.n < 1 or args.samples < 1 or args.hold_steps < 0:
-        raise InputError(f"--n and --samples must be >= 1 and --hold-steps >= 0, got "
-                         f"{args.n}, {args.samples}, {args.hold_steps}")
+        raise InputError(
+            f"--n and --samples must be >= 1 and --hold-steps >= 0, got "
+            f"{args.n}, {args.samples}, {args.hold_steps}"
+        )
     if args.packing is None and not (0 < args.phi_start < 0.64):
-        raise InputError(f"--phi-start must lie in (0, 0.64) (a loose generated packing), got "
-                         f"{args.phi_start}")
+        raise InputError(
+            f"--phi-start must lie in (0, 0.64) (a loose generated packing), got {args.phi_start}"
+        )
     if args.dump_every is not None and args.dump_every < 1:
         raise InputError(f"--dump-every must be >= 1, got {args.dump_every}")
     if args.dump is not None and Path(args.dump).suffix.lower() not in FORMATS:
-        raise InputError(f"--dump {args.dump}: unknown trajectory format (use {', '.join(FORMATS)})")
+        raise InputError(
+            f"--dump {args.dump}: unknown trajectory format (use {', '.join(FORMATS)})"
+        )
     if args.published_setup and args.packing is None:
         raise InputError("--published-setup needs --packing FILE (the measured hydrogel packing)")
 
@@ -161,8 +241,10 @@ def _check_speed(args, speed, dt, r_min, mat) -> None:
     speed sqrt(E/rho) (beyond, the bed is compressed faster than it can respond)."""
     limit = min(0.02 * r_min / dt, 0.05 * math.sqrt(mat.youngs_modulus / mat.density))
     if speed > limit and not args.force:
-        raise InputError(f"--speed {speed:g} m/s exceeds the stability estimate {limit:.3g} m/s "
-                         f"(dt = {dt:.3g} s, smallest radius {r_min:.3g} m); lower it or pass --force")
+        raise InputError(
+            f"--speed {speed:g} m/s exceeds the stability estimate {limit:.3g} m/s "
+            f"(dt = {dt:.3g} s, smallest radius {r_min:.3g} m); lower it or pass --force"
+        )
 
 
 def run(args) -> int:
@@ -183,61 +265,108 @@ def run(args) -> int:
         mat = mat_override or Material(args.youngs_modulus, args.poisson, args.density)
         rho_ref = float(np.min(rho)) if rho is not None else mat.density
         dt = PUBLISHED["dt"] if pub else (args.dt or hertz_dt(float(np.min(r)), rho_ref, mat))
-        wall_mat = Material(PUBLISHED["wall_modulus"], PUBLISHED["wall_poisson"], 1000.0) if pub else None
+        wall_mat = (
+            Material(PUBLISHED["wall_modulus"], PUBLISHED["wall_poisson"], 1000.0) if pub else None
+        )
         gravity = (0.0, 0.0, -PUBLISHED["gravity"]) if pub else (0.0, 0.0, 0.0)
         speed = PUBLISHED["speed"] if pub else args.speed
         _check_speed(args, speed, dt, float(np.min(r)), mat)
         ckpt = args.out / f"checkpoint_{name}.h5"
         if ckpt.exists() and not args.resume:
-            print(f"mcdem compress: {ckpt} holds an earlier run of {name}: starting afresh "
-                  "(--resume would continue it)", file=sys.stderr)
-        scene = compression_scene(x, r, lxy, h0, mat, model, dt, densities=rho, gravity=gravity,
-                                  wall_material=wall_mat, force_dt=args.force)
+            print(
+                f"mcdem compress: {ckpt} holds an earlier run of {name}: starting afresh "
+                "(--resume would continue it)",
+                file=sys.stderr,
+            )
+        scene = compression_scene(
+            x,
+            r,
+            lxy,
+            h0,
+            mat,
+            model,
+            dt,
+            densities=rho,
+            gravity=gravity,
+            wall_material=wall_mat,
+            force_dt=args.force,
+        )
         end_h = PUBLISHED["piston_end"] if pub else None
         writer = None
         if args.dump:
             d = Path(args.dump)
             name_d = d.name if len(names) == 1 else f"{d.stem}_{name}{d.suffix}"
-            h_end = end_h if end_h is not None else scene.particle_volume / (scene.area * args.end_phi)
+            h_end = (
+                end_h if end_h is not None else scene.particle_volume / (scene.area * args.end_phi)
+            )
             every = args.dump_every or max(1, int((scene.height - h_end) / (speed * dt)) // 100)
             writer = TrajectoryWriter(args.out / name_d, every=every)
-        res = uniaxial_compression(scene, end_phi=None if pub else args.end_phi, end_height=end_h,
-                                   speed=speed,
-                                   samples=args.samples, hold_steps=args.hold_steps,
-                                   progress=progress, model_name=name,
-                                   checkpoint=ckpt,
-                                   on_failure="truncate", resume=args.resume, trajectory=writer)
+        res = uniaxial_compression(
+            scene,
+            end_phi=None if pub else args.end_phi,
+            end_height=end_h,
+            speed=speed,
+            samples=args.samples,
+            hold_steps=args.hold_steps,
+            progress=progress,
+            model_name=name,
+            checkpoint=ckpt,
+            on_failure="truncate",
+            resume=args.resume,
+            trajectory=writer,
+        )
         res.to_csv(args.out / f"compress_{name}.csv")
         res.to_hdf5(args.out / "compress.h5", group=name)
         results.append(res)
     plot_path = args.out / "compress.png"
     plot_curves(results, plot_path)
     if args.json:
-        print(json.dumps(to_jsonable({"results": [dict(res.summary(), phi=res.phi.tolist(),
-                                                      stress=res.stress.tolist())
-                                                 for res in results], "plot": str(plot_path)}),
-                         indent=1))
+        print(
+            json.dumps(
+                to_jsonable(
+                    {
+                        "results": [
+                            dict(res.summary(), phi=res.phi.tolist(), stress=res.stress.tolist())
+                            for res in results
+                        ],
+                        "plot": str(plot_path),
+                    }
+                ),
+                indent=1,
+            )
+        )
     else:
         print_table(results)
-        print(f"\nwrote {args.out}/compress_*.csv, compress.h5 and {plot_path}"
-              + (f" (trajectory: {args.dump})" if args.dump else ""))
+        print(
+            f"\nwrote {args.out}/compress_*.csv, compress.h5 and {plot_path}"
+            + (f" (trajectory: {args.dump})" if args.dump else "")
+        )
     return 0
 
 
 def print_table(results) -> None:
     base = results[0]
     idx = np.unique(np.linspace(0, len(base.phi) - 1, 11).round().astype(int))
-    head = f"{'phi':>7} " + " ".join(f"{'sigma_' + r.model + ' [Pa]':>18}" for r in results) + \
-        f" {'Z_' + base.model:>8} {'max d/r':>8}"
+    head = (
+        f"{'phi':>7} "
+        + " ".join(f"{'sigma_' + r.model + ' [Pa]':>18}" for r in results)
+        + f" {'Z_' + base.model:>8} {'max d/r':>8}"
+    )
     print(head)
     print("-" * len(head))
     for k in idx:
         phi = base.phi[k]
         cols = [f"{r.at_phi(phi) if r is not base else base.stress[k]:18.4g}" for r in results]
-        print(f"{phi:7.4f} " + " ".join(cols) + f" {base.coordination[k]:8.3f} {base.max_overlap[k]:8.4f}")
+        print(
+            f"{phi:7.4f} "
+            + " ".join(cols)
+            + f" {base.coordination[k]:8.3f} {base.max_overlap[k]:8.4f}"
+        )
     for r in results:
-        print(f"{r.model}: {r.info['steps']} steps of dt = {r.info['dt']:.3g} s in "
-              f"{r.info['wall_time_s']:.1f} s wall time")
+        print(
+            f"{r.model}: {r.info['steps']} steps of dt = {r.info['dt']:.3g} s in "
+            f"{r.info['wall_time_s']:.1f} s wall time"
+        )
         if "failure" in r.info:
             f = r.info["failure"]
             print(f"{r.model}: STOPPED at phi = {f['phi']:.4f} ({f['kind']}): {f['message']}")
@@ -249,10 +378,16 @@ def plot_curves(results, path: Path, reference=None) -> None:
     fig, ax = plt.subplots(figsize=(6, 4.2))
     styles = ("-", "--", ":", "-.")
     for k, r in enumerate(results):  # distinct dashes: identical curves stay visible
-        line, = ax.plot(r.phi, r.stress, styles[k % len(styles)], label=r.model, lw=1.8)
+        (line,) = ax.plot(r.phi, r.stress, styles[k % len(styles)], label=r.model, lw=1.8)
         if "failure" in r.info:
-            ax.plot(r.phi[-1], r.stress[-1], "x", color=line.get_color(), ms=9,
-                    label=f"{r.model}: {r.info['failure']['kind']} stop")
+            ax.plot(
+                r.phi[-1],
+                r.stress[-1],
+                "x",
+                color=line.get_color(),
+                ms=9,
+                label=f"{r.model}: {r.info['failure']['kind']} stop",
+            )
     if reference is not None:
         ax.plot(reference[0], reference[1], "k--", label="nonlocal reference")
     ax.set_xlabel(r"solid fraction $\phi$")

@@ -34,83 +34,155 @@ MAX_RATE_STAR = 1.0
 
 
 def add_parser(subparsers) -> None:
-    p = subparsers.add_parser("shear", help="dense simple shear with Lees–Edwards boundaries",
-                              description=__doc__, formatter_class=HelpFormatter)
+    p = subparsers.add_parser(
+        "shear",
+        help="dense simple shear with Lees–Edwards boundaries",
+        description=__doc__,
+        formatter_class=HelpFormatter,
+    )
     p.add_argument("--phi", type=float, required=True, help="solid fraction phi [-], 0.05-0.95")
-    p.add_argument("--shear-rate-star", type=float, required=True,
-                   help="reduced shear rate gamma_dot* = gamma_dot sqrt(rho d^3 / k) [-]")
-    p.add_argument("--model", choices=MODELS, default="hertz",
-                   help="contact model: hertz (pairwise), mc (standard multi-contact, gamma 1), amc "
-                        "(advanced, gamma 1, MPR 0.1), amc_cal (advanced with the stored "
-                        "calibration at --poisson), hooke (linear spring)")
+    p.add_argument(
+        "--shear-rate-star",
+        type=float,
+        required=True,
+        help="reduced shear rate gamma_dot* = gamma_dot sqrt(rho d^3 / k) [-]",
+    )
+    p.add_argument(
+        "--model",
+        choices=MODELS,
+        default="hertz",
+        help="contact model: hertz (pairwise), mc (standard multi-contact, gamma 1), amc "
+        "(advanced, gamma 1, MPR 0.1), amc_cal (advanced with the stored "
+        "calibration at --poisson), hooke (linear spring)",
+    )
     p.add_argument("--friction", type=float, default=0.3, help="Coulomb friction mu [-]")
     p.add_argument("--poisson", type=float, default=0.3, help="Poisson ratio nu [-]")
-    p.add_argument("--restitution", type=float, default=0.7, help="coefficient of restitution e [-]")
+    p.add_argument(
+        "--restitution", type=float, default=0.7, help="coefficient of restitution e [-]"
+    )
     p.add_argument("--n", type=int, default=2000, help="number of spheres")
-    p.add_argument("--std-diameter", type=float, default=0.0,
-                   help="polydispersity: s.d. of the diameter / mean diameter [-]")
+    p.add_argument(
+        "--std-diameter",
+        type=float,
+        default=0.0,
+        help="polydispersity: s.d. of the diameter / mean diameter [-]",
+    )
     p.add_argument("--seed", type=int, default=0, help="packing seed")
-    p.add_argument("--preparation", choices=("grow", "compress"), default="grow",
-                   help="packing protocol: frictionless radius growth, or affine compression "
-                        "with the run's friction")
-    p.add_argument("--pre-strain", type=float, default=1.0,
-                   help="strain sheared before the steady-state test [-]")
-    p.add_argument("--window-strain", type=float, default=0.5,
-                   help="strain of each window of the steady-state test [-]")
-    p.add_argument("--max-transient-strain", type=float, default=3.0,
-                   help="strain after which sampling starts even if not steady [-]")
-    p.add_argument("--strain", type=float, default=2.0,
-                   help="strain sampled once steady [-]")
-    p.add_argument("--samples-per-strain", type=int, default=100,
-                   help="samples per unit strain")
-    p.add_argument("--checkpoint-strain", type=float, default=0.25,
-                   help="strain between checkpoints [-]")
-    p.add_argument("--threads", type=int, default=None,
-                   help="OpenMP threads (default: all the machine has)")
-    p.add_argument("--force", action="store_true",
-                   help=f"run a shear rate above {MAX_RATE_STAR:g} (a dilute granular gas)")
-    p.add_argument("--out", required=True,
-                   help="run directory: checkpoint.h5, series.h5, summary.json, series.png "
-                        "(an existing run there is resumed)")
-    p.add_argument("--dump", default=None,
-                   help="trajectory file in the run directory: NAME.lammpstrj | NAME.dump (OVITO) "
-                        "| NAME.pvd (ParaView)")
-    p.add_argument("--dump-every", type=int, default=None,
-                   help="steps between trajectory frames (default: every 0.05 of strain)")
+    p.add_argument(
+        "--preparation",
+        choices=("grow", "compress"),
+        default="grow",
+        help="packing protocol: frictionless radius growth, or affine compression "
+        "with the run's friction",
+    )
+    p.add_argument(
+        "--pre-strain",
+        type=float,
+        default=1.0,
+        help="strain sheared before the steady-state test [-]",
+    )
+    p.add_argument(
+        "--window-strain",
+        type=float,
+        default=0.5,
+        help="strain of each window of the steady-state test [-]",
+    )
+    p.add_argument(
+        "--max-transient-strain",
+        type=float,
+        default=3.0,
+        help="strain after which sampling starts even if not steady [-]",
+    )
+    p.add_argument("--strain", type=float, default=2.0, help="strain sampled once steady [-]")
+    p.add_argument("--samples-per-strain", type=int, default=100, help="samples per unit strain")
+    p.add_argument(
+        "--checkpoint-strain", type=float, default=0.25, help="strain between checkpoints [-]"
+    )
+    p.add_argument(
+        "--threads", type=int, default=None, help="OpenMP threads (default: all the machine has)"
+    )
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help=f"run a shear rate above {MAX_RATE_STAR:g} (a dilute granular gas)",
+    )
+    p.add_argument(
+        "--out",
+        required=True,
+        help="run directory: checkpoint.h5, series.h5, summary.json, series.png "
+        "(an existing run there is resumed)",
+    )
+    p.add_argument(
+        "--dump",
+        default=None,
+        help="trajectory file in the run directory: NAME.lammpstrj | NAME.dump (OVITO) "
+        "| NAME.pvd (ParaView)",
+    )
+    p.add_argument(
+        "--dump-every",
+        type=int,
+        default=None,
+        help="steps between trajectory frames (default: every 0.05 of strain)",
+    )
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.set_defaults(func=_main, resume_hint="The run directory holds its checkpoint: rerun the same "
-                   "command to resume ({cmd}).")
+    p.set_defaults(
+        func=_main,
+        resume_hint="The run directory holds its checkpoint: rerun the same "
+        "command to resume ({cmd}).",
+    )
 
 
 def _main(args) -> int:
     if not (args.shear_rate_star > 0):
         raise InputError(f"--shear-rate-star must be > 0, got {args.shear_rate_star}")
     if args.shear_rate_star > MAX_RATE_STAR and not args.force:
-        raise InputError(f"--shear-rate-star {args.shear_rate_star:g} is above {MAX_RATE_STAR:g}: the "
-                         "bed is then a dilute gas far outside the dense regime; pass --force to run it")
+        raise InputError(
+            f"--shear-rate-star {args.shear_rate_star:g} is above {MAX_RATE_STAR:g}: the "
+            "bed is then a dilute gas far outside the dense regime; pass --force to run it"
+        )
     if args.dump_every is not None and args.dump_every < 1:
         raise InputError(f"--dump-every must be >= 1, got {args.dump_every}")
     if args.dump is not None and Path(args.dump).suffix.lower() not in FORMATS:
-        raise InputError(f"--dump {args.dump}: unknown trajectory format (use {', '.join(FORMATS)})")
+        raise InputError(
+            f"--dump {args.dump}: unknown trajectory format (use {', '.join(FORMATS)})"
+        )
     if args.threads is not None and args.threads < 1:
         raise InputError(f"--threads must be >= 1, got {args.threads}")
-    kw = dict(phi=args.phi, shear_rate_star=args.shear_rate_star, model=args.model,
-              friction=args.friction, poisson=args.poisson, restitution=args.restitution,
-              n=args.n, std_diameter=args.std_diameter, seed=args.seed,
-              pre_strain=args.pre_strain, window_strain=args.window_strain,
-              max_transient_strain=args.max_transient_strain, sample_strain=args.strain,
-              samples_per_strain=args.samples_per_strain, preparation=args.preparation)
+    kw = dict(
+        phi=args.phi,
+        shear_rate_star=args.shear_rate_star,
+        model=args.model,
+        friction=args.friction,
+        poisson=args.poisson,
+        restitution=args.restitution,
+        n=args.n,
+        std_diameter=args.std_diameter,
+        seed=args.seed,
+        pre_strain=args.pre_strain,
+        window_strain=args.window_strain,
+        max_transient_strain=args.max_transient_strain,
+        sample_strain=args.strain,
+        samples_per_strain=args.samples_per_strain,
+        preparation=args.preparation,
+    )
     params = ShearParams.calibrated(**kw) if args.model == "amc_cal" else ShearParams(**kw)
     if args.threads:
         parallel.set_num_threads(args.threads)
     writer = None
     if args.dump:
         Path(args.out).mkdir(parents=True, exist_ok=True)
-        every = args.dump_every or max(1, round(0.05 / (params.shear_rate_star * shear_timestep(params))))
+        every = args.dump_every or max(
+            1, round(0.05 / (params.shear_rate_star * shear_timestep(params)))
+        )
         writer = TrajectoryWriter(Path(args.out) / Path(args.dump).name, every=every)
-    s = run_shear(params, args.out, progress=not (args.no_progress or args.json),
-                  checkpoint_strain=args.checkpoint_strain, trajectory=writer)
+    s = run_shear(
+        params,
+        args.out,
+        progress=not (args.no_progress or args.json),
+        checkpoint_strain=args.checkpoint_strain,
+        trajectory=writer,
+    )
     plot = plot_series(Path(args.out), params)
     if args.json:
         print(json.dumps({**s, "plot": str(plot)}, indent=1))
@@ -121,11 +193,17 @@ def _main(args) -> int:
         print(f"steady     = {s['steady']}   (run dir {args.out}, time series {plot})")
         if s.get("failure"):
             f = s["failure"]
-            print(f"STOPPED at strain {f['strain']:.3g} ({f['kind']}): {f['message']}", file=sys.stderr)
+            print(
+                f"STOPPED at strain {f['strain']:.3g} ({f['kind']}): {f['message']}",
+                file=sys.stderr,
+            )
         elif not s["steady"]:
-            print(f"warning: no steady state within --max-transient-strain "
-                  f"{params.max_transient_strain:g}: the averages are over a drifting signal "
-                  "(raise it, or the pre-strain)", file=sys.stderr)
+            print(
+                f"warning: no steady state within --max-transient-strain "
+                f"{params.max_transient_strain:g}: the averages are over a drifting signal "
+                "(raise it, or the pre-strain)",
+                file=sys.stderr,
+            )
     return 0
 
 
@@ -148,6 +226,9 @@ def plot_series(out: Path, params) -> Path:
         ax.set_ylabel(lab)
         ax.grid(alpha=0.3)
     axs[-1].set_xlabel("strain (shaded: sampled, steady window)")
-    axs[0].set_title(f"{params.model}, phi={params.phi:g}, rate*={params.shear_rate_star:g}, "
-                     f"mu={params.friction:g}, nu={params.poisson:g}, N={params.n}", fontsize=9)
+    axs[0].set_title(
+        f"{params.model}, phi={params.phi:g}, rate*={params.shear_rate_star:g}, "
+        f"mu={params.friction:g}, nu={params.poisson:g}, N={params.n}",
+        fontsize=9,
+    )
     return save_figure(fig, out / "series.png", 120)

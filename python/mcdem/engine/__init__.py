@@ -9,17 +9,50 @@ Layer rule: imports only the compiled core and the leaves (``mcdem.errors``,
 from . import parallel
 from .box import Box
 from .calibration import calibrated_parameters, load_calibration
-from .contact import (NORMAL_LAWS, ContactModel, Hertz, Hooke, MCContactPoints, MCMode, MprAction,
-                      MprScope, MprSide, MprSign, MultiContact, calibrated_multicontact)
+from .contact import (
+    NORMAL_LAWS,
+    ContactModel,
+    Hertz,
+    Hooke,
+    MCContactPoints,
+    MCMode,
+    MprAction,
+    MprScope,
+    MprSide,
+    MprSign,
+    MultiContact,
+    calibrated_multicontact,
+)
 from .materials import Material, effective_modulus, effective_shear_modulus
 from .simulation import Simulation, coordination_without_rattlers
 from .state import State
 from .timestep import contact_half_period, hertz_collision_time, hertz_dt, rayleigh_time
 
 __all__ = [
-    "parallel", "Box", "calibrated_parameters", "load_calibration", "NORMAL_LAWS",
-    "ContactModel", "Hertz", "Hooke", "MCContactPoints", "MCMode", "MprAction", "MprScope",
-    "MprSide", "MprSign", "MultiContact", "calibrated_multicontact", "Material",
-    "effective_modulus", "effective_shear_modulus", "Simulation", "coordination_without_rattlers",
-    "State", "contact_half_period", "hertz_collision_time", "hertz_dt", "rayleigh_time",
+    "parallel",
+    "Box",
+    "calibrated_parameters",
+    "load_calibration",
+    "NORMAL_LAWS",
+    "ContactModel",
+    "Hertz",
+    "Hooke",
+    "MCContactPoints",
+    "MCMode",
+    "MprAction",
+    "MprScope",
+    "MprSide",
+    "MprSign",
+    "MultiContact",
+    "calibrated_multicontact",
+    "Material",
+    "effective_modulus",
+    "effective_shear_modulus",
+    "Simulation",
+    "coordination_without_rattlers",
+    "State",
+    "contact_half_period",
+    "hertz_collision_time",
+    "hertz_dt",
+    "rayleigh_time",
 ]

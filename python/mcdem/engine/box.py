@@ -42,7 +42,9 @@ class Box:
             raise InputError("Box.lower, Box.upper and Box.periodic must have 3 entries")
         for a in range(3):
             if not (math.isfinite(lo[a]) and math.isfinite(hi[a]) and hi[a] > lo[a]):
-                raise InputError(f"Box: axis {'xyz'[a]} needs finite lower < upper, got {lo[a]}, {hi[a]}")
+                raise InputError(
+                    f"Box: axis {'xyz'[a]} needs finite lower < upper, got {lo[a]}, {hi[a]}"
+                )
         if not math.isfinite(self.shear_rate):
             raise InputError(f"Box.shear_rate must be finite, got {self.shear_rate}")
         if self.shear_rate != 0 and not (per[0] and per[1]):
@@ -70,5 +72,9 @@ class Box:
         return b
 
     def to_dict(self) -> dict:
-        return {"lower": list(self.lower), "upper": list(self.upper),
-                "periodic": list(self.periodic), "shear_rate": self.shear_rate}
+        return {
+            "lower": list(self.lower),
+            "upper": list(self.upper),
+            "periodic": list(self.periodic),
+            "shear_rate": self.shear_rate,
+        }

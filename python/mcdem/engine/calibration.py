@@ -23,7 +23,13 @@ import numpy as np
 
 from ..errors import InputError
 
-__all__ = ["DATA_PATH", "SCHEMA", "load_calibration", "calibrated_parameters", "parameters_from_fits"]
+__all__ = [
+    "DATA_PATH",
+    "SCHEMA",
+    "load_calibration",
+    "calibrated_parameters",
+    "parameters_from_fits",
+]
 
 #: the package copy of the stored fit
 DATA_PATH = Path(__file__).resolve().parents[1] / "data" / "calibration.json"
@@ -60,11 +66,16 @@ def parameters_from_fits(d: dict, nu: float) -> dict:
             return {k: float(t[0][k]) for k in ("gamma", "e_scale", "mpr")}
         j = int(np.clip(np.searchsorted(x, nu) - 1, 0, x.size - 2))
         w = (nu - x[j]) / (x[j + 1] - x[j])
-        return {k: float((1.0 - w) * t[j][k] + w * t[j + 1][k]) for k in ("gamma", "e_scale", "mpr")}
+        return {
+            k: float((1.0 - w) * t[j][k] + w * t[j + 1][k]) for k in ("gamma", "e_scale", "mpr")
+        }
     line = lambda f: f["slope"] * nu + f["intercept"]  # noqa: E731
     lo, hi = d["spec"]["mpr_bounds"]
-    return {"gamma": line(d["gamma_fit"]), "e_scale": line(d["E_fit"]),
-            "mpr": float(np.clip(line(d["mpr_fit"]), lo, hi))}
+    return {
+        "gamma": line(d["gamma_fit"]),
+        "e_scale": line(d["E_fit"]),
+        "mpr": float(np.clip(line(d["mpr_fit"]), lo, hi)),
+    }
 
 
 def calibrated_parameters(poisson_ratio: float, path: str | Path | None = None) -> dict:
@@ -83,8 +94,11 @@ def calibrated_parameters(poisson_ratio: float, path: str | Path | None = None) 
         raise InputError("the stored calibration has a single nu and no fit")
     extrap = not (min(nus) - 1e-12 <= nu <= max(nus) + 1e-12)
     if extrap:
-        warnings.warn(f"calibrated: nu = {nu} is outside the calibrated range "
-                      f"[{min(nus)}, {max(nus)}] (linear extrapolation)", stacklevel=3)
+        warnings.warn(
+            f"calibrated: nu = {nu} is outside the calibrated range "
+            f"[{min(nus)}, {max(nus)}] (linear extrapolation)",
+            stacklevel=3,
+        )
     if d.get("parametrisation") == "table" and not d.get("table"):
         raise InputError("the stored calibration names the table parametrisation but has no table")
     return {**parameters_from_fits(d, nu), "mode": d["mode"], "extrapolated": extrap}

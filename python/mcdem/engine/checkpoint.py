@@ -70,7 +70,9 @@ def write_checkpoint(sim, path) -> None:
             f.attrs["background_damping"] = sim.background_damping
             f.attrs["force_dt"] = sim._force_dt
             f.attrs["spatial_sort"] = sim.spatial_sort
-            mats = np.array([[m.youngs_modulus, m.poisson_ratio, m.density] for m in sim._materials]).reshape(-1, 3)
+            mats = np.array(
+                [[m.youngs_modulus, m.poisson_ratio, m.density] for m in sim._materials]
+            ).reshape(-1, 3)
             f["materials"] = mats
             g = f.create_group("particles")
             for name in ("positions", "velocities", "angular_velocities", "radii", "masses", "ids"):
@@ -81,7 +83,9 @@ def write_checkpoint(sim, path) -> None:
             w["point"] = np.array([sim._core.wall_point(k) for k in range(nw)]).reshape(-1, 3)
             w["normal"] = np.array([sim._core.wall_normal(k) for k in range(nw)]).reshape(-1, 3)
             w["velocity"] = np.array([sim._core.wall_velocity(k) for k in range(nw)]).reshape(-1, 3)
-            w["material"] = np.array([sim._core.wall_material(k) for k in range(nw)], dtype=np.int64)
+            w["material"] = np.array(
+                [sim._core.wall_material(k) for k in range(nw)], dtype=np.int64
+            )
             r = f.create_group("restart")
             for k, v in sim._core.restart_state().items():
                 r.attrs[k] = v if np.isscalar(v) else 0
@@ -131,36 +135,53 @@ def read_checkpoint(sim_class, path):
         raise InputError(f"{path}: no such checkpoint file")
     try:
         f = h5py.File(path, "r")
-    except OSError as exc:   # truncated or not HDF5
-        raise InputError(f"{path}: not a readable HDF5 checkpoint (truncated or corrupted?): "
-                         f"{exc}") from None
+    except OSError as exc:  # truncated or not HDF5
+        raise InputError(
+            f"{path}: not a readable HDF5 checkpoint (truncated or corrupted?): {exc}"
+        ) from None
     try:
         with f:
             return _read(sim_class, f, path)
     except InputError as exc:
         msg = str(exc)
         raise InputError(msg if msg.startswith(str(path)) else f"{path}: {msg}") from None
-    except (KeyError, ValueError, TypeError, OSError, IndexError, RuntimeError,
-            json.JSONDecodeError) as exc:  # h5py: RuntimeError for a damaged group
+    except (
+        KeyError,
+        ValueError,
+        TypeError,
+        OSError,
+        IndexError,
+        RuntimeError,
+        json.JSONDecodeError,
+    ) as exc:  # h5py: RuntimeError for a damaged group
         raise InputError(f"{path}: corrupted checkpoint ({type(exc).__name__}: {exc})") from None
 
 
 def _read(sim_class, f, path):
     if f.attrs.get("format") != CHECKPOINT_FORMAT:
         raise InputError(f"{path}: not a mcdem checkpoint")
-    if "digest" in f.attrs and f.attrs["digest"] != _digest(f):   # files before the digest: unchecked
+    if "digest" in f.attrs and f.attrs["digest"] != _digest(
+        f
+    ):  # files before the digest: unchecked
         raise InputError(f"{path}: checksum mismatch: the file is corrupted")
     if int(f.attrs["version"]) > CHECKPOINT_VERSION:
-        raise InputError(f"{path}: checkpoint version {f.attrs['version']} is newer than this mcdem")
+        raise InputError(
+            f"{path}: checkpoint version {f.attrs['version']} is newer than this mcdem"
+        )
     box = Box(**json.loads(f.attrs["box"]))
     model = ContactModel.from_dict(json.loads(f.attrs["model"]))
     skin_user = float(f.attrs["skin_user"])
-    sim = sim_class(box, model, float(f.attrs["dt"]), gravity=tuple(f.attrs["gravity"]),
-                    skin=None if skin_user < 0 else skin_user,
-                    max_overlap_ratio=float(f.attrs["max_overlap_ratio"]),
-                    background_damping=float(f.attrs["background_damping"]),
-                    force_dt=bool(f.attrs["force_dt"]),
-                    spatial_sort=bool(f.attrs.get("spatial_sort", False)))
+    sim = sim_class(
+        box,
+        model,
+        float(f.attrs["dt"]),
+        gravity=tuple(f.attrs["gravity"]),
+        skin=None if skin_user < 0 else skin_user,
+        max_overlap_ratio=float(f.attrs["max_overlap_ratio"]),
+        background_damping=float(f.attrs["background_damping"]),
+        force_dt=bool(f.attrs["force_dt"]),
+        spatial_sort=bool(f.attrs.get("spatial_sort", False)),
+    )
     sim._core.skin = float(f.attrs["skin"])
     sim._skin = float(f.attrs["skin"])
     for e, nu, rho in np.asarray(f["materials"]):
@@ -200,8 +221,15 @@ def _read(sim_class, f, path):
         while end < x.shape[0] and mi[end] == m:
             end += 1
         rho = mass[start:end] / (4.0 / 3.0 * np.pi * r[start:end] ** 3)
-        sim._core.add_particles(x[start:end].copy(), r[start:end].copy(), v[start:end].copy(),
-                                om[start:end].copy(), rho, int(m), ids[start:end].copy())
+        sim._core.add_particles(
+            x[start:end].copy(),
+            r[start:end].copy(),
+            v[start:end].copy(),
+            om[start:end].copy(),
+            rho,
+            int(m),
+            ids[start:end].copy(),
+        )
         start = end
     sim._core.set_masses(mass)
     sim._core.set_time(float(f.attrs["time"]), int(f.attrs["step"]))
@@ -212,7 +240,7 @@ def _read(sim_class, f, path):
             raise InputError(f"restart/{k}: non-finite values")
     for k in ("nl_time_since_build", "nl_r_cut_max", "nl_n_builds", "shear_offset", "forces_valid"):
         d[k] = rs.attrs[k]
-    for k in ("nl_max_disp2", "nl_dirty"):   # absent in files written before them
+    for k in ("nl_max_disp2", "nl_dirty"):  # absent in files written before them
         if k in rs.attrs:
             d[k] = rs.attrs[k]
     if "nl_dirty" in d:

@@ -94,8 +94,11 @@ class Hooke:
         p.kt_ratio = self.tangential_ratio
 
     def to_dict(self) -> dict:
-        return {"law": self.name, "stiffness": self.stiffness,
-                "tangential_ratio": self.tangential_ratio}
+        return {
+            "law": self.name,
+            "stiffness": self.stiffness,
+            "tangential_ratio": self.tangential_ratio,
+        }
 
     def stable_dt(self, radii, densities, material: Material) -> float:
         """t_c / 5 with t_c = pi sqrt(m*/k) of the lightest particle pair [s] (Verlet is
@@ -104,11 +107,15 @@ class Hooke:
 
     def recommended_dt(self, radii, densities, material: Material) -> float:
         """50 steps per oscillation period (t_c / 25) of the lightest pair [s]."""
-        return contact_half_period(self._lightest_pair_mass(radii, densities), self.stiffness) / 25.0
+        return (
+            contact_half_period(self._lightest_pair_mass(radii, densities), self.stiffness) / 25.0
+        )
 
     @staticmethod
     def _lightest_pair_mass(radii, densities) -> float:
-        return 0.5 * float(np.min(np.asarray(densities) * 4.0 / 3.0 * np.pi * np.asarray(radii)**3))
+        return 0.5 * float(
+            np.min(np.asarray(densities) * 4.0 / 3.0 * np.pi * np.asarray(radii) ** 3)
+        )
 
 
 #: The normal laws by name: the Python half of the law registry (the C++ half is
@@ -136,7 +143,7 @@ class MCMode(enum.Enum):
 class MprScope(enum.Enum):
     """What the MPR switch compares with delta_max."""
 
-    SUM = "sum"    #: the summed correction of one contact side (default)
+    SUM = "sum"  #: the summed correction of one contact side (default)
     TERM = "term"  #: each term delta_{k->c} separately
 
 
@@ -158,13 +165,13 @@ class MprAction(enum.Enum):
     """What happens to a correction past delta_max."""
 
     FALLBACK = "fallback"  #: the contact side falls back to the pairwise law (Ghods 2022)
-    CAP = "cap"            #: the correction is clipped at +-delta_max
+    CAP = "cap"  #: the correction is clipped at +-delta_max
 
 
 class MCContactPoints(enum.Enum):
     """Where the contact points of the multi-contact kernel sit (see ``multicontact.hpp``)."""
 
-    LENS = "lens"        #: middle of the overlap lens / on the wall plane (default)
+    LENS = "lens"  #: middle of the overlap lens / on the wall plane (default)
     SURFACE = "surface"  #: on the undeformed sphere surface (closed-form / reference targets)
 
 
@@ -235,8 +242,9 @@ class MultiContact:
         object.__setattr__(self, "side", _enum(MprSide, self.side, "side"))
         object.__setattr__(self, "sign", _enum(MprSign, self.sign, "sign"))
         object.__setattr__(self, "action", _enum(MprAction, self.action, "action"))
-        object.__setattr__(self, "contact_points",
-                           _enum(MCContactPoints, self.contact_points, "contact_points"))
+        object.__setattr__(
+            self, "contact_points", _enum(MCContactPoints, self.contact_points, "contact_points")
+        )
         if not (math.isfinite(self.gamma) and self.gamma >= 0):
             raise InputError(f"MultiContact.gamma must be finite and >= 0, got {self.gamma}")
         if self.mpr is not None and not (math.isfinite(self.mpr) and self.mpr > 0):
@@ -244,7 +252,9 @@ class MultiContact:
         if not (self.tolerance > 0):
             raise InputError(f"MultiContact.tolerance must be > 0, got {self.tolerance}")
         if int(self.max_iterations) != self.max_iterations or self.max_iterations < 1:
-            raise InputError(f"MultiContact.max_iterations must be an integer >= 1, got {self.max_iterations}")
+            raise InputError(
+                f"MultiContact.max_iterations must be an integer >= 1, got {self.max_iterations}"
+            )
         if not (0 < self.relaxation <= 1):
             raise InputError(f"MultiContact.relaxation must be in (0, 1], got {self.relaxation}")
         if not (self.runaway_ratio > 0):
@@ -254,8 +264,10 @@ class MultiContact:
             raise InputError(f"MultiContact.kernel_refresh must be an integer >= 1, got {kr!r}")
         object.__setattr__(self, "kernel_refresh", int(kr))
         if self.kernel_refresh > 1 and self.mode is not MCMode.EXPLICIT:
-            raise InputError("MultiContact.kernel_refresh > 1 needs mode='explicit' (the implicit "
-                             "mode builds its kernel matrices once per step)")
+            raise InputError(
+                "MultiContact.kernel_refresh > 1 needs mode='explicit' (the implicit "
+                "mode builds its kernel matrices once per step)"
+            )
 
     @property
     def advanced(self) -> bool:
@@ -263,8 +275,9 @@ class MultiContact:
         return self.mpr is not None
 
     @classmethod
-    def calibrated(cls, poisson_ratio: float, mode: MCMode | str = MCMode.EXPLICIT,
-                   path=None) -> "MultiContact":
+    def calibrated(
+        cls, poisson_ratio: float, mode: MCMode | str = MCMode.EXPLICIT, path=None
+    ) -> MultiContact:
         """The advanced model with gamma(nu) and MPR(nu) of the stored calibration
         (``mcdem calibrate``; ``mcdem/data/calibration.json`` unless ``path``). The fitted
         particle-modulus scale E_fit/E comes with :func:`calibrated_multicontact`, which
@@ -314,9 +327,11 @@ class ContactModel:
 
     def __post_init__(self) -> None:
         if not isinstance(self.normal, tuple(NORMAL_LAWS.values())):
-            raise InputError(f"ContactModel.normal must be one of "
-                             f"{', '.join(c.__name__ + '()' for c in NORMAL_LAWS.values())}, "
-                             f"got {self.normal!r}")
+            raise InputError(
+                f"ContactModel.normal must be one of "
+                f"{', '.join(c.__name__ + '()' for c in NORMAL_LAWS.values())}, "
+                f"got {self.normal!r}"
+            )
         if not (0 < self.restitution <= 1):
             raise InputError(f"ContactModel.restitution must be in (0, 1], got {self.restitution}")
         if not (math.isfinite(self.friction) and self.friction >= 0):
@@ -347,17 +362,27 @@ class ContactModel:
 
     def to_dict(self) -> dict:
         """JSON-able description (used by checkpoints)."""
-        d: dict = {"restitution": self.restitution, "friction": self.friction,
-                   "tangential_damping": self.tangential_damping}
+        d: dict = {
+            "restitution": self.restitution,
+            "friction": self.friction,
+            "tangential_damping": self.tangential_damping,
+        }
         d["normal"] = self.normal.to_dict()
         if self.multicontact is not None:
             mc = self.multicontact
             d["multicontact"] = {
-                "gamma": mc.gamma, "mode": mc.mode.value, "mpr": mc.mpr, "scope": mc.scope.value,
-                "side": mc.side.value, "sign": mc.sign.value, "action": mc.action.value,
+                "gamma": mc.gamma,
+                "mode": mc.mode.value,
+                "mpr": mc.mpr,
+                "scope": mc.scope.value,
+                "side": mc.side.value,
+                "sign": mc.sign.value,
+                "action": mc.action.value,
                 "contact_points": mc.contact_points.value,
-                "tolerance": mc.tolerance, "max_iterations": int(mc.max_iterations),
-                "relaxation": mc.relaxation, "runaway_ratio": mc.runaway_ratio,
+                "tolerance": mc.tolerance,
+                "max_iterations": int(mc.max_iterations),
+                "relaxation": mc.relaxation,
+                "runaway_ratio": mc.runaway_ratio,
                 "kernel_refresh": int(mc.kernel_refresh),
             }
         return d
@@ -366,17 +391,25 @@ class ContactModel:
     def from_dict(cls, d: dict) -> ContactModel:
         normal = normal_law_from_dict(d["normal"])
         mc = MultiContact(**d["multicontact"]) if d.get("multicontact") else None
-        return cls(normal=normal, restitution=d["restitution"], friction=d["friction"],
-                   multicontact=mc, tangential_damping=d.get("tangential_damping", 1.0))
+        return cls(
+            normal=normal,
+            restitution=d["restitution"],
+            friction=d["friction"],
+            multicontact=mc,
+            tangential_damping=d.get("tangential_damping", 1.0),
+        )
 
 
-def calibrated_multicontact(poisson_ratio: float, mode: MCMode | str = "explicit",
-                            path=None) -> tuple[MultiContact, float]:
+def calibrated_multicontact(
+    poisson_ratio: float, mode: MCMode | str = "explicit", path=None
+) -> tuple[MultiContact, float]:
     """``(MultiContact, e_scale)``: the advanced model with gamma(nu) and MPR(nu) of the stored
     fit (:func:`mcdem.calibrated_parameters`), and the factor by which the particle E must be
     multiplied (E_fit(nu)/E)."""
     p = calibrated_parameters(poisson_ratio, path)
     if MCMode(getattr(mode, "value", mode)).value != p["mode"]:
-        warnings.warn(f"calibrated: the stored fit was made in {p['mode']} mode, used in "
-                      f"{mode} mode", stacklevel=2)
+        warnings.warn(
+            f"calibrated: the stored fit was made in {p['mode']} mode, used in {mode} mode",
+            stacklevel=2,
+        )
     return MultiContact(gamma=p["gamma"], mode=mode, mpr=p["mpr"]), p["e_scale"]

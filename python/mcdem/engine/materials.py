@@ -35,9 +35,13 @@ class Material:
                 raise InputError(f"Material.{name} must be a real number, got {value!r}")
             object.__setattr__(self, name, float(value))
         if not (math.isfinite(self.youngs_modulus) and self.youngs_modulus > 0):
-            raise InputError(f"Material.youngs_modulus must be finite and > 0, got {self.youngs_modulus}")
+            raise InputError(
+                f"Material.youngs_modulus must be finite and > 0, got {self.youngs_modulus}"
+            )
         if not (0.0 <= self.poisson_ratio <= 0.5):
-            raise InputError(f"Material.poisson_ratio must be in [0, 0.5], got {self.poisson_ratio}")
+            raise InputError(
+                f"Material.poisson_ratio must be in [0, 0.5], got {self.poisson_ratio}"
+            )
         if not (math.isfinite(self.density) and self.density >= 0):
             raise InputError(f"Material.density must be finite and >= 0, got {self.density}")
 

@@ -45,10 +45,18 @@ class Simulation:
     aggregation (if on), pair forces, deterministic per-particle gather, kick, guards.
     """
 
-    def __init__(self, box: Box, model: ContactModel, dt: float, gravity=(0.0, 0.0, 0.0),
-                 skin: float | None = None, max_overlap_ratio: float = 0.5,
-                 background_damping: float = 0.0, force_dt: bool = False,
-                 spatial_sort: bool = True):
+    def __init__(
+        self,
+        box: Box,
+        model: ContactModel,
+        dt: float,
+        gravity=(0.0, 0.0, 0.0),
+        skin: float | None = None,
+        max_overlap_ratio: float = 0.5,
+        background_damping: float = 0.0,
+        force_dt: bool = False,
+        spatial_sort: bool = True,
+    ):
         if not isinstance(box, Box):
             raise InputError(f"box must be a mcdem.Box, got {type(box).__name__}")
         if not isinstance(model, ContactModel):
@@ -83,8 +91,16 @@ class Simulation:
         self._materials.append(material)
         return self._core.add_material(_to_core_material(material))
 
-    def add_particles(self, positions, radii, material: Material, velocities=None,
-                      angular_velocities=None, densities=None, ids=None) -> None:
+    def add_particles(
+        self,
+        positions,
+        radii,
+        material: Material,
+        velocities=None,
+        angular_velocities=None,
+        densities=None,
+        ids=None,
+    ) -> None:
         """Add N spheres of one material.
 
         Args:
@@ -103,12 +119,18 @@ class Simulation:
         if bad.size:
             raise InputError(f"radii: particle {bad[0]} has non-positive radius {r[bad[0]]}")
         v = None if velocities is None else as_float_array("velocities", velocities, (n, 3))
-        w = None if angular_velocities is None else as_float_array("angular_velocities", angular_velocities, (n, 3))
+        w = (
+            None
+            if angular_velocities is None
+            else as_float_array("angular_velocities", angular_velocities, (n, 3))
+        )
         rho = None if densities is None else as_float_array("densities", densities, (n,))
         if rho is not None:
             bad = np.flatnonzero(~(rho > 0))
             if bad.size:
-                raise InputError(f"densities: particle {bad[0]} has non-positive density {rho[bad[0]]}")
+                raise InputError(
+                    f"densities: particle {bad[0]} has non-positive density {rho[bad[0]]}"
+                )
         elif not material.density > 0:
             raise InputError("material.density must be > 0 for particles")
         id_arr = None
@@ -123,8 +145,10 @@ class Simulation:
             h = (x - p) @ nrm
             bad = np.flatnonzero(h < 0)
             if bad.size:
-                raise InputError(f"particle {n0 + bad[0]} lies behind wall {k} (its centre is "
-                                 f"{-h[bad[0]]:.3g} m past the plane: overlap > radius)")
+                raise InputError(
+                    f"particle {n0 + bad[0]} lies behind wall {k} (its centre is "
+                    f"{-h[bad[0]]:.3g} m past the plane: overlap > radius)"
+                )
         mi = self._material_index(material)
         if not self._force_dt:
             self._check_dt(r, material, rho)
@@ -132,15 +156,16 @@ class Simulation:
         if self._skin is None:
             self._core.skin = 0.2 * float(np.max(self.state.radii))
 
-    def add_wall(self, point, normal, velocity=(0.0, 0.0, 0.0),
-                 material: Material | None = None) -> int:
+    def add_wall(
+        self, point, normal, velocity=(0.0, 0.0, 0.0), material: Material | None = None
+    ) -> int:
         """Add a planar wall: the solid is the half-space behind ``point`` opposite to
         ``normal`` (which points into the domain). ``velocity`` [m/s] moves it (platen).
         ``material=None`` is rigid. Returns the wall index (creation order)."""
         p = as_vec3("wall point", point)
         nrm = as_vec3("wall normal", normal)
         v = as_vec3("wall velocity", velocity)
-        if not np.any(nrm != 0.0):   # not norm() == 0: |n|^2 underflows for tiny normals
+        if not np.any(nrm != 0.0):  # not norm() == 0: |n|^2 underflows for tiny normals
             raise InputError(f"wall {self._core.n_walls}: normal must be non-zero")
         mi = -1 if material is None else self._material_index(material)
         w = self._core.add_wall(list(p), list(nrm), list(v), mi)
@@ -178,8 +203,10 @@ class Simulation:
     def _check_dt(self, r, material, rho) -> None:
         limit = self.stable_dt(r, material, rho)
         if self.dt > limit:
-            raise InputError(f"dt = {self.dt:.3g} s exceeds the stability estimate {limit:.3g} s "
-                             "(see Simulation.stable_dt); pass force_dt=True to run anyway")
+            raise InputError(
+                f"dt = {self.dt:.3g} s exceeds the stability estimate {limit:.3g} s "
+                "(see Simulation.stable_dt); pass force_dt=True to run anyway"
+            )
 
     # ---- properties --------------------------------------------------------------------
     @property
@@ -261,9 +288,16 @@ class Simulation:
         self.model = model
 
     # ---- running -----------------------------------------------------------------------
-    def run(self, n_steps: int, progress: bool = False, checkpoint: str | Path | None = None,
-            checkpoint_every: int | None = None, chunk: int | None = None,
-            every: int | None = None, callback=None) -> None:
+    def run(
+        self,
+        n_steps: int,
+        progress: bool = False,
+        checkpoint: str | Path | None = None,
+        checkpoint_every: int | None = None,
+        chunk: int | None = None,
+        every: int | None = None,
+        callback=None,
+    ) -> None:
         """Advance ``n_steps`` velocity-Verlet steps (in C++, GIL released).
 
         Args:
@@ -290,10 +324,15 @@ class Simulation:
         n_steps = int(n_steps)
         if n_steps < 0:
             raise InputError(f"n_steps must be >= 0, got {n_steps}")
-        callbacks = [] if callback is None else (list(callback) if isinstance(callback, (list, tuple))
-                                                 else [callback])
+        callbacks = (
+            []
+            if callback is None
+            else (list(callback) if isinstance(callback, (list, tuple)) else [callback])
+        )
         if any(not callable(f) for f in callbacks):
-            raise InputError(f"callback must be callable (or a sequence of callables), got {callback!r}")
+            raise InputError(
+                f"callback must be callable (or a sequence of callables), got {callback!r}"
+            )
         if callbacks and every is None:
             every = getattr(callbacks[0], "every", None)
         if callbacks and every is None:
@@ -348,7 +387,10 @@ class Simulation:
                 f"time step resolves the stiffest contact (particle {a} (id {ids[a]}) with "
                 f"{other}) with only {2 * math.pi / d['max_omega_dt']:.1f} steps per period "
                 f"(dt sqrt(S/m*) = {d['max_omega_dt']:.3g} > 0.3); reduce dt below "
-                f"{self.dt * 0.3 / d['max_omega_dt']:.3g} s", TimestepWarning, stacklevel=3)
+                f"{self.dt * 0.3 / d['max_omega_dt']:.3g} s",
+                TimestepWarning,
+                stacklevel=3,
+            )
             self._warned_dt = True
 
     def _ensure_forces(self) -> None:
@@ -397,7 +439,9 @@ class Simulation:
         self._ensure_forces()
         return self._core.contacts()
 
-    def observables(self, volume: float | None = None, rattler_min_contacts: int | None = None) -> dict:
+    def observables(
+        self, volume: float | None = None, rattler_min_contacts: int | None = None
+    ) -> dict:
         """Observables of the current state.
 
         Args:
@@ -421,7 +465,11 @@ class Simulation:
         sc = np.asarray(o["virial_contact"]) / vol
         sk = np.asarray(o["virial_kinetic"]) / vol
         c = self._core.contacts()
-        zmin = rattler_min_contacts if rattler_min_contacts is not None else (2 if self.model.has_friction else 4)
+        zmin = (
+            rattler_min_contacts
+            if rattler_min_contacts is not None
+            else (2 if self.model.has_friction else 4)
+        )
         z_nr, f_r = coordination_without_rattlers(c["i"], c["j"], self.state.n, zmin)
         elastic = o["normal_energy"] + o["tangential_energy"]
         return {
@@ -442,7 +490,10 @@ class Simulation:
             "normal_energy": o["normal_energy"],
             "tangential_energy": o["tangential_energy"],
             "gravity_energy": o["gravity_energy"],
-            "total_energy": o["kinetic_energy"] + o["rotational_energy"] + elastic + o["gravity_energy"],
+            "total_energy": o["kinetic_energy"]
+            + o["rotational_energy"]
+            + elastic
+            + o["gravity_energy"],
             "max_overlap_ratio": o["max_overlap_ratio"],
             "volume": vol,
         }

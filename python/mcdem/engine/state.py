@@ -21,8 +21,16 @@ class State:
     copies.
     """
 
-    _FIELDS = ("positions", "velocities", "angular_velocities", "forces", "torques", "radii",
-               "masses", "ids")
+    _FIELDS = (
+        "positions",
+        "velocities",
+        "angular_velocities",
+        "forces",
+        "torques",
+        "radii",
+        "masses",
+        "ids",
+    )
 
     def __init__(self, sim):
         self._sim = sim

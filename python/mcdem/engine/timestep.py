@@ -22,15 +22,24 @@ import numpy as np
 
 from .materials import Material, effective_modulus
 
-__all__ = ["rayleigh_time", "hertz_collision_time", "contact_half_period", "hertz_dt", "contact_time"]
+__all__ = [
+    "rayleigh_time",
+    "hertz_collision_time",
+    "contact_half_period",
+    "hertz_dt",
+    "contact_time",
+]
 
 
 def rayleigh_time(radius, material: Material) -> float:
     """Rayleigh surface-wave time t_R = pi r sqrt(rho/G) / (0.1631 nu + 0.8766) [s]
     (Li, Xu & Thornton, Powder Technol. 160 (2005) 219), minimum over ``radius``."""
     r = float(np.min(radius))
-    return math.pi * r * math.sqrt(material.density / material.shear_modulus) / (
-        0.1631 * material.poisson_ratio + 0.8766
+    return (
+        math.pi
+        * r
+        * math.sqrt(material.density / material.shear_modulus)
+        / (0.1631 * material.poisson_ratio + 0.8766)
     )
 
 
@@ -50,8 +59,13 @@ def contact_half_period(m_eff: float, stiffness: float) -> float:
     return math.pi * math.sqrt(m_eff / stiffness)
 
 
-def hertz_dt(radius: float, density: float, material: Material, overlap_ratio: float = 0.15,
-             steps_per_period: float = 50.0) -> float:
+def hertz_dt(
+    radius: float,
+    density: float,
+    material: Material,
+    overlap_ratio: float = 0.15,
+    steps_per_period: float = 50.0,
+) -> float:
     """Time step resolving the stiffest expected Hertz contact with ``steps_per_period``
     steps per oscillation period: S = 2 E* sqrt(R* delta), delta = overlap_ratio R*,
     omega = sqrt(S/m*), dt = 2 pi / (omega steps_per_period). Equal spheres of ``radius``."""

@@ -26,8 +26,16 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["source_commit", "atomic_path", "atomic_write_text", "write_json", "to_jsonable", "stable_hash",
-           "jsonable_default", "write_csv"]
+__all__ = [
+    "source_commit",
+    "atomic_path",
+    "atomic_write_text",
+    "write_json",
+    "to_jsonable",
+    "stable_hash",
+    "jsonable_default",
+    "write_csv",
+]
 
 
 def _read_umask() -> int:
@@ -145,7 +153,15 @@ def source_commit() -> str | None:
     import subprocess
 
     try:
-        return subprocess.run(["git", "rev-parse", "HEAD"], cwd=Path(__file__).parent,
-                              capture_output=True, text=True, timeout=5).stdout.strip() or None
+        return (
+            subprocess.run(
+                ["git", "rev-parse", "HEAD"],
+                cwd=Path(__file__).parent,
+                capture_output=True,
+                text=True,
+                timeout=5,
+            ).stdout.strip()
+            or None
+        )
     except Exception:  # noqa: BLE001 - provenance is best effort
         return None

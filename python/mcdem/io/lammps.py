@@ -17,8 +17,15 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["LammpsData", "read_lammps_data", "write_lammps_data", "write_lammps_dump",
-           "DumpFrame", "read_lammps_dump", "DUMP_COLUMNS"]
+__all__ = [
+    "LammpsData",
+    "read_lammps_data",
+    "write_lammps_data",
+    "write_lammps_dump",
+    "DumpFrame",
+    "read_lammps_dump",
+    "DUMP_COLUMNS",
+]
 
 
 @dataclass(frozen=True)
@@ -85,7 +92,9 @@ def read_lammps_data(path: str | Path) -> LammpsData:
             atoms_at = k
             break
     if n_atoms is None or atoms_at is None:
-        raise ValueError(f"{path}: not a LAMMPS data file (no 'N atoms' header or no Atoms section)")
+        raise ValueError(
+            f"{path}: not a LAMMPS data file (no 'N atoms' header or no Atoms section)"
+        )
     rows = []
     k = atoms_at + 1
     while k < len(lines) and len(rows) < n_atoms:
@@ -160,13 +169,41 @@ def write_lammps_data(
 
 
 #: columns of the dumps mcdem writes (OVITO maps them to its standard properties)
-DUMP_COLUMNS = ("id", "type", "radius", "x", "y", "z", "vx", "vy", "vz", "omegax", "omegay",
-                "omegaz", "fx", "fy", "fz")
+DUMP_COLUMNS = (
+    "id",
+    "type",
+    "radius",
+    "x",
+    "y",
+    "z",
+    "vx",
+    "vy",
+    "vz",
+    "omegax",
+    "omegay",
+    "omegaz",
+    "fx",
+    "fy",
+    "fz",
+)
 
 
-def write_lammps_dump(path: str | Path, step: int, positions, radii, velocities, box_lower,
-                      box_upper, append: bool = False, *, periodic=(True, True, True), ids=None,
-                      types=None, angular_velocities=None, forces=None) -> None:
+def write_lammps_dump(
+    path: str | Path,
+    step: int,
+    positions,
+    radii,
+    velocities,
+    box_lower,
+    box_upper,
+    append: bool = False,
+    *,
+    periodic=(True, True, True),
+    ids=None,
+    types=None,
+    angular_velocities=None,
+    forces=None,
+) -> None:
     """Append (or write) one snapshot in LAMMPS text dump format, readable by OVITO, LAMMPS
     tools and :func:`read_lammps_dump`.
 
@@ -178,13 +215,20 @@ def write_lammps_dump(path: str | Path, step: int, positions, radii, velocities,
     n = positions.shape[0]
     flags = " ".join("pp" if p else "ff" for p in periodic)
     head = [
-        "ITEM: TIMESTEP", str(int(step)), "ITEM: NUMBER OF ATOMS", str(n),
+        "ITEM: TIMESTEP",
+        str(int(step)),
+        "ITEM: NUMBER OF ATOMS",
+        str(n),
         f"ITEM: BOX BOUNDS {flags}",
     ]
     head += [f"{box_lower[a]:.17g} {box_upper[a]:.17g}" for a in range(3)]
-    cols = [np.arange(1, n + 1) if ids is None else np.asarray(ids),
-            np.ones(n) if types is None else np.asarray(types), np.asarray(radii), positions,
-            np.asarray(velocities)]
+    cols = [
+        np.arange(1, n + 1) if ids is None else np.asarray(ids),
+        np.ones(n) if types is None else np.asarray(types),
+        np.asarray(radii),
+        positions,
+        np.asarray(velocities),
+    ]
     names = list(DUMP_COLUMNS[:9])
     for extra, label in ((angular_velocities, DUMP_COLUMNS[9:12]), (forces, DUMP_COLUMNS[12:15])):
         if extra is not None:
@@ -251,7 +295,7 @@ def read_lammps_dump(path: str | Path) -> list[DumpFrame]:
             if not head.startswith("ITEM: ATOMS"):
                 raise ValueError("expected 'ITEM: ATOMS'")
             names = head.split()[2:]
-            rows = lines[k + 9:k + 9 + n]
+            rows = lines[k + 9 : k + 9 + n]
             if len(rows) != n:
                 raise ValueError(f"snapshot has {len(rows)} of {n} atom lines")
             data = np.array([[float(v) for v in r.split()] for r in rows]).reshape(n, len(names))

@@ -58,8 +58,10 @@ class TrajectoryWriter:
         self.path = Path(path)
         self.format = FORMATS.get(self.path.suffix.lower())
         if self.format is None:
-            raise InputError(f"TrajectoryWriter: unknown format {self.path.suffix!r} of {self.path} "
-                             f"(use {', '.join(FORMATS)})")
+            raise InputError(
+                f"TrajectoryWriter: unknown format {self.path.suffix!r} of {self.path} "
+                f"(use {', '.join(FORMATS)})"
+            )
         if contacts and self.format != "pvd":
             raise InputError("TrajectoryWriter: contacts=True needs the .pvd format")
         if not self.path.parent.is_dir():
@@ -102,14 +104,18 @@ class TrajectoryWriter:
         (by a run that was then interrupted) are removed, so the resumed file holds every
         frame exactly once."""
         if state.get("format") != self.format:
-            raise InputError(f"TrajectoryWriter.resume: {self.path} was a {state.get('format')!r} "
-                             f"trajectory, not {self.format!r}")
+            raise InputError(
+                f"TrajectoryWriter.resume: {self.path} was a {state.get('format')!r} "
+                f"trajectory, not {self.format!r}"
+            )
         frames = int(state["frames"])
         if self.format == "lammps":
             size = int(state["bytes"])
             if frames and (not self.path.is_file() or self.path.stat().st_size < size):
-                raise InputError(f"TrajectoryWriter.resume: {self.path} is missing or shorter "
-                                 f"than its {frames} checkpointed frames")
+                raise InputError(
+                    f"TrajectoryWriter.resume: {self.path} is missing or shorter "
+                    f"than its {frames} checkpointed frames"
+                )
             if self.path.is_file():
                 with open(self.path, "r+b") as f:
                     f.truncate(size)
@@ -133,10 +139,21 @@ class TrajectoryWriter:
         st = sim.state
         types = np.asarray(st.material_index) + 1
         if self.format == "lammps":
-            write_lammps_dump(self.path, sim.step, st.positions, st.radii, st.velocities,
-                              sim.box.lower, sim.box.upper, append=self.frames > 0,
-                              periodic=sim.box.periodic, ids=st.ids, types=types,
-                              angular_velocities=st.angular_velocities, forces=st.forces)
+            write_lammps_dump(
+                self.path,
+                sim.step,
+                st.positions,
+                st.radii,
+                st.velocities,
+                sim.box.lower,
+                sim.box.upper,
+                append=self.frames > 0,
+                periodic=sim.box.periodic,
+                ids=st.ids,
+                types=types,
+                angular_velocities=st.angular_velocities,
+                forces=st.forces,
+            )
         else:
             self._write_vtu(sim, types)
         self.frames += 1
@@ -152,10 +169,14 @@ class TrajectoryWriter:
         n = x.shape[0]
         points = [x]
         cells = [("vertex", np.arange(n).reshape(-1, 1))]
-        point_data = {"radius": np.array(st.radii), "velocity": np.array(st.velocities),
-                      "angular_velocity": np.array(st.angular_velocities),
-                      "force": np.array(st.forces), "id": np.array(st.ids),
-                      "type": types.astype(np.int64)}
+        point_data = {
+            "radius": np.array(st.radii),
+            "velocity": np.array(st.velocities),
+            "angular_velocity": np.array(st.angular_velocities),
+            "force": np.array(st.forces),
+            "id": np.array(st.ids),
+            "type": types.astype(np.int64),
+        }
         cell_data = {"normal_force": [np.zeros(n)]}
         if self.contacts:
             c = sim.contacts()
@@ -165,16 +186,25 @@ class TrajectoryWriter:
             normal = np.asarray(c["normal"])[pp]
             fn = np.abs(np.einsum("ij,ij->i", np.asarray(c["force"])[pp], normal))
             end = j.copy()
-            image = ~np.all(np.isclose(x[i] - x[j], branch, rtol=0, atol=1e-12 * (1 + np.abs(branch).max(initial=0))), axis=1)
+            image = ~np.all(
+                np.isclose(
+                    x[i] - x[j], branch, rtol=0, atol=1e-12 * (1 + np.abs(branch).max(initial=0))
+                ),
+                axis=1,
+            )
             if image.any():  # the partner across a periodic / LE boundary: its image point
                 extra = x[i[image]] - branch[image]
                 end[image] = n + np.arange(int(image.sum()))
                 points.append(extra)
                 for k, v in point_data.items():
-                    point_data[k] = np.concatenate([v, np.zeros((int(image.sum()),) + v.shape[1:], v.dtype)])
+                    point_data[k] = np.concatenate(
+                        [v, np.zeros((int(image.sum()),) + v.shape[1:], v.dtype)]
+                    )
             cells.append(("line", np.stack([i, end], axis=1)))
             cell_data["normal_force"].append(fn)
-        mesh = meshio.Mesh(np.concatenate(points), cells, point_data=point_data, cell_data=cell_data)
+        mesh = meshio.Mesh(
+            np.concatenate(points), cells, point_data=point_data, cell_data=cell_data
+        )
         folder = self._frame_dir()
         if self.frames == 0:
             folder.mkdir(exist_ok=True)

@@ -34,9 +34,9 @@ class CompressionScene:
     """A packing between six walls: x-, x+, y-, y+, bottom (z = 0) and the piston (top)."""
 
     sim: Simulation
-    area: float            # L_x L_y [m^2]
-    bottom: int            # wall index of the bottom plate
-    piston: int            # wall index of the piston
+    area: float  # L_x L_y [m^2]
+    bottom: int  # wall index of the bottom plate
+    piston: int  # wall index of the piston
     particle_volume: float  # sum (4/3) pi r^3 [m^3]
 
     @property
@@ -48,10 +48,20 @@ class CompressionScene:
         return self.particle_volume / (self.area * self.height)
 
 
-def compression_scene(positions, radii, lengths_xy, piston_height: float, material: Material,
-                      model: ContactModel, dt: float, densities=None, gravity=(0.0, 0.0, 0.0),
-                      wall_material: Material | None = None, max_overlap_ratio: float = 0.6,
-                      force_dt: bool = False) -> CompressionScene:
+def compression_scene(
+    positions,
+    radii,
+    lengths_xy,
+    piston_height: float,
+    material: Material,
+    model: ContactModel,
+    dt: float,
+    densities=None,
+    gravity=(0.0, 0.0, 0.0),
+    wall_material: Material | None = None,
+    max_overlap_ratio: float = 0.6,
+    force_dt: bool = False,
+) -> CompressionScene:
     """Build the rigid (or ``wall_material``) box [0, L_x] x [0, L_y] x [0, piston_height]
     around a packing. Wall order: x-, x+, y-, y+, bottom, piston."""
     lx, ly = float(lengths_xy[0]), float(lengths_xy[1])
@@ -60,9 +70,12 @@ def compression_scene(positions, radii, lengths_xy, piston_height: float, materi
     x = np.asarray(positions, float)
     r = np.asarray(radii, float)
     margin = float(np.max(r))
-    box = Box(lower=(-margin, -margin, -margin), upper=(lx + margin, ly + margin, piston_height + margin))
-    sim = Simulation(box, model, dt, gravity=gravity, max_overlap_ratio=max_overlap_ratio,
-                     force_dt=force_dt)
+    box = Box(
+        lower=(-margin, -margin, -margin), upper=(lx + margin, ly + margin, piston_height + margin)
+    )
+    sim = Simulation(
+        box, model, dt, gravity=gravity, max_overlap_ratio=max_overlap_ratio, force_dt=force_dt
+    )
     sim.add_wall((0, 0, 0), (1, 0, 0), material=wall_material)
     sim.add_wall((lx, 0, 0), (-1, 0, 0), material=wall_material)
     sim.add_wall((0, 0, 0), (0, 1, 0), material=wall_material)
@@ -79,28 +92,42 @@ class CompressionCurve:
     """The stress–phi curve of a compression (one row per sample)."""
 
     model: str
-    phi: np.ndarray            # solid fraction [-]
-    stress: np.ndarray         # piston stress F_z / A [Pa]
+    phi: np.ndarray  # solid fraction [-]
+    stress: np.ndarray  # piston stress F_z / A [Pa]
     stress_bottom: np.ndarray  # bottom-plate stress [Pa]
-    pressure: np.ndarray       # mean stress tr(sigma)/3 over the box volume A h [Pa]
-    height: np.ndarray         # piston height [m]
-    coordination: np.ndarray   # particle–particle Z [-]
-    max_overlap: np.ndarray    # max overlap / radius [-]
+    pressure: np.ndarray  # mean stress tr(sigma)/3 over the box volume A h [Pa]
+    height: np.ndarray  # piston height [m]
+    coordination: np.ndarray  # particle–particle Z [-]
+    max_overlap: np.ndarray  # max overlap / radius [-]
     max_correction: np.ndarray  # max multi-contact correction / radius [-]
-    time: np.ndarray           # [s]
+    time: np.ndarray  # [s]
     info: dict = field(default_factory=dict)
 
     #: the curve's columns and their units
-    COLUMNS = (("phi", "-"), ("stress", "Pa"), ("stress_bottom", "Pa"), ("pressure", "Pa"),
-               ("height", "m"), ("coordination", "-"), ("max_overlap", "-"),
-               ("max_correction", "-"), ("time", "s"))
+    COLUMNS = (
+        ("phi", "-"),
+        ("stress", "Pa"),
+        ("stress_bottom", "Pa"),
+        ("pressure", "Pa"),
+        ("height", "m"),
+        ("coordination", "-"),
+        ("max_overlap", "-"),
+        ("max_correction", "-"),
+        ("time", "s"),
+    )
 
     def to_csv(self, path: str | Path) -> None:
         """The curve as CSV (:func:`mcdem.io.write_csv`: names, a ``#`` units line, the run's
         info as a ``#`` JSON line, rows)."""
-        write_csv(path, self.COLUMNS, zip(*[getattr(self, c) for c, _ in self.COLUMNS]),
-                  [f"mcdem compression, model={self.model}",
-                   "info: " + json.dumps(to_jsonable(self.info))])
+        write_csv(
+            path,
+            self.COLUMNS,
+            zip(*[getattr(self, c) for c, _ in self.COLUMNS]),
+            [
+                f"mcdem compression, model={self.model}",
+                "info: " + json.dumps(to_jsonable(self.info)),
+            ],
+        )
 
     def to_hdf5(self, path: str | Path, group: str | None = None) -> None:
         """The curve as the datasets of ``group`` (default: the model name), each with a
@@ -121,10 +148,16 @@ class CompressionCurve:
         return np.interp(phi_grid, self.phi, self.stress, left=np.nan, right=np.nan)
 
     def summary(self) -> dict:
-        return {"model": self.model, "n_samples": int(len(self.phi)),
-                "phi_start": float(self.phi[0]), "phi_end": float(self.phi[-1]),
-                "stress_end": float(self.stress[-1]), "coordination_end": float(self.coordination[-1]),
-                "max_overlap_end": float(self.max_overlap[-1]), **self.info}
+        return {
+            "model": self.model,
+            "n_samples": int(len(self.phi)),
+            "phi_start": float(self.phi[0]),
+            "phi_end": float(self.phi[-1]),
+            "stress_end": float(self.stress[-1]),
+            "coordination_end": float(self.coordination[-1]),
+            "max_overlap_end": float(self.max_overlap[-1]),
+            **self.info,
+        }
 
 
 def _sample(scene: CompressionScene) -> dict:
@@ -146,14 +179,23 @@ def _sample(scene: CompressionScene) -> dict:
     }
 
 
-def uniaxial_compression(scene: CompressionScene, end_phi: float | None = None,
-                         end_height: float | None = None, speed: float = 0.002,
-                         samples: int = 60, hold_steps: int = 0, settle_steps: int = 0,
-                         progress: bool = False, model_name: str = "",
-                         checkpoint: str | Path | None = None,
-                         on_failure: str = "raise", resume: bool = False,
-                         max_increments: int | None = None,
-                         sample_heights=None, trajectory=None) -> CompressionCurve:
+def uniaxial_compression(
+    scene: CompressionScene,
+    end_phi: float | None = None,
+    end_height: float | None = None,
+    speed: float = 0.002,
+    samples: int = 60,
+    hold_steps: int = 0,
+    settle_steps: int = 0,
+    progress: bool = False,
+    model_name: str = "",
+    checkpoint: str | Path | None = None,
+    on_failure: str = "raise",
+    resume: bool = False,
+    max_increments: int | None = None,
+    sample_heights=None,
+    trajectory=None,
+) -> CompressionCurve:
     """Move the piston down at ``speed`` [m/s] from its current height to ``end_height``
     (or the height of ``end_phi``), sampling ``samples`` points evenly in height. After each
     increment the piston is optionally held for ``hold_steps`` (relaxation; the sample is
@@ -181,8 +223,9 @@ def uniaxial_compression(scene: CompressionScene, end_phi: float | None = None,
     checkpoint (frames the interrupted run wrote after it are dropped).
     """
     if trajectory is not None and getattr(trajectory, "every", None) is None:
-        raise InputError("uniaxial_compression: the trajectory writer needs every=K (steps "
-                         "between frames)")
+        raise InputError(
+            "uniaxial_compression: the trajectory writer needs every=K (steps between frames)"
+        )
     hook = {} if trajectory is None else {"every": trajectory.every, "callback": trajectory}
     if on_failure not in ("raise", "truncate"):
         raise InputError(f"on_failure must be 'raise' or 'truncate', got {on_failure!r}")
@@ -190,18 +233,27 @@ def uniaxial_compression(scene: CompressionScene, end_phi: float | None = None,
     h0 = scene.height
     if sample_heights is not None:
         hs = np.asarray(sample_heights, dtype=float).reshape(-1)
-        if hs.size == 0 or not np.all(np.isfinite(hs)) or np.any(np.diff(hs) >= 0) \
-                or not (0 < hs[-1]) or not (hs[0] < h0):
-            raise InputError(f"uniaxial_compression: sample_heights must be finite, strictly "
-                             f"decreasing, in (0, {h0:.6g}) m; got {hs.tolist()}")
+        if (
+            hs.size == 0
+            or not np.all(np.isfinite(hs))
+            or np.any(np.diff(hs) >= 0)
+            or not (0 < hs[-1])
+            or not (hs[0] < h0)
+        ):
+            raise InputError(
+                f"uniaxial_compression: sample_heights must be finite, strictly "
+                f"decreasing, in (0, {h0:.6g}) m; got {hs.tolist()}"
+            )
         end_height, samples = float(hs[-1]), int(hs.size)
     if end_height is None:
         if end_phi is None:
             raise InputError("uniaxial_compression: give end_phi or end_height")
         end_height = scene.particle_volume / (scene.area * end_phi)
     if not (0 < end_height < h0):
-        raise InputError(f"uniaxial_compression: end height {end_height:.6g} m must be below "
-                         f"the start height {h0:.6g} m")
+        raise InputError(
+            f"uniaxial_compression: end height {end_height:.6g} m must be below "
+            f"the start height {h0:.6g} m"
+        )
     if not (speed > 0):
         raise InputError(f"uniaxial_compression: speed must be > 0, got {speed}")
     if samples < 1:
@@ -216,28 +268,52 @@ def uniaxial_compression(scene: CompressionScene, end_phi: float | None = None,
         dh = -np.diff(np.concatenate([[h0], hs]))
         cum = np.cumsum(np.maximum(1, np.ceil(dh / (speed * sim.dt)).astype(np.int64)))
         total_steps = int(cum[-1])
-    plan = {"h0": h0, "end_height": end_height, "speed": speed, "samples": samples,
-            "hold_steps": int(hold_steps), "settle_steps": int(settle_steps), "dt": sim.dt,
-            "n": sim.state.n, "total_steps": total_steps}
+    plan = {
+        "h0": h0,
+        "end_height": end_height,
+        "speed": speed,
+        "samples": samples,
+        "hold_steps": int(hold_steps),
+        "settle_steps": int(settle_steps),
+        "dt": sim.dt,
+        "n": sim.state.n,
+        "total_steps": total_steps,
+    }
     if sample_heights is not None:
         plan["sample_heights"] = hs.tolist()
     progress_file = None if checkpoint is None else Path(str(checkpoint) + ".progress.json")
     wall_before = 0.0
-    if resume and progress_file is not None and progress_file.exists() and Path(checkpoint).exists():
+    if (
+        resume
+        and progress_file is not None
+        and progress_file.exists()
+        and Path(checkpoint).exists()
+    ):
         saved = json.loads(progress_file.read_text())
         if saved["plan"] != plan:
-            raise InputError(f"resume: {checkpoint} belongs to a different compression "
-                             f"(saved plan {saved['plan']}, requested {plan})")
+            raise InputError(
+                f"resume: {checkpoint} belongs to a different compression "
+                f"(saved plan {saved['plan']}, requested {plan})"
+            )
         sim = Simulation.load(checkpoint)
         if sim.step != saved["sim_step"]:
-            raise InputError(f"resume: {checkpoint} (step {sim.step}) and {progress_file} (step "
-                             f"{saved['sim_step']}) are out of step; rerun without resume")
+            raise InputError(
+                f"resume: {checkpoint} (step {sim.step}) and {progress_file} (step "
+                f"{saved['sim_step']}) are out of step; rerun without resume"
+            )
         scene.sim = sim
-        rows, done, step0, wall_before = saved["rows"], saved["done"], saved["step0"], saved["wall_time_s"]
+        rows, done, step0, wall_before = (
+            saved["rows"],
+            saved["done"],
+            saved["step0"],
+            saved["wall_time_s"],
+        )
         if trajectory is not None:
             if saved.get("trajectory") is None:
-                raise InputError(f"resume: {checkpoint} was written by a run without a "
-                                 "trajectory; resume without one or start afresh")
+                raise InputError(
+                    f"resume: {checkpoint} was written by a run without a "
+                    "trajectory; resume without one or start afresh"
+                )
             trajectory.resume(saved["trajectory"])
     else:
         step0 = sim.step
@@ -251,8 +327,13 @@ def uniaxial_compression(scene: CompressionScene, end_phi: float | None = None,
     if progress:
         from tqdm.auto import tqdm
 
-        bar = tqdm(total=total_steps + samples * hold_steps, unit="step", desc=model_name or "compress",
-                   dynamic_ncols=True, initial=done)
+        bar = tqdm(
+            total=total_steps + samples * hold_steps,
+            unit="step",
+            desc=model_name or "compress",
+            dynamic_ncols=True,
+            initial=done,
+        )
     z_bottom = sim.wall_point(scene.bottom)[2]
     failure = None
     increments = 0
@@ -274,8 +355,13 @@ def uniaxial_compression(scene: CompressionScene, end_phi: float | None = None,
         except SimulationError as exc:
             if on_failure == "raise":
                 raise
-            failure = {"message": str(exc), "step": exc.step, "kind": exc.kind,
-                       "particles": list(exc.particles), "phi": rows[-1]["phi"]}
+            failure = {
+                "message": str(exc),
+                "step": exc.step,
+                "kind": exc.kind,
+                "particles": list(exc.particles),
+                "phi": rows[-1]["phi"],
+            }
             break
         done += k
         sim.set_wall_velocity(scene.piston, (0.0, 0.0, 0.0))
@@ -289,16 +375,34 @@ def uniaxial_compression(scene: CompressionScene, end_phi: float | None = None,
             bar.set_postfix(phi=f"{rows[-1]['phi']:.4f}", stress=f"{rows[-1]['stress']:.3g} Pa")
         if checkpoint is not None:
             sim.save(checkpoint)
-            atomic_write_text(progress_file, json.dumps(to_jsonable(
-                {"plan": plan, "done": done, "rows": rows, "step0": step0, "sim_step": sim.step,
-                 "wall_time_s": wall_before + time.perf_counter() - t0,
-                 "trajectory": None if trajectory is None else trajectory.resume_state()})))
+            atomic_write_text(
+                progress_file,
+                json.dumps(
+                    to_jsonable(
+                        {
+                            "plan": plan,
+                            "done": done,
+                            "rows": rows,
+                            "step0": step0,
+                            "sim_step": sim.step,
+                            "wall_time_s": wall_before + time.perf_counter() - t0,
+                            "trajectory": None if trajectory is None else trajectory.resume_state(),
+                        }
+                    )
+                ),
+            )
     if bar is not None:
         bar.close()
     cols = {c: np.array([np.nan if r[c] is None else r[c] for r in rows], float) for c in rows[0]}
-    info = {"n": sim.state.n, "dt": sim.dt, "speed": speed, "steps": int(sim.step - step0),
-            "hold_steps": int(hold_steps), "wall_time_s": wall_before + time.perf_counter() - t0,
-            "complete": done >= total_steps}
+    info = {
+        "n": sim.state.n,
+        "dt": sim.dt,
+        "speed": speed,
+        "steps": int(sim.step - step0),
+        "hold_steps": int(hold_steps),
+        "wall_time_s": wall_before + time.perf_counter() - t0,
+        "complete": done >= total_steps,
+    }
     if failure is not None:
         info["failure"] = failure
     return CompressionCurve(model=model_name, info=info, **cols)

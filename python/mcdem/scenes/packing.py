@@ -21,8 +21,17 @@ from ..engine import Box, ContactModel, Hertz, Material, Simulation
 from ..errors import InputError
 from ..io.files import atomic_path
 
-__all__ = ["Packing", "random_insertion", "grow_packing", "periodic_packing", "box_packing",
-           "compressed_packing", "sample_radii", "solid_fraction", "cached_arrays"]
+__all__ = [
+    "Packing",
+    "random_insertion",
+    "grow_packing",
+    "periodic_packing",
+    "box_packing",
+    "compressed_packing",
+    "sample_radii",
+    "solid_fraction",
+    "cached_arrays",
+]
 
 
 @dataclass(frozen=True)
@@ -58,8 +67,9 @@ def solid_fraction(radii, lengths) -> float:
     return float(np.sum(4.0 / 3.0 * np.pi * np.asarray(radii) ** 3) / np.prod(lengths))
 
 
-def sample_radii(n: int, mean_diameter: float, std_diameter: float = 0.0, seed: int = 0,
-                 clip_sigma: float = 3.0) -> np.ndarray:
+def sample_radii(
+    n: int, mean_diameter: float, std_diameter: float = 0.0, seed: int = 0, clip_sigma: float = 3.0
+) -> np.ndarray:
     """(n,) radii with diameters ~ Normal(mean, std) truncated at +-clip_sigma std
     (resampled, never clipped onto the bound)."""
     if not (mean_diameter > 0 and std_diameter >= 0 and n >= 1):
@@ -75,7 +85,9 @@ def sample_radii(n: int, mean_diameter: float, std_diameter: float = 0.0, seed: 
     return 0.5 * out[:n]
 
 
-def random_insertion(radii, lower, upper, periodic, seed: int = 0, max_rounds: int = 2000) -> np.ndarray:
+def random_insertion(
+    radii, lower, upper, periodic, seed: int = 0, max_rounds: int = 2000
+) -> np.ndarray:
     """Random sequential insertion of non-overlapping spheres, in vectorised rounds: each
     round proposes a position for every sphere not yet placed, rejects those that overlap a
     placed sphere or an earlier proposal of the same round, and places the rest.
@@ -108,8 +120,11 @@ def random_insertion(radii, lower, upper, periodic, seed: int = 0, max_rounds: i
         if placed.any():
             idx_p = np.flatnonzero(placed)
             tree = tree_of(pos[idx_p])
-            dist, nn = tree.query(_wrap(cand, lo, L, per) if boxsize is not None else cand,
-                                  k=min(8, idx_p.size), distance_upper_bound=2 * rmax)
+            dist, nn = tree.query(
+                _wrap(cand, lo, L, per) if boxsize is not None else cand,
+                k=min(8, idx_p.size),
+                distance_upper_bound=2 * rmax,
+            )
             dist = np.atleast_2d(dist.T).T if dist.ndim == 1 else dist
             nn = np.atleast_2d(nn.T).T if nn.ndim == 1 else nn
             valid = nn < idx_p.size
@@ -169,9 +184,20 @@ def _max_overlap(x, r, lower, upper, periodic) -> float:
     return float(max(ov.max(), 0.0))
 
 
-def grow_packing(positions, radii, lower, upper, periodic, target_radii, walls: bool,
-                 stages: int = 40, steps_per_stage: int = 400, relax_steps: int = 4000,
-                 seed: int = 0, progress: bool = False):
+def grow_packing(
+    positions,
+    radii,
+    lower,
+    upper,
+    periodic,
+    target_radii,
+    walls: bool,
+    stages: int = 40,
+    steps_per_stage: int = 400,
+    relax_steps: int = 4000,
+    seed: int = 0,
+    progress: bool = False,
+):
     """Grow radii from ``radii`` to ``target_radii`` (same shape) in a dissipative,
     frictionless Hertz DEM run in reduced units (diameter ~1, E = 1, rho = 1, e = 0.3, drag),
     then relax. Walls (if ``walls``) confine the open axes. Returns the final positions."""
@@ -184,8 +210,9 @@ def grow_packing(positions, radii, lower, upper, periodic, target_radii, walls: 
     box = Box(lower=tuple(lo / scale), upper=tuple(hi / scale), periodic=tuple(periodic))
     # dt: ~30 steps per period of the stiffest expected contact (overlap 0.2 r)
     dt = 0.05
-    sim = Simulation(box, model, dt=dt, max_overlap_ratio=0.9, background_damping=0.05,
-                     skin=0.1, force_dt=True)
+    sim = Simulation(
+        box, model, dt=dt, max_overlap_ratio=0.9, background_damping=0.05, skin=0.1, force_dt=True
+    )
     sim.add_particles(np.asarray(positions) / scale, r0 / scale, mat)
     if walls:
         for a in range(3):
@@ -198,7 +225,9 @@ def grow_packing(positions, radii, lower, upper, periodic, target_radii, walls: 
     if progress:
         from tqdm.auto import tqdm
 
-        bar = tqdm(total=stages * steps_per_stage + relax_steps, unit="step", desc="packing", leave=False)
+        bar = tqdm(
+            total=stages * steps_per_stage + relax_steps, unit="step", desc="packing", leave=False
+        )
     for s in range(1, stages + 1):
         f = s / stages
         rr = (r0 + (r1 - r0) * f) / scale
@@ -221,8 +250,14 @@ def grow_packing(positions, radii, lower, upper, periodic, target_radii, walls: 
     return np.array(sim.state.positions) * scale
 
 
-def periodic_packing(n: int, phi: float, diameter: float = 1.0, std_diameter: float = 0.0,
-                     seed: int = 0, progress: bool = False) -> Packing:
+def periodic_packing(
+    n: int,
+    phi: float,
+    diameter: float = 1.0,
+    std_diameter: float = 0.0,
+    seed: int = 0,
+    progress: bool = False,
+) -> Packing:
     """A relaxed random packing of n spheres in a cubic periodic box at solid fraction phi
     (0.05 <= phi <= 0.95; above ~0.64 the soft spheres overlap, as in a compressed
     packing). L = (sum (4/3) pi r^3 / phi)^(1/3)."""
@@ -236,15 +271,24 @@ def periodic_packing(n: int, phi: float, diameter: float = 1.0, std_diameter: fl
     x = random_insertion(r * s, lower, upper, per, seed=seed)
     if phi0 < phi:
         stages = max(10, int(60 * (phi - phi0) / 0.4))
-        x = grow_packing(x, r * s, lower, upper, per, r, walls=False, stages=stages, seed=seed,
-                         progress=progress)
+        x = grow_packing(
+            x, r * s, lower, upper, per, r, walls=False, stages=stages, seed=seed, progress=progress
+        )
     return Packing(x, r, lower, upper, per)
 
 
-def compressed_packing(n: int, phi: float, diameter: float = 1.0, std_diameter: float = 0.0,
-                       seed: int = 0, friction: float = 0.0, stages: int = 60,
-                       steps_per_stage: int = 400, relax_steps: int = 6000,
-                       progress: bool = False) -> Packing:
+def compressed_packing(
+    n: int,
+    phi: float,
+    diameter: float = 1.0,
+    std_diameter: float = 0.0,
+    seed: int = 0,
+    friction: float = 0.0,
+    stages: int = 60,
+    steps_per_stage: int = 400,
+    relax_steps: int = 6000,
+    progress: bool = False,
+) -> Packing:
     """A packing of n spheres in a cubic periodic box at phi made the way LAMMPS users often
     do it: the spheres (final radii) are inserted at phi = 0.25 and the box is compressed
     affinely to phi in ``stages`` steps with a dissipative Hertz–Mindlin run (friction
@@ -264,14 +308,23 @@ def compressed_packing(n: int, phi: float, diameter: float = 1.0, std_diameter: 
     scale = 2.0 * float(np.mean(r))
     mat = Material(1.0, 0.3, 1.0)
     model = ContactModel(normal=Hertz(), restitution=0.3, friction=friction)
-    sim = Simulation(Box((0.0, 0.0, 0.0), (L0 / scale,) * 3, (True, True, True)), model, dt=0.05,
-                     max_overlap_ratio=0.9, background_damping=0.05, skin=0.1, force_dt=True)
+    sim = Simulation(
+        Box((0.0, 0.0, 0.0), (L0 / scale,) * 3, (True, True, True)),
+        model,
+        dt=0.05,
+        max_overlap_ratio=0.9,
+        background_damping=0.05,
+        skin=0.1,
+        force_dt=True,
+    )
     sim.add_particles(x / scale, r / scale, mat)
     bar = None
     if progress:
         from tqdm.auto import tqdm
 
-        bar = tqdm(total=stages * steps_per_stage + relax_steps, unit="step", desc="packing", leave=False)
+        bar = tqdm(
+            total=stages * steps_per_stage + relax_steps, unit="step", desc="packing", leave=False
+        )
     for k in range(1, stages + 1):
         L = L0 * (L1 / L0) ** (k / stages) / scale
         sim.set_box(Box((0.0, 0.0, 0.0), (L,) * 3, (True, True, True)), scale_positions=True)
@@ -293,8 +346,15 @@ def compressed_packing(n: int, phi: float, diameter: float = 1.0, std_diameter: 
     return Packing(np.array(sim.state.positions) * scale, r, lo, (L1, L1, L1), (True, True, True))
 
 
-def box_packing(n: int, phi: float, lengths_xy: tuple[float, float], mean_diameter: float,
-                std_diameter: float = 0.0, seed: int = 0, progress: bool = False) -> Packing:
+def box_packing(
+    n: int,
+    phi: float,
+    lengths_xy: tuple[float, float],
+    mean_diameter: float,
+    std_diameter: float = 0.0,
+    seed: int = 0,
+    progress: bool = False,
+) -> Packing:
     """A relaxed random packing of n spheres in a rigid box [0, Lx] x [0, Ly] x [0, H] with H
     chosen so that phi = V_particles / (Lx Ly H) (walls on all six sides).
 
@@ -314,9 +374,11 @@ def box_packing(n: int, phi: float, lengths_xy: tuple[float, float], mean_diamet
             break
         except InputError:
             if attempt == 19:
-                raise InputError(f"box_packing: {n} spheres of mean diameter {mean_diameter:g} m do "
-                                 f"not fit a {lengths_xy[0]:g} x {lengths_xy[1]:g} m box at phi = "
-                                 f"{phi:g}; use a wider box, smaller spheres or a lower phi") from None
+                raise InputError(
+                    f"box_packing: {n} spheres of mean diameter {mean_diameter:g} m do "
+                    f"not fit a {lengths_xy[0]:g} x {lengths_xy[1]:g} m box at phi = "
+                    f"{phi:g}; use a wider box, smaller spheres or a lower phi"
+                ) from None
             s *= 0.9
     x = grow_packing(x, r * s, lower, upper, per, r, walls=True, seed=seed, progress=progress)
     return Packing(x, r, lower, upper, per)

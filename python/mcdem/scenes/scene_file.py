@@ -72,11 +72,11 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+import tomllib
 
 from .._plot import pyplot, save_figure
 from ..engine import Box, ContactModel, Hertz, Hooke, Material, MultiContact, Simulation
@@ -86,8 +86,16 @@ from ..io.lammps import read_lammps_data
 from ..io.trajectory import TrajectoryWriter
 from .packing import box_packing, periodic_packing
 
-__all__ = ["Scene", "load_scene", "build_simulation", "run_scene", "scene_digest", "SCENE_TABLES",
-           "OBSERVABLE_COLUMNS", "resolve_scene_path"]
+__all__ = [
+    "Scene",
+    "load_scene",
+    "build_simulation",
+    "run_scene",
+    "scene_digest",
+    "SCENE_TABLES",
+    "OBSERVABLE_COLUMNS",
+    "resolve_scene_path",
+]
 
 #: the tables of a scene file and their keys (the contract of the format)
 SCENE_TABLES = {
@@ -101,18 +109,51 @@ SCENE_TABLES = {
     "output": {"directory", "dump", "dump_every", "observables_every", "checkpoint_every"},
 }
 _GENERATE = {"n", "phi", "diameter", "std_diameter", "seed"}
-_FACES = {"x-": (0, False), "x+": (0, True), "y-": (1, False), "y+": (1, True),
-          "z-": (2, False), "z+": (2, True)}
-_MULTICONTACT = {"gamma", "mode", "mpr", "scope", "side", "sign", "action", "contact_points",
-                 "tolerance", "max_iterations", "relaxation", "runaway_ratio", "kernel_refresh"}
+_FACES = {
+    "x-": (0, False),
+    "x+": (0, True),
+    "y-": (1, False),
+    "y+": (1, True),
+    "z-": (2, False),
+    "z+": (2, True),
+}
+_MULTICONTACT = {
+    "gamma",
+    "mode",
+    "mpr",
+    "scope",
+    "side",
+    "sign",
+    "action",
+    "contact_points",
+    "tolerance",
+    "max_iterations",
+    "relaxation",
+    "runaway_ratio",
+    "kernel_refresh",
+}
 
 #: columns of observables.csv with their units
-OBSERVABLE_COLUMNS = (("step", "-"), ("time", "s"), ("pressure", "Pa"),
-                      ("kinetic_pressure", "Pa"), ("sxx", "Pa"), ("syy", "Pa"), ("szz", "Pa"),
-                      ("sxy", "Pa"), ("sxz", "Pa"), ("syz", "Pa"), ("coordination", "-"),
-                      ("n_contacts", "-"), ("kinetic_energy", "J"), ("rotational_energy", "J"),
-                      ("elastic_energy", "J"), ("gravity_energy", "J"), ("total_energy", "J"),
-                      ("max_overlap_ratio", "-"))
+OBSERVABLE_COLUMNS = (
+    ("step", "-"),
+    ("time", "s"),
+    ("pressure", "Pa"),
+    ("kinetic_pressure", "Pa"),
+    ("sxx", "Pa"),
+    ("syy", "Pa"),
+    ("szz", "Pa"),
+    ("sxy", "Pa"),
+    ("sxz", "Pa"),
+    ("syz", "Pa"),
+    ("coordination", "-"),
+    ("n_contacts", "-"),
+    ("kinetic_energy", "J"),
+    ("rotational_energy", "J"),
+    ("elastic_energy", "J"),
+    ("gravity_energy", "J"),
+    ("total_energy", "J"),
+    ("max_overlap_ratio", "-"),
+)
 
 
 @dataclass
@@ -141,17 +182,23 @@ def resolve_scene_path(path: str | Path) -> Path:
             return Path(str(res))
     if p.suffix == ".toml" or "/" in str(path):
         raise InputError(f"{path}: no such scene file")
-    names = sorted(f.name[:-5] for f in (resources.files("mcdem") / "data" / "scenes").iterdir()
-                   if f.name.endswith(".toml"))
-    raise InputError(f"scene {path!r}: no such file or packaged scene (packaged: {', '.join(names)})")
+    names = sorted(
+        f.name[:-5]
+        for f in (resources.files("mcdem") / "data" / "scenes").iterdir()
+        if f.name.endswith(".toml")
+    )
+    raise InputError(
+        f"scene {path!r}: no such file or packaged scene (packaged: {', '.join(names)})"
+    )
 
 
 def _err(key: str, msg: str) -> InputError:
     return InputError(f"{key}: {msg}")
 
 
-def _number(d: dict, key: str, where: str, default=None, positive=False, integer=False,
-            minimum=None):
+def _number(
+    d: dict, key: str, where: str, default=None, positive=False, integer=False, minimum=None
+):
     if key not in d:
         if default is None:
             raise _err(f"{where}.{key}", "required")
@@ -177,8 +224,11 @@ def _vec(d: dict, key: str, where: str, default=None, kind=float):
         return default
     v = d[key]
     ok_type = (bool,) if kind is bool else (int, float)
-    if not isinstance(v, list) or len(v) != 3 or any(
-            not isinstance(c, ok_type) or (kind is not bool and isinstance(c, bool)) for c in v):
+    if (
+        not isinstance(v, list)
+        or len(v) != 3
+        or any(not isinstance(c, ok_type) or (kind is not bool and isinstance(c, bool)) for c in v)
+    ):
         want = "3 booleans" if kind is bool else "3 numbers"
         raise _err(f"{where}.{key}", f"expected a list of {want}, got {v!r}")
     if kind is not bool and not all(math.isfinite(c) for c in v):
@@ -246,17 +296,21 @@ def _check(d: dict, p: Path) -> Scene:
     if "dump" in out and not isinstance(out["dump"], str):
         raise _err("output.dump", f"expected a file name, got {out['dump']!r}")
     if "dump" in out and Path(out["dump"]).suffix.lower() not in (".lammpstrj", ".dump", ".pvd"):
-        raise _err("output.dump", f"unknown trajectory format of {out['dump']!r} (.lammpstrj, .dump, .pvd)")
+        raise _err(
+            "output.dump", f"unknown trajectory format of {out['dump']!r} (.lammpstrj, .dump, .pvd)"
+        )
     name = str(d.get("scene", {}).get("name", p.stem))
-    return Scene(name=name, path=p, data=d, steps=steps, dt=dt or None, gravity=gravity,
-                 output=out)
+    return Scene(name=name, path=p, data=d, steps=steps, dt=dt or None, gravity=gravity, output=out)
 
 
 def _material(d: dict) -> Material:
     m = d["material"]
     try:
-        return Material(_number(m, "youngs_modulus", "material"), _number(m, "poisson_ratio", "material"),
-                        _number(m, "density", "material"))
+        return Material(
+            _number(m, "youngs_modulus", "material"),
+            _number(m, "poisson_ratio", "material"),
+            _number(m, "density", "material"),
+        )
     except InputError as exc:
         raise _err("material", str(exc)) from None
 
@@ -269,20 +323,27 @@ def _model(d: dict) -> ContactModel:
             law = Hertz()
         elif isinstance(normal, dict) and normal.get("law") == "hooke":
             _known(normal, {"law", "stiffness", "tangential_ratio"}, "contact.normal")
-            law = Hooke(_number(normal, "stiffness", "contact.normal"),
-                        _number(normal, "tangential_ratio", "contact.normal", default=2.0 / 7.0))
+            law = Hooke(
+                _number(normal, "stiffness", "contact.normal"),
+                _number(normal, "tangential_ratio", "contact.normal", default=2.0 / 7.0),
+            )
         else:
-            raise _err("contact.normal", f"expected \"hertz\" or {{law = \"hooke\", stiffness = ...}}, "
-                                         f"got {normal!r}")
+            raise _err(
+                "contact.normal",
+                f'expected "hertz" or {{law = "hooke", stiffness = ...}}, got {normal!r}',
+            )
         mc = None
         if "multicontact" in c:
             try:
                 mc = MultiContact(**c["multicontact"])
             except TypeError as exc:
                 raise _err("contact.multicontact", f"wrong type of a value: {exc}") from None
-        return ContactModel(normal=law, restitution=_number(c, "restitution", "contact", default=1.0),
-                            friction=_number(c, "friction", "contact", default=0.0),
-                            multicontact=mc)
+        return ContactModel(
+            normal=law,
+            restitution=_number(c, "restitution", "contact", default=1.0),
+            friction=_number(c, "friction", "contact", default=0.0),
+            multicontact=mc,
+        )
     except InputError as exc:
         msg = str(exc)
         raise (exc if msg.startswith("contact") else _err("contact", msg)) from None
@@ -308,8 +369,11 @@ def _particles(d: dict, scene_dir: Path, box: dict):
     seed = _number(g, "seed", "particles.generate", default=0, integer=True)
     if all(periodic):
         if "upper" in box:
-            raise _err("box.upper", "is computed from particles.generate (n, phi, diameter) in a "
-                                    "periodic box: remove it")
+            raise _err(
+                "box.upper",
+                "is computed from particles.generate (n, phi, diameter) in a "
+                "periodic box: remove it",
+            )
         pk = periodic_packing(n, phi, diameter=diam, std_diameter=std, seed=seed)
         shift = np.asarray(lower)
         return pk.positions + shift, pk.radii, None, lower, tuple(np.add(pk.upper, shift))
@@ -340,9 +404,12 @@ def _build(scene: Scene) -> Simulation:
     model = _model(d)
     x, r, rho, lower, upper = _particles(d, scene.path.parent, box_d)
     try:
-        box = Box(lower=lower, upper=upper,
-                  periodic=_vec(box_d, "periodic", "box", default=(False, False, False), kind=bool),
-                  shear_rate=_number(box_d, "shear_rate", "box", default=0.0))
+        box = Box(
+            lower=lower,
+            upper=upper,
+            periodic=_vec(box_d, "periodic", "box", default=(False, False, False), kind=bool),
+            shear_rate=_number(box_d, "shear_rate", "box", default=0.0),
+        )
     except InputError as exc:
         raise _err("box", str(exc)) from None
     dens = rho if rho is not None else np.full(len(r), mat.density)
@@ -373,21 +440,36 @@ def _build(scene: Scene) -> Simulation:
         sim.add_particles(x, r, mat, densities=rho)
     except InputError as exc:
         raise _err("particles", str(exc)) from None
-    if box.shear_rate:   # start on the imposed linear profile
-        sim.state.velocities[:, 0] += box.shear_rate * (np.asarray(sim.state.positions)[:, 1] - box.lower[1])
+    if box.shear_rate:  # start on the imposed linear profile
+        sim.state.velocities[:, 0] += box.shear_rate * (
+            np.asarray(sim.state.positions)[:, 1] - box.lower[1]
+        )
     return sim
 
 
 def _observables_row(sim) -> dict:
     o = sim.observables()
     s = o["stress"]
-    return {"step": sim.step, "time": sim.time, "pressure": o["pressure"],
-            "kinetic_pressure": o["kinetic_pressure"], "sxx": s[0, 0], "syy": s[1, 1],
-            "szz": s[2, 2], "sxy": s[0, 1], "sxz": s[0, 2], "syz": s[1, 2],
-            "coordination": o["coordination"], "n_contacts": o["n_contacts"],
-            "kinetic_energy": o["kinetic_energy"], "rotational_energy": o["rotational_energy"],
-            "elastic_energy": o["elastic_energy"], "gravity_energy": o["gravity_energy"],
-            "total_energy": o["total_energy"], "max_overlap_ratio": o["max_overlap_ratio"]}
+    return {
+        "step": sim.step,
+        "time": sim.time,
+        "pressure": o["pressure"],
+        "kinetic_pressure": o["kinetic_pressure"],
+        "sxx": s[0, 0],
+        "syy": s[1, 1],
+        "szz": s[2, 2],
+        "sxy": s[0, 1],
+        "sxz": s[0, 2],
+        "syz": s[1, 2],
+        "coordination": o["coordination"],
+        "n_contacts": o["n_contacts"],
+        "kinetic_energy": o["kinetic_energy"],
+        "rotational_energy": o["rotational_energy"],
+        "elastic_energy": o["elastic_energy"],
+        "gravity_energy": o["gravity_energy"],
+        "total_energy": o["total_energy"],
+        "max_overlap_ratio": o["max_overlap_ratio"],
+    }
 
 
 #: files of a scene run that :func:`run_scene` resumes from
@@ -400,16 +482,26 @@ def scene_digest(scene: Scene) -> str:
     ``run.steps`` (a resumed run may be extended or write other outputs)."""
     d = {k: v for k, v in scene.data.items() if k != "output"}
     d["run"] = {k: v for k, v in d["run"].items() if k != "steps"}
-    if "file" in d["particles"]:        # the data file's content, not its name
-        d["particles"] = {"file_sha": hashlib.sha256(
-            (scene.path.parent / d["particles"]["file"]).read_bytes()).hexdigest()}
+    if "file" in d["particles"]:  # the data file's content, not its name
+        d["particles"] = {
+            "file_sha": hashlib.sha256(
+                (scene.path.parent / d["particles"]["file"]).read_bytes()
+            ).hexdigest()
+        }
     return stable_hash(d)
 
 
-def run_scene(scene: Scene | str | Path, out: str | Path | None = None, progress: bool = False,
-              dump: str | None = None, dump_every: int | None = None, steps: int | None = None,
-              observables_every: int | None = None, checkpoint_every: int | None = None,
-              force: bool = False) -> dict:
+def run_scene(
+    scene: Scene | str | Path,
+    out: str | Path | None = None,
+    progress: bool = False,
+    dump: str | None = None,
+    dump_every: int | None = None,
+    steps: int | None = None,
+    observables_every: int | None = None,
+    checkpoint_every: int | None = None,
+    force: bool = False,
+) -> dict:
     """Build and run a scene; writes ``observables.csv`` (+ ``observables.png``; every
     ``observables_every`` steps and at the end) and the trajectory the ``[output]`` table (or
     ``dump``, ``dump_every``) asks for into the output directory. The keyword arguments
@@ -434,7 +526,9 @@ def run_scene(scene: Scene | str | Path, out: str | Path | None = None, progress
     every = int(observables_every or o.get("observables_every", max(1, n // 100) if n else 1))
     ck_every = int(checkpoint_every or o.get("checkpoint_every", max(1, n // 10) if n else 1))
     dump = dump or o.get("dump")
-    dump_every = int(dump_every or o.get("dump_every", max(1, n // 20) if n else 1)) if dump else None
+    dump_every = (
+        int(dump_every or o.get("dump_every", max(1, n // 20) if n else 1)) if dump else None
+    )
     digest = scene_digest(sc)
     ck, state_path = d / CHECKPOINT_FILE, d / RUN_STATE_FILE
     writer = TrajectoryWriter(d / dump) if dump else None
@@ -442,17 +536,23 @@ def run_scene(scene: Scene | str | Path, out: str | Path | None = None, progress
     if prev is not None:
         sim = Simulation.load(ck)
         if sim.step != prev["step"]:
-            raise InputError(f"{d}: {CHECKPOINT_FILE} is at step {sim.step} but {RUN_STATE_FILE} "
-                             f"at step {prev['step']} (a save was interrupted); rerun with --force")
+            raise InputError(
+                f"{d}: {CHECKPOINT_FILE} is at step {sim.step} but {RUN_STATE_FILE} "
+                f"at step {prev['step']} (a save was interrupted); rerun with --force"
+            )
         if sim.step > n:
-            raise InputError(f"{d}: the run there is already at step {sim.step} > steps = {n}; "
-                             f"give more steps or --force to start afresh")
+            raise InputError(
+                f"{d}: the run there is already at step {sim.step} > steps = {n}; "
+                f"give more steps or --force to start afresh"
+            )
         rows = prev["rows"]
         if writer is not None:
             tr = prev.get("trajectory")
             if tr is None or tr.get("file") != writer.path.name:
-                raise InputError(f"{d}: the run there wrote no trajectory {writer.path.name}; "
-                                 f"rerun with its outputs or with --force")
+                raise InputError(
+                    f"{d}: the run there wrote no trajectory {writer.path.name}; "
+                    f"rerun with its outputs or with --force"
+                )
             writer.resume(tr)
     else:
         for f in (ck, state_path):
@@ -469,9 +569,18 @@ def run_scene(scene: Scene | str | Path, out: str | Path | None = None, progress
 
     def save(s):
         s.save(ck)
-        write_json(state_path, {"scene": sc.name, "scene_digest": digest, "step": s.step,
-                                "rows": rows, "trajectory": None if writer is None else
-                                dict(writer.resume_state(), file=writer.path.name)})
+        write_json(
+            state_path,
+            {
+                "scene": sc.name,
+                "scene_digest": digest,
+                "step": s.step,
+                "rows": rows,
+                "trajectory": None
+                if writer is None
+                else dict(writer.resume_state(), file=writer.path.name),
+            },
+        )
 
     hooks.setdefault(ck_every, []).append(save)
     # one hook at the finest cadence dispatching to each at its own multiple (the step
@@ -485,16 +594,27 @@ def run_scene(scene: Scene | str | Path, out: str | Path | None = None, progress
                     f(s)
 
     sim.run(n - start, progress=progress, every=base, callback=dispatch)
-    if rows[-1]["step"] != sim.step:      # the final state is always the last row
+    if rows[-1]["step"] != sim.step:  # the final state is always the last row
         rows.append(_observables_row(sim))
-    save(sim)                             # the end state, its final row included
+    save(sim)  # the end state, its final row included
     csv_path = d / "observables.csv"
-    write_csv(csv_path, OBSERVABLE_COLUMNS, rows,
-              [f"mcdem run {sc.path.name}: scene {sc.name}, N = {sim.state.n}, dt = {sim.dt:.6g} s"])
+    write_csv(
+        csv_path,
+        OBSERVABLE_COLUMNS,
+        rows,
+        [f"mcdem run {sc.path.name}: scene {sc.name}, N = {sim.state.n}, dt = {sim.dt:.6g} s"],
+    )
     png = _plot(rows, d / "observables.png", sc.name, sim.state.n)
     files = [str(csv_path), str(png)] + ([str(writer.path)] if writer is not None else [])
-    return {"scene": sc.name, "n": sim.state.n, "steps": n, "dt": sim.dt, "final": rows[-1],
-            "files": files, "resumed_from": start if prev is not None else None}
+    return {
+        "scene": sc.name,
+        "n": sim.state.n,
+        "steps": n,
+        "dt": sim.dt,
+        "final": rows[-1],
+        "files": files,
+        "resumed_from": start if prev is not None else None,
+    }
 
 
 def _previous_run(state_path: Path, ck: Path, digest: str, sc: Scene) -> dict | None:
@@ -506,8 +626,10 @@ def _previous_run(state_path: Path, ck: Path, digest: str, sc: Scene) -> dict | 
     except (OSError, json.JSONDecodeError) as exc:
         raise InputError(f"{state_path}: unreadable ({exc}); rerun with --force") from None
     if prev.get("scene_digest") != digest:
-        raise InputError(f"{state_path.parent} holds a run of another scene "
-                         f"({prev.get('scene')!r}, other physics); use another --out or --force")
+        raise InputError(
+            f"{state_path.parent} holds a run of another scene "
+            f"({prev.get('scene')!r}, other physics); use another --out or --force"
+        )
     if not ck.is_file():
         raise InputError(f"{state_path.parent}: {CHECKPOINT_FILE} is missing; rerun with --force")
     return prev

@@ -19,8 +19,9 @@ from ..errors import InputError
 __all__ = ["make_client", "close_client"]
 
 
-def make_client(scheduler: str | None = None, n_workers: int = 2,
-                slurm_options: dict | None = None):
+def make_client(
+    scheduler: str | None = None, n_workers: int = 2, slurm_options: dict | None = None
+):
     """``(client, cluster)`` for ``scheduler`` (module docstring); ``client`` is ``None`` for
     ``"inline"``, ``cluster`` is ``None`` unless this call started one. Close both when done."""
     if scheduler == "inline":
@@ -31,10 +32,17 @@ def make_client(scheduler: str | None = None, n_workers: int = 2,
         try:
             from dask_jobqueue import SLURMCluster
         except ImportError:
-            raise InputError("--jobqueue slurm needs dask-jobqueue (pip install 'mcdem[jobqueue]' "
-                             "or pip install dask-jobqueue)") from None
-        kw = {"cores": 1, "processes": 1, "memory": "4GB",
-              "job_script_prologue": ["export OMP_NUM_THREADS=1"], **(slurm_options or {})}
+            raise InputError(
+                "--jobqueue slurm needs dask-jobqueue (pip install 'mcdem[jobqueue]' "
+                "or pip install dask-jobqueue)"
+            ) from None
+        kw = {
+            "cores": 1,
+            "processes": 1,
+            "memory": "4GB",
+            "job_script_prologue": ["export OMP_NUM_THREADS=1"],
+            **(slurm_options or {}),
+        }
         cluster = SLURMCluster(**kw)
         cluster.scale(jobs=int(n_workers))
         return Client(cluster), cluster
@@ -42,9 +50,14 @@ def make_client(scheduler: str | None = None, n_workers: int = 2,
         return Client(scheduler), None
     if int(n_workers) < 1:
         raise InputError(f"workers must be >= 1, got {n_workers}")
-    cluster = LocalCluster(n_workers=int(n_workers), threads_per_worker=1, processes=True,
-                           dashboard_address=":0", silence_logs=logging.ERROR,
-                           env={"OMP_NUM_THREADS": "1"})
+    cluster = LocalCluster(
+        n_workers=int(n_workers),
+        threads_per_worker=1,
+        processes=True,
+        dashboard_address=":0",
+        silence_logs=logging.ERROR,
+        env={"OMP_NUM_THREADS": "1"},
+    )
     return Client(cluster), cluster
 
 

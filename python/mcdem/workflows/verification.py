@@ -27,35 +27,61 @@ __all__ = ["VerificationResult", "compare_with_reference"]
 
 @dataclass
 class VerificationResult:
-    phi: np.ndarray                 # the reference phi grid
-    reference: np.ndarray           # reference stress [Pa]
-    speeds: np.ndarray              # piston speeds [m/s]
-    dem: list                       # DEM stress on the phi grid, one array per speed
-    nrmse: np.ndarray               # one per speed
+    phi: np.ndarray  # the reference phi grid
+    reference: np.ndarray  # reference stress [Pa]
+    speeds: np.ndarray  # piston speeds [m/s]
+    dem: list  # DEM stress on the phi grid, one array per speed
+    nrmse: np.ndarray  # one per speed
     dt: float
 
 
-def compare_with_reference(positions, radii, lengths_xy, heights, material: Material,
-                           model: ContactModel, speeds, kernel, contact_points: str = "lens",
-                           dt: float | None = None, hold_steps: int = 0, settle_steps: int = 2000,
-                           samples_per_step: int = 4) -> VerificationResult:
+def compare_with_reference(
+    positions,
+    radii,
+    lengths_xy,
+    heights,
+    material: Material,
+    model: ContactModel,
+    speeds,
+    kernel,
+    contact_points: str = "lens",
+    dt: float | None = None,
+    hold_steps: int = 0,
+    settle_steps: int = 2000,
+    samples_per_step: int = 4,
+) -> VerificationResult:
     """Compress the same packing with the reference (``kernel``) and with DEM (``model``)
     at each piston speed; return the stress curves on the reference phi grid and NRMSEs."""
     heights = np.asarray(heights, float)
     lx, ly = lengths_xy
     box = ReferenceBox([0.0, 0.0, 0.0], [lx, ly, heights[0]])
-    ref = compress_packing(positions, radii, box, material.youngs_modulus, material.poisson_ratio,
-                           kernel, heights, contact_points=contact_points, on_lost="stop")
+    ref = compress_packing(
+        positions,
+        radii,
+        box,
+        material.youngs_modulus,
+        material.poisson_ratio,
+        kernel,
+        heights,
+        contact_points=contact_points,
+        on_lost="stop",
+    )
     dt = dt or hertz_dt(float(np.min(radii)), material.density, material)
     curves, errs = [], []
     for v in speeds:
         scene = compression_scene(positions, radii, lengths_xy, heights[0], material, model, dt)
-        res = uniaxial_compression(scene, end_height=heights[-1], speed=float(v),
-                                   samples=samples_per_step * (len(heights) - 1),
-                                   hold_steps=hold_steps, settle_steps=settle_steps)
+        res = uniaxial_compression(
+            scene,
+            end_height=heights[-1],
+            speed=float(v),
+            samples=samples_per_step * (len(heights) - 1),
+            hold_steps=hold_steps,
+            settle_steps=settle_steps,
+        )
         s = res.at_phi(ref.phi)
         s[0] = res.stress[0]
         curves.append(s)
         errs.append(nrmse(s, ref.stress))
-    return VerificationResult(ref.phi, ref.stress, np.asarray(speeds, float), curves,
-                              np.asarray(errs), dt)
+    return VerificationResult(
+        ref.phi, ref.stress, np.asarray(speeds, float), curves, np.asarray(errs), dt
+    )

@@ -62,13 +62,38 @@ Example:
     True
 """
 
-from .params import (MODELS, PHI_J, ShearParams, expected_overlap, make_model, material_for,
-                     reduced_groups, shear_timestep, stiffness_scale)
+from .params import (
+    MODELS,
+    PHI_J,
+    ShearParams,
+    expected_overlap,
+    make_model,
+    material_for,
+    reduced_groups,
+    shear_timestep,
+    stiffness_scale,
+)
 from .preparation import build_simulation, load_packing, packing_path
 from .run import run_shear, steady_state_reached
 from .series import PHASES, SERIES, sample_observables, summarize
 
-__all__ = ["ShearParams", "run_shear", "make_model", "shear_timestep", "reduced_groups",
-           "steady_state_reached", "load_packing", "packing_path", "build_simulation", "MODELS",
-           "PHI_J", "PHASES", "SERIES", "sample_observables", "summarize", "expected_overlap",
-           "material_for", "stiffness_scale"]
+__all__ = [
+    "ShearParams",
+    "run_shear",
+    "make_model",
+    "shear_timestep",
+    "reduced_groups",
+    "steady_state_reached",
+    "load_packing",
+    "packing_path",
+    "build_simulation",
+    "MODELS",
+    "PHI_J",
+    "PHASES",
+    "SERIES",
+    "sample_observables",
+    "summarize",
+    "expected_overlap",
+    "material_for",
+    "stiffness_scale",
+]

@@ -9,13 +9,30 @@ import json
 import math
 from dataclasses import dataclass
 
-from ...engine import (ContactModel, Hertz, Hooke, Material, MultiContact, calibrated_parameters,
-                       effective_modulus)
+from ...engine import (
+    ContactModel,
+    Hertz,
+    Hooke,
+    Material,
+    MultiContact,
+    calibrated_parameters,
+    effective_modulus,
+)
 from ...engine.timestep import contact_half_period
 from ...errors import InputError
 
-__all__ = ["ShearParams", "MODELS", "PREPARATIONS", "PHI_J", "stiffness_scale", "material_for", "make_model",
-           "expected_overlap", "shear_timestep", "reduced_groups"]
+__all__ = [
+    "ShearParams",
+    "MODELS",
+    "PREPARATIONS",
+    "PHI_J",
+    "stiffness_scale",
+    "material_for",
+    "make_model",
+    "expected_overlap",
+    "shear_timestep",
+    "reduced_groups",
+]
 
 #: the contact models of the campaign
 MODELS = ("hertz", "mc", "amc", "amc_cal", "hooke")
@@ -97,8 +114,9 @@ class ShearParams:
         if not (0 <= self.poisson <= 0.5):
             raise InputError(f"ShearParams.poisson must be in [0, 0.5], got {self.poisson}")
         if self.preparation not in PREPARATIONS:
-            raise InputError(f"ShearParams.preparation must be one of {PREPARATIONS}, got "
-                             f"{self.preparation!r}")
+            raise InputError(
+                f"ShearParams.preparation must be one of {PREPARATIONS}, got {self.preparation!r}"
+            )
         if not (math.isfinite(self.e_scale) and self.e_scale > 0):
             raise InputError(f"ShearParams.e_scale must be finite and > 0, got {self.e_scale}")
         for name in ("gamma", "mpr"):
@@ -106,8 +124,10 @@ class ShearParams:
             if v is not None and not (math.isfinite(v) and v > 0):
                 raise InputError(f"ShearParams.{name} must be finite and > 0 (or None), got {v}")
         if self.model == "amc_cal" and (self.gamma is None or self.mpr is None):
-            raise InputError("ShearParams(model='amc_cal') needs gamma, mpr and e_scale: use "
-                             "ShearParams.calibrated(...) or give them")
+            raise InputError(
+                "ShearParams(model='amc_cal') needs gamma, mpr and e_scale: use "
+                "ShearParams.calibrated(...) or give them"
+            )
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -122,8 +142,9 @@ class ShearParams:
 
     def key(self) -> str:
         """Stable 16-hex-digit hash of the parameters (canonical JSON, floats by repr)."""
-        d = {k: v for k, v in self.to_dict().items()
-             if not (k in self._LATE and v == self._LATE[k])}
+        d = {
+            k: v for k, v in self.to_dict().items() if not (k in self._LATE and v == self._LATE[k])
+        }
         s = json.dumps(d, sort_keys=True, separators=(",", ":"))
         return hashlib.sha256(s.encode()).hexdigest()[:16]
 
@@ -159,8 +180,9 @@ def make_model(params: ShearParams) -> ContactModel:
         mc = MultiContact(gamma=gamma, mpr=0.1 if params.mpr is None else params.mpr)
     elif params.model == "hooke":
         normal = Hooke(stiffness=1.0)
-    return ContactModel(normal=normal, restitution=params.restitution, friction=params.friction,
-                        multicontact=mc)
+    return ContactModel(
+        normal=normal, restitution=params.restitution, friction=params.friction, multicontact=mc
+    )
 
 
 def expected_overlap(params: ShearParams) -> float:
@@ -192,5 +214,8 @@ def shear_timestep(params: ShearParams) -> float:
 
 def reduced_groups(p: float, shear_rate: float, d: float, rho: float, k: float) -> dict:
     """p*, gamma_dot* and the inertial number I from dimensional values."""
-    return {"p_star": p * d / k, "shear_rate_star": shear_rate * math.sqrt(rho * d**3 / k),
-            "inertial_number": shear_rate * d / math.sqrt(p / rho) if p > 0 else math.inf}
+    return {
+        "p_star": p * d / k,
+        "shear_rate_star": shear_rate * math.sqrt(rho * d**3 / k),
+        "inertial_number": shear_rate * d / math.sqrt(p / rho) if p > 0 else math.inf,
+    }

@@ -28,22 +28,34 @@ __all__ = ["packing_path", "load_packing", "build_simulation"]
 
 def packing_path(directory: Path, params: ShearParams) -> Path:
     tag = "" if params.preparation == "grow" else f"_compress_mu{params.friction:g}"
-    return Path(directory) / (f"packing_n{params.n}_phi{params.phi:.4f}_sd{params.std_diameter:g}"
-                              f"_seed{params.seed}{tag}.npz")
+    return Path(directory) / (
+        f"packing_n{params.n}_phi{params.phi:.4f}_sd{params.std_diameter:g}"
+        f"_seed{params.seed}{tag}.npz"
+    )
 
 
 def load_packing(params: ShearParams, directory: Path | None = None, progress: bool = False):
     """(positions, radii, L) of the packing of ``params`` (d = 1; its preparation protocol,
     module docstring), cached as .npz in ``directory``."""
+
     def make():
-        kw = dict(diameter=1.0, std_diameter=float(params.std_diameter), seed=int(params.seed),
-                  progress=progress)
+        kw = dict(
+            diameter=1.0,
+            std_diameter=float(params.std_diameter),
+            seed=int(params.seed),
+            progress=progress,
+        )
         if params.preparation == "grow":
             pk = periodic_packing(int(params.n), float(params.phi), **kw)
         else:
-            pk = compressed_packing(int(params.n), float(params.phi), friction=params.friction, **kw)
-        return {"positions": np.asarray(pk.positions), "radii": np.asarray(pk.radii),
-                "length": np.asarray(float(pk.upper[0] - pk.lower[0]))}
+            pk = compressed_packing(
+                int(params.n), float(params.phi), friction=params.friction, **kw
+            )
+        return {
+            "positions": np.asarray(pk.positions),
+            "radii": np.asarray(pk.radii),
+            "length": np.asarray(float(pk.upper[0] - pk.lower[0])),
+        }
 
     z = cached_arrays(packing_path(directory, params) if directory is not None else None, make)
     return z["positions"], z["radii"], float(z["length"])
@@ -52,10 +64,15 @@ def load_packing(params: ShearParams, directory: Path | None = None, progress: b
 def build_simulation(params: ShearParams, positions, radii, length: float):
     """A Lees–Edwards :class:`mcdem.Simulation` on the linear velocity profile."""
     g = params.shear_rate_star  # reduced units: gamma_dot = gamma_dot*
-    box = Box(lower=(0.0, 0.0, 0.0), upper=(length,) * 3, periodic=(True, True, True),
-              shear_rate=g)
-    sim = Simulation(box, make_model(params), dt=shear_timestep(params), skin=0.1,
-                     max_overlap_ratio=0.9, force_dt=True)
+    box = Box(lower=(0.0, 0.0, 0.0), upper=(length,) * 3, periodic=(True, True, True), shear_rate=g)
+    sim = Simulation(
+        box,
+        make_model(params),
+        dt=shear_timestep(params),
+        skin=0.1,
+        max_overlap_ratio=0.9,
+        force_dt=True,
+    )
     sim.add_particles(positions, radii, material_for(params))
     sim.state.velocities[:, 0] += g * (np.asarray(sim.state.positions)[:, 1] - box.lower[1])
     return sim

@@ -41,17 +41,23 @@ class _Progress:
     steady: bool = False
     windows: list = field(default_factory=list)
     wall_time: float = 0.0
-    trajectory: dict | None = None   # TrajectoryWriter.resume_state() at the checkpoint
+    trajectory: dict | None = None  # TrajectoryWriter.resume_state() at the checkpoint
 
     @classmethod
-    def from_json(cls, d: dict) -> "_Progress":
+    def from_json(cls, d: dict) -> _Progress:
         """Read back ``progress.json`` (``null`` is the not-yet-known NaN)."""
         return cls(**{k: (math.nan if v is None else v) for k, v in d.items()})
 
 
-def run_shear(params: ShearParams, out_dir: str | Path | None = None, progress: bool = False,
-              checkpoint_strain: float = 0.25, packing_dir: str | Path | None = None,
-              log=None, trajectory=None) -> dict:
+def run_shear(
+    params: ShearParams,
+    out_dir: str | Path | None = None,
+    progress: bool = False,
+    checkpoint_strain: float = 0.25,
+    packing_dir: str | Path | None = None,
+    log=None,
+    trajectory=None,
+) -> dict:
     """Run (or resume) one shear run and return its summary dict.
 
     With ``out_dir``: ``checkpoint.h5`` (:meth:`Simulation.save`), ``series.h5`` (the time
@@ -74,12 +80,16 @@ def run_shear(params: ShearParams, out_dir: str | Path | None = None, progress: 
             try:
                 old = ShearParams.from_dict(json.loads(pfile.read_text()))
             except (json.JSONDecodeError, TypeError) as exc:
-                raise InputError(f"{pfile}: unreadable run parameters ({exc}); remove the "
-                                 "directory or use another --out") from None
+                raise InputError(
+                    f"{pfile}: unreadable run parameters ({exc}); remove the "
+                    "directory or use another --out"
+                ) from None
             if old.key() != params.key():
-                raise InputError(f"{out}: holds a run with other parameters "
-                                 f"(key {old.key()} != {params.key()}); "
-                                 "use another --out directory")
+                raise InputError(
+                    f"{out}: holds a run with other parameters "
+                    f"(key {old.key()} != {params.key()}); "
+                    "use another --out directory"
+                )
         else:
             pfile.write_text(json.dumps(params.to_dict(), indent=1))
         if (out / "summary.json").exists():
@@ -96,19 +106,24 @@ def run_shear(params: ShearParams, out_dir: str | Path | None = None, progress: 
             prog = _Progress.from_json(json.loads((out / "progress.json").read_text()))
             series = read_series(out / "series.h5", sim.time * g)
         except (OSError, json.JSONDecodeError, KeyError, TypeError, ValueError) as exc:
-            raise InputError(f"{out}: the run's progress.json or series.h5 is damaged "
-                             f"({type(exc).__name__}: {exc}); remove the directory to restart "
-                             "the run") from None
+            raise InputError(
+                f"{out}: the run's progress.json or series.h5 is damaged "
+                f"({type(exc).__name__}: {exc}); remove the directory to restart "
+                "the run"
+            ) from None
         resumed = True
         if trajectory is not None:
             if prog.trajectory is None:
-                raise InputError(f"{out}: the interrupted run wrote no trajectory; resume it "
-                                 "without one, or remove the directory")
+                raise InputError(
+                    f"{out}: the interrupted run wrote no trajectory; resume it "
+                    "without one, or remove the directory"
+                )
             trajectory.resume(prog.trajectory)
     else:
         t0 = time.perf_counter()
-        x, r, length = load_packing(params, Path(packing_dir) if packing_dir else out,
-                                    progress=progress)
+        x, r, length = load_packing(
+            params, Path(packing_dir) if packing_dir else out, progress=progress
+        )
         t_pack = time.perf_counter() - t0
         sim = build_simulation(params, x, r, length)
         sim.evaluate_forces()
@@ -131,8 +146,9 @@ def run_shear(params: ShearParams, out_dir: str | Path | None = None, progress: 
         prog.wall_time = wall_before + (time.perf_counter() - t_start)
         if trajectory is not None:
             prog.trajectory = trajectory.resume_state()
-        write_series(out / "series.h5", series, {"key": params.key(),
-                                                  "params": json.dumps(params.to_dict())})
+        write_series(
+            out / "series.h5", series, {"key": params.key(), "params": json.dumps(params.to_dict())}
+        )
         sim.save(ckpt)
         write_json(out / "progress.json", dataclasses.asdict(prog), indent=None)
 
@@ -143,10 +159,15 @@ def run_shear(params: ShearParams, out_dir: str | Path | None = None, progress: 
     if progress:
         from tqdm.auto import tqdm
 
-        bar = tqdm(total=round(planned, 6), initial=round(min(strain(), planned), 6),
-                   unit="strain", unit_scale=False, dynamic_ncols=True,
-                   bar_format="{l_bar}{bar}| {n:.3f}/{total:.3f} strain "
-                              "[{elapsed}<{remaining}, {rate_fmt}] {postfix}")
+        bar = tqdm(
+            total=round(planned, 6),
+            initial=round(min(strain(), planned), 6),
+            unit="strain",
+            unit_scale=False,
+            dynamic_ncols=True,
+            bar_format="{l_bar}{bar}| {n:.3f}/{total:.3f} strain "
+            "[{elapsed}<{remaining}, {rate_fmt}] {postfix}",
+        )
     n_since_ckpt = 0
     t_steps = 0.0
     steps_done = 0
@@ -156,10 +177,15 @@ def run_shear(params: ShearParams, out_dir: str | Path | None = None, progress: 
             t0 = time.perf_counter()
             try:
                 sim.run(steps_per_sample, **hook)
-            except SimulationError as exc:   # e.g. a standard-MC runaway: a result, recorded
-                failure = {"kind": exc.kind, "message": str(exc), "step": int(exc.step),
-                           "strain": float(exc.step * dt * g), "phase": prog.phase,
-                           "particles": [int(k) for k in list(exc.particles)[:10]]}
+            except SimulationError as exc:  # e.g. a standard-MC runaway: a result, recorded
+                failure = {
+                    "kind": exc.kind,
+                    "message": str(exc),
+                    "step": int(exc.step),
+                    "strain": float(exc.step * dt * g),
+                    "phase": prog.phase,
+                    "particles": [int(k) for k in list(exc.particles)[:10]],
+                }
                 break
             t_steps += time.perf_counter() - t0
             steps_done += steps_per_sample
@@ -172,8 +198,12 @@ def run_shear(params: ShearParams, out_dir: str | Path | None = None, progress: 
                 series[k].append(float(v))
             if bar is not None:
                 if bar.n + strain_per_sample > bar.total:
-                    bar.total = round(bar.n + strain_per_sample + (
-                        params.sample_strain if prog.phase != "sample" else 0.0), 6)
+                    bar.total = round(
+                        bar.n
+                        + strain_per_sample
+                        + (params.sample_strain if prog.phase != "sample" else 0.0),
+                        6,
+                    )
                     bar.refresh()
                 bar.update(strain_per_sample)
                 bar.set_postfix_str(f"{prog.phase} p*={smp['p']:.3g} Z={smp['Z']:.2f}")
@@ -201,11 +231,16 @@ def run_shear(params: ShearParams, out_dir: str | Path | None = None, progress: 
                             if bar is not None:
                                 bar.total = round(e + params.sample_strain, 6)
                                 bar.refresh()
-                if params.max_transient_strain < 2 * w and prog.phase == "transient" and \
-                        done_tr >= params.max_transient_strain - 0.5 * strain_per_sample:
+                if (
+                    params.max_transient_strain < 2 * w
+                    and prog.phase == "transient"
+                    and done_tr >= params.max_transient_strain - 0.5 * strain_per_sample
+                ):
                     prog.phase, prog.sample_start, prog.steady = "sample", e, False
-            elif prog.phase == "sample" and e >= prog.sample_start + params.sample_strain - \
-                    0.5 * strain_per_sample:
+            elif (
+                prog.phase == "sample"
+                and e >= prog.sample_start + params.sample_strain - 0.5 * strain_per_sample
+            ):
                 prog.phase = "done"
             n_since_ckpt += 1
             if n_since_ckpt >= ckpt_every and prog.phase != "done":
@@ -218,27 +253,46 @@ def run_shear(params: ShearParams, out_dir: str | Path | None = None, progress: 
             bar.close()
     prog.wall_time = wall_before + (time.perf_counter() - t_start)
     rate = n_atoms * steps_done / t_steps if t_steps > 0 else math.nan
-    extra = {"n": n_atoms, "box_length": float(sim.box.lengths[0]), "dt": dt,
-             "steps_per_unit_strain": 1.0 / (g * dt), "total_strain": strain(),
-             "steps": int(sim.step), "wall_time_s": prog.wall_time, "packing_time_s": t_pack,
-             "atom_steps_per_s": rate,
-             "wall_per_unit_strain_s": n_atoms / rate / (g * dt) if rate == rate else math.nan,
-             "resumed": resumed, "stiffness_scale": "k = E d (Hertz)" if params.model != "hooke"
-             else "k = spring constant (Hooke)", "tau_sign": "tau = -(sigma_xy + sigma_yx)/2, "
-             "sigma compression positive",
-             "status": "done" if failure is None else "stopped", "failure": failure}
+    extra = {
+        "n": n_atoms,
+        "box_length": float(sim.box.lengths[0]),
+        "dt": dt,
+        "steps_per_unit_strain": 1.0 / (g * dt),
+        "total_strain": strain(),
+        "steps": int(sim.step),
+        "wall_time_s": prog.wall_time,
+        "packing_time_s": t_pack,
+        "atom_steps_per_s": rate,
+        "wall_per_unit_strain_s": n_atoms / rate / (g * dt) if rate == rate else math.nan,
+        "resumed": resumed,
+        "stiffness_scale": "k = E d (Hertz)"
+        if params.model != "hooke"
+        else "k = spring constant (Hooke)",
+        "tau_sign": "tau = -(sigma_xy + sigma_yx)/2, sigma compression positive",
+        "status": "done" if failure is None else "stopped",
+        "failure": failure,
+    }
     summary = summarize(params, series, prog, extra)
     if failure is not None:
-        warnings.warn(f"shear run {params.key()} stopped at strain {failure['strain']:.3g} "
-                      f"({failure['kind']}): {failure['message']}", RuntimeWarning, stacklevel=2)
+        warnings.warn(
+            f"shear run {params.key()} stopped at strain {failure['strain']:.3g} "
+            f"({failure['kind']}): {failure['message']}",
+            RuntimeWarning,
+            stacklevel=2,
+        )
     elif not summary["steady"]:
-        warnings.warn(f"shear run {params.key()} (phi = {params.phi}, rate* = "
-                      f"{params.shear_rate_star:g}, {params.model}) did not reach a steady state "
-                      f"within {params.max_transient_strain} of transient strain: its averages "
-                      "are flagged steady = False", RuntimeWarning, stacklevel=2)
+        warnings.warn(
+            f"shear run {params.key()} (phi = {params.phi}, rate* = "
+            f"{params.shear_rate_star:g}, {params.model}) did not reach a steady state "
+            f"within {params.max_transient_strain} of transient strain: its averages "
+            "are flagged steady = False",
+            RuntimeWarning,
+            stacklevel=2,
+        )
     if out is not None:
-        write_series(out / "series.h5", series, {"key": params.key(),
-                                                  "params": json.dumps(params.to_dict())})
+        write_series(
+            out / "series.h5", series, {"key": params.key(), "params": json.dumps(params.to_dict())}
+        )
         write_json(out / "progress.json", dataclasses.asdict(prog), indent=None)
         write_json(out / "summary.json", summary)
     return to_jsonable(summary)

@@ -12,11 +12,36 @@ from ...analysis.stats import block_mean, ratio_mean
 from ...io.files import atomic_path
 from .params import ShearParams, stiffness_scale
 
-__all__ = ["SERIES", "PHASES", "sample_observables", "write_series", "read_series", "summarize",
-           "sample_halves"]
+__all__ = [
+    "SERIES",
+    "PHASES",
+    "sample_observables",
+    "write_series",
+    "read_series",
+    "summarize",
+    "sample_halves",
+]
 
-SERIES = ("strain", "time", "phase", "p", "p_k", "tau", "sxx", "syy", "szz", "sxy", "syx",
-          "sxz", "syz", "Z", "Z_nr", "rattlers", "T", "max_overlap")
+SERIES = (
+    "strain",
+    "time",
+    "phase",
+    "p",
+    "p_k",
+    "tau",
+    "sxx",
+    "syy",
+    "szz",
+    "sxy",
+    "syx",
+    "sxz",
+    "syz",
+    "Z",
+    "Z_nr",
+    "rattlers",
+    "T",
+    "max_overlap",
+)
 PHASES = {"preshear": 0, "transient": 1, "sample": 2, "done": 3}
 
 
@@ -26,11 +51,23 @@ def sample_observables(sim, shear_rate: float) -> dict:
     s = o["stress"]
     m = np.asarray(sim.state.masses)
     temp = 2.0 * o["kinetic_energy"] / (3.0 * float(np.sum(m)))
-    return {"p": o["pressure"], "p_k": o["kinetic_pressure"], "tau": -0.5 * (s[0, 1] + s[1, 0]),
-            "sxx": s[0, 0], "syy": s[1, 1], "szz": s[2, 2], "sxy": s[0, 1], "syx": s[1, 0],
-            "sxz": s[0, 2], "syz": s[1, 2], "Z": o["coordination"],
-            "Z_nr": o["coordination_no_rattlers"], "rattlers": o["rattler_fraction"], "T": temp,
-            "max_overlap": o["max_overlap_ratio"]}
+    return {
+        "p": o["pressure"],
+        "p_k": o["kinetic_pressure"],
+        "tau": -0.5 * (s[0, 1] + s[1, 0]),
+        "sxx": s[0, 0],
+        "syy": s[1, 1],
+        "szz": s[2, 2],
+        "sxy": s[0, 1],
+        "syx": s[1, 0],
+        "sxz": s[0, 2],
+        "syz": s[1, 2],
+        "Z": o["coordination"],
+        "Z_nr": o["coordination_no_rattlers"],
+        "rattlers": o["rattler_fraction"],
+        "T": temp,
+        "max_overlap": o["max_overlap_ratio"],
+    }
 
 
 def write_series(path: Path, series: dict, attrs: dict) -> None:
@@ -58,20 +95,31 @@ def summarize(params: ShearParams, series: dict, prog, extra: dict) -> dict:
     progress record, with ``steady``, ``sample_start`` and ``windows``)."""
     ph = np.asarray(series["phase"])
     sel = ph == PHASES["sample"]
-    out: dict = {"params": params.to_dict(), "key": params.key(), "steady": prog.steady,
-                 "sample_start_strain": prog.sample_start, "n_samples": int(sel.sum()),
-                 "windows": prog.windows, **extra}
+    out: dict = {
+        "params": params.to_dict(),
+        "key": params.key(),
+        "steady": prog.steady,
+        "sample_start_strain": prog.sample_start,
+        "n_samples": int(sel.sum()),
+        "windows": prog.windows,
+        **extra,
+    }
     if not sel.any():
         return out
     col = {k: np.asarray(series[k], float)[sel] for k in SERIES}
     k, d, rho, g = stiffness_scale(params.model), 1.0, 1.0, params.shear_rate_star
-    for name, arr, scale in (("p_star", col["p"], d / k), ("p_k_star", col["p_k"], d / k),
-                             ("tau_star", col["tau"], d / k), ("Z", col["Z"], 1.0),
-                             ("Z_nr", col["Z_nr"], 1.0), ("rattler_fraction", col["rattlers"], 1.0),
-                             ("T_star", col["T"], 1.0 / (g * d) ** 2),
-                             ("normal_stress_diff_1", col["sxx"] - col["syy"], d / k),
-                             ("normal_stress_diff_2", col["syy"] - col["szz"], d / k),
-                             ("sigma_xy_asym", col["sxy"] - col["syx"], d / k)):
+    for name, arr, scale in (
+        ("p_star", col["p"], d / k),
+        ("p_k_star", col["p_k"], d / k),
+        ("tau_star", col["tau"], d / k),
+        ("Z", col["Z"], 1.0),
+        ("Z_nr", col["Z_nr"], 1.0),
+        ("rattler_fraction", col["rattlers"], 1.0),
+        ("T_star", col["T"], 1.0 / (g * d) ** 2),
+        ("normal_stress_diff_1", col["sxx"] - col["syy"], d / k),
+        ("normal_stress_diff_2", col["syy"] - col["szz"], d / k),
+        ("sigma_xy_asym", col["sxy"] - col["syx"], d / k),
+    ):
         m, e = block_mean(arr * scale)
         out[name], out[name + "_err"] = m, e
     out["mu_eff"], out["mu_eff_err"] = ratio_mean(col["tau"], col["p"])

@@ -77,6 +77,18 @@ from .report import format_table, make_plots, summary, table_rows
 from .runner import run_calibration
 from .spec import CalibrationSpec, load_packing, make_kernel
 
-__all__ = ["CalibrationSpec", "run_calibration", "Evaluator", "load_packing", "make_kernel",
-           "format_table", "make_plots", "summary", "table_rows", "DATA_PATH", "SCHEMA",
-           "calibrated_parameters", "load_calibration"]
+__all__ = [
+    "CalibrationSpec",
+    "run_calibration",
+    "Evaluator",
+    "load_packing",
+    "make_kernel",
+    "format_table",
+    "make_plots",
+    "summary",
+    "table_rows",
+    "DATA_PATH",
+    "SCHEMA",
+    "calibrated_parameters",
+    "load_calibration",
+]

@@ -29,8 +29,16 @@ class Evaluator:
     code)`` and writes its cache file); ``code_of(params)`` then gives the code hash stored
     with a result (default: :func:`code_hash` of :func:`code_kind`)."""
 
-    def __init__(self, cache_dir: Path, packings: list[dict], client=None, bar=None,
-                 recompute_stale: bool = False, tasks: dict | None = None, code_of=None):
+    def __init__(
+        self,
+        cache_dir: Path,
+        packings: list[dict],
+        client=None,
+        bar=None,
+        recompute_stale: bool = False,
+        tasks: dict | None = None,
+        code_of=None,
+    ):
         self.tasks = {"reference": reference_task, "dem": dem_task, **(tasks or {})}
         self.code_of = code_of or (lambda params: code_hash(code_kind(params)))
         self.cache_dir = Path(cache_dir)
@@ -41,9 +49,14 @@ class Evaluator:
         self.computed = 0
         self.cached = 0
         self._pk_futures: dict = {}
-        self._pk_payload = {pk["sha"]: {k: (v.tolist() if isinstance(v, np.ndarray) else v)
-                                        for k, v in pk.items() if k not in ("phi", "name")}
-                            for pk in packings}
+        self._pk_payload = {
+            pk["sha"]: {
+                k: (v.tolist() if isinstance(v, np.ndarray) else v)
+                for k, v in pk.items()
+                if k not in ("phi", "name")
+            }
+            for pk in packings
+        }
 
     def _file(self, params: dict) -> Path:
         return self.cache_dir / params["kind"] / f"{stable_hash(params)}.json"
@@ -55,8 +68,9 @@ class Evaluator:
         if self.client is None:
             return self._pk_payload[sha]
         if sha not in self._pk_futures:
-            self._pk_futures[sha] = self.client.submit(_packing_payload, self._pk_payload[sha],
-                                                       key=f"packing-{sha}")
+            self._pk_futures[sha] = self.client.submit(
+                _packing_payload, self._pk_payload[sha], key=f"packing-{sha}"
+            )
         return self._pk_futures[sha]
 
     def lookup(self, params: dict):
@@ -76,11 +90,17 @@ class Evaluator:
         second, independent ensemble of the same setting, even with one replica)."""
         n, off = int(params.get("replicas", 1)), int(params.get("replica_offset", 0))
         if params["kind"] == "dem" and (n > 1 or off):
-            base = {k: v for k, v in params.items()
-                    if k not in ("replicas", "replica_jitter", "replica_offset")}
-            return [base if off + k == 0 else
-                    {**base, "replica": off + k, "replica_jitter": params["replica_jitter"]}
-                    for k in range(n)]
+            base = {
+                k: v
+                for k, v in params.items()
+                if k not in ("replicas", "replica_jitter", "replica_offset")
+            }
+            return [
+                base
+                if off + k == 0
+                else {**base, "replica": off + k, "replica_jitter": params["replica_jitter"]}
+                for k in range(n)
+            ]
         return [params]
 
     def pending(self, params: dict) -> int:
@@ -164,32 +184,67 @@ class _Ensemble:
             mean = np.where(n > 0, np.nansum(S, axis=0) / np.maximum(n, 1), np.nan)
             sem = np.where(n > 1, np.nanstd(S, axis=0, ddof=1) / np.sqrt(np.maximum(n, 1)), np.nan)
         fails = [r.get("failure") for r in rs if r.get("failure")]
-        return {"kind": "dem", "params": rs[0]["params"], "stress": mean.tolist(),
-                "stress_replicas": S.tolist(), "stress_sem": sem.tolist(),
-                "replicas": len(rs), "failure": fails[0] if fails else None,
-                "failures": len(fails),
-                "max_correction": _nanmax(r.get("max_correction") for r in rs),
-                "max_overlap": _nanmax(r.get("max_overlap") for r in rs),
-                "wall_time_s": sum(r.get("wall_time_s", 0.0) for r in rs),
-                "cpu_time_s": sum(r.get("cpu_time_s", float("nan")) for r in rs),
-                "cpu_times_s": [r.get("cpu_time_s") for r in rs]}
+        return {
+            "kind": "dem",
+            "params": rs[0]["params"],
+            "stress": mean.tolist(),
+            "stress_replicas": S.tolist(),
+            "stress_sem": sem.tolist(),
+            "replicas": len(rs),
+            "failure": fails[0] if fails else None,
+            "failures": len(fails),
+            "max_correction": _nanmax(r.get("max_correction") for r in rs),
+            "max_overlap": _nanmax(r.get("max_overlap") for r in rs),
+            "wall_time_s": sum(r.get("wall_time_s", 0.0) for r in rs),
+            "cpu_time_s": sum(r.get("cpu_time_s", float("nan")) for r in rs),
+            "cpu_times_s": [r.get("cpu_time_s") for r in rs],
+        }
 
 
 def ref_params(spec: CalibrationSpec, nu: float, sha: str, heights) -> dict:
-    return {"kind": "reference", "packing": sha, "heights": [float(h) for h in heights],
-            "youngs_modulus": spec.youngs_modulus, "poisson": float(nu), "kernel": spec.kernel,
-            "contact_points": spec.contact_points}
+    return {
+        "kind": "reference",
+        "packing": sha,
+        "heights": [float(h) for h in heights],
+        "youngs_modulus": spec.youngs_modulus,
+        "poisson": float(nu),
+        "kernel": spec.kernel,
+        "contact_points": spec.contact_points,
+    }
 
 
-def dem_params(spec: CalibrationSpec, nu: float, sha: str, heights, dt: float, model: str,
-                gamma=None, mpr=None, e_scale=1.0) -> dict:
-    return {"kind": "dem", "packing": sha, "heights": [float(h) for h in heights], "model": model,
-            "gamma": None if gamma is None else float(gamma),
-            "mpr": None if mpr is None else float(mpr), "e_scale": float(e_scale),
-            "youngs_modulus": spec.youngs_modulus, "poisson": float(nu), "density": spec.density,
-            "dt": float(dt), "speed": spec.speed, "samples_per_step": spec.samples_per_step,
-            "settle_steps": spec.settle_steps, "restitution": spec.restitution,
-            "mode": spec.mode if model != "hertz" else None,
-            **({"hold_steps": int(spec.hold_steps)} if spec.hold_steps else {}),
-            **({"replicas": int(spec.replicas), "replica_jitter": float(spec.replica_jitter)}
-               if spec.replicas > 1 else {})}
+def dem_params(
+    spec: CalibrationSpec,
+    nu: float,
+    sha: str,
+    heights,
+    dt: float,
+    model: str,
+    gamma=None,
+    mpr=None,
+    e_scale=1.0,
+) -> dict:
+    return {
+        "kind": "dem",
+        "packing": sha,
+        "heights": [float(h) for h in heights],
+        "model": model,
+        "gamma": None if gamma is None else float(gamma),
+        "mpr": None if mpr is None else float(mpr),
+        "e_scale": float(e_scale),
+        "youngs_modulus": spec.youngs_modulus,
+        "poisson": float(nu),
+        "density": spec.density,
+        "dt": float(dt),
+        "speed": spec.speed,
+        "samples_per_step": spec.samples_per_step,
+        "settle_steps": spec.settle_steps,
+        "restitution": spec.restitution,
+        "mode": spec.mode if model != "hertz" else None,
+        **({"hold_steps": int(spec.hold_steps)} if spec.hold_steps else {}),
+        **(
+            {"replicas": int(spec.replicas), "replica_jitter": float(spec.replica_jitter)}
+            if spec.replicas > 1
+            else {}
+        ),
+    }

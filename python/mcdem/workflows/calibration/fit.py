@@ -78,7 +78,9 @@ class EnsembleResult:
         return ensemble_nrmse(per)
 
 
-def calibrate_nu(spec, nu, ev: Evaluator, ctx: dict, refs: dict, futures: dict) -> tuple[dict, dict]:
+def calibrate_nu(
+    spec, nu, ev: Evaluator, ctx: dict, refs: dict, futures: dict
+) -> tuple[dict, dict]:
     """The fit of one nu (runs in a client thread; blocks on its own futures only).
 
     ``ctx["packings"]``: the packing dicts (``sha``, ``heights``, ``phi``, ``name``) with
@@ -88,8 +90,15 @@ def calibrate_nu(spec, nu, ev: Evaluator, ctx: dict, refs: dict, futures: dict) 
     P = ctx["packings"]
 
     def submit(model, **kw):
-        return [ev.submit(dem_params(spec, nu, p["sha"], p["heights"], ctx["dt"][(p["sha"], nu)],
-                                     model, **kw), list(p["phi"])) for p in P]
+        return [
+            ev.submit(
+                dem_params(
+                    spec, nu, p["sha"], p["heights"], ctx["dt"][(p["sha"], nu)], model, **kw
+                ),
+                list(p["phi"]),
+            )
+            for p in P
+        ]
 
     def gather(futs) -> EnsembleResult:
         return EnsembleResult([f.result() for f in futs], srefs)
@@ -101,9 +110,16 @@ def calibrate_nu(spec, nu, ev: Evaluator, ctx: dict, refs: dict, futures: dict) 
     srefs = [np.asarray(r["stress"], float) for r in ref_res]
     base = {k: gather(fs) for k, fs in futures.items()}
     p0 = P[0]
-    row = {"poisson": nu, "phi": np.asarray(p0["phi"], float).tolist(), "reference": srefs[0].tolist(),
-           "reference_lost": ref_res[0].get("lost"), "curves": {}, "nrmse": {}, "n_points": {},
-           "failure": {}}
+    row = {
+        "poisson": nu,
+        "phi": np.asarray(p0["phi"], float).tolist(),
+        "reference": srefs[0].tolist(),
+        "reference_lost": ref_res[0].get("lost"),
+        "curves": {},
+        "nrmse": {},
+        "n_points": {},
+        "failure": {},
+    }
     for k, r in base.items():
         row["curves"][k] = r.curves[0]
         row["nrmse"][k], row["n_points"][k] = r.nrmse(), r.n_points()
@@ -112,9 +128,17 @@ def calibrate_nu(spec, nu, ev: Evaluator, ctx: dict, refs: dict, futures: dict) 
 
     def record(r: EnsembleResult, gamma, mpr):
         s, e, per = r.scaled()
-        evals.append({"gamma": gamma, "mpr": mpr, "e_scale": s, "nrmse": e,
-                      "nrmse_unscaled": r.nrmse(), "failure": r.failure,
-                      **({"nrmse_packings": per} if len(P) > 1 else {})})
+        evals.append(
+            {
+                "gamma": gamma,
+                "mpr": mpr,
+                "e_scale": s,
+                "nrmse": e,
+                "nrmse_unscaled": r.nrmse(),
+                "failure": r.failure,
+                **({"nrmse_packings": per} if len(P) > 1 else {}),
+            }
+        )
         ensembles.append(r)
         return e
 
@@ -123,13 +147,19 @@ def calibrate_nu(spec, nu, ev: Evaluator, ctx: dict, refs: dict, futures: dict) 
             record(gather(fs), g, m)
         ok = [e for e in evals if np.isfinite(e["nrmse"])]
         if len(ok) < 3:
-            raise InputError(f"calibrate: nu = {nu}: fewer than 3 finite evaluations "
-                             f"({[e['failure'] for e in evals]}); reference lost: "
-                             f"{[r.get('lost') for r in ref_res]}")
+            raise InputError(
+                f"calibrate: nu = {nu}: fewer than 3 finite evaluations "
+                f"({[e['failure'] for e in evals]}); reference lost: "
+                f"{[r.get('lost') for r in ref_res]}"
+            )
         keep = [k for k, e in enumerate(evals) if np.isfinite(e["nrmse"])]
         g_opt, m_opt, s_opt, sinfo = curve_optimum(
-            spec, [evals[k]["gamma"] for k in keep], [evals[k]["mpr"] for k in keep],
-            [np.array([ensembles[k].curves[i] for k in keep], float) for i in range(len(P))], srefs)
+            spec,
+            [evals[k]["gamma"] for k in keep],
+            [evals[k]["mpr"] for k in keep],
+            [np.array([ensembles[k].curves[i] for k in keep], float) for i in range(len(P))],
+            srefs,
+        )
         k_opt = {"gamma": g_opt, "mpr": m_opt}
         row["surface"] = sinfo
         row["gamma_opt"], row["e_scale_opt"], row["mpr_opt"] = g_opt, s_opt, m_opt
@@ -145,12 +175,16 @@ def calibrate_nu(spec, nu, ev: Evaluator, ctx: dict, refs: dict, futures: dict) 
                 if len(cache) >= spec.max_evals:
                     raise _Budget
             v_ = cache[key]
-            return v_ ** 2 if np.isfinite(v_) else 1e3
+            return v_**2 if np.isfinite(v_) else 1e3
 
         try:
-            minimize(objective, [spec.gamma0, math.log(spec.mpr0)], method="Powell",
-                     bounds=[spec.gamma_bounds, tuple(map(math.log, spec.mpr_bounds))],
-                     options={"xtol": 1e-2, "ftol": 1e-4, "maxfev": spec.max_evals})
+            minimize(
+                objective,
+                [spec.gamma0, math.log(spec.mpr0)],
+                method="Powell",
+                bounds=[spec.gamma_bounds, tuple(map(math.log, spec.mpr_bounds))],
+                options={"xtol": 1e-2, "ftol": 1e-4, "maxfev": spec.max_evals},
+            )
         except _Budget:
             pass
         ok = [e for e in evals if np.isfinite(e["nrmse"])]
@@ -161,17 +195,38 @@ def calibrate_nu(spec, nu, ev: Evaluator, ctx: dict, refs: dict, futures: dict) 
     best_eval = min(ok, key=lambda e: e["nrmse"])
     if not np.isfinite(s_opt):
         k_opt, s_opt = {"gamma": best_eval["gamma"], "mpr": best_eval["mpr"]}, best_eval["e_scale"]
-    cands = [("optimum", k_opt["gamma"], k_opt["mpr"], s_opt),
-             ("best_evaluation", best_eval["gamma"], best_eval["mpr"], best_eval["e_scale"])]
+    cands = [
+        ("optimum", k_opt["gamma"], k_opt["mpr"], s_opt),
+        ("best_evaluation", best_eval["gamma"], best_eval["mpr"], best_eval["e_scale"]),
+    ]
     futs = [submit("amc", gamma=g, mpr=m, e_scale=s) for _, g, m, s in cands]
     tried = []
     for (name, g, m, s), fs in zip(cands, futs):
         r = gather(fs)
-        tried.append({"candidate": name, "gamma": g, "mpr": m, "e_scale": s, "nrmse": r.nrmse(),
-                      "result": r, "failure": r.failure, "max_correction": r.max_correction})
-    tried.append({"candidate": "default", "gamma": spec.gamma0, "mpr": spec.mpr0, "e_scale": 1.0,
-                  "nrmse": row["nrmse"]["amc"], "result": base["amc"],
-                  "failure": base["amc"].failure, "max_correction": base["amc"].max_correction})
+        tried.append(
+            {
+                "candidate": name,
+                "gamma": g,
+                "mpr": m,
+                "e_scale": s,
+                "nrmse": r.nrmse(),
+                "result": r,
+                "failure": r.failure,
+                "max_correction": r.max_correction,
+            }
+        )
+    tried.append(
+        {
+            "candidate": "default",
+            "gamma": spec.gamma0,
+            "mpr": spec.mpr0,
+            "e_scale": 1.0,
+            "nrmse": row["nrmse"]["amc"],
+            "result": base["amc"],
+            "failure": base["amc"].failure,
+            "max_correction": base["amc"].max_correction,
+        }
+    )
     fin = [t for t in tried if np.isfinite(t["nrmse"])]
     win = min(fin, key=lambda t: t["nrmse"]) if fin else tried[-1]
     # the MPR switch acts only where a correction exceeds MPR r: if it never did, the data
@@ -183,9 +238,15 @@ def calibrate_nu(spec, nu, ev: Evaluator, ctx: dict, refs: dict, futures: dict) 
     row["max_correction"] = mca
     row["mpr_fitted"] = win["mpr"]
     mpr = win["mpr"] if row["mpr_active"] else max(win["mpr"], spec.mpr0)
-    row.update(gamma=win["gamma"], mpr=mpr, e_scale=win["e_scale"], chosen=win["candidate"],
-               candidates=[{k: v for k, v in t.items() if k != "result"} for t in tried],
-               evaluations=evals, n_evaluations=len(evals) + len(cands))
+    row.update(
+        gamma=win["gamma"],
+        mpr=mpr,
+        e_scale=win["e_scale"],
+        chosen=win["candidate"],
+        candidates=[{k: v for k, v in t.items() if k != "result"} for t in tried],
+        evaluations=evals,
+        n_evaluations=len(evals) + len(cands),
+    )
     wr: EnsembleResult = win["result"]
     row["curves"]["amc_calibrated"] = wr.curves[0]
     row["nrmse_floor"] = wr.floor()
@@ -196,12 +257,19 @@ def calibrate_nu(spec, nu, ev: Evaluator, ctx: dict, refs: dict, futures: dict) 
     row["e_scale_hertz"] = base["hertz"].scaled()[0]
     if len(P) > 1:
         row["packings"] = [
-            {"name": p["name"], "sha": p["sha"], "phi": np.asarray(p["phi"], float).tolist(),
-             "reference": srefs[i].tolist(), "reference_lost": ref_res[i].get("lost"),
-             "curves": {k: r.curves[i] for k, r in (*base.items(), ("amc_calibrated", wr))},
-             "nrmse": {k: r.nrmse_per_packing()[i]
-                       for k, r in (*base.items(), ("amc_calibrated", wr))}}
-            for i, p in enumerate(P)]
+            {
+                "name": p["name"],
+                "sha": p["sha"],
+                "phi": np.asarray(p["phi"], float).tolist(),
+                "reference": srefs[i].tolist(),
+                "reference_lost": ref_res[i].get("lost"),
+                "curves": {k: r.curves[i] for k, r in (*base.items(), ("amc_calibrated", wr))},
+                "nrmse": {
+                    k: r.nrmse_per_packing()[i] for k, r in (*base.items(), ("amc_calibrated", wr))
+                },
+            }
+            for i, p in enumerate(P)
+        ]
     return row, {"evals": evals, "ensembles": ensembles, "srefs": srefs, "base": base}
 
 

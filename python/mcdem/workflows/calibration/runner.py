@@ -26,9 +26,15 @@ from .validate import validate
 __all__ = ["run_calibration"]
 
 
-def run_calibration(spec: CalibrationSpec, out: str | Path, scheduler: str | None = None,
-                    n_workers: int = 2, progress: bool = True, plots: bool = True,
-                    recompute_stale: bool = False) -> dict:
+def run_calibration(
+    spec: CalibrationSpec,
+    out: str | Path,
+    scheduler: str | None = None,
+    n_workers: int = 2,
+    progress: bool = True,
+    plots: bool = True,
+    recompute_stale: bool = False,
+) -> dict:
     """Run (or resume) a calibration; writes ``OUT/calibration.json`` (+ PNGs) and returns
     its content."""
     t0 = time.perf_counter()
@@ -39,9 +45,13 @@ def run_calibration(spec: CalibrationSpec, out: str | Path, scheduler: str | Non
     if len({p["sha"] for p in packings}) != len(packings):
         raise InputError(f"packings {spec.packings}: two of them are the same packing")
     nus = [float(v) for v in spec.poisson]
-    ctx = {"packings": packings,
-           "dt": {(p["sha"], nu): dem_dt(spec, p["radii"], nu) for p in packings for nu in nus}}
-    n_grid = len(spec.gamma_grid) * len(spec.mpr_grid) if spec.optimizer == "surface" else spec.max_evals
+    ctx = {
+        "packings": packings,
+        "dt": {(p["sha"], nu): dem_dt(spec, p["radii"], nu) for p in packings for nu in nus},
+    }
+    n_grid = (
+        len(spec.gamma_grid) * len(spec.mpr_grid) if spec.optimizer == "surface" else spec.max_evals
+    )
     n_pk = len(packings)
     total = len(nus) * n_pk * (1 + (3 + n_grid + 2 + (2 if n_pk > 1 else 0)) * spec.replicas)
     bar = None
@@ -52,21 +62,36 @@ def run_calibration(spec: CalibrationSpec, out: str | Path, scheduler: str | Non
     client, cluster = make_client(scheduler, n_workers)
     try:
         ev = Evaluator(out / "cache", packings, client, bar, recompute_stale)
-        refs = {nu: {p["sha"]: ev.submit(ref_params(spec, nu, p["sha"], p["heights"]))
-                     for p in packings} for nu in nus}
+        refs = {
+            nu: {
+                p["sha"]: ev.submit(ref_params(spec, nu, p["sha"], p["heights"])) for p in packings
+            }
+            for nu in nus
+        }
         base_futs = {}
         for nu in nus:
+
             def submit(model, nu=nu, **kw):
                 # the reference phi grid (same definition) is known up front
-                return [ev.submit(dem_params(spec, nu, p["sha"], p["heights"],
-                                             ctx["dt"][(p["sha"], nu)], model, **kw),
-                                  p["phi"].tolist()) for p in packings]
+                return [
+                    ev.submit(
+                        dem_params(
+                            spec, nu, p["sha"], p["heights"], ctx["dt"][(p["sha"], nu)], model, **kw
+                        ),
+                        p["phi"].tolist(),
+                    )
+                    for p in packings
+                ]
 
-            base_futs[nu] = {"hertz": submit("hertz"), "mc": submit("mc", gamma=spec.gamma0),
-                             "amc": submit("amc", gamma=spec.gamma0, mpr=spec.mpr0)}
+            base_futs[nu] = {
+                "hertz": submit("hertz"),
+                "mc": submit("mc", gamma=spec.gamma0),
+                "amc": submit("amc", gamma=spec.gamma0, mpr=spec.mpr0),
+            }
         with ThreadPoolExecutor(max_workers=len(nus)) as pool:
-            fitted = list(pool.map(lambda nu: calibrate_nu(spec, nu, ev, ctx, refs[nu],
-                                                            base_futs[nu]), nus))
+            fitted = list(
+                pool.map(lambda nu: calibrate_nu(spec, nu, ev, ctx, refs[nu], base_futs[nu]), nus)
+            )
         rows = [r for r, _ in fitted]
         ref_res = {(nu, sha): f.result() for nu in nus for sha, f in refs[nu].items()}
         fits = {}
@@ -76,14 +101,20 @@ def run_calibration(spec: CalibrationSpec, out: str | Path, scheduler: str | Non
             # verification runs (lowest NRMSE among optimum / best grid point / default) can
             # jump between nearly equal candidates by noise and is what the table's
             # calibrated curve shows
-            ens = (spec.replicas > 1 or n_pk > 1) and all(r.get("gamma_opt") is not None for r in rows)
+            ens = (spec.replicas > 1 or n_pk > 1) and all(
+                r.get("gamma_opt") is not None for r in rows
+            )
             gk, ek = ("gamma_opt", "e_scale_opt") if ens else ("gamma", "e_scale")
-            fits = {"gamma_fit": linear_fit(nus, [r[gk] for r in rows],
-                                            [r.get("gamma_se") for r in rows] if ens else None),
-                    "E_fit": linear_fit(nus, [r[ek] for r in rows],
-                                        [r.get("e_scale_se") for r in rows] if ens else None),
-                    "fit_of": "parameters_opt" if ens else "parameters",
-                    "mpr_fit": linear_fit(nus, [r["mpr"] for r in rows])}
+            fits = {
+                "gamma_fit": linear_fit(
+                    nus, [r[gk] for r in rows], [r.get("gamma_se") for r in rows] if ens else None
+                ),
+                "E_fit": linear_fit(
+                    nus, [r[ek] for r in rows], [r.get("e_scale_se") for r in rows] if ens else None
+                ),
+                "fit_of": "parameters_opt" if ens else "parameters",
+                "mpr_fit": linear_fit(nus, [r["mpr"] for r in rows]),
+            }
         validation = None
         if n_pk > 1 and fits and spec.optimizer == "surface":
             validation = validate(spec, ctx, rows, [w for _, w in fitted], fits, ev, nus)
@@ -96,21 +127,34 @@ def run_calibration(spec: CalibrationSpec, out: str | Path, scheduler: str | Non
     result = {
         "schema": SCHEMA,
         "description": "MC-DEM (advanced, MPR switch) parameters fitted per Poisson ratio to the "
-                       "nonlocal quasi-static reference; E_fit is E_eff/E (e_scale) vs nu.",
-        "provenance": {"created": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "git_commit": source_commit(),
-                       "command": " ".join(sys.argv), "packing": spec.packings[0],
-                       "packing_sha": packings[0]["sha"],
-                       "n_particles": int(packings[0]["radii"].size),
-                       "packings": [{"name": p["name"], "sha": p["sha"],
-                                     "n_particles": int(p["radii"].size),
-                                     "phi0": float(p["phi"][0])} for p in packings],
-                       "wall_time_s": wall, "evaluations_computed": ev.computed,
-                       "evaluations_cached": ev.cached, "evaluations_stale": ev.stale,
-                       "code": {k: code_hash(k) for k in ("dem", code_kind({"kind": "reference",
-                                                                               "kernel": kernel}))},
-                       "reference_cpu_s": ref_wall,
-                       "dt": {str(nu): ctx["dt"][(packings[0]["sha"], nu)] for nu in nus},
-                       "scheduler": scheduler or f"LocalCluster({n_workers}x1)"},
+        "nonlocal quasi-static reference; E_fit is E_eff/E (e_scale) vs nu.",
+        "provenance": {
+            "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+            "git_commit": source_commit(),
+            "command": " ".join(sys.argv),
+            "packing": spec.packings[0],
+            "packing_sha": packings[0]["sha"],
+            "n_particles": int(packings[0]["radii"].size),
+            "packings": [
+                {
+                    "name": p["name"],
+                    "sha": p["sha"],
+                    "n_particles": int(p["radii"].size),
+                    "phi0": float(p["phi"][0]),
+                }
+                for p in packings
+            ],
+            "wall_time_s": wall,
+            "evaluations_computed": ev.computed,
+            "evaluations_cached": ev.cached,
+            "evaluations_stale": ev.stale,
+            "code": {
+                k: code_hash(k) for k in ("dem", code_kind({"kind": "reference", "kernel": kernel}))
+            },
+            "reference_cpu_s": ref_wall,
+            "dt": {str(nu): ctx["dt"][(packings[0]["sha"], nu)] for nu in nus},
+            "scheduler": scheduler or f"LocalCluster({n_workers}x1)",
+        },
         "spec": asdict(spec),
         "mode": spec.mode,
         "kernel": kernel,
@@ -119,9 +163,11 @@ def run_calibration(spec: CalibrationSpec, out: str | Path, scheduler: str | Non
         **({"validation": validation} if validation is not None else {}),
         # what calibrated_parameters evaluates: the per-nu table where it transfers better
         # to held-out packings than the lines (validate), else the lines
-        **({"parametrisation": "table", "table": validation["table"]}
-           if validation is not None and validation.get("parametrisation") == "table"
-           else {"parametrisation": "lines"}),
+        **(
+            {"parametrisation": "table", "table": validation["table"]}
+            if validation is not None and validation.get("parametrisation") == "table"
+            else {"parametrisation": "lines"}
+        ),
         "nrmse": dict(rows[int(np.argmax(nus))]["nrmse"]),
         "nrmse_nu": max(nus),
     }

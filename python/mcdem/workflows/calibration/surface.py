@@ -21,8 +21,14 @@ from scipy.optimize import minimize
 
 from ...analysis.stats import nrmse, optimal_scale
 
-__all__ = ["curve_nrmse", "best_scaled", "bootstrap_optimum", "ensemble_nrmse",
-           "ensemble_scaled", "curve_optimum"]
+__all__ = [
+    "curve_nrmse",
+    "best_scaled",
+    "bootstrap_optimum",
+    "ensemble_nrmse",
+    "ensemble_scaled",
+    "curve_optimum",
+]
 
 
 def curve_nrmse(stress, ref) -> tuple[float, int]:
@@ -39,6 +45,7 @@ def best_scaled(stress, ref) -> tuple[float, float]:
 
 def _grid_basis(ug_n: int, um_n: int):
     """The quadratic basis in (gamma, ln MPR) the grid supports (as quadratic_surface)."""
+
     def basis(gg, ll):
         cols = [np.ones_like(gg), gg]
         if ug_n >= 3:
@@ -49,6 +56,7 @@ def _grid_basis(ug_n: int, um_n: int):
         if um_n >= 3:
             cols.append(ll**2)
         return np.stack(cols, -1)
+
     return basis
 
 
@@ -82,9 +90,15 @@ def curve_optimum(spec, g, m, curves, srefs, start=None) -> tuple[float, float, 
         return e * e if np.isfinite(e) else 1e6
 
     lo_g, hi_g = max(spec.gamma_bounds[0], g.min()), min(spec.gamma_bounds[1], g.max())
-    lo_m, hi_m = max(math.log(spec.mpr_bounds[0]), lm.min()), min(math.log(spec.mpr_bounds[1]), lm.max())
+    lo_m, hi_m = (
+        max(math.log(spec.mpr_bounds[0]), lm.min()),
+        min(math.log(spec.mpr_bounds[1]), lm.max()),
+    )
     if start is None:
-        errs = [ensemble_scaled([np.asarray(C, float)[k] for C in curves], srefs)[1] for k in range(g.size)]
+        errs = [
+            ensemble_scaled([np.asarray(C, float)[k] for C in curves], srefs)[1]
+            for k in range(g.size)
+        ]
         start = int(np.nanargmin(np.where(np.isfinite(errs), errs, np.inf)))
     x0 = np.array([np.clip(g[start], lo_g, hi_g), np.clip(lm[start], lo_m, hi_m)])
     opt = minimize(objective, x0, method="L-BFGS-B", bounds=[(lo_g, hi_g), (lo_m, hi_m)])
@@ -97,8 +111,11 @@ def curve_optimum(spec, g, m, curves, srefs, start=None) -> tuple[float, float, 
         ok = np.isfinite(C) & np.isfinite(pred)
         res += float(np.sum((C - pred)[ok] ** 2))
         tot += float(np.sum((C - np.nanmean(C, axis=0))[ok] ** 2))
-    info = {"method": "curve surrogate (quadratic in gamma, ln MPR per phi point)",
-            "predicted_nrmse": float(e), "r2_curves": 1.0 - res / tot if tot > 0 else 1.0}
+    info = {
+        "method": "curve surrogate (quadratic in gamma, ln MPR per phi point)",
+        "predicted_nrmse": float(e),
+        "r2_curves": 1.0 - res / tot if tot > 0 else 1.0,
+    }
     return float(opt.x[0]), float(math.exp(opt.x[1])), float(s), info
 
 
@@ -148,8 +165,13 @@ def bootstrap_optimum(spec, evals, replica_curves, srefs, nu) -> dict:
     log MPR).
 
     ``replica_curves[k]``: per packing, the (replicas, n_phi) stress curves of grid point k."""
-    ok = [k for k, e in enumerate(evals) if np.isfinite(e["nrmse"]) and replica_curves[k] is not None
-          and all(c is not None for c in replica_curves[k])]
+    ok = [
+        k
+        for k, e in enumerate(evals)
+        if np.isfinite(e["nrmse"])
+        and replica_curves[k] is not None
+        and all(c is not None for c in replica_curves[k])
+    ]
     if spec.bootstrap < 2 or len(ok) < 3:
         return {"gamma_se": None, "e_scale_se": None, "mpr_log_se": None, "bootstrap": 0}
     S = [[np.asarray(c, float) for c in replica_curves[k]] for k in ok]
@@ -173,6 +195,10 @@ def bootstrap_optimum(spec, evals, replica_curves, srefs, nu) -> dict:
         return {"gamma_se": None, "e_scale_se": None, "mpr_log_se": None, "bootstrap": len(out)}
     o = np.asarray(out)
     sd = o.std(axis=0, ddof=1)
-    return {"gamma_se": float(sd[0]), "e_scale_se": float(sd[1]), "mpr_log_se": float(sd[2]),
-            "bootstrap": len(out),
-            "gamma_boot_range": [float(np.percentile(o[:, 0], 5)), float(np.percentile(o[:, 0], 95))]}
+    return {
+        "gamma_se": float(sd[0]),
+        "e_scale_se": float(sd[1]),
+        "mpr_log_se": float(sd[2]),
+        "bootstrap": len(out),
+        "gamma_boot_range": [float(np.percentile(o[:, 0], 5)), float(np.percentile(o[:, 0], 95))],
+    }

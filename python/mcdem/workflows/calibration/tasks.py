@@ -21,8 +21,15 @@ from ...scenes import compression as compression_protocol
 from ...scenes.compression import compression_scene, uniaxial_compression
 from .spec import make_kernel
 
-__all__ = ["reference_task", "dem_task", "code_hash", "code_kind", "hash_sources", "multicontact_of",
-           "MC_OPTION_DEFAULTS"]
+__all__ = [
+    "reference_task",
+    "dem_task",
+    "code_hash",
+    "code_kind",
+    "hash_sources",
+    "multicontact_of",
+    "MC_OPTION_DEFAULTS",
+]
 
 
 def reference_task(params: dict, packing: dict, cache_file: str, code: str | None = None) -> dict:
@@ -33,19 +40,37 @@ def reference_task(params: dict, packing: dict, cache_file: str, code: str | Non
     lx, ly = packing["lengths_xy"]
     heights = np.asarray(packing["heights"], float)
     box = ReferenceBox([0.0, 0.0, 0.0], [lx, ly, heights[0]])
-    ref = compress_packing(np.asarray(packing["positions"]), np.asarray(packing["radii"]), box,
-                           params["youngs_modulus"], params["poisson"],
-                           make_kernel(params["kernel"], params["poisson"]), heights,
-                           contact_points=params["contact_points"], on_lost="stop")
-    out = {"kind": "reference", "params": params, "code": code, "phi": ref.phi.tolist(),
-           "stress": ref.stress.tolist(), "lost": ref.lost, "lost_step": ref.lost_step,
-           "kernel": ref.kernel, "seconds": ref.seconds.tolist(),
-           "wall_time_s": time.perf_counter() - t0, "cpu_time_s": time.process_time() - c0}
+    ref = compress_packing(
+        np.asarray(packing["positions"]),
+        np.asarray(packing["radii"]),
+        box,
+        params["youngs_modulus"],
+        params["poisson"],
+        make_kernel(params["kernel"], params["poisson"]),
+        heights,
+        contact_points=params["contact_points"],
+        on_lost="stop",
+    )
+    out = {
+        "kind": "reference",
+        "params": params,
+        "code": code,
+        "phi": ref.phi.tolist(),
+        "stress": ref.stress.tolist(),
+        "lost": ref.lost,
+        "lost_step": ref.lost_step,
+        "kernel": ref.kernel,
+        "seconds": ref.seconds.tolist(),
+        "wall_time_s": time.perf_counter() - t0,
+        "cpu_time_s": time.process_time() - c0,
+    }
     write_json(Path(cache_file), out, indent=None)
     return out
 
 
-def dem_task(params: dict, packing: dict, phi_grid, cache_file: str, code: str | None = None) -> dict:
+def dem_task(
+    params: dict, packing: dict, phi_grid, cache_file: str, code: str | None = None
+) -> dict:
     """One DEM compression (a dask task; writes its cache file). ``params``: model
     (hertz | mc | amc), gamma, mpr, e_scale, poisson, dt, speed, ... ; the stress is
     returned on ``phi_grid`` (NaN past a truncated end)."""
@@ -53,16 +78,28 @@ def dem_task(params: dict, packing: dict, phi_grid, cache_file: str, code: str |
     try:
         return _dem_run(params, packing, phi_grid, cache_file, code)
     except Exception as exc:  # noqa: BLE001 - reported in the row, not cached (a rerun retries)
-        return {"kind": "dem", "params": params, "stress": [float("nan")] * len(phi_grid),
-                "failure": {"kind": "error", "message": f"{type(exc).__name__}: {exc}",
-                            "traceback": traceback.format_exc()}, "max_correction": None}
+        return {
+            "kind": "dem",
+            "params": params,
+            "stress": [float("nan")] * len(phi_grid),
+            "failure": {
+                "kind": "error",
+                "message": f"{type(exc).__name__}: {exc}",
+                "traceback": traceback.format_exc(),
+            },
+            "max_correction": None,
+        }
 
 
 #: multi-contact options a DEM evaluation may carry beyond model/gamma/mpr/mode (the speed/
 #: accuracy atlas varies them); a key is present in ``params`` only when it differs from this
 #: default, so the keys of evaluations that do not set it (every calibration) are unchanged
-MC_OPTION_DEFAULTS = {"action": "fallback", "contact_points": "lens", "kernel_refresh": 1,
-                      "tolerance": 1e-10}
+MC_OPTION_DEFAULTS = {
+    "action": "fallback",
+    "contact_points": "lens",
+    "kernel_refresh": 1,
+    "tolerance": 1e-10,
+}
 
 
 def multicontact_of(p: dict) -> MultiContact | None:
@@ -73,8 +110,13 @@ def multicontact_of(p: dict) -> MultiContact | None:
     if p["model"] not in ("mc", "amc"):
         raise InputError(f"unknown model {p['model']!r}")
     opt = {k: p.get(k, v) for k, v in MC_OPTION_DEFAULTS.items()}
-    kw = dict(gamma=p["gamma"], mode=p["mode"], contact_points=opt["contact_points"],
-              kernel_refresh=int(opt["kernel_refresh"]), tolerance=float(opt["tolerance"]))
+    kw = dict(
+        gamma=p["gamma"],
+        mode=p["mode"],
+        contact_points=opt["contact_points"],
+        kernel_refresh=int(opt["kernel_refresh"]),
+        tolerance=float(opt["tolerance"]),
+    )
     if p["model"] == "amc":
         kw.update(mpr=p["mpr"], action=opt["action"])
     return MultiContact(**kw)
@@ -89,32 +131,52 @@ def _dem_run(params: dict, packing: dict, phi_grid, cache_file: str, code) -> di
     heights = np.asarray(packing["heights"], float)
     x = np.asarray(packing["positions"], float)
     radii = np.asarray(packing["radii"], float)
-    if p.get("replica"):   # ensemble member k: a seeded sub-micron jitter of the positions
+    if p.get("replica"):  # ensemble member k: a seeded sub-micron jitter of the positions
         rng = np.random.default_rng([int(p["replica"]), 20261214])
         x = x + p["replica_jitter"] * float(radii.mean()) * rng.standard_normal(x.shape)
     with parallel.num_threads(1):
-        c0 = time.process_time()   # the DEM part: scene set-up and compression
-        scene = compression_scene(x, radii,
-                                  packing["lengths_xy"], heights[0], mat, model, p["dt"])
+        c0 = time.process_time()  # the DEM part: scene set-up and compression
+        scene = compression_scene(x, radii, packing["lengths_xy"], heights[0], mat, model, p["dt"])
         hold = int(p.get("hold_steps", 0))
-        if hold:   # quasi-static: one sample at each reference height, after the hold
-            res = uniaxial_compression(scene, speed=p["speed"], sample_heights=heights[1:],
-                                       hold_steps=hold, settle_steps=p["settle_steps"],
-                                       model_name=p["model"], on_failure="truncate")
+        if hold:  # quasi-static: one sample at each reference height, after the hold
+            res = uniaxial_compression(
+                scene,
+                speed=p["speed"],
+                sample_heights=heights[1:],
+                hold_steps=hold,
+                settle_steps=p["settle_steps"],
+                model_name=p["model"],
+                on_failure="truncate",
+            )
             s = np.full(len(heights), np.nan)
             s[: res.stress.size] = res.stress
         else:
-            res = uniaxial_compression(scene, end_height=float(heights[-1]), speed=p["speed"],
-                                       samples=p["samples_per_step"] * (len(heights) - 1),
-                                       settle_steps=p["settle_steps"], model_name=p["model"],
-                                       on_failure="truncate")
+            res = uniaxial_compression(
+                scene,
+                end_height=float(heights[-1]),
+                speed=p["speed"],
+                samples=p["samples_per_step"] * (len(heights) - 1),
+                settle_steps=p["settle_steps"],
+                model_name=p["model"],
+                on_failure="truncate",
+            )
             s = res.at_phi(np.asarray(phi_grid, float))
             s[0] = res.stress[0]
         cpu = time.process_time() - c0
-    out = {"kind": "dem", "params": params, "code": code, "stress": s.tolist(), "phi_raw": res.phi.tolist(),
-           "stress_raw": res.stress.tolist(), "max_correction": float(np.max(res.max_correction)),
-           "max_overlap": float(np.max(res.max_overlap)), "failure": res.info.get("failure"),
-           "steps": res.info["steps"], "wall_time_s": time.perf_counter() - t0, "cpu_time_s": cpu}
+    out = {
+        "kind": "dem",
+        "params": params,
+        "code": code,
+        "stress": s.tolist(),
+        "phi_raw": res.phi.tolist(),
+        "stress_raw": res.stress.tolist(),
+        "max_correction": float(np.max(res.max_correction)),
+        "max_overlap": float(np.max(res.max_overlap)),
+        "failure": res.info.get("failure"),
+        "steps": res.info["steps"],
+        "wall_time_s": time.perf_counter() - t0,
+        "cpu_time_s": cpu,
+    }
     write_json(Path(cache_file), out, indent=None)
     return out
 
@@ -131,11 +193,12 @@ _REFERENCE = Path(reference.__file__).parent
 
 
 def _source_set(kind: str) -> list[Path]:
-    if kind == "reference-sphere":     # every reference source: the sphere kernel rests on the FEM
+    if kind == "reference-sphere":  # every reference source: the sphere kernel rests on the FEM
         return sorted(_REFERENCE.rglob("*.py"))
-    if kind == "reference":            # the half-space path: solver, kernels, protocol, boxes
+    if kind == "reference":  # the half-space path: solver, kernels, protocol, boxes
         return sorted((_REFERENCE / "nonlocal_solver").glob("*.py")) + [
-            _REFERENCE / f for f in ("kernels.py", "compress_packing.py", "geometry.py")]
+            _REFERENCE / f for f in ("kernels.py", "compress_packing.py", "geometry.py")
+        ]
     # the compiled engine and the compression protocol
     return [Path(_core.__file__), Path(compression_protocol.__file__)]
 

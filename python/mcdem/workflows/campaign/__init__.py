@@ -35,6 +35,16 @@ from .runner import run_campaign
 from .spec import FULL_N, MATRIX_KEYS, CampaignSpec, estimate_cost, load_spec
 from .table import TABLE_COLUMNS, gather_table, read_table
 
-__all__ = ["CampaignSpec", "load_spec", "run_campaign", "read_table", "analyze",
-           "estimate_cost", "quasistatic_branch", "gather_table", "TABLE_COLUMNS", "MATRIX_KEYS",
-           "FULL_N"]
+__all__ = [
+    "CampaignSpec",
+    "load_spec",
+    "run_campaign",
+    "read_table",
+    "analyze",
+    "estimate_cost",
+    "quasistatic_branch",
+    "gather_table",
+    "TABLE_COLUMNS",
+    "MATRIX_KEYS",
+    "FULL_N",
+]

@@ -32,9 +32,15 @@ def _run_task(params: dict, run_dir: str, packing_dir: str, _packing: str | None
     return run_shear(ShearParams.from_dict(params), run_dir, packing_dir=packing_dir)
 
 
-def run_campaign(spec: CampaignSpec, directory: str | Path, scheduler: str | None = None,
-                 jobqueue: str | None = None, n_workers: int | None = None,
-                 progress: bool = True, echo=print) -> dict:
+def run_campaign(
+    spec: CampaignSpec,
+    directory: str | Path,
+    scheduler: str | None = None,
+    jobqueue: str | None = None,
+    n_workers: int | None = None,
+    progress: bool = True,
+    echo=print,
+) -> dict:
     """Run every unfinished run of ``spec`` in ``directory`` and gather the table.
 
     Returns ``{"computed": [...keys], "skipped": [...], "failed": {key: traceback},
@@ -53,16 +59,17 @@ def run_campaign(spec: CampaignSpec, directory: str | Path, scheduler: str | Non
             skipped.append(p.key())
         else:
             todo.append(p)
-    report = {"n_runs": len(runs), "computed": [], "skipped": skipped, "failed": {},
-              "retried": []}
+    report = {"n_runs": len(runs), "computed": [], "skipped": skipped, "failed": {}, "retried": []}
     if jobqueue not in (None, "slurm"):
         raise InputError(f"--jobqueue: only 'slurm' is supported, got {jobqueue!r}")
     if todo:
         from distributed import as_completed
 
-        client, cluster = make_client("slurm" if jobqueue == "slurm" else scheduler,
-                                      int(n_workers or spec.cluster.get("n_workers", 2)),
-                                      slurm_options=spec.cluster.get("slurm"))
+        client, cluster = make_client(
+            "slurm" if jobqueue == "slurm" else scheduler,
+            int(n_workers or spec.cluster.get("n_workers", 2)),
+            slurm_options=spec.cluster.get("slurm"),
+        )
         try:
             # one packing task per packing file: the file name carries everything the packing
             # depends on (n, phi, std, seed and, for the second protocol, its friction)
@@ -70,12 +77,24 @@ def run_campaign(spec: CampaignSpec, directory: str | Path, scheduler: str | Non
             packs = {}
             for p, pk in zip(todo, pack_of):
                 if pk not in packs:
-                    packs[pk] = client.submit(_packing_task, p.to_dict(), str(d / "packings"),
-                                              key=f"packing-{p.key()}", pure=False)
+                    packs[pk] = client.submit(
+                        _packing_task,
+                        p.to_dict(),
+                        str(d / "packings"),
+                        key=f"packing-{p.key()}",
+                        pure=False,
+                    )
             futs = {}
             for p, pk in zip(todo, pack_of):
-                f = client.submit(_run_task, p.to_dict(), str(d / "runs" / p.key()),
-                                  str(d / "packings"), packs[pk], key=f"shear-{p.key()}", pure=False)
+                f = client.submit(
+                    _run_task,
+                    p.to_dict(),
+                    str(d / "runs" / p.key()),
+                    str(d / "packings"),
+                    packs[pk],
+                    key=f"shear-{p.key()}",
+                    pure=False,
+                )
                 futs[f] = (p, 0)
             bar = None
             if progress:
@@ -88,14 +107,21 @@ def run_campaign(spec: CampaignSpec, directory: str | Path, scheduler: str | Non
                 if f.status == "error":
                     exc = f.exception()
                     tb = "".join(traceback.format_exception(type(exc), exc, exc.__traceback__))
-                    echo(f"mcdem campaign: run {p.key()} (phi={p.phi}, rate*={p.shear_rate_star}, "
-                         f"{p.model}, mu={p.friction}, nu={p.poisson}) failed "
-                         f"(attempt {attempt + 1}): {type(exc).__name__}: {exc}")
+                    echo(
+                        f"mcdem campaign: run {p.key()} (phi={p.phi}, rate*={p.shear_rate_star}, "
+                        f"{p.model}, mu={p.friction}, nu={p.poisson}) failed "
+                        f"(attempt {attempt + 1}): {type(exc).__name__}: {exc}"
+                    )
                     if attempt == 0:
                         report["retried"].append(p.key())
-                        g = client.submit(_run_task, p.to_dict(), str(d / "runs" / p.key()),
-                                          str(d / "packings"), key=f"shear-{p.key()}-retry",
-                                          pure=False)
+                        g = client.submit(
+                            _run_task,
+                            p.to_dict(),
+                            str(d / "runs" / p.key()),
+                            str(d / "packings"),
+                            key=f"shear-{p.key()}-retry",
+                            pure=False,
+                        )
                         futs[g] = (p, 1)
                         ac.add(g)
                         continue

@@ -42,12 +42,19 @@ class CampaignSpec:
             for combo in itertools.product(*(block[k] for k in keys)):
                 d = {**self.base, **dict(zip(keys, combo))}
                 try:
-                    p = (ShearParams.calibrated(**d) if d.get("model") == "amc_cal"
-                         else ShearParams.from_dict(d))
+                    p = (
+                        ShearParams.calibrated(**d)
+                        if d.get("model") == "amc_cal"
+                        else ShearParams.from_dict(d)
+                    )
                 except (TypeError, ValueError) as exc:
-                    raise InputError(f"matrix block {b}, run {dict(zip(keys, combo))}: {exc}") from None
+                    raise InputError(
+                        f"matrix block {b}, run {dict(zip(keys, combo))}: {exc}"
+                    ) from None
                 except InputError as exc:
-                    raise InputError(f"matrix block {b}, run {dict(zip(keys, combo))}: {exc}") from None
+                    raise InputError(
+                        f"matrix block {b}, run {dict(zip(keys, combo))}: {exc}"
+                    ) from None
                 if p.key() not in seen:
                     seen.add(p.key())
                     out.append(p)
@@ -65,16 +72,21 @@ def _resolve_spec_path(path: str | Path) -> Path:
         res = resources.files("mcdem") / "data" / cand
         if res.is_file():
             return Path(str(res))
-    raise InputError(f"campaign spec {path!r} not found (a path, or a packaged spec: "
-                     f"{' | '.join(packaged_specs())})")
+    raise InputError(
+        f"campaign spec {path!r} not found (a path, or a packaged spec: "
+        f"{' | '.join(packaged_specs())})"
+    )
 
 
 def packaged_specs() -> list[str]:
     """Names of the packaged campaign specs (``mcdem/data/shear_<name>.toml``)."""
     from importlib import resources
 
-    return sorted(f.name[len("shear_"):-len(".toml")] for f in (resources.files("mcdem") / "data").iterdir()
-                  if f.name.startswith("shear_") and f.name.endswith(".toml"))
+    return sorted(
+        f.name[len("shear_") : -len(".toml")]
+        for f in (resources.files("mcdem") / "data").iterdir()
+        if f.name.startswith("shear_") and f.name.endswith(".toml")
+    )
 
 
 def load_spec(path: str | Path) -> CampaignSpec:
@@ -103,8 +115,13 @@ def load_spec(path: str | Path) -> CampaignSpec:
                 raise InputError(f"{p}: {where}.{k} must be a non-empty list, got {v!r}")
     if not isinstance(d.get("base", {}), dict):
         raise InputError(f"{p}: [base] must be a table")
-    spec = CampaignSpec(name=d.get("campaign", {}).get("name", p.stem), base=d.get("base", {}),
-                        matrix=matrix, cluster=d.get("cluster", {}), source=p.read_text())
+    spec = CampaignSpec(
+        name=d.get("campaign", {}).get("name", p.stem),
+        base=d.get("base", {}),
+        matrix=matrix,
+        cluster=d.get("cluster", {}),
+        source=p.read_text(),
+    )
     try:
         spec.runs()  # validates every combination (ShearParams checks)
     except InputError as exc:
@@ -124,12 +141,20 @@ def estimate_cost(spec: CampaignSpec, atom_steps_per_s, n_workers: int = 2) -> d
         rate = rates.get(p.model, rates["hertz"])
         steps = 1.0 / (p.shear_rate_star * shear_timestep(p))
         a = p.n * steps * (p.pre_strain + 2 * p.window_strain + p.sample_strain)
-        b = p.n * steps * (p.pre_strain + max(p.max_transient_strain, 2 * p.window_strain)
-                           + p.sample_strain)
+        b = (
+            p.n
+            * steps
+            * (p.pre_strain + max(p.max_transient_strain, 2 * p.window_strain) + p.sample_strain)
+        )
         total += a
         worst += b
         seconds += a / rate
         worst_s += b / rate
-    return {"runs": len(spec.runs()), "atom_steps": total, "worker_hours": seconds / 3600.0,
-            "wall_hours": seconds / 3600.0 / n_workers,
-            "wall_hours_worst": worst_s / 3600.0 / n_workers, "rates": rates}
+    return {
+        "runs": len(spec.runs()),
+        "atom_steps": total,
+        "worker_hours": seconds / 3600.0,
+        "wall_hours": seconds / 3600.0 / n_workers,
+        "wall_hours_worst": worst_s / 3600.0 / n_workers,
+        "rates": rates,
+    }

@@ -25,9 +25,24 @@ from ..._plot import save_figure
 from ...analysis.rheology import PARAMS, fit_surface, rms_relative_error, surface
 from ...errors import InputError
 
-__all__ = ["MODEL_LABELS", "p_star_error", "findings", "format_findings", "qs_table", "format_qs_table", "preparation_spread", "fit_rheology",
-           "study_points", "plot_qs_parameters", "plot_surface", "HELD_OUT_RATE", "HELD_OUT_NU",
-           "SPREAD_PHI", "QS_REL_FLOOR", "qs_errors"]
+__all__ = [
+    "MODEL_LABELS",
+    "p_star_error",
+    "findings",
+    "format_findings",
+    "qs_table",
+    "format_qs_table",
+    "preparation_spread",
+    "fit_rheology",
+    "study_points",
+    "plot_qs_parameters",
+    "plot_surface",
+    "HELD_OUT_RATE",
+    "HELD_OUT_NU",
+    "SPREAD_PHI",
+    "QS_REL_FLOOR",
+    "qs_errors",
+]
 
 #: campaign model -> the study's (and mcdem.rheology's) model name
 MODEL_LABELS = {"hertz": "hertz", "mc": "mc", "amc_cal": "amc"}
@@ -44,8 +59,13 @@ def qs_table(groups: list[dict]) -> list[dict]:
     out = []
     for g in groups:
         f = g["fit"]
-        row = {"model": g["model"], "friction": g["friction"], "poisson": g["poisson"],
-               "n_plateau": len(g["plateau"]), "ok": bool(f.get("ok"))}
+        row = {
+            "model": g["model"],
+            "friction": g["friction"],
+            "poisson": g["poisson"],
+            "n_plateau": len(g["plateau"]),
+            "ok": bool(f.get("ok")),
+        }
         for k in ("alpha_qs", "phi_c", "beta"):
             row[k] = f.get(k)
             row[k + "_err"] = f.get(k + "_err")
@@ -55,6 +75,7 @@ def qs_table(groups: list[dict]) -> list[dict]:
 
 def format_qs_table(rows: list[dict]) -> str:
     """The table as Markdown (value +- error)."""
+
     def cell(r, k, fmt):
         v, e = r.get(k), r.get(k + "_err")
         if v is None:
@@ -62,11 +83,15 @@ def format_qs_table(rows: list[dict]) -> str:
         err = "" if e is None or not math.isfinite(e) else f" ± {e:{fmt}}"
         return f"{v:{fmt}}{err}"
 
-    lines = ["| model | mu | nu | alpha_QS | phi_C | beta | plateau points |",
-             "|---|---|---|---|---|---|---|"]
+    lines = [
+        "| model | mu | nu | alpha_QS | phi_C | beta | plateau points |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for r in rows:
-        lines.append(f"| {r['model']} | {r['friction']:g} | {r['poisson']:g} | {cell(r, 'alpha_qs', '.3g')} "
-                     f"| {cell(r, 'phi_c', '.4f')} | {cell(r, 'beta', '.3f')} | {r['n_plateau']} |")
+        lines.append(
+            f"| {r['model']} | {r['friction']:g} | {r['poisson']:g} | {cell(r, 'alpha_qs', '.3g')} "
+            f"| {cell(r, 'phi_c', '.4f')} | {cell(r, 'beta', '.3f')} | {r['n_plateau']} |"
+        )
     return "\n".join(lines)
 
 
@@ -77,8 +102,11 @@ def _match_key(r) -> tuple:
 def preparation_spread(rows: list[dict]) -> dict:
     """The relative difference of p* between the ``compress`` and the ``grow`` preparation of
     otherwise identical runs: ``{"pairs": [...], "relative": RMS of (p_c - p_g) / p_g}``."""
-    grow = {_match_key(r): r for r in rows if r.get("preparation", "grow") == "grow"
-            and r["status"] == "done"}
+    grow = {
+        _match_key(r): r
+        for r in rows
+        if r.get("preparation", "grow") == "grow" and r["status"] == "done"
+    }
     pairs = []
     for r in rows:
         if r.get("preparation") != "compress" or r["status"] != "done":
@@ -87,14 +115,28 @@ def preparation_spread(rows: list[dict]) -> dict:
         if g is None or not (g["p_star"] > 0):
             continue
         rel = (r["p_star"] - g["p_star"]) / g["p_star"]
-        pairs.append({"model": r["model"], "phi": r["phi"], "shear_rate_star": r["shear_rate_star"],
-                      "friction": r["friction"], "poisson": r["poisson"],
-                      "p_star_grow": g["p_star"], "p_star_compress": r["p_star"],
-                      "p_star_err_grow": g["p_star_err"], "p_star_err_compress": r["p_star_err"],
-                      "z_grow": g["Z"], "z_compress": r["Z"], "relative": rel})
+        pairs.append(
+            {
+                "model": r["model"],
+                "phi": r["phi"],
+                "shear_rate_star": r["shear_rate_star"],
+                "friction": r["friction"],
+                "poisson": r["poisson"],
+                "p_star_grow": g["p_star"],
+                "p_star_compress": r["p_star"],
+                "p_star_err_grow": g["p_star_err"],
+                "p_star_err_compress": r["p_star_err"],
+                "z_grow": g["Z"],
+                "z_compress": r["Z"],
+                "relative": rel,
+            }
+        )
     rel = [p["relative"] for p in pairs if math.isfinite(p["relative"])]
-    return {"pairs": pairs, "relative": float(np.sqrt(np.mean(np.square(rel)))) if rel else None,
-            "from_phi": SPREAD_PHI}
+    return {
+        "pairs": pairs,
+        "relative": float(np.sqrt(np.mean(np.square(rel)))) if rel else None,
+        "from_phi": SPREAD_PHI,
+    }
 
 
 def _with_spread(phi, p, err, spread: float | None) -> np.ndarray:
@@ -108,24 +150,36 @@ def qs_errors(plateau: list[dict], spread: float | None) -> np.ndarray:
     """The errors the quasi-static fit weighs the plateau points with: the statistical error
     and, at phi >= ``SPREAD_PHI``, the relative preparation spread in quadrature (the
     surface's rule); ``fit_quasistatic`` then adds the ``QS_REL_FLOOR`` floor."""
-    return _with_spread(np.array([q["phi"] for q in plateau], float),
-                        np.array([q["p_qs"] for q in plateau], float),
-                        np.array([q["p_qs_err"] for q in plateau], float), spread)
+    return _with_spread(
+        np.array([q["phi"] for q in plateau], float),
+        np.array([q["p_qs"] for q in plateau], float),
+        np.array([q["p_qs_err"] for q in plateau], float),
+        spread,
+    )
 
 
 def p_star_error(r: dict) -> float:
     """The study's standard error of a run's p*: the larger of the blocking error and the
     two-batch (half-difference) error, which carries fluctuations slower than the blocking
     can resolve in 0.8 strain (NaN parts are ignored; NaN when both are)."""
-    es = [e for e in (r.get("p_star_err"), r.get("p_star_err_halves"))
-          if isinstance(e, (int, float)) and math.isfinite(e)]
+    es = [
+        e
+        for e in (r.get("p_star_err"), r.get("p_star_err_halves"))
+        if isinstance(e, (int, float)) and math.isfinite(e)
+    ]
     return max(es) if es else math.nan
 
 
 def _usable(rows):
-    return [r for r in rows if r["status"] == "done" and r.get("steady") is True
-            and r.get("preparation", "grow") == "grow" and r["p_star"] > 0
-            and r["model"] in MODEL_LABELS]
+    return [
+        r
+        for r in rows
+        if r["status"] == "done"
+        and r.get("steady") is True
+        and r.get("preparation", "grow") == "grow"
+        and r["p_star"] > 0
+        and r["model"] in MODEL_LABELS
+    ]
 
 
 def _arrays(rs, spread):
@@ -155,19 +209,26 @@ def fit_rheology(rows: list[dict], spread: float) -> dict:
             theta = [part["coefficients"][k] for k in PARAMS]
             quality["rms_relative_error_fitted"] = part["rms_relative_error"]
             quality["rms_relative_error_held_out"] = rms_relative_error(
-                theta, phi[held], rate[held], mu[held], nu[held], p[held])
+                theta, phi[held], rate[held], mu[held], nu[held], p[held]
+            )
             quality["held_out"] = f"gamma_dot* = {HELD_OUT_RATE:g} and nu = {HELD_OUT_NU:g}"
         full = fit_surface(phi, rate, mu, nu, p, err)
         quality["rms_relative_error_all"] = full["rms_relative_error"]
         quality["chi2_red"] = full["chi2_red"]
         fits[label] = {
-            "coefficients": full["coefficients"], "errors": full["errors"],
-            "covariance": full["covariance"], "n": full["n"], "ok": full["ok"],
-            "at_bounds": full["at_bounds"], "quality": quality,
-            "domain": {"phi": [float(phi.min()), float(phi.max())],
-                       "shear_rate_star": [float(rate.min()), float(rate.max())],
-                       "friction": [float(mu.min()), float(mu.max())],
-                       "poisson_ratio": [float(nu.min()), float(nu.max())]},
+            "coefficients": full["coefficients"],
+            "errors": full["errors"],
+            "covariance": full["covariance"],
+            "n": full["n"],
+            "ok": full["ok"],
+            "at_bounds": full["at_bounds"],
+            "quality": quality,
+            "domain": {
+                "phi": [float(phi.min()), float(phi.max())],
+                "shear_rate_star": [float(rate.min()), float(rate.max())],
+                "friction": [float(mu.min()), float(mu.max())],
+                "poisson_ratio": [float(nu.min()), float(nu.max())],
+            },
             "preparation_spread": spread,
         }
     return fits
@@ -179,19 +240,36 @@ def study_points(rows: list[dict]) -> list[dict]:
     for r in rows:
         if r["model"] not in MODEL_LABELS or r["status"] == "missing":
             continue
-        out.append({"model": MODEL_LABELS[r["model"]], "phi": r["phi"],
-                    "shear_rate_star": r["shear_rate_star"], "friction": r["friction"],
-                    "poisson_ratio": r["poisson"], "p_star": r["p_star"],
-                    "p_star_err": p_star_error(r), "p_star_err_blocking": r.get("p_star_err_blocking", r["p_star_err"]),
-                    "p_k_star": r["p_k_star"],
-                    "p_k_star_err": r["p_k_star_err"], "z": r["Z"], "z_no_rattlers": r["Z_nr"],
-                    "mu_eff": r["mu_eff"], "mu_eff_err": r["mu_eff_err"],
-                    "inertial_number": r["inertial_number"], "steady": bool(r.get("steady")),
-                    "steady_transient": bool(r.get("steady_transient")), "drift": r.get("drift"),
-                    "status": r["status"], "preparation": r.get("preparation", "grow"),
-                    "failure": r.get("failure_kind") or None,
-                    "failure_strain": r.get("failure_strain"), "n": r["n"],
-                    "gamma": r.get("gamma"), "mpr": r.get("mpr"), "e_scale": r.get("e_scale")})
+        out.append(
+            {
+                "model": MODEL_LABELS[r["model"]],
+                "phi": r["phi"],
+                "shear_rate_star": r["shear_rate_star"],
+                "friction": r["friction"],
+                "poisson_ratio": r["poisson"],
+                "p_star": r["p_star"],
+                "p_star_err": p_star_error(r),
+                "p_star_err_blocking": r.get("p_star_err_blocking", r["p_star_err"]),
+                "p_k_star": r["p_k_star"],
+                "p_k_star_err": r["p_k_star_err"],
+                "z": r["Z"],
+                "z_no_rattlers": r["Z_nr"],
+                "mu_eff": r["mu_eff"],
+                "mu_eff_err": r["mu_eff_err"],
+                "inertial_number": r["inertial_number"],
+                "steady": bool(r.get("steady")),
+                "steady_transient": bool(r.get("steady_transient")),
+                "drift": r.get("drift"),
+                "status": r["status"],
+                "preparation": r.get("preparation", "grow"),
+                "failure": r.get("failure_kind") or None,
+                "failure_strain": r.get("failure_strain"),
+                "n": r["n"],
+                "gamma": r.get("gamma"),
+                "mpr": r.get("mpr"),
+                "e_scale": r.get("e_scale"),
+            }
+        )
     return out
 
 
@@ -203,8 +281,14 @@ def _estar_scale(model_rows: list[dict], nu: float) -> float:
     return e / (2.0 * (1.0 - nu * nu))
 
 
-def findings(groups: list[dict], rows: list[dict], spread: dict, phi: float = 0.85,
-             nu_pair: tuple = (0.3, 0.5), friction: float = 0.3) -> dict:
+def findings(
+    groups: list[dict],
+    rows: list[dict],
+    spread: dict,
+    phi: float = 0.85,
+    nu_pair: tuple = (0.3, 0.5),
+    friction: float = 0.3,
+) -> dict:
     """The study's headline numbers (README "Results: dense shear"), per model:
 
     * ``nu_effect``: p_QS at ``phi`` (the low-rate plateau) at the two Poisson ratios of
@@ -216,15 +300,23 @@ def findings(groups: list[dict], rows: list[dict], spread: dict, phi: float = 0.
       densest phi every rate of which ran to the end;
     * ``qs``: (mu, nu) -> alpha_QS, phi_C, beta with errors (fitted groups only);
     * ``preparation_spread``: the RMS relative p* difference between the two protocols."""
-    out: dict = {"phi": phi, "nu_pair": list(nu_pair), "friction": friction, "models": {},
-                 "preparation_spread": spread.get("relative")}
+    out: dict = {
+        "phi": phi,
+        "nu_pair": list(nu_pair),
+        "friction": friction,
+        "models": {},
+        "preparation_spread": spread.get("relative"),
+    }
     for model, label in MODEL_LABELS.items():
         mrows = [r for r in rows if r["model"] == model and r.get("preparation", "grow") == "grow"]
         if not mrows:
             continue
         m: dict = {}
-        plateau = {g["poisson"]: {q["phi"]: q for q in g["plateau"]} for g in groups
-                   if g["model"] == model and g["friction"] == friction}
+        plateau = {
+            g["poisson"]: {q["phi"]: q for q in g["plateau"]}
+            for g in groups
+            if g["model"] == model and g["friction"] == friction
+        }
         mod = _estar_scale(mrows, nu_pair[1]) / _estar_scale(mrows, nu_pair[0])
 
         def nu_effect(at):
@@ -233,85 +325,146 @@ def findings(groups: list[dict], rows: list[dict], spread: dict, phi: float = 0.
                 return None
             ratio = b["p_qs"] / a["p_qs"]
             err = ratio * math.hypot(a["p_qs_err"] / a["p_qs"], b["p_qs_err"] / b["p_qs"])
-            return {"p_qs": [a["p_qs"], b["p_qs"]], "p_qs_err": [a["p_qs_err"], b["p_qs_err"]],
-                    "ratio": ratio, "ratio_err": err, "modulus_ratio": mod,
-                    "ratio_beyond_modulus": ratio / mod, "ratio_beyond_modulus_err": err / mod}
+            return {
+                "p_qs": [a["p_qs"], b["p_qs"]],
+                "p_qs_err": [a["p_qs_err"], b["p_qs_err"]],
+                "ratio": ratio,
+                "ratio_err": err,
+                "modulus_ratio": mod,
+                "ratio_beyond_modulus": ratio / mod,
+                "ratio_beyond_modulus_err": err / mod,
+            }
 
         effect = nu_effect(phi)
         if effect:
             m["nu_effect"] = effect
         # the same ratio at every phi with a plateau at both Poisson ratios
-        m["nu_ratio_by_phi"] = {at: nu_effect(at)["ratio"] for at in sorted(
-            set(plateau.get(nu_pair[0], {})) & set(plateau.get(nu_pair[1], {})))}
+        m["nu_ratio_by_phi"] = {
+            at: nu_effect(at)["ratio"]
+            for at in sorted(set(plateau.get(nu_pair[0], {})) & set(plateau.get(nu_pair[1], {})))
+        }
         stopped = [r for r in mrows if r["status"] == "stopped"]
         done = [r for r in mrows if r["status"] == "done"]
         clean = sorted({r["phi"] for r in done} - {r["phi"] for r in stopped})
-        m["runaways"] = {"n_stopped": len(stopped), "n_done": len(done),
-                         "kinds": sorted({r.get("failure_kind") or "?" for r in stopped}),
-                         "lowest_phi_stopped": min((r["phi"] for r in stopped), default=None),
-                         "phis_all_ran": clean,
-                         "stopped": [{k: r.get(k) for k in ("phi", "shear_rate_star", "friction",
-                                                            "poisson", "failure_kind", "failure_strain")}
-                                     for r in sorted(stopped, key=lambda r: (r["phi"], r["shear_rate_star"]))]}
-        m["qs"] = [{k: g["fit"].get(k) for k in ("alpha_qs", "alpha_qs_err", "phi_c", "phi_c_err",
-                                                 "beta", "beta_err")} | {"friction": g["friction"],
-                                                                         "poisson": g["poisson"]}
-                   for g in groups if g["model"] == model and g["fit"].get("ok")]
+        m["runaways"] = {
+            "n_stopped": len(stopped),
+            "n_done": len(done),
+            "kinds": sorted({r.get("failure_kind") or "?" for r in stopped}),
+            "lowest_phi_stopped": min((r["phi"] for r in stopped), default=None),
+            "phis_all_ran": clean,
+            "stopped": [
+                {
+                    k: r.get(k)
+                    for k in (
+                        "phi",
+                        "shear_rate_star",
+                        "friction",
+                        "poisson",
+                        "failure_kind",
+                        "failure_strain",
+                    )
+                }
+                for r in sorted(stopped, key=lambda r: (r["phi"], r["shear_rate_star"]))
+            ],
+        }
+        m["qs"] = [
+            {
+                k: g["fit"].get(k)
+                for k in ("alpha_qs", "alpha_qs_err", "phi_c", "phi_c_err", "beta", "beta_err")
+            }
+            | {"friction": g["friction"], "poisson": g["poisson"]}
+            for g in groups
+            if g["model"] == model and g["fit"].get("ok")
+        ]
         out["models"][label] = m
     return out
 
 
 def format_findings(f: dict) -> str:
     """The findings as Markdown (the README's table is pasted from this)."""
-    lines = [f"p_QS at phi = {f['phi']:g}, mu = {f['friction']:g}: nu = {f['nu_pair'][0]:g} -> "
-             f"{f['nu_pair'][1]:g}", "",
-             "| model | p_QS* (nu lo) | p_QS* (nu hi) | ratio | E* ratio | ratio / E* ratio |",
-             "|---|---|---|---|---|---|"]
+    lines = [
+        f"p_QS at phi = {f['phi']:g}, mu = {f['friction']:g}: nu = {f['nu_pair'][0]:g} -> "
+        f"{f['nu_pair'][1]:g}",
+        "",
+        "| model | p_QS* (nu lo) | p_QS* (nu hi) | ratio | E* ratio | ratio / E* ratio |",
+        "|---|---|---|---|---|---|",
+    ]
     for label, m in f["models"].items():
         e = m.get("nu_effect")
         if e:
-            lines.append(f"| {label} | {e['p_qs'][0]:.4g} ± {e['p_qs_err'][0]:.2g} | {e['p_qs'][1]:.4g} ± "
-                         f"{e['p_qs_err'][1]:.2g} | {e['ratio']:.3f} ± {e['ratio_err']:.3f} | "
-                         f"{e['modulus_ratio']:.3f} | {e['ratio_beyond_modulus']:.3f} ± "
-                         f"{e['ratio_beyond_modulus_err']:.3f} |")
+            lines.append(
+                f"| {label} | {e['p_qs'][0]:.4g} ± {e['p_qs_err'][0]:.2g} | {e['p_qs'][1]:.4g} ± "
+                f"{e['p_qs_err'][1]:.2g} | {e['ratio']:.3f} ± {e['ratio_err']:.3f} | "
+                f"{e['modulus_ratio']:.3f} | {e['ratio_beyond_modulus']:.3f} ± "
+                f"{e['ratio_beyond_modulus_err']:.3f} |"
+            )
         else:
             lines.append(f"| {label} | - | - | - | - | - |")
     phis = sorted({float(p) for m in f["models"].values() for p in m.get("nu_ratio_by_phi", {})})
     if phis:
         labels = list(f["models"])
-        lines += ["", f"p_QS(nu = {f['nu_pair'][1]:g}) / p_QS(nu = {f['nu_pair'][0]:g}) at mu = "
-                      f"{f['friction']:g} per phi ('-': no plateau at one of them)", "",
-                  "| phi | " + " | ".join(labels) + " |", "|---|" + "---|" * len(labels)]
+        lines += [
+            "",
+            f"p_QS(nu = {f['nu_pair'][1]:g}) / p_QS(nu = {f['nu_pair'][0]:g}) at mu = "
+            f"{f['friction']:g} per phi ('-': no plateau at one of them)",
+            "",
+            "| phi | " + " | ".join(labels) + " |",
+            "|---|" + "---|" * len(labels),
+        ]
         # keys are floats in memory, strings once the findings went through JSON
-        ratios = {label: {float(k): v for k, v in f["models"][label].get("nu_ratio_by_phi", {}).items()}
-                  for label in labels}
+        ratios = {
+            label: {float(k): v for k, v in f["models"][label].get("nu_ratio_by_phi", {}).items()}
+            for label in labels
+        }
         for at in phis:
-            cells = ["-" if ratios[label].get(at) is None else f"{ratios[label][at]:.3f}" for label in labels]
+            cells = [
+                "-" if ratios[label].get(at) is None else f"{ratios[label][at]:.3f}"
+                for label in labels
+            ]
             lines.append(f"| {at:g} | " + " | ".join(cells) + " |")
-    lines += ["", "| model | runs done | stopped | kinds | lowest phi stopped | phi where every run ran |",
-              "|---|---|---|---|---|---|"]
+    lines += [
+        "",
+        "| model | runs done | stopped | kinds | lowest phi stopped | phi where every run ran |",
+        "|---|---|---|---|---|---|",
+    ]
     for label, m in f["models"].items():
         r = m["runaways"]
         lo = "-" if r["lowest_phi_stopped"] is None else f"{r['lowest_phi_stopped']:g}"
-        lines.append(f"| {label} | {r['n_done']} | {r['n_stopped']} | {', '.join(r['kinds']) or '-'} | {lo} "
-                     f"| {', '.join(f'{x:g}' for x in r['phis_all_ran'])} |")
+        lines.append(
+            f"| {label} | {r['n_done']} | {r['n_stopped']} | {', '.join(r['kinds']) or '-'} | {lo} "
+            f"| {', '.join(f'{x:g}' for x in r['phis_all_ran'])} |"
+        )
     sp = f.get("preparation_spread")
-    lines += ["", "preparation spread (RMS relative p*, compress vs grow): "
-              + ("not measured (no pair of finished compress and grow runs)" if sp is None else f"{sp:.3f}")]
+    lines += [
+        "",
+        "preparation spread (RMS relative p*, compress vs grow): "
+        + (
+            "not measured (no pair of finished compress and grow runs)"
+            if sp is None
+            else f"{sp:.3f}"
+        ),
+    ]
     return "\n".join(lines)
 
 
 def store_document(points, fits, qs, spread, tag, directory) -> dict:
     """The package data of :mod:`mcdem.rheology`."""
-    return {"schema": "mcdem.rheology/1",
-            "description": "Dense simple shear (Lees-Edwards) of monodisperse soft spheres: the "
-                           "study table and the response surface p*(phi, gamma_dot*, mu, nu) per "
-                           "model (mcdem.analysis.rheology).",
-            "provenance": {"created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-                           "campaign": str(directory), "size": tag.strip(" ()"),
-                           "units": "p* = p d / k, k = E d (nominal E); gamma_dot* = "
-                                    "gamma_dot sqrt(rho d^3 / k)"},
-            "points": points, "fit": fits, "quasistatic": qs, "preparation_spread": spread}
+    return {
+        "schema": "mcdem.rheology/1",
+        "description": "Dense simple shear (Lees-Edwards) of monodisperse soft spheres: the "
+        "study table and the response surface p*(phi, gamma_dot*, mu, nu) per "
+        "model (mcdem.analysis.rheology).",
+        "provenance": {
+            "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+            "campaign": str(directory),
+            "size": tag.strip(" ()"),
+            "units": "p* = p d / k, k = E d (nominal E); gamma_dot* = gamma_dot sqrt(rho d^3 / k)",
+        },
+        "points": points,
+        "fit": fits,
+        "quasistatic": qs,
+        "preparation_spread": spread,
+    }
 
 
 def plot_qs_parameters(plt, qs: list[dict], path, tag: str):
@@ -320,23 +473,38 @@ def plot_qs_parameters(plt, qs: list[dict], path, tag: str):
     marks = {"hertz": "o", "mc": "s", "amc_cal": "^"}
     for model in sorted({r["model"] for r in qs}):
         for mu in sorted({r["friction"] for r in qs if r["model"] == model}):
-            rs = sorted((r for r in qs if r["model"] == model and r["friction"] == mu and r["ok"]),
-                        key=lambda r: r["poisson"])
+            rs = sorted(
+                (r for r in qs if r["model"] == model and r["friction"] == mu and r["ok"]),
+                key=lambda r: r["poisson"],
+            )
             if not rs:
                 continue
             nu = [r["poisson"] for r in rs]
             lab = f"{MODEL_LABELS.get(model, model)}, mu={mu:g}"
             for ax, k in ((axs[0], "alpha_qs"), (axs[1], "beta")):
-                ax.errorbar(nu, [r[k] for r in rs], yerr=[r[k + "_err"] or 0 for r in rs],
-                            marker=marks.get(model, "o"), capsize=3, label=lab)
+                ax.errorbar(
+                    nu,
+                    [r[k] for r in rs],
+                    yerr=[r[k + "_err"] or 0 for r in rs],
+                    marker=marks.get(model, "o"),
+                    capsize=3,
+                    label=lab,
+                )
     for model in sorted({r["model"] for r in qs}):
         for nu in sorted({r["poisson"] for r in qs if r["model"] == model}):
-            rs = sorted((r for r in qs if r["model"] == model and r["poisson"] == nu and r["ok"]),
-                        key=lambda r: r["friction"])
+            rs = sorted(
+                (r for r in qs if r["model"] == model and r["poisson"] == nu and r["ok"]),
+                key=lambda r: r["friction"],
+            )
             if len(rs) > 1:
-                axs[2].errorbar([r["friction"] for r in rs], [r["phi_c"] for r in rs],
-                                yerr=[r["phi_c_err"] or 0 for r in rs], marker=marks.get(model, "o"),
-                                capsize=3, label=f"{MODEL_LABELS.get(model, model)}, nu={nu:g}")
+                axs[2].errorbar(
+                    [r["friction"] for r in rs],
+                    [r["phi_c"] for r in rs],
+                    yerr=[r["phi_c_err"] or 0 for r in rs],
+                    marker=marks.get(model, "o"),
+                    capsize=3,
+                    label=f"{MODEL_LABELS.get(model, model)}, nu={nu:g}",
+                )
     axs[0].set_ylabel(r"$\alpha_{QS}$")
     axs[0].set_yscale("log")
     axs[1].set_ylabel(r"$\beta$")
@@ -351,7 +519,9 @@ def plot_qs_parameters(plt, qs: list[dict], path, tag: str):
     return save_figure(fig, path, 120)
 
 
-def plot_surface(plt, rows: list[dict], fits: dict, path, tag: str, mu: float = 0.3, nu: float = 0.5):
+def plot_surface(
+    plt, rows: list[dict], fits: dict, path, tag: str, mu: float = 0.3, nu: float = 0.5
+):
     """p* against gamma_dot* at (mu, nu), data and surface, one panel per model, plus a
     parity panel of every usable run (held-out runs marked)."""
     models = [m for m in MODEL_LABELS if MODEL_LABELS[m] in fits]
@@ -362,29 +532,55 @@ def plot_surface(plt, rows: list[dict], fits: dict, path, tag: str, mu: float = 
     for ax, model in zip(axs, models):
         f = fits[MODEL_LABELS[model]]
         theta = [f["coefficients"][k] for k in PARAMS]
-        rs = [r for r in rows if r["model"] == model and r["friction"] == mu and r["poisson"] == nu
-              and r.get("preparation", "grow") == "grow" and r["status"] == "done"]
+        rs = [
+            r
+            for r in rows
+            if r["model"] == model
+            and r["friction"] == mu
+            and r["poisson"] == nu
+            and r.get("preparation", "grow") == "grow"
+            and r["status"] == "done"
+        ]
         phis = sorted({r["phi"] for r in rs})
         for k, phi in enumerate(phis):
             c = cmap(k / max(1, len(phis) - 1))
             sel = sorted((r for r in rs if r["phi"] == phi), key=lambda r: r["shear_rate_star"])
             steady = [r for r in sel if r.get("steady")]
-            ax.errorbar([r["shear_rate_star"] for r in steady], [r["p_star"] for r in steady],
-                        yerr=[r["p_star_err"] for r in steady], fmt="o", ms=4, color=c, capsize=2,
-                        label=f"phi={phi:g}")
+            ax.errorbar(
+                [r["shear_rate_star"] for r in steady],
+                [r["p_star"] for r in steady],
+                yerr=[r["p_star_err"] for r in steady],
+                fmt="o",
+                ms=4,
+                color=c,
+                capsize=2,
+                label=f"phi={phi:g}",
+            )
             un = [r for r in sel if not r.get("steady")]
-            ax.plot([r["shear_rate_star"] for r in un], [r["p_star"] for r in un], "o", mfc="none",
-                    color=c, ms=5)
-            xx = np.logspace(np.log10(f["domain"]["shear_rate_star"][0]),
-                             np.log10(f["domain"]["shear_rate_star"][1]), 60)
+            ax.plot(
+                [r["shear_rate_star"] for r in un],
+                [r["p_star"] for r in un],
+                "o",
+                mfc="none",
+                color=c,
+                ms=5,
+            )
+            xx = np.logspace(
+                np.log10(f["domain"]["shear_rate_star"][0]),
+                np.log10(f["domain"]["shear_rate_star"][1]),
+                60,
+            )
             ax.plot(xx, surface(theta, phi, xx, mu, nu), "-", color=c, lw=1)
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.set_xlabel(r"$\dot\gamma^*$")
         ax.set_ylabel(r"$p^* = p d / k$")
         q = f["quality"]
-        ax.set_title(f"{MODEL_LABELS[model]}, mu={mu:g}, nu={nu:g}: RMS rel. err "
-                     f"{q.get('rms_relative_error_all', float('nan')):.2f}", fontsize=8)
+        ax.set_title(
+            f"{MODEL_LABELS[model]}, mu={mu:g}, nu={nu:g}: RMS rel. err "
+            f"{q.get('rms_relative_error_all', float('nan')):.2f}",
+            fontsize=8,
+        )
         ax.legend(fontsize=6)
         ax.grid(alpha=0.3)
     ax = axs[-1]
@@ -405,6 +601,7 @@ def plot_surface(plt, rows: list[dict], fits: dict, path, tag: str, mu: float = 
     ax.set_ylabel("p* surface")
     ax.set_title("all runs (x: held out)", fontsize=8)
     ax.legend(fontsize=7)
-    fig.suptitle("response surface p*(phi, gamma_dot*, mu, nu)" + tag + "; open: not steady",
-                 fontsize=10)
+    fig.suptitle(
+        "response surface p*(phi, gamma_dot*, mu, nu)" + tag + "; open: not steady", fontsize=10
+    )
     return save_figure(fig, path, 120)

@@ -17,17 +17,52 @@ __all__ = ["TABLE_COLUMNS", "COLUMNS", "TEXT_COLUMNS", "gather_table", "read_tab
 
 #: (column, unit) of results.csv; reduced units: p* = p d / k, gamma_dot* = gamma_dot
 #: sqrt(rho d^3 / k), times in units of sqrt(rho d^3 / k) ("t*"); "-" dimensionless, "" text
-COLUMNS = (("key", ""), ("phi", "-"), ("shear_rate_star", "-"), ("model", ""), ("friction", "-"),
-           ("poisson", "-"), ("restitution", "-"), ("gamma", "-"), ("mpr", "-"), ("e_scale", "-"),
-           ("preparation", ""), ("n", "-"), ("seed", "-"), ("status", ""), ("steady", ""),
-           ("steady_transient", ""), ("drift", "-"), ("failure_kind", ""), ("failure_strain", "-"),
-           ("p_star", "-"), ("p_star_err", "-"), ("p_star_err_halves", "-"), ("p_k_star", "-"), ("p_k_star_err", "-"),
-           ("tau_star", "-"), ("tau_star_err", "-"), ("mu_eff", "-"), ("mu_eff_err", "-"),
-           ("Z", "-"), ("Z_err", "-"), ("Z_nr", "-"), ("Z_nr_err", "-"), ("rattler_fraction", "-"),
-           ("T_star", "-"), ("T_star_err", "-"), ("inertial_number", "-"),
-           ("normal_stress_diff_1", "-"), ("normal_stress_diff_2", "-"),
-           ("max_overlap_ratio", "-"), ("total_strain", "-"), ("dt", "t*"), ("wall_time_s", "s"),
-           ("wall_per_unit_strain_s", "s"), ("atom_steps_per_s", "1/s"))
+COLUMNS = (
+    ("key", ""),
+    ("phi", "-"),
+    ("shear_rate_star", "-"),
+    ("model", ""),
+    ("friction", "-"),
+    ("poisson", "-"),
+    ("restitution", "-"),
+    ("gamma", "-"),
+    ("mpr", "-"),
+    ("e_scale", "-"),
+    ("preparation", ""),
+    ("n", "-"),
+    ("seed", "-"),
+    ("status", ""),
+    ("steady", ""),
+    ("steady_transient", ""),
+    ("drift", "-"),
+    ("failure_kind", ""),
+    ("failure_strain", "-"),
+    ("p_star", "-"),
+    ("p_star_err", "-"),
+    ("p_star_err_halves", "-"),
+    ("p_k_star", "-"),
+    ("p_k_star_err", "-"),
+    ("tau_star", "-"),
+    ("tau_star_err", "-"),
+    ("mu_eff", "-"),
+    ("mu_eff_err", "-"),
+    ("Z", "-"),
+    ("Z_err", "-"),
+    ("Z_nr", "-"),
+    ("Z_nr_err", "-"),
+    ("rattler_fraction", "-"),
+    ("T_star", "-"),
+    ("T_star_err", "-"),
+    ("inertial_number", "-"),
+    ("normal_stress_diff_1", "-"),
+    ("normal_stress_diff_2", "-"),
+    ("max_overlap_ratio", "-"),
+    ("total_strain", "-"),
+    ("dt", "t*"),
+    ("wall_time_s", "s"),
+    ("wall_per_unit_strain_s", "s"),
+    ("atom_steps_per_s", "1/s"),
+)
 TABLE_COLUMNS = tuple(c for c, _ in COLUMNS)
 TEXT_COLUMNS = ("key", "model", "status", "preparation", "failure_kind")
 
@@ -63,18 +98,25 @@ def gather_table(directory: Path, runs: list[ShearParams]) -> list[dict]:
         else:
             row["status"] = "missing"
         rows.append({k: ("" if row.get(k) is None else row.get(k, "")) for k in TABLE_COLUMNS})
-    write_csv(directory / "results.csv", COLUMNS, rows,
-              [f"mcdem campaign: {len(rows)} runs; status done | stopped (failure_kind, "
-               "failure_strain) | missing; steady: |drift| (p, second vs first half of the "
-               "sample) <= steady_rtol; steady_transient: the run's own detection"])
+    write_csv(
+        directory / "results.csv",
+        COLUMNS,
+        rows,
+        [
+            f"mcdem campaign: {len(rows)} runs; status done | stopped (failure_kind, "
+            "failure_strain) | missing; steady: |drift| (p, second vs first half of the "
+            "sample) <= steady_rtol; steady_transient: the run's own detection"
+        ],
+    )
     import h5py
 
     with atomic_path(directory / "results.h5") as tmp:
         with h5py.File(tmp, "w") as f:
             for k, unit in COLUMNS:
                 vals = [r[k] for r in rows]
-                if k not in TEXT_COLUMNS and all(isinstance(v, (int, float, bool)) and not isinstance(v, str)
-                                                 for v in vals):
+                if k not in TEXT_COLUMNS and all(
+                    isinstance(v, (int, float, bool)) and not isinstance(v, str) for v in vals
+                ):
                     f[k] = np.asarray(vals, dtype=float)
                 else:
                     f[k] = np.asarray([str(v) for v in vals], dtype=h5py.string_dtype())
@@ -88,8 +130,11 @@ def _stationarity(series_path: Path, params: ShearParams, row: dict) -> dict:
         return {"steady": False, "drift": math.nan, "p_star_err_halves": math.nan}
     h = sample_halves(read_series(series_path, math.inf))
     p = row.get("p_star", math.nan)
-    return {"steady": bool(abs(h["drift"]) <= params.steady_rtol),
-            "drift": h["drift"], "p_star_err_halves": h["err_halves"] * abs(p)}
+    return {
+        "steady": bool(abs(h["drift"]) <= params.steady_rtol),
+        "drift": h["drift"],
+        "p_star_err_halves": h["err_halves"] * abs(p),
+    }
 
 
 def read_table(directory: str | Path) -> list[dict]:

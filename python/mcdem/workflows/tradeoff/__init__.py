@@ -85,5 +85,15 @@ from .report import contract, format_table
 from .runner import COST_MEASURE, SCHEMA, run_tradeoff
 from .spec import SIZES, TradeoffSpec
 
-__all__ = ["TradeoffSpec", "run_tradeoff", "format_table", "contract", "KNOBS", "SCENES", "Knob",
-           "SIZES", "SCHEMA", "COST_MEASURE"]
+__all__ = [
+    "TradeoffSpec",
+    "run_tradeoff",
+    "format_table",
+    "contract",
+    "KNOBS",
+    "SCENES",
+    "Knob",
+    "SIZES",
+    "SCHEMA",
+    "COST_MEASURE",
+]

@@ -23,9 +23,21 @@ from ..calibration.tasks import MC_OPTION_DEFAULTS
 from .spec import COMPRESS_DEFAULTS, TradeoffSpec, default_dt_over_tc
 from .tasks import FIXED_POINT_TOLERANCE
 
-__all__ = ["engine_model", "compression_params", "sphere_params", "fem_params", "nonlocal_params",
-           "stability_params", "references", "compression_outcome", "sphere_outcome",
-           "fem_outcome", "nonlocal_outcome", "pareto_front", "FEM_DISPLACEMENTS"]
+__all__ = [
+    "engine_model",
+    "compression_params",
+    "sphere_params",
+    "fem_params",
+    "nonlocal_params",
+    "stability_params",
+    "references",
+    "compression_outcome",
+    "sphere_outcome",
+    "fem_outcome",
+    "nonlocal_outcome",
+    "pareto_front",
+    "FEM_DISPLACEMENTS",
+]
 
 #: d/R of the FEM knob's solves
 FEM_DISPLACEMENTS = (0.01, 0.05, 0.1)
@@ -72,15 +84,27 @@ def compression_params(spec: TradeoffSpec, ctx: dict, setting: dict, repeat: int
     pk = ctx["packing"]
     ratio = float(setting["dt_over_tc"])
     dt = ctx["dt"] if _is_default_dt(ratio) else ratio * ctx["tc"]
-    p = dem_params(ctx["calspec"], spec.poisson, pk["sha"], pk["heights"], dt, name, gamma=gamma,
-                   mpr=mpr, e_scale=float(setting["e_scale"]))
+    p = dem_params(
+        ctx["calspec"],
+        spec.poisson,
+        pk["sha"],
+        pk["heights"],
+        dt,
+        name,
+        gamma=gamma,
+        mpr=mpr,
+        e_scale=float(setting["e_scale"]),
+    )
     p["speed"] = float(setting["speed"])
     if name != "hertz":
         p["mode"] = setting["mode"]
     p.update(_mc_options(name, setting))
     if repeat:
-        p.update(replicas=int(spec.replicas), replica_offset=int(repeat) * int(spec.replicas),
-                 replica_jitter=float(ctx["calspec"].replica_jitter))
+        p.update(
+            replicas=int(spec.replicas),
+            replica_offset=int(repeat) * int(spec.replicas),
+            replica_jitter=float(ctx["calspec"].replica_jitter),
+        )
     return p
 
 
@@ -92,22 +116,38 @@ def sphere_params(spec: TradeoffSpec, setting: dict, repeat: int = 0) -> dict:
     mat, R = spec.material(), spec.sphere_radius
     ratio = float(setting["dt_over_tc"])
     dt = hertz_dt(R, spec.density, mat) if _is_default_dt(ratio) else ratio * contact_time(R, mat)
-    p = {"kind": "sphere", "model": name, "gamma": gamma, "mpr": mpr,
-         "e_scale": float(setting["e_scale"]), "mode": setting["mode"] if name != "hertz" else None,
-         "radius": R, "youngs_modulus": spec.youngs_modulus, "poisson": spec.poisson,
-         "density": spec.density, "restitution": COMPRESS_DEFAULTS["restitution"],
-         "x_end": spec.sphere_x, "dt": float(dt),
-         "platen_speed": float(setting["speed"]) * R / hydrogel514.PISTON_START,
-         "timing_repeats": spec.timing_repeats, **_mc_options(name, setting)}
+    p = {
+        "kind": "sphere",
+        "model": name,
+        "gamma": gamma,
+        "mpr": mpr,
+        "e_scale": float(setting["e_scale"]),
+        "mode": setting["mode"] if name != "hertz" else None,
+        "radius": R,
+        "youngs_modulus": spec.youngs_modulus,
+        "poisson": spec.poisson,
+        "density": spec.density,
+        "restitution": COMPRESS_DEFAULTS["restitution"],
+        "x_end": spec.sphere_x,
+        "dt": float(dt),
+        "platen_speed": float(setting["speed"]) * R / hydrogel514.PISTON_START,
+        "timing_repeats": spec.timing_repeats,
+        **_mc_options(name, setting),
+    }
     if repeat:
         p["repeat"] = int(repeat)
     return p
 
 
 def fem_params(spec: TradeoffSpec, level: int) -> dict:
-    return {"kind": "fem", "mode": "simple", "poisson": spec.poisson,
-            "displacements": list(FEM_DISPLACEMENTS), "refinement": int(level),
-            "timing_repeats": spec.timing_repeats}
+    return {
+        "kind": "fem",
+        "mode": "simple",
+        "poisson": spec.poisson,
+        "displacements": list(FEM_DISPLACEMENTS),
+        "refinement": int(level),
+        "timing_repeats": spec.timing_repeats,
+    }
 
 
 def nonlocal_params(spec: TradeoffSpec, ctx: dict, kernel: str) -> dict:
@@ -118,9 +158,17 @@ def nonlocal_params(spec: TradeoffSpec, ctx: dict, kernel: str) -> dict:
 
 
 def stability_params(spec: TradeoffSpec, sha: str, model: str, nu: float, ratio: float) -> dict:
-    return {"kind": "stability", "packing": sha, "model": model, "poisson": float(nu),
-            "dt_over_tc": float(ratio), "n": spec.stability_n, "seed": spec.stability_seed,
-            "phi0": spec.stability_phi0, "phi1": spec.stability_phi1}
+    return {
+        "kind": "stability",
+        "packing": sha,
+        "model": model,
+        "poisson": float(nu),
+        "dt_over_tc": float(ratio),
+        "n": spec.stability_n,
+        "seed": spec.stability_seed,
+        "phi0": spec.stability_phi0,
+        "phi1": spec.stability_phi1,
+    }
 
 
 def references(spec: TradeoffSpec, ctx: dict) -> dict:
@@ -130,14 +178,14 @@ def references(spec: TradeoffSpec, ctx: dict) -> dict:
     phi = pk["phi"]
     return {
         "compression": f"nonlocal finite-sphere reference, {pk['name']}, nu {spec.poisson:g}, "
-                       f"phi {phi[0]:.3f}-{phi[-1]:.3f} ({len(phi)} load steps)",
+        f"phi {phi[0]:.3f}-{phi[-1]:.3f} ({len(phi)} load steps)",
         "single_sphere": f"quasi-static fixed point of the same model (implicit, tol "
-                         f"{FIXED_POINT_TOLERANCE:g}), one sphere R = {spec.sphere_radius * 1e3:.3g} mm "
-                         f"between two platens, delta/R = {spec.sphere_x:g}, nu {spec.poisson:g}",
+        f"{FIXED_POINT_TOLERANCE:g}), one sphere R = {spec.sphere_radius * 1e3:.3g} mm "
+        f"between two platens, delta/R = {spec.sphere_x:g}, nu {spec.poisson:g}",
         "fem": f"FEM simple compression, level {spec.fem_finest} (finest), nu {spec.poisson:g}, "
-               f"d/R = {', '.join(f'{d:g}' for d in FEM_DISPLACEMENTS)}",
+        f"d/R = {', '.join(f'{d:g}' for d in FEM_DISPLACEMENTS)}",
         "nonlocal": f"nonlocal reference with the finite-sphere kernel, {pk['name']}, "
-                    f"nu {spec.poisson:g}, phi {phi[0]:.3f}-{phi[-1]:.3f}",
+        f"nu {spec.poisson:g}, phi {phi[0]:.3f}-{phi[-1]:.3f}",
     }
 
 
@@ -166,27 +214,47 @@ def compression_outcome(r: dict, ref_stress) -> dict:
     sem = np.asarray(r.get("stress_sem") or [np.nan], float)
     if np.any(np.isfinite(sem)):
         se = float(np.sqrt(np.nanmean(sem**2)) / float(np.nanmax(ref) - np.nanmin(ref)))
-    return {"error": curve_nrmse(s, ref)[0], "cpu_s": _per_run_cpu(r), "error_se": se,
-            "failure": None}
+    return {
+        "error": curve_nrmse(s, ref)[0],
+        "cpu_s": _per_run_cpu(r),
+        "error_se": se,
+        "failure": None,
+    }
 
 
 def sphere_outcome(r: dict) -> dict:
-    return {"error": r.get("error"), "cpu_s": r.get("cpu_time_s"), "error_se": None,
-            "failure": r.get("failure") if r.get("error") is None else None}
+    return {
+        "error": r.get("error"),
+        "cpu_s": r.get("cpu_time_s"),
+        "error_se": None,
+        "failure": r.get("failure") if r.get("error") is None else None,
+    }
 
 
 def fem_outcome(r: dict, finest: dict) -> dict:
     f, f0 = np.asarray(r["force"], float), np.asarray(finest["force"], float)
-    return {"error": float(np.max(np.abs(f / f0 - 1.0))), "cpu_s": r["cpu_time_s"],
-            "error_se": None, "failure": None}
+    return {
+        "error": float(np.max(np.abs(f / f0 - 1.0))),
+        "cpu_s": r["cpu_time_s"],
+        "error_se": None,
+        "failure": None,
+    }
 
 
 def nonlocal_outcome(r: dict, ref: dict) -> dict:
     if r.get("lost"):
-        return {"error": None, "cpu_s": r.get("cpu_time_s"), "error_se": None,
-                "failure": {"kind": "equilibrium_lost", "message": r["lost"]}}
-    return {"error": curve_nrmse(r["stress"], ref["stress"])[0], "cpu_s": r.get("cpu_time_s"),
-            "error_se": None, "failure": None}
+        return {
+            "error": None,
+            "cpu_s": r.get("cpu_time_s"),
+            "error_se": None,
+            "failure": {"kind": "equilibrium_lost", "message": r["lost"]},
+        }
+    return {
+        "error": curve_nrmse(r["stress"], ref["stress"])[0],
+        "cpu_s": r.get("cpu_time_s"),
+        "error_se": None,
+        "failure": None,
+    }
 
 
 def pareto_front(points: list[dict]) -> list[dict]:

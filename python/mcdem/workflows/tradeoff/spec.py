@@ -19,9 +19,16 @@ SIZES = ("full", "quick", "test")
 
 #: the settings ``mcdem compress`` uses (its option defaults; tests/workflows/test_tradeoff.py
 #: checks they still agree with the command line): the default setting of the atlas
-COMPRESS_DEFAULTS = {"restitution": 0.5, "speed": 0.002, "steps_per_period": 50.0,
-                     "mode": "explicit", "contact_points": "lens", "kernel_refresh": 1,
-                     "action": "fallback", "tolerance": 1e-10}
+COMPRESS_DEFAULTS = {
+    "restitution": 0.5,
+    "speed": 0.002,
+    "steps_per_period": 50.0,
+    "mode": "explicit",
+    "contact_points": "lens",
+    "kernel_refresh": 1,
+    "action": "fallback",
+    "tolerance": 1e-10,
+}
 
 
 def default_dt_over_tc() -> float:
@@ -81,8 +88,10 @@ class TradeoffSpec:
         if self.size not in SIZES:
             raise InputError(f"size must be one of {', '.join(SIZES)}, got {self.size!r}")
         if self.replicas < 1 or self.repeats < 1 or self.timing_repeats < 1:
-            raise InputError(f"replicas, repeats and timing_repeats must be >= 1, got "
-                             f"{self.replicas}, {self.repeats}, {self.timing_repeats}")
+            raise InputError(
+                f"replicas, repeats and timing_repeats must be >= 1, got "
+                f"{self.replicas}, {self.repeats}, {self.timing_repeats}"
+            )
         if self.n_phi < 3:
             raise InputError(f"n_phi must be >= 3, got {self.n_phi}")
         if not (0.0 < self.sphere_x < 0.5):
@@ -95,16 +104,20 @@ class TradeoffSpec:
         if any(not (r > 0) for r in self.stability_dt):
             raise InputError(f"stability dt/t_c values must be > 0, got {self.stability_dt}")
         if not (0.05 <= self.stability_phi0 < self.stability_phi1 <= 0.95):
-            raise InputError(f"stability phi range must satisfy 0.05 <= phi0 < phi1 <= 0.95, got "
-                             f"{self.stability_phi0}, {self.stability_phi1}")
-        object.__setattr__(self, "stability_poisson", tuple(float(v) for v in self.stability_poisson))
+            raise InputError(
+                f"stability phi range must satisfy 0.05 <= phi0 < phi1 <= 0.95, got "
+                f"{self.stability_phi0}, {self.stability_phi1}"
+            )
+        object.__setattr__(
+            self, "stability_poisson", tuple(float(v) for v in self.stability_poisson)
+        )
         object.__setattr__(self, "stability_dt", tuple(float(v) for v in self.stability_dt))
         object.__setattr__(self, "stability_models", tuple(self.stability_models))
         if self.knobs is not None:
             object.__setattr__(self, "knobs", tuple(self.knobs))
 
     @classmethod
-    def of_size(cls, size: str, **kw) -> "TradeoffSpec":
+    def of_size(cls, size: str, **kw) -> TradeoffSpec:
         """The spec of one size; keywords override.
 
         * ``full`` — hydrogel514 to phi = 0.70 (10 load steps), 8 replicas per DEM setting,
@@ -118,12 +131,25 @@ class TradeoffSpec:
         """
         if size not in SIZES:
             raise InputError(f"size must be one of {', '.join(SIZES)}, got {size!r}")
-        small = dict(replicas=1, repeats=3, fem_finest=4, stability_poisson=(0.0, 0.4, 0.5),
-                     stability_dt=(0.02, 0.1, 0.3))
-        base = {"full": {},
-                "quick": dict(phi_end=0.66, n_phi=5, stability_n=200, **small),
-                "test": dict(packing="fcc:2,2,2", n_phi=3, settle_steps=1000, stability_n=50,
-                             timing_repeats=3, **small)}[size]
+        small = dict(
+            replicas=1,
+            repeats=3,
+            fem_finest=4,
+            stability_poisson=(0.0, 0.4, 0.5),
+            stability_dt=(0.02, 0.1, 0.3),
+        )
+        base = {
+            "full": {},
+            "quick": dict(phi_end=0.66, n_phi=5, stability_n=200, **small),
+            "test": dict(
+                packing="fcc:2,2,2",
+                n_phi=3,
+                settle_steps=1000,
+                stability_n=50,
+                timing_repeats=3,
+                **small,
+            ),
+        }[size]
         base.update(kw)
         return cls(size=size, **base)
 
@@ -141,14 +167,22 @@ class TradeoffSpec:
     def calibration_spec(self) -> CalibrationSpec:
         """The compression scene as a calibration spec (one packing, one nu): its packing,
         load steps, reference and DEM protocol are those of :mod:`mcdem.workflows.calibration`."""
-        return CalibrationSpec(poisson=(self.poisson,), youngs_modulus=self.youngs_modulus,
-                               density=self.density, packings=(self.packing,),
-                               packing_path=self.packing_path, fcc_strain=self.fcc_strain,
-                               phi_end=self.phi_end, n_phi=self.n_phi, kernel="sphere",
-                               contact_points=COMPRESS_DEFAULTS["contact_points"],
-                               speed=COMPRESS_DEFAULTS["speed"],
-                               steps_per_period=COMPRESS_DEFAULTS["steps_per_period"],
-                               samples_per_step=self.samples_per_step, replicas=self.replicas,
-                               settle_steps=self.settle_steps,
-                               restitution=COMPRESS_DEFAULTS["restitution"],
-                               mode=COMPRESS_DEFAULTS["mode"])
+        return CalibrationSpec(
+            poisson=(self.poisson,),
+            youngs_modulus=self.youngs_modulus,
+            density=self.density,
+            packings=(self.packing,),
+            packing_path=self.packing_path,
+            fcc_strain=self.fcc_strain,
+            phi_end=self.phi_end,
+            n_phi=self.n_phi,
+            kernel="sphere",
+            contact_points=COMPRESS_DEFAULTS["contact_points"],
+            speed=COMPRESS_DEFAULTS["speed"],
+            steps_per_period=COMPRESS_DEFAULTS["steps_per_period"],
+            samples_per_step=self.samples_per_step,
+            replicas=self.replicas,
+            settle_steps=self.settle_steps,
+            restitution=COMPRESS_DEFAULTS["restitution"],
+            mode=COMPRESS_DEFAULTS["mode"],
+        )

@@ -39,8 +39,14 @@ from ...errors import SimulationError
 from ...io.files import write_json
 from ...scenes.packing import periodic_packing
 
-__all__ = ["MODELS", "UncaughtNonFinite", "compress_periodic", "stability_task", "make_packing",
-           "reproduce"]
+__all__ = [
+    "MODELS",
+    "UncaughtNonFinite",
+    "compress_periodic",
+    "stability_task",
+    "make_packing",
+    "reproduce",
+]
 
 #: the stability map's models: name -> (multi-contact model or None, legend label)
 MODELS = {
@@ -62,10 +68,19 @@ def make_packing(n: int, phi0: float, seed: int) -> dict:
     return {"positions": pk.positions, "radii": pk.radii, "length": np.asarray(pk.upper[0])}
 
 
-def compress_periodic(mc, dt_over_tc: float, poisson: float = 0.5, n: int = 200,
-                      phi0: float = 0.6, phi1: float = 0.9, dphi: float = 0.01,
-                      relax_tc: float = 2.0, seed: int = 3, packing: dict | None = None,
-                      reproducer: str = "") -> dict:
+def compress_periodic(
+    mc,
+    dt_over_tc: float,
+    poisson: float = 0.5,
+    n: int = 200,
+    phi0: float = 0.6,
+    phi1: float = 0.9,
+    dphi: float = 0.01,
+    relax_tc: float = 2.0,
+    seed: int = 3,
+    packing: dict | None = None,
+    reproducer: str = "",
+) -> dict:
     """One run of the stability protocol (module docstring) with multi-contact model ``mc``
     (``None``: Hertz). Returns ``{"phi_reached", "stop_kind", "message", "max_mc_ratio",
     "max_force", "steps", "L_ratio"}``. Raises :class:`UncaughtNonFinite` (with
@@ -75,15 +90,19 @@ def compress_periodic(mc, dt_over_tc: float, poisson: float = 0.5, n: int = 200,
     L0 = float(pk["length"])
     mat = Material(1.0, poisson, 1.0)
     tc = contact_time(0.5, mat)
-    sim = Simulation(Box((0.0, 0.0, 0.0), (L0,) * 3, (True,) * 3),
-                     ContactModel(restitution=0.3, multicontact=mc),
-                     dt=dt_over_tc * tc, force_dt=True, background_damping=0.02 / tc)
+    sim = Simulation(
+        Box((0.0, 0.0, 0.0), (L0,) * 3, (True,) * 3),
+        ContactModel(restitution=0.3, multicontact=mc),
+        dt=dt_over_tc * tc,
+        force_dt=True,
+        background_damping=0.02 / tc,
+    )
     sim.add_particles(x, r, mat)
     vol = float(np.sum(4.0 / 3.0 * np.pi * r**3))
     steps = max(int(round(relax_tc / dt_over_tc)), 2)
     phi, kind, message, mx, fmax = phi0, "none", None, 0.0, 0.0
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore")   # TimestepWarning: the large dt are the point here
+        warnings.simplefilter("ignore")  # TimestepWarning: the large dt are the point here
         while phi < phi1 - 1e-9:
             target = min(phi + dphi, phi1)
             L = (vol / target) ** (1.0 / 3.0)
@@ -92,20 +111,30 @@ def compress_periodic(mc, dt_over_tc: float, poisson: float = 0.5, n: int = 200,
                 for _ in range(steps):
                     sim.run(1)
                     st = sim.state
-                    if not (np.isfinite(st.positions).all() and np.isfinite(st.velocities).all()
-                            and np.isfinite(st.forces).all()):
+                    if not (
+                        np.isfinite(st.positions).all()
+                        and np.isfinite(st.velocities).all()
+                        and np.isfinite(st.forces).all()
+                    ):
                         raise UncaughtNonFinite(
                             f"non-finite state at step {sim.step} (phi {target:.3f}) not reported "
-                            f"by the engine's guard; reproduce: {reproducer}")
+                            f"by the engine's guard; reproduce: {reproducer}"
+                        )
                     mx = max(mx, float(sim.diagnostics().get("max_mc_ratio", 0.0)))
                 fmax = max(fmax, float(np.abs(sim.state.forces).max()))
             except SimulationError as exc:
                 kind, message = exc.kind, str(exc)
                 break
             phi = target
-    return {"phi_reached": round(phi, 6), "stop_kind": kind, "message": message,
-            "max_mc_ratio": mx, "max_force": fmax, "steps": int(sim.step),
-            "L_ratio": L0 / float(sim.box.lengths[0])}
+    return {
+        "phi_reached": round(phi, 6),
+        "stop_kind": kind,
+        "message": message,
+        "max_mc_ratio": mx,
+        "max_force": fmax,
+        "steps": int(sim.step),
+        "L_ratio": L0 / float(sim.box.lengths[0]),
+    }
 
 
 def stability_task(params: dict, packing: dict, cache_file: str, code: str | None = None) -> dict:
@@ -114,15 +143,30 @@ def stability_task(params: dict, packing: dict, cache_file: str, code: str | Non
     ``phi1``; ``packing``: :func:`make_packing`'s arrays."""
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     p = params
-    repro = ("python -c \"from mcdem.workflows.tradeoff.stability import reproduce; "
-             f"reproduce({json.dumps({k: v for k, v in p.items() if k != 'packing'})!r})\"")
+    repro = (
+        'python -c "from mcdem.workflows.tradeoff.stability import reproduce; '
+        f'reproduce({json.dumps({k: v for k, v in p.items() if k != "packing"})!r})"'
+    )
     c0 = time.process_time()
     with parallel.num_threads(1):
-        res = compress_periodic(MODELS[p["model"]][0], p["dt_over_tc"], p["poisson"], n=p["n"],
-                                phi0=p["phi0"], phi1=p["phi1"], seed=p["seed"], packing=packing,
-                                reproducer=repro)
-    out = {"kind": "stability", "params": params, "code": code, **res,
-           "cpu_time_s": time.process_time() - c0}
+        res = compress_periodic(
+            MODELS[p["model"]][0],
+            p["dt_over_tc"],
+            p["poisson"],
+            n=p["n"],
+            phi0=p["phi0"],
+            phi1=p["phi1"],
+            seed=p["seed"],
+            packing=packing,
+            reproducer=repro,
+        )
+    out = {
+        "kind": "stability",
+        "params": params,
+        "code": code,
+        **res,
+        "cpu_time_s": time.process_time() - c0,
+    }
     if not math.isfinite(out["phi_reached"]):
         raise UncaughtNonFinite(f"phi_reached is not finite; reproduce: {repro}")
     write_json(Path(cache_file), out, indent=None)
@@ -133,7 +177,14 @@ def reproduce(params_json: str) -> dict:
     """Rerun one cell of the map from its parameters (the JSON of a cache file's ``params``)
     and print the result: the reproducer an :class:`UncaughtNonFinite` names."""
     p = json.loads(params_json)
-    res = compress_periodic(MODELS[p["model"]][0], p["dt_over_tc"], p["poisson"], n=p["n"],
-                            phi0=p["phi0"], phi1=p["phi1"], seed=p["seed"])
+    res = compress_periodic(
+        MODELS[p["model"]][0],
+        p["dt_over_tc"],
+        p["poisson"],
+        n=p["n"],
+        phi0=p["phi0"],
+        phi1=p["phi1"],
+        seed=p["seed"],
+    )
     print(res)
     return res

@@ -64,7 +64,7 @@ def sphere_task(params: dict, cache_file: str, code: str | None = None) -> dict:
     mc = multicontact_of(p)
     model = ContactModel(restitution=p["restitution"], friction=0.0, multicontact=mc)
     n = int(math.ceil(x * R / (v * dt)))
-    v_exact = x * R / (n * dt)           # lands exactly on delta = x R
+    v_exact = x * R / (n * dt)  # lands exactly on delta = x R
     out = {"kind": "sphere", "params": params, "code": code, "steps": n, "failure": None}
     cpu = []
     with parallel.num_threads(1), warnings.catch_warnings():
@@ -81,23 +81,46 @@ def sphere_task(params: dict, cache_file: str, code: str | None = None) -> dict:
         except SimulationError as exc:
             out["failure"] = {"kind": exc.kind, "step": exc.step, "message": str(exc)}
             force = float("nan")
-        fp_mc = None if mc is None else dataclasses.replace(multicontact_of(
-            {**p, "mode": "implicit", "tolerance": FIXED_POINT_TOLERANCE, "kernel_refresh": 1}),
-            max_iterations=10000)
-        fp = _sphere_sim(p, ContactModel(restitution=p["restitution"], friction=0.0,
-                                         multicontact=fp_mc), x * R, dt)
+        fp_mc = (
+            None
+            if mc is None
+            else dataclasses.replace(
+                multicontact_of(
+                    {
+                        **p,
+                        "mode": "implicit",
+                        "tolerance": FIXED_POINT_TOLERANCE,
+                        "kernel_refresh": 1,
+                    }
+                ),
+                max_iterations=10000,
+            )
+        )
+        fp = _sphere_sim(
+            p,
+            ContactModel(restitution=p["restitution"], friction=0.0, multicontact=fp_mc),
+            x * R,
+            dt,
+        )
         try:
             fp.evaluate_forces()
             f_ref = float(np.linalg.norm(fp.wall_forces()[1]))
-        except SimulationError as exc:   # no fixed point: the error is undefined
-            out["failure"] = out["failure"] or {"kind": exc.kind, "step": exc.step,
-                                                "message": f"fixed point: {exc}"}
+        except SimulationError as exc:  # no fixed point: the error is undefined
+            out["failure"] = out["failure"] or {
+                "kind": exc.kind,
+                "step": exc.step,
+                "message": f"fixed point: {exc}",
+            }
             f_ref = float("nan")
     ok = math.isfinite(force) and math.isfinite(f_ref) and f_ref > 0
-    out.update(force=force, force_fixed_point=f_ref,
-               error=abs(force / f_ref - 1.0) if ok else None,
-               force_over_ER2=force / (p["youngs_modulus"] * p["e_scale"] * R * R),
-               cpu_time_s=float(np.median(cpu)) if cpu else None, cpu_times_s=cpu)
+    out.update(
+        force=force,
+        force_fixed_point=f_ref,
+        error=abs(force / f_ref - 1.0) if ok else None,
+        force_over_ER2=force / (p["youngs_modulus"] * p["e_scale"] * R * R),
+        cpu_time_s=float(np.median(cpu)) if cpu else None,
+        cpu_times_s=cpu,
+    )
     write_json(Path(cache_file), out, indent=None)
     return out
 
@@ -121,13 +144,22 @@ def fem_task(params: dict, cache_file: str, code: str | None = None) -> dict:
     with parallel.num_threads(1):
         while True:
             c0 = time.process_time()
-            r = sphere_compression(p["mode"], p["poisson"], p["displacements"], refinement=p["refinement"])
+            r = sphere_compression(
+                p["mode"], p["poisson"], p["displacements"], refinement=p["refinement"]
+            )
             cpu.append(time.process_time() - c0)
             if cpu[0] > 1.0 or len(cpu) >= int(p.get("timing_repeats", 1)):
                 break
-    out = {"kind": "fem", "params": params, "code": code, "force": r.force.tolist(),
-           "contact_radius": r.contact_radius.tolist(), "n_dofs": int(r.n_dofs),
-           "cpu_time_s": float(np.median(cpu)), "cpu_times_s": cpu}
+    out = {
+        "kind": "fem",
+        "params": params,
+        "code": code,
+        "force": r.force.tolist(),
+        "contact_radius": r.contact_radius.tolist(),
+        "n_dofs": int(r.n_dofs),
+        "cpu_time_s": float(np.median(cpu)),
+        "cpu_times_s": cpu,
+    }
     write_json(Path(cache_file), out, indent=None)
     return out
 
@@ -144,8 +176,10 @@ def code_of(params: dict) -> str:
     if kind in ("dem", "reference"):
         return code_hash(code_kind(params))
     if kind not in _HASHES:
-        files = {"sphere": [_core.__file__, __file__],
-                 "stability": [_core.__file__, _stability.__file__],
-                 "fem": [fem_compression.__file__, fem_mesh.__file__, fem_forms.__file__]}[kind]
+        files = {
+            "sphere": [_core.__file__, __file__],
+            "stability": [_core.__file__, _stability.__file__],
+            "fem": [fem_compression.__file__, fem_mesh.__file__, fem_forms.__file__],
+        }[kind]
         _HASHES[kind] = hash_sources(files)
     return _HASHES[kind]
