@@ -12,6 +12,7 @@ registers the sub-command and sets ``func`` on the parser); this module holds no
 * ``mcdem reference compress``  the nonlocal quasi-static reference (:mod:`.reference`)
 * ``mcdem calibrate``           gamma(nu), E(nu) against the reference (:mod:`.calibrate`)
 * ``mcdem tradeoff``            the speed/accuracy atlas and stability map (:mod:`.tradeoff`)
+* ``mcdem data``                fetch and list the input data not shipped (:mod:`.data`)
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ import sys
 
 from .. import __version__
 from ..errors import InputError, SimulationError
-from . import calibrate, campaign, compress, reference, run, shear, tradeoff
+from . import calibrate, campaign, compress, data, reference, run, shear, tradeoff
 
 __all__ = ["build_parser", "main"]
 
@@ -30,7 +31,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="mcdem", description=__doc__.splitlines()[0])
     parser.add_argument("--version", action="version", version=f"mcdem {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for mod in (run, compress, shear, campaign, calibrate, tradeoff):
+    for mod in (run, compress, shear, campaign, calibrate, tradeoff, data):
         mod.add_parser(sub)
     rp = sub.add_parser("reference", help="nonlocal quasi-static reference solvers")
     reference.add_parser(rp.add_subparsers(dest="reference_command", metavar="COMMAND"))

@@ -1,12 +1,11 @@
 """The hydrogel514 set-up: the measured 514-sphere hydrogel packing of the paper's uniaxial
-compression (Brodu et al. 2015; ``shared/data/hydrogel514``, see its README for the
-provenance) — the one home of its container, piston, material and published parameters,
-and of its loader.
+compression (Brodu, Dijksman & Behringer, Phys. Rev. E 91, 032201, 2015) — the one home of its
+container, piston, material and published parameters, and of its loader.
 
-The data file is never copied into the package. :func:`find_data` looks, in this order, at
-the explicit path, ``$MCDEM_SHARED/data/hydrogel514/input.data``, and
-``shared/data/hydrogel514/input.data`` next to the checkout the package runs from (the
-``../shared`` of a development tree) or next to the current directory.
+The data file is not shipped with the package: it is the dataset ``hydrogel514`` of
+:mod:`mcdem.io.datasets`, downloaded by URL and checked by SHA-256 on first use (or beforehand
+with ``mcdem data fetch hydrogel514``) into the user's cache (``$MCDEM_DATA_DIR``).
+:func:`find_data` only looks for a local copy; :func:`load` fetches it when there is none.
 
 Example:
     >>> from mcdem.scenes import hydrogel514
@@ -22,12 +21,27 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
+from ..io import datasets
 from ..io.lammps import read_lammps_data
 from ..reference import ReferenceBox, compress_packing
 
-__all__ = ["BOX_XY", "PISTON_START", "PISTON_END", "YOUNGS_MODULUS", "POISSON_RATIO", "DENSITY",
-           "MEAN_DIAMETER", "STD_DIAMETER", "PUBLISHED", "find_data", "load", "reference_box",
-           "reference_compression", "heights_for_phi"]
+__all__ = [
+    "BOX_XY",
+    "PISTON_START",
+    "PISTON_END",
+    "YOUNGS_MODULUS",
+    "POISSON_RATIO",
+    "DENSITY",
+    "MEAN_DIAMETER",
+    "STD_DIAMETER",
+    "PUBLISHED",
+    "find_data",
+    "data_path",
+    "load",
+    "reference_box",
+    "reference_compression",
+    "heights_for_phi",
+]
 
 #: container cross-section L_x, L_y [m]
 BOX_XY = (0.165190844117647, 0.165833589215686)
@@ -43,44 +57,42 @@ DENSITY = 1000.0
 MEAN_DIAMETER = 0.0215
 STD_DIAMETER = 0.0012
 #: the experiment's published DEM parameters (``mcdem compress --published-setup``)
-PUBLISHED = {"piston_start": PISTON_START, "piston_end": PISTON_END, "speed": 0.1004,
-             "dt": 1e-5, "restitution": 0.95, "friction": 0.03, "wall_modulus": 50e6,
-             "wall_poisson": 0.5, "gravity": 9.81}
-
-_REL = Path("data") / "hydrogel514" / "input.data"
+PUBLISHED = {
+    "piston_start": PISTON_START,
+    "piston_end": PISTON_END,
+    "speed": 0.1004,
+    "dt": 1e-5,
+    "restitution": 0.95,
+    "friction": 0.03,
+    "wall_modulus": 50e6,
+    "wall_poisson": 0.5,
+    "gravity": 9.81,
+}
 
 
 def find_data(path: str | os.PathLike | None = None) -> Path | None:
-    """The packing's data file: ``path`` if given, else ``$MCDEM_SHARED``, else a
-    ``shared/`` folder beside the checkout or the current directory; ``None`` if absent."""
+    """The packing's data file: ``path`` if given, else a verified local copy (the data cache
+    or a ``shared/`` folder beside the checkout, :func:`mcdem.io.datasets.locate`); ``None``
+    when there is none. Never downloads."""
     if path is not None:
         return Path(path)
-    cands = []
-    env = os.environ.get("MCDEM_SHARED")
-    if env:
-        cands.append(Path(env))
-    here = Path(__file__).resolve()
-    for p in here.parents:  # an editable install: <checkout>/python/mcdem/scenes/...
-        if (p / "pyproject.toml").is_file():
-            cands.append(p.parent / "shared")
-            break
-    cwd = Path.cwd()
-    cands += [cwd.parent / "shared", cwd / "shared"]
-    for c in cands:
-        f = c / _REL
-        if f.is_file():
-            return f
-    return None
+    return datasets.locate("hydrogel514")
+
+
+def data_path(path: str | os.PathLike | None = None, *, progress: bool = True) -> Path:
+    """The packing's data file: ``path`` if given, else the dataset ``hydrogel514``, downloaded
+    into the cache on first use (:func:`mcdem.io.datasets.fetch`; raises
+    :class:`~mcdem.io.datasets.DataUnavailableError` saying how to get it when offline)."""
+    if path is not None:
+        return Path(path)
+    return datasets.fetch("hydrogel514", progress=progress)
 
 
 def load(path: str | os.PathLike | None = None):
     """``(positions (N, 3) [m], radii (N,) [m], densities (N,) [kg/m^3])`` of the measured
-    packing. Raises :class:`~mcdem.InputError` naming where it looked when it is absent."""
-    f = find_data(path)
-    if f is None or not f.is_file():
-        where = f if f is not None else "$MCDEM_SHARED, <checkout>/../shared, ./shared, ../shared"
-        raise InputError(f"hydrogel514/input.data not found ({where}); pass its path "
-                         "(--packing FILE) or set MCDEM_SHARED to the folder holding data/")
+    packing (:func:`data_path`: ``path``, else the dataset, fetched on first use). Raises
+    :class:`~mcdem.InputError` when ``path`` is not a readable data file."""
+    f = data_path(path)
     try:
         d = read_lammps_data(f)
     except (ValueError, OSError) as exc:
@@ -100,10 +112,16 @@ def heights_for_phi(radii, phi) -> np.ndarray:
     return vol / (BOX_XY[0] * BOX_XY[1] * np.asarray(phi, dtype=float))
 
 
-def reference_compression(n_steps: int = 8, end_height: float = PISTON_END, *,
-                          end_phi: float | None = None, path=None,
-                          poisson_ratio: float = POISSON_RATIO,
-                          youngs_modulus: float = YOUNGS_MODULUS, **kwargs):
+def reference_compression(
+    n_steps: int = 8,
+    end_height: float = PISTON_END,
+    *,
+    end_phi: float | None = None,
+    path=None,
+    poisson_ratio: float = POISSON_RATIO,
+    youngs_modulus: float = YOUNGS_MODULUS,
+    **kwargs,
+):
     """The nonlocal quasi-static reference (:func:`mcdem.reference.compress_packing`) of the
     measured packing: ``n_steps`` heights evenly spaced from the initial piston height
     (0.1676 m) to ``end_height`` (default 0.1375 m, phi 0.587 -> 0.716) or to the height of
@@ -113,5 +131,6 @@ def reference_compression(n_steps: int = 8, end_height: float = PISTON_END, *,
     if end_phi is not None:
         end_height = float(heights_for_phi(radii, end_phi))
     heights = np.linspace(PISTON_START, end_height, n_steps)
-    return compress_packing(pos, radii, box, youngs_modulus, poisson_ratio,
-                            platen_heights=heights, **kwargs)
+    return compress_packing(
+        pos, radii, box, youngs_modulus, poisson_ratio, platen_heights=heights, **kwargs
+    )
