@@ -1,13 +1,17 @@
 """Uniaxial compression of soft hydrogel spheres: Hertz against multi-contact.
 
 What it shows: the paper's calibration scene built from the library (not the CLI) — a
-514-sphere hydrogel packing (the measured one when ``shared/data/hydrogel514`` is present,
-else a generated one of the same statistics) in the rigid container, compressed by the piston
-with pairwise Hertz, standard multi-contact (Brodu 2015) and the calibrated advanced
-multi-contact model (Ghods 2022). Multi-contact stiffens the dense packing: the piston stress
-at phi = 0.70 is several times the pairwise one. Writes ``hydrogel_compression.png``.
+514-sphere hydrogel packing (the measured one, downloaded into the data cache on first use;
+``--quick``: a generated one of 120 spheres of the same statistics) in the rigid container,
+compressed by the piston with pairwise Hertz, standard multi-contact (Brodu 2015) and the
+calibrated advanced multi-contact model (Ghods 2022). Multi-contact stiffens the dense
+packing: the piston stress at phi = 0.70 is several times the pairwise one. Writes
+``hydrogel_compression.png``.
 
     python examples/hydrogel_compression.py            # ~1 min on one core
+    python examples/hydrogel_compression.py --quick    # generated packing, no download
+
+Offline without the data: ``mcdem data fetch hydrogel514`` says how to place the file by hand.
 """
 
 from __future__ import annotations
@@ -26,8 +30,8 @@ from mcdem.scenes.packing import box_packing
 
 
 def packing(quick: bool):
-    if not quick and hydrogel514.find_data() is not None:
-        x, r, _ = hydrogel514.load()
+    if not quick:
+        x, r, _ = hydrogel514.load()  # the dataset, fetched on first use
         return x, r, hydrogel514.PISTON_START, "measured hydrogel514"
     n = 120 if quick else 514
     pk = box_packing(
@@ -88,4 +92,7 @@ def main(quick: bool = False, out: Path = Path(".")) -> dict:
 
 
 if __name__ == "__main__":
-    main(quick="--quick" in sys.argv)
+    try:
+        main(quick="--quick" in sys.argv)
+    except mcdem.InputError as exc:  # e.g. the dataset cannot be downloaded
+        sys.exit(f"hydrogel_compression.py: {exc}")

@@ -3,10 +3,11 @@
 What it shows: an ``atom_style sphere`` data file (``id type diameter density x y z``, the
 format LIGGGHTS and LAMMPS write) read with ``mcdem.io.read_lammps_data`` — its per-particle
 densities kept — and settled on a floor under gravity; at rest the floor carries the weight
-(checked to 0.5 %). It reads the measured hydrogel packing when ``shared/data/hydrogel514`` is
-present (with its buoyancy-reduced density), else it writes a small data file itself first.
+(checked to 0.5 %). It reads the measured hydrogel packing (with its buoyancy-reduced density;
+downloaded into the data cache on first use), or FILE, or with ``--quick`` a small data file it
+writes itself first.
 
-    python examples/read_liggghts_data.py [FILE]
+    python examples/read_liggghts_data.py [FILE] [--quick]
 """
 
 from __future__ import annotations
@@ -22,9 +23,8 @@ from mcdem.scenes import hydrogel514
 
 
 def data_file(quick: bool, out: Path) -> Path:
-    found = hydrogel514.find_data()
-    if found is not None and not quick:
-        return found
+    if not quick:
+        return hydrogel514.data_path()  # the dataset, fetched on first use
     rng = np.random.default_rng(0)
     g = (np.indices((4, 4, 3)).reshape(3, -1).T + 0.5) * 0.022
     path = Path(out) / "small.data"
@@ -65,7 +65,10 @@ def main(quick: bool = False, out: Path = Path("."), path: str | None = None) ->
 
 
 if __name__ == "__main__":
-    main(
-        path=sys.argv[1] if len(sys.argv) > 1 and not sys.argv[1].startswith("-") else None,
-        quick="--quick" in sys.argv,
-    )
+    try:
+        main(
+            path=sys.argv[1] if len(sys.argv) > 1 and not sys.argv[1].startswith("-") else None,
+            quick="--quick" in sys.argv,
+        )
+    except mcdem.InputError as exc:  # e.g. the dataset cannot be downloaded
+        sys.exit(f"read_liggghts_data.py: {exc}")

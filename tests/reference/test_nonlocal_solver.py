@@ -12,7 +12,6 @@ from mcdem.reference.geometry import ReferenceBox as Box
 from mcdem.reference.geometry import jittered_fcc_packing
 from mcdem.reference.kernels import HalfSpaceKernel, sphere_closed_form
 from mcdem.reference.nonlocal_solver import EquilibriumLost, NonlocalSolver
-from mcdem.scenes.hydrogel514 import find_data as find_hydrogel514
 from mcdem.scenes.hydrogel514 import reference_compression as compress_hydrogel514
 
 E = 23.3e3
@@ -171,7 +170,8 @@ def test_bad_input():
         Box([0, 0, 1.0], [1, 1, 0.5])
 
 
-hydro = pytest.mark.skipif(find_hydrogel514() is None, reason="shared hydrogel514 data absent")
+#: tests on the measured packing: skipped without it (conftest ``hydrogel_path``)
+hydro = pytest.mark.usefixtures("hydrogel_path")
 
 
 @hydro

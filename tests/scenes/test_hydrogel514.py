@@ -1,4 +1,4 @@
-"""The measured 514-particle hydrogel packing (../shared/data/hydrogel514) under the
+"""The measured 514-particle hydrogel packing (the dataset hydrogel514) under the
 published set-up: gravity with the buoyancy-reduced density, walls E = 50 MPa, e = 0.95,
 mu = 0.03, dt = 1e-5 s, piston moving down at 0.1004 m/s."""
 
@@ -15,11 +15,9 @@ from mcdem.scenes.hydrogel514 import BOX_XY, PUBLISHED
 
 @pytest.fixture(scope="module")
 def scene(request):
-    from tests.conftest import HYDROGEL
+    from tests.conftest import require_dataset
 
-    if not HYDROGEL.exists():
-        pytest.skip("../shared/data/hydrogel514 is not available")
-    d = read_lammps_data(HYDROGEL)
+    d = read_lammps_data(require_dataset("hydrogel514"))
     mat = mcdem.Material(23.3e3, 0.5, 1000.0)
     wall = mcdem.Material(PUBLISHED["wall_modulus"], PUBLISHED["wall_poisson"], 1000.0)
     model = mcdem.ContactModel(

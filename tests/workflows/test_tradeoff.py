@@ -29,6 +29,9 @@ SIZE = "quick"  # the --quick atlas; "test" (a 32-sphere block) runs the same ch
 
 @pytest.fixture(scope="module")
 def atlas(tmp_path_factory):
+    from tests.conftest import require_dataset
+
+    require_dataset("hydrogel514")  # the --quick atlas compresses the measured packing
     out = tmp_path_factory.mktemp("tradeoff")
     import io
     from contextlib import redirect_stdout
