@@ -198,3 +198,12 @@ def test_the_suite_downloads_nothing_by_default():
     from tests.conftest import NO_NETWORK_URL
 
     assert os.environ["MCDEM_DATA_BASE_URL"] == NO_NETWORK_URL
+
+
+def test_file_or_dataset_takes_a_name_or_a_file(mirror, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert datasets.file_or_dataset("toy", progress=False).read_bytes() == TOY_BYTES
+    (tmp_path / "toy").write_text("a file of that name wins")
+    assert datasets.file_or_dataset("toy") == Path("toy")
+    assert datasets.file_or_dataset("missing.data") == Path("missing.data")  # caller reports it
+    assert len(mirror.requests) == 1

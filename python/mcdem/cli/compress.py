@@ -3,7 +3,8 @@
 Default scene: 514 polydisperse spheres (diameters ~ N(21.5 mm, 1.2 mm)), hydrogel
 E = 23.3 kPa, nu = 0.5, rho = 1000 kg/m^3, in a rigid frictionless box of 0.165 m x 0.166 m,
 generated at phi = 0.58 without gravity; the piston moves down quasi-statically to
-phi = 0.75. ``--packing FILE`` reads a LAMMPS data file instead (``--published-setup`` then
+phi = 0.75. ``--packing FILE`` reads a LAMMPS data file instead, ``--packing hydrogel514`` the
+measured packing (downloaded into the data cache on first use; ``--published-setup`` then
 applies the hydrogel experiment's published parameters: gravity with the file's
 buoyancy-reduced density, walls E = 50 MPa, e = 0.95, mu = 0.03, dt = 1e-5 s, piston from
 0.1676430125 m to 0.1375165625 m at 0.1004 m/s).
@@ -23,6 +24,7 @@ from .._plot import pyplot, save_figure
 from ..engine import ContactModel, Hertz, Material, MultiContact, calibrated_multicontact
 from ..engine.timestep import hertz_dt
 from ..errors import InputError
+from ..io import datasets
 from ..io.files import to_jsonable
 from ..io.lammps import read_lammps_data
 from ..io.trajectory import FORMATS, TrajectoryWriter
@@ -124,7 +126,8 @@ def add_parser(sub) -> None:
         "--packing",
         type=Path,
         default=None,
-        help="LAMMPS/LIGGGHTS data file (atom_style sphere) instead of a generated packing",
+        help="LAMMPS/LIGGGHTS data file (atom_style sphere) instead of a generated packing, or "
+        "a dataset name: hydrogel514 (the measured packing, fetched on first use)",
     )
     p.add_argument(
         "--published-setup",
@@ -184,7 +187,7 @@ def load_packing(args, progress: bool):
     """(positions, radii, densities or None, lengths_xy, piston start height)."""
     if args.packing is not None:
         try:
-            d = read_lammps_data(args.packing)
+            d = read_lammps_data(datasets.file_or_dataset(args.packing, progress=progress))
         except FileNotFoundError:
             raise InputError(f"--packing {args.packing}: no such file") from None
         except (OSError, ValueError, UnicodeDecodeError) as exc:
@@ -233,7 +236,9 @@ def _check_args(args) -> None:
             f"--dump {args.dump}: unknown trajectory format (use {', '.join(FORMATS)})"
         )
     if args.published_setup and args.packing is None:
-        raise InputError("--published-setup needs --packing FILE (the measured hydrogel packing)")
+        raise InputError(
+            "--published-setup needs --packing hydrogel514 (or FILE: the measured packing)"
+        )
 
 
 def _check_speed(args, speed, dt, r_min, mat) -> None:

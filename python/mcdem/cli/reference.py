@@ -1,6 +1,7 @@
 """``mcdem reference compress``: quasi-static compression with the nonlocal reference solver.
 
-Packing: ``--packing FILE`` (a LAMMPS ``atom_style sphere`` data file, compressed in the
+Packing: ``--packing FILE`` (a LAMMPS ``atom_style sphere`` data file, or a dataset name of
+``mcdem data list``, compressed in the
 hydrogel514 container); by default the measured hydrogel514 packing, fetched into the data
 cache on first use (:func:`mcdem.scenes.hydrogel514.load`, ``mcdem data fetch``). If it cannot
 be had the command
@@ -20,6 +21,7 @@ import numpy as np
 
 from .._plot import pyplot, save_figure
 from ..errors import InputError
+from ..io import datasets
 from ..io.files import to_jsonable, write_csv, write_json
 from ..io.lammps import read_lammps_data
 from ..reference import (
@@ -116,7 +118,7 @@ def main(args) -> int:
         try:
             if args.packing is not None:
                 try:
-                    d = read_lammps_data(args.packing)
+                    d = read_lammps_data(datasets.file_or_dataset(args.packing))
                 except FileNotFoundError:
                     raise InputError(f"--packing {args.packing}: no such file") from None
                 except (OSError, ValueError, UnicodeDecodeError) as exc:

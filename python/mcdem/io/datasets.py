@@ -213,6 +213,16 @@ def fetch(name: str, *, progress: bool = True) -> Path:
     return dest
 
 
+def file_or_dataset(arg: str | os.PathLike, *, progress: bool = True) -> Path:
+    """``arg`` as a path when a file of that name exists, else the dataset of that name
+    (:func:`fetch`), else ``Path(arg)`` (for the caller to report as missing). Lets a
+    ``--packing`` option take ``hydrogel514`` as well as a file."""
+    f = Path(arg)
+    if not f.exists() and str(arg) in REGISTRY:
+        return fetch(str(arg), progress=progress)
+    return f
+
+
 def _reason(exc: Exception) -> str:
     import requests
 
