@@ -17,8 +17,8 @@ Packings are cached under ``benchmarks/.cache/`` (not tracked). Sizes above 5,00
 by tiling a random packing of N/k^3 <= 5,000 particles k x k x k (20,000 = 2,500 x 2^3,
 200,000 = 3,125 x 4^3). The copies are periodic images, so the tiled box is a valid (if
 periodic on the tile scale, ~13 diameters) packing with the same local structure; the
-index order is then shuffled, as in a generated packing (random insertion); growing 20,000+ spheres with ``periodic_packing``
-takes tens of minutes on two cores.
+index order is then shuffled, as in a generated packing (random insertion); growing 20,000+
+spheres with ``periodic_packing`` takes tens of minutes on two cores.
 """
 
 from __future__ import annotations
@@ -370,7 +370,8 @@ def main(argv=None) -> int:
     ap.add_argument(
         "--lammps-python",
         default=None,
-        help="python of a venv with the PyPI `lammps` package (default: this python if it imports lammps, else $MCDEM_LAMMPS_PYTHON)",
+        help="python of a venv with the PyPI `lammps` package (default: this python if it "
+        "imports lammps, else $MCDEM_LAMMPS_PYTHON)",
     )
     ap.add_argument("--json", default=None, help="write all results to this JSON file")
     ap.add_argument("--worker", type=int, default=None, help=argparse.SUPPRESS)
@@ -494,13 +495,13 @@ def _print_lammps(r: dict, m: dict, threads) -> None:
     for t in threads:
         x = r["by_ranks"].get(str(t), {})
         if "error" in x:
-            print(
-                f"    LAMMPS {t} rank(s): failed: {x['error'].strip().splitlines()[-1] if x['error'].strip() else '?'}"
-            )
+            err = x["error"].strip()
+            print(f"    LAMMPS {t} rank(s): failed: {err.splitlines()[-1] if err else '?'}")
             continue
         ratio = m["median"][str(t)] / x["median"]
         print(
-            f"    LAMMPS {r.get('style', 'granular')}, {t} MPI rank(s): {_fmt(x['median'])} atom-steps/s (all "
+            f"    LAMMPS {r.get('style', 'granular')}, {t} MPI rank(s): "
+            f"{_fmt(x['median'])} atom-steps/s (all "
             f"{', '.join(_fmt(v) for v in x['rates'])}), rebuilds/1000 steps "
             f"{x['builds_per_1000']:.1f}  ->  mcdem/LAMMPS = {ratio:.2f}",
             flush=True,
@@ -533,7 +534,10 @@ def _print_table(results, threads) -> None:
             f"| {r['n']} | {'shear' if r['shear_rate'] else 'static'}, {r['order']} | "
             + " | ".join(_fmt(r["median"][t]) for t in s)
         )
-        row += f" | {r['median'][s[-1]] / r['median'][s[0]]:.2f} | {r['builds_per_1000'][s[0]]:.1f} | {r['peak_bytes_per_particle']:.0f} |"
+        row += (
+            f" | {r['median'][s[-1]] / r['median'][s[0]]:.2f} | {r['builds_per_1000'][s[0]]:.1f}"
+            f" | {r['peak_bytes_per_particle']:.0f} |"
+        )
         for st in styles:
             lm = [
                 x

@@ -224,7 +224,7 @@ def main(argv=None) -> int:
             if len(builds) > 1:
                 cells.append(f"{r['total'] / res[(c, ref)]['total']:.3f}")
             print("| " + " | ".join(cells) + " |")
-    for (c, b), r in res.items():
+    for (c, _), r in res.items():
         if c.startswith("LAMMPS"):
             cells = (
                 [c, "-"]
@@ -233,8 +233,8 @@ def main(argv=None) -> int:
             )
             print("| " + " | ".join(cells) + " |")
     print(
-        f"\ninstructions per particle and step (callgrind, inclusive), N = {a.n}, phi = {eb.PHI}, 1 thread, "
-        f"{a.warmup} + {a.steps} steps"
+        f"\ninstructions per particle and step (callgrind, inclusive), N = {a.n}, "
+        f"phi = {eb.PHI}, 1 thread, {a.warmup} + {a.steps} steps"
     )
     return 0
 

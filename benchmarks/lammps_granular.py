@@ -14,11 +14,12 @@ executable (under the wheel's ``mpiexec`` for ``--ranks`` > 1: the granular pair
 OpenMP variant, so LAMMPS' parallelism here is MPI) and parses the ``Loop time`` and
 ``Neighbor list builds`` lines. Prints one JSON line.
 
-Model (``--style granular``, the default): ``pair_style granular`` with ``hertz/material E e nu`` (e is the restitution because of
-``damping tsuji``), ``tangential mindlin NULL 1.0 mu`` (k_t = 8 G* a from the material,
-tangential damping ratio 1), no rolling/twisting resistance; ``fix nve/sphere``; ``neighbor
-SKIN bin`` with ``neigh_modify delay 0 every 1 check yes`` (rebuild when an atom moved more
-than skin/2: the same rule as mcdem's 2 d_max >= skin).
+Model (``--style granular``, the default): ``pair_style granular`` with
+``hertz/material E e nu`` (e is the restitution because of ``damping tsuji``),
+``tangential mindlin NULL 1.0 mu`` (k_t = 8 G* a from the material, tangential damping ratio
+1), no rolling/twisting resistance; ``fix nve/sphere``; ``neighbor SKIN bin`` with
+``neigh_modify delay 0 every 1 check yes`` (rebuild when an atom moved more than skin/2: the
+same rule as mcdem's 2 d_max >= skin).
 
 ``--style gran/hertz/history`` runs LAMMPS's fastest granular style instead (the peer the
 performance targets name): ``pair_style gran/hertz/history Kn Kt gamma_n gamma_t mu 1`` with

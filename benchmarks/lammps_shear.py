@@ -64,7 +64,7 @@ thermo_style    custom step c_press c_press[1] c_press[2] c_press[3] c_press[4] 
 thermo_modify   lost error norm no flush yes format float %.12g
 thermo          {every}
 run             {steps}
-"""
+"""  # noqa: E501 - a LAMMPS input: one command per line, kept verbatim
 
 COLS = ("step", "p", "pxx", "pyy", "pzz", "pxy", "pxz", "pyz", "zsum")
 

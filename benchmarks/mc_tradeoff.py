@@ -350,8 +350,10 @@ def refresh_study(a):
         c["stress_err_curve"] = float(np.max(np.abs(s - s1)) / abs(s1[-1]))
         c["pressure_err_curve"] = float(np.max(np.abs(p - p1)) / abs(p1[-1]))
         print(
-            f"514 K={K}: sigma_end {s[-1]:.5g} Pa (err {c['stress_err_end']:.2e}, curve {c['stress_err_curve']:.2e}) "
-            f"p_end {p[-1]:.5g} (err {c['pressure_err_end']:.2e}, curve {c['pressure_err_curve']:.2e}) "
+            f"514 K={K}: sigma_end {s[-1]:.5g} Pa (err {c['stress_err_end']:.2e}, "
+            f"curve {c['stress_err_curve']:.2e}) "
+            f"p_end {p[-1]:.5g} (err {c['pressure_err_end']:.2e}, "
+            f"curve {c['pressure_err_curve']:.2e}) "
             f"corr max {c['corr_err_max']:.2e} rms {c['corr_err_rms']:.2e}  cpu {c['cpu_s']:.1f} s",
             flush=True,
         )
@@ -417,7 +419,8 @@ def main():
     print(f"{'mode':9s} {'speed':>7s} {'dt':>5s} {'tol':>6s} {'error %':>8s} {'time s':>7s}")
     for r in err:
         print(
-            f"{r['mode']:9s} {r['speed']:7.0e} {r['dt']:5.2f} {r['tol']:6.0e} {100 * r['rel_error']:8.3f} {r['time_s']:7.3f}"
+            f"{r['mode']:9s} {r['speed']:7.0e} {r['dt']:5.2f} {r['tol']:6.0e} "
+            f"{100 * r['rel_error']:8.3f} {r['time_s']:7.3f}"
         )
     (OUT / "mc_tradeoff.json").write_text(json.dumps(res, indent=1))
     import matplotlib

@@ -170,7 +170,8 @@ def main(argv=None) -> int:
     for t in threads:
         print(
             f"  {t} thread(s): sort off {res['median'][f'{t}t_off'] / 1e6:.3f} M, "
-            f"sort on {res['median'][f'{t}t_on'] / 1e6:.3f} M, on/off = {res['ratio_on_off'][f'{t}t']:.2f}; "
+            f"sort on {res['median'][f'{t}t_on'] / 1e6:.3f} M, "
+            f"on/off = {res['ratio_on_off'][f'{t}t']:.2f}; "
             f"rebuilds/1000 {res['builds_per_1000'][f'{t}t_on']:.1f}, "
             f"re-sorts/1000 {res['sorts_per_1000'][f'{t}t_on']:.1f}"
         )

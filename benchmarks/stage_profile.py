@@ -13,7 +13,8 @@ the table reports medians.
 
     .venv/bin/python benchmarks/stage_profile.py                      # N = 20,000, 1 thread
     .venv/bin/python benchmarks/stage_profile.py --n 2000 --threads 2 --json out.json
-    .venv/bin/python benchmarks/stage_profile.py --builds default=.venv/bin/python,native=PY --rounds 3
+    .venv/bin/python benchmarks/stage_profile.py --builds default=.venv/bin/python,native=PY \\
+        --rounds 3
     .venv/bin/python benchmarks/stage_profile.py --builds a=PY_A,b=PY_B --rounds 6 --concurrent
 
 (On a machine whose speed drifts between runs, instr_profile.py counts instructions instead.)
@@ -284,9 +285,8 @@ def main(argv=None) -> int:
         for case in cases:
             for label in list(builds)[1:]:
                 v = paired[(case, label)]
-                print(
-                    f"  {case} {label}: {statistics.median(v):.3f} ({', '.join(f'{x:.3f}' for x in v)})"
-                )
+                runs = ", ".join(f"{x:.3f}" for x in v)
+                print(f"  {case} {label}: {statistics.median(v):.3f} ({runs})")
     if a.json:
         Path(a.json).write_text(json.dumps(results, indent=1))
     return 0

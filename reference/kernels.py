@@ -2,7 +2,8 @@
 
 An *influence kernel* answers: by how much does a unit normal force at contact ``k`` of a
 particle increase the effective overlap at another contact ``c`` of the same particle?
-Every kernel follows one interface (shared with :class:`~mcdem.reference.sphere_kernel.SphereKernel`):
+Every kernel follows one interface (shared with
+:class:`~mcdem.reference.sphere_kernel.SphereKernel`):
 
 ``kernel(n_k, n_c, x_k, x_c, radius, youngs_modulus, poisson_ratio) -> (m,) [m/N]``
     ``n_k, n_c`` (m, 3) unit normals pointing **into** the particle (the direction of the

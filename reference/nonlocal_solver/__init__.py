@@ -46,8 +46,8 @@ the contact list) and refreshed when GMRES needs more than ``refactor_gmres`` it
 or a step fails.  Globalisation: a **Levenberg-Marquardt shift** ``-mu I`` on the position
 block (the force balance Jacobian is negative semi-definite, so the shift moves its
 eigenvalues away from zero and tends to the force direction, a descent direction of the
-elastic energy) and an Armijo backtracking line search on ``|R|^2``.  Positions and forces are scaled by the mean
-radius ``l`` and by ``E l^2``.
+elastic energy) and an Armijo backtracking line search on ``|R|^2``.  Positions and forces
+are scaled by the mean radius ``l`` and by ``E l^2``.
 
 Rattlers (particles with fewer than four force-bearing contacts, or none) make the
 position block singular.  They are **regularised, not pinned**: the LM shift makes the

@@ -65,7 +65,10 @@ class Contacts:
                 wc.append(np.full(idx.size, wall_code(a, upper)))
                 wa.append(np.full(idx.size, a))
                 wu.append(np.full(idx.size, upper))
-        cat = lambda v, dt: np.concatenate(v).astype(dt) if v else np.zeros(0, dt)
+
+        def cat(v, dt):
+            return np.concatenate(v).astype(dt) if v else np.zeros(0, dt)
+
         wi, wc = cat(wi, np.int64), cat(wc, np.int64)
         wa, wu = cat(wa, np.int64), cat(wu, bool)
         self.n_pair = i.size

@@ -166,7 +166,7 @@ def solve_fixed_list(s, C: Contacts, x0, z):
                     return np.concatenate([Ab @ vx - mu * vx + Bb @ vF, Cbb @ vx + Db @ vF])
             else:
 
-                def matvec(v, z=z, R=R, mu=mu):
+                def matvec(v, z=z, R=R, mu=mu, hfd=hfd):
                     nv = np.linalg.norm(v)
                     if nv == 0:
                         return np.zeros_like(v)
@@ -179,7 +179,7 @@ def solve_fixed_list(s, C: Contacts, x0, z):
             M = spla.LinearOperator((N, N), matvec=psolve, dtype=float)
             count = [0]
 
-            def cb(_):
+            def cb(_, count=count):
                 count[0] += 1
 
             p, info = spla.gmres(

@@ -227,7 +227,8 @@ class NonlocalSolver:
         )
 
     def solve_path(self, positions, boxes, *, progress=None, on_lost="raise", callback=None):
-        """Follow a sequence of boxes (load steps): :func:`mcdem.reference.nonlocal_solver.path.solve_path`."""
+        """Follow a sequence of boxes (load steps):
+        :func:`mcdem.reference.nonlocal_solver.path.solve_path`."""
         return solve_path(
             self, positions, boxes, progress=progress, on_lost=on_lost, callback=callback
         )

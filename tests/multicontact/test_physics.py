@@ -153,7 +153,7 @@ def fcc_loss_of_fixed_point(nu=0.5) -> float:
 def test_fcc_standard_runaway_at_the_loss_of_the_fixed_point():
     seen = []
     with pytest.raises(mcdem.SimulationError) as e:
-        for ov, fmax in compress_fcc(mcdem.MultiContact(), np.arange(0.02, 0.2, 0.01)):
+        for ov, _ in compress_fcc(mcdem.MultiContact(), np.arange(0.02, 0.2, 0.01)):
             seen.append(ov)
     assert e.value.kind == "multicontact"
     assert e.value.particles[0] >= 0 and e.value.step > 0

@@ -272,8 +272,8 @@ def test_steady_shear_matches_live_lammps(tmp_path):
         REFERENCE.write_text(
             json.dumps(
                 {
-                    "what": "LAMMPS side of tests/shear/test_lammps_crosscheck.py (regression data: "
-                    "compared with a fresh mcdem run in the default suite)",
+                    "what": "LAMMPS side of tests/shear/test_lammps_crosscheck.py "
+                    "(regression data: compared with a fresh mcdem run in the default suite)",
                     "lammps_version": version,
                     "generated_by": "benchmarks/lammps_shear.py",
                     "params": PARAMS.to_dict(),

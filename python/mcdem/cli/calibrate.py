@@ -95,7 +95,8 @@ def add_parser(sub) -> None:
     p.add_argument(
         "--store",
         action="store_true",
-        help=f"also write the fit to the package ({DATA_PATH.name}, used by MultiContact.calibrated)",
+        help=f"also write the fit to the package ({DATA_PATH.name}, "
+        "used by MultiContact.calibrated)",
     )
     p.add_argument(
         "--recompute-stale",

@@ -1,4 +1,5 @@
-"""``mcdem campaign shear SPEC`` and ``mcdem analyze shear DIR`` (see :mod:`mcdem.workflows.campaign`).
+"""``mcdem campaign shear SPEC`` and ``mcdem analyze shear DIR``
+(see :mod:`mcdem.workflows.campaign`).
 
 Examples::
 

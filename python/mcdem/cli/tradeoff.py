@@ -36,8 +36,8 @@ def add_parser(sub) -> None:
     g.add_argument(
         "--quick",
         action="store_true",
-        help="reduced atlas (1.5 min on 2 idle cores): hydrogel514 to phi 0.66, 1 replica, 3 values "
-        "per knob, stability map of 200 spheres over 3 nu x 3 dt/t_c",
+        help="reduced atlas (1.5 min on 2 idle cores): hydrogel514 to phi 0.66, 1 replica, "
+        "3 values per knob, stability map of 200 spheres over 3 nu x 3 dt/t_c",
     )
     g.add_argument(
         "--size",

@@ -17,7 +17,8 @@ The format (every key is optional unless marked; units SI)::
     density = 1000.0                 # [kg/m^3]
 
     [contact]
-    normal = "hertz"                 # or {law = "hooke", stiffness = 1e3, tangential_ratio = 0.2857}
+    normal = "hertz"                 # or {law = "hooke", stiffness = 1e3,
+                                     #     tangential_ratio = 0.2857}
     restitution = 0.8                # head-on coefficient of restitution
     friction = 0.0                   # Coulomb mu (0: no tangential history, no torques)
     [contact.multicontact]           # present = the multi-contact correction is on

@@ -1,5 +1,5 @@
-"""The calibration workflow (``mcdem calibrate``): gamma(nu) and E(nu) of the multi-contact models against the nonlocal
-quasi-static reference (design.md section 1.5).
+"""The calibration workflow (``mcdem calibrate``): gamma(nu) and E(nu) of the multi-contact
+models against the nonlocal quasi-static reference (design.md section 1.5).
 
 For each Poisson ratio nu the uniaxial compression of one packing (default: the measured
 514-sphere hydrogel packing, no gravity, rigid frictionless walls, mu = 0) is run with
@@ -66,9 +66,10 @@ it is never recomputed, and an interrupted calibration resumes where it stopped.
 
 Modules: :mod:`.spec` (the spec, kernel, packing, dt), :mod:`.tasks` (the reference and DEM
 tasks, code hashes), :mod:`.evaluator` (submission, cache, replica ensembles), :mod:`.surface`
-(response surface, bootstrap), :mod:`.fit` (the fit of one nu), :mod:`.validate` (leave one packing out, lines and
-table), :mod:`.runner` (the whole calibration and its linear fits), :mod:`.report` (table, summary, figures). The command line
-is :mod:`mcdem.cli.calibrate`; the stored fit is read by :mod:`mcdem.engine.calibration`.
+(response surface, bootstrap), :mod:`.fit` (the fit of one nu), :mod:`.validate` (leave one
+packing out, lines and table), :mod:`.runner` (the whole calibration and its linear fits),
+:mod:`.report` (table, summary, figures). The command line is :mod:`mcdem.cli.calibrate`; the
+stored fit is read by :mod:`mcdem.engine.calibration`.
 """
 
 from ...engine.calibration import DATA_PATH, SCHEMA, calibrated_parameters, load_calibration

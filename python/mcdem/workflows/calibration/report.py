@@ -35,9 +35,10 @@ def table_rows(result: dict) -> list[dict]:
 def format_table(result: dict) -> str:
     f = lambda v, w=8, p=4: f"{v:{w}.{p}f}" if v is not None else f"{'-':>{w}}"  # noqa: E731
     lines = [
-        f"{'nu':>5} {'Hertz':>8} {'MC':>8} {'AMC':>8} {'AMC cal':>8} {'floor':>7} {'gamma':>7} {'+-':>6} "
-        f"{'E/E0':>7} {'+-':>6} {'MPR':>7} {'evals':>5}  (NRMSE; MC over its points; gamma, E/E0: "
-        f"surface optimum +- bootstrap s.e.; AMC cal: best verified run)"
+        f"{'nu':>5} {'Hertz':>8} {'MC':>8} {'AMC':>8} {'AMC cal':>8} {'floor':>7} "
+        f"{'gamma':>7} {'+-':>6} {'E/E0':>7} {'+-':>6} {'MPR':>7} {'evals':>5}  "
+        f"(NRMSE; MC over its points; gamma, E/E0: surface optimum +- bootstrap s.e.; "
+        f"AMC cal: best verified run)"
     ]
     for t, r in zip(table_rows(result), result["per_nu"]):
         lines.append(

@@ -231,8 +231,7 @@ def analyze(directory: str | Path, out: str | Path | None = None, store: bool = 
         model, mu, nu = gk
         label = f"{model}, mu={mu:g}, nu={nu:g}"
         slug = f"{model}_mu{mu:g}_nu{nu:g}"
-        phis = sorted({r["phi"] for r in rs})
-        for qty, ylab, logy in _QUANTITIES:
+        for qty, ylab, _ in _QUANTITIES:
             fig, ax = plt.subplots(figsize=(5.5, 4.2))
             _draw_vs_rate(ax, rs, qty, _phi_colors(rs, cmap))
             ax.set_xlabel("gamma_dot* = gamma_dot sqrt(rho d^3 / k)")

@@ -319,7 +319,7 @@ def findings(
         }
         mod = _estar_scale(mrows, nu_pair[1]) / _estar_scale(mrows, nu_pair[0])
 
-        def nu_effect(at):
+        def nu_effect(at, plateau=plateau, mod=mod):  # bound: only called in this iteration
             a, b = (plateau.get(nu, {}).get(at) for nu in nu_pair)
             if not (a and b):
                 return None

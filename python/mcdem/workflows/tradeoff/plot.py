@@ -58,7 +58,10 @@ def plot_tradeoff(result: dict, path: Path) -> Path:
         sp = [p for p in pts if p["scene"] == sc]
         pos = [p["error"] for p in sp if p["error"] > 0]
         floor = min(pos) / 4 if pos else 1e-6
-        y = lambda p: p["error"] if p["error"] > 0 else floor  # noqa: E731
+
+        def y(p, floor=floor):  # floor bound: y is only called in this iteration
+            return p["error"] if p["error"] > 0 else floor
+
         noise = info.get("cost_noise", {}).get("rel_sd")
         if noise:
             ax.axvspan(
@@ -253,7 +256,7 @@ def plot_stability(result: dict, path: Path) -> Path:
     fig.subplots_adjust(bottom=0.16, top=0.88, hspace=0.45, wspace=0.3, right=0.87)
     if sc is not None:
         cb = fig.colorbar(sc, cax=fig.add_axes([0.9, 0.2, 0.015, 0.62]))
-        cb.set_label(r"$\phi$ reached (target %.2f)" % phi1)
+        cb.set_label(rf"$\phi$ reached (target {phi1:.2f})")
     fig.savefig(path, dpi=130)
     plt.close(fig)
     return Path(path)

@@ -217,7 +217,7 @@ def run_tradeoff(
             out / "cache", packings, client, bar, recompute_stale, tasks=tasks, code_of=code_of
         )
         futs = [(sc, key, rep, p, ev.submit(p, *a)) for sc, key, rep, p, a in evals]
-        for sc, key, rep, p, f in futs:
+        for sc, key, rep, _, f in futs:
             try:
                 results[(sc, key, rep)] = f.result()
             except UncaughtNonFinite as exc:

@@ -122,7 +122,8 @@ class TradeoffSpec:
 
         * ``full`` — hydrogel514 to phi = 0.70 (10 load steps), 8 replicas per DEM setting,
           5-6 values per knob, FEM levels 0-4 against 5, stability map of 500 spheres over
-          5 nu x 5 dt/t_c x 5 models (12 min wall on 2 idle cores: 697 s, 375 evaluations, 2026-12-15);
+          5 nu x 5 dt/t_c x 5 models (12 min wall on 2 idle cores: 697 s, 375 evaluations,
+          2026-12-15);
         * ``quick`` — hydrogel514 to phi = 0.66 (5 load steps), 1 replica, 3-4 values per
           knob, FEM levels 1-3 against 4, stability map of 200 spheres over nu = 0, 0.4, 0.5 and
           dt/t_c = 0.02, 0.1, 0.3 (88 s wall on 2 idle cores, 81 evaluations);
