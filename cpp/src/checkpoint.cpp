@@ -14,8 +14,8 @@ namespace {
 }
 void check_size(const char* field, std::size_t got, std::size_t want, const char* shape) {
     if (got != want)
-        bad(field, std::to_string(got) + " values, expected " + std::to_string(want) + " (" +
-                       shape + ")");
+        bad(field,
+            std::to_string(got) + " values, expected " + std::to_string(want) + " (" + shape + ")");
 }
 void check_finite(const char* field, double v) {
     if (!std::isfinite(v)) bad(field, "not finite");
@@ -49,7 +49,10 @@ RestartState capture_restart(const Simulation& s) {
     if (C.valid) {
         RestartState::KernelCache& K = r.mc_kernel_cache;
         K.valid = true;
-        K.n_builds = C.n_builds; K.n = C.n; K.n_pairs = C.n_pairs; K.n_walls = C.n_walls;
+        K.n_builds = C.n_builds;
+        K.n = C.n;
+        K.n_pairs = C.n_pairs;
+        K.n_walls = C.n_walls;
         K.contact_points = C.contact_points;
         K.gamma = C.gamma;
         for (std::size_t k = 0; k < C.f.size(); ++k) {
@@ -82,15 +85,18 @@ void restore_restart(Simulation& s, const RestartState& r) {
         check_size("nl_offsets", r.nl_offsets.size(), n + 1, "N + 1");
         if (r.nl_offsets[0] != 0) bad("nl_offsets", "must start at 0");
         for (std::size_t k = 0; k < n; ++k)
-            if (r.nl_offsets[k + 1] < r.nl_offsets[k]) bad("nl_offsets", "decreases at row " + std::to_string(k));
-        check_size("nl_j", r.nl_j.size(), static_cast<std::size_t>(r.nl_offsets[n]), "nl_offsets[N] pairs");
+            if (r.nl_offsets[k + 1] < r.nl_offsets[k])
+                bad("nl_offsets", "decreases at row " + std::to_string(k));
+        check_size("nl_j", r.nl_j.size(), static_cast<std::size_t>(r.nl_offsets[n]),
+                   "nl_offsets[N] pairs");
         for (std::size_t k = 0; k < n; ++k)
             for (Index q = r.nl_offsets[k]; q < r.nl_offsets[k + 1]; ++q) {
                 const Index j = r.nl_j[q];
                 if (!(j > static_cast<Index>(k) && static_cast<std::size_t>(j) < n &&
                       (q == r.nl_offsets[k] || j > r.nl_j[q - 1])))
                     bad("nl_j", "pair " + std::to_string(q) + " of row " + std::to_string(k) +
-                                    " has j = " + std::to_string(j) + " (rows: ascending, i < j < N)");
+                                    " has j = " + std::to_string(j) +
+                                    " (rows: ascending, i < j < N)");
             }
         check_size("nl_disp", r.nl_disp.size(), 3 * n, "N x 3");
     } else {
@@ -105,24 +111,31 @@ void restore_restart(Simulation& s, const RestartState& r) {
     check_finite("shear_offset", r.shear_offset);
     const std::size_t np = r.nl_j.size();
     check_size("pair_fn", r.pair_fn.size(), np, "P");
-    check_size("pair_history", r.pair_history.size(), fr ? 3 * np : 0, fr ? "P x 3" : "empty: no friction");
+    check_size("pair_history", r.pair_history.size(), fr ? 3 * np : 0,
+               fr ? "P x 3" : "empty: no friction");
     check_size("wall_fn", r.wall_fn.size(), nwc, "N*W");
-    check_size("wall_history", r.wall_history.size(), fr ? 3 * nwc : 0, fr ? "N*W x 3" : "empty: no friction");
+    check_size("wall_history", r.wall_history.size(), fr ? 3 * nwc : 0,
+               fr ? "N*W x 3" : "empty: no friction");
     check_size("pair_force", r.pair_force.size(), 3 * np, "P x 3");
     check_size("wall_force", r.wall_force.size(), 3 * nwc, "N*W x 3");
-    check_size("pair_correction", r.pair_correction.size(), mc ? 2 * np : 0, mc ? "P x 2" : "empty: no multi-contact");
-    check_size("wall_correction", r.wall_correction.size(), mc ? nwc : 0, mc ? "N*W" : "empty: no multi-contact");
+    check_size("pair_correction", r.pair_correction.size(), mc ? 2 * np : 0,
+               mc ? "P x 2" : "empty: no multi-contact");
+    check_size("wall_correction", r.wall_correction.size(), mc ? nwc : 0,
+               mc ? "N*W" : "empty: no multi-contact");
     const RestartState::KernelCache& K = r.mc_kernel_cache;
     if (K.valid) {
         if (K.n < 0 || K.n_pairs < 0 || K.n_walls < 0 || K.n_builds < 0)
             bad("mc_kernel_cache", "negative size or build count");
-        check_size("mc_kernel_cache.m", K.m.size(), static_cast<std::size_t>(K.n), "n of the cache");
+        check_size("mc_kernel_cache.m", K.m.size(), static_cast<std::size_t>(K.n),
+                   "n of the cache");
         std::size_t sf = 0, sk = 0;  // sums of m and m^2, bounded by the sizes of f and k
         for (std::size_t c = 0; c < K.m.size(); ++c) {
-            if (K.m[c] < 0) bad("mc_kernel_cache.m", "particle " + std::to_string(c) + ": negative");
+            if (K.m[c] < 0)
+                bad("mc_kernel_cache.m", "particle " + std::to_string(c) + ": negative");
             const std::size_t m = static_cast<std::size_t>(K.m[c]);
             if (m > K.f.size() - sf) bad("mc_kernel_cache.f", "shorter than the sum of m");
-            if (m > 0 && m > (K.k.size() - sk) / m) bad("mc_kernel_cache.k", "shorter than the sum of m^2");
+            if (m > 0 && m > (K.k.size() - sk) / m)
+                bad("mc_kernel_cache.k", "shorter than the sum of m^2");
             sf += m;
             sk += m * m;
         }
@@ -143,10 +156,8 @@ void restore_restart(Simulation& s, const RestartState& r) {
         for (Index q = nl.offsets[k]; q < nl.offsets[k + 1]; ++q) nl.i[q] = k;
     nl.build_transpose(s.p_.size());
     nl.disp = r.nl_disp;
-    if (r.nl_max_disp2 >= 0.0)
-        nl.max_disp2 = r.nl_max_disp2;
-    else
-        nl.recompute_max_disp();
+    if (r.nl_max_disp2 >= 0.0) nl.max_disp2 = r.nl_max_disp2;
+    else nl.recompute_max_disp();
     nl.time_since_build = r.nl_time_since_build;
     nl.r_cut_max = r.nl_r_cut_max;
     nl.n_builds = r.nl_n_builds;
@@ -165,7 +176,10 @@ void restore_restart(Simulation& s, const RestartState& r) {
     MCKernelCache& C = s.mc_.kernel_cache();
     C = MCKernelCache{};
     if (K.valid) {
-        C.n_builds = K.n_builds; C.n = K.n; C.n_pairs = K.n_pairs; C.n_walls = K.n_walls;
+        C.n_builds = K.n_builds;
+        C.n = K.n;
+        C.n_pairs = K.n_pairs;
+        C.n_walls = K.n_walls;
         C.contact_points = K.contact_points;
         C.gamma = K.gamma;
         C.f.resize(K.m.size());

@@ -18,19 +18,21 @@ namespace {
 // reused): the O(m^2) kernel loop streams contiguous arrays and vectorises.
 struct Row {
     std::size_t m = 0, cap = 0;
-    std::vector<double> nx, ny, nz;   // inward unit normal
-    std::vector<double> px, py, pz;   // contact point relative to the particle centre [m]
-    std::vector<double> a, inva;      // contact patch radius (regularises d -> 0), 1/a [m, 1/m]
-    std::vector<double> src;          // -gamma (1+nu) F / (2 pi E) as a source (0: no force) [m]
-    std::vector<double> w;            // accumulated correction as a target [m]
-    std::vector<double> tf;           // scratch: the terms of one target
-    std::vector<std::int64_t> f;      // force index (pair q, or P + wall slot)
-    std::vector<double*> slot;        // where this side's correction goes
-    std::vector<char> pos;            // geometric overlap > 0
+    std::vector<double> nx, ny, nz;  // inward unit normal
+    std::vector<double> px, py, pz;  // contact point relative to the particle centre [m]
+    std::vector<double> a, inva;     // contact patch radius (regularises d -> 0), 1/a [m, 1/m]
+    std::vector<double> src;         // -gamma (1+nu) F / (2 pi E) as a source (0: no force) [m]
+    std::vector<double> w;           // accumulated correction as a target [m]
+    std::vector<double> tf;          // scratch: the terms of one target
+    std::vector<std::int64_t> f;     // force index (pair q, or P + wall slot)
+    std::vector<double*> slot;       // where this side's correction goes
+    std::vector<char> pos;           // geometric overlap > 0
     void grow() {
         cap = 2 * cap + 16;
         for (auto* v : {&nx, &ny, &nz, &px, &py, &pz, &a, &inva, &src, &w, &tf}) v->resize(cap);
-        f.resize(cap); slot.resize(cap); pos.resize(cap);
+        f.resize(cap);
+        slot.resize(cap);
+        pos.resize(cap);
     }
 };
 
@@ -43,12 +45,17 @@ struct Row {
 template <bool K2, bool Store>
 bool row_kernels(Row& R, double k1, double k2, double* __restrict kmat) {
     const std::size_t m = R.m;
-    const double* __restrict nx = R.nx.data(); const double* __restrict ny = R.ny.data();
-    const double* __restrict nz = R.nz.data(); const double* __restrict px = R.px.data();
-    const double* __restrict py = R.py.data(); const double* __restrict pz = R.pz.data();
-    const double* __restrict inva = R.inva.data(); const double* __restrict src = R.src.data();
+    const double* __restrict nx = R.nx.data();
+    const double* __restrict ny = R.ny.data();
+    const double* __restrict nz = R.nz.data();
+    const double* __restrict px = R.px.data();
+    const double* __restrict py = R.py.data();
+    const double* __restrict pz = R.pz.data();
+    const double* __restrict inva = R.inva.data();
+    const double* __restrict src = R.src.data();
     double* __restrict w = R.w.data();
-    if (!Store) for (std::size_t c = 0; c < m; ++c) w[c] = 0.0;
+    if (!Store)
+        for (std::size_t c = 0; c < m; ++c) w[c] = 0.0;
     else kmat[0] = 0.0;
     double d2min = std::numeric_limits<double>::infinity();
     double* __restrict tfw = R.tf.data();  // terms s -> c of one target (summed in order)
@@ -168,7 +175,8 @@ void MultiContactStage::run(const Law& law, const McContext& ctx, StageTimers& t
         aggregate(ctx, f_it, f_it + np, it == 0 ? MCPass::build : MCPass::apply);
         const double fmax = normal_forces(law, ctx, f_new, f_new + np, worst);
         double dmax = 0.0;
-        for (std::size_t q = 0; q < np + nwc; ++q) dmax = std::max(dmax, std::abs(f_new[q] - f_it[q]));
+        for (std::size_t q = 0; q < np + nwc; ++q)
+            dmax = std::max(dmax, std::abs(f_new[q] - f_it[q]));
         res = fmax > 0.0 ? dmax / fmax : 0.0;
         if (res < best) {
             best = res;
@@ -178,7 +186,10 @@ void MultiContactStage::run(const Law& law, const McContext& ctx, StageTimers& t
             stall = 0;
         }
         for (std::size_t q = 0; q < np + nwc; ++q) f_it[q] += omega * (f_new[q] - f_it[q]);
-        if (res <= params_.tolerance) { ++it; break; }
+        if (res <= params_.tolerance) {
+            ++it;
+            break;
+        }
         if (!std::isfinite(res)) break;
     }
     diag_.implicit_residual = res;
@@ -194,18 +205,20 @@ void MultiContactStage::run(const Law& law, const McContext& ctx, StageTimers& t
         if (worst >= 0 && worst < np) {
             a = ctx.nl.i[worst];
             b = ctx.nl.j[worst];
-            s << " = particles " << user_index(ctx, a) << " (id " << ctx.p.id[a] << ") and " << user_index(ctx, b)
-              << " (id " << ctx.p.id[b] << ")";
+            s << " = particles " << user_index(ctx, a) << " (id " << ctx.p.id[a] << ") and "
+              << user_index(ctx, b) << " (id " << ctx.p.id[b] << ")";
         } else if (worst >= np) {
             const Index nw = static_cast<Index>(ctx.walls.size());
             a = (worst - np) / nw;
             b = -((worst - np) % nw + 1);
-            s << " = particle " << user_index(ctx, a) << " (id " << ctx.p.id[a] << ") and wall " << (-b - 1);
+            s << " = particle " << user_index(ctx, a) << " (id " << ctx.p.id[a] << ") and wall "
+              << (-b - 1);
         }
         if (omega < params_.relaxation) s << " (relaxation reduced to " << omega << " on stalling)";
-        s << ". Use the advanced model (MultiContact(mpr=...)), a smaller load step, or relaxation < 1.";
-        throw SimulationError(s.str(), ctx.step, a >= 0 ? user_index(ctx, a) : a, b >= 0 ? user_index(ctx, b) : b,
-                              "multicontact");
+        s << ". Use the advanced model (MultiContact(mpr=...)), a smaller load step, or "
+             "relaxation < 1.";
+        throw SimulationError(s.str(), ctx.step, a >= 0 ? user_index(ctx, a) : a,
+                              b >= 0 ? user_index(ctx, b) : b, "multicontact");
     }
     aggregate(ctx, f_it, f_it + np, MCPass::apply);
 }
@@ -228,7 +241,8 @@ double MultiContactStage::normal_forces(const Law& law, const McContext& ctx, do
             const double ri = P.radius[i], rj = P.radius[j];
             const double r_eff = ri * rj / (ri + rj);
             const double m_eff = P.mass[i] * P.mass[j] / (P.mass[i] + P.mass[j]);
-            const PairMaterial mat = ctx.pair_mat[P.material[i] * ctx.materials.size() + P.material[j]];
+            const PairMaterial mat =
+                ctx.pair_mat[P.material[i] * ctx.materials.size() + P.material[j]];
             const double s_n = law.stiffness(mat, r_eff, de);
             f = law.force(mat, r_eff, de) - zeta * std::sqrt(m_eff * s_n) * geo_.normal_velocity[q];
         }
@@ -259,17 +273,23 @@ double MultiContactStage::normal_forces(const Law& law, const McContext& ctx, do
     const double* f_it = scratch_.data();
     for (Index q = 0; q < np; ++q) {
         const double d = std::abs(fn_pair[q] - f_it[q]);
-        if (d > best) { best = d; worst = q; }
+        if (d > best) {
+            best = d;
+            worst = q;
+        }
     }
     for (std::size_t s = 0; s < static_cast<std::size_t>(n) * nw; ++s) {
         const double d = std::abs(fn_wall[s] - f_it[np + s]);
-        if (d > best) { best = d; worst = np + static_cast<Index>(s); }
+        if (d > best) {
+            best = d;
+            worst = np + static_cast<Index>(s);
+        }
     }
     return fmax;
 }
 
-void MultiContactStage::aggregate(const McContext& ctx, const double* fn_pair, const double* fn_wall,
-                                  MCPass pass) {
+void MultiContactStage::aggregate(const McContext& ctx, const double* fn_pair,
+                                  const double* fn_wall, MCPass pass) {
     const Particles& P = ctx.p;
     const Index n = P.size();
     const Index np = ctx.nl.n_pairs();
@@ -304,13 +324,19 @@ void MultiContactStage::aggregate(const McContext& ctx, const double* fn_pair, c
             if (R.m == R.cap) R.grow();
             const std::size_t c = R.m++;
             if (kgeom) {
-                R.nx[c] = nx; R.ny[c] = ny; R.nz[c] = nz;
-                R.px[c] = -depth * nx; R.py[c] = -depth * ny; R.pz[c] = -depth * nz;
+                R.nx[c] = nx;
+                R.ny[c] = ny;
+                R.nz[c] = nz;
+                R.px[c] = -depth * nx;
+                R.py[c] = -depth * ny;
+                R.pz[c] = -depth * nz;
                 R.a[c] = std::sqrt(r_eff * std::max(delta, 0.0));
                 R.inva[c] = 1.0 / R.a[c];  // +inf for a point contact: min(1/d, 1/a) = 1/d
             }
             R.src[c] = f > 0.0 ? pre * f : 0.0;
-            R.f[c] = fi; R.slot[c] = slot; R.pos[c] = delta > 0.0;
+            R.f[c] = fi;
+            R.slot[c] = slot;
+            R.pos[c] = delta > 0.0;
         };
         for (Index q = ctx.nl.offsets[k]; q < ctx.nl.offsets[k + 1]; ++q) {
             const double* nq = &geo_.normal[3 * q];
@@ -337,9 +363,9 @@ void MultiContactStage::aggregate(const McContext& ctx, const double* fn_pair, c
     // kernel K(s -> c) per unit source force, scalar (coincident points: the kernel's own
     // tangent choice; see boussinesq_influence)
     auto kernel = [&](const Row& R, std::size_t s, std::size_t c, double E, double nu) {
-        return boussinesq_influence(Vec3(R.nx[s], R.ny[s], R.nz[s]), Vec3(R.nx[c], R.ny[c], R.nz[c]),
-                                    Vec3(R.px[s], R.py[s], R.pz[s]), Vec3(R.px[c], R.py[c], R.pz[c]),
-                                    R.a[s], E, nu, gamma);
+        return boussinesq_influence(
+            Vec3(R.nx[s], R.ny[s], R.nz[s]), Vec3(R.nx[c], R.ny[c], R.nz[c]),
+            Vec3(R.px[s], R.py[s], R.pz[s]), Vec3(R.px[c], R.py[c], R.pz[c]), R.a[s], E, nu, gamma);
     };
     if (pass == MCPass::build) {
         // count the real contacts per particle, then the row and matrix offsets (serial prefix
@@ -370,20 +396,24 @@ void MultiContactStage::aggregate(const McContext& ctx, const double* fn_pair, c
     // list / these sizes / this gamma, or when step % K == 0 (a pure function of the step, so
     // a restarted run refreshes at the same steps); a row is rebuilt at once when its contact
     // list changed.
-    const bool xcache = pass == MCPass::direct && mc.kernel_refresh > 1 &&
-                        mc.mode == MCMode::explicit_lag;
+    const bool xcache =
+        pass == MCPass::direct && mc.kernel_refresh > 1 && mc.mode == MCMode::explicit_lag;
     bool refresh_all = false;
     if (xcache) {
         MCKernelCache& C = kcache_;
-        const bool match = C.valid && C.n_builds == ctx.nl.n_builds && C.n == n && C.n_pairs == np &&
-                           C.n_walls == nw && C.gamma == gamma &&
+        const bool match = C.valid && C.n_builds == ctx.nl.n_builds && C.n == n &&
+                           C.n_pairs == np && C.n_walls == nw && C.gamma == gamma &&
                            C.contact_points == static_cast<int>(mc.contact_points);
         refresh_all = !match || ctx.step % mc.kernel_refresh == 0;
         if (!match) {
             C.f.assign(n, {});
             C.k.assign(n, {});
-            C.n_builds = ctx.nl.n_builds; C.n = n; C.n_pairs = np; C.n_walls = nw;
-            C.gamma = gamma; C.contact_points = static_cast<int>(mc.contact_points);
+            C.n_builds = ctx.nl.n_builds;
+            C.n = n;
+            C.n_pairs = np;
+            C.n_walls = nw;
+            C.gamma = gamma;
+            C.contact_points = static_cast<int>(mc.contact_points);
         }
         C.valid = true;
     }
@@ -406,7 +436,10 @@ void MultiContactStage::aggregate(const McContext& ctx, const double* fn_pair, c
             const double k1 = 3.0 - 4.0 * nu, k2 = 1.0 - 2.0 * nu;
             const double dmax = adv ? mc.mpr * rk : 0.0;
             auto clip_term = [&](double t) {
-                if (per_term && exceeds(t, dmax)) { ++my_sw; return limit(t, dmax); }
+                if (per_term && exceeds(t, dmax)) {
+                    ++my_sw;
+                    return limit(t, dmax);
+                }
                 return t;
             };
             // w_c = sum_s K(s -> c) F_s for one cached kernel row kr = K[c, :] (diagonal is 0)
@@ -429,9 +462,13 @@ void MultiContactStage::aggregate(const McContext& ctx, const double* fn_pair, c
                 m = R.m;
                 std::vector<std::int64_t>& cf = kcache_.f[k];
                 std::vector<double>& ck = kcache_.k[k];
-                if (m < 2) { cf.clear(); ck.clear(); continue; }
-                const bool same = !refresh_all && cf.size() == m &&
-                                  std::equal(cf.begin(), cf.end(), R.f.begin());
+                if (m < 2) {
+                    cf.clear();
+                    ck.clear();
+                    continue;
+                }
+                const bool same =
+                    !refresh_all && cf.size() == m && std::equal(cf.begin(), cf.end(), R.f.begin());
                 if (!same) {
                     if (!refresh_all) gather(k, pre, R, true);  // contact set changed
                     cf.assign(R.f.begin(), R.f.begin() + m);
@@ -451,15 +488,17 @@ void MultiContactStage::aggregate(const McContext& ctx, const double* fn_pair, c
                 }
                 w = R.w.data();
                 const double* K = ck.data();
-                for (std::size_t c = 0; c < m; ++c)
-                    w[c] = row_dot(K + c * m, src, m, c);  // all gathered contacts are real (targets)
+                // all gathered contacts are real (targets)
+                for (std::size_t c = 0; c < m; ++c) w[c] = row_dot(K + c * m, src, m, c);
                 slot = R.slot.data();
             } else if (pass == MCPass::apply) {
                 // cached row: w_c = sum_s K(s -> c) F_s over positive F_s (targets: real contacts)
                 const std::int64_t r0 = row_[k];
                 m = static_cast<std::size_t>(row_[k + 1] - r0);
                 if (m < 2) continue;
-                if (m > R.cap) { while (R.cap < m) R.grow(); }
+                if (m > R.cap) {
+                    while (R.cap < m) R.grow();
+                }
                 const std::int64_t* fi = &inc_f_[r0];
                 double* __restrict src = R.src.data();
                 for (std::size_t c = 0; c < m; ++c) {
@@ -500,20 +539,23 @@ void MultiContactStage::aggregate(const McContext& ctx, const double* fn_pair, c
                         const double f = force(R.f[c]);
                         R.src[c] = f > 0.0 ? f : 0.0;
                     }
+                    // all gathered contacts are real now
                     for (std::size_t c = 0; c < m; ++c)
-                        w[c] = row_dot(K + c * m, R.src.data(), m, c);  // all gathered contacts are real now
+                        w[c] = row_dot(K + c * m, R.src.data(), m, c);
                 } else {
-                    const bool ok = per_term ? false
-                                  : k2 != 0.0 ? row_kernels<true, false>(R, k1, k2, nullptr)
-                                              : row_kernels<false, false>(R, k1, k2, nullptr);
+                    const bool ok = per_term    ? false
+                                    : k2 != 0.0 ? row_kernels<true, false>(R, k1, k2, nullptr)
+                                                : row_kernels<false, false>(R, k1, k2, nullptr);
                     if (!ok) {
                         // scalar path: per-term MPR switch, or coincident contact points.
                         // Target c receives its terms in ascending source order.
                         for (std::size_t c = 0; c < m; ++c) w[c] = 0.0;
                         for (std::size_t c = 1; c < m; ++c)
                             for (std::size_t s = 0; s < c; ++s) {
-                                if (R.src[s] != 0.0) w[c] += clip_term(R.src[s] / pre * kernel(R, s, c, E, nu));
-                                if (R.src[c] != 0.0) w[s] += clip_term(R.src[c] / pre * kernel(R, c, s, E, nu));
+                                if (R.src[s] != 0.0)
+                                    w[c] += clip_term(R.src[s] / pre * kernel(R, s, c, E, nu));
+                                if (R.src[c] != 0.0)
+                                    w[s] += clip_term(R.src[c] / pre * kernel(R, c, s, E, nu));
                             }
                     }
                 }
@@ -526,7 +568,10 @@ void MultiContactStage::aggregate(const McContext& ctx, const double* fn_pair, c
                     ++my_sw;
                 }
                 *slot[c] = wc;
-                if (wc / rk > my_mx) { my_mx = wc / rk; my_k = k; }
+                if (wc / rk > my_mx) {
+                    my_mx = wc / rk;
+                    my_k = k;
+                }
             }
         }
         mx[parallel::thread_id()] = my_mx;
@@ -541,7 +586,8 @@ void MultiContactStage::aggregate(const McContext& ctx, const double* fn_pair, c
             const double w = pair_corr_[2 * q] + pair_corr_[2 * q + 1];
             if (exceeds(w, dmax)) {
                 ++sw;
-                const double scale = mc.action == MprAction::fallback ? 0.0 : std::abs(limit(w, dmax) / w);
+                const double scale =
+                    mc.action == MprAction::fallback ? 0.0 : std::abs(limit(w, dmax) / w);
                 pair_corr_[2 * q] *= scale;
                 pair_corr_[2 * q + 1] *= scale;
             }
@@ -549,7 +595,10 @@ void MultiContactStage::aggregate(const McContext& ctx, const double* fn_pair, c
         const std::size_t nwc = wall_corr_.size();
         for (std::size_t s = 0; s < nwc; ++s) {
             const double dmax = mc.mpr * P.radius[s / nw];
-            if (exceeds(wall_corr_[s], dmax)) { wall_corr_[s] = limit(wall_corr_[s], dmax); ++sw; }
+            if (exceeds(wall_corr_[s], dmax)) {
+                wall_corr_[s] = limit(wall_corr_[s], dmax);
+                ++sw;
+            }
         }
         switched[0] += sw;
     }
@@ -569,8 +618,9 @@ void MultiContactStage::aggregate(const McContext& ctx, const double* fn_pair, c
     if (best > mc.runaway_ratio) {
         std::ostringstream s;
         s << "multi-contact runaway at step " << ctx.step << ": the correction at particle "
-          << user_index(ctx, best_k) << " (id " << P.id[best_k] << ") reached " << best << " of its radius (limit "
-          << mc.runaway_ratio << "); the explicit fixed point of the multi-contact law has no "
+          << user_index(ctx, best_k) << " (id " << P.id[best_k] << ") reached " << best
+          << " of its radius (limit " << mc.runaway_ratio
+          << "); the explicit fixed point of the multi-contact law has no "
           << "solution at this compression. Use the advanced model (MultiContact(mpr=...)).";
         throw SimulationError(s.str(), ctx.step, user_index(ctx, best_k), -1, "multicontact");
     }

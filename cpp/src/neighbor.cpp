@@ -144,8 +144,13 @@ void NeighborList::build(const Particles& p, const Box& box, const std::vector<P
                     int y = cy + dy;
                     double shift = 0.0;
                     if (g.periodic[1]) {
-                        if (y < 0) { y += g.nc[1]; shift = -box.shear_offset; }
-                        else if (y >= g.nc[1]) { y -= g.nc[1]; shift = box.shear_offset; }
+                        if (y < 0) {
+                            y += g.nc[1];
+                            shift = -box.shear_offset;
+                        } else if (y >= g.nc[1]) {
+                            y -= g.nc[1];
+                            shift = box.shear_offset;
+                        }
                     } else if (y < 0 || y >= g.nc[1]) {
                         continue;
                     }

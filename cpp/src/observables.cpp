@@ -26,25 +26,28 @@ Observables observe(const Simulation& sim, const Law& law) {
     constexpr int W = 12;
     double acc[W];
     std::vector<double> ov_max_blocks;
-    parallel::block_sum<W>(np, [&](std::int64_t q, double* a) {
-        if (q >= np || nl.offsets.empty()) return;
-        const Simulation::PairGeom g = s.pair_geometry(static_cast<Index>(q));
-        const double dl = g.delta + (mc ? corr[2 * q] + corr[2 * q + 1] : 0.0);
-        if (!(dl > 0.0)) return;
-        const Vec3 f = row3(pf.data(), static_cast<Index>(q));
-        for (int r = 0; r < 3; ++r)
-            for (int c = 0; c < 3; ++c) a[3 * r + c] += g.d[r] * f[c];
-        const Index i = nl.i[q], j = nl.j[q];
-        const double r_eff = w.radius[i] * w.radius[j] / (w.radius[i] + w.radius[j]);
-        const PairMaterial m = s.pair_material(i, j);
-        a[9] += law.energy(m, r_eff, dl);
-        if (fr) {
-            const double kt = law.tangential_stiffness(m, r_eff, dl, ktr);
-            const Vec3 xi = row3(s.pair_history().data(), static_cast<Index>(q));
-            a[10] += 0.5 * kt * xi.squaredNorm();
-        }
-        a[11] += 1.0;
-    }, acc);
+    parallel::block_sum<W>(
+        np,
+        [&](std::int64_t q, double* a) {
+            if (q >= np || nl.offsets.empty()) return;
+            const Simulation::PairGeom g = s.pair_geometry(static_cast<Index>(q));
+            const double dl = g.delta + (mc ? corr[2 * q] + corr[2 * q + 1] : 0.0);
+            if (!(dl > 0.0)) return;
+            const Vec3 f = row3(pf.data(), static_cast<Index>(q));
+            for (int r = 0; r < 3; ++r)
+                for (int c = 0; c < 3; ++c) a[3 * r + c] += g.d[r] * f[c];
+            const Index i = nl.i[q], j = nl.j[q];
+            const double r_eff = w.radius[i] * w.radius[j] / (w.radius[i] + w.radius[j]);
+            const PairMaterial m = s.pair_material(i, j);
+            a[9] += law.energy(m, r_eff, dl);
+            if (fr) {
+                const double kt = law.tangential_stiffness(m, r_eff, dl, ktr);
+                const Vec3 xi = row3(s.pair_history().data(), static_cast<Index>(q));
+                a[10] += 0.5 * kt * xi.squaredNorm();
+            }
+            a[11] += 1.0;
+        },
+        acc);
     for (int r = 0; r < 3; ++r)
         for (int c = 0; c < 3; ++c) o.virial_contact(r, c) = acc[3 * r + c];
     o.normal_energy = acc[9];
@@ -58,38 +61,41 @@ Observables observe(const Simulation& sim, const Law& law) {
     const Vec3 g = sim.gravity();
     constexpr int WP = 9 + 9 + 6;
     double accp[WP];
-    parallel::block_sum<WP>(n, [&](std::int64_t kk, double* a) {
-        const Index k = static_cast<Index>(kk);
-        const std::size_t slot0 = static_cast<std::size_t>(sim.to_internal(k)) * nw;
-        Vec3 v = row3(p.v.data(), k);
-        const Vec3 x = row3(p.x.data(), k);
-        v[0] -= box.stream_velocity(x[1]);
-        const double m = p.mass[k];
-        for (int r = 0; r < 3; ++r)
-            for (int c = 0; c < 3; ++c) a[3 * r + c] += m * v[r] * v[c];
-        a[18] += 0.5 * m * v.squaredNorm();
-        a[19] += 0.5 / p.inv_inertia[k] * row3(p.omega.data(), k).squaredNorm();
-        a[20] += -m * g.dot(x);
-        for (int w = 0; w < nw; ++w) {
-            const std::size_t s2 = slot0 + w;
-            const Wall& wl = sim.walls()[w];
-            const double h = (x - wl.point).dot(wl.normal);
-            const double dl = p.radius[k] - h + (mc ? wc[s2] : 0.0);
-            if (!(dl > 0.0)) continue;
-            const Vec3 f = row3(wf.data(), static_cast<Index>(s2));
-            const Vec3 l = h * wl.normal;
+    parallel::block_sum<WP>(
+        n,
+        [&](std::int64_t kk, double* a) {
+            const Index k = static_cast<Index>(kk);
+            const std::size_t slot0 = static_cast<std::size_t>(sim.to_internal(k)) * nw;
+            Vec3 v = row3(p.v.data(), k);
+            const Vec3 x = row3(p.x.data(), k);
+            v[0] -= box.stream_velocity(x[1]);
+            const double m = p.mass[k];
             for (int r = 0; r < 3; ++r)
-                for (int c = 0; c < 3; ++c) a[9 + 3 * r + c] += l[r] * f[c];
-            const PairMaterial pm = s.wall_material(sim.to_internal(k), w);
-            a[21] += law.energy(pm, p.radius[k], dl);
-            if (fr) {
-                const double kt = law.tangential_stiffness(pm, p.radius[k], dl, ktr);
-                const Vec3 xi = row3(s.wall_history().data(), static_cast<Index>(s2));
-                a[22] += 0.5 * kt * xi.squaredNorm();
+                for (int c = 0; c < 3; ++c) a[3 * r + c] += m * v[r] * v[c];
+            a[18] += 0.5 * m * v.squaredNorm();
+            a[19] += 0.5 / p.inv_inertia[k] * row3(p.omega.data(), k).squaredNorm();
+            a[20] += -m * g.dot(x);
+            for (int w = 0; w < nw; ++w) {
+                const std::size_t s2 = slot0 + w;
+                const Wall& wl = sim.walls()[w];
+                const double h = (x - wl.point).dot(wl.normal);
+                const double dl = p.radius[k] - h + (mc ? wc[s2] : 0.0);
+                if (!(dl > 0.0)) continue;
+                const Vec3 f = row3(wf.data(), static_cast<Index>(s2));
+                const Vec3 l = h * wl.normal;
+                for (int r = 0; r < 3; ++r)
+                    for (int c = 0; c < 3; ++c) a[9 + 3 * r + c] += l[r] * f[c];
+                const PairMaterial pm = s.wall_material(sim.to_internal(k), w);
+                a[21] += law.energy(pm, p.radius[k], dl);
+                if (fr) {
+                    const double kt = law.tangential_stiffness(pm, p.radius[k], dl, ktr);
+                    const Vec3 xi = row3(s.wall_history().data(), static_cast<Index>(s2));
+                    a[22] += 0.5 * kt * xi.squaredNorm();
+                }
+                a[23] += 1.0;
             }
-            a[23] += 1.0;
-        }
-    }, accp);
+        },
+        accp);
     for (int r = 0; r < 3; ++r)
         for (int c = 0; c < 3; ++c) {
             o.virial_kinetic(r, c) = accp[3 * r + c];
@@ -118,7 +124,10 @@ ContactTable contact_table(const Simulation& sim) {
     const std::vector<double>& corr = sim.pair_correction();
     // pair contacts in the user's numbering, (a, b) with a < b: a pair the internal order
     // reverses has its force, branch and normal negated (exact)
-    struct Row { Index a, b, q; bool flip; };
+    struct Row {
+        Index a, b, q;
+        bool flip;
+    };
     std::vector<Row> rows;
     for (Index q = 0; q < nl.n_pairs(); ++q) {
         const Simulation::PairGeom g = sim.pair_geometry(q);

@@ -43,7 +43,8 @@ double HertzLaw::restitution(double zeta) {
             const double u = 0.5 * (lo + hi) / h;
             // derivative of the Hermite cubic
             const double dv = ((6 * u * u - 6 * u) * x + (3 * u * u - 4 * u + 1) * h * v +
-                               (-6 * u * u + 6 * u) * xn + (3 * u * u - 2 * u) * h * vn) / h;
+                               (-6 * u * u + 6 * u) * xn + (3 * u * u - 2 * u) * h * vn) /
+                              h;
             return -dv;
         }
         if (vn < 0.0 && xn < 1e-300) return 0.0;

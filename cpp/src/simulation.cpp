@@ -85,7 +85,8 @@ void Simulation::refresh_tables() {
     const std::size_t nm = materials_.size(), nw = walls_.size();
     pair_mat_.resize(nm * nm);
     for (std::size_t a = 0; a < nm; ++a)
-        for (std::size_t b = 0; b < nm; ++b) pair_mat_[a * nm + b] = mix(materials_[a], materials_[b]);
+        for (std::size_t b = 0; b < nm; ++b)
+            pair_mat_[a * nm + b] = mix(materials_[a], materials_[b]);
     wall_mat_.resize(nm * nw);
     for (std::size_t a = 0; a < nm; ++a)
         for (std::size_t w = 0; w < nw; ++w)
@@ -102,18 +103,21 @@ void Simulation::add_particles(Index n, const double* x, const double* r, const 
     const Index n0 = p_.size();
     for (Index k = 0; k < n; ++k) {
         if (!(r[k] > 0.0) || !std::isfinite(r[k]))
-            throw InputError("particle " + std::to_string(n0 + k) + ": radius must be finite and > 0, got " + fmt(r[k]));
+            throw InputError("particle " + std::to_string(n0 + k) +
+                             ": radius must be finite and > 0, got " + fmt(r[k]));
         for (int a = 0; a < 3; ++a) {
             if (!std::isfinite(x[3 * k + a]))
                 throw InputError("particle " + std::to_string(n0 + k) + ": non-finite position");
             if (v && !std::isfinite(v[3 * k + a]))
                 throw InputError("particle " + std::to_string(n0 + k) + ": non-finite velocity");
             if (omega && !std::isfinite(omega[3 * k + a]))
-                throw InputError("particle " + std::to_string(n0 + k) + ": non-finite angular velocity");
+                throw InputError("particle " + std::to_string(n0 + k) +
+                                 ": non-finite angular velocity");
         }
         const double rho = density ? density[k] : materials_[material].density;
         if (!(rho > 0.0) || !std::isfinite(rho))
-            throw InputError("particle " + std::to_string(n0 + k) + ": density must be finite and > 0, got " + fmt(rho));
+            throw InputError("particle " + std::to_string(n0 + k) +
+                             ": density must be finite and > 0, got " + fmt(rho));
     }
     // new particles join in the user's order; the next rebuild sorts them all again
     if (sorted_) reorder(rank_);
@@ -256,8 +260,9 @@ void Simulation::mark_moved() {
 
 McContext Simulation::mc_context() const {
     static const std::vector<Index> identity;  // empty: internal = user order
-    return McContext{work(), nl_, box_, walls_, materials_, pair_mat_, wall_mat_, pair_fn_,
-                     wall_fn_, zeta_, step_, sorted_ ? order_ : identity};
+    return McContext{work(),     nl_,       box_,      walls_,
+                     materials_, pair_mat_, wall_mat_, pair_fn_,
+                     wall_fn_,   zeta_,     step_,     sorted_ ? order_ : identity};
 }
 
 std::vector<PairField> Simulation::pair_fields() {
@@ -503,7 +508,8 @@ void gather_rows(std::vector<double>& a, const std::vector<Index>& src, std::siz
 void Simulation::adopt_order(const std::vector<Index>& order) {
     const Index n = p_.size();
     bool identity = true;
-    for (Index k = 0; k < static_cast<Index>(order.size()) && identity; ++k) identity = order[k] == k;
+    for (Index k = 0; k < static_cast<Index>(order.size()) && identity; ++k)
+        identity = order[k] == k;
     sorted_ = false;
     if (identity) {
         w_ = Particles{};
@@ -598,11 +604,21 @@ void Simulation::evaluate(bool update_history) {
         const bool fr = model_.has_friction();
         if (mc_.enabled()) {
             mc_.run(law, mc_context(), timers_);
-            if (fr) { pair_stage<Law, true, true>(law, update_history); gather_stage<Law, true, true>(law, update_history); }
-            else { pair_stage<Law, false, true>(law, update_history); gather_stage<Law, false, true>(law, update_history); }
+            if (fr) {
+                pair_stage<Law, true, true>(law, update_history);
+                gather_stage<Law, true, true>(law, update_history);
+            } else {
+                pair_stage<Law, false, true>(law, update_history);
+                gather_stage<Law, false, true>(law, update_history);
+            }
         } else {
-            if (fr) { pair_stage<Law, true, false>(law, update_history); gather_stage<Law, true, false>(law, update_history); }
-            else { pair_stage<Law, false, false>(law, update_history); gather_stage<Law, false, false>(law, update_history); }
+            if (fr) {
+                pair_stage<Law, true, false>(law, update_history);
+                gather_stage<Law, true, false>(law, update_history);
+            } else {
+                pair_stage<Law, false, false>(law, update_history);
+                gather_stage<Law, false, false>(law, update_history);
+            }
         }
     };
     with_normal_law(model_, run_law);
@@ -659,10 +675,14 @@ void Simulation::pair_stage(const Law& law, bool update_history) {
                     pair_force_[3 * q] = pair_force_[3 * q + 1] = pair_force_[3 * q + 2] = 0.0;
                     pair_fn_[q] = 0.0;
                     if constexpr (Friction) {
-                        if (update_history) pair_history_[3 * q] = pair_history_[3 * q + 1] = pair_history_[3 * q + 2] = 0.0;
-                        pair_torque_[3 * q] = pair_torque_[3 * q + 1] = pair_torque_[3 * q + 2] = 0.0;
+                        if (update_history)
+                            pair_history_[3 * q] = pair_history_[3 * q + 1] =
+                                pair_history_[3 * q + 2] = 0.0;
+                        pair_torque_[3 * q] = pair_torque_[3 * q + 1] = pair_torque_[3 * q + 2] =
+                            0.0;
                     }
-                    if (!open && !(dist > 0.0)) my_ov.offer(std::numeric_limits<double>::infinity(), i, j);
+                    if (!open && !(dist > 0.0))
+                        my_ov.offer(std::numeric_limits<double>::infinity(), i, j);
                     continue;
                 }
                 ContactState cs;
@@ -682,7 +702,8 @@ void Simulation::pair_stage(const Law& law, bool update_history) {
                     xi_h = row3(pair_history_.data(), q);
                     hist = &xi_h;
                 }
-                const ContactResult r = contact_force<Law, Friction>(law, cs, zeta, mu, ktr, tdamp, hist, dt);
+                const ContactResult r =
+                    contact_force<Law, Friction>(law, cs, zeta, mu, ktr, tdamp, hist, dt);
                 row3(pair_force_.data(), q) = r.force;
                 fi += r.force;
                 pair_fn_[q] = r.fn;
@@ -702,9 +723,16 @@ void Simulation::pair_stage(const Law& law, bool update_history) {
         st[parallel::thread_id()] = my_st;
     }
     ArgMax o, s;
-    for (int t = 0; t < nth; ++t) { o.merge(ov[t]); s.merge(st[t]); }
-    diag_.max_overlap_ratio = o.value; diag_.overlap_a = o.a; diag_.overlap_b = o.b;
-    diag_.max_omega_dt = s.value; diag_.stiff_a = s.a; diag_.stiff_b = s.b;
+    for (int t = 0; t < nth; ++t) {
+        o.merge(ov[t]);
+        s.merge(st[t]);
+    }
+    diag_.max_overlap_ratio = o.value;
+    diag_.overlap_a = o.a;
+    diag_.overlap_b = o.b;
+    diag_.max_omega_dt = s.value;
+    diag_.stiff_a = s.a;
+    diag_.stiff_b = s.b;
 }
 
 template <class Law, bool Friction, bool MC>
@@ -743,7 +771,10 @@ void Simulation::gather_stage(const Law& law, bool update_history) {
                 if (!(delta + corr > 0.0)) {
                     wall_force_[3 * s] = wall_force_[3 * s + 1] = wall_force_[3 * s + 2] = 0.0;
                     wall_fn_[s] = 0.0;
-                    if constexpr (Friction) if (update_history) wall_history_[3 * s] = wall_history_[3 * s + 1] = wall_history_[3 * s + 2] = 0.0;
+                    if constexpr (Friction)
+                        if (update_history)
+                            wall_history_[3 * s] = wall_history_[3 * s + 1] =
+                                wall_history_[3 * s + 2] = 0.0;
                     continue;
                 }
                 ContactState cs;
@@ -760,7 +791,8 @@ void Simulation::gather_stage(const Law& law, bool update_history) {
                     xi_h = row3(wall_history_.data(), s);
                     hist = &xi_h;
                 }
-                const ContactResult r = contact_force<Law, Friction>(law, cs, zeta, mu, ktr, tdamp, hist, dt);
+                const ContactResult r =
+                    contact_force<Law, Friction>(law, cs, zeta, mu, ktr, tdamp, hist, dt);
                 row3(wall_force_.data(), s) = r.force;
                 wall_fn_[s] = r.fn;
                 f += r.force;
@@ -785,9 +817,16 @@ void Simulation::gather_stage(const Law& law, bool update_history) {
     }
     ArgMax o{diag_.max_overlap_ratio, diag_.overlap_a, diag_.overlap_b};
     ArgMax s{diag_.max_omega_dt, diag_.stiff_a, diag_.stiff_b};
-    for (int t = 0; t < nth; ++t) { o.merge(ov[t]); s.merge(st[t]); }
-    diag_.max_overlap_ratio = o.value; diag_.overlap_a = o.a; diag_.overlap_b = o.b;
-    diag_.max_omega_dt = s.value; diag_.stiff_a = s.a; diag_.stiff_b = s.b;
+    for (int t = 0; t < nth; ++t) {
+        o.merge(ov[t]);
+        s.merge(st[t]);
+    }
+    diag_.max_overlap_ratio = o.value;
+    diag_.overlap_a = o.a;
+    diag_.overlap_b = o.b;
+    diag_.max_omega_dt = s.value;
+    diag_.stiff_a = s.a;
+    diag_.stiff_b = s.b;
 }
 
 std::vector<double> Simulation::wall_forces() const {
@@ -796,10 +835,14 @@ std::vector<double> Simulation::wall_forces() const {
     const std::int64_t n = p_.size();
     for (int w = 0; w < nw; ++w) {
         double acc[3];
-        parallel::block_sum<3>(n, [&](std::int64_t u, double* a) {  // in user order
-            const std::size_t s = static_cast<std::size_t>(to_internal(static_cast<Index>(u))) * nw + w;
-            for (int c = 0; c < 3; ++c) a[c] -= wall_force_[3 * s + c];
-        }, acc);
+        parallel::block_sum<3>(
+            n,
+            [&](std::int64_t u, double* a) {  // in user order
+                const std::size_t s =
+                    static_cast<std::size_t>(to_internal(static_cast<Index>(u))) * nw + w;
+                for (int c = 0; c < 3; ++c) a[c] -= wall_force_[3 * s + c];
+            },
+            acc);
         for (int c = 0; c < 3; ++c) out[3 * w + c] = acc[c];
     }
     return out;

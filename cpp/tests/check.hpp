@@ -23,7 +23,9 @@ inline std::vector<std::pair<std::string, std::function<void()>>>& registry() {
     return r;
 }
 struct Register {
-    Register(const char* name, std::function<void()> f) { registry().emplace_back(name, std::move(f)); }
+    Register(const char* name, std::function<void()> f) {
+        registry().emplace_back(name, std::move(f));
+    }
 };
 inline void fail(const char* file, int line, const std::string& what) {
     ++failures();
@@ -50,31 +52,31 @@ inline int run_all() {
 
 }  // namespace mcdem_test
 
-#define CHECK(cond)                                                                   \
-    do {                                                                              \
-        if (!(cond)) mcdem_test::fail(__FILE__, __LINE__, #cond);                     \
+#define CHECK(cond)                                               \
+    do {                                                          \
+        if (!(cond)) mcdem_test::fail(__FILE__, __LINE__, #cond); \
     } while (0)
-#define CHECK_CLOSE(a, b, rel)                                                        \
-    do {                                                                              \
-        const double _a = (a), _b = (b);                                              \
-        if (!mcdem_test::close_rel(_a, _b, (rel)))                                    \
-            mcdem_test::fail(__FILE__, __LINE__,                                      \
-                             std::string(#a " ~ " #b ": ") + std::to_string(_a) + " vs " + \
-                                 std::to_string(_b) + " (rel " +                      \
-                                 std::to_string(std::abs(_a - _b) /                   \
-                                                std::max(std::abs(_b), 1e-300)) + ")"); \
+#define CHECK_CLOSE(a, b, rel)                                                                     \
+    do {                                                                                           \
+        const double _a = (a), _b = (b);                                                           \
+        if (!mcdem_test::close_rel(_a, _b, (rel)))                                                 \
+            mcdem_test::fail(                                                                      \
+                __FILE__, __LINE__,                                                                \
+                std::string(#a " ~ " #b ": ") + std::to_string(_a) + " vs " + std::to_string(_b) + \
+                    " (rel " +                                                                     \
+                    std::to_string(std::abs(_a - _b) / std::max(std::abs(_b), 1e-300)) + ")");     \
     } while (0)
-#define CHECK_NEAR(a, b, tol)                                                         \
-    do {                                                                              \
-        const double _a = (a), _b = (b);                                              \
-        if (!(std::abs(_a - _b) <= (tol)))                                            \
-            mcdem_test::fail(__FILE__, __LINE__,                                      \
-                             std::string(#a " ~ " #b ": ") + std::to_string(_a) + " vs " + \
-                                 std::to_string(_b));                                 \
+#define CHECK_NEAR(a, b, tol)                                                                      \
+    do {                                                                                           \
+        const double _a = (a), _b = (b);                                                           \
+        if (!(std::abs(_a - _b) <= (tol)))                                                         \
+            mcdem_test::fail(                                                                      \
+                __FILE__, __LINE__,                                                                \
+                std::string(#a " ~ " #b ": ") + std::to_string(_a) + " vs " + std::to_string(_b)); \
     } while (0)
 #define TEST_CAT2(a, b) a##b
 #define TEST_CAT(a, b) TEST_CAT2(a, b)
-#define TEST(name)                                                                    \
-    static void name();                                                               \
-    static mcdem_test::Register TEST_CAT(reg_, name)(#name, name);                    \
+#define TEST(name)                                                 \
+    static void name();                                            \
+    static mcdem_test::Register TEST_CAT(reg_, name)(#name, name); \
     static void name()

@@ -20,7 +20,7 @@ namespace {
 
 const Material kMat{1.0, 0.4, 1.0};  // reduced units: E = 1, rho = 1, diameter ~ 1
 constexpr int kM = 6, kLayers = 4;
-constexpr double kA = 0.98;            // lattice spacing (initial overlaps ~ 0.02)
+constexpr double kA = 0.98;  // lattice spacing (initial overlaps ~ 0.02)
 
 Box scene_box() {
     Box b;
@@ -110,8 +110,8 @@ bool same_state(const RestartState& a, const RestartState& b) {
            std::memcmp(&a.shear_offset, &b.shear_offset, sizeof(double)) == 0 &&
            a.forces_valid == b.forces_valid && ka.valid == kb.valid && ka.n_builds == kb.n_builds &&
            ka.n == kb.n && ka.n_pairs == kb.n_pairs && ka.n_walls == kb.n_walls &&
-           ka.contact_points == kb.contact_points && ka.gamma == kb.gamma && same_bytes(ka.m, kb.m) &&
-           same_bytes(ka.f, kb.f) && same_bytes(ka.k, kb.k);
+           ka.contact_points == kb.contact_points && ka.gamma == kb.gamma &&
+           same_bytes(ka.m, kb.m) && same_bytes(ka.f, kb.f) && same_bytes(ka.k, kb.k);
 }
 
 // Runs the scene to n_total, and from a capture at k_capture, and checks that the continued
@@ -145,7 +145,8 @@ void check_continuation(const MultiContactParams& mc, int k_capture, int n_total
     CHECK(hist > 0.0);
     CHECK(corr > 0.0);
     CHECK(a.wall_forces()[5] > 0.0);  // z force of the particles on the platen (wall 1)
-    std::fprintf(stderr, "    capture at step %d (%lld builds), end at %d (%lld builds), %d pairs\n",
+    std::fprintf(stderr,
+                 "    capture at step %d (%lld builds), end at %d (%lld builds), %d pairs\n",
                  k_capture, static_cast<long long>(st.nl_n_builds), n_total,
                  static_cast<long long>(a.neighbors().n_builds), a.neighbors().n_pairs());
 }
@@ -226,11 +227,20 @@ TEST(restore_rejects_wrong_sized_and_malformed_fields) {
         {"mc_kernel_cache.m", [](RestartState& s) { s.mc_kernel_cache.m.pop_back(); }},
         {"mc_kernel_cache.m", [](RestartState& s) { s.mc_kernel_cache.m[0] = -1; }},
         {"mc_kernel_cache.f", [](RestartState& s) { s.mc_kernel_cache.m[7] += 1000000; }},
-        {"mc_kernel_cache.k", [](RestartState& s) { s.mc_kernel_cache.m[7] += 1; s.mc_kernel_cache.f.push_back(0); }},
+        {"mc_kernel_cache.k",
+         [](RestartState& s) {
+             s.mc_kernel_cache.m[7] += 1;
+             s.mc_kernel_cache.f.push_back(0);
+         }},
         {"mc_kernel_cache.f", [](RestartState& s) { s.mc_kernel_cache.f.push_back(0); }},
         {"mc_kernel_cache.k", [](RestartState& s) { s.mc_kernel_cache.k.pop_back(); }},
         {"mc_kernel_cache", [](RestartState& s) { s.mc_kernel_cache.n = -1; }},
-        {"forces_valid", [](RestartState& s) { s.nl_offsets.clear(); s.nl_j.clear(); s.nl_disp.clear(); }},
+        {"forces_valid",
+         [](RestartState& s) {
+             s.nl_offsets.clear();
+             s.nl_j.clear();
+             s.nl_disp.clear();
+         }},
     };
     Simulation b = rebuild_from(a);
     const RestartState before = capture_restart(b);
@@ -253,9 +263,12 @@ TEST(restore_rejects_wrong_sized_and_malformed_fields) {
     c.add_material(kMat);
     for (const Wall& w : a.walls()) c.add_wall(w.point, w.normal, w.velocity, w.material);
     const Particles& p = a.particles();
-    c.add_particles(p.size(), p.x.data(), p.radius.data(), p.v.data(), nullptr, nullptr, 0, nullptr);
+    c.add_particles(p.size(), p.x.data(), p.radius.data(), p.v.data(), nullptr, nullptr, 0,
+                    nullptr);
     bool threw = false;
-    try { restore_restart(c, good); } catch (const InputError& e) {
+    try {
+        restore_restart(c, good);
+    } catch (const InputError& e) {
         threw = std::string(e.what()).find("pair_history") != std::string::npos;
     }
     CHECK(threw);

@@ -78,12 +78,14 @@ void check_neighbors(const Box& box, Index n, double r0, double poly, double ski
             listed.insert({i, nl.j[q]});
         }
         for (Index j = i + 1; j < n; ++j)
-            if (brute_contact(box, row3(p.x.data(), i), row3(p.x.data(), j), p.radius[i] + p.radius[j] + skin))
+            if (brute_contact(box, row3(p.x.data(), i), row3(p.x.data(), j),
+                              p.radius[i] + p.radius[j] + skin))
                 brute.insert({i, j});
     }
     CHECK(listed == brute);
     CHECK(!brute.empty());
-    if (listed != brute) std::fprintf(stderr, "    listed %zu, brute %zu pairs\n", listed.size(), brute.size());
+    if (listed != brute)
+        std::fprintf(stderr, "    listed %zu, brute %zu pairs\n", listed.size(), brute.size());
     // transpose: each pair appears exactly once in its j's column
     std::vector<int> seen(nl.n_pairs(), 0);
     for (Index k = 0; k < n; ++k)
@@ -114,7 +116,8 @@ TEST(minimum_image_periodic) {
     const Box b = make_box(Vec3(-1, 0, 2), Vec3(2, 4, 7), true, true, true);
     const Vec3 L = b.length();
     for (int s = 0; s < 1000; ++s) {
-        const Vec3 d0(uniform(-1.4 * L[0], 1.4 * L[0]), uniform(-1.4 * L[1], 1.4 * L[1]), uniform(-1.4 * L[2], 1.4 * L[2]));
+        const Vec3 d0(uniform(-1.4 * L[0], 1.4 * L[0]), uniform(-1.4 * L[1], 1.4 * L[1]),
+                      uniform(-1.4 * L[2], 1.4 * L[2]));
         Vec3 d = d0;
         b.minimum_image(d);
         for (int a = 0; a < 3; ++a) {
@@ -140,8 +143,10 @@ TEST(lees_edwards_minimum_image_and_wrap) {
     for (int s = 0; s < 500; ++s) {
         b.shear_offset = uniform(0.0, 2.0);
         const Vec3 L = b.length();
-        // minimum image: d' = d - ky (offset, Ly, 0) - kx Lx ex - kz Lz ez, dv' = dv - ky gdot Ly ex
-        const Vec3 d0(uniform(-3, 3), uniform(-4, 4), uniform(-2, 2)), dv0(uniform(-1, 1), uniform(-1, 1), uniform(-1, 1));
+        // minimum image: d' = d - ky (offset, Ly, 0) - kx Lx ex - kz Lz ez,
+        //                dv' = dv - ky gdot Ly ex
+        const Vec3 d0(uniform(-3, 3), uniform(-4, 4), uniform(-2, 2)),
+            dv0(uniform(-1, 1), uniform(-1, 1), uniform(-1, 1));
         Vec3 d = d0, dv = dv0;
         b.minimum_image(d, dv);
         const double ky = std::round((d0[1] - d[1]) / L[1]);
@@ -155,7 +160,8 @@ TEST(lees_edwards_minimum_image_and_wrap) {
         // wrap: a particle leaving through y_hi (or y_lo) re-enters shifted by the offset with
         // v_x reduced (increased) by gdot Ly; the pair geometry with any other particle,
         // positions AND relative velocities, is unchanged by the wrap
-        Vec3 x(uniform(0, 2), uniform(-0.5, 3.5), uniform(0, 1.5)), v(uniform(-1, 1), uniform(-1, 1), uniform(-1, 1));
+        Vec3 x(uniform(0, 2), uniform(-0.5, 3.5), uniform(0, 1.5)),
+            v(uniform(-1, 1), uniform(-1, 1), uniform(-1, 1));
         const Vec3 x_old = x, v_old = v;
         b.wrap(x.data(), v.data());
         for (int a = 0; a < 3; ++a) CHECK(x[a] >= b.lower[a] && x[a] < b.upper[a]);
@@ -163,7 +169,8 @@ TEST(lees_edwards_minimum_image_and_wrap) {
         CHECK_NEAR(v_old[0] - v[0], cy * gdot * L[1], 1e-12);
         const double cx = (x_old[0] - x[0] - cy * b.shear_offset) / L[0];
         CHECK_NEAR(cx, std::round(cx), 1e-12);
-        const Vec3 xo(uniform(0, 2), uniform(0, 3), uniform(0, 1.5)), vo(uniform(-1, 1), uniform(-1, 1), uniform(-1, 1));
+        const Vec3 xo(uniform(0, 2), uniform(0, 3), uniform(0, 1.5)),
+            vo(uniform(-1, 1), uniform(-1, 1), uniform(-1, 1));
         Vec3 d1 = x_old - xo, dv1 = v_old - vo, d2 = x - xo, dv2 = v - vo;
         b.minimum_image(d1, dv1);
         b.minimum_image(d2, dv2);
@@ -174,21 +181,40 @@ TEST(lees_edwards_minimum_image_and_wrap) {
 
 // ---------------------------------------------------------------- neighbour list -------
 
-TEST(neighbor_list_open) { check_neighbors(make_box(Vec3(0, 0, 0), Vec3(1, 1, 1), false, false, false), 400, 0.03, 0.0, 0.01); }
-TEST(neighbor_list_open_polydisperse) { check_neighbors(make_box(Vec3(0, 0, 0), Vec3(1, 2, 1), false, false, false), 500, 0.03, 0.6, 0.005); }
-TEST(neighbor_list_periodic) { check_neighbors(make_box(Vec3(-1, 0, 0), Vec3(0, 1, 1), true, true, true), 500, 0.035, 0.3, 0.01); }
-TEST(neighbor_list_mixed_periodicity) { check_neighbors(make_box(Vec3(0, 0, 0), Vec3(1, 1, 1), true, false, true), 400, 0.04, 0.2, 0.01); }
+TEST(neighbor_list_open) {
+    check_neighbors(make_box(Vec3(0, 0, 0), Vec3(1, 1, 1), false, false, false), 400, 0.03, 0.0,
+                    0.01);
+}
+TEST(neighbor_list_open_polydisperse) {
+    check_neighbors(make_box(Vec3(0, 0, 0), Vec3(1, 2, 1), false, false, false), 500, 0.03, 0.6,
+                    0.005);
+}
+TEST(neighbor_list_periodic) {
+    check_neighbors(make_box(Vec3(-1, 0, 0), Vec3(0, 1, 1), true, true, true), 500, 0.035, 0.3,
+                    0.01);
+}
+TEST(neighbor_list_mixed_periodicity) {
+    check_neighbors(make_box(Vec3(0, 0, 0), Vec3(1, 1, 1), true, false, true), 400, 0.04, 0.2,
+                    0.01);
+}
 TEST(neighbor_list_small_periodic_two_cells) {
     // L = 2.1 r_cut: 2 cells per axis, neighbour cells wrap onto each other
-    for (int s = 0; s < 5; ++s) check_neighbors(make_box(Vec3(0, 0, 0), Vec3(0.21, 0.21, 0.21), true, true, true), 60, 0.022, 0.1, 0.005);
+    for (int s = 0; s < 5; ++s)
+        check_neighbors(make_box(Vec3(0, 0, 0), Vec3(0.21, 0.21, 0.21), true, true, true), 60,
+                        0.022, 0.1, 0.005);
 }
 TEST(neighbor_list_small_periodic_three_cells) {
-    for (int s = 0; s < 5; ++s) check_neighbors(make_box(Vec3(0, 0, 0), Vec3(0.33, 0.25, 0.4), true, true, true), 80, 0.023, 0.1, 0.002);
+    for (int s = 0; s < 5; ++s)
+        check_neighbors(make_box(Vec3(0, 0, 0), Vec3(0.33, 0.25, 0.4), true, true, true), 80, 0.023,
+                        0.1, 0.002);
 }
 TEST(neighbor_list_lees_edwards_offsets) {
     for (double off : {0.0, 1e-9, 0.123, 0.5, 0.77, 0.9999999}) {
-        check_neighbors(make_box(Vec3(0, 0, 0), Vec3(1, 1, 1), true, true, true, 0.7, off), 500, 0.03, 0.3, 0.01);
-        check_neighbors(make_box(Vec3(0, 0, 0), Vec3(0.25, 0.23, 0.3), true, true, true, -2.0, off * 0.25), 60, 0.025, 0.1, 0.005);
+        check_neighbors(make_box(Vec3(0, 0, 0), Vec3(1, 1, 1), true, true, true, 0.7, off), 500,
+                        0.03, 0.3, 0.01);
+        check_neighbors(
+            make_box(Vec3(0, 0, 0), Vec3(0.25, 0.23, 0.3), true, true, true, -2.0, off * 0.25), 60,
+            0.025, 0.1, 0.005);
     }
 }
 TEST(neighbor_list_too_small_box_is_an_error) {
@@ -198,7 +224,11 @@ TEST(neighbor_list_too_small_box_is_an_error) {
     NeighborList nl;
     nl.skin = 0.01;
     bool threw = false;
-    try { nl.build(p, make_box(Vec3(0, 0, 0), Vec3(0.3, 1, 1), true, true, true), {}); } catch (const InputError&) { threw = true; }
+    try {
+        nl.build(p, make_box(Vec3(0, 0, 0), Vec3(0.3, 1, 1), true, true, true), {});
+    } catch (const InputError&) {
+        threw = true;
+    }
     CHECK(threw);
 }
 
@@ -223,7 +253,11 @@ PairRun run_pair(const Mat3& rot, const Vec3& centre, int steps) {
     const Vec3 xs[2] = {x_a, x_b}, vs[2] = {v_a, v_b}, ws[2] = {w_a, w_b};
     for (int k = 0; k < 2; ++k) {
         const Vec3 xr = centre + rot * xs[k], vr = rot * vs[k], wr = rot * ws[k];
-        for (int a = 0; a < 3; ++a) { x[3 * k + a] = xr[a]; v[3 * k + a] = vr[a]; w[3 * k + a] = wr[a]; }
+        for (int a = 0; a < 3; ++a) {
+            x[3 * k + a] = xr[a];
+            v[3 * k + a] = vr[a];
+            w[3 * k + a] = wr[a];
+        }
     }
     const double rad[2] = {r, 0.8 * r};
     sim.set_skin(0.002);

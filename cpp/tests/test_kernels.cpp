@@ -60,7 +60,10 @@ double measured_restitution(const Law& law, const PairMaterial& m, double r_eff,
         if (xn <= 0.0) {
             // the force jumps at x = 0 (damping is finite there): refine the step at the
             // crossing, then interpolate v linearly
-            if (h > t_contact * 1e-9) { h *= 0.1; continue; }
+            if (h > t_contact * 1e-9) {
+                h *= 0.1;
+                continue;
+            }
             const double w = x / (x - xn);
             return -(v + w * (vn - v)) / v0;
         }
@@ -83,8 +86,10 @@ TEST(hertz_analytic_value) {
     const double e_star = 1.0 / ((1 - 0.09) / 1.0e6 + (1 - 0.2025) / 3.0e6);
     CHECK_CLOSE(m.e_eff, e_star, 1e-14);
     // scaling: F(4 delta) = 8 F(delta), F(lambda R) = sqrt(lambda) F(R)
-    CHECK_CLOSE(HertzLaw::force(m, r_eff, 4 * delta), 8.0 * HertzLaw::force(m, r_eff, delta), 1e-14);
-    CHECK_CLOSE(HertzLaw::force(m, 9 * r_eff, delta), 3.0 * HertzLaw::force(m, r_eff, delta), 1e-14);
+    CHECK_CLOSE(HertzLaw::force(m, r_eff, 4 * delta), 8.0 * HertzLaw::force(m, r_eff, delta),
+                1e-14);
+    CHECK_CLOSE(HertzLaw::force(m, 9 * r_eff, delta), 3.0 * HertzLaw::force(m, r_eff, delta),
+                1e-14);
     CHECK(HertzLaw::force(m, r_eff, 0.0) == 0.0);
 }
 
@@ -104,8 +109,10 @@ void check_derivatives(const Law& law) {
         for (double frac : {1e-4, 1e-3, 0.01, 0.1}) {
             const double delta = frac * r_eff, h = 1e-5 * delta;
             // central differences: error O(h^2) ~ 1e-10 relative
-            const double dU = (law.energy(m, r_eff, delta + h) - law.energy(m, r_eff, delta - h)) / (2 * h);
-            const double dF = (law.force(m, r_eff, delta + h) - law.force(m, r_eff, delta - h)) / (2 * h);
+            const double dU =
+                (law.energy(m, r_eff, delta + h) - law.energy(m, r_eff, delta - h)) / (2 * h);
+            const double dF =
+                (law.force(m, r_eff, delta + h) - law.force(m, r_eff, delta - h)) / (2 * h);
             CHECK_CLOSE(dU, law.force(m, r_eff, delta), 1e-7);
             CHECK_CLOSE(dF, law.stiffness(m, r_eff, delta), 1e-7);
         }
@@ -134,7 +141,8 @@ TEST(mindlin_tangential_stiffness) {
     const PairMaterial m = mix(a, a);
     const double g = a.youngs_modulus / (2 * 1.3);
     CHECK_CLOSE(m.g_eff, 1.0 / (2 * (2 - 0.3) / g), 1e-14);
-    CHECK_CLOSE(HertzLaw::tangential_stiffness(m, 0.01, 1e-4, 0.0), 8.0 * m.g_eff * std::sqrt(1e-6), 1e-14);
+    CHECK_CLOSE(HertzLaw::tangential_stiffness(m, 0.01, 1e-4, 0.0), 8.0 * m.g_eff * std::sqrt(1e-6),
+                1e-14);
     // rigid partner: E* = E/(1-nu^2)
     CHECK_CLOSE(mix_rigid(a).e_eff, 1.0e6 / 0.91, 1e-14);
 }
@@ -155,10 +163,18 @@ TEST(restitution_maps_are_inverse) {
             CHECK_CLOSE(restitution_from_damping_ratio(law, z), e, 1e-9);
         }
         bool threw = false;
-        try { damping_ratio_from_restitution(law, 1.5); } catch (const InputError&) { threw = true; }
+        try {
+            damping_ratio_from_restitution(law, 1.5);
+        } catch (const InputError&) {
+            threw = true;
+        }
         CHECK(threw);
         threw = false;
-        try { damping_ratio_from_restitution(law, 0.0); } catch (const InputError&) { threw = true; }
+        try {
+            damping_ratio_from_restitution(law, 0.0);
+        } catch (const InputError&) {
+            threw = true;
+        }
         CHECK(threw);
     }
 }
@@ -174,7 +190,9 @@ TEST(hooke_damping_closed_form) {
     const PairMaterial m = some_material();
     for (double e : {0.3, 0.9}) {
         const double z = damping_ratio_from_restitution(NormalLawKind::hooke, e);
-        CHECK_CLOSE(measured_restitution(law, m, 0.01, 0.02, z, 0.5, M_PI * std::sqrt(0.02 / 1.0e4)), e, 1e-6);
+        CHECK_CLOSE(
+            measured_restitution(law, m, 0.01, 0.02, z, 0.5, M_PI * std::sqrt(0.02 / 1.0e4)), e,
+            1e-6);
     }
 }
 
@@ -265,8 +283,10 @@ TEST(contact_kernel_newton_third_law) {
         xa -= xa.dot(a.n) * a.n;
         Vec3 xb = -xa;
         const double zeta = damping_ratio_from_restitution(NormalLawKind::hertz, 0.7);
-        const ContactResult ra = contact_force<HertzLaw, true>(HertzLaw{}, a, zeta, 0.3, 0.0, 1.0, &xa, 1e-6);
-        const ContactResult rb = contact_force<HertzLaw, true>(HertzLaw{}, b, zeta, 0.3, 0.0, 1.0, &xb, 1e-6);
+        const ContactResult ra =
+            contact_force<HertzLaw, true>(HertzLaw{}, a, zeta, 0.3, 0.0, 1.0, &xa, 1e-6);
+        const ContactResult rb =
+            contact_force<HertzLaw, true>(HertzLaw{}, b, zeta, 0.3, 0.0, 1.0, &xb, 1e-6);
         CHECK((ra.force + rb.force).norm() <= 1e-13 * ra.force.norm());
         CHECK((xa + xb).norm() <= 1e-13 * xa.norm());
         CHECK_CLOSE(ra.fn, rb.fn, 1e-14);
@@ -283,12 +303,13 @@ double sphere_closed_form(double theta, double nu) {
     return -(1 + nu) * B / (4 * M_PI * s);
 }
 
-double kernel_on_sphere(double theta, double nu, const Mat3& rot, double R, double E,
-                        double gamma, const Vec3& centre) {
+double kernel_on_sphere(double theta, double nu, const Mat3& rot, double R, double E, double gamma,
+                        const Vec3& centre) {
     const Vec3 pk = rot * Vec3::UnitZ();  // outward directions of the contact points
     const Vec3 pc = rot * Vec3(std::sin(theta), 0.0, std::cos(theta));
     // normals point INTO the particle; points on the surface; patch radius a_k = 0
-    const double k = boussinesq_influence(-pk, -pc, centre + R * pk, centre + R * pc, 0.0, E, nu, gamma);
+    const double k =
+        boussinesq_influence(-pk, -pc, centre + R * pk, centre + R * pc, 0.0, E, nu, gamma);
     return k * E * R / gamma;
 }
 
@@ -328,10 +349,12 @@ TEST(boussinesq_degenerate_geometry) {
     const double v = boussinesq_influence(n, n, Vec3::Zero(), Vec3::Zero(), 1e-3, 1.0, 0.3, 1.0);
     CHECK(std::isfinite(v));
     // 1/d scaling for coplanar points (half-space: n_k = n_c, u in plane): bracket = 2(1-nu)
-    const double v1 = boussinesq_influence(n, n, Vec3::Zero(), Vec3(1e-2, 0, 0), 0.0, 2.0, 0.3, 1.0);
+    const double v1 =
+        boussinesq_influence(n, n, Vec3::Zero(), Vec3(1e-2, 0, 0), 0.0, 2.0, 0.3, 1.0);
     CHECK_CLOSE(v1, -(1.3) / (2 * M_PI * 2.0 * 1e-2) * 2 * (1 - 0.3), 1e-13);
     // denominator floor: c "behind" k (n_k . u = -1) stays finite
-    CHECK(std::isfinite(boussinesq_influence(n, n, Vec3::Zero(), Vec3(0, 0, -1e-2), 0.0, 1.0, 0.3, 1.0)));
+    CHECK(std::isfinite(
+        boussinesq_influence(n, n, Vec3::Zero(), Vec3(0, 0, -1e-2), 0.0, 1.0, 0.3, 1.0)));
 }
 
 int main() { return mcdem_test::run_all(); }

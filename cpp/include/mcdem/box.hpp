@@ -17,14 +17,17 @@
 namespace mcdem {
 
 struct Box {
-    Vec3 lower = Vec3::Zero();       // [m]
-    Vec3 upper = Vec3::Ones();       // [m]
+    Vec3 lower = Vec3::Zero();  // [m]
+    Vec3 upper = Vec3::Ones();  // [m]
     bool periodic[3] = {false, false, false};
-    double shear_rate = 0.0;         // [1/s]  Lees–Edwards, flow x, gradient y
-    double shear_offset = 0.0;       // [m]    current image shift in x, in [0, L_x)
+    double shear_rate = 0.0;    // [1/s]  Lees–Edwards, flow x, gradient y
+    double shear_offset = 0.0;  // [m]    current image shift in x, in [0, L_x)
 
     Vec3 length() const { return upper - lower; }
-    double volume() const { Vec3 l = length(); return l[0] * l[1] * l[2]; }
+    double volume() const {
+        Vec3 l = length();
+        return l[0] * l[1] * l[2];
+    }
     bool sheared() const { return shear_rate != 0.0; }
 
     // Advance the LE image offset by one time step.
@@ -55,7 +58,10 @@ struct Box {
             if (std::abs(d[a]) > 0.5 * l) d[a] -= l * std::nearbyint(d[a] / l);
         }
     }
-    void minimum_image(Vec3& d) const { Vec3 dv = Vec3::Zero(); minimum_image(d, dv); }
+    void minimum_image(Vec3& d) const {
+        Vec3 dv = Vec3::Zero();
+        minimum_image(d, dv);
+    }
 
     // Wrap a position into the primary cell (periodic axes); LE crossings also shift x and
     // change v_x. Returns nothing; open axes are left untouched.

@@ -25,29 +25,29 @@ namespace mcdem {
 class Simulation;
 
 struct RestartState {
-    std::vector<Index> order;             // (N) internal k -> user index, or empty (identity)
-    std::vector<double> forces;           // (N x 3) total force of the last evaluation [N]
-    std::vector<double> torques;          // (N x 3) total torque [N m]
+    std::vector<Index> order;     // (N) internal k -> user index, or empty (identity)
+    std::vector<double> forces;   // (N x 3) total force of the last evaluation [N]
+    std::vector<double> torques;  // (N x 3) total torque [N m]
     // neighbour list (neighbor.hpp): CSR by i; all three empty when it was never built (it is
     // then built at the next evaluation)
-    std::vector<Index> nl_offsets;        // (N + 1) row offsets into nl_j
-    std::vector<Index> nl_j;              // (P) partner j > i of each pair, ascending per row
-    std::vector<double> nl_disp;          // (N x 3) peculiar displacement since the build [m]
-    double nl_time_since_build = 0.0;     // [s]
-    double nl_r_cut_max = 0.0;            // largest r_i + r_j + skin at the build [m]
-    std::int64_t nl_n_builds = 0;         // builds so far
-    double nl_max_disp2 = -1.0;           // largest |disp|^2 since the build [m^2] (it may exceed
-                                          //   the current |disp|^2); < 0: recompute from nl_disp
-                                          //   (files written before this field)
-    bool nl_dirty = false;                // positions/radii/box were edited since the build: the
-                                          //   list must be rebuilt at the next evaluation
+    std::vector<Index> nl_offsets;     // (N + 1) row offsets into nl_j
+    std::vector<Index> nl_j;           // (P) partner j > i of each pair, ascending per row
+    std::vector<double> nl_disp;       // (N x 3) peculiar displacement since the build [m]
+    double nl_time_since_build = 0.0;  // [s]
+    double nl_r_cut_max = 0.0;         // largest r_i + r_j + skin at the build [m]
+    std::int64_t nl_n_builds = 0;      // builds so far
+    double nl_max_disp2 = -1.0;        // largest |disp|^2 since the build [m^2] (it may exceed
+                                       //   the current |disp|^2); < 0: recompute from nl_disp
+                                       //   (files written before this field)
+    bool nl_dirty = false;             // positions/radii/box were edited since the build: the
+                                       //   list must be rebuilt at the next evaluation
     // per pair (list index) and per (particle, wall)
-    std::vector<double> pair_fn;          // (P) normal force of the last evaluation [N]
-    std::vector<double> pair_history;     // (P x 3) tangential spring [m]; friction only, else empty
-    std::vector<double> wall_fn;          // (N*W) [N]
-    std::vector<double> wall_history;     // (N*W x 3) [m]; friction only, else empty
-    std::vector<double> pair_force;       // (P x 3) force on i [N]
-    std::vector<double> wall_force;       // (N*W x 3) force of wall w on particle k [N]
+    std::vector<double> pair_fn;       // (P) normal force of the last evaluation [N]
+    std::vector<double> pair_history;  // (P x 3) tangential spring [m]; friction only, else empty
+    std::vector<double> wall_fn;       // (N*W) [N]
+    std::vector<double> wall_history;  // (N*W x 3) [m]; friction only, else empty
+    std::vector<double> pair_force;    // (P x 3) force on i [N]
+    std::vector<double> wall_force;    // (N*W x 3) force of wall w on particle k [N]
     std::vector<double> pair_correction;  // (P x 2) MC correction, i side, j side [m]; MC only
     std::vector<double> wall_correction;  // (N*W) MC correction [m]; MC only
     double shear_offset = 0.0;            // Lees–Edwards image offset [m]
@@ -55,16 +55,16 @@ struct RestartState {
 
     // The explicit-MC kernel cache (MCKernelCache, multicontact.hpp), flattened over particles.
     struct KernelCache {
-        bool valid = false;               // false: no cache (the fields below are unused)
+        bool valid = false;  // false: no cache (the fields below are unused)
         // the list and sizes it was built for (a mismatch makes the MC stage rebuild it)
         std::int64_t n_builds = -1, n = -1, n_pairs = -1, n_walls = -1;
-        int contact_points = -1;          // MCContactPoints it was built with
-        double gamma = 0.0;               // prefactor it was built with [-]
-        std::vector<std::int64_t> m;      // (n) cached contacts per particle (0: none)
-        std::vector<std::int64_t> f;      // (sum m) force indices: q < n_pairs pair,
-                                          //   n_pairs + k*n_walls + w wall
-        std::vector<double> k;            // (sum m^2) per particle its m x m matrix K(s -> c),
-                                          //   row c, zero diagonal [m/N]
+        int contact_points = -1;      // MCContactPoints it was built with
+        double gamma = 0.0;           // prefactor it was built with [-]
+        std::vector<std::int64_t> m;  // (n) cached contacts per particle (0: none)
+        std::vector<std::int64_t> f;  // (sum m) force indices: q < n_pairs pair,
+                                      //   n_pairs + k*n_walls + w wall
+        std::vector<double> k;        // (sum m^2) per particle its m x m matrix K(s -> c),
+                                      //   row c, zero diagonal [m/N]
     } mc_kernel_cache;
 };
 

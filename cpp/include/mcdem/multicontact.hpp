@@ -72,19 +72,19 @@
 
 namespace mcdem {
 
-enum class MCMode { explicit_lag, implicit };    // F_k from the last step, or a fixed point
-enum class MprScope { sum, term };               // test the summed correction, or each term
-enum class MprSide { per_side, combined };       // each particle's side, or both sides together
-enum class MprSign { signed_value, absolute };   // compare w, or |w|, with delta_max
-enum class MprAction { fallback, cap };          // drop the correction, or clip it at delta_max
-enum class MCContactPoints { lens, surface };    // deformed (lens middle / wall) or undeformed
+enum class MCMode { explicit_lag, implicit };   // F_k from the last step, or a fixed point
+enum class MprScope { sum, term };              // test the summed correction, or each term
+enum class MprSide { per_side, combined };      // each particle's side, or both sides together
+enum class MprSign { signed_value, absolute };  // compare w, or |w|, with delta_max
+enum class MprAction { fallback, cap };         // drop the correction, or clip it at delta_max
+enum class MCContactPoints { lens, surface };   // deformed (lens middle / wall) or undeformed
 // One aggregation pass: evaluate the kernels (direct), also cache them for the step (build,
 // implicit mode: the geometry is fixed over the Jacobi iterations), or use the cache (apply).
 enum class MCPass { direct, build, apply };
 
 struct MultiContactParams {
     bool enabled = false;
-    double gamma = 1.0;                 // prefactor [-]
+    double gamma = 1.0;  // prefactor [-]
     MCMode mode = MCMode::explicit_lag;
     // Advanced MC: delta_max = mpr * r_i. Infinity = standard MC (no switch).
     double mpr = std::numeric_limits<double>::infinity();
@@ -93,10 +93,10 @@ struct MultiContactParams {
     MprSign sign = MprSign::signed_value;
     MprAction action = MprAction::fallback;
     MCContactPoints contact_points = MCContactPoints::lens;
-    double tolerance = 1e-10;           // implicit: max |dF| / max F [-]
-    int max_iterations = 200;           // implicit: Jacobi iterations per step
-    double relaxation = 1.0;            // implicit: under-relaxation of the Jacobi update
-    double runaway_ratio = 0.25;        // stop when any |w| / r exceeds this [-]
+    double tolerance = 1e-10;     // implicit: max |dF| / max F [-]
+    int max_iterations = 200;     // implicit: Jacobi iterations per step
+    double relaxation = 1.0;      // implicit: under-relaxation of the Jacobi update
+    double runaway_ratio = 0.25;  // stop when any |w| / r exceeds this [-]
     // Explicit mode: each particle's kernel matrix K(s -> c) is kept across steps and
     // recomputed at steps with step % kernel_refresh == 0, at once when the particle's set of
     // real contacts changes, and after a neighbour-list rebuild; in between the stage is a
@@ -131,8 +131,8 @@ constexpr double kMinDenominator = 0.5;
 // particle: the force indices of its real contacts when the matrix was built (q < P: pair,
 // P + k*W + w: wall) and the matrix K(s -> c) per unit source force, row c, m x m, zero
 // diagonal [m/N]. Valid only for the neighbour list, sizes and kernel parameters of `sig`
-// (a rebuild renumbers the pairs); part of the checkpoint (RestartState, checkpoint.hpp) so that a restarted
-// run refreshes at the same steps with the same matrices.
+// (a rebuild renumbers the pairs); part of the checkpoint (RestartState, checkpoint.hpp) so that a
+// restarted run refreshes at the same steps with the same matrices.
 struct MCKernelCache {
     bool valid = false;
     std::int64_t n_builds = -1, n = -1, n_pairs = -1, n_walls = -1;
@@ -186,8 +186,8 @@ struct McContext {
     const std::vector<double>& wall_fn;         // (N*W) the same for the wall contacts [N]
     double zeta;                                // damping ratio of the normal law [-]
     std::int64_t step;
-    const std::vector<Index>& order;            // internal -> user index (empty: identity), for
-                                                //   the particles an error names
+    const std::vector<Index>& order;  // internal -> user index (empty: identity), for
+                                      //   the particles an error names
 };
 
 // The multi-contact stage: its options and every array it owns, by name. Sizes: P pairs of
@@ -235,21 +235,21 @@ private:
     // Implicit mode: normal forces f(delta + corrections) of every pair and wall contact;
     // returns the largest |F| and the index with the largest change against the iterate.
     template <class Law>
-    double normal_forces(const Law& law, const McContext& ctx, double* fn_pair,
-                         double* fn_wall, Index& worst) const;
+    double normal_forces(const Law& law, const McContext& ctx, double* fn_pair, double* fn_wall,
+                         Index& worst) const;
 
     MultiContactParams params_;
     McPairGeometry geo_;
     std::vector<double> pair_corr_, wall_corr_;
-    std::vector<double> scratch_;                 // implicit: iterate forces (2 (P + N*W)) [N]
+    std::vector<double> scratch_;  // implicit: iterate forces (2 (P + N*W)) [N]
     // implicit kernel cache of one step: per particle with >= 2 real contacts, its contacts
     // (force index, correction slot, overlap > 0) and kernel matrix
-    std::vector<std::int64_t> row_, kofs_;        // (N + 1) offsets into the two below
-    std::vector<std::int64_t> inc_f_;             // q < P: pair, P + k*W + w: wall
+    std::vector<std::int64_t> row_, kofs_;  // (N + 1) offsets into the two below
+    std::vector<std::int64_t> inc_f_;       // q < P: pair, P + k*W + w: wall
     std::vector<double*> inc_slot_;
     std::vector<char> inc_pos_;
-    std::vector<double> k_;                       // row c of particle k: K(s -> c) [m/N]
-    MCKernelCache kcache_;                        // explicit mode, across steps
+    std::vector<double> k_;  // row c of particle k: K(s -> c) [m/N]
+    MCKernelCache kcache_;   // explicit mode, across steps
     McDiagnostics diag_;
 };
 

@@ -22,25 +22,25 @@ namespace mcdem {
 struct PairField {
     std::vector<double>* data;  // (P x width), zero for new pairs
     int width;
-    bool odd;                   // a quantity of i relative to j (the tangential spring): it
-                                //   changes sign when a renumbering reverses the pair to (j, i)
+    bool odd;  // a quantity of i relative to j (the tangential spring): it
+               //   changes sign when a renumbering reverses the pair to (j, i)
 };
 
 struct NeighborList {
-    double skin = 0.0;                 // [m]
+    double skin = 0.0;  // [m]
     // CSR by i (half list)
-    std::vector<Index> offsets;        // (N + 1)
-    std::vector<Index> j;              // (P)
-    std::vector<Index> i;              // (P) owner row of each pair
+    std::vector<Index> offsets;  // (N + 1)
+    std::vector<Index> j;        // (P)
+    std::vector<Index> i;        // (P) owner row of each pair
     // transpose: pairs where the particle is the j side, ascending pair index
-    std::vector<Index> t_offsets;      // (N + 1)
-    std::vector<Index> t_pairs;        // (P)
+    std::vector<Index> t_offsets;  // (N + 1)
+    std::vector<Index> t_pairs;    // (P)
     // rebuild bookkeeping
-    std::vector<double> disp;          // (N x 3) peculiar displacement since build [m]
-    double time_since_build = 0.0;     // [s]
-    double r_cut_max = 0.0;            // largest r_i + r_j + skin at the last build [m]
+    std::vector<double> disp;       // (N x 3) peculiar displacement since build [m]
+    double time_since_build = 0.0;  // [s]
+    double r_cut_max = 0.0;         // largest r_i + r_j + skin at the last build [m]
     std::int64_t n_builds = 0;
-    bool dirty = true;                 // force a rebuild at the next check
+    bool dirty = true;  // force a rebuild at the next check
 
     Index n_pairs() const { return static_cast<Index>(j.size()); }
 
@@ -54,7 +54,7 @@ struct NeighborList {
     // row sorts. A following build() then carries the fields by key as usual.
     void renumber(const std::vector<Index>& new_index, const std::vector<PairField>& fields);
 
-    double max_disp2 = 0.0;            // largest |disp|^2, kept current by accumulate [m^2]
+    double max_disp2 = 0.0;  // largest |disp|^2, kept current by accumulate [m^2]
 
     // True when the list may have missed a pair (see the rebuild rule above).
     bool needs_rebuild(const Box& box) const;

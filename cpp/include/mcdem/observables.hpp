@@ -26,7 +26,7 @@ struct Observables {
     double gravity_energy = 0.0;         // -sum m g·x                   [J]
     std::int64_t n_pair_contacts = 0;    // particle–particle contacts with delta_law > 0
     std::int64_t n_wall_contacts = 0;
-    double max_overlap_ratio = 0.0;      // max geometric delta / min radius
+    double max_overlap_ratio = 0.0;  // max geometric delta / min radius
 };
 
 Observables compute_observables(const Simulation& sim);
@@ -34,12 +34,12 @@ Observables compute_observables(const Simulation& sim);
 // Active contacts, flattened: particle–particle first (j >= 0), then particle–wall
 // (j = -(wall + 1)).
 struct ContactTable {
-    std::vector<Index> i, j;            // (C)
-    std::vector<double> force;          // (C x 3) force on i [N]
-    std::vector<double> branch;         // (C x 3) l_c as in the stress [m]
-    std::vector<double> normal;         // (C x 3) unit normal (j -> i) [-]
-    std::vector<double> overlap;        // (C) geometric overlap [m]
-    std::vector<double> correction;     // (C) multi-contact correction (both sides) [m]
+    std::vector<Index> i, j;         // (C)
+    std::vector<double> force;       // (C x 3) force on i [N]
+    std::vector<double> branch;      // (C x 3) l_c as in the stress [m]
+    std::vector<double> normal;      // (C x 3) unit normal (j -> i) [-]
+    std::vector<double> overlap;     // (C) geometric overlap [m]
+    std::vector<double> correction;  // (C) multi-contact correction (both sides) [m]
 };
 
 ContactTable contact_table(const Simulation& sim);

@@ -16,19 +16,19 @@ namespace mcdem {
 
 struct Particles {
     // hot — (N x 3)
-    std::vector<double> x;            // positions [m]
-    std::vector<double> v;            // velocities [m/s]
-    std::vector<double> omega;        // angular velocities [rad/s]
-    std::vector<double> f;            // total force of the last evaluation [N]
-    std::vector<double> torque;       // total torque of the last evaluation [N m]
+    std::vector<double> x;       // positions [m]
+    std::vector<double> v;       // velocities [m/s]
+    std::vector<double> omega;   // angular velocities [rad/s]
+    std::vector<double> f;       // total force of the last evaluation [N]
+    std::vector<double> torque;  // total torque of the last evaluation [N m]
     // warm — (N)
-    std::vector<double> radius;       // [m]
-    std::vector<double> mass;         // [kg]
-    std::vector<double> inv_mass;     // [1/kg]
-    std::vector<double> inv_inertia;  // 1/I, I = (2/5) m r^2 (solid sphere) [1/(kg m^2)]
+    std::vector<double> radius;          // [m]
+    std::vector<double> mass;            // [kg]
+    std::vector<double> inv_mass;        // [1/kg]
+    std::vector<double> inv_inertia;     // 1/I, I = (2/5) m r^2 (solid sphere) [1/(kg m^2)]
     std::vector<std::int32_t> material;  // index into the material table
     // cold — (N)
-    std::vector<std::int64_t> id;     // user id (LAMMPS atom id or 0..N-1)
+    std::vector<std::int64_t> id;  // user id (LAMMPS atom id or 0..N-1)
 
     Index size() const { return static_cast<Index>(radius.size()); }
 

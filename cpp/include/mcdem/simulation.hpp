@@ -33,18 +33,18 @@ struct RestartState;  // checkpoint.hpp
 
 // Largest values seen in the last force evaluation (for guards and warnings).
 struct Diagnostics {
-    double max_overlap_ratio = 0.0;  // max delta / min(r_i, r_j) over contacts [-]
+    double max_overlap_ratio = 0.0;        // max delta / min(r_i, r_j) over contacts [-]
     Index overlap_a = -1, overlap_b = -1;  // the pair (b = -(wall+1) for a wall)
-    double max_omega_dt = 0.0;       // max dt * sqrt(S_n / m*) over contacts [-]
+    double max_omega_dt = 0.0;             // max dt * sqrt(S_n / m*) over contacts [-]
     Index stiff_a = -1, stiff_b = -1;
-    double max_mc_ratio = 0.0;       // max |multi-contact correction| / r over contact sides
+    double max_mc_ratio = 0.0;  // max |multi-contact correction| / r over contact sides
     Index mc_particle = -1;
     std::int64_t n_switched = 0;     // contact sides that fell back to pairwise (MPR switch)
     double implicit_residual = 0.0;  // last fixed-point residual (implicit MC)
     int implicit_iterations = 0;
     double implicit_relaxation = 1.0;  // relaxation the last step ended with (implicit MC)
-    int threads = 1;                 // OpenMP team of the per-particle gather (1: it ran serially,
-                                     //   below parallel::kParallelMin particles or 1 thread)
+    int threads = 1;  // OpenMP team of the per-particle gather (1: it ran serially,
+                      //   below parallel::kParallelMin particles or 1 thread)
 };
 
 class Simulation {
@@ -65,16 +65,19 @@ public:
     void set_gravity(const Vec3& g) { gravity_ = g; }
     void set_dt(double dt);
     void set_skin(double skin);
-    void set_box(const Box& b);              // invalidates the neighbour list
+    void set_box(const Box& b);  // invalidates the neighbour list
     void set_model(const ContactModelParams& m, const MultiContactParams& mc);
-    void set_radii(const double* r);         // radius growth; masses follow the material
-    void set_masses(const double* m);        // exact masses (checkpoint restore)
+    void set_radii(const double* r);   // radius growth; masses follow the material
+    void set_masses(const double* m);  // exact masses (checkpoint restore)
     // Viscous background drag F = -m eta v, T = -I eta omega (packing preparation) [1/s].
     void set_background_damping(double eta);
     double background_damping() const { return drag_; }
-    void mark_moved();                       // positions were edited from outside
+    void mark_moved();  // positions were edited from outside
     void set_max_overlap_ratio(double r) { max_overlap_ratio_ = r; }
-    void set_time(double t, std::int64_t step) { time_ = t; step_ = step; }
+    void set_time(double t, std::int64_t step) {
+        time_ = t;
+        step_ = step;
+    }
 
     // ---- running ------------------------------------------------------------------------
     // Both read the user-order state (the views may have changed velocities) into the working
@@ -116,7 +119,10 @@ public:
     const NeighborList& neighbors() const { return nl_; }
     Diagnostics diagnostics() const;  // particle indices are user indices
     // Stage timers (timers.hpp): off by default; turning them on (or off) resets them.
-    void set_stage_timing(bool on) { timers_.reset(); timers_.enabled = on; }
+    void set_stage_timing(bool on) {
+        timers_.reset();
+        timers_.enabled = on;
+    }
     const StageTimers& stage_timers() const { return timers_; }
     double dt() const { return dt_; }
     double time() const { return time_; }
@@ -135,10 +141,10 @@ public:
     // multi-contact only (empty otherwise): correction of the i and j sides (P x 2) [m]
     const std::vector<double>& pair_correction() const { return mc_.pair_corr(); }
     // per (particle, wall) results, index k * n_walls + w (k internal)
-    const std::vector<double>& wall_contact_force() const { return wall_force_; }  // (N*W x 3)
-    const std::vector<double>& wall_history() const { return wall_history_; }      // (N*W x 3)
-    const std::vector<double>& wall_fn() const { return wall_fn_; }                // (N*W)
-    const std::vector<double>& wall_correction() const { return mc_.wall_corr(); } // (N*W), MC
+    const std::vector<double>& wall_contact_force() const { return wall_force_; }   // (N*W x 3)
+    const std::vector<double>& wall_history() const { return wall_history_; }       // (N*W x 3)
+    const std::vector<double>& wall_fn() const { return wall_fn_; }                 // (N*W)
+    const std::vector<double>& wall_correction() const { return mc_.wall_corr(); }  // (N*W), MC
 
     // Force of the particles on each wall, summed deterministically in the user's order:
     // (W x 3) [N].
@@ -193,16 +199,16 @@ private:
     void resize_pair_arrays();
     void check_guards(Index first_non_finite);
 
-    Particles p_;                 // the user's order (the API's views)
-    Particles w_;                 // working copy in internal order (only while sorted_)
-    std::vector<Index> order_;    // (N) internal k -> user index (only while sorted_)
-    std::vector<Index> rank_;     // (N) user index -> internal k (only while sorted_)
-    bool sorted_ = false;         // the working copy is in use
+    Particles p_;               // the user's order (the API's views)
+    Particles w_;               // working copy in internal order (only while sorted_)
+    std::vector<Index> order_;  // (N) internal k -> user index (only while sorted_)
+    std::vector<Index> rank_;   // (N) user index -> internal k (only while sorted_)
+    bool sorted_ = false;       // the working copy is in use
     bool spatial_sort_ = true;
     std::int64_t n_reorders_ = 0;
     Box box_;
     ContactModelParams model_;
-    MultiContactStage mc_;        // the multi-contact stage and its arrays (multicontact.hpp)
+    MultiContactStage mc_;  // the multi-contact stage and its arrays (multicontact.hpp)
     std::vector<Material> materials_;
     std::vector<Wall> walls_;
     NeighborList nl_;
@@ -230,7 +236,6 @@ private:
     std::vector<double> wall_force_;    // (N*W x 3) force of wall w on particle k [N]
     std::vector<double> wall_fn_;       // (N*W) [N]
     std::vector<double> wall_history_;  // (N*W x 3) [m]                        (friction only)
-
 };
 
 }  // namespace mcdem

@@ -25,17 +25,20 @@ enum class Stage : int {
     count
 };
 constexpr int kNumStages = static_cast<int>(Stage::count);
-inline const char* const kStageNames[kNumStages] = {
-    "kick_drift", "sort", "neighbors", "mc_geometry", "mc_aggregate", "pairs", "gather", "kick",
-    "sync"};
+inline const char* const kStageNames[kNumStages] = {"kick_drift",  "sort",         "neighbors",
+                                                    "mc_geometry", "mc_aggregate", "pairs",
+                                                    "gather",      "kick",         "sync"};
 
 struct StageTimers {
     bool enabled = false;
-    double seconds[kNumStages] = {};       // accumulated wall time [s]
-    std::int64_t calls[kNumStages] = {};   // times the stage ran
+    double seconds[kNumStages] = {};      // accumulated wall time [s]
+    std::int64_t calls[kNumStages] = {};  // times the stage ran
 
     void reset() {
-        for (int s = 0; s < kNumStages; ++s) { seconds[s] = 0.0; calls[s] = 0; }
+        for (int s = 0; s < kNumStages; ++s) {
+            seconds[s] = 0.0;
+            calls[s] = 0;
+        }
     }
 };
 
@@ -47,7 +50,8 @@ public:
     }
     ~StageClock() {
         if (!t_) return;
-        t_->seconds[s_] += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0_).count();
+        t_->seconds[s_] +=
+            std::chrono::duration<double>(std::chrono::steady_clock::now() - t0_).count();
         ++t_->calls[s_];
     }
     StageClock(const StageClock&) = delete;

@@ -20,10 +20,10 @@ namespace mcdem {
 
 struct ContactModelParams {
     NormalLawKind normal = NormalLawKind::hertz;
-    double hooke_stiffness = 0.0;   // k [N/m] (Hooke only)
-    double kt_ratio = 2.0 / 7.0;    // k_t / k (Hooke only) [-]
-    double restitution = 1.0;       // head-on coefficient of restitution e in (0, 1] [-]
-    double friction = 0.0;          // Coulomb coefficient mu >= 0 [-]
+    double hooke_stiffness = 0.0;     // k [N/m] (Hooke only)
+    double kt_ratio = 2.0 / 7.0;      // k_t / k (Hooke only) [-]
+    double restitution = 1.0;         // head-on coefficient of restitution e in (0, 1] [-]
+    double friction = 0.0;            // Coulomb coefficient mu >= 0 [-]
     double tangential_damping = 1.0;  // multiplier of c_t relative to the normal form [-]
 
     bool has_friction() const { return friction > 0.0; }
@@ -46,18 +46,18 @@ struct ContactModelParams {
 
 // Everything the kernel needs about one contact at this step.
 struct ContactState {
-    Vec3 n;              // unit normal, from j (or the wall) to i
-    double delta;        // overlap fed to the normal law [m] (geometric + MC correction)
-    Vec3 v_rel;          // velocity of i's contact point relative to j's [m/s]
-    double r_eff;        // R* [m]
-    double m_eff;        // m* [kg]
-    PairMaterial mat;    // E*, G*
+    Vec3 n;            // unit normal, from j (or the wall) to i
+    double delta;      // overlap fed to the normal law [m] (geometric + MC correction)
+    Vec3 v_rel;        // velocity of i's contact point relative to j's [m/s]
+    double r_eff;      // R* [m]
+    double m_eff;      // m* [kg]
+    PairMaterial mat;  // E*, G*
 };
 
 struct ContactResult {
-    Vec3 force;          // total force on i [N] (j gets -force)
-    double fn;           // signed normal force magnitude on i along n [N]
-    double stiffness;    // normal tangent stiffness S_n [N/m] (for the dt guard)
+    Vec3 force;        // total force on i [N] (j gets -force)
+    double fn;         // signed normal force magnitude on i along n [N]
+    double stiffness;  // normal tangent stiffness S_n [N/m] (for the dt guard)
 };
 
 // The one contact kernel: elastic normal law + damping + (Friction) tangential spring.

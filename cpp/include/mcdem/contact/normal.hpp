@@ -27,7 +27,9 @@ struct PairMaterial {
 // Hertz (1882): F = (4/3) E* sqrt(R*) delta^(3/2).  Johnson, Contact Mechanics (1985) §4.2.
 struct HertzLaw {
     template <class Params>
-    static HertzLaw from(const Params&) { return {}; }
+    static HertzLaw from(const Params&) {
+        return {};
+    }
     static double force(const PairMaterial& m, double r_eff, double delta) {
         return (4.0 / 3.0) * m.e_eff * std::sqrt(r_eff * delta) * delta;
     }
@@ -58,7 +60,9 @@ struct HertzLaw {
 struct HookeLaw {
     double k = 0.0;  // [N/m]
     template <class Params>
-    static HookeLaw from(const Params& p) { return {p.hooke_stiffness}; }
+    static HookeLaw from(const Params& p) {
+        return {p.hooke_stiffness};
+    }
     double force(const PairMaterial&, double, double delta) const { return k * delta; }
     double energy(const PairMaterial&, double, double delta) const {
         return 0.5 * k * delta * delta;

@@ -57,9 +57,8 @@ decltype(auto) visit_normal_law(NormalLawKind kind, F&& f) {
 // f(law) with the law object of the contact model parameters p (ContactModelParams).
 template <class Params, class F>
 decltype(auto) with_normal_law(const Params& p, F&& f) {
-    return visit_normal_law(p.normal, [&](auto t) -> decltype(auto) {
-        return f(decltype(t)::type::from(p));
-    });
+    return visit_normal_law(
+        p.normal, [&](auto t) -> decltype(auto) { return f(decltype(t)::type::from(p)); });
 }
 
 }  // namespace mcdem

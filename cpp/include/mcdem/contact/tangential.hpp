@@ -19,8 +19,8 @@
 namespace mcdem {
 
 struct TangentialResult {
-    Vec3 force;       // tangential force on i [N]
-    bool sliding;     // the Coulomb cap is active
+    Vec3 force;    // tangential force on i [N]
+    bool sliding;  // the Coulomb cap is active
 };
 
 inline TangentialResult tangential_force(Vec3& xi, const Vec3& n, const Vec3& v_t, double k_t,
