@@ -40,7 +40,7 @@ class ReferenceCompressionResult:
         coordination: (S,) mean force-bearing contacts per particle (walls included).
         n_rattlers: (S,) particles with < 4 force-bearing contacts.
         converged: (S,) bool; iterations: (S,) Newton iterations (summed over bisected
-        sub-steps); gmres_iterations: (S,); residuals: (S,) final scaled residual max-norm;
+            sub-steps); gmres_iterations: (S,); residuals: (S,) final scaled residual max-norm;
         seconds: (S,) wall time per step.
         kernel: kernel name (``"none"`` for plain Hertz); youngs_modulus, poisson_ratio, gamma.
         lost: message of the :class:`EquilibriumLost` that ended the run, or ``None``.

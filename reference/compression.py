@@ -380,9 +380,10 @@ def sphere_compression(mode, poisson_ratio, displacements, refinement=None):
     Parameters
     ----------
     mode : {"simple", "die", "hydrostatic"} or :class:`Mode`
-    poisson_ratio : float in [0, 0.5] (0.5 exactly is allowed: mixed u-p)
-    displacements : sequence of float
-        d/R per platen, finite, positive, strictly increasing, < 0.5.
+    poisson_ratio : float
+        In [0, 0.5]; 0.5 exactly is allowed (mixed u-p).
+    displacements : list of float
+        d/R per platen (any sequence), finite, positive, strictly increasing, < 0.5.
     refinement : int, optional
         Mesh level (element size halves per level near the contacts); default
         :func:`default_refinement`.

@@ -132,8 +132,8 @@ def summarize(params: ShearParams, series: dict, prog, extra: dict) -> dict:
 
 def sample_halves(series: dict, key: str = "p") -> dict:
     """The stationarity of the sampled interval: the means of ``key`` over its first and its
-    second half. ``drift`` = (m_2 - m_1) / |m| (m the mean over the whole interval) and
-    ``err_halves`` = |m_2 - m_1| / 2 / |m|, the batch-means standard error of m with two
+    second half. ``drift`` = ``(m_2 - m_1) / |m|`` (m the mean over the whole interval) and
+    ``err_halves`` = ``|m_2 - m_1| / 2 / |m|``, the batch-means standard error of m with two
     batches, as a relative error. The blocking error of a 0.8-strain sample underestimates
     the error where the pressure fluctuates on strain scales of 0.1-0.5 (near phi_C, and
     the slow decay after the overshoot at high rates): the half difference carries those

@@ -1,8 +1,8 @@
 """The shear study's results on top of a campaign table: the quasi-static parameters
 alpha_QS, phi_C, beta per (model, mu, nu); the spread between two preparation protocols at
-dense phi; the response surface p*(phi, gamma_dot*, mu, nu) per model (:mod:`mcdem.analysis.
-rheology`) with its quality on fitted and held-out runs; and the package data of
-:mod:`mcdem.rheology` (``--store``).
+dense phi; the response surface p*(phi, gamma_dot*, mu, nu) per model
+(:mod:`mcdem.analysis.rheology`) with its quality on fitted and held-out runs; and the
+package data of :mod:`mcdem.rheology` (``--store``).
 
 Which runs enter the surface: finished (``status = done``), steady (the sampled interval's
 halves agree within steady_rtol, :func:`~mcdem.workflows.campaign.table.gather_table`), the
