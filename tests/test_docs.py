@@ -78,3 +78,8 @@ def test_docs_build_without_warnings(tmp_path):
     atlas = (html / "tradeoff.html").read_text()
     assert 'id="mcdem.workflows.tradeoff.stability.compress_periodic"' in atlas
     assert "quasi-static fixed point" in atlas
+    # every result page, and the figures they show, are in the build
+    for page in ("data", "calibration", "results_shear", "testing"):
+        assert (html / f"{page}.html").is_file(), page
+    for fig in ("tradeoff.png", "stability.png", "surface.png", "runaway_map.png"):
+        assert list(html.rglob(fig)), fig
