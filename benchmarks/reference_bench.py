@@ -1,4 +1,4 @@
-"""Time per load step of the nonlocal quasi-static reference solver (design.md section 1.4).
+"""Time per load step of the nonlocal quasi-static reference solver.
 
 Cases (each: a short load path, the first step from the given positions, later steps by
 continuation; the time per step reported is the median over the continuation steps):

@@ -1,5 +1,5 @@
 """Uniaxial compression of a packing between rigid frictionless walls with the nonlocal
-quasi-static solver (design.md sections 1.4-1.5).
+quasi-static solver: the reference of the calibration (docs/calibration.rst).
 
 The top wall (the piston, upper z) is moved through a list of heights; at each height the
 nonlocal equilibrium is solved (:class:`~mcdem.reference.nonlocal_solver.NonlocalSolver`).

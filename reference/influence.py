@@ -5,7 +5,7 @@ balanced by the uniform body force b = +e_z / V (V = 4 pi R^3 / 3), so the load 
 self-equilibrated; rigid translation is removed by taking the volume mean of u_z to be
 zero (axisymmetry already removes the other rigid modes).  Superposition of such
 responses is exact for any equilibrated set of normal contact loads (the body forces
-cancel, design.md 1.4).
+cancel).
 
 Output: the normal surface displacement
 
@@ -13,7 +13,7 @@ Output: the normal surface displacement
 
 positive outwards (i.e. positive = increases the overlap of a contact at theta), at the
 P2 surface nodes, theta the angle from the loaded pole.  Close to the load g follows
-the Boussinesq half-space closed form on the sphere (design.md 1.2),
+the Boussinesq half-space closed form on the sphere (reference/kernels.py),
 
     g_B(theta) = -(1 + nu) B(theta) / (4 pi s),  s = sin(theta/2),
     B = 2 - 2 nu + 2 (1 - 2 nu) s - (7 - 8 nu) s^2,

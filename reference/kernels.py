@@ -16,7 +16,7 @@ Every kernel follows one interface (shared with
 ``kernel.name``
     a short identifier (``"halfspace"``, ``"sphere"``).
 
-Half-space kernel (design.md section 1.2; Brodu, Dijksman & Behringer, PRE 91, 032201)::
+Half-space kernel (Brodu, Dijksman & Behringer, PRE 91, 032201)::
 
     delta_{k->c} = -gamma (1+nu) F_k / (2 pi E d) * [ (n_k.u)(n_c.u) + (3-4nu) n_k.n_c
                    - (1-2nu) ((n_k + u).n_c) / (1 + n_k.u) ]
@@ -169,7 +169,7 @@ def sphere_closed_form(theta, radius, youngs_modulus, poisson_ratio, gamma: floa
     """Half-space kernel for two contacts at angle ``theta`` [rad] on a sphere [m/N].
 
     ``-gamma (1+nu) B(theta) / (4 pi E R s)``, ``s = sin(theta/2)``,
-    ``B = 2 - 2nu + 2(1-2nu)s - (7-8nu)s^2`` (design.md section 1.2).
+    ``B = 2 - 2nu + 2(1-2nu)s - (7-8nu)s^2`` (the kernel above, both contacts on the sphere).
     """
     s = np.sin(0.5 * np.asarray(theta, dtype=float))
     nu = np.asarray(poisson_ratio, dtype=float)

@@ -8,7 +8,7 @@ same sphere (radius R, E, nu), positive = increases the effective overlap at c:
     B = 2 - 2 nu + 2 (1 - 2 nu) s - (7 - 8 nu) s^2,
 
 theta the angle between n_k and n_c.  g_B is the Boussinesq half-space kernel written
-on the sphere (design.md 1.2); c_log ln s + smooth is the finite-size remainder of an
+on the sphere (reference/kernels.py); c_log ln s + smooth is the finite-size remainder of an
 axisymmetric FEM solve per nu (reference/influence.py, table in
 reference/data/sphere_kernel.npz, see its README).  The fitted c_log agrees with
 (1 + nu)(1 - 2 nu)^2 / (2 pi) to 3 digits (it vanishes at nu = 1/2).  Valid for

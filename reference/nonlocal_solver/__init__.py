@@ -5,7 +5,7 @@ geometry, kernel values, residual and Jacobian blocks), :mod:`.newton` (Schur-co
 preconditioner, Newton–Krylov), :mod:`.fire` (relaxation), :mod:`.path` (continuation),
 :mod:`.solver` (the :class:`NonlocalSolver` and its Newton/FIRE policy).
 
-Physics (design.md section 1.4).  For positions ``x`` (3N unknowns) every contact ``c``
+Physics.  For positions ``x`` (3N unknowns) every contact ``c``
 between particles ``i`` and ``j`` (or between particle ``i`` and a rigid wall) carries a
 normal force
 

@@ -1,5 +1,5 @@
 """The engine's Boussinesq influence kernel (``mcdem._core.boussinesq_influence``) against the
-sphere closed form (design.md §1.2), the pure-Python reference kernel, and degenerate geometry.
+sphere closed form, the pure-Python reference kernel, and degenerate geometry.
 
 Measured (this file's geometry): max relative error against the closed form over
 theta = 30..180 deg, nu = 0.3..0.5 and random rotations: ~2e-15; engine vs reference on

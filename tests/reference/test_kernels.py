@@ -1,5 +1,5 @@
 """Half-space (Boussinesq) influence kernel: closed form on a sphere, invariance, degenerate
-geometry (design.md section 1.2)."""
+geometry."""
 
 from __future__ import annotations
 

@@ -109,7 +109,7 @@ def test_fcc_plain_hertz_uniaxial():
 
 def test_fcc_lost_equilibrium_is_detected():
     x_c = brentq(lambda x: 1.0 if fcc_fixed_point(x) is None else -1.0, 0.1, 0.2, xtol=1e-5)
-    assert 0.12 < x_c < 0.135  # design.md: "near overlap/R = 0.13"
+    assert 0.12 < x_c < 0.135  # the fcc fixed point is lost near overlap/R = 0.13
     with pytest.raises(EquilibriumLost) as exc:
         fcc_periodic(HalfSpaceKernel(1.0), [0.1, x_c + 0.01])
     e = exc.value

@@ -15,7 +15,7 @@ def kern():
 
 
 def test_closed_form_half_space_values():
-    # design.md 1.2 unit-test values of the Boussinesq part
+    # hand-computed values of the Boussinesq part g_B = -(1 + nu) B / (4 pi s)
     np.testing.assert_allclose(boussinesq_sphere(np.pi, 0.3), 0.2483, atol=1e-4)
     np.testing.assert_allclose(boussinesq_sphere(np.pi, 0.5), 0.2387, atol=1e-4)
     np.testing.assert_allclose(boussinesq_sphere(np.radians(30), 0.3), -0.5192, atol=1e-4)

@@ -1,7 +1,7 @@
 """The response surface of the pressure of a sheared dense bed, p*(phi, gamma_dot*, mu, nu),
 per contact model: its closed form, the least-squares fit with errors, and its quality.
 
-Closed form (after Chialvo, Sun & Sundaresan, PRE 85 (2012) 021305, design.md §1.6), with
+Closed form (after Chialvo, Sun & Sundaresan, PRE 85 (2012) 021305), with
 mu' = mu / (1 + mu) and dnu = nu - 0.4:
 
     phi_C  = c0 + c1 mu' + c2 dnu                      (critical solid fraction)

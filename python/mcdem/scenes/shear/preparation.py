@@ -10,7 +10,7 @@ Preparation protocols (``ShearParams.preparation``):
   phi = 0.25, affine compression of the box with the run's friction, relaxation.
 
 Above phi ~ 0.8 the sheared steady state remembers the preparation for several strain units
-(design.md §1.6), so a study fixes one and measures the spread of the other.
+(docs/results_shear.rst, Preparation), so a study fixes one and measures the spread of the other.
 """
 
 from __future__ import annotations

@@ -1,5 +1,5 @@
 """The calibration workflow (``mcdem calibrate``): gamma(nu) and E(nu) of the multi-contact
-models against the nonlocal quasi-static reference (design.md section 1.5).
+models against the nonlocal quasi-static reference (results: docs/calibration.rst).
 
 For each Poisson ratio nu the uniaxial compression of one packing (default: the measured
 514-sphere hydrogel packing, no gravity, rigid frictionless walls, mu = 0) is run with

@@ -9,7 +9,7 @@ halves agree within steady_rtol, :func:`~mcdem.workflows.campaign.table.gather_t
 study's preparation (``grow``), p* > 0. Their weights: the error of p* (:func:`p_star_error`:
 the larger of the blocking and the two-batch error) and, at phi >= ``SPREAD_PHI``, the
 measured relative preparation spread in quadrature (the dense steady state remembers the
-preparation; design.md §1.6). Held out from the fit that measures the quality: every run at
+preparation: docs/results_shear.rst). Held out from the fit that measures the quality: every run at
 gamma_dot* = 3e-3 (interpolation in rate) and every run at nu = 0.45 (interpolation in nu);
 the stored surface is then refitted on all runs.
 """
