@@ -1,7 +1,7 @@
 """The pressure of a sheared dense bed of soft spheres, from the package's shear study.
 
-The study (``mcdem campaign shear paper``, analysed by ``mcdem analyze shear``; the README's
-"Results: dense shear") sheared monodisperse Hertz, standard multi-contact and calibrated
+The study (``mcdem campaign shear paper``, analysed by ``mcdem analyze shear``; results in
+docs/results_shear.rst) sheared monodisperse Hertz, standard multi-contact and calibrated
 advanced multi-contact spheres in a Lees–Edwards box over phi, the shear rate, the friction
 and the Poisson ratio; a closed form (:mod:`mcdem.analysis.rheology`: the quasi-static law
 a_QS (phi - phi_C)^beta blended with an intermediate and a Bagnold branch, coefficients smooth

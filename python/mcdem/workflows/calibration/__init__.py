@@ -40,7 +40,7 @@ The fit (per nu) of the advanced model: gamma, an effective E = e_scale * E and 
   (relative) moves the stress at phi = 0.68 by 3.7 % (s.d. of 6 runs), the fitted E by
   +-3 % and the NRMSE between 0.003 and 0.015 -- more than the gamma signal between grid
   points, which made gamma and E look unidentifiable. Each DEM evaluation is therefore the
-  mean of ``replicas`` runs (default 8; run k > 0 starts from the packing with a seeded
+  mean of ``replicas`` runs (default 4; run k > 0 starts from the packing with a seeded
   ``replica_jitter`` = 1e-6 mean radii perturbation of the positions; each replica is its
   own cached task), which makes NRMSE(gamma) smooth (8 replicas: 0.018, 0.010, 0.005,
   0.013, 0.043 at gamma 0.5 ... 1.5 in the case above). The per-nu standard errors of

@@ -289,7 +289,7 @@ def findings(
     nu_pair: tuple = (0.3, 0.5),
     friction: float = 0.3,
 ) -> dict:
-    """The study's headline numbers (README "Results: dense shear"), per model:
+    """The study's headline numbers (docs/results_shear.rst), per model:
 
     * ``nu_effect``: p_QS at ``phi`` (the low-rate plateau) at the two Poisson ratios of
       ``nu_pair`` and mu = ``friction``, their ratio, and the ratio left after dividing out
@@ -381,7 +381,7 @@ def findings(
 
 
 def format_findings(f: dict) -> str:
-    """The findings as Markdown (the README's table is pasted from this)."""
+    """The findings as Markdown (the tables of docs/results_shear.rst are taken from this)."""
     lines = [
         f"p_QS at phi = {f['phi']:g}, mu = {f['friction']:g}: nu = {f['nu_pair'][0]:g} -> "
         f"{f['nu_pair'][1]:g}",

@@ -7,7 +7,7 @@ from .plot import value_text
 
 __all__ = ["format_table", "contract", "recommend", "stability_limits", "TARGETS"]
 
-#: the error targets of the recommendations (README "Choosing settings")
+#: the error targets of the recommendations (docs/tradeoff.rst, "Choosing settings")
 TARGETS = (0.01, 0.03, 0.10)
 
 #: the keys of ``--json`` that are a contract (issue #15)
