@@ -71,3 +71,62 @@ def _one_engine_thread():
 
     with mcdem.parallel.num_threads(1):
         yield
+
+
+# --- the validation tier's record (tests/validation/record.py) ---------------------------
+class _Validation:
+    """What a validation test measured: ``validation.value(name, value, relation, tolerance)``
+    (``relation`` ``"<="``, ``">="`` or ``"within"`` for |value| <= tolerance)."""
+
+    def __init__(self, node):
+        self._node = node
+
+    def value(self, name: str, value, relation: str, tolerance) -> None:
+        assert relation in ("<=", ">=", "within"), relation
+        self._node.user_properties.append(
+            (
+                "validation",
+                {
+                    "name": name,
+                    "value": float(value),
+                    "relation": relation,
+                    "tolerance": float(tolerance),
+                },
+            )
+        )
+
+
+@pytest.fixture
+def validation(request) -> _Validation:
+    return _Validation(request.node)
+
+
+_VALIDATION_RESULTS: dict[str, dict] = {}
+
+
+def pytest_runtest_logreport(report):
+    if "validate" not in report.keywords:
+        return
+    from tests.validation.record import key_of
+
+    if report.when == "call" or (report.when == "setup" and report.outcome != "passed"):
+        res = _VALIDATION_RESULTS.setdefault(
+            key_of(report.nodeid), {"outcome": "passed", "seconds": 0.0, "cases": {}}
+        )
+        case = report.nodeid.split("::", 1)[1]
+        res["cases"][case] = {
+            "outcome": report.outcome,
+            "seconds": round(report.duration, 2),
+            "values": [v for k, v in report.user_properties if k == "validation"],
+        }
+        res["seconds"] = round(res["seconds"] + report.duration, 2)
+        if report.outcome != "passed":
+            res["outcome"] = report.outcome
+
+
+def pytest_sessionfinish(session, exitstatus):
+    if os.environ.get("MCDEM_WRITE_VALIDATION_RECORD") and _VALIDATION_RESULTS:
+        from tests.validation import record
+
+        rec = record.write(_VALIDATION_RESULTS)
+        print(f"\nvalidation record written: {record.RECORD} ({len(rec['tests'])} tests)")

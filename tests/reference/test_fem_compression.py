@@ -164,7 +164,7 @@ def test_hydrostatic_hertz_limit():
 
 
 @pytest.mark.validate
-def test_hydrostatic_wedge_equals_octant():
+def test_hydrostatic_wedge_equals_octant(validation):
     """The 1/48 wedge and the octant are both exact symmetry cells: equal up to the mesh
     error (different meshes of equal grading)."""
     from mcdem.reference.compression import Mode, _Model, _solve
@@ -176,14 +176,18 @@ def test_hydrostatic_wedge_equals_octant():
         ).force
         for cell in ("wedge", "octant")
     }
+    dev = float(np.abs(f["wedge"] / f["octant"] - 1).max())
+    validation.value("max |F_wedge / F_octant - 1|", dev, "<=", 0.006)
     np.testing.assert_allclose(f["wedge"], f["octant"], rtol=0.006)
 
 
 @pytest.mark.validate
 @pytest.mark.parametrize("mode, reference_level", [("simple", 5), ("die", 5), ("hydrostatic", 1)])
-def test_default_refinement_within_one_percent(mode, reference_level):
+def test_default_refinement_within_one_percent(mode, reference_level, validation):
     d = [0.01, 0.05, 0.1, 0.2]
     for nu in (0.3, 0.5):
         f = sphere_compression(mode, nu, d).force
         ref = sphere_compression(mode, nu, d, refinement=reference_level).force
-        assert np.abs(f / ref - 1).max() < 0.01
+        err = float(np.abs(f / ref - 1).max())
+        validation.value(f"nu={nu}: max |F / F_level{reference_level} - 1|", err, "<=", 0.01)
+        assert err < 0.01

@@ -186,8 +186,10 @@ def test_hydrogel514_short_compression_plain_hertz():
 
 @pytest.mark.validate
 @hydro
-def test_hydrogel514_compression_halfspace():
+def test_hydrogel514_compression_halfspace(validation):
     r = compress_hydrogel514(n_steps=4, end_height=0.1600, on_lost="raise")
+    validation.value("load steps converged", float(r.converged.sum()), ">=", len(r.converged))
+    validation.value("min stress increment [Pa]", float(np.diff(r.stress).min()), ">=", 0.0)
     assert r.converged.all()
     assert np.all(np.diff(r.stress) > 0)
 

@@ -45,7 +45,7 @@ def test_dem_converges_to_reference_as_speed_goes_to_zero(block, name):
 
 
 @pytest.mark.validate
-def test_hydrogel514_mc_implicit_converges_to_reference(hydrogel_path):
+def test_hydrogel514_mc_implicit_converges_to_reference(hydrogel_path, validation):
     from mcdem.io import read_lammps_data
     from mcdem.scenes.hydrogel514 import BOX_XY
 
@@ -73,5 +73,7 @@ def test_hydrogel514_mc_implicit_converges_to_reference(hydrogel_path):
         "\nNRMSE per speed",
         dict(zip(res.speeds, res.nrmse)),
     )
+    validation.value("NRMSE at the slowest piston", res.nrmse[-1], "<=", 0.05)
+    validation.value("NRMSE slowest / fastest", res.nrmse[-1] / res.nrmse[0], "<=", 1.0)
     assert res.nrmse[-1] < res.nrmse[0]
     assert res.nrmse[-1] < 0.05

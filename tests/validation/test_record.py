@@ -1,0 +1,60 @@
+"""The validation tier's record is current: every validation test (``@pytest.mark.validate``)
+has an entry in ``record.json`` that passed, and none of the files it covers changed since
+(their digest). When this fails after a change of covered code, rerun the validation:
+``bash scripts/validate.sh`` (it rewrites the record; commit it with the change)."""
+
+from __future__ import annotations
+
+import pytest
+
+from tests.validation import record
+
+
+@pytest.fixture(scope="module")
+def rec():
+    if not record.RECORD.is_file():
+        pytest.fail(f"no validation record ({record.RECORD}): run bash scripts/validate.sh")
+    return record.load()
+
+
+def test_every_validation_test_has_a_cover_list_and_an_entry(rec):
+    tests = record.validation_tests()
+    assert len(tests) >= 6
+    assert sorted(tests) == sorted(record.COVERS), "COVERS must list exactly the validate tests"
+    missing = sorted(set(tests) - set(rec["tests"]))
+    assert not missing, f"not in the record (run bash scripts/validate.sh): {missing}"
+
+
+def test_record_has_provenance(rec):
+    assert rec["date"] and len(rec["commit"]) == 40
+    assert rec["machine"]["cores"] >= 1 and rec["machine"]["cpu"]
+
+
+@pytest.mark.parametrize("key", sorted(record.COVERS))
+def test_entry_passed_with_its_values(rec, key):
+    entry = rec["tests"].get(key)
+    if entry is None:
+        pytest.fail(f"{key}: not in the record")
+    assert entry["outcome"] == "passed", (key, entry["cases"])
+    for case in entry["cases"].values():
+        assert case["outcome"] == "passed"
+        for v in case["values"]:  # the stored numbers satisfy their stored tolerances
+            if v["relation"] == "<=":
+                assert v["value"] <= v["tolerance"], v
+            elif v["relation"] == ">=":
+                assert v["value"] >= v["tolerance"], v
+            else:
+                assert abs(v["value"]) <= v["tolerance"], v
+    assert any(c["values"] for c in entry["cases"].values()), f"{key}: records no value"
+
+
+@pytest.mark.parametrize("key", sorted(record.COVERS))
+def test_covered_code_unchanged_since_the_record(rec, key):
+    entry = rec["tests"].get(key)
+    if entry is None:
+        pytest.fail(f"{key}: not in the record")
+    assert entry["covers"] == record.COVERS[key], f"{key}: its cover list changed"
+    assert entry["digest"] == record.digest(key), (
+        f"{key}: covered files changed since the validation record of {rec['date']} "
+        f"(commit {rec['commit'][:10]}); rerun bash scripts/validate.sh and commit record.json"
+    )
