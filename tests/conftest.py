@@ -18,12 +18,19 @@ import os
 from pathlib import Path
 
 import pytest
+from hypothesis import settings
 
 from mcdem.io import datasets
 
 ROOT = Path(__file__).resolve().parents[1]
 #: a base URL no server answers: a download the suite did not arrange fails at once
 NO_NETWORK_URL = "http://127.0.0.1:9/no-network-in-tests"
+
+#: hypothesis under CI (CI=true): the same examples on every run (seeded from each test),
+#: no example database; loaded here, before the test modules build their settings from it
+settings.register_profile("ci", derandomize=True, database=None, deadline=None, print_blob=True)
+if os.environ.get("CI"):
+    settings.load_profile("ci")
 
 
 def pytest_configure(config):

@@ -1,11 +1,19 @@
 """Property-based tests of the input gate (hypothesis): random shapes, dtypes, NaN/inf,
 negative, zero and huge values for particles, walls, materials, boxes, models and the time
 step give an InputError — or a run whose state stays finite — never another exception, a
-crash or a silent NaN."""
+crash or a silent NaN.
+
+The acceptance side (``test_valid_particles_are_accepted_and_run``,
+``test_stable_time_step_is_accepted_and_runs``): valid input — finite float64 positions inside
+the box, positive radii, the right shapes, a valid material, a time step within
+``Simulation.stable_dt`` — must be accepted, stored exactly and run; without it a gate that
+rejects everything would pass the tests above. Under ``CI`` the examples are derandomized
+(the ``ci`` profile of tests/conftest.py)."""
 
 from __future__ import annotations
 
 import math
+import os
 
 import numpy as np
 import pytest
@@ -14,6 +22,8 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 import mcdem
+from mcdem.engine.materials import effective_modulus
+from mcdem.engine.timestep import hertz_collision_time
 
 SETTINGS = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 MAT = mcdem.Material(youngs_modulus=1.0e6, poisson_ratio=0.3, density=1000.0)
@@ -169,6 +179,114 @@ def test_time_step(dt):
         except mcdem.SimulationError:
             return
         _assert_finite(sim)
+
+
+# -- valid input: must be accepted ----------------------------------------------------
+H = 0.25  # cell of the 8^3 grid over the box (-1, 1)^3: one particle per cell, no overlaps
+JIT, R_MAX = 0.05, 0.07  # |jitter| per axis, radius: gaps >= H - 2 JIT - 2 R_MAX = 0.01 > 0
+FINITE = {"allow_nan": False, "allow_infinity": False, "width": 64}
+MATERIALS = st.builds(
+    mcdem.Material,
+    youngs_modulus=st.floats(1e3, 1e11, **FINITE),
+    poisson_ratio=st.floats(0.0, 0.5, **FINITE),
+    density=st.floats(10.0, 2e4, **FINITE),
+)
+LAYOUTS = st.sampled_from(["C", "F", "strided", "list"])
+
+
+def _layout(a: np.ndarray, how: str):
+    """The same float64 values as a C array, a Fortran array, a strided view or a list."""
+    if how == "F":
+        return np.asfortranarray(a)
+    if how == "strided":
+        big = np.zeros((a.shape[0], 2 * a.shape[1]) if a.ndim == 2 else (2 * a.shape[0],))
+        view = big[:, ::2] if a.ndim == 2 else big[::2]
+        view[...] = a
+        return view
+    return a.tolist() if how == "list" else np.ascontiguousarray(a)
+
+
+@st.composite
+def valid_particles(draw):
+    n = draw(st.integers(1, 12))
+    cells = draw(st.lists(st.integers(0, 8**3 - 1), min_size=n, max_size=n, unique=True))
+    ijk = np.array([(c // 64, (c // 8) % 8, c % 8) for c in cells], float)
+    vec = hnp.arrays(np.float64, (n, 3), elements=st.floats(-JIT, JIT, **FINITE))
+    x = -1.0 + (ijk + 0.5) * H + draw(vec)
+    r = draw(hnp.arrays(np.float64, (n,), elements=st.floats(1e-4, R_MAX, **FINITE)))
+    speed = hnp.arrays(np.float64, (n, 3), elements=st.floats(-1.0, 1.0, **FINITE))
+    spin = hnp.arrays(np.float64, (n, 3), elements=st.floats(-100.0, 100.0, **FINITE))
+    v = draw(st.none() | speed)
+    w = draw(st.none() | spin)
+    return x, r, v, w, draw(MATERIALS), draw(LAYOUTS)
+
+
+@SETTINGS
+@given(valid_particles())
+def test_valid_particles_are_accepted_and_run(case):
+    """Separated spheres inside the box: accepted, stored bit for bit, and one step moves
+    them by v dt exactly as a free flight (no contact, no gravity, zero force)."""
+    x, r, v, w, mat, how = case
+    sim = _box_sim()
+    args = [_layout(a, how) if a is not None else None for a in (x, r, v, w)]
+    sim.add_particles(args[0], args[1], mat, velocities=args[2], angular_velocities=args[3])
+    n = r.shape[0]
+    s = sim.state
+    assert s.n == n
+    assert np.array_equal(s.positions, x) and np.array_equal(s.radii, r)
+    v0 = np.zeros((n, 3)) if v is None else v
+    w0 = np.zeros((n, 3)) if w is None else w
+    assert np.array_equal(s.velocities, v0) and np.array_equal(s.angular_velocities, w0)
+    assert np.allclose(s.masses, mat.density * 4 / 3 * np.pi * r**3, rtol=1e-14, atol=0)
+    sim.run(1)
+    assert sim.step == 1 and sim.observables()["n_contacts"] == 0
+    assert np.array_equal(s.forces, np.zeros((n, 3)))
+    assert np.allclose(s.positions, x + v0 * sim.dt, rtol=0, atol=1e-15)
+    assert np.array_equal(s.velocities, v0) and np.array_equal(s.angular_velocities, w0)
+
+
+@settings(SETTINGS, max_examples=30)
+@given(
+    frac=st.floats(0.05, 1.0, **FINITE),
+    mat=MATERIALS,
+    overlap=st.floats(1e-3, 0.05, **FINITE),
+)
+def test_stable_time_step_is_accepted_and_runs(frac, mat, overlap):
+    """Any dt up to ``Simulation.stable_dt`` passes the dt gate (no ``force_dt``) and runs
+    a whole head-on collision of two touching spheres without a diagnosis: momentum is
+    conserved and the spheres part again. The impact speed is the one of an elastic Hertz
+    collision whose largest overlap is ``overlap`` r (a valid scene: within the overlap
+    guard). dt >= 0.05 stable_dt keeps the runs short (smaller dt: more of the same steps)."""
+    r = np.array([0.01, 0.01])
+    probe = mcdem.Simulation(
+        mcdem.Box((-1, -1, -1), (1, 1, 1)), mcdem.ContactModel(restitution=0.8), dt=1.0
+    )
+    dt = frac * probe.stable_dt(r, mat)
+    sim = mcdem.Simulation(
+        mcdem.Box((-1, -1, -1), (1, 1, 1)), mcdem.ContactModel(restitution=0.8), dt=dt
+    )
+    # (8/15) E* sqrt(R*) delta^(5/2) = m* v^2 / 2 with R* = r/2, m* = m/2, v = 2 speed
+    m_eff = 0.5 * mat.density * 4 / 3 * np.pi * r[0] ** 3
+    e_eff = effective_modulus(mat, mat)
+    v_rel = math.sqrt(16 / 15 * e_eff * math.sqrt(r[0] / 2) * (overlap * r[0]) ** 2.5 / m_eff)
+    speed = v_rel / 2
+    v = [[speed, 0, 0], [-speed, 0, 0]]
+    sim.add_particles([[-0.01, 0, 0], [0.01, 0, 0]], r, mat, velocities=v)
+    assert sim.dt == dt
+    t_c = hertz_collision_time(0.01, mat, v_rel)
+    sim.run(int(math.ceil(3 * t_c / dt)))  # 3 collision times: contact, then apart
+    _assert_finite(sim)
+    u = sim.state.velocities
+    assert abs(u[0, 0] + u[1, 0]) <= 1e-12 * speed  # equal masses: momentum stays 0
+    assert u[0, 0] < 0 < u[1, 0] and sim.observables()["n_contacts"] == 0  # parted
+
+
+def test_ci_examples_are_derandomized():
+    """Under CI (CI=true) the ``ci`` profile of tests/conftest.py is loaded before this
+    module builds SETTINGS: every CI run draws the same examples, with no example database."""
+    if not os.environ.get("CI"):
+        pytest.skip("CI is not set")
+    assert SETTINGS.derandomize and SETTINGS.database is None
 
 
 @pytest.mark.parametrize("bad", [np.nan, np.inf, -1.0, 0.0])
