@@ -4,6 +4,8 @@ and deep compression. Units: E = 1, R = 0.5, rho = 1 (period of a contact ~ 7 ti
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pytest
 from test_aggregation import jittered_fcc
@@ -72,7 +74,8 @@ def test_moving_platens_quasi_static(mode, tol):
 
 
 def test_hydrostatic_runaway_standard_raises():
-    # 6 platens, nu = 0.5: the explicit fixed point has no solution past x ~ 0.14
+    # 6 platens, nu = 0.5: the explicit fixed point has no solution past x = 0.1114
+    # (platens_loss_of_fixed_point; bracketed in test_standard_runaway_threshold_bracketed)
     sim = platens(0.16, mcdem.MultiContact(), axes=(0, 1, 2))
     with pytest.raises(mcdem.SimulationError) as e:
         sim.run(200)
@@ -117,17 +120,13 @@ def compress_fcc(mc, overlaps, nc=2, steps=40):
         yield ov, np.abs(np.einsum("ij,ij->i", c["force"], c["normal"])).max() / (E * R * R)
 
 
-def fcc_loss_of_fixed_point(nu=0.5) -> float:
-    """overlap/R at which the standard-MC fixed point of a uniformly compressed fcc lattice
-    disappears. Each contact has force F = a (delta + c F)^(3/2), a = (4/3) E* sqrt(R*), with
-    c = 2 S the summed kernel of the other 11 contacts of both spheres (both sides equal;
-    kernel at the lens-middle contact points, independently checked against Boussinesq's
-    field in test_boussinesq_independent.py). The line and the curve stop intersecting
-    where they touch: f' = 1, i.e. delta = 4 / (27 a^2 c^2); the explicit lagged iteration
-    loses stability at the same point (its map's slope reaches 1)."""
+def fcc_law(ov, nu=0.5):
+    """(a, c) of the standard-MC contact law F = a (delta + c F)^(3/2) of a uniformly
+    compressed fcc lattice at overlap/R = ``ov``: a = (4/3) E* sqrt(R*), c = 2 S with S the
+    summed kernel of the other 11 contacts of one sphere (both sides equal; kernel at the
+    lens-middle contact points, independently checked against Boussinesq's field in
+    test_boussinesq_independent.py)."""
     import itertools
-
-    from scipy.optimize import brentq
 
     from mcdem import _core
 
@@ -135,19 +134,63 @@ def fcc_loss_of_fixed_point(nu=0.5) -> float:
         [v for v in itertools.product([-1, 0, 1], repeat=3) if sum(abs(c) for c in v) == 2], float
     )
     dirs /= np.linalg.norm(dirs, axis=1)[:, None]
-    a = 4 / 3 * E / (2 * (1 - nu**2)) * np.sqrt(R / 2)
-
-    def gap(ov):
-        d, c0 = ov * R, dirs[0]
-        S = sum(
-            _core.boussinesq_influence(
-                list(-e), list(-c0), list((R - d / 2) * e), list((R - d / 2) * c0), 0.0, E, nu, 1.0
-            )
-            for e in dirs[1:]
+    d, c0 = ov * R, dirs[0]
+    S = sum(
+        _core.boussinesq_influence(
+            list(-e), list(-c0), list((R - d / 2) * e), list((R - d / 2) * c0), 0.0, E, nu, 1.0
         )
-        return d - 4 / (27 * a**2 * (2 * S) ** 2)
+        for e in dirs[1:]
+    )
+    return 4 / 3 * E / (2 * (1 - nu**2)) * np.sqrt(R / 2), 2 * abs(S)
+
+
+def platens_law(x, nu=0.5):
+    """(a, c) of F = a (delta + c F)^(3/2) for one sphere pressed by 6 rigid platens, each
+    at overlap x R: a = (4/3) E/(1 - nu^2) sqrt(R) (sphere on a rigid plane), c the summed
+    kernel of the other 5 contacts (4 at 90 degrees, 1 at 180) on the sphere's side only (the
+    platens are rigid), at the wall-plane contact points R (1 - x) e."""
+    from mcdem import _core
+
+    e0, h = np.array([0.0, 0.0, 1.0]), R * (1 - x)
+    others = [np.eye(3)[0], -np.eye(3)[0], np.eye(3)[1], -np.eye(3)[1], -e0]
+    S = sum(
+        _core.boussinesq_influence(list(-e), list(-e0), list(h * e), list(h * e0), 0.0, E, nu, 1.0)
+        for e in others
+    )
+    return 4 / 3 * E / (1 - nu**2) * np.sqrt(R), abs(S)
+
+
+def loss_of_fixed_point(law) -> float:
+    """overlap/R at which the standard-MC fixed point F = a (delta + c F)^(3/2) of ``law``
+    (overlap/R -> (a, c)) disappears: the line and the curve stop intersecting where they
+    touch, f' = 1, i.e. delta = 4 / (27 a^2 c^2); the explicit lagged iteration loses
+    stability at the same point (its map's slope reaches 1). There the correction c F is
+    2 delta."""
+    from scipy.optimize import brentq
+
+    def gap(x):
+        a, c = law(x)
+        return x * R - 4 / (27 * a**2 * c**2)
 
     return brentq(gap, 0.02, 0.3)
+
+
+def fcc_loss_of_fixed_point(nu=0.5) -> float:
+    return loss_of_fixed_point(lambda ov: fcc_law(ov, nu))
+
+
+def platens_loss_of_fixed_point(nu=0.5) -> float:
+    return loss_of_fixed_point(lambda x: platens_law(x, nu))
+
+
+def lower_fixed_point(a, c, delta):
+    """The smaller root of F = a (delta + c F)^(3/2) below the fold: the one the lagged
+    iteration climbs to from F = 0 (the map is increasing)."""
+    from scipy.optimize import brentq
+
+    return brentq(
+        lambda F: F - a * (delta + c * F) ** 1.5, 0.0, (4 / (9 * a**2 * c**2) - delta) / c
+    )
 
 
 def test_fcc_standard_runaway_at_the_loss_of_the_fixed_point():
@@ -163,6 +206,43 @@ def test_fcc_standard_runaway_at_the_loss_of_the_fixed_point():
     # the run stops in the compression stage that crosses the closed-form value (stages 0.01)
     assert last <= crit + 1e-9 < last + 0.01 + 1e-9
     assert abs(crit - 0.1133) < 5e-4
+
+
+def _run_standard(geometry, x, steps):
+    """Standard explicit MC at overlap/R = x for ``steps`` steps: the largest contact force
+    / (E R^2) and the largest correction / R it ends with."""
+    mc = mcdem.MultiContact()
+    if geometry == "fcc":
+        ((_, fmax),) = compress_fcc(mc, [x], steps=steps)
+        return fmax, None
+    sim = platens(x, mc, axes=(0, 1, 2))
+    sim.run(steps)
+    return piston_force(sim), sim.diagnostics()["max_mc_ratio"]
+
+
+@pytest.mark.parametrize("geometry", ["fcc", "platens"])
+def test_standard_runaway_threshold_bracketed(geometry):
+    """The standard model stops exactly at its closed-form loss of the fixed point
+    (fcc_loss_of_fixed_point: 0.1133; platens_loss_of_fixed_point: 0.1114): 0.1 % below it
+    1000 steps run and settle on the closed-form lower root of F = a (delta + c F)^(3/2)
+    (measured to ~1e-12); 0.1 % above it the lagged iteration runs away (step ~300) and the
+    guard stops the run with kind "multicontact" before anything is non-finite. Near the
+    fold the correction reaches ~2 delta per side on the platens' sphere (0.21 R here), below
+    the guard runaway_ratio = 0.25: the fold, not the guard value, sets the threshold."""
+    law = fcc_law if geometry == "fcc" else platens_law
+    crit = loss_of_fixed_point(law)
+    assert crit == pytest.approx(0.1133 if geometry == "fcc" else 0.1114, abs=5e-4)
+    below, above = crit * (1 - 1e-3), crit * (1 + 1e-3)
+    fmax, ratio = _run_standard(geometry, below, 1000)
+    a, c = law(below)
+    want = lower_fixed_point(a, c, below * R)
+    assert fmax == pytest.approx(want / (E * R * R), rel=1e-9)
+    if ratio is not None:  # the sphere's one side carries the whole correction c F
+        assert ratio == pytest.approx(c * want / R, rel=1e-9) and ratio < 0.25
+    with pytest.raises(mcdem.SimulationError) as e:
+        _run_standard(geometry, above, 1000)
+    assert e.value.kind == "multicontact" and 0 < e.value.step < 1000
+    assert "runaway" in str(e.value)
 
 
 @pytest.mark.parametrize("action", ["fallback", "cap"])
@@ -218,12 +298,20 @@ def test_implicit_stalled_iteration_halves_relaxation_then_stops_with_it_in_the_
 
 @pytest.mark.parametrize("dt", [0.05, 0.5, 5.0])
 def test_large_dt_is_caught(dt):
-    """dt sweep on a dense jittered fcc (phi = 0.8): small dt runs, large dt must end in a
-    SimulationError (never NaN). Full sweep: benchmarks/mc_tradeoff.py."""
+    """dt sweep on a dense jittered fcc (phi = 0.8), 200 steps, capped explicit and implicit
+    advanced MC; each dt has one expected outcome (full sweep: benchmarks/mc_tradeoff.py):
+
+    * 0.05: the stiffest contact gets dt sqrt(S/m*) = 0.042: runs, no warning;
+    * 0.5: dt sqrt(S/m*) = 0.42, above the accuracy guard 0.3 (a TimestepWarning naming the
+      pair) but below velocity Verlet's stability limit 2: runs, stays finite and the
+      overlaps stay those of the small-dt run (max 0.127 R at the end, against a 0.5 guard);
+    * 5.0: dt sqrt(S/m*) ~ 4 > 2: the first step overshoots; the capped explicit model
+      stops on the overlap guard, the implicit one on its fixed point (no equilibrium at
+      that overshoot), both at step 1 and never with NaN."""
     pk = jittered_fcc(2, 0.8, seed=1)
-    for mc in (
-        mcdem.MultiContact(mpr=0.1, action="cap"),
-        mcdem.MultiContact(mode="implicit", mpr=0.1),
+    for name, mc in (
+        ("explicit", mcdem.MultiContact(mpr=0.1, action="cap")),
+        ("implicit", mcdem.MultiContact(mode="implicit", mpr=0.1)),
     ):
         sim = mcdem.Simulation(
             mcdem.Box(pk.lower, pk.upper, pk.periodic),
@@ -232,14 +320,25 @@ def test_large_dt_is_caught(dt):
             force_dt=True,
         )
         sim.add_particles(pk.positions, pk.radii, MAT)
-        try:
-            sim.run(200)
-        except mcdem.SimulationError as e:
-            assert dt > 0.1, f"dt = {dt} should be stable: {e}"
-            assert e.kind in ("multicontact", "overlap", "nan")
-        else:
-            assert dt <= 0.5
+        if dt == 5.0:
+            with pytest.raises(mcdem.SimulationError) as e:
+                sim.run(200)
+            want = "overlap" if name == "explicit" else "multicontact"
+            assert e.value.kind == want and e.value.step == 1, (name, str(e.value))
             assert np.all(np.isfinite(sim.state.positions))
+            continue
+        with warnings.catch_warnings(record=True) as seen:
+            warnings.simplefilter("always", mcdem.TimestepWarning)
+            sim.run(200)
+        dt_warnings = [w for w in seen if issubclass(w.category, mcdem.TimestepWarning)]
+        omega_dt = sim.diagnostics()["max_omega_dt"]
+        if dt == 0.05:
+            assert not dt_warnings and omega_dt < 0.3
+        else:
+            assert len(dt_warnings) == 1 and "steps per period" in str(dt_warnings[0].message)
+            assert 0.3 < omega_dt < 2.0
+        assert np.all(np.isfinite(sim.state.positions))
+        assert sim.observables()["max_overlap_ratio"] < 0.14
 
 
 class _nullcontext:
