@@ -1,9 +1,11 @@
 """Calibration recovery: against a synthetic "reference" made by the engine itself with known
 parameters (advanced MC at gamma = 1.3, E x 0.9, the switch inactive), the fit must find those
 parameters — from its optimum between the grid runs, not by falling back on the default
-candidate — and the stored calibration must be what it claims to be."""
+candidate — and the stored calibration must be what a refit of its own stored data gives."""
 
 from __future__ import annotations
+
+import warnings
 
 import numpy as np
 import pytest
@@ -94,22 +96,133 @@ def test_recovers_a_synthetic_reference_within_its_bootstrap_errors(tmp_path):
     assert abs(row["e_scale_opt"] - E_SCALE) <= 3 * row["e_scale_se"] + 0.005
 
 
-@pytest.mark.skipif(not DATA_PATH.is_file(), reason="no stored calibration")
-def test_stored_lines_go_through_the_stored_optima():
+# ---- the stored calibration, refitted from its own stored data --------------------------
+# The table and the lines are deterministic functions of numbers the file stores (the grid
+# evaluations of every nu, the per-packing curves of the default run, the per-nu optima and
+# their bootstrap errors): a refit must reproduce them to round-off, rel 1e-9.
+REFIT_REL = 1e-9
+needs_stored = pytest.mark.skipif(not DATA_PATH.is_file(), reason="no stored calibration")
+
+
+def _common_scale(curves, refs):
+    """The E scale s minimising sum_p NRMSE_p(s curve_p)^2 and that ensemble NRMSE, written out
+    here from the objective: d/ds = 0 gives s = sum_p w_p (c.r) / sum_p w_p (c.c), with
+    w_p = 1 / (n_p span_p^2) over each packing's finite pairs."""
+    num = den = 0.0
+    pairs = []
+    for c, r in zip(curves, refs):
+        c, r = np.asarray(c, float), np.asarray(r, float)
+        ok = np.isfinite(c) & np.isfinite(r)
+        c, r = c[ok], r[ok]
+        w = 1.0 / (c.size * (r.max() - r.min()) ** 2)
+        num, den = num + w * (c @ r), den + w * (c @ c)
+        pairs.append((c, r))
+    s = num / den
+    per = [np.sqrt(np.mean((s * c - r) ** 2)) / (r.max() - r.min()) for c, r in pairs]
+    return s, float(np.sqrt(np.mean(np.square(per))))
+
+
+@needs_stored
+def test_stored_table_is_the_best_grid_point_of_the_stored_evaluations():
+    """The shipped parametrisation (the per-nu table) refitted: per nu the grid evaluation with
+    the lowest ensemble NRMSE (the first of equal ones, in grid order: with the switch inactive
+    MPR = 0.1 and 0.3 are the same run), with its closed-form E scale. The default grid point
+    (gamma0, MPR0) is also the uncalibrated ``amc`` run, whose per-packing curves the file
+    stores: its E scale and NRMSE are recomputed here from those curves, so the table's E
+    wherever it is that point (4 of the 6 nu) comes from the curves, not from a copied record."""
     d = load_calibration()
-    rows = d["per_nu"]
-    for key, fit in (("gamma", "gamma_fit"), ("e_scale", "E_fit")):
-        q = d[fit]
-        resid = [
-            (q["slope"] * r["poisson"] + q["intercept"] - r[f"{key}_opt"]) / r[f"{key}_se"]
-            for r in rows
-            if r.get(f"{key}_se")
-        ]
-        assert np.sqrt(np.mean(np.square(resid))) <= 3 * max(1.0, np.sqrt(q.get("chi2_red", 1.0)))
-    for r in rows:  # calibrated beats Hertz in sample at every nu
+    assert d["parametrisation"] == "table"
+    table = {t["poisson"]: t for t in d["table"]}
+    assert sorted(table) == sorted(r["poisson"] for r in d["per_nu"])
+    g0, m0 = d["spec"]["gamma0"], d["spec"]["mpr0"]
+    n_pk = len(d["provenance"]["packings"])
+    from_curves = 0
+    for r in d["per_nu"]:
+        evals = r["evaluations"]
+        grid = [(g, m) for g in d["spec"]["gamma_grid"] for m in d["spec"]["mpr_grid"]]
+        assert [(e["gamma"], e["mpr"]) for e in evals] == grid
+        for e in evals:  # each ensemble NRMSE is the RMS of its per-packing NRMSE
+            assert len(e["nrmse_packings"]) == n_pk
+            assert e["nrmse"] == pytest.approx(
+                np.sqrt(np.mean(np.square(e["nrmse_packings"]))), rel=REFIT_REL
+            )
+        best = min(evals, key=lambda e: e["nrmse"])  # min(): the first of equal values
+        t = table[r["poisson"]]
+        assert (t["gamma"], t["mpr"]) == (best["gamma"], best["mpr"]), r["poisson"]
+        assert t["e_scale"] == pytest.approx(best["e_scale"], rel=REFIT_REL)
+        # the default grid point from the stored per-packing curves of the amc run
+        e0 = next(e for e in evals if (e["gamma"], e["mpr"]) == (g0, m0))
+        s, err = _common_scale(
+            [p["curves"]["amc"] for p in r["packings"]], [p["reference"] for p in r["packings"]]
+        )
+        assert e0["e_scale"] == pytest.approx(s, rel=REFIT_REL)
+        assert e0["nrmse"] == pytest.approx(err, rel=REFIT_REL)
+        if (t["gamma"], t["mpr"]) == (g0, m0):
+            assert t["e_scale"] == pytest.approx(s, rel=REFIT_REL)
+            from_curves += 1
+        # calibrated beats Hertz in sample at every nu
         assert r["nrmse"]["amc_calibrated"] < r["nrmse"]["hertz"]
-    p = mcdem.calibrated_parameters(0.45)
-    assert p == {**parameters_from_fits(d, 0.45), "mode": d["mode"], "extrapolated": False}
+    assert from_curves >= 1
+
+
+@needs_stored
+def test_stored_lines_are_the_weighted_fit_of_the_stored_optima():
+    """The lines (kept beside the table) refitted: weighted least squares (weights 1/se^2,
+    numpy's polyfit, not the package's linear_fit) through the stored per-nu response-surface
+    optima reproduce the stored slope, intercept and reduced chi^2; the MPR line is the
+    unweighted fit of the stored per-nu MPR."""
+    d = load_calibration()
+    assert d["fit_of"] == "parameters_opt"
+    rows = d["per_nu"]
+    nu = np.array([r["poisson"] for r in rows], float)
+    for key, fit in (("gamma", "gamma_fit"), ("e_scale", "E_fit")):
+        y = np.array([r[f"{key}_opt"] for r in rows], float)
+        se = np.array([r[f"{key}_se"] for r in rows], float)
+        assert np.all(se > 0)
+        a, b = np.polyfit(nu, y, 1, w=1.0 / se)
+        chi2_red = np.sum(((y - (a * nu + b)) / se) ** 2) / (nu.size - 2)
+        q = d[fit]
+        assert (q["slope"], q["intercept"]) == pytest.approx((a, b), rel=REFIT_REL), fit
+        assert q["chi2_red"] == pytest.approx(chi2_red, rel=1e-6), fit
+        assert q["n"] == nu.size and q["weighted"]
+    a, b = np.polyfit(nu, [r["mpr"] for r in rows], 1)
+    q = d["mpr_fit"]
+    assert (q["slope"], q["intercept"]) == pytest.approx((a, b), rel=REFIT_REL)
+
+
+@needs_stored
+def test_calibrated_parameters_are_the_stored_table_interpolated():
+    """``mcdem.calibrated_parameters(nu)`` against the table, with the interpolation written
+    out here: the entries at the nodes, np.interp at 1/4 and 1/2 of every segment, and below
+    the first node the first segment extended (with a warning and ``extrapolated``)."""
+    d = load_calibration()
+    assert d["parametrisation"] == "table"
+    t = sorted(d["table"], key=lambda r: r["poisson"])
+    x = np.array([r["poisson"] for r in t], float)
+    keys = ("gamma", "e_scale", "mpr")
+    y = {k: np.array([r[k] for r in t], float) for k in keys}
+
+    def check(nu, want, extrapolated=False):
+        p = mcdem.calibrated_parameters(nu)
+        assert p["mode"] == d["mode"] and p["extrapolated"] is extrapolated
+        for k in keys:
+            assert p[k] == pytest.approx(want[k], rel=1e-12, abs=1e-12), (nu, k)
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # inside the range: no warning
+        for i, nu in enumerate(x):
+            check(float(nu), {k: y[k][i] for k in keys})
+        for lo, hi in zip(x[:-1], x[1:]):
+            for f in (0.25, 0.5):
+                nu = float(lo + f * (hi - lo))
+                check(nu, {k: float(np.interp(nu, x, y[k])) for k in keys})
+    nu = float(x[0] - 0.01)
+    with pytest.warns(UserWarning, match="outside the calibrated range"):
+        check(
+            nu,
+            {k: y[k][0] + (nu - x[0]) * (y[k][1] - y[k][0]) / (x[1] - x[0]) for k in keys},
+            extrapolated=True,
+        )
 
 
 @pytest.mark.validate
