@@ -1,7 +1,8 @@
 """Calibration recovery: against a synthetic "reference" made by the engine itself with known
-parameters (advanced MC at gamma = 1.3, E x 0.9, the switch inactive), the fit must find those
-parameters — from its optimum between the grid runs, not by falling back on the default
-candidate — and the stored calibration must be what a refit of its own stored data gives."""
+parameters (advanced MC at gamma = 1.2, MPR = 0.2, E x 0.9, between the grid nodes; the
+switch inactive), the fit must find those parameters — from its optimum between the grid
+runs, not by falling back on a grid point or the default candidate — and the stored
+calibration must be what a refit of its own stored data gives."""
 
 from __future__ import annotations
 
@@ -17,10 +18,24 @@ from mcdem.workflows.calibration import CalibrationSpec, run_calibration
 from mcdem.workflows.calibration.evaluator import Evaluator, dem_params, ref_params
 from mcdem.workflows.calibration.spec import dem_dt, load_packing
 
-GAMMA, E_SCALE = 1.3, 0.9
+#: the default test's truth, off the grid nodes in gamma and MPR (the nearest gamma node is 0.1
+#: away, 3x the tolerance): an estimator that returns the best grid point fails
+GAMMA, MPR, E_SCALE = 1.2, 0.2, 0.9
+GAMMA_GRID, MPR_GRID = (0.7, 1.0, 1.3, 1.6), (0.1, 0.3)
 
 
-def synthetic_calibration(tmp_path, packing, replicas, bootstrap, poisson=0.4):
+def synthetic_calibration(
+    tmp_path,
+    packing,
+    replicas,
+    bootstrap,
+    poisson=0.4,
+    truth=(GAMMA, MPR, E_SCALE),
+    gamma_grid=GAMMA_GRID,
+    mpr_grid=MPR_GRID,
+):
+    """The calibration row of one nu whose reference is the engine's own curve at ``truth``
+    = (gamma, MPR, e_scale)."""
     spec = CalibrationSpec.quick(
         packings=(packing,),
         poisson=(poisson,),
@@ -29,25 +44,16 @@ def synthetic_calibration(tmp_path, packing, replicas, bootstrap, poisson=0.4):
         settle_steps=1000,
         kernel="halfspace",
         replicas=replicas,
-        gamma_grid=(0.7, 1.0, 1.3, 1.6, 1.9),
-        mpr_grid=(0.1, 0.3),
+        gamma_grid=gamma_grid,
+        mpr_grid=mpr_grid,
         bootstrap=bootstrap,
     )
     pk = load_packing(spec, packing, tmp_path / "packings")
     ev = Evaluator(tmp_path / "cache", [pk])
     dt = dem_dt(spec, pk["radii"], poisson)
-    truth = ev.submit(
-        dem_params(
-            spec,
-            poisson,
-            pk["sha"],
-            pk["heights"],
-            dt,
-            "amc",
-            gamma=GAMMA,
-            mpr=0.3,
-            e_scale=E_SCALE,
-        ),
+    g, m, e = truth
+    truth_run = ev.submit(
+        dem_params(spec, poisson, pk["sha"], pk["heights"], dt, "amc", gamma=g, mpr=m, e_scale=e),
         list(pk["phi"]),
     ).result()
     rp = ref_params(spec, poisson, pk["sha"], pk["heights"])
@@ -59,7 +65,7 @@ def synthetic_calibration(tmp_path, packing, replicas, bootstrap, poisson=0.4):
             "params": rp,
             "code": "synthetic",
             "phi": pk["phi"].tolist(),
-            "stress": truth["stress"],
+            "stress": truth_run["stress"],
             "lost": None,
             "lost_step": None,
             "kernel": "synthetic",
@@ -75,14 +81,23 @@ def synthetic_calibration(tmp_path, packing, replicas, bootstrap, poisson=0.4):
 
 def test_recovers_a_synthetic_reference(tmp_path):
     """108 jittered fcc spheres: replicas barely differ, so the bootstrap errors are ~1e-7 and
-    the check is on the estimator's bias (the NRMSE^2-surface estimator it replaced was off by
-    0.17 in gamma and 0.06 in E here)."""
+    the check is on the estimator's bias. The truth lies between the gamma nodes 1.0 and 1.3:
+    the best grid point is 0.1 off in gamma and 0.04 in E, and the estimator must interpolate.
+    (On the wider grid 0.7 ... 1.9 the quadratic curve model is itself biased off the grid's
+    centre: +0.075 in gamma at a truth of 1.15, +0.13 at 1.0; it recovered the truth of 1.3
+    there because 1.3 was the centre node.)"""
     row = synthetic_calibration(tmp_path, "fcc:3,3,3", replicas=2, bootstrap=20)
     assert row["gamma_opt"] == pytest.approx(GAMMA, abs=0.03)
     assert row["e_scale_opt"] == pytest.approx(E_SCALE, abs=0.01)
-    # the optimum beats the uncalibrated model by far; the chosen run is not the default
-    assert row["chosen"] != "default"
+    # the verification run of that optimum is the one kept: it beats the best grid point and
+    # the uncalibrated model by far
+    assert row["chosen"] == "optimum"
+    assert row["gamma"] == pytest.approx(GAMMA, abs=0.03)
     assert row["nrmse"]["amc_calibrated"] < 0.1 * row["nrmse"]["amc"]
+
+
+#: the validation run's truth and grid (unchanged: the truth on the centre grid node)
+VALIDATE_TRUTH, VALIDATE_GRID = (1.3, 0.3, 0.9), (0.7, 1.0, 1.3, 1.6, 1.9)
 
 
 @pytest.mark.validate
@@ -90,10 +105,19 @@ def test_recovers_a_synthetic_reference_within_its_bootstrap_errors(tmp_path):
     """A disordered 514-sphere packing (chaotic: replicas differ), 6 replicas: the truth lies
     within 3 bootstrap standard errors of the optimum (plus the 0.02 the quadratic curve model
     can leave at this grid spacing)."""
-    row = synthetic_calibration(tmp_path, "box:1", replicas=6, bootstrap=100)
+    row = synthetic_calibration(
+        tmp_path,
+        "box:1",
+        replicas=6,
+        bootstrap=100,
+        truth=VALIDATE_TRUTH,
+        gamma_grid=VALIDATE_GRID,
+        mpr_grid=(0.1, 0.3),
+    )
+    g, _, e = VALIDATE_TRUTH
     assert row["gamma_se"] > 0 and row["e_scale_se"] > 0
-    assert abs(row["gamma_opt"] - GAMMA) <= 3 * row["gamma_se"] + 0.02
-    assert abs(row["e_scale_opt"] - E_SCALE) <= 3 * row["e_scale_se"] + 0.005
+    assert abs(row["gamma_opt"] - g) <= 3 * row["gamma_se"] + 0.02
+    assert abs(row["e_scale_opt"] - e) <= 3 * row["e_scale_se"] + 0.005
 
 
 # ---- the stored calibration, refitted from its own stored data --------------------------
