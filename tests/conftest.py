@@ -1,8 +1,7 @@
-"""Shared fixtures and options of the test suite.
+"""Shared fixtures and settings of the test suite.
 
 Markers: ``validate`` (long validation, opt-in: ``pytest -m validate``), ``lammps``
 (cross-code checks, skipped without the optional PyPI ``lammps`` package).
-Option ``--regenerate`` rewrites regression reference files on purpose.
 
 Data: the suite never touches the internet. Tests that need the measured packing take the
 ``hydrogel_path`` fixture: the local copy (the data cache or ``shared/data`` beside the
@@ -49,17 +48,6 @@ def require_dataset(name: str) -> Path:
             pytest.fail(why + "; MCDEM_TEST_REQUIRE_DATA is set, so this test must run")
         pytest.skip(why)
     return found
-
-
-def pytest_addoption(parser):
-    parser.addoption(
-        "--regenerate", action="store_true", default=False, help="rewrite regression reference data"
-    )
-
-
-@pytest.fixture
-def regenerate(request) -> bool:
-    return bool(request.config.getoption("--regenerate"))
 
 
 @pytest.fixture
