@@ -321,18 +321,21 @@ namespace {
 struct Snapshot {
     std::vector<double> x, v, w, f, t, hist;
     std::int64_t builds;
+    int team;  // OpenMP team of the last gather (Diagnostics::threads)
 };
-Snapshot run_dense_box(int threads) {
+// n particles on the first n sites of an m^3 lattice (m the least with m^3 >= n) in a
+// periodic box, frictional Hertz, random velocities and spins.
+Snapshot run_dense_box(int threads, Index n, int steps) {
     parallel::set_num_threads(threads);
     CHECK(parallel::max_threads() == threads);
     std::mt19937_64 g(42);
     std::uniform_real_distribution<double> u(-1.0, 1.0);
-    const int m = 13;
+    int m = 1;
+    while (static_cast<Index>(m) * m * m < n) ++m;
     const double a = 0.019;
     Box b = make_box(Vec3(0, 0, 0), Vec3(m * a, m * a, m * a), true, true, true, 2.0, 0.0);
     Simulation sim(b, frictional_hertz(0.5, 0.5), MultiContactParams{}, 1e-4);
     sim.add_material(Material{1.0e6, 0.3, 1000.0});
-    const Index n = 2000;
     std::vector<double> x(3 * n), v(3 * n), w(3 * n), r(n);
     for (Index k = 0; k < n; ++k) {
         const int ix = k % m, iy = (k / m) % m, iz = k / (m * m);
@@ -346,17 +349,27 @@ Snapshot run_dense_box(int threads) {
     }
     sim.set_skin(3e-4);
     sim.add_particles(n, x.data(), r.data(), v.data(), w.data(), nullptr, 0, nullptr);
-    sim.run(150);
+    sim.run(steps);
     const Particles& p = sim.particles();
-    return {p.x, p.v, p.omega, p.f, p.torque, sim.pair_history(), sim.neighbors().n_builds};
+    return {p.x,
+            p.v,
+            p.omega,
+            p.f,
+            p.torque,
+            sim.pair_history(),
+            sim.neighbors().n_builds,
+            sim.diagnostics().threads};
 }
-}  // namespace
 
-TEST(determinism_one_vs_two_threads) {
+// 1 vs 2 threads on n particles: the team sizes the engine reports, then every state array
+// and the contact history byte for byte.
+void check_one_vs_two_threads(Index n, int steps, int expected_team) {
     const int old = parallel::max_threads();
-    const Snapshot a = run_dense_box(1), b = run_dense_box(2);
+    const Snapshot a = run_dense_box(1, n, steps), b = run_dense_box(2, n, steps);
     parallel::set_num_threads(old);
-    CHECK(a.builds > 1);  // the run crossed neighbour-list rebuilds
+    CHECK(a.team == 1);
+    CHECK(b.team == expected_team);  // the path the test is about really ran
+    CHECK(a.builds > 1);             // the run crossed neighbour-list rebuilds
     CHECK(a.builds == b.builds);
     CHECK(same_bytes(a.x, b.x));
     CHECK(same_bytes(a.v, b.v));
@@ -364,8 +377,23 @@ TEST(determinism_one_vs_two_threads) {
     CHECK(same_bytes(a.f, b.f));
     CHECK(same_bytes(a.t, b.t));
     CHECK(same_bytes(a.hist, b.hist));
-    std::fprintf(stderr, "    determinism: %lld neighbour builds, %zu pairs\n",
-                 static_cast<long long>(a.builds), a.hist.size() / 3);
+    std::fprintf(stderr, "    determinism n = %lld: team %d, %lld neighbour builds, %zu pairs\n",
+                 static_cast<long long>(n), b.team, static_cast<long long>(a.builds),
+                 a.hist.size() / 3);
+}
+}  // namespace
+
+// 16^3 = 4096 particles: twice parallel::kParallelMin, so every particle loop of the step
+// runs on the 2-thread team (asserted through Diagnostics::threads).
+TEST(determinism_one_vs_two_threads) { check_one_vs_two_threads(4096, 40, 2); }
+
+// The threshold itself: one particle below it the step runs serially even on 2 threads,
+// at it the 2-thread team runs and the result is still bit-identical.
+TEST(determinism_parallel_threshold) {
+    const Index n0 = static_cast<Index>(parallel::kParallelMin);
+    const Snapshot below = run_dense_box(2, n0 - 1, 5);
+    CHECK(below.team == 1);
+    check_one_vs_two_threads(n0, 40, 2);
 }
 
 int main() { return mcdem_test::run_all(); }

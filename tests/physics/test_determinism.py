@@ -1,10 +1,10 @@
-"""Determinism: thread count and restarts do not change answers (bit-identical state).
+"""Determinism of restarts (bit-identical state): run A for n steps, save, run m more; load
+the checkpoint, run m: every state array and the contact history are identical (friction,
+walls and a moving platen).
 
-* 1 vs 2 engine threads on a 2,000-particle frictional periodic box: positions,
-  velocities, spins, forces, torques and the contact history compare equal byte for byte.
-* Restart: run A for n steps, save, run m more; load the checkpoint, run m: every state
-  array and the contact history are identical (friction, walls and a moving platen).
-"""
+Thread-count determinism is tested in test_determinism_parallel.py, at and above the
+parallel threshold kParallelMin with the team size asserted: below it the engine runs
+serially whatever the thread setting, so a smaller system cannot test it."""
 
 from __future__ import annotations
 
@@ -13,50 +13,6 @@ import numpy as np
 import mcdem
 
 MAT = mcdem.Material(youngs_modulus=1.0e6, poisson_ratio=0.3, density=1000.0)
-FIELDS = ("positions", "velocities", "angular_velocities", "forces", "torques")
-
-
-def dense_box(n: int = 2000, seed: int = 42) -> mcdem.Simulation:
-    rng = np.random.default_rng(seed)
-    m, a = 13, 0.019
-    box = mcdem.Box(lower=(0, 0, 0), upper=(m * a,) * 3, periodic=(True, True, True))
-    sim = mcdem.Simulation(
-        box, mcdem.ContactModel(restitution=0.5, friction=0.5), dt=1e-4, skin=3e-4
-    )
-    x = (np.indices((m, m, m)).reshape(3, -1).T[:n] + 0.5) * a + rng.uniform(
-        -0.02, 0.02, (n, 3)
-    ) * a
-    r = 0.5 * a * (1.02 + 0.02 * rng.uniform(-1, 1, n))
-    sim.add_particles(
-        x,
-        r,
-        MAT,
-        velocities=rng.uniform(-0.2, 0.2, (n, 3)),
-        angular_velocities=rng.uniform(-20, 20, (n, 3)),
-    )
-    return sim
-
-
-def final_state(threads: int, steps: int = 60) -> dict:
-    with mcdem.parallel.num_threads(threads):
-        assert mcdem.parallel.get_num_threads() == threads
-        sim = dense_box()
-        sim.run(steps)
-        out = sim.state.snapshot()
-        rs = sim._core.restart_state()
-        out["pair_history"] = rs["pair_history"]
-        out["n_builds"] = sim.diagnostics()["n_builds"]
-        out["n_contacts"] = sim.observables()["n_contacts"]
-    return out
-
-
-def test_one_vs_two_threads_bit_identical():
-    a, b = final_state(1), final_state(2)
-    assert a["n_contacts"] > 1000 and a["n_builds"] > 1
-    assert np.abs(a["pair_history"]).max() > 0
-    for k in (*FIELDS, "pair_history"):
-        assert a[k].dtype == b[k].dtype and a[k].shape == b[k].shape
-        assert a[k].tobytes() == b[k].tobytes(), k
 
 
 def platen_box() -> mcdem.Simulation:

@@ -6,9 +6,16 @@ positions, velocities, spins, forces, torques and contact history, for pairwise 
 Lees–Edwards shear, walls with a moving platen, and explicit and implicit multi-contact.
 The ``shuffled_*`` scenes hand the particles in a random index order with sliding layers, so
 the engine's spatial sort (on by default) permutes them and re-sorts during the run
-(asserted)."""
+(asserted).
+
+At the threshold itself (``test_the_parallel_threshold``): kParallelMin - 1 particles run on
+one thread even when 2 are set, kParallelMin particles on the 2-thread team, bit-identical
+to 1 thread. The threshold is read from ``cpp/include/mcdem/parallel.hpp``."""
 
 from __future__ import annotations
+
+import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -18,12 +25,17 @@ import mcdem
 MAT = mcdem.Material(youngs_modulus=1.0e6, poisson_ratio=0.3, density=1000.0)
 M, A = 17, 0.019  # 17^3 = 4913 lattice sites
 FIELDS = ("positions", "velocities", "angular_velocities", "forces", "torques")
+HEADER = Path(__file__).resolve().parents[2] / "cpp" / "include" / "mcdem" / "parallel.hpp"
+PARALLEL_MIN = int(re.search(r"kParallelMin = (\d+);", HEADER.read_text()).group(1))
 
 
-def scene(kind: str) -> mcdem.Simulation:
+def scene(kind: str, n: int | None = None) -> mcdem.Simulation:
+    """``n`` particles (default M^3) on the first n sites of an m^3 lattice, m^3 >= n."""
     rng = np.random.default_rng(7)
-    n = M**3
-    x = (np.indices((M, M, M)).reshape(3, -1).T + 0.5) * A + rng.uniform(-0.02, 0.02, (n, 3)) * A
+    m = M if n is None else next(k for k in range(1, n + 1) if k**3 >= n)
+    n = m**3 if n is None else n
+    g = np.indices((m, m, m)).reshape(3, -1).T[:n]
+    x = (g + 0.5) * A + rng.uniform(-0.02, 0.02, (n, 3)) * A
     r = 0.5 * A * (1.02 + 0.02 * rng.uniform(-1, 1, n))
     v = rng.uniform(-0.2, 0.2, (n, 3))
     w = rng.uniform(-20, 20, (n, 3))
@@ -31,7 +43,7 @@ def scene(kind: str) -> mcdem.Simulation:
         # random index order, and layers sliding along x so that particles change cells
         perm = rng.permutation(n)
         x, r, v, w = x[perm], r[perm], v[perm], w[perm]
-        v[:, 0] += 1.5 * np.sin(2 * np.pi * x[:, 2] / (M * A))
+        v[:, 0] += 1.5 * np.sin(2 * np.pi * x[:, 2] / (m * A))
         kind = kind[len("shuffled_") :]
     mc = None
     if kind == "explicit_mc":
@@ -39,7 +51,7 @@ def scene(kind: str) -> mcdem.Simulation:
     elif kind == "implicit_mc":
         mc = mcdem.MultiContact(gamma=1.0, mode="implicit", mpr=0.1)
     model = mcdem.ContactModel(restitution=0.5, friction=0.5, multicontact=mc)
-    L = M * A
+    L = m * A
     if kind.endswith("walls"):
         box = mcdem.Box((0, 0, 0), (L, L, L * 1.02), (True, True, False))
         sim = mcdem.Simulation(box, model, dt=1e-4, skin=3e-4, gravity=(0, 0, -9.81))
@@ -54,9 +66,9 @@ def scene(kind: str) -> mcdem.Simulation:
     return sim
 
 
-def final_state(kind: str, threads: int, steps: int) -> dict:
+def final_state(kind: str, threads: int, steps: int, n: int | None = None) -> dict:
     with mcdem.parallel.num_threads(threads):
-        sim = scene(kind)
+        sim = scene(kind, n)
         builds0 = sim.diagnostics()["n_builds"]
         sim.run(steps)
         out = {k: np.array(v) for k, v in sim.state.snapshot().items()}
@@ -103,4 +115,16 @@ def test_one_vs_two_threads_bit_identical_above_the_threshold(kind, steps):
     if kind.endswith("walls"):
         assert np.abs(a["wall_history"]).max() > 0
     for k in (*FIELDS, "pair_history", "pair_fn", "pair_correction", "wall_history"):
+        assert a[k].shape == b[k].shape and a[k].tobytes() == b[k].tobytes(), k
+
+
+@pytest.mark.parametrize("n", [PARALLEL_MIN - 1, PARALLEL_MIN])
+def test_the_parallel_threshold(n):
+    """One particle below kParallelMin the step runs serially on a 2-thread setting; at
+    kParallelMin it runs on the 2-thread team. Both bit-identical to 1 thread."""
+    a, b = final_state("pairwise", 1, 30, n=n), final_state("pairwise", 2, 30, n=n)
+    assert a["threads"] == 1 and b["threads"] == (2 if n >= PARALLEL_MIN else 1)
+    assert a["positions"].shape[0] == n and a["n_contacts"] > 2 * n
+    assert a["builds"] >= 2 and np.abs(a["pair_history"]).max() > 0
+    for k in (*FIELDS, "pair_history", "pair_fn", "wall_history"):
         assert a[k].shape == b[k].shape and a[k].tobytes() == b[k].tobytes(), k
