@@ -37,16 +37,67 @@ def test_interrupted_run_resumes(tiny, tmp_path):
     assert res["per_nu"][-1]["nrmse"] == pytest.approx(first["per_nu"][-1]["nrmse"])
 
 
-def test_calibrated_not_worse_than_uncalibrated(tiny):
+def test_halfspace_reference_is_the_dem_at_its_own_modulus(tiny):
+    """The half-space reference and the DEM share the pair law: the fitted E scale is 1 within
+    5 % at every nu (a wrong modulus or nu on either side moves it)."""
     _, _, res = tiny
-    for row in res["per_nu"]:
-        assert row["nrmse"]["amc_calibrated"] <= row["nrmse"]["amc"] + 1e-15
-        assert row["n_points"]["amc_calibrated"] == 3
-        assert set(row["nrmse"]) == {"hertz", "mc", "amc", "amc_calibrated"}
-    # identical physics (half-space reference): the fit finds gamma ~ 1, E ~ E
     assert res["kernel"] == "halfspace"
     for row in res["per_nu"]:
+        assert row["n_points"]["amc_calibrated"] == 3
+        assert set(row["nrmse"]) == {"hertz", "mc", "amc", "amc_calibrated"}
         assert abs(row["e_scale"] - 1.0) < 0.05
+
+
+#: the synthetic truth: between the tiny grid's gamma nodes (0.7, 1.0, 1.3; each 0.15 away) and
+#: away from the default (gamma 1, E x 1)
+SYNTHETIC = {"gamma": 1.15, "mpr": 0.1, "e_scale": 0.9}
+
+
+def test_calibration_of_a_synthetic_reference_picks_its_gamma(tiny, tiny_kw, tmp_path):
+    """Identical physics: the reference of nu = 0.5 replaced by the DEM's own curve at a known
+    gamma (SYNTHETIC), the tiny calibration rerun on the session's cache (the grid is cached;
+    the truth and the two verification runs are new, 12 tiny runs): the kept gamma lies
+    within 0.1 of the truth (no grid point does) and is not the default candidate's."""
+    import shutil
+
+    from mcdem.io.files import write_json
+    from mcdem.workflows.calibration.evaluator import Evaluator, dem_params, ref_params
+    from mcdem.workflows.calibration.spec import dem_dt, load_packing
+
+    nu = 0.5
+    shutil.copytree(tiny[1] / "cache", tmp_path / "cache")
+    spec = calibrate.CalibrationSpec.quick(**{**tiny_kw, "poisson": (nu,)})
+    pk = load_packing(spec, spec.packings[0], tmp_path / "packings")
+    ev = Evaluator(tmp_path / "cache", [pk])
+    dt = dem_dt(spec, pk["radii"], nu)
+    truth = ev.submit(
+        dem_params(spec, nu, pk["sha"], pk["heights"], dt, "amc", **SYNTHETIC), list(pk["phi"])
+    ).result()
+    rp = ref_params(spec, nu, pk["sha"], pk["heights"])
+    write_json(
+        ev._file(rp),  # the cache is the interface: this reference is the synthetic curve
+        {
+            "kind": "reference",
+            "params": rp,
+            "code": "synthetic",
+            "phi": pk["phi"].tolist(),
+            "stress": truth["stress"],
+            "lost": None,
+            "lost_step": None,
+            "kernel": "synthetic",
+            "seconds": [],
+            "wall_time_s": 0.0,
+        },
+        indent=None,
+    )
+    res = calibrate.run_calibration(spec, tmp_path, scheduler="inline", progress=False, plots=False)
+    # the grid was cached: at most the two verification runs are new
+    assert res["provenance"]["evaluations_computed"] <= 2 * spec.replicas
+    (row,) = res["per_nu"]
+    assert min(abs(g - SYNTHETIC["gamma"]) for g in spec.gamma_grid) > 0.1
+    assert row["chosen"] != "default"
+    assert row["gamma"] == pytest.approx(SYNTHETIC["gamma"], abs=0.1)
+    assert row["e_scale"] == pytest.approx(SYNTHETIC["e_scale"], abs=0.03)
 
 
 def test_quick_json_schema_via_cli(tmp_path, capsys, tiny, tiny_kw):
