@@ -12,10 +12,14 @@ dependency; see ``benchmarks/README.md``)::
 
 Standard library only. Writes a LAMMPS input, runs the wheel's ``lmp`` executable (the
 ``lammps_paths`` helper of ``lammps_granular.py``: the mpich wheel's ``libmpi.so.12`` goes on
-``LD_LIBRARY_PATH``) and writes the thermo series as JSON: ``strain``, ``p``, ``pxx`` ..
-``pyz`` (compute pressure with the peculiar-velocity temperature ``temp/deform``), ``Z``
-(``compute contact/atom`` summed / N), with ``lammps_version`` (from the log's banner) and
-``input`` (the LAMMPS input script, data file by name).
+``LD_LIBRARY_PATH``; one MPI rank, one OpenMP thread, no ``mpiexec``) and writes the thermo
+series as JSON: ``strain``, ``p``, ``pxx`` .. ``pyz`` (compute pressure with the
+peculiar-velocity temperature ``temp/deform``), ``Z`` (``compute contact/atom`` summed / N),
+with ``lammps_version`` (from the log's banner), ``input`` (the LAMMPS input script, data
+file by name) and ``provenance``: the UTC date, this script and its arguments (data and output
+files by name), the ``lammps`` wheel version, the build (``lmp -h``: banner, git branch, OS,
+compiler, MPI library, whether GRANULAR is installed), the MPI ranks and the loop time of the
+run (from the log's ``Loop time of T on R procs``).
 
 Set-up: ``atom_style sphere``, the box made triclinic after ``read_data``, ``velocity ramp``
 on the linear profile v_x = G (y - y_lo), ``fix deform 1 xy erate G remap v`` (flow x,
@@ -30,10 +34,13 @@ exact damping (the test documents the mapping). ``x_t`` scales the tangential da
 from __future__ import annotations
 
 import argparse
+import datetime
+import importlib.metadata
 import json
 import os
 import re
 import shutil
+import subprocess
 import sys
 from pathlib import Path
 
@@ -85,6 +92,22 @@ def lmp_command() -> tuple[list[str], dict]:
     return [exe], env
 
 
+def build_info(cmd: list[str], env: dict) -> dict:
+    """What ``lmp -h`` says about the executable's build (the lines that identify it)."""
+    try:
+        res = subprocess.run(cmd + ["-h"], capture_output=True, text=True, env=env, timeout=60)
+        lines = [ln.rstrip() for ln in res.stdout.splitlines()]
+    except (OSError, subprocess.SubprocessError) as exc:
+        return {"error": f"{type(exc).__name__}: {exc}"}
+    keep = ("Large-scale Atomic", "Git info", "OS:", "Compiler:", "C++ standard:", "MPI v")
+    info = {"lines": [ln.strip() for ln in lines if ln.strip().startswith(keep)]}
+    if "Installed packages:" in lines:
+        pk = lines[lines.index("Installed packages:") + 1 :]
+        names = " ".join(pk[: next((k for k, ln in enumerate(pk) if k and not ln), len(pk))])
+        info["GRANULAR_installed"] = "GRANULAR" in names.split()
+    return info
+
+
 def parse_thermo(text: str) -> dict:
     rows, on = [], False
     for ln in text.splitlines():
@@ -127,6 +150,7 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
 
     cmd, env = lmp_command()
+    started = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
     script = INPUT.format(
         data=Path(a.data).resolve(),
         E=a.youngs,
@@ -157,6 +181,25 @@ def main(argv=None) -> int:
     v = re.search(r"LAMMPS \((.+?)\)", text)
     s["lammps_version"] = v.group(1) if v else "unknown"
     s["input"] = script.replace(str(Path(a.data).resolve()), Path(a.data).name)
+    loop = re.search(r"Loop time of (\S+) on (\d+) procs", text)
+    args = list(sys.argv[1:] if argv is None else argv)
+    for k, v in enumerate(args[:-1]):  # files by name: the record does not name this machine
+        if v in ("--data", "--out", "--keep-log"):
+            args[k + 1] = Path(args[k + 1]).name
+    try:
+        wheel = importlib.metadata.version("lammps")
+    except importlib.metadata.PackageNotFoundError:
+        wheel = None
+    s["provenance"] = {
+        "date_utc": started,
+        "script": "benchmarks/lammps_shear.py",
+        "arguments": args,
+        "lammps_wheel": wheel,
+        "lammps_build": build_info(cmd, env),
+        "mpi_ranks": int(loop.group(2)) if loop else None,
+        "omp_threads": int(env.get("OMP_NUM_THREADS", "1")),
+        "loop_time_s": float(loop.group(1)) if loop else None,
+    }
     Path(a.out).write_text(json.dumps(s))
     return 0
 
