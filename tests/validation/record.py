@@ -1,12 +1,13 @@
 """The record of the validation tier (``pytest -m validate``, run by ``scripts/validate.sh``).
 
 The long validation does not run in the default suite, so its last result is kept in the
-repository (``record.json`` beside this file): when it ran (date, commit, machine), and for
-every validation test its outcome, run time, the values it measured with their tolerances
-(``validation.value(...)`` in the test) and the digest of the files it covers (:data:`COVERS`:
-the code whose behaviour it checks, plus the test's own file). The default suite's
-``test_record.py`` fails when a covered file changed since the record was made (rerun
-``bash scripts/validate.sh``) or when a validation test has no entry.
+repository (``record.json`` beside this file): for every validation test when it last ran
+(date, commit, machine; a run of some of them rewrites only their entries), its outcome, run
+time, the values it measured with their tolerances (``validation.value(...)`` in the test) and
+the digest of the files it covers (:data:`COVERS`: the code whose behaviour it checks, plus the
+test's own file). The default suite's ``test_record.py`` fails when a covered file changed
+since the record was made (rerun ``bash scripts/validate.sh``) or when a validation test has no
+entry.
 
 Nothing here runs a simulation: it is the bookkeeping the ``conftest.py`` hooks call.
 """
@@ -129,19 +130,24 @@ def machine() -> dict:
 
 
 def write(results: dict[str, dict]) -> dict:
-    """Write ``record.json`` from ``results`` (key -> ``outcome``, ``seconds``, ``cases``,
-    ``values``) with the date, commit and machine, and each key's digest."""
+    """Merge ``results`` (key -> ``outcome``, ``seconds``, ``cases``) into ``record.json``:
+    each entry run now gets the date, commit, machine and its digest; entries not run now are
+    kept as they were (with the digest of their own run)."""
     status = _git("status", "--porcelain", "--untracked-files=no")
-    record = {
+    now = {
         "date": _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
         "commit": _git("rev-parse", "HEAD"),
         "working_tree": "clean" if not status else "modified (uncommitted changes)",
         "machine": machine(),
+    }
+    old = load()["tests"] if RECORD.is_file() else {}
+    tests = {k: v for k, v in old.items() if k in COVERS}
+    for key, res in results.items():
+        tests[key] = {**now, **res, "covers": COVERS.get(key, []), "digest": digest(key)}
+    record = {
         "command": "bash scripts/validate.sh",
-        "tests": {
-            key: {**res, "covers": COVERS.get(key, []), "digest": digest(key)}
-            for key, res in sorted(results.items())
-        },
+        "updated": now["date"],
+        "tests": dict(sorted(tests.items())),
     }
     RECORD.write_text(json.dumps(record, indent=2) + "\n")
     return record

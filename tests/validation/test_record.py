@@ -1,7 +1,8 @@
 """The validation tier's record is current: every validation test (``@pytest.mark.validate``)
 has an entry in ``record.json`` that passed, and none of the files it covers changed since
 (their digest). When this fails after a change of covered code, rerun the validation:
-``bash scripts/validate.sh`` (it rewrites the record; commit it with the change)."""
+``bash scripts/validate.sh`` (it rewrites the entries of the tests it ran; commit the record with
+the change)."""
 
 from __future__ import annotations
 
@@ -25,9 +26,13 @@ def test_every_validation_test_has_a_cover_list_and_an_entry(rec):
     assert not missing, f"not in the record (run bash scripts/validate.sh): {missing}"
 
 
-def test_record_has_provenance(rec):
-    assert rec["date"] and len(rec["commit"]) == 40
-    assert rec["machine"]["cores"] >= 1 and rec["machine"]["cpu"]
+@pytest.mark.parametrize("key", sorted(record.COVERS))
+def test_entry_has_provenance(rec, key):
+    entry = rec["tests"].get(key)
+    if entry is None:
+        pytest.fail(f"{key}: not in the record")
+    assert entry["date"] and len(entry["commit"]) == 40 and entry["working_tree"]
+    assert entry["machine"]["cores"] >= 1 and entry["machine"]["cpu"]
 
 
 @pytest.mark.parametrize("key", sorted(record.COVERS))
@@ -55,6 +60,6 @@ def test_covered_code_unchanged_since_the_record(rec, key):
         pytest.fail(f"{key}: not in the record")
     assert entry["covers"] == record.COVERS[key], f"{key}: its cover list changed"
     assert entry["digest"] == record.digest(key), (
-        f"{key}: covered files changed since the validation record of {rec['date']} "
-        f"(commit {rec['commit'][:10]}); rerun bash scripts/validate.sh and commit record.json"
+        f"{key}: covered files changed since its validation run of {entry['date']} "
+        f"(commit {entry['commit'][:10]}); rerun bash scripts/validate.sh and commit record.json"
     )
