@@ -1,9 +1,9 @@
 """``mcdem tradeoff --quick`` (issue #15: the quick run belongs in the default suite; about
 215 s of CPU, ~2-3 min on 2 cores), through the command line on the default LocalCluster:
 the JSON contract is complete and finite, the Pareto front is the non-dominated subset, the
-default lies at cost 1 within its noise, the figures exist, a rerun computes nothing, an
-interrupted run resumes, bad options are one line with exit status 2. Not checked: any
-particular number (they are timings and chaotic curves)."""
+cost ratios are ordered as the work (bounds with ~2x margins), the figures exist, a rerun
+computes nothing, an interrupted run resumes, bad options are one line with exit status 2.
+Not checked: any particular number (they are timings and chaotic curves)."""
 
 from __future__ import annotations
 
@@ -115,16 +115,38 @@ def test_pareto_front_is_the_non_dominated_subset(atlas):
             ), q
 
 
-def test_default_point_costs_one_within_noise(atlas):
+def test_cost_ratios_follow_the_work(atlas):
+    """The cost axis against work known without a clock: fewer steps, no multi-contact stage,
+    a coarser mesh, no nonlocal coupling cost less. (It replaces a check that the default
+    costs 1 within its noise, which no timing can fail: the default point is repeat 0 over
+    the mean of its 3 repeats, so |r - 1| <= 2/sqrt(3) rel_sd always, and the FEM default is
+    its own base.) The bounds leave ~2x of the ratios observed in two campaigns (quoted) for
+    CPU-time noise: on 2 cores at load ~12 the same work was timed up to 35 % apart."""
     _, d = atlas
-    for sc in ("compression", "single_sphere"):
-        noise = d["scenes"][sc]["cost_noise"]
-        assert noise["repeats"] == 3
+    cost = {}
+    for p in d["points"]:
+        cost.setdefault((p["scene"], p["knob"]), {})[p["value"]] = p["cost_ratio"]
+    for sc in ("compression", "single_sphere", "fem", "nonlocal"):
         dflt = [p for p in d["points"] if p["scene"] == sc and p["default"]]
-        assert dflt and len({p["setting"] for p in dflt}) == 1
-        # the default point is one repeat against the mean of all: |r - 1| <= 4/3 s.d. for 3
-        assert abs(dflt[0]["cost_ratio"] - 1.0) <= 1.5 * noise["rel_sd"] + 1e-12
-    assert [p for p in d["points"] if p["scene"] == "fem" and p["default"]][0]["cost_ratio"] == 1.0
+        assert dflt and len({p["setting"] for p in dflt}) == 1, sc
+    # compression: the pairwise law skips the multi-contact stage (0.24, 0.32), an implicit
+    # fixed point per step costs more than the explicit default (tol 1e-4: 2.6, 2.4)
+    model, mode = cost[("compression", "model")], cost[("compression", "mode")]
+    assert model["hertz"] < 0.6
+    assert min(v for k, v in mode.items() if k.startswith("implicit")) > 1.3
+    # 4x the piston speed: 3.3x fewer steps (the 2,000 settle steps are common) (2.8, 3.3)
+    speed = cost[("compression", "piston_speed")]
+    assert speed[min(speed)] / speed[max(speed)] > 1.5
+    # single sphere: dt/t_c 0.3 takes 12x fewer steps than the default 0.024 (0.12, 0.08)
+    ss = cost[("single_sphere", "dt_over_tc")]
+    assert ss[max(ss)] < 0.5 * ss[min(ss)]
+    # FEM: each finer mesh level costs more (0.05, 0.14, 1 for levels 1, 2, 3; twice)
+    fem = cost[("fem", "fem_level")]
+    levels = sorted(fem)
+    assert len(levels) >= 3 and all(fem[a] < fem[b] for a, b in zip(levels, levels[1:]))
+    # nonlocal: plain Hertz (no coupling) against the cheaper kernel (0.16, 0.19)
+    nl = cost[("nonlocal", "reference_kernel")]
+    assert nl["none"] < 0.5 * min(nl["halfspace"], nl["sphere"])
 
 
 def test_figures_exist(atlas):
