@@ -3,7 +3,7 @@
 # the engine and the half-space reference on the measured packing, the calibration's recovery
 # of known parameters and the stored fit's NRMSE), and its record: tests/validation/record.json
 # (date, commit, machine, each test's values and tolerances, digests of the code it covers),
-# which the default suite checks is current. About an hour on 2 cores. Needs the measured
+# to be committed with the code it validated. About an hour on 2 cores. Needs the measured
 # packing (mcdem data fetch hydrogel514). Extra arguments go to pytest.
 set -euo pipefail
 cd "$(dirname "$0")/.."

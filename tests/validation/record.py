@@ -1,13 +1,12 @@
 """The record of the validation tier (``pytest -m validate``, run by ``scripts/validate.sh``).
 
-The long validation does not run in the default suite, so its last result is kept in the
+The long validation does not run in the default suite, so its last result is written into the
 repository (``record.json`` beside this file): for every validation test when it last ran
 (date, commit, machine; a run of some of them rewrites only their entries), its outcome, run
 time, the values it measured with their tolerances (``validation.value(...)`` in the test) and
 the digest of the files it covers (:data:`COVERS`: the code whose behaviour it checks, plus the
-test's own file). The default suite's ``test_record.py`` fails when a covered file changed
-since the record was made (rerun ``bash scripts/validate.sh``) or when a validation test has no
-entry.
+test's own file), so that a change of covered code since a test's last run shows as a digest
+that differs (:func:`digest`).
 
 Nothing here runs a simulation: it is the bookkeeping the ``conftest.py`` hooks call.
 """
