@@ -101,7 +101,7 @@ VALIDATE_TRUTH, VALIDATE_GRID = (1.3, 0.3, 0.9), (0.7, 1.0, 1.3, 1.6, 1.9)
 
 
 @pytest.mark.validate
-def test_recovers_a_synthetic_reference_within_its_bootstrap_errors(tmp_path):
+def test_recovers_a_synthetic_reference_within_its_bootstrap_errors(tmp_path, validation):
     """A disordered 514-sphere packing (chaotic: replicas differ), 6 replicas: the truth lies
     within 3 bootstrap standard errors of the optimum (plus the 0.02 the quadratic curve model
     can leave at this grid spacing)."""
@@ -115,6 +115,12 @@ def test_recovers_a_synthetic_reference_within_its_bootstrap_errors(tmp_path):
         mpr_grid=(0.1, 0.3),
     )
     g, _, e = VALIDATE_TRUTH
+    validation.value(
+        "gamma_opt - truth", row["gamma_opt"] - g, "within", 3 * row["gamma_se"] + 0.02
+    )
+    validation.value(
+        "e_scale_opt - truth", row["e_scale_opt"] - e, "within", 3 * row["e_scale_se"] + 0.005
+    )
     assert row["gamma_se"] > 0 and row["e_scale_se"] > 0
     assert abs(row["gamma_opt"] - g) <= 3 * row["gamma_se"] + 0.02
     assert abs(row["e_scale_opt"] - e) <= 3 * row["e_scale_se"] + 0.005
@@ -251,7 +257,7 @@ def test_calibrated_parameters_are_the_stored_table_interpolated():
 
 @pytest.mark.validate
 @pytest.mark.skipif(not DATA_PATH.is_file(), reason="no stored calibration")
-def test_stored_fit_reproduces_its_nrmse_on_hydrogel514(tmp_path, hydrogel_path):
+def test_stored_fit_reproduces_its_nrmse_on_hydrogel514(tmp_path, hydrogel_path, validation):
     """The stored line at nu = 0.5 run again on hydrogel514 (4 replicas): its NRMSE against the
     stored reference curve is within the stored in-sample value + 3 noise floors."""
     d = load_calibration()
@@ -285,4 +291,10 @@ def test_stored_fit_reproduces_its_nrmse_on_hydrogel514(tmp_path, hydrogel_path)
 
     err = nrmse(np.asarray(r["stress"], float), np.asarray(row["reference"], float))
     floor = row.get("nrmse_floor") or 0.005
+    validation.value(
+        "NRMSE on hydrogel514 (nu 0.5)",
+        err,
+        "<=",
+        row["nrmse"]["amc_calibrated"] + 3 * floor + 0.01,
+    )
     assert err <= row["nrmse"]["amc_calibrated"] + 3 * floor + 0.01
