@@ -158,9 +158,16 @@ def locate(name: str) -> Path | None:
     the checkout), or ``None`` when there is none; never downloads. A local copy whose digest
     differs raises :class:`DataUnavailableError`."""
     ds = _dataset(name)
-    for f in [_cached(ds), *_beside_checkout(ds)]:
+    found = _first_local(ds)
+    return None if found is None else _checked(ds, found[0])
+
+
+def _first_local(ds: Dataset) -> tuple[Path, str] | None:
+    """The first existing local copy in lookup order and where it is (``"cache"`` or
+    ``"checkout"``), unverified; ``None`` when there is none."""
+    for f, kind in [(_cached(ds), "cache")] + [(c, "checkout") for c in _beside_checkout(ds)]:
         if f.is_file():
-            return _checked(ds, f)
+            return f, kind
     return None
 
 
@@ -241,11 +248,9 @@ def listing() -> list[dict]:
     ``sha256``. A local copy with another digest shows ``source = "bad digest"``."""
     rows = []
     for name, ds in sorted(REGISTRY.items()):
-        path, source = None, None
-        for f, kind in [(_cached(ds), "cache")] + [(c, "checkout") for c in _beside_checkout(ds)]:
-            if f.is_file():
-                path, source = f, (kind if digest(f) == ds.sha256 else "bad digest")
-                break
+        path, source = _first_local(ds) or (None, None)
+        if path is not None and digest(path) != ds.sha256:
+            source = "bad digest"
         rows.append(
             {
                 "name": name,
