@@ -117,6 +117,9 @@ class SimulationError(RuntimeError):
     py::enum_<MprAction>(m, "MprAction")
         .value("fallback", MprAction::fallback)
         .value("cap", MprAction::cap);
+    py::enum_<LostPolicy>(m, "LostPolicy")
+        .value("error", LostPolicy::error)
+        .value("remove", LostPolicy::remove);
     py::enum_<MCContactPoints>(m, "MCContactPoints")
         .value("lens", MCContactPoints::lens)
         .value("surface", MCContactPoints::surface);
@@ -260,6 +263,16 @@ class SimulationError(RuntimeError):
         .def_property("skin", &Simulation::skin, &Simulation::set_skin)
         .def_property("max_overlap_ratio", &Simulation::max_overlap_ratio,
                       &Simulation::set_max_overlap_ratio)
+        .def_property("lost_policy", &Simulation::lost_policy, &Simulation::set_lost_policy)
+        .def("remove_particles", &Simulation::remove_particles)
+        .def("lost_ids",
+             [](const Simulation& s) {
+                 return copy_of(s.lost_ids(), {static_cast<py::ssize_t>(s.lost_ids().size())});
+             })
+        .def("lost_steps",
+             [](const Simulation& s) {
+                 return copy_of(s.lost_steps(), {static_cast<py::ssize_t>(s.lost_steps().size())});
+             })
         .def_property_readonly("time", &Simulation::time)
         .def_property_readonly("step", &Simulation::step_count)
         .def_property_readonly("zeta", &Simulation::zeta)

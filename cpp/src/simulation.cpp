@@ -326,15 +326,19 @@ Simulation::PairGeom Simulation::pair_geometry(Index q) const {
 // ---- the step --------------------------------------------------------------------------
 
 // First half of velocity Verlet fused into one pass per particle (one OpenMP region instead
-// of three): kick, drift, wrap, and the neighbour list's displacement bookkeeping.
-void Simulation::kick_drift() {
+// of three): kick, drift, wrap, the neighbour list's displacement bookkeeping, and the count
+// of particles outside the box on an open axis (outside_open_extent) with the first of them.
+Simulation::LostCount Simulation::kick_drift() {
     Particles& P = work();
     const Index n = P.size();
     const double half_dt = 0.5 * dt_, dt = dt_;
     box_.advance(dt_);
     const Box& box = box_;
+    const bool open = !(box.periodic[0] && box.periodic[1] && box.periodic[2]);
     double d2 = 0.0;
-#pragma omp parallel for schedule(static) reduction(max : d2) if (n >= parallel::kParallelMin)
+    Index first_lost = n, n_lost = 0;
+#pragma omp parallel for schedule(static) reduction(max : d2) reduction(min : first_lost) \
+    reduction(+ : n_lost) if (n >= parallel::kParallelMin)
     for (Index k = 0; k < n; ++k) {
         const double a = half_dt * P.inv_mass[k], b = half_dt * P.inv_inertia[k];
         for (int c = 0; c < 3; ++c) {
@@ -344,10 +348,26 @@ void Simulation::kick_drift() {
         for (int c = 0; c < 3; ++c) P.x[3 * k + c] += dt * P.v[3 * k + c];
         box.wrap(&P.x[3 * k], &P.v[3 * k]);
         d2 = std::max(d2, nl_.accumulate_one(P, box, dt, k));
+        if (open && outside_open_extent(P, k)) {
+            ++n_lost;
+            first_lost = std::min(first_lost, k);
+        }
     }
     nl_.max_disp2 = std::max(nl_.max_disp2, d2);
     nl_.time_since_build += dt;
     for (Wall& w : walls_) w.point += dt_ * w.velocity;
+    return {n_lost, first_lost};
+}
+
+// A particle is outside the box when, on an open axis, its centre lies farther than its own
+// radius past a face (it can then touch nothing inside). NaN compares false: not "lost".
+bool Simulation::outside_open_extent(const Particles& P, Index k) const {
+    const double r = P.radius[k];
+    bool out = false;
+    for (int a = 0; a < 3; ++a)
+        if (!box_.periodic[a])
+            out = out || P.x[3 * k + a] < box_.lower[a] - r || P.x[3 * k + a] > box_.upper[a] + r;
+    return out;
 }
 
 // Second half kick fused with the non-finite guard; returns the first bad particle or n.
@@ -376,12 +396,16 @@ void Simulation::step() {
         evaluate(false);
         forces_valid_ = true;
     }
+    LostCount lost;
     {
         StageClock clock(timers_, Stage::kick_drift);
-        kick_drift();
+        lost = kick_drift();
     }
     time_ += dt_;
     ++step_;
+    // before the forces: a removed particle takes no part in this step's evaluation, so the
+    // others step exactly as if it had never been there
+    if (lost.n > 0) handle_lost(lost);
     evaluate(true);
     Index bad;
     {
@@ -566,6 +590,102 @@ void Simulation::reorder(const std::vector<Index>& src) {
     nl_.renumber(new_index, pair_fields());
     resize_pair_arrays();
     ++n_reorders_;
+}
+
+void Simulation::remove_particles(const std::vector<Index>& user_indices) {
+    const Index n = p_.size();
+    std::vector<char> gone(n, 0);
+    for (const Index u : user_indices) {
+        if (u < 0 || u >= n)
+            throw InputError("remove_particles: particle index " + std::to_string(u) +
+                             " out of range [0, " + std::to_string(n) + ")");
+        gone[u] = 1;
+    }
+    // back to the user's order: p_ then holds every field, and the neighbour list, the pair
+    // fields and the per-(particle, wall) rows are numbered by user index
+    if (sorted_) reorder(rank_);
+    // survivors first (in their order), the removed after them: one permutation, carried by
+    // the list renumbering like a spatial re-sort, then the removed tail is dropped
+    std::vector<Index> src, new_index(n);
+    src.reserve(n);
+    for (Index u = 0; u < n; ++u)
+        if (!gone[u]) {
+            new_index[u] = static_cast<Index>(src.size());
+            src.push_back(u);
+        }
+    const Index n_keep = static_cast<Index>(src.size());
+    if (n_keep == n) return;
+    for (Index u = 0; u < n; ++u)
+        if (gone[u]) {
+            new_index[u] = static_cast<Index>(src.size());
+            src.push_back(u);
+            lost_ids_.push_back(p_.id[u]);
+            lost_steps_.push_back(step_);
+        }
+    const std::size_t nw = walls_.size();
+    if (nw > 0) {
+        std::vector<Index> slot_src(static_cast<std::size_t>(n) * nw);
+        for (Index m = 0; m < n; ++m)
+            for (std::size_t w = 0; w < nw; ++w)
+                slot_src[m * nw + w] = static_cast<Index>(src[m] * nw + w);
+        gather_rows(wall_force_, slot_src, 3);
+        gather_rows(wall_fn_, slot_src, 1);
+        gather_rows(wall_history_, slot_src, 3);
+        gather_rows(mc_.wall_corr(), slot_src, 1);
+    }
+    nl_.renumber(new_index, pair_fields());
+    src.resize(n_keep);
+    Particles next;
+    gather_particles(p_, src, next);
+    p_ = std::move(next);
+    // a list over the survivors only (history carried by key: pairs with a removed particle
+    // now have an index >= n_keep and find no partner); the next evaluation re-sorts
+    nl_.build(p_, box_, pair_fields());
+    nl_.dirty = true;
+    resize_pair_arrays();
+    forces_valid_ = false;
+}
+
+void Simulation::handle_lost(const LostCount& count) {
+    const Particles& P = work();
+    const Index n = P.size();
+    auto who = [&](Index k) {
+        return "particle " + std::to_string(to_user(k)) + " (id " + std::to_string(P.id[k]) + ")";
+    };
+    std::vector<Index> lost;  // user indices, ascending
+    for (Index k = count.first; k < n; ++k)
+        if (outside_open_extent(P, k)) lost.push_back(to_user(k));
+    std::sort(lost.begin(), lost.end());
+    if (lost_policy_ == LostPolicy::remove) {
+        push();  // the user-order state is the one remove_particles edits
+        remove_particles(lost);
+        forces_valid_ = true;  // the step's own evaluation follows at once
+        return;
+    }
+    static const char* face[2] = {"lower", "upper"};
+    static const char* axis = "xyz";
+    const Index k0 = to_internal(lost.front());
+    std::string where;
+    for (int a = 0; a < 3 && where.empty(); ++a) {
+        if (box_.periodic[a]) continue;
+        const double x = P.x[3 * k0 + a], r = P.radius[k0];
+        const int side = x > box_.upper[a] + r ? 1 : (x < box_.lower[a] - r ? 0 : -1);
+        if (side >= 0)
+            where = std::string(1, axis[a]) + " = " + fmt(x) + " m, past the " + face[side] + " " +
+                    axis[a] + " face " + fmt(side ? box_.upper[a] : box_.lower[a]) + " m";
+    }
+    std::string more;
+    if (lost.size() > 1) {
+        more = " and " + std::to_string(lost.size() - 1) + " more (particles";
+        for (std::size_t m = 1; m < std::min<std::size_t>(lost.size(), 9); ++m)
+            more += " " + std::to_string(lost[m]);
+        more += lost.size() > 9 ? " ...)" : ")";
+    }
+    throw SimulationError("lost particles: " + who(k0) + " left the box at " + where + more +
+                              " at step " + std::to_string(step_) +
+                              "; add walls, make the axis periodic, enlarge the box, or "
+                              "let the run remove them (Simulation(lost=\"remove\"))",
+                          step_, lost.front(), lost.size() > 1 ? lost[1] : -1, "lost");
 }
 
 void Simulation::check_guards(Index bad) {

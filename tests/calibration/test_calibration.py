@@ -174,6 +174,19 @@ def test_multicontact_calibrated_returns_stored_values(tmp_path):
         mcdem.MultiContact.calibrated(0.6, path=f)
 
 
+def test_extrapolation_to_an_invalid_model_names_nu_and_the_range():
+    """The shipped table extended below its first node reaches gamma <= 0 (at nu 0.2 the
+    first segment gives -0.2): the error names the poisson ratio the user gave and the
+    calibrated range, not a MultiContact parameter the user never set."""
+    with pytest.raises(mcdem.InputError) as err:
+        mcdem.MultiContact.calibrated(0.2)
+    msg = str(err.value)
+    assert "poisson_ratio 0.2 is outside the calibrated range [0.3, 0.5]" in msg
+    assert "gamma = -0.2" in msg and "MultiContact.gamma" not in msg
+    with pytest.warns(UserWarning, match="outside the calibrated range"):
+        assert mcdem.calibrated_parameters(0.25)["gamma"] > 0  # still a valid model: a warning
+
+
 def test_package_calibration_is_consistent():
     """The shipped fit: MultiContact.calibrated reproduces its stored parametrisation (the
     per-nu table at its nodes, or the linear fits), and that parametrisation is the one that

@@ -293,18 +293,23 @@ def test_restart_across_a_re_sort_is_bit_identical(tmp_path):
 
 
 def test_version_1_checkpoint_loads_and_continues_unsorted(tmp_path):
-    """A file written before the engine sorted (version 1: no order, no spatial_sort) holds a
-    list in the user's numbering: it loads with the identity order, sorting off, and
-    continues exactly like a run that never sorted."""
+    """A file written before the engine sorted (version 1: no order, no spatial_sort, and no
+    checksum frame before the HDF5 data) holds a list in the user's numbering: it loads with
+    the identity order, sorting off, and continues exactly like a run that never sorted."""
     a = box_with_walls(sort=False)
     a.run(150)
-    path = tmp_path / "v1.h5"
-    a.save(path)
-    with h5py.File(path, "r+") as f:
+    new, path = tmp_path / "v2.h5", tmp_path / "v1.h5"
+    a.save(new)
+    with h5py.File(new, "r") as src, h5py.File(path, "w") as f:  # no user block: unframed
+        for name in src:
+            src.copy(src[name], f, name=name)
+        for k, v in src.attrs.items():
+            f.attrs[k] = v
         del f["restart/order"]
         del f.attrs["spatial_sort"]
         f.attrs["version"] = 1
         f.attrs["digest"] = _digest(f)
+    assert path.read_bytes()[:4] == b"\x89HDF"
     a.run(200)
     b = mcdem.Simulation.load(path)
     assert not b.spatial_sort

@@ -51,9 +51,10 @@ def test_truncated_file(saved, keep):
 
 
 def test_byte_corruption_never_escapes_as_another_error(saved):
-    """Bytes overwritten at random: the load fails with InputError naming the file, or the
-    bytes hit space HDF5 does not read and the state is exactly the saved one (the digest
-    over all data and attributes guarantees it)."""
+    """Bytes overwritten at random: the load fails with InputError naming the file. The
+    frame (the SHA-256 of every byte, in the HDF5 user block) is checked before HDF5 parses
+    anything: without it one of these 30 corruptions (trial 9, in an attribute's metadata)
+    crashes the HDF5 library with a segmentation fault while the digest attribute is read."""
     good = mcdem.Simulation.load(saved).state.snapshot()
     data = bytearray(saved.read_bytes())
     rng = np.random.default_rng(1)
@@ -68,11 +69,11 @@ def test_byte_corruption_never_escapes_as_another_error(saved):
             sim = mcdem.Simulation.load(p)
         except mcdem.InputError as exc:
             assert str(p) in str(exc)
-        else:  # the bytes hit unused space (padding, free blocks)
+        else:  # a corruption that changed nothing the state is made of
             survived += 1
             for k, a in good.items():
                 assert np.array_equal(a, getattr(sim.state, k)), k
-    assert survived < 30
+    assert survived == 0  # every byte is under the frame's checksum
 
 
 def test_corrupted_field(saved):
@@ -80,7 +81,7 @@ def test_corrupted_field(saved):
     edited by another program) the reader names the field."""
     import h5py
 
-    from mcdem.engine.checkpoint import _digest
+    from mcdem.engine.checkpoint import _digest, _seal
 
     with h5py.File(saved, "a") as f:
         del f["restart"]["pair_fn"]
@@ -88,12 +89,16 @@ def test_corrupted_field(saved):
         mcdem.Simulation.load(saved)
     with h5py.File(saved, "a") as f:
         f.attrs["digest"] = _digest(f)
+    with pytest.raises(mcdem.InputError, match="checksum mismatch"):  # the frame sees it
+        mcdem.Simulation.load(saved)
+    _seal(saved)  # digest and frame both recomputed: the reader names the field
     with pytest.raises(mcdem.InputError, match=f"{saved}.*pair_fn"):
         mcdem.Simulation.load(saved)
     with h5py.File(saved, "a") as f:
         f.attrs["model"] = "{not json"
         f.attrs["digest"] = _digest(f)
-    with pytest.raises(mcdem.InputError, match=str(saved)):
+    _seal(saved)
+    with pytest.raises(mcdem.InputError, match=f"{saved}.*JSONDecodeError"):
         mcdem.Simulation.load(saved)
 
 

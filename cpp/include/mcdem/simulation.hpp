@@ -47,6 +47,12 @@ struct Diagnostics {
                       //   below parallel::kParallelMin particles or 1 thread)
 };
 
+// What a run does with a particle that leaves the box through a face of an open (non-
+// periodic) axis, i.e. whose centre lies farther than its own radius outside the box there:
+// stop with SimulationError(kind "lost") naming the particles (default, like LAMMPS' "Lost
+// atoms"), or remove it at the step it left (an open boundary; logged in lost_ids/lost_steps).
+enum class LostPolicy { error, remove };
+
 class Simulation {
 public:
     Simulation(const Box& box, const ContactModelParams& model, const MultiContactParams& mc,
@@ -74,6 +80,12 @@ public:
     double background_damping() const { return drag_; }
     void mark_moved();  // positions were edited from outside
     void set_max_overlap_ratio(double r) { max_overlap_ratio_ = r; }
+    void set_lost_policy(LostPolicy p) { lost_policy_ = p; }
+    LostPolicy lost_policy() const { return lost_policy_; }
+    // Remove particles (user indices, each in [0, N)): the others keep their order (user
+    // indices above a removed one shift down), ids, state and contact history; the removed
+    // ids are logged with the current step in lost_ids / lost_steps.
+    void remove_particles(const std::vector<Index>& user_indices);
     void set_time(double t, std::int64_t step) {
         time_ = t;
         step_ = step;
@@ -132,6 +144,10 @@ public:
     double zeta() const { return zeta_; }
     double max_overlap_ratio() const { return max_overlap_ratio_; }
     bool forces_valid() const { return forces_valid_; }
+    // particles removed so far (remove_particles, or lost under LostPolicy::remove): their
+    // ids and the step each was removed at, in removal order
+    const std::vector<std::int64_t>& lost_ids() const { return lost_ids_; }
+    const std::vector<std::int64_t>& lost_steps() const { return lost_steps_; }
 
     // per-pair results of the last evaluation (pair indices of the neighbour list, whose
     // particle indices are internal)
@@ -193,8 +209,15 @@ private:
     void pair_stage(const Law& law, bool update_history);
     template <class Law, bool Friction, bool MC>
     void gather_stage(const Law& law, bool update_history);
-    void kick_drift();
+    // particles outside the box on an open axis after the drift: count, first internal index
+    struct LostCount {
+        Index n, first;
+    };
+    LostCount kick_drift();
     Index kick_check();
+    bool outside_open_extent(const Particles& P, Index k) const;
+    // lost particles found by the drift: SimulationError (kind "lost") or removal
+    void handle_lost(const LostCount& count);
     void refresh_tables();
     void resize_pair_arrays();
     void check_guards(Index first_non_finite);
@@ -220,6 +243,8 @@ private:
     std::int64_t step_ = 0;
     double zeta_ = 0.0;
     double max_overlap_ratio_ = 0.5;
+    LostPolicy lost_policy_ = LostPolicy::error;
+    std::vector<std::int64_t> lost_ids_, lost_steps_;
     double drag_ = 0.0;
     bool forces_valid_ = false;
 

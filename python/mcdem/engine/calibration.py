@@ -84,7 +84,8 @@ def calibrated_parameters(poisson_ratio: float, path: str | Path | None = None) 
     ``gamma`` and ``mpr`` are the advanced multi-contact model's prefactor and switch
     (MPR = delta_max / r), ``e_scale`` the factor on the particles' Young's modulus
     (E_fit / E), ``mode`` the multi-contact mode the fit was made in; ``extrapolated`` is True
-    (with a warning) outside the calibrated nu range."""
+    (with a warning) outside the calibrated nu range. :class:`~mcdem.InputError` naming nu and
+    the range where the extrapolation leaves the valid models (gamma, MPR or E scale <= 0)."""
     nu = float(poisson_ratio)
     if not (0.0 <= nu <= 0.5):
         raise InputError(f"calibrated: poisson_ratio must lie in [0, 0.5], got {poisson_ratio}")
@@ -101,4 +102,14 @@ def calibrated_parameters(poisson_ratio: float, path: str | Path | None = None) 
         )
     if d.get("parametrisation") == "table" and not d.get("table"):
         raise InputError("the stored calibration names the table parametrisation but has no table")
-    return {**parameters_from_fits(d, nu), "mode": d["mode"], "extrapolated": extrap}
+    params = parameters_from_fits(d, nu)
+    bad = [k for k in ("gamma", "mpr", "e_scale") if params.get(k) is not None and params[k] <= 0]
+    if bad:
+        raise InputError(
+            f"calibrated: poisson_ratio {nu} is outside the calibrated range "
+            f"[{min(nus)}, {max(nus)}] and the stored fit extrapolated there gives "
+            + ", ".join(f"{k} = {params[k]:.3g}" for k in bad)
+            + " (not a valid model): use a poisson_ratio in the range, or set the "
+            "MultiContact parameters yourself"
+        )
+    return {**params, "mode": d["mode"], "extrapolated": extrap}

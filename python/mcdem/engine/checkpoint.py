@@ -5,7 +5,7 @@ Layout (format ``mcdem-checkpoint``, version 2)::
 
     attrs      format, version, box (JSON), model (JSON), dt [s], time [s], step, gravity
                [m/s^2], skin [m], skin_user, max_overlap_ratio, background_damping [1/s],
-               force_dt, spatial_sort
+               force_dt, spatial_sort, lost ("error" or "remove"; absent: "error")
     materials  (M, 3) youngs_modulus [Pa], poisson_ratio, density [kg/m^3]
     particles/ positions (N, 3) [m], velocities [m/s], angular_velocities [rad/s],
                radii (N,) [m], masses [kg], ids, material_index
@@ -20,9 +20,11 @@ engine then worked in the user's order) load with the identity order and
 ``spatial_sort=False``, so a resumed old run continues exactly as the old engine would.
 
 A restart continues bit-identically. The file is written atomically
-(:func:`mcdem.io.atomic_path`) and carries a SHA-256 ``digest`` attribute over all its data and
-attributes, checked on load: a truncated or byte-corrupted file is an
-:class:`~mcdem.InputError` naming it, never a garbage state.
+(:func:`mcdem.io.atomic_path`). Its first 512 bytes (an HDF5 user block) hold the SHA-256 of
+the bytes after them, checked on load before HDF5 reads anything (a crafted corruption can
+crash the HDF5 library instead of raising); the file also carries a SHA-256 ``digest``
+attribute over all its data and attributes, checked on load: a truncated or byte-corrupted
+file is an :class:`~mcdem.InputError` naming it, never a garbage state.
 """
 
 from __future__ import annotations
@@ -55,7 +57,7 @@ def write_checkpoint(sim, path) -> None:
     if not path.parent.is_dir():
         raise InputError(f"cannot write checkpoint {path}: folder {path.parent} does not exist")
     with atomic_path(path, make_parents=False) as tmp:
-        with h5py.File(tmp, "w") as f:
+        with h5py.File(tmp, "w", userblock_size=_FRAME) as f:
             f.attrs["format"] = CHECKPOINT_FORMAT
             f.attrs["version"] = CHECKPOINT_VERSION
             f.attrs["box"] = json.dumps(sim.box.to_dict())
@@ -70,6 +72,7 @@ def write_checkpoint(sim, path) -> None:
             f.attrs["background_damping"] = sim.background_damping
             f.attrs["force_dt"] = sim._force_dt
             f.attrs["spatial_sort"] = sim.spatial_sort
+            f.attrs["lost"] = sim.lost
             mats = np.array(
                 [[m.youngs_modulus, m.poisson_ratio, m.density] for m in sim._materials]
             ).reshape(-1, 3)
@@ -92,6 +95,44 @@ def write_checkpoint(sim, path) -> None:
                 if not np.isscalar(v):
                     r[k] = np.asarray(v)
             f.attrs["digest"] = _digest(f)
+        _seal(tmp)
+
+
+#: bytes before the HDF5 superblock (an HDF5 user block, which the library skips): a magic
+#: line and the SHA-256 of every byte after the block, written after the file is closed
+_FRAME = 512
+_MAGIC = b"mcdem-checkpoint sha256 "
+_HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
+
+
+def _seal(path: Path) -> None:
+    """Write the frame: the magic and the SHA-256 of the HDF5 bytes after it."""
+    with open(path, "r+b") as fh:
+        fh.seek(_FRAME)
+        h = hashlib.sha256()
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            h.update(chunk)
+        head = _MAGIC + h.hexdigest().encode() + b"\n"
+        fh.seek(0)
+        fh.write(head.ljust(_FRAME, b"\0"))
+
+
+def _check_frame(path: Path) -> None:
+    """The file's bytes are exactly those written, checked before HDF5 parses any of them
+    (the HDF5 library can crash, not raise, on some corrupted metadata). Files written
+    before the frame (the HDF5 signature at offset 0) are checked by their ``digest``
+    attribute alone."""
+    with open(path, "rb") as fh:
+        head = fh.read(_FRAME)
+        if head.startswith(_HDF5_SIGNATURE):
+            return
+        if not head.startswith(_MAGIC) or len(head) < _FRAME:
+            raise InputError(f"{path}: not a mcdem checkpoint (or its header is corrupted)")
+        h = hashlib.sha256()
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            h.update(chunk)
+    if head != (_MAGIC + h.hexdigest().encode() + b"\n").ljust(_FRAME, b"\0"):
+        raise InputError(f"{path}: checksum mismatch: the file is corrupted (or truncated)")
 
 
 def _digest(f) -> str:
@@ -133,6 +174,7 @@ def read_checkpoint(sim_class, path):
     path = Path(path)
     if not path.is_file():
         raise InputError(f"{path}: no such checkpoint file")
+    _check_frame(path)
     try:
         f = h5py.File(path, "r")
     except OSError as exc:  # truncated or not HDF5
@@ -181,6 +223,7 @@ def _read(sim_class, f, path):
         background_damping=float(f.attrs["background_damping"]),
         force_dt=bool(f.attrs["force_dt"]),
         spatial_sort=bool(f.attrs.get("spatial_sort", False)),
+        lost=str(f.attrs.get("lost", "error")),
     )
     sim._core.skin = float(f.attrs["skin"])
     sim._skin = float(f.attrs["skin"])

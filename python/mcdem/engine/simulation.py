@@ -15,6 +15,7 @@ import numpy as np
 from .. import _core
 from .._arrays import as_float_array, as_vec3
 from ..errors import InputError, TimestepWarning
+from ..io.files import package_version, source_commit
 from .box import Box
 from .checkpoint import read_checkpoint, write_checkpoint
 from .contact import ContactModel
@@ -56,6 +57,7 @@ class Simulation:
         background_damping: float = 0.0,
         force_dt: bool = False,
         spatial_sort: bool = True,
+        lost: str = "error",
     ):
         if not isinstance(box, Box):
             raise InputError(f"box must be a mcdem.Box, got {type(box).__name__}")
@@ -74,6 +76,7 @@ class Simulation:
         self._core.max_overlap_ratio = float(max_overlap_ratio)
         self._core.background_damping = float(background_damping)
         self._core.spatial_sort = bool(spatial_sort)
+        self.lost = lost
         self._skin = skin
         if skin is not None:
             self._core.skin = float(skin)
@@ -139,6 +142,18 @@ class Simulation:
             if id_arr.shape != (n,):
                 raise InputError(f"ids: expected shape ({n},), got {id_arr.shape}")
         n0 = self._core.n_particles
+        lo, hi = np.asarray(self.box.lower, float), np.asarray(self.box.upper, float)
+        for a in range(3):
+            if self.box.periodic[a]:
+                continue
+            out = np.flatnonzero((x[:, a] < lo[a] - r) | (x[:, a] > hi[a] + r))
+            if out.size:
+                k = out[0]
+                raise InputError(
+                    f"particle {n0 + k} lies outside the box: its {'xyz'[a]} = {x[k, a]:.6g} m "
+                    f"is more than its radius {r[k]:.3g} m outside [{lo[a]:.6g}, {hi[a]:.6g}] "
+                    f"on the open {'xyz'[a]} axis ({out.size} particle(s) outside)"
+                )
         for k in range(self._core.n_walls):
             p = np.asarray(self._core.wall_point(k))
             nrm = np.asarray(self._core.wall_normal(k))
@@ -171,6 +186,42 @@ class Simulation:
         w = self._core.add_wall(list(p), list(nrm), list(v), mi)
         self._wall_materials.append(material)
         return w
+
+    @property
+    def lost(self) -> str:
+        """``"error"`` or ``"remove"``: what a run does with a particle whose centre lies
+        farther than its radius outside the box on an open axis (checked at every step).
+        ``"error"`` raises :class:`~mcdem.SimulationError` with ``kind == "lost"``,
+        ``particles`` its first two user indices and a message naming the face, the step and
+        the others; ``"remove"`` removes it at that step, as :meth:`remove_particles` does,
+        and logs it in :meth:`lost_particles`."""
+        return self._core.lost_policy.name
+
+    @lost.setter
+    def lost(self, policy: str) -> None:
+        if policy not in ("error", "remove"):
+            raise InputError(f'lost must be "error" or "remove", got {policy!r}')
+        self._core.lost_policy = getattr(_core.LostPolicy, policy)
+
+    def remove_particles(self, indices) -> None:
+        """Remove particles by user index. The others keep their order (indices above a
+        removed one shift down: ids do not change), their state and contact history; the
+        removed ids are logged in :meth:`lost_particles` with the current step."""
+        idx = np.asarray(indices)
+        if idx.size and not np.issubdtype(idx.dtype, np.integer):
+            raise InputError(f"remove_particles: indices must be integers, got {idx.dtype}")
+        idx = idx.astype(np.int64).ravel()
+        bad = np.flatnonzero((idx < 0) | (idx >= self.state.n))
+        if bad.size:
+            raise InputError(
+                f"remove_particles: particle index {idx[bad[0]]} out of range [0, {self.state.n})"
+            )
+        self._core.remove_particles([int(k) for k in idx])
+
+    def lost_particles(self) -> dict[str, np.ndarray]:
+        """The particles removed so far (by ``lost="remove"`` or :meth:`remove_particles`):
+        ``ids`` and ``steps`` (the step each was removed at), in removal order."""
+        return {"ids": self._core.lost_ids(), "steps": self._core.lost_steps()}
 
     def set_wall_velocity(self, wall: int, velocity) -> None:
         self._core.set_wall_velocity(int(wall), list(as_vec3("wall velocity", velocity)))
@@ -311,11 +362,14 @@ class Simulation:
                 time the step counter ``sim.step`` reaches a multiple of ``every`` — the hook
                 of trajectory writers (:class:`mcdem.io.TrajectoryWriter`), samplers and user
                 protocols (a callback may move walls, change velocities or stop the run by
-                raising).
+                raising). A callback object with a ``start(sim)`` method has it called
+                before the first step (a trajectory writer writes its first frame there,
+                the initial state).
 
         Raises:
-            SimulationError: on a non-finite state, an overlap past ``max_overlap_ratio``
-                or a multi-contact runaway; the message names the particles and the step.
+            SimulationError: on a non-finite state, an overlap past ``max_overlap_ratio``,
+                a multi-contact runaway or (``lost="error"``) a particle that left the box;
+                the message names the particles and the step.
 
         Warns:
             TimestepWarning: when the stiffest contact gets fewer than ~20 steps per
@@ -354,6 +408,9 @@ class Simulation:
 
             bar = tqdm(total=n_steps, unit="step", dynamic_ncols=True, leave=False)
         done = 0
+        for f in callbacks:
+            if callable(getattr(f, "start", None)):
+                f.start(self)
         try:
             while done < n_steps:
                 k = min(chunk - done % chunk, n_steps - done)
@@ -445,7 +502,9 @@ class Simulation:
         """Observables of the current state.
 
         Args:
-            volume: V for the stress [m^3]; default the box volume.
+            volume: V for the stress [m^3]; default :meth:`enclosed_volume` (the box
+                volume when there are no axis-aligned walls), at the walls' current
+                positions.
             rattler_min_contacts: particles with fewer contacts (walls included) are removed
                 iteratively as rattlers for ``coordination_no_rattlers``; default 4 (d+1)
                 without friction, 2 with friction.
@@ -461,7 +520,9 @@ class Simulation:
         self._ensure_forces()
         o = self._core.observables()
         n = max(1, self.state.n)
-        vol = self.box.volume if volume is None else float(volume)
+        vol = self.enclosed_volume() if volume is None else float(volume)
+        if not vol > 0:
+            raise InputError(f"observables: volume must be > 0, got {vol!r}")
         sc = np.asarray(o["virial_contact"]) / vol
         sk = np.asarray(o["virial_kinetic"]) / vol
         c = self._core.contacts()
@@ -496,6 +557,81 @@ class Simulation:
             + o["gravity_energy"],
             "max_overlap_ratio": o["max_overlap_ratio"],
             "volume": vol,
+        }
+
+    def enclosed_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """(lower, upper) [m] of the region the periodic axes and the walls enclose now: per
+        axis, a periodic axis spans the box; an open one runs from the innermost wall facing
+        +axis (else the box's lower face) to the innermost wall facing -axis (else the upper
+        face), so a moving piston moves it. Walls not normal to an axis do not bound it."""
+        lo = np.array(self.box.lower, float)
+        hi = np.array(self.box.upper, float)
+        for w in range(self._core.n_walls):
+            nrm = np.asarray(self._core.wall_normal(w))
+            a = int(np.argmax(np.abs(nrm)))
+            if self.box.periodic[a] or abs(nrm[a]) < 1.0 - 1e-12:
+                continue
+            p = float(self._core.wall_point(w)[a])
+            if nrm[a] > 0:
+                lo[a] = max(lo[a], p)
+            else:
+                hi[a] = min(hi[a], p)
+        return lo, hi
+
+    def enclosed_volume(self) -> float:
+        """The volume of :meth:`enclosed_bounds` [m^3], the default stress volume of
+        :meth:`observables` (the box volume when no wall is normal to an open axis); for a
+        container of other walls pass ``volume=`` to :meth:`observables`."""
+        lo, hi = self.enclosed_bounds()
+        ext = hi - lo
+        if np.any(ext <= 0):
+            a = int(np.argmin(ext))
+            raise InputError(
+                f"the walls along {'xyz'[a]} enclose no volume (lower {lo[a]:.6g} m, upper "
+                f"{hi[a]:.6g} m)"
+            )
+        return float(np.prod(ext))
+
+    def provenance(self) -> dict:
+        """What made this simulation's results, as a JSON-able dict to write beside them:
+        ``mcdem_version``, ``git_commit`` (of the source checkout, or None), ``box``,
+        ``model`` (normal law, restitution, friction, the multi-contact options with gamma,
+        MPR and its action), ``materials`` (E [Pa], nu, density [kg/m^3]; index 0.. in order
+        of first use), ``walls`` (point, normal, velocity [m/s], material index or None =
+        rigid), ``dt`` [s], ``gravity`` [m/s^2], ``n_particles``, ``step``,
+        ``max_overlap_ratio``, ``lost``, ``skin`` [m], ``background_damping`` [1/s]."""
+        return {
+            "mcdem_version": package_version(),
+            "git_commit": source_commit(),
+            "box": self.box.to_dict(),
+            "model": self.model.to_dict(),
+            "materials": [
+                {
+                    "youngs_modulus": m.youngs_modulus,
+                    "poisson_ratio": m.poisson_ratio,
+                    "density": m.density,
+                }
+                for m in self._materials
+            ],
+            "walls": [
+                {
+                    "point": list(self._core.wall_point(w)),
+                    "normal": list(self._core.wall_normal(w)),
+                    "velocity": list(self._core.wall_velocity(w)),
+                    "material": None
+                    if self._wall_materials[w] is None
+                    else self._materials.index(self._wall_materials[w]),
+                }
+                for w in range(self._core.n_walls)
+            ],
+            "dt": self.dt,
+            "gravity": [float(g) for g in self.gravity],
+            "n_particles": int(self.state.n),
+            "step": int(self.step),
+            "max_overlap_ratio": float(self._core.max_overlap_ratio),
+            "lost": self.lost,
+            "skin": float(self.skin),
+            "background_damping": float(self.background_damping),
         }
 
     # ---- checkpoints -------------------------------------------------------------------

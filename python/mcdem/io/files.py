@@ -26,8 +26,12 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import InputError
+
 __all__ = [
     "source_commit",
+    "package_version",
+    "check_output_dir",
     "atomic_path",
     "atomic_write_text",
     "write_json",
@@ -145,6 +149,36 @@ def write_csv(path: str | Path, columns, rows, meta=()) -> None:
         vals = [r[c] for c in names] if isinstance(r, dict) else list(r)
         w.writerow([f"{v:.10g}" if isinstance(v, (float, np.floating)) else v for v in vals])
     atomic_write_text(path, buf.getvalue())
+
+
+def check_output_dir(path: str | Path, option: str = "--out") -> Path:
+    """Make sure ``path`` is a folder results can be written into — before a run starts, not
+    after it: created (with its parents) if missing; :class:`~mcdem.InputError` naming
+    ``option`` and the reason when it is an existing file, cannot be created or is not
+    writable (a read-only file system, no permission). Returns the path."""
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise InputError(f"{option} {p}: exists and is not a folder")
+    try:
+        p.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"{option} {p}: cannot create the folder ({exc.strerror})") from None
+    try:
+        with tempfile.NamedTemporaryFile(dir=p, prefix=".mcdem-write-test-"):
+            pass
+    except OSError as exc:
+        raise InputError(f"{option} {p}: the folder is not writable ({exc.strerror})") from None
+    return p
+
+
+def package_version() -> str:
+    """The installed mcdem distribution's version (``"unknown"`` when it is not installed)."""
+    from importlib import metadata
+
+    try:
+        return metadata.version("mcdem")
+    except metadata.PackageNotFoundError:
+        return "unknown"
 
 
 def source_commit() -> str | None:
