@@ -4,7 +4,10 @@ What it shows: a Lees–Edwards box of frictional soft spheres sheared at a cons
 the linear velocity profile, a LAMMPS dump written every 200 steps through the run hook
 (``Simulation.run(every=..., callback=TrajectoryWriter(...))``) and a ParaView collection with
 the contact network. Open ``sheared_bed.lammpstrj`` in OVITO (it reads the id, type, radius,
-position, velocity, spin and force columns as they are) or ``sheared_bed.pvd`` in ParaView.
+position, velocity, spin and force columns as they are, and the Lees–Edwards cell as the
+triclinic cell it is: ``xy`` = the current image offset, so neighbours across the y faces
+are paired as in the engine) or ``sheared_bed.pvd`` in ParaView. The first frame is the
+initial state.
 
     python examples/sheared_bed_for_ovito.py
 """

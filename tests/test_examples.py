@@ -41,8 +41,10 @@ def test_sheared_bed_for_ovito(tmp_path):
     from mcdem.io import read_lammps_dump
 
     r = load("sheared_bed_for_ovito").main(quick=True, out=tmp_path)
-    assert r["frames"] == 5 and r["pressure"] > 0 and r["strain"] == pytest.approx(1.0)
-    assert len(read_lammps_dump(tmp_path / "sheared_bed.lammpstrj")) == 5
+    assert r["frames"] == 6 and r["pressure"] > 0 and r["strain"] == pytest.approx(1.0)
+    frames = read_lammps_dump(tmp_path / "sheared_bed.lammpstrj")
+    assert len(frames) == 6 and frames[0].step == 0  # the initial state, then every 200 steps
+    assert frames[-1].tilt[0] != 0.0  # the Lees–Edwards cell is triclinic
     assert (tmp_path / "sheared_bed.pvd").is_file()
 
 

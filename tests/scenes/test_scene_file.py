@@ -4,6 +4,7 @@ TOML line, the packaged scenes run, and the outputs are readable."""
 
 from __future__ import annotations
 
+import json
 import textwrap
 
 import numpy as np
@@ -150,6 +151,10 @@ def test_packaged_scenes_run_and_write_readable_outputs(tmp_path):
         dump_every=100,
         observables_every=75,
     )
+    head = (tmp_path / "c" / "observables.csv").read_text().splitlines()[:5]
+    physics = json.loads(next(h for h in head if h.startswith("# physics: "))[11:])
+    assert physics["model"]["normal"]["law"] == "hertz" and len(physics["walls"]) == 6
+    assert physics["materials"][0]["youngs_modulus"] == 23.3e3 and physics["dt"] > 0
     data = np.genfromtxt(
         tmp_path / "c" / "observables.csv", delimiter=",", comments="#", names=True
     )
@@ -159,6 +164,31 @@ def test_packaged_scenes_run_and_write_readable_outputs(tmp_path):
     assert [f.step for f in frames] == [0, 100, 200, 300] and frames[0].boundary == ("ff",) * 3
     assert res["n"] == 514 and (tmp_path / "c" / "observables.png").is_file()
     assert load_scene("shear").data["box"]["shear_rate"] == 1.0e-3
+    # a run that does not end on a multiple of dump_every still ends with its final frame
+    run_scene("compression", out=tmp_path / "d", steps=250, dump="t.lammpstrj", dump_every=100)
+    assert [f.step for f in read_lammps_dump(tmp_path / "d" / "t.lammpstrj")] == [0, 100, 200, 250]
+
+
+def test_packaged_bed_generates_settles_and_dumps_its_cell(tmp_path):
+    """The most common bed, periodic in x and y with a floor, gravity and an open top, as
+    packaged (``mcdem run bed``): generated in the partly periodic box, it falls and comes to
+    rest on the floor within its 30,000 steps, loses no particle, and the dump's cell is the
+    periodic x-y cell between the floor and the box top."""
+    res = run_scene("bed", out=tmp_path / "b", dump="t.lammpstrj", dump_every=10000)
+    f = res["final"]
+    assert res["n"] == 400
+    assert f["kinetic_energy"] < 1e-5 * f["gravity_energy"]  # at rest (falling: ~1e-1)
+    assert f["coordination"] > 4.0  # a packed bed, not a gas
+    frames = read_lammps_dump(tmp_path / "b" / "t.lammpstrj")
+    assert [fr.step for fr in frames] == [0, 10000, 20000, 30000]
+    last = frames[-1]
+    assert last.boundary == ("pp", "pp", "ff") and len(last.columns["id"]) == 400
+    np.testing.assert_allclose(last.box_lower, 0.0, atol=1e-15)
+    np.testing.assert_allclose(last.box_upper, (0.024, 0.024, 0.08), rtol=1e-12)
+    x = last.positions
+    assert np.all((x[:, :2] >= 0) & (x[:, :2] < 0.024))  # wrapped into the periodic cell
+    assert x[:, 2].min() > 0.0 and x[:, 2].max() < 0.06  # on the floor, 5 d below the top
+    assert sorted(last.columns["id"]) == list(range(1, 401))  # LAMMPS ids from 1
 
 
 def test_cli_run(tmp_path, collision, capsys):

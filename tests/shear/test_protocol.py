@@ -10,6 +10,7 @@ import pytest
 
 from mcdem.analysis.stats import blocking_error, ratio_mean
 from mcdem.scenes.shear import ShearParams, run_shear, shear_timestep, steady_state_reached
+from mcdem.scenes.shear.series import SERIES, SERIES_UNITS
 
 
 def _ar1(n, rho, seed=0):
@@ -93,6 +94,12 @@ def test_resume_from_checkpoint_is_bit_identical(tmp_path):
     ):
         for k in ("strain", "p", "tau", "Z"):
             np.testing.assert_array_equal(fa[k][...], fb[k][...])
+        # every dataset says its unit; the file says the physics that made it
+        assert sorted(fa) == sorted(SERIES)
+        assert all(fa[k].attrs["units"] == SERIES_UNITS[k] for k in fa)
+        assert fa.attrs["units"].startswith("reduced")
+        physics = json.loads(fa.attrs["physics"])
+        assert physics["box"]["shear_rate"] > 0 and physics["model"]["friction"] == p.friction
     for k in ("p_star", "tau_star", "mu_eff", "Z", "Z_nr"):
         assert res[k] == ref[k]
     # a finished run is not recomputed; other parameters in the same directory are refused

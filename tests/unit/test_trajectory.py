@@ -82,21 +82,22 @@ def test_lammps_dump_frames_hold_the_state(tmp_path):
         def keep(s):
             want[s.step] = {k: np.array(v) for k, v in s.state.snapshot().items()}
 
+        keep(sim)
         sim.run(200, callback=[dump, keep])
     frames = read_lammps_dump(tmp_path / "t.lammpstrj")
-    assert [f.step for f in frames] == [50, 100, 150, 200]
+    assert [f.step for f in frames] == [0, 50, 100, 150, 200]  # the initial state first
     for f in frames:
         st = want[f.step]
         order = np.argsort(st["ids"])
         assert f.boundary == ("pp", "pp", "pp")
-        np.testing.assert_array_equal(f.columns["id"], st["ids"][order])
+        np.testing.assert_array_equal(f.columns["id"], st["ids"][order] + 1)  # LAMMPS: >= 1
         np.testing.assert_array_equal(f.positions, st["positions"][order])
         np.testing.assert_array_equal(
             np.column_stack([f.columns[c] for c in ("fx", "fy", "fz")]), st["forces"][order]
         )
         np.testing.assert_array_equal(f.columns["omegaz"], st["angular_velocities"][order, 2])
         np.testing.assert_array_equal(f.columns["radius"], st["radii"][order])
-        assert np.abs(f.columns["fx"]).max() > 0
+        assert f.step == 0 or np.abs(f.columns["fx"]).max() > 0
 
 
 def test_walled_box_has_fixed_boundary_flags(tmp_path):
@@ -104,6 +105,81 @@ def test_walled_box_has_fixed_boundary_flags(tmp_path):
     with TrajectoryWriter(tmp_path / "w.dump") as dump:
         sim.run(20, every=10, callback=dump)
     assert read_lammps_dump(tmp_path / "w.dump")[0].boundary == ("ff", "ff", "ff")
+
+
+def _contacts_in_cell(frame) -> int:
+    """Overlapping pairs of a dump frame found with the frame's own cell (an independent
+    reader of the triclinic convention): minimum image across y first, shifting x by the
+    xy tilt, then across x and z."""
+    x, r = frame.positions, frame.columns["radius"]
+    L = frame.box_upper - frame.box_lower
+    xy = frame.tilt[0]
+    d = x[:, None, :] - x[None, :, :]
+    ky = np.round(d[..., 1] / L[1])
+    d[..., 0] -= ky * xy
+    d[..., 1] -= ky * L[1]
+    d[..., 0] -= L[0] * np.round(d[..., 0] / L[0])
+    d[..., 2] -= L[2] * np.round(d[..., 2] / L[2])
+    dist = np.linalg.norm(d, axis=-1)
+    iu = np.triu_indices(len(r), 1)
+    return int(np.sum(dist[iu] < (r[:, None] + r[None, :])[iu]))
+
+
+def test_lees_edwards_dump_is_the_triclinic_cell(tmp_path):
+    """The dump of a sheared box carries the Lees–Edwards offset as LAMMPS' xy tilt: the
+    contacts a reader finds with the dump's own cell are the engine's. With an orthogonal
+    cell (the old dump) the pairs across the y faces are wrong."""
+    sim = sheared_box()
+    with TrajectoryWriter(tmp_path / "t.lammpstrj") as dump:
+        sim.run(4000, every=2000, callback=dump)
+    text = (tmp_path / "t.lammpstrj").read_text()
+    assert "ITEM: BOX BOUNDS xy xz yz pp pp pp" in text
+    f = read_lammps_dump(tmp_path / "t.lammpstrj")[-1]
+    lx = sim.box.upper[0] - sim.box.lower[0]
+    off = sim.shear_offset
+    assert 0.05 * lx < off < 0.95 * lx  # a real tilt, not a multiple of the cell
+    assert f.tilt[0] == pytest.approx(off if off <= lx / 2 else off - lx, abs=1e-15)
+    np.testing.assert_allclose(f.box_lower, sim.box.lower, atol=1e-15)
+    np.testing.assert_allclose(f.box_upper, sim.box.upper, atol=1e-15)
+    n_engine = sim.observables()["n_contacts"]
+    assert n_engine > 100
+    assert _contacts_in_cell(f) == n_engine
+    orthogonal = type(f)(f.step, f.box_lower, f.box_upper, f.columns, f.boundary)
+    assert _contacts_in_cell(orthogonal) != n_engine
+
+
+def test_dump_cell_is_the_container_and_follows_the_piston(tmp_path):
+    """Walled on all sides inside a padded engine box, the piston (top wall) moving down: each
+    frame's cell is the container at that step, not the engine's box."""
+    sim = mcdem.Simulation(
+        mcdem.Box((-0.01, -0.01, -0.01), (0.11, 0.11, 0.11)),
+        mcdem.ContactModel(restitution=0.5),
+        dt=1e-5,
+    )
+    for a in range(3):
+        nrm = np.eye(3)[a]
+        sim.add_wall(np.zeros(3), nrm)
+        sim.add_wall(0.1 * np.ones(3), -nrm, velocity=(0, 0, -0.5) if a == 2 else (0, 0, 0))
+    g = (np.indices((3, 3, 3)).reshape(3, -1).T + 0.5) * 0.03
+    sim.add_particles(g, np.full(len(g), 0.01), MAT)
+    with TrajectoryWriter(tmp_path / "c.lammpstrj") as dump:
+        sim.run(2000, every=500, callback=dump)
+    frames = read_lammps_dump(tmp_path / "c.lammpstrj")
+    assert [f.step for f in frames] == [0, 500, 1000, 1500, 2000]
+    for f in frames:
+        np.testing.assert_allclose(f.box_lower, 0.0, atol=1e-15)
+        np.testing.assert_allclose(f.box_upper[:2], 0.1, atol=1e-15)
+        assert f.box_upper[2] == pytest.approx(0.1 - 0.5 * 1e-5 * f.step, abs=1e-12)
+
+
+def test_written_step_is_never_repeated_and_the_end_can_be_added(tmp_path):
+    sim = walled_box()
+    with TrajectoryWriter(tmp_path / "w.dump") as dump:
+        sim.run(25, every=10, callback=dump)
+        dump.write(sim)  # the final state, step 25
+        dump.write(sim)  # nothing: step 25 is the last frame
+        sim.run(5, every=10, callback=dump)  # start(): the file has frames, no repeat
+    assert [f.step for f in read_lammps_dump(tmp_path / "w.dump")] == [0, 10, 20, 25, 30]
 
 
 def test_pvd_collection_with_contact_network(tmp_path):
@@ -114,7 +190,7 @@ def test_pvd_collection_with_contact_network(tmp_path):
         sim.run(100, every=50, callback=w)
     root = ET.parse(path).getroot()
     files = [d.get("file") for d in root.iter("DataSet")]
-    assert files == ["traj/traj_000000.vtu", "traj/traj_000001.vtu"]
+    assert files == ["traj/traj_000000.vtu", "traj/traj_000001.vtu", "traj/traj_000002.vtu"]
     m = meshio.read(tmp_path / files[-1])
     c = sim.contacts()
     pp = np.asarray(c["j"]) >= 0
@@ -129,7 +205,28 @@ def test_pvd_collection_with_contact_network(tmp_path):
     np.testing.assert_allclose(
         length, np.linalg.norm(np.asarray(c["branch"])[pp], axis=1), rtol=1e-12
     )
+    # image points are not particles: id -1, kind 1 (particles: their ids, kind 0)
+    kind, ids = m.point_data["kind"], m.point_data["id"]
+    assert m.points.shape[0] > 120 and np.all(kind[120:] == 1) and np.all(ids[120:] == -1)
+    assert np.all(kind[:120] == 0)
+    np.testing.assert_array_equal(ids[:120], sim.state.ids)
     np.testing.assert_array_equal(m.point_data["radius"][:120], sim.state.radii)
+
+
+def test_pvd_frames_carry_the_walls(tmp_path):
+    meshio = pytest.importorskip("meshio")
+    sim = walled_box()
+    with TrajectoryWriter(tmp_path / "w.pvd") as w:
+        sim.run(5000, every=2500, callback=w)  # the bottom layer lands on the floor
+    m = meshio.read(tmp_path / "w" / "w_000002.vtu")
+    quads = m.cells_dict["quad"]
+    assert quads.shape == (1, 4)  # the floor
+    np.testing.assert_allclose(m.points[quads[0]][:, 2], 0.0)
+    assert np.all(m.point_data["kind"][quads[0]] == 2)
+    wall = m.cell_data_dict["wall"]["quad"]
+    fn = m.cell_data_dict["normal_force"]["quad"]
+    assert list(wall) == [0]
+    assert fn[0] == pytest.approx(-sim.wall_forces()[0][2], rel=1e-12) and fn[0] != 0
 
 
 def test_writer_rejects_bad_paths(tmp_path):
@@ -142,20 +239,36 @@ def test_writer_rejects_bad_paths(tmp_path):
 
 
 def test_ovito_reads_the_dump(tmp_path):
-    """Optional independent reader (``pip install ovito``)."""
+    """Optional independent reader (``pip install ovito``): positions, radii, the periodic
+    triclinic cell of a sheared box with the Lees–Edwards tilt, and the contacts OVITO's own
+    neighbour finder sees in it are the engine's."""
     io = pytest.importorskip("ovito.io")
+    from ovito.data import CutoffNeighborFinder
+
     sim = sheared_box()
     with TrajectoryWriter(tmp_path / "t.lammpstrj") as dump:
-        sim.run(100, every=50, callback=dump)
+        sim.run(4000, every=2000, callback=dump)
     pipe = io.import_file(str(tmp_path / "t.lammpstrj"))
-    assert pipe.source.num_frames == 2
-    data = pipe.compute(1)
+    assert pipe.source.num_frames == 3
+    data = pipe.compute(2)
     order = np.argsort(sim.state.ids)
     np.testing.assert_allclose(
         np.asarray(data.particles.positions), sim.state.positions[order], rtol=0, atol=1e-12
     )
-    np.testing.assert_allclose(np.asarray(data.particles["Radius"]), sim.state.radii[order])
+    r = np.asarray(data.particles["Radius"])
+    np.testing.assert_allclose(r, sim.state.radii[order])
     assert tuple(data.cell.pbc) == (True, True, True)
+    lx = sim.box.upper[0] - sim.box.lower[0]
+    xy = sim.shear_offset if sim.shear_offset <= lx / 2 else sim.shear_offset - lx
+    assert np.asarray(data.cell)[0, 1] == pytest.approx(xy, abs=1e-12) and abs(xy) > 0.05 * lx
+    finder = CutoffNeighborFinder(2.0001 * r.max(), data)
+    n = sum(
+        1
+        for i in range(len(r))
+        for nb in finder.find(i)
+        if nb.index > i and nb.distance < r[i] + r[nb.index]
+    )
+    assert n == sim.observables()["n_contacts"] > 100
 
 
 SHEAR = dict(

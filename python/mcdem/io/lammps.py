@@ -17,6 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import InputError
+
 __all__ = [
     "LammpsData",
     "read_lammps_data",
@@ -203,6 +205,7 @@ def write_lammps_dump(
     types=None,
     angular_velocities=None,
     forces=None,
+    tilt_xy: float | None = None,
 ) -> None:
     """Append (or write) one snapshot in LAMMPS text dump format, readable by OVITO, LAMMPS
     tools and :func:`read_lammps_dump`.
@@ -210,18 +213,31 @@ def write_lammps_dump(
     Columns: ``id type radius x y z vx vy vz`` and, when given, ``omegax omegay omegaz``
     (angular velocities [rad/s]) and ``fx fy fz`` (forces [N]); SI units. ``periodic`` sets
     the boundary flags of ``ITEM: BOX BOUNDS`` (``pp`` periodic, ``ff`` fixed: walls or open).
-    ``ids`` default 1..N, ``types`` default 1."""
+    ``ids`` default 1..N (LAMMPS ids are >= 1), ``types`` default 1. ``tilt_xy`` [m] makes the
+    cell triclinic (``ITEM: BOX BOUNDS xy xz yz``, LAMMPS' bounding-box convention: the
+    x bounds widened by min(0, xy) and max(0, xy)), the Lees–Edwards cell."""
     positions = np.asarray(positions, dtype=float)
     n = positions.shape[0]
     flags = " ".join("pp" if p else "ff" for p in periodic)
+    if ids is not None and n and int(np.min(ids)) < 1:
+        raise InputError(f"write_lammps_dump: LAMMPS ids must be >= 1, got {int(np.min(ids))}")
     head = [
         "ITEM: TIMESTEP",
         str(int(step)),
         "ITEM: NUMBER OF ATOMS",
         str(n),
-        f"ITEM: BOX BOUNDS {flags}",
     ]
-    head += [f"{box_lower[a]:.17g} {box_upper[a]:.17g}" for a in range(3)]
+    if tilt_xy is None:
+        head.append(f"ITEM: BOX BOUNDS {flags}")
+        head += [f"{box_lower[a]:.17g} {box_upper[a]:.17g}" for a in range(3)]
+    else:
+        xy = float(tilt_xy)
+        head.append(f"ITEM: BOX BOUNDS xy xz yz {flags}")
+        head.append(
+            f"{box_lower[0] + min(0.0, xy):.17g} {box_upper[0] + max(0.0, xy):.17g} {xy:.17g}"
+        )
+        head.append(f"{box_lower[1]:.17g} {box_upper[1]:.17g} 0")
+        head.append(f"{box_lower[2]:.17g} {box_upper[2]:.17g} 0")
     cols = [
         np.arange(1, n + 1) if ids is None else np.asarray(ids),
         np.ones(n) if types is None else np.asarray(types),
@@ -246,8 +262,10 @@ class DumpFrame:
     """One snapshot of a LAMMPS text dump.
 
     Attributes:
-        step: the TIMESTEP. box_lower, box_upper: (3,) [m]. boundary: the three flags of
-            ``ITEM: BOX BOUNDS`` (``("pp", "pp", "ff")``; empty if the file has none).
+        step: the TIMESTEP. box_lower, box_upper: (3,) [m] (of a triclinic cell: the cell's
+            own lo/hi, the bounding box the file holds narrowed by its tilts). boundary: the
+            three flags of ``ITEM: BOX BOUNDS`` (``("pp", "pp", "ff")``; empty if the file
+            has none). tilt: (xy, xz, yz) [m], zeros for an orthogonal cell.
         columns: dict of per-atom arrays keyed by the dump's column names (``id``, ``type``,
             ``radius``, ``x``, ``y``, ``z``, ``vx``, ...), sorted by ``id`` when present.
     """
@@ -257,6 +275,7 @@ class DumpFrame:
     box_upper: np.ndarray
     columns: dict
     boundary: tuple = ()
+    tilt: tuple = (0.0, 0.0, 0.0)  # (xy, xz, yz) [m] of a triclinic cell
 
     @property
     def positions(self) -> np.ndarray:
@@ -289,8 +308,16 @@ def read_lammps_dump(path: str | Path) -> list[DumpFrame]:
             n = int(lines[k + 3].split()[0])
             if not lines[k + 4].startswith("ITEM: BOX BOUNDS"):
                 raise ValueError("expected 'ITEM: BOX BOUNDS'")
-            boundary = tuple(lines[k + 4].split()[3:][-3:])
-            bounds = np.array([[float(v) for v in lines[k + 5 + a].split()[:2]] for a in range(3)])
+            words = lines[k + 4].split()[3:]
+            boundary = tuple(words[-3:])
+            rows3 = [[float(v) for v in lines[k + 5 + a].split()] for a in range(3)]
+            bounds = np.array([r[:2] for r in rows3])
+            tilt = (0.0, 0.0, 0.0)
+            if words[:3] == ["xy", "xz", "yz"]:
+                xy, xz, yz = rows3[0][2], rows3[1][2], rows3[2][2]
+                tilt = (xy, xz, yz)
+                bounds[0] -= [min(0.0, xy, xz, xy + xz), max(0.0, xy, xz, xy + xz)]
+                bounds[1] -= [min(0.0, yz), max(0.0, yz)]
             head = lines[k + 8]
             if not head.startswith("ITEM: ATOMS"):
                 raise ValueError("expected 'ITEM: ATOMS'")
@@ -308,6 +335,8 @@ def read_lammps_dump(path: str | Path) -> list[DumpFrame]:
             cols["id"] = cols["id"].astype(np.int64)
         if "type" in cols:
             cols["type"] = cols["type"].astype(np.int64)
-        frames.append(DumpFrame(step, bounds[:, 0].copy(), bounds[:, 1].copy(), cols, boundary))
+        frames.append(
+            DumpFrame(step, bounds[:, 0].copy(), bounds[:, 1].copy(), cols, boundary, tilt)
+        )
         k += 9 + n
     return frames

@@ -10,15 +10,31 @@ The format follows the suffix:
 
 * ``.lammpstrj`` / ``.dump`` — a LAMMPS text dump (one file, frames appended): ``id type
   radius x y z vx vy vz omegax omegay omegaz fx fy fz`` with ``pp``/``ff`` boundary flags
-  (periodic / walled or open axes). OVITO and LAMMPS tools read it as is; ``type`` is the
-  particle's material index + 1.
+  (periodic / walled or open axes). OVITO and LAMMPS tools read it as is. ``id`` is the
+  particle's mcdem id + 1 (LAMMPS ids start at 1; mcdem's default ids are the insertion
+  index 0..N-1, and they stay with a particle when others are removed), ``type`` its
+  material index + 1. The cell of each frame is the region the walls and periodic axes
+  enclose then (:meth:`mcdem.Simulation.enclosed_bounds`: a moving piston moves the top of
+  the cell, frame by frame). A Lees–Edwards box is written as the triclinic cell of LAMMPS'
+  ``fix deform ... remap v``: ``ITEM: BOX BOUNDS xy xz yz pp pp pp`` with the tilt
+  ``xy`` = the current image offset (mapped into [-L_x/2, L_x/2]), so that OVITO pairs the
+  images across y as the engine does.
 * ``.pvd`` — a ParaView collection: ``<stem>.pvd`` (the time series index, rewritten after
   every frame, so an interrupted run leaves a valid file) and ``<stem>/<stem>_NNNNNN.vtu``
   (one VTK unstructured grid per frame, written with meshio): the particles are points
   (vertex cells) with ``radius`` [m], ``velocity`` [m/s], ``angular_velocity`` [rad/s],
   ``force`` [N], ``id``, ``type``; with ``contacts=True`` the particle–particle contact network
   is added as line cells carrying ``normal_force`` [N] (contacts across a periodic or
-  Lees–Edwards boundary end at the partner's image, an extra point of radius 0).
+  Lees–Edwards boundary end at the partner's image, an extra point of radius 0). The point
+  field ``kind`` tells the points apart: 0 a particle, 1 a contact's image point, 2 a wall
+  corner (their ``id`` is -1); each wall axis-aligned to an open axis is a quad cell over the
+  enclosed region with cell data ``wall`` (its index; -1 on other cells) and ``normal_force``
+  (the particles' force on it along its normal [N]).
+
+The first frame is the state before the first step when the writer is the run's callback
+(``sim.run(n, every=K, callback=writer)`` calls :meth:`TrajectoryWriter.start`); a frame of a
+step already written is not written twice, so calling :meth:`TrajectoryWriter.write` after a
+run always adds the final state exactly once.
 
 Quantities are SI. Positions are those of the user's particles in their order (``id``).
 The writer only reads the simulation (``state``, ``box``, ``step``, ``time``, ``contacts()``).
@@ -71,6 +87,7 @@ class TrajectoryWriter:
         self.contacts = bool(contacts)
         self.every = None if every is None else int(every)
         self.frames = 0
+        self.last_step: int | None = None
         self._pvd: list[tuple[float, str]] = []
 
     # ---- context manager and hook -----------------------------------------------------
@@ -84,6 +101,11 @@ class TrajectoryWriter:
     def __call__(self, sim) -> None:
         self.write(sim)
 
+    def start(self, sim) -> None:
+        """Run hook before the first step: the initial state, if the file has no frame yet."""
+        if self.frames == 0:
+            self.write(sim)
+
     def close(self) -> None:
         """Nothing stays open between frames; kept for the context-manager protocol."""
 
@@ -92,7 +114,7 @@ class TrajectoryWriter:
         """What :meth:`resume` needs to continue this file after a restart from a checkpoint
         taken now (JSON-able): the frame count and the file length (LAMMPS) or the frame
         index (ParaView)."""
-        st = {"format": self.format, "frames": self.frames}
+        st = {"format": self.format, "frames": self.frames, "last_step": self.last_step}
         if self.format == "lammps":
             st["bytes"] = self.path.stat().st_size if self.frames else 0
         else:
@@ -132,31 +154,38 @@ class TrajectoryWriter:
             if self._pvd:
                 self._write_index()
         self.frames = frames
+        self.last_step = state.get("last_step")
 
     # ---- frames ---------------------------------------------------------------------------
     def write(self, sim) -> None:
-        """Append the current state of ``sim`` as one frame."""
+        """Append the current state of ``sim`` as one frame (nothing if this step is the last
+        frame's)."""
+        if self.last_step is not None and self.frames and sim.step == self.last_step:
+            return
         st = sim.state
         types = np.asarray(st.material_index) + 1
         if self.format == "lammps":
+            lo, hi = _cell(sim)
             write_lammps_dump(
                 self.path,
                 sim.step,
                 st.positions,
                 st.radii,
                 st.velocities,
-                sim.box.lower,
-                sim.box.upper,
+                lo,
+                hi,
                 append=self.frames > 0,
                 periodic=sim.box.periodic,
-                ids=st.ids,
+                ids=np.asarray(st.ids) + 1,
                 types=types,
                 angular_velocities=st.angular_velocities,
                 forces=st.forces,
+                tilt_xy=_tilt_xy(sim),
             )
         else:
             self._write_vtu(sim, types)
         self.frames += 1
+        self.last_step = int(sim.step)
 
     def _frame_dir(self) -> Path:
         return self.path.with_suffix("")
@@ -176,8 +205,19 @@ class TrajectoryWriter:
             "force": np.array(st.forces),
             "id": np.array(st.ids),
             "type": types.astype(np.int64),
+            "kind": np.zeros(n, np.int64),
         }
-        cell_data = {"normal_force": [np.zeros(n)]}
+        cell_data = {"normal_force": [np.zeros(n)], "wall": [np.full(n, -1, np.int64)]}
+
+        def add_points(p, kind):
+            """Points that are not particles: id -1, their kind, zeros elsewhere."""
+            m = p.shape[0]
+            points.append(p)
+            for k, v in point_data.items():
+                fill = {"id": -1, "kind": kind}.get(k, 0)
+                point_data[k] = np.concatenate([v, np.full((m,) + v.shape[1:], fill, v.dtype)])
+            return sum(q.shape[0] for q in points) - m
+
         if self.contacts:
             c = sim.contacts()
             pp = np.asarray(c["j"]) >= 0
@@ -193,15 +233,20 @@ class TrajectoryWriter:
                 axis=1,
             )
             if image.any():  # the partner across a periodic / LE boundary: its image point
-                extra = x[i[image]] - branch[image]
-                end[image] = n + np.arange(int(image.sum()))
-                points.append(extra)
-                for k, v in point_data.items():
-                    point_data[k] = np.concatenate(
-                        [v, np.zeros((int(image.sum()),) + v.shape[1:], v.dtype)]
-                    )
+                first = add_points(x[i[image]] - branch[image], 1)
+                end[image] = first + np.arange(int(image.sum()))
             cells.append(("line", np.stack([i, end], axis=1)))
             cell_data["normal_force"].append(fn)
+            cell_data["wall"].append(np.full(i.size, -1, np.int64))
+        quads, walls = _wall_quads(sim)
+        if walls:
+            fw = np.asarray(sim.wall_forces())
+            first = add_points(quads.reshape(-1, 3), 2)
+            cells.append(("quad", first + np.arange(4 * len(walls)).reshape(-1, 4)))
+            cell_data["wall"].append(np.array(walls, np.int64))
+            cell_data["normal_force"].append(
+                np.array([-fw[w] @ np.asarray(sim._core.wall_normal(w)) for w in walls])
+            )
         mesh = meshio.Mesh(
             np.concatenate(points), cells, point_data=point_data, cell_data=cell_data
         )
@@ -223,3 +268,43 @@ class TrajectoryWriter:
             ET.SubElement(coll, "DataSet", timestep=repr(t), group="", part="0", file=f)
         with atomic_path(self.path) as tmp:
             ET.ElementTree(root).write(tmp, xml_declaration=True, encoding="utf-8")
+
+
+def _cell(sim) -> tuple[np.ndarray, np.ndarray]:
+    """The frame's cell: the region the walls and periodic axes enclose (the box for a
+    simulation-like object without :meth:`~mcdem.Simulation.enclosed_bounds`)."""
+    if callable(getattr(sim, "enclosed_bounds", None)):
+        return sim.enclosed_bounds()
+    return np.asarray(sim.box.lower, float), np.asarray(sim.box.upper, float)
+
+
+def _tilt_xy(sim) -> float | None:
+    """The Lees–Edwards image offset as LAMMPS' xy tilt in [-L_x/2, L_x/2] (None: no shear)."""
+    box = sim.box
+    if not getattr(box, "shear_rate", 0.0):
+        return None
+    lx = box.upper[0] - box.lower[0]
+    off = float(sim.shear_offset) % lx
+    return off - lx if off > 0.5 * lx else off
+
+
+def _wall_quads(sim) -> tuple[np.ndarray, list[int]]:
+    """(W', 4, 3) corners of each wall normal to an open axis, spanning the enclosed region
+    on the other two axes, and their wall indices."""
+    if not callable(getattr(sim, "enclosed_bounds", None)):
+        return np.zeros((0, 4, 3)), []
+    lo, hi = sim.enclosed_bounds()
+    quads, walls = [], []
+    for w in range(sim.n_walls):
+        nrm = np.asarray(sim._core.wall_normal(w))
+        a = int(np.argmax(np.abs(nrm)))
+        if sim.box.periodic[a] or abs(nrm[a]) < 1.0 - 1e-12:
+            continue
+        b, c = [k for k in range(3) if k != a]
+        q = np.zeros((4, 3))
+        q[:, a] = sim._core.wall_point(w)[a]
+        q[:, b] = [lo[b], hi[b], hi[b], lo[b]]
+        q[:, c] = [lo[c], lo[c], hi[c], hi[c]]
+        quads.append(q)
+        walls.append(w)
+    return (np.array(quads) if quads else np.zeros((0, 4, 3))), walls

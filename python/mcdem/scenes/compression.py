@@ -24,7 +24,7 @@ import numpy as np
 
 from ..engine import Box, ContactModel, Material, Simulation
 from ..errors import InputError, SimulationError
-from ..io.files import atomic_write_text, to_jsonable, write_csv
+from ..io.files import atomic_write_text, package_version, to_jsonable, write_csv
 
 __all__ = ["CompressionScene", "CompressionCurve", "compression_scene", "uniaxial_compression"]
 
@@ -131,10 +131,16 @@ class CompressionCurve:
 
     def to_hdf5(self, path: str | Path, group: str | None = None) -> None:
         """The curve as the datasets of ``group`` (default: the model name), each with a
-        ``units`` attribute; the run's info as the JSON attribute ``info``."""
+        ``units`` attribute; the run's info (protocol, and under ``physics`` the material,
+        contact model, dt, box and walls: :meth:`mcdem.Simulation.provenance`) as the JSON
+        attribute ``info``; the file's root attributes name the mcdem version and commit."""
         import h5py
 
         with h5py.File(path, "a") as f:
+            phys = self.info.get("physics", {})
+            f.attrs["mcdem_version"] = phys.get("mcdem_version") or package_version()
+            f.attrs["git_commit"] = phys.get("git_commit") or ""
+            f.attrs["content"] = "mcdem uniaxial compression: one group per model"
             g = f.require_group(group or self.model)
             for c, unit in self.COLUMNS:
                 if c in g:
@@ -402,6 +408,7 @@ def uniaxial_compression(
         "hold_steps": int(hold_steps),
         "wall_time_s": wall_before + time.perf_counter() - t0,
         "complete": done >= total_steps,
+        "physics": sim.provenance(),
     }
     if failure is not None:
         info["failure"] = failure

@@ -103,7 +103,8 @@ def random_insertion(
     pos = np.full((r.size, 3), np.nan)
     todo = np.argsort(-r, kind="stable")
     rmax = r.max()
-    boxsize = L if per.all() else None
+    # periodic axes wrap in the tree; a boxsize of 0 leaves an axis open
+    boxsize = np.where(per, L, 0.0) if per.any() else None
 
     def tree_of(x):
         return cKDTree(_wrap(x, lo, L, per), boxsize=boxsize) if boxsize is not None else cKDTree(x)
@@ -354,9 +355,12 @@ def box_packing(
     std_diameter: float = 0.0,
     seed: int = 0,
     progress: bool = False,
+    periodic: tuple[bool, bool, bool] = (False, False, False),
 ) -> Packing:
-    """A relaxed random packing of n spheres in a rigid box [0, Lx] x [0, Ly] x [0, H] with H
-    chosen so that phi = V_particles / (Lx Ly H) (walls on all six sides).
+    """A relaxed random packing of n spheres in the box [0, Lx] x [0, Ly] x [0, H] with H
+    chosen so that phi = V_particles / (Lx Ly H). ``periodic`` axes wrap; the others are rigid
+    walls (default: walls on all six sides; periodic in x and y: a bed between a floor and a
+    ceiling at H).
 
     The spheres are inserted at a solid fraction of 0.25 and grown. In a small box the walls
     exclude a layer of centres that is a large part of its volume, so the insertion is
@@ -365,7 +369,8 @@ def box_packing(
     r = sample_radii(n, mean_diameter, std_diameter, seed)
     vol = float(np.sum(4.0 / 3.0 * np.pi * r**3))
     h = vol / (phi * lengths_xy[0] * lengths_xy[1])
-    lower, upper, per = (0.0, 0.0, 0.0), (lengths_xy[0], lengths_xy[1], h), (False, False, False)
+    lower, upper = (0.0, 0.0, 0.0), (lengths_xy[0], lengths_xy[1], h)
+    per = tuple(bool(p) for p in periodic)
     phi0 = min(phi, 0.25)
     s = (phi0 / phi) ** (1.0 / 3.0)
     for attempt in range(20):
@@ -381,6 +386,10 @@ def box_packing(
                 ) from None
             s *= 0.9
     x = grow_packing(x, r * s, lower, upper, per, r, walls=True, seed=seed, progress=progress)
+    if any(per):  # the engine wraps periodic axes into [lower, upper)
+        lo, hi = np.asarray(lower), np.asarray(upper)
+        p = np.asarray(per)
+        x[:, p] = lo[p] + np.mod(x[:, p] - lo[p], (hi - lo)[p])
     return Packing(x, r, lower, upper, per)
 
 

@@ -48,6 +48,8 @@ The format (every key is optional unless marked; units SI)::
     dt = 1e-5                        # [s]; default: the normal law's recommended dt
                                      # (50 steps per period of a contact at 15 % overlap)
     gravity = [0.0, 0.0, -9.81]      # [m/s^2]; default none
+    lost = "error"                   # a particle leaving through an open face stops the run;
+                                     # "remove": it is removed (an open boundary)
 
     [output]
     directory = "out/my_scene"       # default out/<name>, relative to the current directory
@@ -59,9 +61,13 @@ The format (every key is optional unless marked; units SI)::
 
 Generated particles: in a box periodic on all axes, :func:`~mcdem.scenes.packing.periodic_packing`
 makes a cube whose side follows from n, phi and the diameter (``box.upper`` must not be set);
-in a box walled on all axes, :func:`~mcdem.scenes.packing.box_packing` keeps ``box.lower`` and
-the x, y extent of ``box.upper`` and sets the height from phi (``box.upper[2]`` is replaced).
-The walls of a walled scene are only those listed in ``[[walls]]``.
+otherwise :func:`~mcdem.scenes.packing.box_packing` fills the x, y extent of the box (periodic
+axes wrapped, the others walled while the packing grows) up to the height H that phi sets.
+In a box open on all axes the height of the box is H (``box.upper[2]`` is replaced: the
+container is the packing's own); in a box with a periodic axis and open z (a bed, periodic in
+x and y) the packing fills [lower z, lower z + H] and ``box.upper[2]`` stays the box's top,
+which must not be below it. The walls of a scene are only those listed in ``[[walls]]``;
+a particle that leaves the box through an open face stops the run (``lost`` below).
 
 Only the physics a scene names is switched on: no friction, multi-contact correction,
 gravity, walls or shear unless its key is present. Errors are :class:`~mcdem.InputError`
@@ -82,7 +88,7 @@ import tomllib
 from .._plot import pyplot, save_figure
 from ..engine import Box, ContactModel, Hertz, Hooke, Material, MultiContact, Simulation
 from ..errors import InputError
-from ..io.files import stable_hash, write_csv, write_json
+from ..io.files import check_output_dir, stable_hash, to_jsonable, write_csv, write_json
 from ..io.lammps import read_lammps_data
 from ..io.trajectory import TrajectoryWriter
 from .packing import box_packing, periodic_packing
@@ -106,7 +112,7 @@ SCENE_TABLES = {
     "contact": {"normal", "restitution", "friction", "multicontact"},
     "particles": {"file", "generate"},
     "walls": {"point", "normal", "velocity", "face"},
-    "run": {"steps", "dt", "gravity"},
+    "run": {"steps", "dt", "gravity", "lost"},
     "output": {"directory", "dump", "dump_every", "observables_every", "checkpoint_every"},
 }
 _GENERATE = {"n", "phi", "diameter", "std_diameter", "seed"}
@@ -154,6 +160,7 @@ OBSERVABLE_COLUMNS = (
     ("gravity_energy", "J"),
     ("total_energy", "J"),
     ("max_overlap_ratio", "-"),
+    ("volume", "m^3"),
 )
 
 
@@ -168,10 +175,11 @@ class Scene:
     dt: float | None
     gravity: tuple
     output: dict = field(default_factory=dict)
+    lost: str = "error"
 
 
 def resolve_scene_path(path: str | Path) -> Path:
-    """A scene file path, or the name of a packaged scene (``compression``, ``shear``)."""
+    """A scene file path, or the name of a packaged scene (``bed``, ``compression``, ``shear``)."""
     p = Path(path)
     if p.is_file():
         return p
@@ -290,6 +298,9 @@ def _check(d: dict, p: Path) -> Scene:
     if "dt" in run and not dt > 0:
         raise _err("run.dt", f"must be > 0, got {run['dt']!r}")
     gravity = _vec(run, "gravity", "run", default=(0.0, 0.0, 0.0))
+    lost = run.get("lost", "error")
+    if lost not in ("error", "remove"):
+        raise _err("run.lost", f'must be "error" or "remove", got {lost!r}')
     out = dict(d.get("output", {}))
     for key in ("dump_every", "observables_every", "checkpoint_every"):
         if key in out:
@@ -301,7 +312,16 @@ def _check(d: dict, p: Path) -> Scene:
             "output.dump", f"unknown trajectory format of {out['dump']!r} (.lammpstrj, .dump, .pvd)"
         )
     name = str(d.get("scene", {}).get("name", p.stem))
-    return Scene(name=name, path=p, data=d, steps=steps, dt=dt or None, gravity=gravity, output=out)
+    return Scene(
+        name=name,
+        path=p,
+        data=d,
+        steps=steps,
+        dt=dt or None,
+        gravity=gravity,
+        output=out,
+        lost=lost,
+    )
 
 
 def _material(d: dict) -> Material:
@@ -378,15 +398,29 @@ def _particles(d: dict, scene_dir: Path, box: dict):
         pk = periodic_packing(n, phi, diameter=diam, std_diameter=std, seed=seed)
         shift = np.asarray(lower)
         return pk.positions + shift, pk.radii, None, lower, tuple(np.add(pk.upper, shift))
-    if any(periodic):
-        raise _err("box.periodic", "particles.generate needs a box periodic on all axes or on none")
     upper = _vec(box, "upper", "box")
     lxy = (upper[0] - lower[0], upper[1] - lower[1])
     if not (lxy[0] > 0 and lxy[1] > 0):
         raise _err("box.upper", f"must exceed box.lower in x and y, got {upper}")
-    pk = box_packing(n, phi, lxy, diam, std, seed=seed)
+    pk = box_packing(n, phi, lxy, diam, std, seed=seed, periodic=tuple(periodic))
     shift = np.asarray(lower)
-    return pk.positions + shift, pk.radii, None, lower, tuple(np.add(pk.upper, shift))
+    top = pk.upper[2] + shift[2]
+    if any(periodic) and not periodic[2]:
+        # a bed: the packing fills [lower z, lower z + H]; the box keeps its own top above it
+        if upper[2] < top:
+            raise _err(
+                "box.upper",
+                f"z = {upper[2]:g} m is below the generated packing's height "
+                f"{top:g} m (n, phi, diameter and the x-y size fix it): raise it",
+            )
+        top = upper[2]
+    return (
+        pk.positions + shift,
+        pk.radii,
+        None,
+        lower,
+        (pk.upper[0] + shift[0], pk.upper[1] + shift[1], top),
+    )
 
 
 def build_simulation(scene: Scene) -> Simulation:
@@ -416,7 +450,7 @@ def _build(scene: Scene) -> Simulation:
     dens = rho if rho is not None else np.full(len(r), mat.density)
     dt = scene.dt or model.normal.recommended_dt(r, dens, mat)
     try:
-        sim = Simulation(box, model, dt, gravity=scene.gravity)
+        sim = Simulation(box, model, dt, gravity=scene.gravity, lost=scene.lost)
     except InputError as exc:
         raise _err("run.dt" if "dt" in str(exc) else "run", str(exc)) from None
     for k, w in enumerate(d.get("walls", [])):
@@ -468,6 +502,7 @@ def _observables_row(sim) -> dict:
         "rotational_energy": o["rotational_energy"],
         "elastic_energy": o["elastic_energy"],
         "gravity_energy": o["gravity_energy"],
+        "volume": o["volume"],
         "total_energy": o["total_energy"],
         "max_overlap_ratio": o["max_overlap_ratio"],
     }
@@ -519,8 +554,7 @@ def run_scene(
     physics, see :func:`scene_digest`) is an :class:`~mcdem.InputError` unless forced."""
     sc = scene if isinstance(scene, Scene) else load_scene(scene)
     o = sc.output
-    d = Path(out or o.get("directory") or Path("out") / sc.name)
-    d.mkdir(parents=True, exist_ok=True)
+    d = check_output_dir(out or o.get("directory") or Path("out") / sc.name, "output directory")
     n = sc.steps if steps is None else int(steps)
     if n < 0:
         raise InputError(f"steps must be >= 0, got {n}")
@@ -597,13 +631,27 @@ def run_scene(
     sim.run(n - start, progress=progress, every=base, callback=dispatch)
     if rows[-1]["step"] != sim.step:  # the final state is always the last row
         rows.append(_observables_row(sim))
-    save(sim)  # the end state, its final row included
+    if writer is not None:
+        writer.write(sim)  # and the last frame (a no-op when this step was just written)
+    save(sim)  # the end state, its final row and frame included
     csv_path = d / "observables.csv"
     write_csv(
         csv_path,
         OBSERVABLE_COLUMNS,
         rows,
-        [f"mcdem run {sc.path.name}: scene {sc.name}, N = {sim.state.n}, dt = {sim.dt:.6g} s"],
+        [
+            f"mcdem run {sc.path.name}: scene {sc.name}, N = {sim.state.n}, dt = {sim.dt:.6g} s",
+            "scene: "
+            + json.dumps(
+                {
+                    "file": str(sc.path),
+                    "sha256": hashlib.sha256(sc.path.read_bytes()).hexdigest(),
+                    "scene_digest": digest,
+                    "steps": n,
+                }
+            ),
+            "physics: " + json.dumps(to_jsonable(sim.provenance())),
+        ],
     )
     png = _plot(rows, d / "observables.png", sc.name, sim.state.n)
     files = [str(csv_path), str(png)] + ([str(writer.path)] if writer is not None else [])

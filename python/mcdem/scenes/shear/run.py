@@ -147,7 +147,13 @@ def run_shear(
         if trajectory is not None:
             prog.trajectory = trajectory.resume_state()
         write_series(
-            out / "series.h5", series, {"key": params.key(), "params": json.dumps(params.to_dict())}
+            out / "series.h5",
+            series,
+            {
+                "key": params.key(),
+                "params": json.dumps(params.to_dict()),
+                "physics": json.dumps(to_jsonable(sim.provenance())),
+            },
         )
         sim.save(ckpt)
         write_json(out / "progress.json", dataclasses.asdict(prog), indent=None)
@@ -291,7 +297,13 @@ def run_shear(
         )
     if out is not None:
         write_series(
-            out / "series.h5", series, {"key": params.key(), "params": json.dumps(params.to_dict())}
+            out / "series.h5",
+            series,
+            {
+                "key": params.key(),
+                "params": json.dumps(params.to_dict()),
+                "physics": json.dumps(to_jsonable(sim.provenance())),
+            },
         )
         write_json(out / "progress.json", dataclasses.asdict(prog), indent=None)
         write_json(out / "summary.json", summary)

@@ -3,6 +3,7 @@ and the time averages over the sampling phase with blocking errors."""
 
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
 
@@ -15,6 +16,7 @@ from .params import ShearParams, stiffness_scale
 __all__ = [
     "SERIES",
     "PHASES",
+    "SERIES_UNITS",
     "sample_observables",
     "write_series",
     "read_series",
@@ -44,6 +46,29 @@ SERIES = (
 )
 PHASES = {"preshear": 0, "transient": 1, "sample": 2, "done": 3}
 
+#: the unit of each series in the reduced units of the shear scene (d = 1 the mean diameter,
+#: rho = 1, k = E d = 1): time t0 = sqrt(rho d^3 / k), stress k / d, temperature (d / t0)^2
+SERIES_UNITS = {
+    "strain": "-",
+    "time": "sqrt(rho d^3/k)",
+    "phase": "-",
+    "p": "k/d",
+    "p_k": "k/d",
+    "tau": "k/d",
+    "sxx": "k/d",
+    "syy": "k/d",
+    "szz": "k/d",
+    "sxy": "k/d",
+    "syx": "k/d",
+    "sxz": "k/d",
+    "syz": "k/d",
+    "Z": "-",
+    "Z_nr": "-",
+    "rattlers": "-",
+    "T": "k/(rho d)",
+    "max_overlap": "-",
+}
+
 
 def sample_observables(sim, shear_rate: float) -> dict:
     """One sample of the shear observables of the current state."""
@@ -71,12 +96,17 @@ def sample_observables(sim, shear_rate: float) -> dict:
 
 
 def write_series(path: Path, series: dict, attrs: dict) -> None:
+    """The series as one dataset each with its ``units`` attribute (:data:`SERIES_UNITS`;
+    ``phase`` also names its codes), ``attrs`` as root attributes beside the units system."""
     import h5py
 
     with atomic_path(path, suffix=".h5.tmp") as tmp:
         with h5py.File(tmp, "w") as f:
+            f.attrs["units"] = "reduced: d = 1 (mean diameter), rho = 1, k = E d = 1"
             for k in SERIES:
                 f[k] = np.asarray(series[k], dtype=float)
+                f[k].attrs["units"] = SERIES_UNITS[k]
+            f["phase"].attrs["codes"] = json.dumps(PHASES)
             for k, v in attrs.items():
                 f.attrs[k] = v
 
