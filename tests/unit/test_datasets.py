@@ -106,7 +106,14 @@ def test_second_call_uses_the_cache_without_a_request(mirror):
     assert datasets.locate("toy") == first
 
 
-def test_progress_bar_is_shown_by_default(mirror, capsys):
+def test_progress_bar_only_on_a_terminal(mirror, capsys, monkeypatch):
+    """stderr captured (not a terminal, like a log file): no bar; on a terminal: the bar."""
+    import mcdem.cli
+
+    assert main(["data", "fetch", "toy"]) == 0
+    assert "%" not in capsys.readouterr().err
+    datasets.locate("toy").unlink()
+    monkeypatch.setattr(mcdem.cli, "_stderr_is_terminal", lambda: True)
     assert main(["data", "fetch", "toy"]) == 0
     assert "100%" in capsys.readouterr().err  # tqdm's bar, on stderr
 

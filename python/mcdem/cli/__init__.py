@@ -19,9 +19,11 @@ from __future__ import annotations
 
 import argparse
 import sys
+import warnings
 
 from .. import __version__
 from ..errors import InputError, SimulationError
+from ..io.files import check_output_dir
 from . import calibrate, campaign, compress, data, reference, run, shear, tradeoff
 
 __all__ = ["build_parser", "main"]
@@ -45,14 +47,28 @@ def main(argv: list[str] | None = None) -> int:
     (the message says how to resume)."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    restore = _console(args)
+    try:
+        return _dispatch(parser, args, argv)
+    finally:
+        restore()
+
+
+def _dispatch(parser, args, argv) -> int:
     func = getattr(args, "func", None)
     if func is None:
         parser.print_help()
         return 2
     try:
+        if getattr(args, "out", None) is not None:  # every command's output folder
+            check_output_dir(args.out)
         rc = func(args)
     except InputError as exc:
         print(f"mcdem: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # a file operation that failed during the run: one line
+        where = f"{exc.filename}: " if getattr(exc, "filename", None) else ""
+        print(f"mcdem: error: {where}{exc.strerror or exc}", file=sys.stderr)
         return 2
     except SimulationError as exc:
         print(f"mcdem: the run failed: {exc}", file=sys.stderr)
@@ -67,6 +83,30 @@ def main(argv: list[str] | None = None) -> int:
         )
         return 130
     return int(rc or 0)
+
+
+def _format_warning(message, category, filename, lineno, line=None) -> str:
+    return f"mcdem: warning: {message}\n"
+
+
+def _stderr_is_terminal() -> bool:
+    return sys.stderr.isatty()
+
+
+def _console(args):
+    """What a user at a console sees while a command runs: warnings as one line (no source
+    file and line), and progress bars only on a terminal (a command's bar is off, as with
+    ``--no-progress``, when stderr is a file or a pipe: a log gets no bar). Returns the
+    function that restores the warning format."""
+    old_format = warnings.formatwarning
+    warnings.formatwarning = _format_warning
+    if hasattr(args, "no_progress") and not _stderr_is_terminal():
+        args.no_progress = True
+
+    def restore() -> None:
+        warnings.formatwarning = old_format
+
+    return restore
 
 
 if __name__ == "__main__":

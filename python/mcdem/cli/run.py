@@ -1,6 +1,6 @@
 """``mcdem run SCENE``: run a scene file (format: :mod:`mcdem.scenes.scene_file`).
 
-``SCENE`` is a TOML file or a packaged scene (``compression``, ``shear``). Writes
+``SCENE`` is a TOML file or a packaged scene (``bed``, ``compression``, ``shear``). Writes
 ``observables.csv`` (units in its header) and ``observables.png`` into the output directory,
 and a trajectory with ``--dump`` (``.lammpstrj`` for OVITO, ``.pvd`` for ParaView).
 """
@@ -20,7 +20,7 @@ def add_parser(subparsers) -> None:
     p = subparsers.add_parser(
         "run", help="run a scene file (TOML)", description=__doc__, formatter_class=HelpFormatter
     )
-    p.add_argument("scene", help="scene file, or a packaged scene: compression | shear")
+    p.add_argument("scene", help="scene file, or a packaged scene: bed | compression | shear")
     p.add_argument(
         "--out",
         default=None,
