@@ -96,15 +96,16 @@ def test_recovers_a_synthetic_reference(tmp_path):
     assert row["nrmse"]["amc_calibrated"] < 0.1 * row["nrmse"]["amc"]
 
 
-#: the validation run's truth and grid (unchanged: the truth on the centre grid node)
-VALIDATE_TRUTH, VALIDATE_GRID = (1.3, 0.3, 0.9), (0.7, 1.0, 1.3, 1.6, 1.9)
+#: the validation run's truth and grid: the default test's, off the nodes (gamma 0.1 from the
+#: nearest node, MPR between 0.1 and 0.3), so that the best grid point is not the answer
+VALIDATE_TRUTH, VALIDATE_GRID = (GAMMA, MPR, E_SCALE), GAMMA_GRID
 
 
 @pytest.mark.validate
 def test_recovers_a_synthetic_reference_within_its_bootstrap_errors(tmp_path, validation):
-    """A disordered 514-sphere packing (chaotic: replicas differ), 6 replicas: the truth lies
-    within 3 bootstrap standard errors of the optimum (plus the 0.02 the quadratic curve model
-    can leave at this grid spacing)."""
+    """A disordered 514-sphere packing (chaotic: replicas differ), 6 replicas, the truth off the
+    grid nodes: it lies within 3 bootstrap standard errors of the optimum (plus 0.03 in gamma,
+    the bias the default test bounds for the quadratic curve model at this grid spacing)."""
     row = synthetic_calibration(
         tmp_path,
         "box:1",
@@ -112,17 +113,18 @@ def test_recovers_a_synthetic_reference_within_its_bootstrap_errors(tmp_path, va
         bootstrap=100,
         truth=VALIDATE_TRUTH,
         gamma_grid=VALIDATE_GRID,
-        mpr_grid=(0.1, 0.3),
+        mpr_grid=MPR_GRID,
     )
     g, _, e = VALIDATE_TRUTH
     validation.value(
-        "gamma_opt - truth", row["gamma_opt"] - g, "within", 3 * row["gamma_se"] + 0.02
+        "gamma_opt - truth", row["gamma_opt"] - g, "within", 3 * row["gamma_se"] + 0.03
     )
     validation.value(
         "e_scale_opt - truth", row["e_scale_opt"] - e, "within", 3 * row["e_scale_se"] + 0.005
     )
     assert row["gamma_se"] > 0 and row["e_scale_se"] > 0
-    assert abs(row["gamma_opt"] - g) <= 3 * row["gamma_se"] + 0.02
+    assert abs(row["gamma_opt"] - g) <= 3 * row["gamma_se"] + 0.03
+    assert abs(row["gamma_opt"] - g) < 0.1  # closer than the nearest grid node
     assert abs(row["e_scale_opt"] - e) <= 3 * row["e_scale_se"] + 0.005
 
 
