@@ -572,24 +572,26 @@ void Simulation::reorder(const std::vector<Index>& src) {
         for (Index m = 0; m < n; ++m) rank_[order_[m]] = m;
         sorted_ = true;
     }
-    // per (particle, wall) rows follow their particle
-    const std::size_t nw = walls_.size();
-    if (nw > 0) {
-        std::vector<Index> slot_src(static_cast<std::size_t>(n) * nw);
-        for (Index m = 0; m < n; ++m)
-            for (std::size_t w = 0; w < nw; ++w)
-                slot_src[m * nw + w] = static_cast<Index>(src[m] * nw + w);
-        gather_rows(wall_force_, slot_src, 3);
-        gather_rows(wall_fn_, slot_src, 1);
-        gather_rows(wall_history_, slot_src, 3);
-        gather_rows(mc_.wall_corr(), slot_src, 1);
-    }
+    permute_wall_rows(src);  // per (particle, wall) rows follow their particle
     // pairs: persistent fields carried to the new numbering; the per-evaluation results
     // are recomputed by the next evaluation (forces_valid_ is false after a reorder outside
     // a step, and a reorder inside a step precedes the force stages)
     nl_.renumber(new_index, pair_fields());
     resize_pair_arrays();
     ++n_reorders_;
+}
+
+void Simulation::permute_wall_rows(const std::vector<Index>& src) {
+    const std::size_t nw = walls_.size(), n = src.size();
+    if (nw == 0) return;
+    std::vector<Index> slot_src(n * nw);
+    for (std::size_t m = 0; m < n; ++m)
+        for (std::size_t w = 0; w < nw; ++w)
+            slot_src[m * nw + w] = static_cast<Index>(src[m] * nw + w);
+    gather_rows(wall_force_, slot_src, 3);
+    gather_rows(wall_fn_, slot_src, 1);
+    gather_rows(wall_history_, slot_src, 3);
+    gather_rows(mc_.wall_corr(), slot_src, 1);
 }
 
 void Simulation::remove_particles(const std::vector<Index>& user_indices) {
@@ -622,17 +624,7 @@ void Simulation::remove_particles(const std::vector<Index>& user_indices) {
             lost_ids_.push_back(p_.id[u]);
             lost_steps_.push_back(step_);
         }
-    const std::size_t nw = walls_.size();
-    if (nw > 0) {
-        std::vector<Index> slot_src(static_cast<std::size_t>(n) * nw);
-        for (Index m = 0; m < n; ++m)
-            for (std::size_t w = 0; w < nw; ++w)
-                slot_src[m * nw + w] = static_cast<Index>(src[m] * nw + w);
-        gather_rows(wall_force_, slot_src, 3);
-        gather_rows(wall_fn_, slot_src, 1);
-        gather_rows(wall_history_, slot_src, 3);
-        gather_rows(mc_.wall_corr(), slot_src, 1);
-    }
+    permute_wall_rows(src);
     nl_.renumber(new_index, pair_fields());
     src.resize(n_keep);
     Particles next;

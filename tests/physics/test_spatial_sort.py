@@ -172,9 +172,9 @@ def test_user_order_holds_at_the_api_through_re_sorts(tmp_path):
 
     # dumps: the frames are the user's particles (ids and positions)
     frames = read_lammps_dump(dump)
-    assert len(frames) == 4
+    assert len(frames) == 5 and frames[0].step == 0  # the initial state, then every K steps
     last = frames[-1]
-    assert np.array_equal(last.columns["id"].astype(np.int64), ids0)
+    assert np.array_equal(last.columns["id"].astype(np.int64), ids0 + 1)  # LAMMPS ids: id + 1
 
 
 def test_errors_name_user_particles():

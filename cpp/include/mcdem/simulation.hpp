@@ -195,6 +195,8 @@ private:
     // working copy and the per-(particle, wall) rows, renumbers the neighbour list (history
     // carried, reversed pairs negated). The identity order drops the working copy.
     void reorder(const std::vector<Index>& src);
+    // per-(particle, wall) rows: row m takes the rows of particle src[m] (a permutation)
+    void permute_wall_rows(const std::vector<Index>& src);
     // Install an internal order (internal k -> user index; empty = identity) with the working
     // copy gathered from the user-order particles (checkpoint restore).
     void adopt_order(const std::vector<Index>& order);
