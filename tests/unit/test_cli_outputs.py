@@ -36,3 +36,30 @@ def test_bad_output_folder_is_one_line_and_exit_2(tmp_path, capsys, command, out
     assert rc == 2
     assert err.count("\n") == 1 and "Traceback" not in err
     assert err.startswith(f"mcdem: error: --out {out}: {reason}")
+
+
+def _options(*path):
+    """The option strings of a sub-command (``("reference", "compress")``)."""
+    import argparse
+
+    from mcdem.cli import build_parser
+
+    p = build_parser()
+    for name in path:
+        sub = next(a for a in p._actions if isinstance(a, argparse._SubParsersAction))
+        p = sub.choices[name]
+    return {s for a in p._actions for s in a.option_strings}
+
+
+@pytest.mark.parametrize(
+    "option, commands",
+    [
+        ("--end-phi", [("compress",), ("reference", "compress"), ("calibrate",)]),
+        ("--youngs-modulus", [("compress",), ("reference", "compress")]),
+        ("--out", [("run",), ("compress",), ("shear",), ("calibrate",), ("tradeoff",)]),
+        ("--no-progress", [("run",), ("compress",), ("shear",), ("calibrate",), ("data", "fetch")]),
+    ],
+)
+def test_one_name_for_one_quantity_in_every_command(option, commands):
+    for c in commands:
+        assert option in _options(*c), (option, c)

@@ -53,7 +53,15 @@ def add_parser(sub) -> None:
     p.add_argument(
         "--packing-path", default=None, help="LAMMPS data file of the hydrogel514 packing"
     )
-    p.add_argument("--phi-end", type=float, default=None, help="last phi of the grid")
+    p.add_argument(
+        "--end-phi",
+        "--phi-end",
+        dest="phi_end",
+        metavar="PHI",
+        type=float,
+        default=None,
+        help="last phi of the grid (--phi-end: the older spelling)",
+    )
     p.add_argument("--n-phi", type=int, default=None, help="reference load steps (phi grid points)")
     p.add_argument("--speed", type=float, default=None, help="DEM piston speed [m/s]")
     p.add_argument(

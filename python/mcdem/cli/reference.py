@@ -74,10 +74,13 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         "--poisson", type=float, default=hydrogel514.POISSON_RATIO, help="particle Poisson ratio"
     )
     p.add_argument(
+        "--youngs-modulus",
         "--youngs",
+        dest="youngs",
+        metavar="PA",
         type=float,
         default=hydrogel514.YOUNGS_MODULUS,
-        help="particle Young's modulus [Pa]",
+        help="particle Young's modulus [Pa] (--youngs: the older spelling)",
     )
     p.add_argument("--gamma", type=float, default=1.0, help="half-space kernel prefactor")
     p.add_argument("--steps", type=int, default=8, help="number of load steps (heights)")
