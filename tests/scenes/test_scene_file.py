@@ -164,6 +164,8 @@ def test_packaged_scenes_run_and_write_readable_outputs(tmp_path):
     assert [f.step for f in frames] == [0, 100, 200, 300] and frames[0].boundary == ("ff",) * 3
     assert res["n"] == 514 and (tmp_path / "c" / "observables.png").is_file()
     assert load_scene("shear").data["box"]["shear_rate"] == 1.0e-3
+    sh = run_scene("shear", out=tmp_path / "s", steps=50, observables_every=25)
+    assert sh["n"] == 2000 and sh["final"]["step"] == 50 and sh["final"]["pressure"] > 0
     # a run that does not end on a multiple of dump_every still ends with its final frame
     run_scene("compression", out=tmp_path / "d", steps=250, dump="t.lammpstrj", dump_every=100)
     assert [f.step for f in read_lammps_dump(tmp_path / "d" / "t.lammpstrj")] == [0, 100, 200, 250]

@@ -187,14 +187,27 @@ def load_packing(args, progress: bool):
     """(positions, radii, densities or None, lengths_xy, piston start height)."""
     if args.packing is not None:
         try:
-            d = read_lammps_data(datasets.file_or_dataset(args.packing, progress=progress))
+            path = datasets.file_or_dataset(args.packing, progress=progress)
+            d = read_lammps_data(path)
         except FileNotFoundError:
             raise InputError(f"--packing {args.packing}: no such file") from None
         except (OSError, ValueError, UnicodeDecodeError) as exc:
             raise InputError(f"--packing {args.packing}: not a LAMMPS data file ({exc})") from None
-        top = float(np.max(d.positions[:, 2] + d.radii))
+        digest = hashlib.sha256(path.read_bytes()).hexdigest()
+        measured = digest == datasets.REGISTRY["hydrogel514"].sha256
+        x = d.positions
+        if measured or args.published_setup:
+            # the measured packing (by name or by path): its data file's box is the padded
+            # simulation domain of the experiment's set-up, the container is the hydrogel's
+            lxy, box = BOX_XY, "the hydrogel514 container"
+        else:  # any other file: its own box, its lower corner moved to the origin
+            lo, hi = np.asarray(d.box_lower, float), np.asarray(d.box_upper, float)
+            x = x - lo
+            lxy, box = (float(hi[0] - lo[0]), float(hi[1] - lo[1])), "the data file's box"
+        top = float(np.max(x[:, 2] + d.radii))
         start = PUBLISHED["piston_start"] if args.published_setup else top
-        return d.positions, d.radii, d.densities, BOX_XY, start
+        args.input_info = {"packing": str(path), "sha256": digest, "container": box}
+        return x, d.radii, d.densities, lxy, start
     key = hashlib.sha1(
         json.dumps([args.n, args.phi_start, args.seed, BOX_XY]).encode()
     ).hexdigest()[:10]
@@ -320,6 +333,7 @@ def run(args) -> int:
             resume=args.resume,
             trajectory=writer,
         )
+        res.info["input"] = getattr(args, "input_info", {"packing": "generated", "seed": args.seed})
         res.to_csv(args.out / f"compress_{name}.csv")
         res.to_hdf5(args.out / "compress.h5", group=name)
         results.append(res)
