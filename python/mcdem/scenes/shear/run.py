@@ -91,7 +91,7 @@ def run_shear(
                     "use another --out directory"
                 )
         else:
-            pfile.write_text(json.dumps(params.to_dict(), indent=1))
+            write_json(pfile, params.to_dict())
         if (out / "summary.json").exists():
             return json.loads((out / "summary.json").read_text())
     g = params.shear_rate_star

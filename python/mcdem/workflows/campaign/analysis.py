@@ -4,7 +4,6 @@ phi; p_QS against nu) and the quasi-static fit p_QS/k = alpha |phi - phi_C|^beta
 
 from __future__ import annotations
 
-import json
 import math
 import shutil
 from pathlib import Path
@@ -14,7 +13,7 @@ import numpy as np
 from ..._plot import pyplot, save_figure
 from ...analysis.fits import fit_quasistatic, qs_law
 from ...errors import InputError
-from ...io.files import to_jsonable, write_json
+from ...io.files import atomic_write_text, to_jsonable, write_json
 from ...rheology import DATA_PATH as RHEOLOGY_PATH
 from .spec import FULL_N
 from .study import (
@@ -328,7 +327,7 @@ def analyze(directory: str | Path, out: str | Path | None = None, store: bool = 
         result["figures"].append(str(save_figure(fig, o / name, 120)))
     _study(plt, result, all_rows, rows, stopped, o, d, tag, store)
     result = to_jsonable(result)
-    (o / "fit.json").write_text(json.dumps(result, indent=1))
+    write_json(o / "fit.json", result)
     shutil.copy(o / "fit.json", d / "fit.json")
     return result
 
@@ -337,12 +336,12 @@ def _study(plt, result, all_rows, rows, stopped, o, d, tag, store) -> None:
     """The study's results (:mod:`.study`) when the campaign spans models, mu or nu."""
     qs = qs_table(result["groups"])
     result["qs_table"] = qs
-    (o / "qs_table.md").write_text(format_qs_table(qs) + "\n")
+    atomic_write_text(o / "qs_table.md", format_qs_table(qs) + "\n")
     if len(qs) > 1:
         result["figures"].append(str(plot_qs_parameters(plt, qs, o / "qs_parameters.png", tag)))
     spread = result["preparation_spread"]  # the one the QS fits used
     result["findings"] = findings(result["groups"], all_rows, spread)
-    (o / "findings.md").write_text(format_findings(result["findings"]) + "\n")
+    atomic_write_text(o / "findings.md", format_findings(result["findings"]) + "\n")
     if stopped or any(r["model"] in ("mc", "amc_cal", "amc") for r in rows):
         result["figures"].append(str(_runaway_map(plt, all_rows, o / "runaway_map.png", tag)))
     fits = fit_rheology(all_rows, spread["relative"] or 0.0)

@@ -3,7 +3,6 @@ runs skipped, failed runs retried once."""
 
 from __future__ import annotations
 
-import json
 import os
 import time
 import traceback
@@ -11,6 +10,7 @@ from pathlib import Path
 
 from ...engine import parallel
 from ...errors import InputError
+from ...io.files import atomic_write_text, write_json
 from ...scenes.shear import ShearParams, load_packing, packing_path, run_shear
 from ..cluster import close_client, make_client
 from .spec import CampaignSpec
@@ -50,7 +50,7 @@ def run_campaign(
     d = Path(directory)
     (d / "runs").mkdir(parents=True, exist_ok=True)
     (d / "packings").mkdir(exist_ok=True)
-    (d / "spec.toml").write_text(spec.source)
+    atomic_write_text(d / "spec.toml", spec.source)
     runs = spec.runs()
     todo, skipped = [], []
     for p in runs:
@@ -136,7 +136,7 @@ def run_campaign(
             close_client(client, cluster)
     fails = d / "failures.json"
     if report["failed"]:
-        fails.write_text(json.dumps(report["failed"], indent=1))
+        write_json(fails, report["failed"])
     elif fails.exists():
         fails.unlink()
     rows = gather_table(d, runs)
