@@ -4,6 +4,8 @@ and no simulation is started."""
 
 from __future__ import annotations
 
+import json
+
 import pytest
 
 from mcdem.cli import main
@@ -63,3 +65,15 @@ def _options(*path):
 def test_one_name_for_one_quantity_in_every_command(option, commands):
     for c in commands:
         assert option in _options(*c), (option, c)
+
+
+@pytest.mark.parametrize("kernel", [None, "sphere", "halfspace", "none"])
+def test_reference_compress_runs_with_each_kernel(tmp_path, capsys, kernel):
+    """The default kernel is the calibration's (the finite sphere); ``--kernel sphere`` used to
+    fail with a TypeError (a keyword the kernel does not take)."""
+    argv = ["reference", "compress", "--generate", "64", "--steps", "2", "--json"]
+    argv += ["--out", str(tmp_path)] + ([] if kernel is None else ["--kernel", kernel])
+    assert main(argv) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["kernel"] == (kernel or "sphere") and out["converged_steps"] == 2
+    assert out["stress"][1] > out["stress"][0] > 0

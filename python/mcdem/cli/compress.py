@@ -334,6 +334,9 @@ def run(args) -> int:
             trajectory=writer,
         )
         res.info["input"] = getattr(args, "input_info", {"packing": "generated", "seed": args.seed})
+        # the calibrated model scales the particles' modulus: the nominal one and the factor
+        res.info["youngs_modulus_nominal"] = args.youngs_modulus
+        res.info["e_scale"] = mat.youngs_modulus / args.youngs_modulus
         res.to_csv(args.out / f"compress_{name}.csv")
         res.to_hdf5(args.out / "compress.h5", group=name)
         results.append(res)

@@ -66,9 +66,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--kernel",
-        choices=["halfspace", "sphere", "none"],
-        default="halfspace",
-        help="influence kernel ('none' = plain Hertz)",
+        choices=["sphere", "halfspace", "none"],
+        default="sphere",
+        help="influence kernel: sphere (finite sphere, the calibration's default), halfspace "
+        "(Boussinesq) or none (plain Hertz)",
     )
     p.add_argument(
         "--poisson", type=float, default=hydrogel514.POISSON_RATIO, help="particle Poisson ratio"
@@ -82,7 +83,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         default=hydrogel514.YOUNGS_MODULUS,
         help="particle Young's modulus [Pa] (--youngs: the older spelling)",
     )
-    p.add_argument("--gamma", type=float, default=1.0, help="half-space kernel prefactor")
+    p.add_argument("--gamma", type=float, default=1.0, help="kernel prefactor (sphere, halfspace)")
     p.add_argument("--steps", type=int, default=8, help="number of load steps (heights)")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--end-phi", type=float, default=None, help="final volume fraction")
@@ -108,7 +109,7 @@ def _kernel(args):
         return None
     if args.kernel == "halfspace":
         return HalfSpaceKernel(args.gamma)
-    return SphereKernel(poisson_ratio=args.poisson)
+    return SphereKernel(args.gamma)  # nu comes from the packing's material at each contact
 
 
 def main(args) -> int:
