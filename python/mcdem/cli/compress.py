@@ -21,7 +21,14 @@ from pathlib import Path
 import numpy as np
 
 from .._plot import pyplot, save_figure
-from ..engine import ContactModel, Hertz, Material, MultiContact, calibrated_multicontact
+from ..engine import (
+    ContactModel,
+    Hertz,
+    Material,
+    MultiContact,
+    Simulation,
+    calibrated_multicontact,
+)
 from ..engine.timestep import hertz_dt
 from ..errors import InputError
 from ..io import datasets
@@ -149,15 +156,21 @@ def add_parser(sub) -> None:
     )
     p.add_argument("--json", action="store_true", help="print a JSON summary instead of the table")
     p.add_argument(
+        "--fresh",
+        action="store_true",
+        help="start afresh (default: continue a run of the same set-up from its checkpoint "
+        "in --out, as mcdem run and mcdem shear do)",
+    )
+    p.add_argument(
         "--resume",
         action="store_true",
-        help="continue interrupted runs from their checkpoints in --out",
+        help="the default; kept for older scripts",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(
         func=run,
-        resume_hint="The compression checkpoints are in --out: rerun with "
-        "--resume to continue ({cmd} --resume).",
+        resume_hint="The compression checkpoints are in --out: rerun the same command to "
+        "continue ({cmd}).",
     )
 
 
@@ -265,6 +278,23 @@ def _check_speed(args, speed, dt, r_min, mat) -> None:
         )
 
 
+def _same_physics(ckpt: Path, sim, name: str) -> None:
+    """A checkpoint continued by default must hold this model, material, dt and container:
+    the protocol's own check compares only the piston plan."""
+    try:
+        old = Simulation.load(ckpt)
+    except InputError:
+        return  # unreadable: the compression's own resume check reports it
+    want, have = sim.provenance(), old.provenance()
+    for key in ("model", "materials", "dt", "gravity"):
+        if want[key] != have[key]:
+            raise InputError(
+                f"{ckpt} holds a compression of {name} with another {key} "
+                f"({have[key]} != {want[key]}): rerun with --fresh to start afresh, or "
+                "use another --out"
+            )
+
+
 def run(args) -> int:
     _check_args(args)
     progress = not args.no_progress and not args.json
@@ -290,12 +320,8 @@ def run(args) -> int:
         speed = PUBLISHED["speed"] if pub else args.speed
         _check_speed(args, speed, dt, float(np.min(r)), mat)
         ckpt = args.out / f"checkpoint_{name}.h5"
-        if ckpt.exists() and not args.resume:
-            print(
-                f"mcdem compress: {ckpt} holds an earlier run of {name}: starting afresh "
-                "(--resume would continue it)",
-                file=sys.stderr,
-            )
+        if ckpt.exists() and args.fresh:
+            print(f"mcdem compress: {ckpt}: starting afresh (--fresh)", file=sys.stderr)
         scene = compression_scene(
             x,
             r,
@@ -309,6 +335,8 @@ def run(args) -> int:
             wall_material=wall_mat,
             force_dt=args.force,
         )
+        if ckpt.exists() and not args.fresh:
+            _same_physics(ckpt, scene.sim, name)
         end_h = PUBLISHED["piston_end"] if pub else None
         writer = None
         if args.dump:
@@ -330,7 +358,7 @@ def run(args) -> int:
             model_name=name,
             checkpoint=ckpt,
             on_failure="truncate",
-            resume=args.resume,
+            resume=not args.fresh,
             trajectory=writer,
         )
         res.info["input"] = getattr(args, "input_info", {"packing": "generated", "seed": args.seed})

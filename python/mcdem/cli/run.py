@@ -53,9 +53,12 @@ def add_parser(subparsers) -> None:
         help="steps between checkpoints (default: [output] checkpoint_every, else steps/10)",
     )
     p.add_argument(
+        "--fresh",
         "--force",
+        dest="fresh",
         action="store_true",
-        help="start afresh even if --out holds a checkpoint of this scene",
+        help="start afresh even if --out holds a run of this scene (default: resume it; "
+        "--force: the older spelling)",
     )
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -83,7 +86,7 @@ def _main(args) -> int:
         steps=args.steps,
         observables_every=args.observables_every,
         checkpoint_every=args.checkpoint_every,
-        force=args.force,
+        force=args.fresh,
     )
     if args.json:
         print(json.dumps(res, indent=1))

@@ -113,6 +113,11 @@ def add_parser(subparsers) -> None:
         "(an existing run there is resumed)",
     )
     p.add_argument(
+        "--fresh",
+        action="store_true",
+        help="start afresh: the run files in --out are removed first (default: resume)",
+    )
+    p.add_argument(
         "--dump",
         default=None,
         help="trajectory file in the run directory: NAME.lammpstrj | NAME.dump (OVITO) "
@@ -131,6 +136,10 @@ def add_parser(subparsers) -> None:
         resume_hint="The run directory holds its checkpoint: rerun the same "
         "command to resume ({cmd}).",
     )
+
+
+#: the files of a run directory that ``--fresh`` removes (those run_shear resumes from)
+RUN_FILES = ("checkpoint.h5", "series.h5", "progress.json", "params.json", "summary.json")
 
 
 def _main(args) -> int:
@@ -169,6 +178,11 @@ def _main(args) -> int:
     params = ShearParams.calibrated(**kw) if args.model == "amc_cal" else ShearParams(**kw)
     if args.threads:
         parallel.set_num_threads(args.threads)
+    if args.fresh:
+        for f in RUN_FILES:
+            (Path(args.out) / f).unlink(missing_ok=True)
+        if args.dump:
+            (Path(args.out) / Path(args.dump).name).unlink(missing_ok=True)
     writer = None
     if args.dump:
         Path(args.out).mkdir(parents=True, exist_ok=True)

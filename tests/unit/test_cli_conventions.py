@@ -1,0 +1,57 @@
+"""One convention across the commands that run simulations: rerunning a command continues the
+run its --out holds (compress, shear and run alike), ``--fresh`` starts afresh, and a run of
+other physics in --out is refused naming ``--fresh`` (never continued silently)."""
+
+from __future__ import annotations
+
+import pytest
+
+from mcdem.cli import main
+
+
+def _rows(path):
+    return [line for line in path.read_text().splitlines() if not line.startswith("#")]
+
+
+COMPRESS = ["compress", "--n", "60", "--end-phi", "0.62", "--samples", "3", "--no-progress"]
+
+
+def test_compress_resumes_by_default_and_refuses_other_physics(tmp_path, capsys):
+    out = ["--out", str(tmp_path)]
+    assert main([*COMPRESS, "--model", "mc", *out]) == 0
+    first = _rows(tmp_path / "compress_mc.csv")
+    capsys.readouterr()
+    assert main([*COMPRESS, "--model", "mc", *out]) == 0  # continued: the finished run
+    assert _rows(tmp_path / "compress_mc.csv") == first
+    assert "afresh" not in capsys.readouterr().err
+    assert main([*COMPRESS, "--model", "mc", "--gamma", "1.3", *out]) == 2
+    err = capsys.readouterr().err
+    assert "checkpoint_mc.h5 holds a compression of mc with another model" in err
+    assert "--fresh" in err and err.count("\n") == 1
+    assert main([*COMPRESS, "--model", "mc", "--gamma", "1.3", "--fresh", *out]) == 0
+    assert "starting afresh (--fresh)" in capsys.readouterr().err
+    assert _rows(tmp_path / "compress_mc.csv") != first
+
+
+@pytest.mark.filterwarnings("ignore:shear run")
+def test_shear_fresh_removes_the_run_it_would_resume(tmp_path, capsys):
+    argv = ["shear", "--phi", "0.62", "--shear-rate-star", "0.02", "--n", "120", "--json"]
+    argv += ["--pre-strain", "0.05", "--window-strain", "0.05", "--max-transient-strain", "0.05"]
+    argv += ["--strain", "0.05", "--out", str(tmp_path), "--no-progress"]
+    assert main(argv) == 0
+    capsys.readouterr()
+    (tmp_path / "summary.json").write_text('{"marker": 1}')  # what a rerun would return
+    assert main(argv) == 0
+    assert '"marker"' in capsys.readouterr().out  # resumed: the finished run's summary
+    assert main([*argv, "--fresh"]) == 0
+    assert '"marker"' not in capsys.readouterr().out  # computed again
+
+
+def test_run_fresh_and_its_older_spelling(tmp_path, capsys):
+    base = ["run", "bed", "--steps", "100", "--out", str(tmp_path), "--no-progress"]
+    assert main(base) == 0
+    assert main([*base[:3], "200", *base[4:]]) == 0  # extends the run there
+    for flag in ("--fresh", "--force"):
+        capsys.readouterr()
+        assert main([*base, flag]) == 0
+        assert "resumed" not in capsys.readouterr().out
