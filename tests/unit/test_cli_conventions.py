@@ -55,3 +55,43 @@ def test_run_fresh_and_its_older_spelling(tmp_path, capsys):
         capsys.readouterr()
         assert main([*base, flag]) == 0
         assert "resumed" not in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    "command", [["run"], ["compress"], ["shear"], ["reference", "compress"], ["calibrate"]]
+)
+def test_help_is_plain_text(command, capsys):
+    with pytest.raises(SystemExit):
+        main([*command, "--help"])
+    text = capsys.readouterr().out
+    assert "usage: mcdem" in text
+    for markup in ("``", ":func:", ":class:", ":meth:", ":mod:", ":doc:"):
+        assert markup not in text, markup
+
+
+def test_warnings_are_one_line_during_a_command(tmp_path, capsys):
+    """A warning raised while a command runs prints as 'mcdem: warning: ...', no source line;
+    the format is restored afterwards."""
+    import warnings
+
+    from mcdem import cli
+
+    before = warnings.formatwarning
+    seen = []
+
+    def fake(args):
+        seen.append(
+            warnings.formatwarning("calibrated: nu = 0.25 is outside", UserWarning, "f.py", 3)
+        )
+        return 0
+
+    parser = cli.build_parser()
+    args = parser.parse_args(["data", "list"])
+    args.func = fake
+    restore = cli._console(args)
+    try:
+        fake(args)
+    finally:
+        restore()
+    assert seen == ["mcdem: warning: calibrated: nu = 0.25 is outside\n"]
+    assert warnings.formatwarning is before
