@@ -24,6 +24,9 @@ def test_compress_resumes_by_default_and_refuses_other_physics(tmp_path, capsys)
     assert main([*COMPRESS, "--model", "mc", *out]) == 0  # continued: the finished run
     assert _rows(tmp_path / "compress_mc.csv") == first
     assert "afresh" not in capsys.readouterr().err
+    assert main([*COMPRESS, "--model", "mc", "--end-phi", "0.64", *out]) == 2  # another plan
+    err = capsys.readouterr().err
+    assert "belongs to a different compression" in err and "rerun with --fresh" in err
     assert main([*COMPRESS, "--model", "mc", "--gamma", "1.3", *out]) == 2
     err = capsys.readouterr().err
     assert "checkpoint_mc.h5 holds a compression of mc with another model" in err

@@ -278,6 +278,17 @@ def _check_speed(args, speed, dt, r_min, mat) -> None:
         )
 
 
+def _continued_or_fresh(scene, **kw):
+    """uniaxial_compression, its resume refusals (another piston plan, files out of step)
+    ending with the option that starts afresh."""
+    try:
+        return uniaxial_compression(scene, **kw)
+    except InputError as exc:
+        if str(exc).startswith("resume:"):
+            raise InputError(f"{exc}; rerun with --fresh to start afresh") from None
+        raise
+
+
 def _same_physics(ckpt: Path, sim, name: str) -> None:
     """A checkpoint continued by default must hold this model, material, dt and container:
     the protocol's own check compares only the piston plan."""
@@ -347,7 +358,7 @@ def run(args) -> int:
             )
             every = args.dump_every or max(1, int((scene.height - h_end) / (speed * dt)) // 100)
             writer = TrajectoryWriter(args.out / name_d, every=every)
-        res = uniaxial_compression(
+        res = _continued_or_fresh(
             scene,
             end_phi=None if pub else args.end_phi,
             end_height=end_h,
