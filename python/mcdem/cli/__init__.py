@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import sys
 import warnings
+from pathlib import Path
 
 from .. import __version__
 from ..errors import InputError, SimulationError
@@ -59,16 +60,20 @@ def _dispatch(parser, args, argv) -> int:
     if func is None:
         parser.print_help()
         return 2
+    made: list[Path] = []
     try:
         if getattr(args, "out", None) is not None:  # every command's output folder
+            made = _missing_folders(Path(args.out))
             check_output_dir(args.out)
         rc = func(args)
     except InputError as exc:
         print(f"mcdem: error: {exc}", file=sys.stderr)
+        _remove_empty(made)
         return 2
     except OSError as exc:  # a file operation that failed during the run: one line
         where = f"{exc.filename}: " if getattr(exc, "filename", None) else ""
         print(f"mcdem: error: {where}{exc.strerror or exc}", file=sys.stderr)
+        _remove_empty(made)
         return 2
     except SimulationError as exc:
         print(f"mcdem: the run failed: {exc}", file=sys.stderr)
@@ -83,6 +88,24 @@ def _dispatch(parser, args, argv) -> int:
         )
         return 130
     return int(rc or 0)
+
+
+def _missing_folders(p: Path) -> list[Path]:
+    """The folders of ``p`` (itself and its parents) that do not exist yet, deepest first."""
+    out = []
+    while not p.exists() and p != p.parent:
+        out.append(p)
+        p = p.parent
+    return out
+
+
+def _remove_empty(folders: list[Path]) -> None:
+    """A command refused as bad input leaves no empty folder of its own making behind."""
+    for f in folders:
+        try:
+            f.rmdir()  # only if empty
+        except OSError:
+            return
 
 
 def _format_warning(message, category, filename, lineno, line=None) -> str:
