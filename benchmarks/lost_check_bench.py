@@ -2,10 +2,12 @@
 
 A box of N soft spheres walled on all six faces (so every axis is open and the check runs on
 every particle at every step), Hertz–Mindlin with friction, e = 0.5. Times ``Simulation.run``
-(atom-steps/s), the median of interleaved repeats. Run it with two builds to compare:
+(atom-steps/s), the median of the repeats. Run it with two builds to compare, each checkout's
+own interpreter (an editable install finds its own sources first, whatever PYTHONPATH says),
+alternating the two:
 
-    python benchmarks/lost_check_bench.py --n 20000 --steps 300 --repeats 5
-    PYTHONPATH=/path/to/other/checkout/python python benchmarks/lost_check_bench.py ...
+    .venv/bin/python benchmarks/lost_check_bench.py --n 20000 --steps 300 --repeats 5
+    ../other-checkout/.venv/bin/python benchmarks/lost_check_bench.py --n 20000 ...
 
 and divide the medians (the check is fused into the kick-drift pass, so the expected cost is a
 few comparisons per particle per step).

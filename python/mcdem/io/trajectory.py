@@ -37,7 +37,8 @@ step already written is not written twice, so calling :meth:`TrajectoryWriter.wr
 run always adds the final state exactly once.
 
 Quantities are SI. Positions are those of the user's particles in their order (``id``).
-The writer only reads the simulation (``state``, ``box``, ``step``, ``time``, ``contacts()``).
+The writer only reads the simulation (``state``, ``box``, ``step``, ``time``,
+``enclosed_bounds()``, ``contacts()``, ``wall_forces()``).
 """
 
 from __future__ import annotations
@@ -165,7 +166,7 @@ class TrajectoryWriter:
         st = sim.state
         types = np.asarray(st.material_index) + 1
         if self.format == "lammps":
-            lo, hi = _cell(sim)
+            lo, hi = sim.enclosed_bounds()  # the frame's cell: walls and periodic axes
             write_lammps_dump(
                 self.path,
                 sim.step,
@@ -270,14 +271,6 @@ class TrajectoryWriter:
             ET.ElementTree(root).write(tmp, xml_declaration=True, encoding="utf-8")
 
 
-def _cell(sim) -> tuple[np.ndarray, np.ndarray]:
-    """The frame's cell: the region the walls and periodic axes enclose (the box for a
-    simulation-like object without :meth:`~mcdem.Simulation.enclosed_bounds`)."""
-    if callable(getattr(sim, "enclosed_bounds", None)):
-        return sim.enclosed_bounds()
-    return np.asarray(sim.box.lower, float), np.asarray(sim.box.upper, float)
-
-
 def _tilt_xy(sim) -> float | None:
     """The Lees–Edwards image offset as LAMMPS' xy tilt in [-L_x/2, L_x/2] (None: no shear)."""
     box = sim.box
@@ -291,8 +284,6 @@ def _tilt_xy(sim) -> float | None:
 def _wall_quads(sim) -> tuple[np.ndarray, list[int]]:
     """(W', 4, 3) corners of each wall normal to an open axis, spanning the enclosed region
     on the other two axes, and their wall indices."""
-    if not callable(getattr(sim, "enclosed_bounds", None)):
-        return np.zeros((0, 4, 3)), []
     lo, hi = sim.enclosed_bounds()
     quads, walls = [], []
     for w in range(sim.n_walls):
