@@ -2,6 +2,8 @@
 add_library(mcdem_core STATIC
   src/neighbor.cpp
   src/simulation.cpp
+  src/force_stages.cpp
+  src/particle_order.cpp
   src/multicontact.cpp
   src/restitution.cpp
   src/observables.cpp

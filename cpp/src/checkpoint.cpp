@@ -64,10 +64,9 @@ RestartState capture_restart(const Simulation& s) {
     return r;
 }
 
-void restore_restart(Simulation& s, const RestartState& r) {
-    // ---- validate everything before touching the simulation
-    const std::size_t n = static_cast<std::size_t>(s.p_.size()), nwc = n * s.walls_.size();
-    const bool fr = s.model_.has_friction(), mc = s.mc_.enabled();
+namespace {
+// internal k -> user index: empty (identity) or a permutation of 0..N-1
+void validate_order(const RestartState& r, std::size_t n) {
     if (!r.order.empty()) {
         check_size("order", r.order.size(), n, "N, or empty");
         std::vector<char> seen(n, 0);
@@ -78,10 +77,11 @@ void restore_restart(Simulation& s, const RestartState& r) {
             seen[u] = 1;
         }
     }
-    check_size("forces", r.forces.size(), 3 * n, "N x 3");
-    check_size("torques", r.torques.size(), 3 * n, "N x 3");
-    const bool built = !r.nl_offsets.empty();
-    if (built) {
+}
+
+// the CSR half list: N + 1 ascending offsets from 0, rows ascending with i < j < N
+void validate_neighbor_list(const RestartState& r, std::size_t n) {
+    if (!r.nl_offsets.empty()) {
         check_size("nl_offsets", r.nl_offsets.size(), n + 1, "N + 1");
         if (r.nl_offsets[0] != 0) bad("nl_offsets", "must start at 0");
         for (std::size_t k = 0; k < n; ++k)
@@ -109,6 +109,10 @@ void restore_restart(Simulation& s, const RestartState& r) {
     check_finite("nl_max_disp2", r.nl_max_disp2);
     if (r.nl_n_builds < 0) bad("nl_n_builds", "negative");
     check_finite("shear_offset", r.shear_offset);
+}
+
+// per pair and per (particle, wall) arrays: sized for the list, the walls and the physics on
+void validate_contact_arrays(const RestartState& r, std::size_t nwc, bool fr, bool mc) {
     const std::size_t np = r.nl_j.size();
     check_size("pair_fn", r.pair_fn.size(), np, "P");
     check_size("pair_history", r.pair_history.size(), fr ? 3 * np : 0,
@@ -122,26 +126,60 @@ void restore_restart(Simulation& s, const RestartState& r) {
                mc ? "P x 2" : "empty: no multi-contact");
     check_size("wall_correction", r.wall_correction.size(), mc ? nwc : 0,
                mc ? "N*W" : "empty: no multi-contact");
-    const RestartState::KernelCache& K = r.mc_kernel_cache;
-    if (K.valid) {
-        if (K.n < 0 || K.n_pairs < 0 || K.n_walls < 0 || K.n_builds < 0)
-            bad("mc_kernel_cache", "negative size or build count");
-        check_size("mc_kernel_cache.m", K.m.size(), static_cast<std::size_t>(K.n),
-                   "n of the cache");
-        std::size_t sf = 0, sk = 0;  // sums of m and m^2, bounded by the sizes of f and k
-        for (std::size_t c = 0; c < K.m.size(); ++c) {
-            if (K.m[c] < 0)
-                bad("mc_kernel_cache.m", "particle " + std::to_string(c) + ": negative");
-            const std::size_t m = static_cast<std::size_t>(K.m[c]);
-            if (m > K.f.size() - sf) bad("mc_kernel_cache.f", "shorter than the sum of m");
-            if (m > 0 && m > (K.k.size() - sk) / m)
-                bad("mc_kernel_cache.k", "shorter than the sum of m^2");
-            sf += m;
-            sk += m * m;
-        }
-        check_size("mc_kernel_cache.f", K.f.size(), sf, "sum of m");
-        check_size("mc_kernel_cache.k", K.k.size(), sk, "sum of m^2");
+}
+
+// the explicit kernel cache: per-particle sizes m that add up to the lengths of f and k
+void validate_kernel_cache(const RestartState::KernelCache& K) {
+    if (!K.valid) return;
+    if (K.n < 0 || K.n_pairs < 0 || K.n_walls < 0 || K.n_builds < 0)
+        bad("mc_kernel_cache", "negative size or build count");
+    check_size("mc_kernel_cache.m", K.m.size(), static_cast<std::size_t>(K.n), "n of the cache");
+    std::size_t sf = 0, sk = 0;  // sums of m and m^2, bounded by the sizes of f and k
+    for (std::size_t c = 0; c < K.m.size(); ++c) {
+        if (K.m[c] < 0) bad("mc_kernel_cache.m", "particle " + std::to_string(c) + ": negative");
+        const std::size_t m = static_cast<std::size_t>(K.m[c]);
+        if (m > K.f.size() - sf) bad("mc_kernel_cache.f", "shorter than the sum of m");
+        if (m > 0 && m > (K.k.size() - sk) / m)
+            bad("mc_kernel_cache.k", "shorter than the sum of m^2");
+        sf += m;
+        sk += m * m;
     }
+    check_size("mc_kernel_cache.f", K.f.size(), sf, "sum of m");
+    check_size("mc_kernel_cache.k", K.k.size(), sk, "sum of m^2");
+}
+
+void install_kernel_cache(MCKernelCache& C, const RestartState::KernelCache& K) {
+    C = MCKernelCache{};
+    if (!K.valid) return;
+    C.n_builds = K.n_builds;
+    C.n = K.n;
+    C.n_pairs = K.n_pairs;
+    C.n_walls = K.n_walls;
+    C.contact_points = K.contact_points;
+    C.gamma = K.gamma;
+    C.f.resize(K.m.size());
+    C.k.resize(K.m.size());
+    std::size_t of = 0, ok = 0;
+    for (std::size_t c = 0; c < K.m.size(); ++c) {
+        const std::size_t m = static_cast<std::size_t>(K.m[c]);
+        C.f[c].assign(K.f.begin() + of, K.f.begin() + of + m);
+        C.k[c].assign(K.k.begin() + ok, K.k.begin() + ok + m * m);
+        of += m;
+        ok += m * m;
+    }
+    C.valid = true;
+}
+}  // namespace
+
+void restore_restart(Simulation& s, const RestartState& r) {
+    // ---- validate everything before touching the simulation
+    const std::size_t n = static_cast<std::size_t>(s.p_.size()), nwc = n * s.walls_.size();
+    validate_order(r, n);
+    check_size("forces", r.forces.size(), 3 * n, "N x 3");
+    check_size("torques", r.torques.size(), 3 * n, "N x 3");
+    validate_neighbor_list(r, n);
+    validate_contact_arrays(r, nwc, s.model_.has_friction(), s.mc_.enabled());
+    validate_kernel_cache(r.mc_kernel_cache);
 
     // ---- install
     s.adopt_order(r.order);
@@ -161,7 +199,7 @@ void restore_restart(Simulation& s, const RestartState& r) {
     nl.time_since_build = r.nl_time_since_build;
     nl.r_cut_max = r.nl_r_cut_max;
     nl.n_builds = r.nl_n_builds;
-    nl.dirty = !built || r.nl_dirty;
+    nl.dirty = r.nl_offsets.empty() || r.nl_dirty;
     s.box_.shear_offset = r.shear_offset;
     s.resize_pair_arrays();
     s.pair_fn_ = r.pair_fn;
@@ -173,27 +211,7 @@ void restore_restart(Simulation& s, const RestartState& r) {
     s.mc_.pair_corr() = r.pair_correction;
     s.mc_.wall_corr() = r.wall_correction;
     s.forces_valid_ = r.forces_valid;
-    MCKernelCache& C = s.mc_.kernel_cache();
-    C = MCKernelCache{};
-    if (K.valid) {
-        C.n_builds = K.n_builds;
-        C.n = K.n;
-        C.n_pairs = K.n_pairs;
-        C.n_walls = K.n_walls;
-        C.contact_points = K.contact_points;
-        C.gamma = K.gamma;
-        C.f.resize(K.m.size());
-        C.k.resize(K.m.size());
-        std::size_t of = 0, ok = 0;
-        for (std::size_t c = 0; c < K.m.size(); ++c) {
-            const std::size_t m = static_cast<std::size_t>(K.m[c]);
-            C.f[c].assign(K.f.begin() + of, K.f.begin() + of + m);
-            C.k[c].assign(K.k.begin() + ok, K.k.begin() + ok + m * m);
-            of += m;
-            ok += m * m;
-        }
-        C.valid = true;
-    }
+    install_kernel_cache(s.mc_.kernel_cache(), r.mc_kernel_cache);
 }
 
 }  // namespace mcdem

@@ -1,6 +1,7 @@
 // The multi-contact aggregation stage (see mcdem/multicontact.hpp for the physics).
 #include "mcdem/multicontact.hpp"
 
+#include "mcdem/contact/model.hpp"
 #include "mcdem/contact/registry.hpp"
 #include "mcdem/parallel.hpp"
 
@@ -96,6 +97,310 @@ bool row_kernels(Row& R, double k1, double k2, double* __restrict kmat) {
 }
 
 Index user_index(const McContext& ctx, Index k) { return ctx.order.empty() ? k : ctx.order[k]; }
+
+// The MPR switch of the advanced model (Ghods et al. 2022): a correction w that exceeds
+// delta_max = MPR r_i (w > delta_max, or |w| > delta_max with MprSign::absolute) falls back to
+// the pairwise law (MprAction::fallback: w -> 0) or is capped (MprAction::cap: w ->
+// sign(w) delta_max). The scope says what is tested: each term delta_{k->c} as it is added
+// (term), each side's sum w_i(c) (sum, per side) or both sides' sum w_i + w_j (sum, combined).
+struct MprSwitch {
+    bool on, per_term, per_side_sum, combined_sum;
+    MprSign sign;
+    MprAction action;
+    double mpr;
+
+    explicit MprSwitch(const MultiContactParams& mc)
+        : on(mc.advanced()),
+          per_term(on && mc.scope == MprScope::term),
+          per_side_sum(on && mc.scope == MprScope::sum && mc.side == MprSide::per_side),
+          combined_sum(on && mc.scope == MprScope::sum && mc.side == MprSide::combined),
+          sign(mc.sign),
+          action(mc.action),
+          mpr(mc.mpr) {}
+    bool exceeds(double w, double dmax) const {
+        return sign == MprSign::absolute ? std::abs(w) > dmax : w > dmax;
+    }
+    double limit(double w, double dmax) const {  // value of a correction that exceeds dmax
+        if (action == MprAction::fallback) return 0.0;
+        return w > 0.0 ? dmax : -dmax;
+    }
+};
+
+// The constants of particle k as a target: the kernel prefactor pre = -gamma (1+nu) /
+// (2 pi E) [m/N * m], the Poisson coefficients k1 = 3 - 4 nu, k2 = 1 - 2 nu of the bracket, and
+// the switch threshold delta_max = MPR r_k [m].
+struct Target {
+    double rk, E, nu, pre, k1, k2, dmax;
+};
+
+// What one thread counts over its particles: the largest w / r and where, the switched
+// contact sides.
+struct Tally {
+    double max_ratio = 0.0;
+    Index particle = -1;
+    std::int64_t switched = 0;
+};
+
+// The source force F of a force index (q < P: pair q, P + k*W + w: wall slot).
+struct Sources {
+    const double* pair;
+    const double* wall;
+    Index np;
+    double operator()(std::int64_t f) const { return f < np ? pair[f] : wall[f - np]; }
+    // src[c] = max(F_c, 0): only compressive contacts load the surface
+    void load(const std::int64_t* f, std::size_t m, double* __restrict src) const {
+        for (std::size_t c = 0; c < m; ++c) {
+            const double fc = (*this)(f[c]);
+            src[c] = fc > 0.0 ? fc : 0.0;
+        }
+    }
+};
+
+// The per-particle passes of one aggregation. Particle k writes only its own side's slots
+// (pair_corr[2q] on the i side, [2q + 1] on the j side, wall_corr[k*W + w]), so the particles
+// run in parallel without atomics.
+struct Aggregation {
+    const McContext& ctx;
+    const McPairGeometry& geo;
+    Sources F;
+    MprSwitch sw;
+    double gamma;
+    double lens;  // depth of the contact point below the undeformed surface per unit overlap
+    double* pair_corr;
+    double* wall_corr;
+
+    Target target(Index k) const {
+        const Material& mat = ctx.materials[ctx.p.material[k]];
+        const double nu = mat.poisson_ratio, E = mat.youngs_modulus, rk = ctx.p.radius[k];
+        return {rk,
+                E,
+                nu,
+                -gamma * (1.0 + nu) / (2.0 * M_PI * E),
+                3.0 - 4.0 * nu,
+                1.0 - 2.0 * nu,
+                sw.on ? sw.mpr * rk : 0.0};
+    }
+
+    // The real contacts of particle k into R: geometric overlap delta > 0 or a positive
+    // source force (a contact held open by the correction alone stays in); the slots of all
+    // its neighbour pairs and walls are zeroed. Sources src = pre F. kgeom = false: the
+    // kernel geometry (normals, points, patch radii) is not needed (a cached kernel matrix).
+    void gather(Index k, double pre, Row& R, bool kgeom = true) const {
+        const Particles& P = ctx.p;
+        const double rk = P.radius[k];
+        R.m = 0;
+        auto add = [&](double nx, double ny, double nz, double depth, double delta, double f,
+                       double r_eff, double* slot, std::int64_t fi) {
+            *slot = 0.0;
+            if (!(delta > 0.0) && !(f > 0.0)) return;
+            if (R.m == R.cap) R.grow();
+            const std::size_t c = R.m++;
+            if (kgeom) {
+                R.nx[c] = nx;
+                R.ny[c] = ny;
+                R.nz[c] = nz;
+                R.px[c] = -depth * nx;
+                R.py[c] = -depth * ny;
+                R.pz[c] = -depth * nz;
+                R.a[c] = std::sqrt(r_eff * std::max(delta, 0.0));
+                R.inva[c] = 1.0 / R.a[c];  // +inf for a point contact: min(1/d, 1/a) = 1/d
+            }
+            R.src[c] = f > 0.0 ? pre * f : 0.0;
+            R.f[c] = fi;
+            R.slot[c] = slot;
+            R.pos[c] = delta > 0.0;
+        };
+        for (Index q = ctx.nl.offsets[k]; q < ctx.nl.offsets[k + 1]; ++q) {
+            const double* nq = &geo.normal[3 * q];
+            const double dq = geo.overlap[q], rj = P.radius[ctx.nl.j[q]];
+            add(nq[0], nq[1], nq[2], rk - 0.5 * lens * dq, dq, F.pair[q], rk * rj / (rk + rj),
+                &pair_corr[2 * q], q);
+        }
+        for (Index s = ctx.nl.t_offsets[k]; s < ctx.nl.t_offsets[k + 1]; ++s) {
+            const Index q = ctx.nl.t_pairs[s];
+            const double* nq = &geo.normal[3 * q];
+            const double dq = geo.overlap[q], ri = P.radius[ctx.nl.i[q]];
+            add(-nq[0], -nq[1], -nq[2], rk - 0.5 * lens * dq, dq, F.pair[q], rk * ri / (rk + ri),
+                &pair_corr[2 * q + 1], q);
+        }
+        const Vec3 xk = row3(P.x.data(), k);
+        const int nw = static_cast<int>(ctx.walls.size());
+        for (int w = 0; w < nw; ++w) {
+            const std::size_t s = static_cast<std::size_t>(k) * nw + w;
+            const Wall& wl = ctx.walls[w];
+            const double delta = rk - (xk - wl.point).dot(wl.normal);
+            add(wl.normal[0], wl.normal[1], wl.normal[2], rk - lens * delta, delta, F.wall[s], rk,
+                &wall_corr[s], F.np + static_cast<std::int64_t>(s));
+        }
+    }
+
+    // K(s -> c) per unit source force, one pair of contacts (scalar; coincident points take
+    // the kernel's own tangent choice, see boussinesq_influence)
+    double kernel(const Row& R, std::size_t s, std::size_t c, const Target& t) const {
+        return boussinesq_influence(Vec3(R.nx[s], R.ny[s], R.nz[s]),
+                                    Vec3(R.nx[c], R.ny[c], R.nz[c]),
+                                    Vec3(R.px[s], R.py[s], R.pz[s]),
+                                    Vec3(R.px[c], R.py[c], R.pz[c]), R.a[s], t.E, t.nu, gamma);
+    }
+
+    // The kernel matrix of R's contacts: K[c*m + s] = K(s -> c) per unit force, zero
+    // diagonal [m/N]; the vectorised pair loop, or the scalar kernel where two contact
+    // points coincide. Overwrites R.src.
+    void build_kernels(Row& R, const Target& t, double* K) const {
+        const std::size_t m = R.m;
+        for (std::size_t c = 0; c < m; ++c) R.src[c] = t.pre;  // sources per unit force
+        const bool ok = t.k2 != 0.0 ? row_kernels<true, true>(R, t.k1, t.k2, K)
+                                    : row_kernels<false, true>(R, t.k1, t.k2, K);
+        if (!ok)
+            for (std::size_t c = 0; c < m; ++c)
+                for (std::size_t s = 0; s < m; ++s)
+                    K[c * m + s] = s == c ? 0.0 : kernel(R, s, c, t);
+    }
+
+    // A term delta_{s->c} through the per-term switch (MprScope::term), else unchanged.
+    double clip_term(double term, const Target& t, Tally& tally) const {
+        if (sw.per_term && sw.exceeds(term, t.dmax)) {
+            ++tally.switched;
+            return sw.limit(term, t.dmax);
+        }
+        return term;
+    }
+
+    // w_c = sum_{s != c} K(s -> c) F_s for one kernel row kr = K[c, :] (zero diagonal).
+    double row_dot(const double* kr, const double* src, std::size_t m, std::size_t c,
+                   const Target& t, Tally& tally) const {
+        double wc = 0.0;
+        if (sw.per_term) {
+            for (std::size_t s = 0; s < m; ++s)
+                if (s != c && src[s] != 0.0) wc += clip_term(kr[s] * src[s], t, tally);
+        } else {
+#pragma omp simd reduction(+ : wc)
+            for (std::size_t s = 0; s < m; ++s) wc += kr[s] * src[s];
+        }
+        return wc;
+    }
+
+    // R.w from the kernels evaluated on the fly (no matrix): the vectorised pair loop, or the
+    // scalar path (per-term switch, or coincident contact points) in which target c receives
+    // its terms in ascending source order.
+    void direct_terms(Row& R, const Target& t, Tally& tally) const {
+        const bool ok = sw.per_term   ? false
+                        : t.k2 != 0.0 ? row_kernels<true, false>(R, t.k1, t.k2, nullptr)
+                                      : row_kernels<false, false>(R, t.k1, t.k2, nullptr);
+        if (ok) return;
+        const std::size_t m = R.m;
+        double* w = R.w.data();
+        for (std::size_t c = 0; c < m; ++c) w[c] = 0.0;
+        for (std::size_t c = 1; c < m; ++c)
+            for (std::size_t s = 0; s < c; ++s) {
+                if (R.src[s] != 0.0)
+                    w[c] += clip_term(R.src[s] / t.pre * kernel(R, s, c, t), t, tally);
+                if (R.src[c] != 0.0)
+                    w[s] += clip_term(R.src[c] / t.pre * kernel(R, c, s, t), t, tally);
+            }
+    }
+
+    // Write w_c to each target's slot through the per-side switch; active == nullptr: every
+    // target. Tracks the largest w / r.
+    void store(Index k, std::size_t m, const double* w, double* const* slot, const char* active,
+               const Target& t, Tally& tally) const {
+        for (std::size_t c = 0; c < m; ++c) {
+            if (active && !active[c]) continue;
+            double wc = w[c];
+            if (sw.per_side_sum && sw.exceeds(wc, t.dmax)) {
+                wc = sw.limit(wc, t.dmax);
+                ++tally.switched;
+            }
+            *slot[c] = wc;
+            if (wc / t.rk > tally.max_ratio) {
+                tally.max_ratio = wc / t.rk;
+                tally.particle = k;
+            }
+        }
+    }
+
+    // Explicit mode with the kernel cache: rebuild particle k's matrix when due (refresh_all)
+    // or when its contacts changed, then apply it to the current sources.
+    void cached_row(Index k, const Target& t, bool refresh_all, MCKernelCache& C, Row& R,
+                    Tally& tally) const {
+        gather(k, t.pre, R, refresh_all);
+        const std::size_t m = R.m;
+        std::vector<std::int64_t>& cf = C.f[k];
+        std::vector<double>& ck = C.k[k];
+        if (m < 2) {
+            cf.clear();
+            ck.clear();
+            return;
+        }
+        if (refresh_all || cf.size() != m || !std::equal(cf.begin(), cf.end(), R.f.begin())) {
+            if (!refresh_all) gather(k, t.pre, R, true);  // contact set changed
+            cf.assign(R.f.begin(), R.f.begin() + m);
+            ck.resize(m * m);
+            build_kernels(R, t, ck.data());
+        }
+        F.load(R.f.data(), m, R.src.data());
+        for (std::size_t c = 0; c < m; ++c)
+            R.w[c] = row_dot(&ck[c * m], R.src.data(), m, c, t, tally);
+        store(k, m, R.w.data(), R.slot.data(), nullptr, t, tally);
+    }
+
+    // Implicit mode, an iteration after the first: the step's kernels on the current
+    // iterate. Targets are the contacts that overlap or carry force; one that dropped out
+    // keeps a zero correction.
+    void apply_row(Index k, const Target& t, MCStepKernels& S, Row& R, Tally& tally) const {
+        const std::int64_t r0 = S.row_offset[k];
+        const std::size_t m = static_cast<std::size_t>(S.row_offset[k + 1] - r0);
+        if (m < 2) return;
+        while (R.cap < m) R.grow();
+        F.load(&S.force[r0], m, R.src.data());
+        char* active = R.pos.data();
+        for (std::size_t c = 0; c < m; ++c) active[c] = S.overlapping[r0 + c] || R.src[c] > 0.0;
+        const double* K = &S.kernel[S.matrix_offset[k]];
+        for (std::size_t c = 0; c < m; ++c)
+            R.w[c] = active[c] ? row_dot(K + c * m, R.src.data(), m, c, t, tally) : 0.0;
+        for (std::size_t c = 0; c < m; ++c)
+            if (!active[c]) *S.slot[r0 + c] = 0.0;
+        store(k, m, R.w.data(), &S.slot[r0], active, t, tally);
+    }
+
+    // The kernels evaluated at this state: explicit mode every step, implicit mode's first
+    // iteration (keep != nullptr: particle k's contacts and matrix kept for the step).
+    void direct_row(Index k, const Target& t, MCStepKernels* keep, Row& R, Tally& tally) const {
+        gather(k, t.pre, R);
+        const std::size_t m = R.m;
+        if (m < 2) return;
+        if (keep) {
+            MCStepKernels& S = *keep;
+            const std::int64_t r0 = S.row_offset[k];
+            double* K = &S.kernel[S.matrix_offset[k]];
+            for (std::size_t c = 0; c < m; ++c) {
+                S.force[r0 + c] = R.f[c];
+                S.slot[r0 + c] = R.slot[c];
+                S.overlapping[r0 + c] = R.pos[c];
+            }
+            build_kernels(R, t, K);
+            F.load(R.f.data(), m, R.src.data());
+            for (std::size_t c = 0; c < m; ++c)
+                R.w[c] = row_dot(K + c * m, R.src.data(), m, c, t, tally);
+        } else {
+            direct_terms(R, t, tally);
+        }
+        store(k, m, R.w.data(), R.slot.data(), nullptr, t, tally);
+    }
+};
+
+Aggregation aggregation(const McContext& ctx, const McPairGeometry& geo,
+                        const MultiContactParams& mc, const double* fn_pair, const double* fn_wall,
+                        std::vector<double>& pair_corr, std::vector<double>& wall_corr) {
+    return {ctx,
+            geo,
+            Sources{fn_pair, fn_wall, ctx.nl.n_pairs()},
+            MprSwitch(mc),
+            mc.gamma,
+            mc.contact_points == MCContactPoints::lens ? 1.0 : 0.0,
+            pair_corr.data(),
+            wall_corr.data()};
+}
 }  // namespace
 
 void MultiContactStage::resize(std::size_t np, std::size_t nwc) {
@@ -138,39 +443,40 @@ void MultiContactStage::compute_geometry(const McContext& ctx) {
 
 template <class Law>
 void MultiContactStage::run(const Law& law, const McContext& ctx, StageTimers& timers) {
-    const Index np = ctx.nl.n_pairs();
     {
         StageClock clock(timers, Stage::mc_geometry);
         compute_geometry(ctx);
     }
     StageClock clock(timers, Stage::mc_aggregate);
-    if (params_.mode == MCMode::explicit_lag) {
+    if (params_.mode == MCMode::explicit_lag)
         aggregate(ctx, ctx.pair_fn.data(), ctx.wall_fn.data());
-        return;
-    }
-    // implicit: Jacobi fixed point F <- f(delta + K F), started from the last step's forces
+    else implicit_fixed_point(law, ctx);
+}
+
+// Jacobi fixed point F <- F + omega (f(delta + K F) - F), started from the last step's forces.
+// The geometry is fixed within the step: the kernels are evaluated once (build) and every
+// iteration is a per-particle mat-vec (apply).
+// Stalled iteration: a capped (MPR) law makes the fixed-point map piecewise, and the Jacobi
+// iterate can settle into a cycle between capped and uncapped states instead of converging
+// (seen at phi = 0.89: residual 0.04 for 190 iterations). When the residual has not improved
+// on its best for kStallIterations iterations, the relaxation is halved (down to
+// kMinRelaxation): a damped iteration of the same map, same fixed point. A pure function of the
+// iterates, so deterministic; an iteration that keeps improving never triggers it and is
+// bit-identical to the plain Jacobi iteration.
+template <class Law>
+void MultiContactStage::implicit_fixed_point(const Law& law, const McContext& ctx) {
+    constexpr int kStallIterations = 10;
+    constexpr double kMinRelaxation = 1.0 / 64.0;
+    const Index np = ctx.nl.n_pairs();
     const std::size_t nwc = ctx.wall_fn.size();
-    scratch_.resize(2 * (np + nwc));
-    double* f_it = scratch_.data();
+    iterate_.resize(2 * (np + nwc));
+    double* f_it = iterate_.data();
     double* f_new = f_it + np + nwc;
     std::copy(ctx.pair_fn.begin(), ctx.pair_fn.end(), f_it);
     std::copy(ctx.wall_fn.begin(), ctx.wall_fn.end(), f_it + np);
-    double res = 0.0;
+    double res = 0.0, omega = params_.relaxation, best = std::numeric_limits<double>::infinity();
     Index worst = -1;
-    int it = 0;
-    // Stalled iteration: a capped (MPR) law makes the fixed-point map piecewise, and the
-    // Jacobi iterate can settle into a cycle between capped and uncapped states instead of
-    // converging (seen at phi = 0.89: residual 0.04 for 190 iterations). When the residual
-    // has not improved on its best for kStallIterations iterations, the relaxation is halved
-    // (down to kMinRelaxation): a damped iteration of the same map, same fixed point. A pure
-    // function of the iterates, so deterministic; an iteration that keeps improving never
-    // triggers it and is bit-identical to the plain Jacobi iteration.
-    constexpr int kStallIterations = 10;
-    constexpr double kMinRelaxation = 1.0 / 64.0;
-    double omega = params_.relaxation, best = std::numeric_limits<double>::infinity();
-    int stall = 0;
-    // the geometry is fixed within the step: the kernels are evaluated once (build) and every
-    // iteration is a per-particle mat-vec (apply)
+    int it = 0, stall = 0;
     for (; it < params_.max_iterations; ++it) {
         aggregate(ctx, f_it, f_it + np, it == 0 ? MCPass::build : MCPass::apply);
         const double fmax = normal_forces(law, ctx, f_new, f_new + np, worst);
@@ -195,34 +501,40 @@ void MultiContactStage::run(const Law& law, const McContext& ctx, StageTimers& t
     diag_.implicit_residual = res;
     diag_.implicit_iterations = it;
     diag_.implicit_relaxation = omega;
-    if (!(res <= params_.tolerance)) {
-        std::ostringstream s;
-        s << "implicit multi-contact fixed point did not converge at step " << ctx.step << " after "
-          << it << " iterations (relative residual " << res << " > tolerance " << params_.tolerance
-          << "): the multi-contact law has no equilibrium here (runaway). Largest change at pair "
-          << worst;
-        Index a = -1, b = -1;
-        if (worst >= 0 && worst < np) {
-            a = ctx.nl.i[worst];
-            b = ctx.nl.j[worst];
-            s << " = particles " << user_index(ctx, a) << " (id " << ctx.p.id[a] << ") and "
-              << user_index(ctx, b) << " (id " << ctx.p.id[b] << ")";
-        } else if (worst >= np) {
-            const Index nw = static_cast<Index>(ctx.walls.size());
-            a = (worst - np) / nw;
-            b = -((worst - np) % nw + 1);
-            s << " = particle " << user_index(ctx, a) << " (id " << ctx.p.id[a] << ") and wall "
-              << (-b - 1);
-        }
-        if (omega < params_.relaxation) s << " (relaxation reduced to " << omega << " on stalling)";
-        s << ". Use the advanced model (MultiContact(mpr=...)), a smaller load step, or "
-             "relaxation < 1.";
-        throw SimulationError(s.str(), ctx.step, a >= 0 ? user_index(ctx, a) : a,
-                              b >= 0 ? user_index(ctx, b) : b, "multicontact");
-    }
+    if (!(res <= params_.tolerance)) fixed_point_failure(ctx, res, it, worst, omega);
     aggregate(ctx, f_it, f_it + np, MCPass::apply);
 }
 
+void MultiContactStage::fixed_point_failure(const McContext& ctx, double res, int it, Index worst,
+                                            double omega) const {
+    const Index np = ctx.nl.n_pairs();
+    std::ostringstream s;
+    s << "implicit multi-contact fixed point did not converge at step " << ctx.step << " after "
+      << it << " iterations (relative residual " << res << " > tolerance " << params_.tolerance
+      << "): the multi-contact law has no equilibrium here (runaway). Largest change at pair "
+      << worst;
+    Index a = -1, b = -1;
+    if (worst >= 0 && worst < np) {
+        a = ctx.nl.i[worst];
+        b = ctx.nl.j[worst];
+        s << " = particles " << user_index(ctx, a) << " (id " << ctx.p.id[a] << ") and "
+          << user_index(ctx, b) << " (id " << ctx.p.id[b] << ")";
+    } else if (worst >= np) {
+        const Index nw = static_cast<Index>(ctx.walls.size());
+        a = (worst - np) / nw;
+        b = -((worst - np) % nw + 1);
+        s << " = particle " << user_index(ctx, a) << " (id " << ctx.p.id[a] << ") and wall "
+          << (-b - 1);
+    }
+    if (omega < params_.relaxation) s << " (relaxation reduced to " << omega << " on stalling)";
+    s << ". Use the advanced model (MultiContact(mpr=...)), a smaller load step, or "
+         "relaxation < 1.";
+    throw SimulationError(s.str(), ctx.step, a >= 0 ? user_index(ctx, a) : a,
+                          b >= 0 ? user_index(ctx, b) : b, "multicontact");
+}
+
+// F = f(delta + w) - c_n v_n of every contact: the one contact kernel (contact/model.hpp)
+// without friction, on the stage's own geometry.
 template <class Law>
 double MultiContactStage::normal_forces(const Law& law, const McContext& ctx, double* fn_pair,
                                         double* fn_wall, Index& worst) const {
@@ -239,12 +551,14 @@ double MultiContactStage::normal_forces(const Law& law, const McContext& ctx, do
         double f = 0.0;
         if (de > 0.0) {
             const double ri = P.radius[i], rj = P.radius[j];
-            const double r_eff = ri * rj / (ri + rj);
-            const double m_eff = P.mass[i] * P.mass[j] / (P.mass[i] + P.mass[j]);
-            const PairMaterial mat =
-                ctx.pair_mat[P.material[i] * ctx.materials.size() + P.material[j]];
-            const double s_n = law.stiffness(mat, r_eff, de);
-            f = law.force(mat, r_eff, de) - zeta * std::sqrt(m_eff * s_n) * geo_.normal_velocity[q];
+            const ContactState cs{
+                row3(geo_.normal.data(), q),
+                de,
+                row3(geo_.rel_velocity.data(), q),
+                ri * rj / (ri + rj),
+                P.mass[i] * P.mass[j] / (P.mass[i] + P.mass[j]),
+                ctx.pair_mat[P.material[i] * ctx.materials.size() + P.material[j]]};
+            f = contact_force<Law, false>(law, cs, zeta, 0.0, 0.0, 0.0, nullptr, 0.0).fn;
         }
         fn_pair[q] = f;
         fmax = std::max(fmax, std::abs(f));
@@ -258,10 +572,9 @@ double MultiContactStage::normal_forces(const Law& law, const McContext& ctx, do
             const double de = P.radius[k] - (xk - wl.point).dot(wl.normal) + wall_corr_[s];
             double f = 0.0;
             if (de > 0.0) {
-                const PairMaterial mat = ctx.wall_mat[P.material[k] * nw + w];
-                const double s_n = law.stiffness(mat, P.radius[k], de);
-                f = law.force(mat, P.radius[k], de) -
-                    zeta * std::sqrt(P.mass[k] * s_n) * (vk - wl.velocity).dot(wl.normal);
+                const ContactState cs{wl.normal,   de,        vk - wl.velocity,
+                                      P.radius[k], P.mass[k], ctx.wall_mat[P.material[k] * nw + w]};
+                f = contact_force<Law, false>(law, cs, zeta, 0.0, 0.0, 0.0, nullptr, 0.0).fn;
             }
             fn_wall[s] = f;
             fmax = std::max(fmax, std::abs(f));
@@ -270,360 +583,151 @@ double MultiContactStage::normal_forces(const Law& law, const McContext& ctx, do
     // worst changer (diagnosis only; serial argmax is deterministic)
     worst = -1;
     double best = -1.0;
-    const double* f_it = scratch_.data();
-    for (Index q = 0; q < np; ++q) {
-        const double d = std::abs(fn_pair[q] - f_it[q]);
+    const double* f_it = iterate_.data();
+    for (std::size_t q = 0; q < static_cast<std::size_t>(np) + static_cast<std::size_t>(n) * nw;
+         ++q) {
+        const double d =
+            std::abs((q < static_cast<std::size_t>(np) ? fn_pair[q] : fn_wall[q - np]) - f_it[q]);
         if (d > best) {
             best = d;
-            worst = q;
-        }
-    }
-    for (std::size_t s = 0; s < static_cast<std::size_t>(n) * nw; ++s) {
-        const double d = std::abs(fn_wall[s] - f_it[np + s]);
-        if (d > best) {
-            best = d;
-            worst = np + static_cast<Index>(s);
+            worst = static_cast<Index>(q);
         }
     }
     return fmax;
 }
 
+void MultiContactStage::plan_step_cache(const McContext& ctx, const double* fn_pair,
+                                        const double* fn_wall) {
+    // count the real contacts per particle, then the row and matrix offsets (serial prefix
+    // sums: the layout is a pure function of the state)
+    const Index n = ctx.p.size();
+    MCStepKernels& S = step_cache_;
+    const Aggregation A = aggregation(ctx, geo_, params_, fn_pair, fn_wall, pair_corr_, wall_corr_);
+    S.row_offset.assign(n + 1, 0);
+    S.matrix_offset.assign(n + 1, 0);
+#pragma omp parallel if (n >= parallel::kParallelMin)
+    {
+        Row R;
+#pragma omp for schedule(static)
+        for (Index k = 0; k < n; ++k) {
+            A.gather(k, 0.0, R);
+            S.row_offset[k + 1] = R.m >= 2 ? static_cast<std::int64_t>(R.m) : 0;
+        }
+    }
+    for (Index k = 0; k < n; ++k) {
+        const std::int64_t m = S.row_offset[k + 1];
+        S.matrix_offset[k + 1] = S.matrix_offset[k] + m * m;
+        S.row_offset[k + 1] += S.row_offset[k];
+    }
+    S.force.resize(S.row_offset[n]);
+    S.slot.resize(S.row_offset[n]);
+    S.overlapping.resize(S.row_offset[n]);
+    S.kernel.resize(S.matrix_offset[n]);
+}
+
+// Explicit mode with kernel_refresh > 1: kernel matrices kept across steps (MCKernelCache).
+// All rows are rebuilt when the cache does not belong to this neighbour list / these sizes /
+// this gamma, or when step % K == 0 (a pure function of the step, so a restarted run refreshes
+// at the same steps); a row is rebuilt at once when its contact list changed.
+bool MultiContactStage::refresh_kernel_cache(const McContext& ctx) {
+    const MultiContactParams& mc = params_;
+    const Index n = ctx.p.size(), np = ctx.nl.n_pairs();
+    const int nw = static_cast<int>(ctx.walls.size());
+    MCKernelCache& C = kcache_;
+    const bool match = C.valid && C.n_builds == ctx.nl.n_builds && C.n == n && C.n_pairs == np &&
+                       C.n_walls == nw && C.gamma == mc.gamma &&
+                       C.contact_points == static_cast<int>(mc.contact_points);
+    if (!match) {
+        C.f.assign(n, {});
+        C.k.assign(n, {});
+        C.n_builds = ctx.nl.n_builds;
+        C.n = n;
+        C.n_pairs = np;
+        C.n_walls = nw;
+        C.gamma = mc.gamma;
+        C.contact_points = static_cast<int>(mc.contact_points);
+    }
+    C.valid = true;
+    return !match || ctx.step % mc.kernel_refresh == 0;
+}
+
 void MultiContactStage::aggregate(const McContext& ctx, const double* fn_pair,
                                   const double* fn_wall, MCPass pass) {
-    const Particles& P = ctx.p;
-    const Index n = P.size();
-    const Index np = ctx.nl.n_pairs();
-    const int nw = static_cast<int>(ctx.walls.size());
-    const MultiContactParams mc = params_;
-    const bool adv = mc.advanced();
-    const bool combined = adv && mc.side == MprSide::combined;
-    const bool per_term = adv && mc.scope == MprScope::term;
-    const double gamma = mc.gamma;
-    // depth of the contact point below the undeformed surface, per unit overlap
-    const double lens = mc.contact_points == MCContactPoints::lens ? 1.0 : 0.0;
-    auto exceeds = [&](double w, double dmax) {
-        return mc.sign == MprSign::absolute ? std::abs(w) > dmax : w > dmax;
-    };
-    auto limit = [&](double w, double dmax) {  // value of a correction that exceeds dmax
-        if (mc.action == MprAction::fallback) return 0.0;
-        return w > 0.0 ? dmax : -dmax;
-    };
-    auto force = [&](std::int64_t f) { return f < np ? fn_pair[f] : fn_wall[f - np]; };
-    // gather the real contacts of particle k into R: geometric overlap delta > 0 or a
-    // positive source force (a contact held open by the correction alone stays in); the
-    // slots of all its neighbour pairs and walls are zeroed
-    // kgeom = false: the kernel geometry (normals, points, patch radii) is not needed (cached
-    // kernel matrix), only the contact list, the sources and the slots
-    auto gather = [&](Index k, double pre, Row& R, bool kgeom = true) {
-        const double rk = P.radius[k];
-        R.m = 0;
-        auto add = [&](double nx, double ny, double nz, double depth, double delta, double f,
-                       double r_eff, double* slot, std::int64_t fi) {
-            *slot = 0.0;
-            if (!(delta > 0.0) && !(f > 0.0)) return;
-            if (R.m == R.cap) R.grow();
-            const std::size_t c = R.m++;
-            if (kgeom) {
-                R.nx[c] = nx;
-                R.ny[c] = ny;
-                R.nz[c] = nz;
-                R.px[c] = -depth * nx;
-                R.py[c] = -depth * ny;
-                R.pz[c] = -depth * nz;
-                R.a[c] = std::sqrt(r_eff * std::max(delta, 0.0));
-                R.inva[c] = 1.0 / R.a[c];  // +inf for a point contact: min(1/d, 1/a) = 1/d
-            }
-            R.src[c] = f > 0.0 ? pre * f : 0.0;
-            R.f[c] = fi;
-            R.slot[c] = slot;
-            R.pos[c] = delta > 0.0;
-        };
-        for (Index q = ctx.nl.offsets[k]; q < ctx.nl.offsets[k + 1]; ++q) {
-            const double* nq = &geo_.normal[3 * q];
-            const double dq = geo_.overlap[q], rj = P.radius[ctx.nl.j[q]];
-            add(nq[0], nq[1], nq[2], rk - 0.5 * lens * dq, dq, fn_pair[q], rk * rj / (rk + rj),
-                &pair_corr_[2 * q], q);
-        }
-        for (Index s = ctx.nl.t_offsets[k]; s < ctx.nl.t_offsets[k + 1]; ++s) {
-            const Index q = ctx.nl.t_pairs[s];
-            const double* nq = &geo_.normal[3 * q];
-            const double dq = geo_.overlap[q], ri = P.radius[ctx.nl.i[q]];
-            add(-nq[0], -nq[1], -nq[2], rk - 0.5 * lens * dq, dq, fn_pair[q], rk * ri / (rk + ri),
-                &pair_corr_[2 * q + 1], q);
-        }
-        const Vec3 xk = row3(P.x.data(), k);
-        for (int w = 0; w < nw; ++w) {
-            const std::size_t s = static_cast<std::size_t>(k) * nw + w;
-            const Wall& wl = ctx.walls[w];
-            const double delta = rk - (xk - wl.point).dot(wl.normal);
-            add(wl.normal[0], wl.normal[1], wl.normal[2], rk - lens * delta, delta, fn_wall[s], rk,
-                &wall_corr_[s], np + static_cast<std::int64_t>(s));
-        }
-    };
-    // kernel K(s -> c) per unit source force, scalar (coincident points: the kernel's own
-    // tangent choice; see boussinesq_influence)
-    auto kernel = [&](const Row& R, std::size_t s, std::size_t c, double E, double nu) {
-        return boussinesq_influence(
-            Vec3(R.nx[s], R.ny[s], R.nz[s]), Vec3(R.nx[c], R.ny[c], R.nz[c]),
-            Vec3(R.px[s], R.py[s], R.pz[s]), Vec3(R.px[c], R.py[c], R.pz[c]), R.a[s], E, nu, gamma);
-    };
-    if (pass == MCPass::build) {
-        // count the real contacts per particle, then the row and matrix offsets (serial prefix
-        // sums: the layout is a pure function of the state)
-        row_.assign(n + 1, 0);
-        kofs_.assign(n + 1, 0);
-#pragma omp parallel if (n >= parallel::kParallelMin)
-        {
-            Row R;
-#pragma omp for schedule(static)
-            for (Index k = 0; k < n; ++k) {
-                gather(k, 0.0, R);
-                row_[k + 1] = R.m >= 2 ? static_cast<std::int64_t>(R.m) : 0;
-            }
-        }
-        for (Index k = 0; k < n; ++k) {
-            const std::int64_t m = row_[k + 1];
-            kofs_[k + 1] = kofs_[k] + m * m;
-            row_[k + 1] += row_[k];
-        }
-        inc_f_.resize(row_[n]);
-        inc_slot_.resize(row_[n]);
-        inc_pos_.resize(row_[n]);
-        k_.resize(kofs_[n]);
-    }
-    // explicit mode with kernel_refresh > 1: kernel matrices kept across steps (see
-    // MCKernelCache). All rows are rebuilt when the cache does not belong to this neighbour
-    // list / these sizes / this gamma, or when step % K == 0 (a pure function of the step, so
-    // a restarted run refreshes at the same steps); a row is rebuilt at once when its contact
-    // list changed.
-    const bool xcache =
+    const MultiContactParams& mc = params_;
+    const Index n = ctx.p.size();
+    if (pass == MCPass::build) plan_step_cache(ctx, fn_pair, fn_wall);
+    const bool cached =
         pass == MCPass::direct && mc.kernel_refresh > 1 && mc.mode == MCMode::explicit_lag;
-    bool refresh_all = false;
-    if (xcache) {
-        MCKernelCache& C = kcache_;
-        const bool match = C.valid && C.n_builds == ctx.nl.n_builds && C.n == n &&
-                           C.n_pairs == np && C.n_walls == nw && C.gamma == gamma &&
-                           C.contact_points == static_cast<int>(mc.contact_points);
-        refresh_all = !match || ctx.step % mc.kernel_refresh == 0;
-        if (!match) {
-            C.f.assign(n, {});
-            C.k.assign(n, {});
-            C.n_builds = ctx.nl.n_builds;
-            C.n = n;
-            C.n_pairs = np;
-            C.n_walls = nw;
-            C.gamma = gamma;
-            C.contact_points = static_cast<int>(mc.contact_points);
-        }
-        C.valid = true;
-    }
+    const bool refresh_all = cached && refresh_kernel_cache(ctx);
+    const Aggregation A = aggregation(ctx, geo_, mc, fn_pair, fn_wall, pair_corr_, wall_corr_);
+    MCStepKernels& S = step_cache_;
     const int nth = parallel::max_threads();
-    std::vector<double> mx(nth, 0.0);
-    std::vector<Index> mx_k(nth, -1);
-    std::vector<std::int64_t> switched(nth, 0);
+    std::vector<Tally> tallies(nth);
 #pragma omp parallel num_threads(nth) if (n >= parallel::kParallelMin)
     {
         Row R;
-        double my_mx = 0.0;
-        Index my_k = -1;
-        std::int64_t my_sw = 0;
+        Tally tally;
 #pragma omp for schedule(dynamic, 64)
         for (Index k = 0; k < n; ++k) {
-            const double rk = P.radius[k];
-            const Material& matk = ctx.materials[P.material[k]];
-            const double nu = matk.poisson_ratio, E = matk.youngs_modulus;
-            const double pre = -gamma * (1.0 + nu) / (2.0 * M_PI * E);
-            const double k1 = 3.0 - 4.0 * nu, k2 = 1.0 - 2.0 * nu;
-            const double dmax = adv ? mc.mpr * rk : 0.0;
-            auto clip_term = [&](double t) {
-                if (per_term && exceeds(t, dmax)) {
-                    ++my_sw;
-                    return limit(t, dmax);
-                }
-                return t;
-            };
-            // w_c = sum_s K(s -> c) F_s for one cached kernel row kr = K[c, :] (diagonal is 0)
-            auto row_dot = [&](const double* kr, const double* src, std::size_t m, std::size_t c) {
-                double wc = 0.0;
-                if (per_term) {
-                    for (std::size_t s = 0; s < m; ++s)
-                        if (s != c && src[s] != 0.0) wc += clip_term(kr[s] * src[s]);
-                } else {
-#pragma omp simd reduction(+ : wc)
-                    for (std::size_t s = 0; s < m; ++s) wc += kr[s] * src[s];
-                }
-                return wc;
-            };
-            std::size_t m;
-            double* w;
-            double** slot;
-            if (xcache) {
-                gather(k, pre, R, refresh_all);
-                m = R.m;
-                std::vector<std::int64_t>& cf = kcache_.f[k];
-                std::vector<double>& ck = kcache_.k[k];
-                if (m < 2) {
-                    cf.clear();
-                    ck.clear();
-                    continue;
-                }
-                const bool same =
-                    !refresh_all && cf.size() == m && std::equal(cf.begin(), cf.end(), R.f.begin());
-                if (!same) {
-                    if (!refresh_all) gather(k, pre, R, true);  // contact set changed
-                    cf.assign(R.f.begin(), R.f.begin() + m);
-                    ck.resize(m * m);
-                    for (std::size_t c = 0; c < m; ++c) R.src[c] = pre;  // per unit force
-                    const bool ok = k2 != 0.0 ? row_kernels<true, true>(R, k1, k2, ck.data())
-                                              : row_kernels<false, true>(R, k1, k2, ck.data());
-                    if (!ok)
-                        for (std::size_t c = 0; c < m; ++c)
-                            for (std::size_t s = 0; s < m; ++s)
-                                ck[c * m + s] = s == c ? 0.0 : kernel(R, s, c, E, nu);
-                }
-                double* __restrict src = R.src.data();
-                for (std::size_t c = 0; c < m; ++c) {
-                    const double f = force(R.f[c]);
-                    src[c] = f > 0.0 ? f : 0.0;
-                }
-                w = R.w.data();
-                const double* K = ck.data();
-                // all gathered contacts are real (targets)
-                for (std::size_t c = 0; c < m; ++c) w[c] = row_dot(K + c * m, src, m, c);
-                slot = R.slot.data();
-            } else if (pass == MCPass::apply) {
-                // cached row: w_c = sum_s K(s -> c) F_s over positive F_s (targets: real contacts)
-                const std::int64_t r0 = row_[k];
-                m = static_cast<std::size_t>(row_[k + 1] - r0);
-                if (m < 2) continue;
-                if (m > R.cap) {
-                    while (R.cap < m) R.grow();
-                }
-                const std::int64_t* fi = &inc_f_[r0];
-                double* __restrict src = R.src.data();
-                for (std::size_t c = 0; c < m; ++c) {
-                    const double f = force(fi[c]);
-                    src[c] = f > 0.0 ? f : 0.0;
-                }
-                w = R.w.data();
-                const double* K = &k_[kofs_[k]];
-                for (std::size_t c = 0; c < m; ++c)
-                    w[c] = (inc_pos_[r0 + c] || src[c] > 0.0) ? row_dot(K + c * m, src, m, c) : 0.0;
-                slot = &inc_slot_[r0];
-                // a contact that dropped out (no overlap, no force) keeps a zero correction
-                for (std::size_t c = 0; c < m; ++c)
-                    if (!(inc_pos_[r0 + c] || src[c] > 0.0)) *slot[c] = 0.0;
-            } else {
-                gather(k, pre, R);
-                m = R.m;
-                if (m < 2) continue;
-                w = R.w.data();
-                slot = R.slot.data();
-                if (pass == MCPass::build) {
-                    const std::int64_t r0 = row_[k];
-                    double* K = &k_[kofs_[k]];
-                    for (std::size_t c = 0; c < m; ++c) {
-                        inc_f_[r0 + c] = R.f[c];
-                        inc_slot_[r0 + c] = R.slot[c];
-                        inc_pos_[r0 + c] = R.pos[c];
-                    }
-                    // kernels per unit force: sources all = pre
-                    for (std::size_t c = 0; c < m; ++c) R.src[c] = pre;
-                    const bool ok = k2 != 0.0 ? row_kernels<true, true>(R, k1, k2, K)
-                                              : row_kernels<false, true>(R, k1, k2, K);
-                    if (!ok)
-                        for (std::size_t c = 0; c < m; ++c)
-                            for (std::size_t s = 0; s < m; ++s)
-                                K[c * m + s] = s == c ? 0.0 : kernel(R, s, c, E, nu);
-                    for (std::size_t c = 0; c < m; ++c) {
-                        const double f = force(R.f[c]);
-                        R.src[c] = f > 0.0 ? f : 0.0;
-                    }
-                    // all gathered contacts are real now
-                    for (std::size_t c = 0; c < m; ++c)
-                        w[c] = row_dot(K + c * m, R.src.data(), m, c);
-                } else {
-                    const bool ok = per_term    ? false
-                                    : k2 != 0.0 ? row_kernels<true, false>(R, k1, k2, nullptr)
-                                                : row_kernels<false, false>(R, k1, k2, nullptr);
-                    if (!ok) {
-                        // scalar path: per-term MPR switch, or coincident contact points.
-                        // Target c receives its terms in ascending source order.
-                        for (std::size_t c = 0; c < m; ++c) w[c] = 0.0;
-                        for (std::size_t c = 1; c < m; ++c)
-                            for (std::size_t s = 0; s < c; ++s) {
-                                if (R.src[s] != 0.0)
-                                    w[c] += clip_term(R.src[s] / pre * kernel(R, s, c, E, nu));
-                                if (R.src[c] != 0.0)
-                                    w[s] += clip_term(R.src[c] / pre * kernel(R, c, s, E, nu));
-                            }
-                    }
-                }
-            }
-            for (std::size_t c = 0; c < m; ++c) {
-                if (pass == MCPass::apply && !(inc_pos_[row_[k] + c] || R.src[c] > 0.0)) continue;
-                double wc = w[c];
-                if (adv && mc.scope == MprScope::sum && !combined && exceeds(wc, dmax)) {
-                    wc = limit(wc, dmax);
-                    ++my_sw;
-                }
-                *slot[c] = wc;
-                if (wc / rk > my_mx) {
-                    my_mx = wc / rk;
-                    my_k = k;
-                }
-            }
+            const Target t = A.target(k);
+            if (cached) A.cached_row(k, t, refresh_all, kcache_, R, tally);
+            else if (pass == MCPass::apply) A.apply_row(k, t, S, R, tally);
+            else A.direct_row(k, t, pass == MCPass::build ? &S : nullptr, R, tally);
         }
-        mx[parallel::thread_id()] = my_mx;
-        mx_k[parallel::thread_id()] = my_k;
-        switched[parallel::thread_id()] = my_sw;
+        tallies[parallel::thread_id()] = tally;
     }
-    if (combined && mc.scope == MprScope::sum) {
-        std::int64_t sw = 0;
-#pragma omp parallel for schedule(static) reduction(+ : sw) if (np >= parallel::kParallelMin)
-        for (Index q = 0; q < np; ++q) {
-            const double dmax = mc.mpr * std::min(P.radius[ctx.nl.i[q]], P.radius[ctx.nl.j[q]]);
-            const double w = pair_corr_[2 * q] + pair_corr_[2 * q + 1];
-            if (exceeds(w, dmax)) {
-                ++sw;
-                const double scale =
-                    mc.action == MprAction::fallback ? 0.0 : std::abs(limit(w, dmax) / w);
-                pair_corr_[2 * q] *= scale;
-                pair_corr_[2 * q + 1] *= scale;
-            }
-        }
-        const std::size_t nwc = wall_corr_.size();
-        for (std::size_t s = 0; s < nwc; ++s) {
-            const double dmax = mc.mpr * P.radius[s / nw];
-            if (exceeds(wall_corr_[s], dmax)) {
-                wall_corr_[s] = limit(wall_corr_[s], dmax);
-                ++sw;
-            }
-        }
-        switched[0] += sw;
-    }
+    std::int64_t switched = A.sw.combined_sum ? combined_switch(ctx) : 0;
+    // reduction in thread order, ties to the lowest particle: deterministic
     double best = 0.0;
     Index best_k = -1;
-    std::int64_t sw = 0;
-    for (int t = 0; t < nth; ++t) {
-        if (mx[t] > best || (mx[t] == best && mx_k[t] >= 0 && (best_k < 0 || mx_k[t] < best_k))) {
-            best = mx[t];
-            best_k = mx_k[t];
+    for (const Tally& t : tallies) {
+        if (t.max_ratio > best ||
+            (t.max_ratio == best && t.particle >= 0 && (best_k < 0 || t.particle < best_k))) {
+            best = t.max_ratio;
+            best_k = t.particle;
         }
-        sw += switched[t];
+        switched += t.switched;
     }
     diag_.max_ratio = best;
     diag_.particle = best_k;
-    diag_.n_switched = sw;
+    diag_.n_switched = switched;
     if (best > mc.runaway_ratio) {
         std::ostringstream s;
         s << "multi-contact runaway at step " << ctx.step << ": the correction at particle "
-          << user_index(ctx, best_k) << " (id " << P.id[best_k] << ") reached " << best
+          << user_index(ctx, best_k) << " (id " << ctx.p.id[best_k] << ") reached " << best
           << " of its radius (limit " << mc.runaway_ratio
           << "); the explicit fixed point of the multi-contact law has no "
           << "solution at this compression. Use the advanced model (MultiContact(mpr=...)).";
         throw SimulationError(s.str(), ctx.step, user_index(ctx, best_k), -1, "multicontact");
     }
+}
+
+std::int64_t MultiContactStage::combined_switch(const McContext& ctx) {
+    const MprSwitch sw(params_);
+    const Particles& P = ctx.p;
+    const Index np = ctx.nl.n_pairs();
+    const int nw = static_cast<int>(ctx.walls.size());
+    std::int64_t switched = 0;
+#pragma omp parallel for schedule(static) reduction(+ : switched) if (np >= parallel::kParallelMin)
+    for (Index q = 0; q < np; ++q) {
+        const double dmax = sw.mpr * std::min(P.radius[ctx.nl.i[q]], P.radius[ctx.nl.j[q]]);
+        const double w = pair_corr_[2 * q] + pair_corr_[2 * q + 1];
+        if (sw.exceeds(w, dmax)) {
+            ++switched;
+            const double scale =
+                sw.action == MprAction::fallback ? 0.0 : std::abs(sw.limit(w, dmax) / w);
+            pair_corr_[2 * q] *= scale;
+            pair_corr_[2 * q + 1] *= scale;
+        }
+    }
+    for (std::size_t s = 0; s < wall_corr_.size(); ++s) {
+        const double dmax = sw.mpr * P.radius[s / nw];
+        if (sw.exceeds(wall_corr_[s], dmax)) {
+            wall_corr_[s] = sw.limit(wall_corr_[s], dmax);
+            ++switched;
+        }
+    }
+    return switched;
 }
 
 // one instantiation per registered normal law (called from Simulation::evaluate)

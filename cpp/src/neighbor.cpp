@@ -83,8 +83,106 @@ inline void x_range(const Grid& g, double x, double r, int* out, int& m) {
     }
 }
 
+// Particles binned by cell: a counting sort, serial and stable (ascending particle index),
+// members of cell c at members[start[c] .. start[c + 1]).
+struct CellBins {
+    std::vector<Index> start, members;
+};
+
+CellBins bin_particles(const Particles& p, const Grid& g) {
+    const Index n = p.size();
+    const int n_cells = g.nc[0] * g.nc[1] * g.nc[2];
+    std::vector<int> cell_of(n);
+    CellBins b{std::vector<Index>(n_cells + 1, 0), std::vector<Index>(n)};
+    for (Index k = 0; k < n; ++k) {
+        const int c = g.flat(g.cell_coord(p.x[3 * k], 0), g.cell_coord(p.x[3 * k + 1], 1),
+                             g.cell_coord(p.x[3 * k + 2], 2));
+        cell_of[k] = c;
+        ++b.start[c + 1];
+    }
+    for (int c = 0; c < n_cells; ++c) b.start[c + 1] += b.start[c];
+    std::vector<Index> fill(b.start.begin(), b.start.end() - 1);
+    for (Index k = 0; k < n; ++k) b.members[fill[cell_of[k]]++] = k;
+    return b;
+}
+
+// The cells a particle at xi can have neighbours in: the 27-cell stencil, wrapped on periodic
+// axes; across the Lees-Edwards y boundary the image row is shifted by the shear offset in x
+// and its x range found from the shifted position. Sorted, each cell once.
+void stencil_cells(const Grid& g, const Box& box, const Vec3& xi, double r_cut, bool le,
+                   std::vector<int>& cells) {
+    const int cx = g.cell_coord(xi[0], 0), cy = g.cell_coord(xi[1], 1), cz = g.cell_coord(xi[2], 2);
+    cells.clear();
+    for (int dz = -1; dz <= 1; ++dz) {
+        int z = cz + dz;
+        if (g.periodic[2]) z = (z + g.nc[2]) % g.nc[2];
+        else if (z < 0 || z >= g.nc[2]) continue;
+        for (int dy = -1; dy <= 1; ++dy) {
+            int y = cy + dy;
+            double shift = 0.0;
+            if (g.periodic[1]) {
+                if (y < 0) {
+                    y += g.nc[1];
+                    shift = -box.shear_offset;
+                } else if (y >= g.nc[1]) {
+                    y -= g.nc[1];
+                    shift = box.shear_offset;
+                }
+            } else if (y < 0 || y >= g.nc[1]) {
+                continue;
+            }
+            int xs[8];
+            int m = 0;
+            if (le && shift != 0.0) {
+                // images across y are displaced by `shift` in x
+                x_range(g, xi[0] - shift, r_cut, xs, m);
+            } else {
+                for (int dx = -1; dx <= 1; ++dx) {
+                    int x = cx + dx;
+                    if (g.periodic[0]) x = (x + g.nc[0]) % g.nc[0];
+                    else if (x < 0 || x >= g.nc[0]) continue;
+                    xs[m++] = x;
+                }
+            }
+            for (int q = 0; q < m; ++q) cells.push_back(g.flat(xs[q], y, z));
+        }
+    }
+    std::sort(cells.begin(), cells.end());
+    cells.erase(std::unique(cells.begin(), cells.end()), cells.end());
+}
+
+// History transfer by (i, j) key: each field's new rows take the old rows of the same pair
+// (a merge of the sorted old and new rows of each particle); new pairs start at 0.
+void transfer_fields(const NeighborList& nl, const std::vector<Index>& old_offsets,
+                     const std::vector<Index>& old_j,
+                     const std::vector<std::vector<double>>& old_data,
+                     const std::vector<PairField>& fields) {
+    const Index n = static_cast<Index>(nl.offsets.size()) - 1;
+    const Index n_old = old_offsets.empty() ? 0 : static_cast<Index>(old_offsets.size()) - 1;
+    for (std::size_t f = 0; f < fields.size(); ++f) {
+        const int w = fields[f].width;
+        std::vector<double>& nd = *fields[f].data;
+        const std::vector<double>& od = old_data[f];
+        nd.assign(static_cast<std::size_t>(nl.j.size()) * w, 0.0);
+        if (od.empty() || n_old == 0) continue;
+#pragma omp parallel for schedule(static) if (n >= parallel::kParallelMin)
+        for (Index k = 0; k < std::min(n, n_old); ++k) {
+            Index a = old_offsets[k];
+            const Index a_end = old_offsets[k + 1];
+            for (Index q = nl.offsets[k]; q < nl.offsets[k + 1] && a < a_end; ++q) {
+                while (a < a_end && old_j[a] < nl.j[q]) ++a;
+                if (a < a_end && old_j[a] == nl.j[q])
+                    for (int c = 0; c < w; ++c) nd[q * w + c] = od[a * w + c];
+            }
+        }
+    }
+}
+
 }  // namespace
 
+// The half list (j > i) in CSR rows, built in parallel per contiguous particle range and
+// concatenated in thread order (a pure function of the state: any thread count gives the same
+// list); the fields carried across by pair key; the transpose; the displacement record reset.
 void NeighborList::build(const Particles& p, const Box& box, const std::vector<PairField>& fields) {
     const Index n = p.size();
     double r_max = 0.0;
@@ -92,22 +190,7 @@ void NeighborList::build(const Particles& p, const Box& box, const std::vector<P
     const double r_cut = 2.0 * r_max + skin;
     r_cut_max = r_cut;
     const Grid g = make_grid(p, box, r_cut);
-    const int n_cells = g.nc[0] * g.nc[1] * g.nc[2];
-
-    // Counting sort of particles into cells (serial, stable: ascending particle index).
-    std::vector<int> cell_of(n);
-    std::vector<Index> cell_start(n_cells + 1, 0), cell_members(n);
-    for (Index k = 0; k < n; ++k) {
-        const int c = g.flat(g.cell_coord(p.x[3 * k], 0), g.cell_coord(p.x[3 * k + 1], 1),
-                             g.cell_coord(p.x[3 * k + 2], 2));
-        cell_of[k] = c;
-        ++cell_start[c + 1];
-    }
-    for (int c = 0; c < n_cells; ++c) cell_start[c + 1] += cell_start[c];
-    {
-        std::vector<Index> fill(cell_start.begin(), cell_start.end() - 1);
-        for (Index k = 0; k < n; ++k) cell_members[fill[cell_of[k]]++] = k;
-    }
+    const CellBins bins = bin_particles(p, g);
 
     // Old list, kept for the history transfer.
     std::vector<Index> old_offsets, old_j;
@@ -133,50 +216,12 @@ void NeighborList::build(const Particles& p, const Box& box, const std::vector<P
         std::vector<Index> row;
         for (Index i = begin; i < end; ++i) {
             const Vec3 xi = row3(p.x.data(), i);
-            const int cx = g.cell_coord(xi[0], 0), cy = g.cell_coord(xi[1], 1),
-                      cz = g.cell_coord(xi[2], 2);
-            cells.clear();
-            for (int dz = -1; dz <= 1; ++dz) {
-                int z = cz + dz;
-                if (g.periodic[2]) z = (z + g.nc[2]) % g.nc[2];
-                else if (z < 0 || z >= g.nc[2]) continue;
-                for (int dy = -1; dy <= 1; ++dy) {
-                    int y = cy + dy;
-                    double shift = 0.0;
-                    if (g.periodic[1]) {
-                        if (y < 0) {
-                            y += g.nc[1];
-                            shift = -box.shear_offset;
-                        } else if (y >= g.nc[1]) {
-                            y -= g.nc[1];
-                            shift = box.shear_offset;
-                        }
-                    } else if (y < 0 || y >= g.nc[1]) {
-                        continue;
-                    }
-                    int xs[8];
-                    int m = 0;
-                    if (le && shift != 0.0) {
-                        // images across y are displaced by `shift` in x
-                        x_range(g, xi[0] - shift, r_cut, xs, m);
-                    } else {
-                        for (int dx = -1; dx <= 1; ++dx) {
-                            int x = cx + dx;
-                            if (g.periodic[0]) x = (x + g.nc[0]) % g.nc[0];
-                            else if (x < 0 || x >= g.nc[0]) continue;
-                            xs[m++] = x;
-                        }
-                    }
-                    for (int q = 0; q < m; ++q) cells.push_back(g.flat(xs[q], y, z));
-                }
-            }
-            std::sort(cells.begin(), cells.end());
-            cells.erase(std::unique(cells.begin(), cells.end()), cells.end());
+            stencil_cells(g, box, xi, r_cut, le, cells);
             row.clear();
             const double ri = p.radius[i];
             for (const int c : cells) {
-                for (Index q = cell_start[c]; q < cell_start[c + 1]; ++q) {
-                    const Index jj = cell_members[q];
+                for (Index q = bins.start[c]; q < bins.start[c + 1]; ++q) {
+                    const Index jj = bins.members[q];
                     if (jj <= i) continue;
                     Vec3 d = xi - row3(p.x.data(), jj);
                     box.minimum_image(d);
@@ -203,26 +248,7 @@ void NeighborList::build(const Particles& p, const Box& box, const std::vector<P
     for (Index k = 0; k < n; ++k)
         for (Index q = offsets[k]; q < offsets[k + 1]; ++q) i[q] = k;
 
-    // History transfer by (i, j) key: merge of sorted rows.
-    const Index n_old = old_offsets.empty() ? 0 : static_cast<Index>(old_offsets.size()) - 1;
-    for (std::size_t f = 0; f < fields.size(); ++f) {
-        const int w = fields[f].width;
-        std::vector<double>& nd = *fields[f].data;
-        const std::vector<double>& od = old_data[f];
-        nd.assign(static_cast<std::size_t>(j.size()) * w, 0.0);
-        if (od.empty() || n_old == 0) continue;
-#pragma omp parallel for schedule(static) if (n >= parallel::kParallelMin)
-        for (Index k = 0; k < std::min(n, n_old); ++k) {
-            Index a = old_offsets[k];
-            const Index a_end = old_offsets[k + 1];
-            for (Index q = offsets[k]; q < offsets[k + 1] && a < a_end; ++q) {
-                while (a < a_end && old_j[a] < j[q]) ++a;
-                if (a < a_end && old_j[a] == j[q])
-                    for (int c = 0; c < w; ++c) nd[q * w + c] = od[a * w + c];
-            }
-        }
-    }
-
+    transfer_fields(*this, old_offsets, old_j, old_data, fields);
     build_transpose(n);
     disp.assign(3 * static_cast<std::size_t>(n), 0.0);
     max_disp2 = 0.0;

@@ -9,24 +9,41 @@
 namespace mcdem {
 
 namespace {
+// Named slots of the two deterministic block sums (parallel::block_sum).
+// Over the contact pairs: sum_q d_q (x) f_q, the normal and tangential elastic energies, the count.
+enum PairSlot : int {
+    kPairVirial = 0,
+    kPairNormalEnergy = 9,
+    kPairTangentialEnergy,
+    kPairCount,
+    kPairSlots
+};
+// Over the particles (user order): sum m v'(x)v' (v' peculiar), the wall contacts' l (x) f, the
+// kinetic, rotational and gravitational energies, the wall contacts' energies and count.
+enum ParticleSlot : int {
+    kKineticVirial = 0,
+    kWallVirial = 9,
+    kKinetic = 18,
+    kRotational,
+    kGravity,
+    kWallNormalEnergy,
+    kWallTangentialEnergy,
+    kWallCount,
+    kParticleSlots
+};
+
+// The pair contacts: the branch vector d = x_i - x_j (minimum image) times the force on i, the
+// normal law's energy at the effective overlap, the tangential spring's energy.
 template <class Law>
-Observables observe(const Simulation& sim, const Law& law) {
-    Observables o;
-    const Particles& w = sim.working_particles();  // the pairs' (internal) numbering
-    const Particles& p = sim.particles();          // the user's order (current velocities)
-    const Box& box = sim.box();
-    const NeighborList& nl = sim.neighbors();
-    const Index n = p.size(), np = nl.n_pairs();
-    const bool fr = sim.model().has_friction(), mc = sim.multicontact().enabled;
-    const double ktr = sim.model().kt_ratio;
-    const std::vector<double>& pf = sim.pair_force();
-    const std::vector<double>& corr = sim.pair_correction();
-    const Simulation& s = sim;
-    // pairs: 9 virial + normal energy + tangential energy + count + max overlap (as sum? no)
-    constexpr int W = 12;
-    double acc[W];
-    std::vector<double> ov_max_blocks;
-    parallel::block_sum<W>(
+void pair_sums(const Simulation& s, const Law& law, double* acc) {
+    const Particles& w = s.working_particles();  // the pairs' (internal) numbering
+    const NeighborList& nl = s.neighbors();
+    const Index np = nl.n_pairs();
+    const bool fr = s.model().has_friction(), mc = s.multicontact().enabled;
+    const double ktr = s.model().kt_ratio;
+    const std::vector<double>& pf = s.pair_force();
+    const std::vector<double>& corr = s.pair_correction();
+    parallel::block_sum<kPairSlots>(
         np,
         [&](std::int64_t q, double* a) {
             if (q >= np || nl.offsets.empty()) return;
@@ -35,78 +52,90 @@ Observables observe(const Simulation& sim, const Law& law) {
             if (!(dl > 0.0)) return;
             const Vec3 f = row3(pf.data(), static_cast<Index>(q));
             for (int r = 0; r < 3; ++r)
-                for (int c = 0; c < 3; ++c) a[3 * r + c] += g.d[r] * f[c];
+                for (int c = 0; c < 3; ++c) a[kPairVirial + 3 * r + c] += g.d[r] * f[c];
             const Index i = nl.i[q], j = nl.j[q];
             const double r_eff = w.radius[i] * w.radius[j] / (w.radius[i] + w.radius[j]);
             const PairMaterial m = s.pair_material(i, j);
-            a[9] += law.energy(m, r_eff, dl);
+            a[kPairNormalEnergy] += law.energy(m, r_eff, dl);
             if (fr) {
                 const double kt = law.tangential_stiffness(m, r_eff, dl, ktr);
                 const Vec3 xi = row3(s.pair_history().data(), static_cast<Index>(q));
-                a[10] += 0.5 * kt * xi.squaredNorm();
+                a[kPairTangentialEnergy] += 0.5 * kt * xi.squaredNorm();
             }
-            a[11] += 1.0;
+            a[kPairCount] += 1.0;
         },
         acc);
-    for (int r = 0; r < 3; ++r)
-        for (int c = 0; c < 3; ++c) o.virial_contact(r, c) = acc[3 * r + c];
-    o.normal_energy = acc[9];
-    o.tangential_energy = acc[10];
-    o.n_pair_contacts = static_cast<std::int64_t>(acc[11]);
+}
 
-    // particles, in the user's order: kinetic virial + energies + wall contacts
-    const int nw = static_cast<int>(sim.walls().size());
-    const std::vector<double>& wf = sim.wall_contact_force();
-    const std::vector<double>& wc = sim.wall_correction();
-    const Vec3 g = sim.gravity();
-    constexpr int WP = 9 + 9 + 6;
-    double accp[WP];
-    parallel::block_sum<WP>(
-        n,
+// The particles in the user's order: kinetic virial and energies (velocities relative to the
+// Lees-Edwards stream), and each wall contact: lever l = h n (centre to wall plane) times the
+// force, energies, count.
+template <class Law>
+void particle_sums(const Simulation& s, const Law& law, double* acc) {
+    const Particles& p = s.particles();  // the user's order (current velocities)
+    const Box& box = s.box();
+    const bool fr = s.model().has_friction(), mc = s.multicontact().enabled;
+    const double ktr = s.model().kt_ratio;
+    const int nw = static_cast<int>(s.walls().size());
+    const std::vector<double>& wf = s.wall_contact_force();
+    const std::vector<double>& wc = s.wall_correction();
+    const Vec3 g = s.gravity();
+    parallel::block_sum<kParticleSlots>(
+        p.size(),
         [&](std::int64_t kk, double* a) {
             const Index k = static_cast<Index>(kk);
-            const std::size_t slot0 = static_cast<std::size_t>(sim.to_internal(k)) * nw;
+            const std::size_t slot0 = static_cast<std::size_t>(s.to_internal(k)) * nw;
             Vec3 v = row3(p.v.data(), k);
             const Vec3 x = row3(p.x.data(), k);
             v[0] -= box.stream_velocity(x[1]);
             const double m = p.mass[k];
             for (int r = 0; r < 3; ++r)
-                for (int c = 0; c < 3; ++c) a[3 * r + c] += m * v[r] * v[c];
-            a[18] += 0.5 * m * v.squaredNorm();
-            a[19] += 0.5 / p.inv_inertia[k] * row3(p.omega.data(), k).squaredNorm();
-            a[20] += -m * g.dot(x);
+                for (int c = 0; c < 3; ++c) a[kKineticVirial + 3 * r + c] += m * v[r] * v[c];
+            a[kKinetic] += 0.5 * m * v.squaredNorm();
+            a[kRotational] += 0.5 / p.inv_inertia[k] * row3(p.omega.data(), k).squaredNorm();
+            a[kGravity] += -m * g.dot(x);
             for (int w = 0; w < nw; ++w) {
                 const std::size_t s2 = slot0 + w;
-                const Wall& wl = sim.walls()[w];
+                const Wall& wl = s.walls()[w];
                 const double h = (x - wl.point).dot(wl.normal);
                 const double dl = p.radius[k] - h + (mc ? wc[s2] : 0.0);
                 if (!(dl > 0.0)) continue;
                 const Vec3 f = row3(wf.data(), static_cast<Index>(s2));
                 const Vec3 l = h * wl.normal;
                 for (int r = 0; r < 3; ++r)
-                    for (int c = 0; c < 3; ++c) a[9 + 3 * r + c] += l[r] * f[c];
-                const PairMaterial pm = s.wall_material(sim.to_internal(k), w);
-                a[21] += law.energy(pm, p.radius[k], dl);
+                    for (int c = 0; c < 3; ++c) a[kWallVirial + 3 * r + c] += l[r] * f[c];
+                const PairMaterial pm = s.wall_material(s.to_internal(k), w);
+                a[kWallNormalEnergy] += law.energy(pm, p.radius[k], dl);
                 if (fr) {
                     const double kt = law.tangential_stiffness(pm, p.radius[k], dl, ktr);
                     const Vec3 xi = row3(s.wall_history().data(), static_cast<Index>(s2));
-                    a[22] += 0.5 * kt * xi.squaredNorm();
+                    a[kWallTangentialEnergy] += 0.5 * kt * xi.squaredNorm();
                 }
-                a[23] += 1.0;
+                a[kWallCount] += 1.0;
             }
         },
-        accp);
+        acc);
+}
+
+template <class Law>
+Observables observe(const Simulation& sim, const Law& law) {
+    double acc[kPairSlots], accp[kParticleSlots];
+    pair_sums(sim, law, acc);
+    particle_sums(sim, law, accp);
+    Observables o;
     for (int r = 0; r < 3; ++r)
         for (int c = 0; c < 3; ++c) {
-            o.virial_kinetic(r, c) = accp[3 * r + c];
-            o.virial_contact(r, c) += accp[9 + 3 * r + c];
+            o.virial_contact(r, c) = acc[kPairVirial + 3 * r + c];
+            o.virial_kinetic(r, c) = accp[kKineticVirial + 3 * r + c];
+            o.virial_contact(r, c) += accp[kWallVirial + 3 * r + c];
         }
-    o.kinetic_energy = accp[18];
-    o.rotational_energy = accp[19];
-    o.gravity_energy = accp[20];
-    o.normal_energy += accp[21];
-    o.tangential_energy += accp[22];
-    o.n_wall_contacts = static_cast<std::int64_t>(accp[23]);
+    o.normal_energy = acc[kPairNormalEnergy] + accp[kWallNormalEnergy];
+    o.tangential_energy = acc[kPairTangentialEnergy] + accp[kWallTangentialEnergy];
+    o.n_pair_contacts = static_cast<std::int64_t>(acc[kPairCount]);
+    o.kinetic_energy = accp[kKinetic];
+    o.rotational_energy = accp[kRotational];
+    o.gravity_energy = accp[kGravity];
+    o.n_wall_contacts = static_cast<std::int64_t>(accp[kWallCount]);
     o.max_overlap_ratio = sim.diagnostics().max_overlap_ratio;
     return o;
 }

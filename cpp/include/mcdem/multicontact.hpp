@@ -142,6 +142,17 @@ struct MCKernelCache {
     std::vector<std::vector<double>> k;
 };
 
+// The implicit mode's kernels of one step (the geometry is fixed over its Jacobi
+// iterations): per particle with >= 2 real contacts, its contacts and kernel matrix.
+struct MCStepKernels {
+    std::vector<std::int64_t> row_offset;     // (N + 1) into force / slot / overlapping
+    std::vector<std::int64_t> matrix_offset;  // (N + 1) into kernel
+    std::vector<std::int64_t> force;          // force index: q < P pair, P + k*W + w wall
+    std::vector<double*> slot;                // where this side's correction goes
+    std::vector<char> overlapping;            // geometric overlap > 0
+    std::vector<double> kernel;               // row c of particle k: K(s -> c) [m/N]
+};
+
 // Per-pair geometry of the current state, computed once per evaluation by the MC stage
 // (minimum image, same arithmetic as Simulation::pair_geometry) and reused by the implicit
 // normal forces and the pair forces. Indexed by the neighbour-list pair q; d = x_i - x_j.
@@ -227,29 +238,39 @@ public:
     const McDiagnostics& diagnostics() const { return diag_; }
 
 private:
+    // 1. geometry: McPairGeometry of the current state (one pass over the pairs)
     void compute_geometry(const McContext& ctx);
-    // One aggregation pass: corrections from source forces fn_pair (P), fn_wall (N*W); pass:
-    // direct, or build / apply the per-step kernel cache (implicit).
+    // 2. aggregation: corrections w from the source forces fn_pair (P), fn_wall (N*W), with the
+    // MPR switch; pass: kernels evaluated (direct), also kept for the step (build), or the
+    // step's kernels applied (apply). Throws on a runaway correction.
     void aggregate(const McContext& ctx, const double* fn_pair, const double* fn_wall,
                    MCPass pass = MCPass::direct);
+    // the step kernel cache's layout: which particles have >= 2 real contacts, the offsets
+    void plan_step_cache(const McContext& ctx, const double* fn_pair, const double* fn_wall);
+    // explicit kernel cache (kernel_refresh > 1): reset it if it belongs to another neighbour
+    // list / size / gamma; returns whether every row is rebuilt at this step
+    bool refresh_kernel_cache(const McContext& ctx);
+    // combined MPR switch (MprSide::combined): the switch on w_i + w_j of each pair, and on
+    // each wall correction, after both sides are summed; returns the contacts switched
+    std::int64_t combined_switch(const McContext& ctx);
+    // 3. implicit mode: the Jacobi fixed point F <- f(delta + K F) of the step (iterates in
+    // iterate_); leaves the corrections of the converged forces
+    template <class Law>
+    void implicit_fixed_point(const Law& law, const McContext& ctx);
     // Implicit mode: normal forces f(delta + corrections) of every pair and wall contact;
     // returns the largest |F| and the index with the largest change against the iterate.
     template <class Law>
     double normal_forces(const Law& law, const McContext& ctx, double* fn_pair, double* fn_wall,
                          Index& worst) const;
+    [[noreturn]] void fixed_point_failure(const McContext& ctx, double residual, int iterations,
+                                          Index worst, double omega) const;
 
     MultiContactParams params_;
     McPairGeometry geo_;
     std::vector<double> pair_corr_, wall_corr_;
-    std::vector<double> scratch_;  // implicit: iterate forces (2 (P + N*W)) [N]
-    // implicit kernel cache of one step: per particle with >= 2 real contacts, its contacts
-    // (force index, correction slot, overlap > 0) and kernel matrix
-    std::vector<std::int64_t> row_, kofs_;  // (N + 1) offsets into the two below
-    std::vector<std::int64_t> inc_f_;       // q < P: pair, P + k*W + w: wall
-    std::vector<double*> inc_slot_;
-    std::vector<char> inc_pos_;
-    std::vector<double> k_;  // row c of particle k: K(s -> c) [m/N]
-    MCKernelCache kcache_;   // explicit mode, across steps
+    std::vector<double> iterate_;  // implicit: iterate and new forces (2 (P + N*W)) [N]
+    MCStepKernels step_cache_;     // implicit mode, one step
+    MCKernelCache kcache_;         // explicit mode, across steps
     McDiagnostics diag_;
 };
 

@@ -7,6 +7,8 @@
 // for any number of threads.
 #pragma once
 
+#include "mcdem/types.hpp"
+
 #include <algorithm>
 #include <cstdint>
 #include <vector>
@@ -68,5 +70,21 @@ void block_sum(std::int64_t n, F&& value, double* result) {
     for (std::int64_t b = 0; b < n_blocks; ++b)
         for (int c = 0; c < W; ++c) result[c] += partial[b * W + c];
 }
+
+// Deterministic argmax candidate (value and the pair of indices it belongs to): the larger
+// value wins, ties go to the smaller first index, so merging per-thread candidates in any
+// order gives the same winner.
+struct ArgMax {
+    double value = 0.0;
+    Index a = -1, b = -1;
+    void offer(double v, Index aa, Index bb) {
+        if (v > value || (v == value && aa >= 0 && (a < 0 || aa < a))) {
+            value = v;
+            a = aa;
+            b = bb;
+        }
+    }
+    void merge(const ArgMax& o) { offer(o.value, o.a, o.b); }
+};
 
 }  // namespace mcdem::parallel

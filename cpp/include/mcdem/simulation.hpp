@@ -21,10 +21,12 @@
 #include "mcdem/materials.hpp"
 #include "mcdem/multicontact.hpp"
 #include "mcdem/neighbor.hpp"
+#include "mcdem/parallel.hpp"
 #include "mcdem/particles.hpp"
 #include "mcdem/timers.hpp"
 
 #include <cstdint>
+#include <string>
 #include <vector>
 
 namespace mcdem {
@@ -207,10 +209,31 @@ private:
     void copy_statics();  // user order -> working copy: radius, mass, inverses
     std::vector<PairField> pair_fields();
     McContext mc_context() const;
+    // force stages (force_stages.cpp)
     template <class Law, bool Friction, bool MC>
     void pair_stage(const Law& law, bool update_history);
     template <class Law, bool Friction, bool MC>
+    void pair_row(const Law& law, Index i, bool update_history, parallel::ArgMax& ov,
+                  parallel::ArgMax& st);
+    struct PairGeometry {
+        Vec3 d = Vec3::Zero();   // x_i - x_j, minimum image (pairwise path only) [m]
+        Vec3 dv = Vec3::Zero();  // v_i - v_j [m/s]
+        double dist = 0.0;       // |d| (0 when rejected) [m]
+        double corr = 0.0;       // multi-contact correction w_i + w_j [m]
+        bool open = true;        // no geometric contact and no correction holding it
+    };
+    template <bool MC>
+    PairGeometry pair_geometry_for(Index q, Index j, const Vec3& xi, const Vec3& vi,
+                                   double rsum) const;
+    template <bool Friction>
+    void clear_pair(Index q, bool update_history);
+    template <class Law, bool Friction, bool MC>
     void gather_stage(const Law& law, bool update_history);
+    template <class Law, bool Friction, bool MC>
+    void wall_contacts(const Law& law, Index k, bool update_history, Vec3& f, Vec3& t,
+                       parallel::ArgMax& ov, parallel::ArgMax& st);
+    void merge_guards(const std::vector<parallel::ArgMax>& ov,
+                      const std::vector<parallel::ArgMax>& st);
     // particles outside the box on an open axis after the drift: count, first internal index
     struct LostCount {
         Index n, first;
@@ -223,6 +246,7 @@ private:
     void refresh_tables();
     void resize_pair_arrays();
     void check_guards(Index first_non_finite);
+    std::string describe(Index k) const;  // "particle u (id i)" of internal index k
 
     Particles p_;               // the user's order (the API's views)
     Particles w_;               // working copy in internal order (only while sorted_)

@@ -1,0 +1,290 @@
+// The force stages of one evaluation (Simulation::evaluate): the multi-contact stage when it
+// is on (multicontact.cpp), the pair stage over each particle's own neighbour-list row, and
+// the gather that completes each particle's force with the transposed pairs, its walls and
+// the background drag. Every loop writes only its own particle's or pair's slots
+// (determinism rule, parallel.hpp).
+#include "mcdem/contact/registry.hpp"
+#include "mcdem/parallel.hpp"
+#include "mcdem/simulation.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+namespace mcdem {
+
+void Simulation::evaluate(bool update_history) {
+    const Index n = p_.size();
+    if (n == 0) return;
+    if (materials_.empty()) throw InputError("no material defined");
+    if (nl_.needs_rebuild(box_)) rebuild_neighbors();
+    diag_.max_overlap_ratio = 0.0;
+    diag_.overlap_a = diag_.overlap_b = -1;
+    diag_.max_omega_dt = 0.0;
+    diag_.stiff_a = diag_.stiff_b = -1;
+    auto run_law = [&](const auto& law) {
+        using Law = std::decay_t<decltype(law)>;
+        const bool fr = model_.has_friction();
+        if (mc_.enabled()) {
+            mc_.run(law, mc_context(), timers_);
+            if (fr) {
+                pair_stage<Law, true, true>(law, update_history);
+                gather_stage<Law, true, true>(law, update_history);
+            } else {
+                pair_stage<Law, false, true>(law, update_history);
+                gather_stage<Law, false, true>(law, update_history);
+            }
+        } else {
+            if (fr) {
+                pair_stage<Law, true, false>(law, update_history);
+                gather_stage<Law, true, false>(law, update_history);
+            } else {
+                pair_stage<Law, false, false>(law, update_history);
+                gather_stage<Law, false, false>(law, update_history);
+            }
+        }
+    };
+    with_normal_law(model_, run_law);
+}
+
+// The guards' candidates of every thread, merged in thread order into the step's diagnostics
+// (evaluate resets them; the pair stage adds the pairs, the gather the walls).
+void Simulation::merge_guards(const std::vector<parallel::ArgMax>& ov,
+                              const std::vector<parallel::ArgMax>& st) {
+    parallel::ArgMax o{diag_.max_overlap_ratio, diag_.overlap_a, diag_.overlap_b};
+    parallel::ArgMax s{diag_.max_omega_dt, diag_.stiff_a, diag_.stiff_b};
+    for (std::size_t t = 0; t < ov.size(); ++t) {
+        o.merge(ov[t]);
+        s.merge(st[t]);
+    }
+    diag_.max_overlap_ratio = o.value;
+    diag_.overlap_a = o.a;
+    diag_.overlap_b = o.b;
+    diag_.max_omega_dt = s.value;
+    diag_.stiff_a = s.a;
+    diag_.stiff_b = s.b;
+}
+
+// Pair stage: per particle i, the contacts of its own neighbour-list row. Each pair's force,
+// normal force, history (and j-side torque) go to the pair arrays; i's own sums (with
+// gravity) straight into its force and torque. Open pairs are zeroed (history reset).
+template <class Law, bool Friction, bool MC>
+void Simulation::pair_stage(const Law& law, bool update_history) {
+    StageClock clock(timers_, Stage::pairs);
+    const Index n = work().size();
+    const int nth = parallel::max_threads();
+    std::vector<parallel::ArgMax> ov(nth), st(nth);
+#pragma omp parallel num_threads(nth) if (n >= parallel::kParallelMin)
+    {
+        parallel::ArgMax my_ov, my_st;
+#pragma omp for schedule(dynamic, 64)
+        for (Index i = 0; i < n; ++i)
+            pair_row<Law, Friction, MC>(law, i, update_history, my_ov, my_st);
+        ov[parallel::thread_id()] = my_ov;
+        st[parallel::thread_id()] = my_st;
+    }
+    merge_guards(ov, st);
+}
+
+// Geometry of pair q = (i, j) for the pair stage: from the multi-contact stage when it ran
+// (same state, same arithmetic), else the minimum image with a quick reject on |d|^2.
+template <bool MC>
+Simulation::PairGeometry Simulation::pair_geometry_for(Index q, Index j, const Vec3& xi,
+                                                       const Vec3& vi, double rsum) const {
+    PairGeometry g;
+    if constexpr (MC) {
+        g.corr = mc_.pair_correction(q);
+        g.dist = mc_.geometry().distance[q];
+        g.open = !(rsum - g.dist > 0.0) && !(g.corr > 0.0);
+        if (!g.open) g.dv = row3(mc_.geometry().rel_velocity.data(), q);
+    } else {
+        const Particles& P = work();
+        g.d = xi - row3(P.x.data(), j);
+        g.dv = vi - row3(P.v.data(), j);
+        box_.minimum_image(g.d, g.dv);
+        const double dist2 = g.d.squaredNorm();
+        g.open = dist2 >= rsum * rsum;  // quick reject: no geometric contact
+        g.dist = g.open ? 0.0 : std::sqrt(dist2);
+    }
+    return g;
+}
+
+template <class Law, bool Friction, bool MC>
+void Simulation::pair_row(const Law& law, Index i, bool update_history, parallel::ArgMax& ov,
+                          parallel::ArgMax& st) {
+    Particles& P = work();
+    const double ri = P.radius[i], mi = P.mass[i];
+    const Vec3 xi = row3(P.x.data(), i), vi = row3(P.v.data(), i), wi = row3(P.omega.data(), i);
+    // i's own side of its row, summed here in row order (the gather adds the rest)
+    Vec3 fi = mi * gravity_;
+    Vec3 ti = Vec3::Zero();
+    for (Index q = nl_.offsets[i]; q < nl_.offsets[i + 1]; ++q) {
+        const Index j = nl_.j[q];
+        const double rj = P.radius[j];
+        const double rsum = ri + rj;
+        const PairGeometry g = pair_geometry_for<MC>(q, j, xi, vi, rsum);
+        const double delta = rsum - g.dist;
+        const double delta_law = delta + g.corr;
+        if (g.open || !(delta_law > 0.0) || !(g.dist > 0.0)) {
+            clear_pair<Friction>(q, update_history);  // not in contact
+            if (!g.open && !(g.dist > 0.0)) ov.offer(std::numeric_limits<double>::infinity(), i, j);
+            continue;
+        }
+        ContactState cs;
+        if constexpr (MC) cs.n = row3(mc_.geometry().normal.data(), q);
+        else cs.n = g.d / g.dist;
+        cs.delta = delta_law;
+        const double li = ri - 0.5 * delta, lj = rj - 0.5 * delta;
+        cs.v_rel = g.dv;
+        if constexpr (Friction) cs.v_rel -= (li * wi + lj * row3(P.omega.data(), j)).cross(cs.n);
+        cs.r_eff = ri * rj / rsum;
+        const double mj = P.mass[j];
+        cs.m_eff = mi * mj / (mi + mj);
+        cs.mat = pair_mat_[P.material[i] * materials_.size() + P.material[j]];
+        Vec3 xi_h;
+        Vec3* hist = nullptr;
+        if constexpr (Friction) {
+            xi_h = row3(pair_history_.data(), q);
+            hist = &xi_h;
+        }
+        const ContactResult r = contact_force<Law, Friction>(
+            law, cs, zeta_, model_.friction, model_.kt_ratio, model_.tangential_damping, hist, dt_);
+        row3(pair_force_.data(), q) = r.force;
+        fi += r.force;
+        pair_fn_[q] = r.fn;
+        if constexpr (Friction) {
+            if (update_history) row3(pair_history_.data(), q) = xi_h;
+            const Vec3 nxf = cs.n.cross(r.force);
+            ti += -li * nxf;
+            row3(pair_torque_.data(), q) = -lj * nxf;
+        }
+        ov.offer(delta / std::min(ri, rj), i, j);
+        st.offer(dt_ * std::sqrt(r.stiffness / cs.m_eff), i, j);
+    }
+    row3(P.f.data(), i) = fi;
+    row3(P.torque.data(), i) = ti;
+}
+
+// An open pair: no force, no torque, history reset.
+template <bool Friction>
+void Simulation::clear_pair(Index q, bool update_history) {
+    pair_force_[3 * q] = pair_force_[3 * q + 1] = pair_force_[3 * q + 2] = 0.0;
+    pair_fn_[q] = 0.0;
+    if constexpr (Friction) {
+        if (update_history)
+            pair_history_[3 * q] = pair_history_[3 * q + 1] = pair_history_[3 * q + 2] = 0.0;
+        pair_torque_[3 * q] = pair_torque_[3 * q + 1] = pair_torque_[3 * q + 2] = 0.0;
+    }
+}
+
+// Gather stage: per particle k, what the pair stage left (gravity and k's own row), minus the
+// pairs where k is the j side, plus its wall contacts and the background drag.
+template <class Law, bool Friction, bool MC>
+void Simulation::gather_stage(const Law& law, bool update_history) {
+    StageClock clock(timers_, Stage::gather);
+    Particles& P = work();
+    const Index n = P.size();
+    const int nth = parallel::max_threads();
+    std::vector<parallel::ArgMax> ov(nth), st(nth);
+#pragma omp parallel num_threads(nth) if (n >= parallel::kParallelMin)
+    {
+        parallel::ArgMax my_ov, my_st;
+        if (parallel::thread_id() == 0) diag_.threads = parallel::team_size();
+#pragma omp for schedule(static)
+        for (Index k = 0; k < n; ++k) {
+            Vec3 f = row3(P.f.data(), k);
+            Vec3 t = row3(P.torque.data(), k);
+            for (Index s = nl_.t_offsets[k]; s < nl_.t_offsets[k + 1]; ++s) {
+                const Index q = nl_.t_pairs[s];
+                f -= row3(pair_force_.data(), q);
+                if constexpr (Friction) t += row3(pair_torque_.data(), q);
+            }
+            wall_contacts<Law, Friction, MC>(law, k, update_history, f, t, my_ov, my_st);
+            if (drag_ > 0.0) {
+                Vec3 vp = row3(P.v.data(), k);  // peculiar velocity (drag must not fight shear)
+                vp[0] -= box_.stream_velocity(P.x[3 * k + 1]);
+                f -= (P.mass[k] * drag_) * vp;
+                t -= (drag_ / P.inv_inertia[k]) * row3(P.omega.data(), k);
+            }
+            row3(P.f.data(), k) = f;
+            row3(P.torque.data(), k) = t;
+        }
+        ov[parallel::thread_id()] = my_ov;
+        st[parallel::thread_id()] = my_st;
+    }
+    merge_guards(ov, st);
+}
+
+// The wall contacts of particle k, in wall order, added to its force f and torque t; each
+// contact's force, normal force and history go to the (particle, wall) rows.
+template <class Law, bool Friction, bool MC>
+void Simulation::wall_contacts(const Law& law, Index k, bool update_history, Vec3& f, Vec3& t,
+                               parallel::ArgMax& ov, parallel::ArgMax& st) {
+    Particles& P = work();
+    const int nw = static_cast<int>(walls_.size());
+    const double rk = P.radius[k];
+    const Vec3 xk = row3(P.x.data(), k), vk = row3(P.v.data(), k);
+    for (int w = 0; w < nw; ++w) {
+        const std::size_t s = static_cast<std::size_t>(k) * nw + w;
+        const Wall& wl = walls_[w];
+        const double h = (xk - wl.point).dot(wl.normal);
+        const double delta = rk - h;
+        double corr = 0.0;
+        if constexpr (MC) corr = mc_.wall_corr()[s];
+        if (!(delta + corr > 0.0)) {
+            wall_force_[3 * s] = wall_force_[3 * s + 1] = wall_force_[3 * s + 2] = 0.0;
+            wall_fn_[s] = 0.0;
+            if constexpr (Friction)
+                if (update_history)
+                    wall_history_[3 * s] = wall_history_[3 * s + 1] = wall_history_[3 * s + 2] =
+                        0.0;
+            continue;
+        }
+        ContactState cs;
+        cs.n = wl.normal;
+        cs.delta = delta + corr;
+        cs.v_rel = vk - wl.velocity;
+        if constexpr (Friction) cs.v_rel -= (h * row3(P.omega.data(), k)).cross(cs.n);
+        cs.r_eff = rk;
+        cs.m_eff = P.mass[k];
+        cs.mat = wall_mat_[P.material[k] * nw + w];
+        Vec3 xi_h;
+        Vec3* hist = nullptr;
+        if constexpr (Friction) {
+            xi_h = row3(wall_history_.data(), s);
+            hist = &xi_h;
+        }
+        const ContactResult r = contact_force<Law, Friction>(
+            law, cs, zeta_, model_.friction, model_.kt_ratio, model_.tangential_damping, hist, dt_);
+        row3(wall_force_.data(), s) = r.force;
+        wall_fn_[s] = r.fn;
+        f += r.force;
+        if constexpr (Friction) {
+            if (update_history) row3(wall_history_.data(), s) = xi_h;
+            t += -h * cs.n.cross(r.force);
+        }
+        ov.offer(delta / rk, k, -(w + 1));
+        st.offer(dt_ * std::sqrt(r.stiffness / cs.m_eff), k, -(w + 1));
+    }
+}
+
+std::vector<double> Simulation::wall_forces() const {
+    const int nw = static_cast<int>(walls_.size());
+    std::vector<double> out(3 * nw, 0.0);
+    const std::int64_t n = p_.size();
+    for (int w = 0; w < nw; ++w) {
+        double acc[3];
+        parallel::block_sum<3>(
+            n,
+            [&](std::int64_t u, double* a) {  // in user order
+                const std::size_t s =
+                    static_cast<std::size_t>(to_internal(static_cast<Index>(u))) * nw + w;
+                for (int c = 0; c < 3; ++c) a[c] -= wall_force_[3 * s + c];
+            },
+            acc);
+        for (int c = 0; c < 3; ++c) out[3 * w + c] = acc[c];
+    }
+    return out;
+}
+
+}  // namespace mcdem
