@@ -1,6 +1,8 @@
 """Bitwise fingerprint of a fixed scene set: the check that a refactor changed no result.
 
-Runs every engine path a refactor of the core can touch (pairwise Hertz/Hooke with and
+Runs the protocols (the uniaxial compression with each model preset, a Lees–Edwards shear
+run, the packaged bed scene file, each through its checkpoint and resume) and every engine
+path a refactor of the core can touch (pairwise Hertz/Hooke with and
 without friction, walls and a moving platen, Lees–Edwards shear, the multi-contact stage in
 every mode: explicit, explicit with cached kernels, implicit, and the advanced model with
 each MPR action, scope, side and sign, both contact-point rules, a restart from a
@@ -121,6 +123,91 @@ SCENES = {
 }
 
 
+def _compression(model_kw: str):
+    """A 108-sphere jittered fcc bed compressed 5 % by the uniaxial protocol (through its
+    checkpoint and resume path: 2 increments, then the rest resumed)."""
+    from mcdem import reference
+    from mcdem.engine.timestep import hertz_dt
+    from mcdem.scenes.compression import compression_scene, uniaxial_compression
+
+    mat = mcdem.Material(23.3e3, 0.5, 1000.0)
+    if model_kw == "amc_cal":
+        mc, e_scale = mcdem.calibrated_multicontact(0.5)
+        mat = mcdem.Material(23.3e3 * e_scale, 0.5, 1000.0)
+    else:
+        mc = {"hertz": None, "mc": MC(), "amc": MC(mpr=0.1)}[model_kw]
+    model = mcdem.ContactModel(restitution=0.5, friction=0.2, multicontact=mc)
+
+    def scene():
+        x, r, box = reference.jittered_fcc_packing((3, 3, 3), 0.01, seed=3)
+        lxy, h0 = tuple(box.lengths[:2]), float(box.upper[2])
+        dt = hertz_dt(0.0097, 1000.0, mat)
+        return compression_scene(x, r, lxy, h0, mat, model, dt), h0
+
+    kw = dict(speed=0.01, samples=6, settle_steps=100)
+    with tempfile.TemporaryDirectory() as d:
+        ck = Path(d) / "ck.h5"
+        sc, h0 = scene()
+        uniaxial_compression(sc, end_height=0.95 * h0, checkpoint=ck, max_increments=2, **kw)
+        sc, h0 = scene()
+        res = uniaxial_compression(sc, end_height=0.95 * h0, checkpoint=ck, resume=True, **kw)
+    cols = ("phi", "stress", "stress_bottom", "coordination", "time", "max_overlap")
+    return {f"curve.{c}": getattr(res, c) for c in cols if hasattr(res, c)}
+
+
+def _shear(model: str):
+    """A 200-sphere Lees–Edwards run (reduced units) through its checkpoint: interrupted
+    past 0.27 strain and resumed; the series and the summary's numbers."""
+    import h5py
+
+    from mcdem.scenes.shear import ShearParams, run_shear
+
+    kw = dict(phi=0.7, shear_rate_star=0.02, n=200, pre_strain=0.2, window_strain=0.1)
+    kw.update(max_transient_strain=0.2, sample_strain=0.2, samples_per_strain=50, model=model)
+    p = ShearParams.calibrated(**kw) if model == "amc_cal" else ShearParams(**kw)
+
+    class Stop(Exception):
+        pass
+
+    def stop(strain, phase, sample):
+        if strain > 0.27:
+            raise Stop
+
+    with tempfile.TemporaryDirectory() as d:
+        try:
+            run_shear(p, d, checkpoint_strain=0.1, log=stop)
+        except Stop:
+            pass
+        summary = run_shear(p, d, checkpoint_strain=0.1)
+        with h5py.File(Path(d) / "series.h5") as f:
+            out = {f"series.{k}": f[k][...] for k in f}
+    timing = ("time", "wall", "per_s")  # the machine's speed, not the run's result
+    for k, v in summary.items():
+        if isinstance(v, (int, float)) and not any(t in k for t in timing):
+            out[f"summary.{k}"] = v
+    return out
+
+
+def _scene_file():
+    """The packaged bed scene (gravity, floor, periodic x-y, friction), 400 steps."""
+    from mcdem.scenes.scene_file import run_scene
+
+    with tempfile.TemporaryDirectory() as d:
+        res = run_scene("bed", out=d, steps=400)
+        rows = np.loadtxt(Path(d) / "observables.csv", delimiter=",", comments="#", skiprows=1)
+    return {"observables.csv": rows, "final.pressure": res["final"]["pressure"]}
+
+
+#: name -> a function returning {array name: array} of a protocol run
+PROTOCOLS = {
+    **{
+        f"compression_{m}": (lambda m=m: _compression(m)) for m in ("hertz", "mc", "amc", "amc_cal")
+    },
+    **{f"shear_{m}": (lambda m=m: _shear(m)) for m in ("hertz", "amc_cal")},
+    "scene_bed": _scene_file,
+}
+
+
 def _digest(a) -> str:
     a = np.ascontiguousarray(np.asarray(a))
     h = hashlib.sha256(str(a.dtype).encode() + str(a.shape).encode())
@@ -147,8 +234,14 @@ def _arrays(sim: mcdem.Simulation) -> dict[str, object]:
     return out
 
 
-def fingerprint(names=None) -> dict[str, dict[str, str]]:
+def fingerprint(names=None, protocols=True) -> dict[str, dict[str, str]]:
     result = {}
+    for name, run in PROTOCOLS.items() if protocols else ():
+        if names and name not in names:
+            continue
+        arrays = run()
+        result[name] = {k: _digest(v) for k, v in arrays.items()}
+        print(f"{name:28s} {len(arrays):3d} arrays", file=sys.stderr)
     for name, (build, steps) in SCENES.items():
         if names and name not in names:
             continue
@@ -179,8 +272,13 @@ def main(argv=None) -> int:
     g.add_argument("--write", type=Path, help="write the fingerprint here")
     g.add_argument("--compare", type=Path, help="compare with this fingerprint")
     ap.add_argument("--scene", action="append", help="only these scenes (repeatable)")
+    ap.add_argument(
+        "--engine-only",
+        action="store_true",
+        help="skip the protocol runs (compression, shear, scene file: about a minute)",
+    )
     a = ap.parse_args(argv)
-    fp = fingerprint(a.scene)
+    fp = fingerprint(a.scene, protocols=not a.engine_only)
     if a.write:
         a.write.write_text(json.dumps(fp, indent=1, sort_keys=True) + "\n")
         n = sum(len(v) for v in fp.values())

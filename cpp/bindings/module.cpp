@@ -1,10 +1,11 @@
 // pybind11 bindings: the only file that includes pybind11. Arrays cross without copies:
 // state views are numpy arrays over engine memory whose base is the Simulation object
 // (keeping it alive); arrays whose content is an invariant of the engine are read-only.
-#include <pybind11/eval.h>
 #include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
+
+#include <type_traits>
 
 #include "mcdem/checkpoint.hpp"
 #include "mcdem/multicontact.hpp"
@@ -62,45 +63,100 @@ std::vector<T> vector_of(py::handle h) {
     return std::vector<T>(a.data(), a.data() + a.size());
 }
 
-}  // namespace
+template <class T>
+struct is_vector : std::false_type {};
+template <class T>
+struct is_vector<std::vector<T>> : std::true_type {};
 
-PYBIND11_MODULE(_core, m) {
-    m.doc() = "mcdem compiled engine (internal; use the mcdem package)";
+// One RestartState field to Python: a vector as a copied array ((n / 3, 3) for columns 3),
+// a scalar as itself.
+template <class T>
+py::object to_python(const std::vector<T>& v, int columns) {
+    const py::ssize_t n = static_cast<py::ssize_t>(v.size());
+    return columns == 3 ? copy_of(v, {n / 3, 3}) : copy_of(v, {n});
+}
+template <class T>
+py::object to_python(const T& x, int) {
+    return py::cast(x);
+}
+// ...and back (any numeric dtype and shape, flattened; a scalar by its type).
+template <class T>
+void from_python(py::handle h, std::vector<T>& v) {
+    v = vector_of<T>(h);
+}
+template <class T>
+void from_python(py::handle h, T& x) {
+    x = h.cast<T>();
+}
 
-    static py::exception<InputError> input_error(m, "InputError", PyExc_ValueError);
-    static py::object sim_error_type;
-    {
-        py::object builtins = py::module_::import("builtins");
-        py::dict ns;
-        py::exec(R"(
-class SimulationError(RuntimeError):
-    """A numerical failure during a run (NaN, overlap past the guard, multi-contact runaway).
+// A zero-copy view of one particle field as a property of the Simulation (base = the
+// Simulation object, so the array keeps it alive): (N) or (N, 3).
+template <class T>
+void bind_view(py::class_<Simulation>& cls, const char* name, std::vector<T> Particles::* field,
+               bool rows3, bool writeable) {
+    cls.def_property_readonly(name, [field, rows3, writeable](py::object self) {
+        Particles& p = self.cast<Simulation&>().particles();
+        const py::ssize_t n = p.size();
+        return rows3 ? view(p.*field, {n, 3}, self, writeable)
+                     : view(p.*field, {n}, self, writeable);
+    });
+}
 
-    Attributes: step (int), particles (tuple of particle indices; a wall is -(w+1)), kind (str).
-    """
-    def __init__(self, message, step=-1, particles=(), kind=""):
-        super().__init__(message)
-        self.step = step
-        self.particles = tuple(particles)
-        self.kind = kind
-)",
-                 ns, ns);
-        sim_error_type = ns["SimulationError"];
-        sim_error_type.attr("__module__") = "mcdem";
-        m.attr("SimulationError") = sim_error_type;
+// Simulation::add_particles from arrays: positions (N, 3), radii (N), the optional arrays
+// (None: zero velocities and spins, the material's density, ids = the particle indices)
+void add_particles(Simulation& s, const CArray& x, const CArray& r, py::object v, py::object w,
+                   py::object rho, int material, py::object ids) {
+    const py::ssize_t n = r.size();
+    check_rows(x, n, "positions");
+    const double* vp = nullptr;
+    const double* wp = nullptr;
+    const double* rp = nullptr;
+    const std::int64_t* ip = nullptr;
+    CArray va, wa, ra;
+    py::array_t<std::int64_t, py::array::c_style> ia;
+    if (!v.is_none()) {
+        va = v.cast<CArray>();
+        check_rows(va, n, "velocities");
+        vp = va.data();
     }
+    if (!w.is_none()) {
+        wa = w.cast<CArray>();
+        check_rows(wa, n, "angular_velocities");
+        wp = wa.data();
+    }
+    if (!rho.is_none()) {
+        ra = rho.cast<CArray>();
+        if (ra.size() != n) throw InputError("densities: wrong length");
+        rp = ra.data();
+    }
+    if (!ids.is_none()) {
+        ia = ids.cast<py::array_t<std::int64_t, py::array::c_style>>();
+        if (ia.size() != n) throw InputError("ids: wrong length");
+        ip = ia.data();
+    }
+    s.add_particles(static_cast<Index>(n), x.data(), r.data(), vp, wp, rp, material, ip);
+}
+
+// C++ errors as Python exceptions: InputError (a ValueError) is registered here;
+// SimulationError is the class of mcdem/errors.py, built with its step, particles and kind.
+void bind_errors(py::module_& m) {
+    static py::exception<InputError> input_error(m, "InputError", PyExc_ValueError);
     py::register_exception_translator([](std::exception_ptr p) {
         try {
             if (p) std::rethrow_exception(p);
         } catch (const SimulationError& e) {
-            py::tuple parts = py::make_tuple(e.particle_a, e.particle_b);
-            py::object inst = sim_error_type(e.what(), e.step, parts, e.kind);
-            PyErr_SetObject(sim_error_type.ptr(), inst.ptr());
+            // the Python class lives in mcdem/errors.py (imported with the package)
+            const py::object type = py::module_::import("mcdem.errors").attr("SimulationError");
+            const py::object inst =
+                type(e.what(), e.step, py::make_tuple(e.particle_a, e.particle_b), e.kind);
+            PyErr_SetObject(type.ptr(), inst.ptr());
         } catch (const InputError& e) {
             PyErr_SetString(input_error.ptr(), e.what());
         }
     });
+}
 
+void bind_enums(py::module_& m) {
     py::enum_<NormalLawKind> normal_law(m, "NormalLaw");
     for (int k = 0; k < kNumNormalLaws; ++k)
         normal_law.value(kNormalLawNames[k], static_cast<NormalLawKind>(k));
@@ -123,7 +179,10 @@ class SimulationError(RuntimeError):
     py::enum_<MCContactPoints>(m, "MCContactPoints")
         .value("lens", MCContactPoints::lens)
         .value("surface", MCContactPoints::surface);
+}
 
+// parameter structs, the box and the free functions of the contact laws and threads
+void bind_parameters(py::module_& m) {
     py::class_<Material>(m, "Material")
         .def(py::init<>())
         .def_readwrite("youngs_modulus", &Material::youngs_modulus)
@@ -199,131 +258,16 @@ class SimulationError(RuntimeError):
         py::arg("youngs_modulus"), py::arg("poisson_ratio"), py::arg("gamma"));
     m.def("set_num_threads", &parallel::set_num_threads);
     m.def("get_max_threads", &parallel::max_threads);
+}
 
-    py::class_<Simulation>(m, "Simulation")
-        .def(py::init<const Box&, const ContactModelParams&, const MultiContactParams&, double>())
-        .def("add_material", &Simulation::add_material)
-        .def(
-            "add_particles",
-            [](Simulation& s, const CArray& x, const CArray& r, py::object v, py::object w,
-               py::object rho, int material, py::object ids) {
-                const py::ssize_t n = r.size();
-                check_rows(x, n, "positions");
-                const double* vp = nullptr;
-                const double* wp = nullptr;
-                const double* rp = nullptr;
-                const std::int64_t* ip = nullptr;
-                CArray va, wa, ra;
-                py::array_t<std::int64_t, py::array::c_style> ia;
-                if (!v.is_none()) {
-                    va = v.cast<CArray>();
-                    check_rows(va, n, "velocities");
-                    vp = va.data();
-                }
-                if (!w.is_none()) {
-                    wa = w.cast<CArray>();
-                    check_rows(wa, n, "angular_velocities");
-                    wp = wa.data();
-                }
-                if (!rho.is_none()) {
-                    ra = rho.cast<CArray>();
-                    if (ra.size() != n) throw InputError("densities: wrong length");
-                    rp = ra.data();
-                }
-                if (!ids.is_none()) {
-                    ia = ids.cast<py::array_t<std::int64_t, py::array::c_style>>();
-                    if (ia.size() != n) throw InputError("ids: wrong length");
-                    ip = ia.data();
-                }
-                s.add_particles(static_cast<Index>(n), x.data(), r.data(), vp, wp, rp, material,
-                                ip);
-            },
-            py::arg("positions").noconvert(), py::arg("radii").noconvert(),
-            py::arg("velocities") = py::none(), py::arg("angular_velocities") = py::none(),
-            py::arg("densities") = py::none(), py::arg("material") = 0, py::arg("ids") = py::none())
-        .def("add_wall", [](Simulation& s, std::array<double, 3> p, std::array<double, 3> n,
-                            std::array<double, 3> v,
-                            int mat) { return s.add_wall(vec3(p), vec3(n), vec3(v), mat); })
-        .def("set_wall_velocity",
-             [](Simulation& s, int w, std::array<double, 3> v) { s.set_wall_velocity(w, vec3(v)); })
-        .def("set_wall_point",
-             [](Simulation& s, int w, std::array<double, 3> p) { s.set_wall_point(w, vec3(p)); })
-        .def("wall_point", [](const Simulation& s, int w) { return arr3(s.walls().at(w).point); })
-        .def("wall_normal", [](const Simulation& s, int w) { return arr3(s.walls().at(w).normal); })
-        .def("wall_velocity",
-             [](const Simulation& s, int w) { return arr3(s.walls().at(w).velocity); })
-        .def("wall_material", [](const Simulation& s, int w) { return s.walls().at(w).material; })
-        .def_property_readonly("n_walls", [](const Simulation& s) { return s.walls().size(); })
-        .def_property_readonly("n_particles",
-                               [](const Simulation& s) { return s.particles().size(); })
-        .def_property(
-            "gravity", [](const Simulation& s) { return arr3(s.gravity()); },
-            [](Simulation& s, std::array<double, 3> g) { s.set_gravity(vec3(g)); })
-        .def_property("dt", &Simulation::dt, &Simulation::set_dt)
-        .def_property("skin", &Simulation::skin, &Simulation::set_skin)
-        .def_property("max_overlap_ratio", &Simulation::max_overlap_ratio,
-                      &Simulation::set_max_overlap_ratio)
-        .def_property("lost_policy", &Simulation::lost_policy, &Simulation::set_lost_policy)
-        .def("remove_particles", &Simulation::remove_particles)
-        .def("lost_ids",
-             [](const Simulation& s) {
-                 return copy_of(s.lost_ids(), {static_cast<py::ssize_t>(s.lost_ids().size())});
-             })
-        .def("lost_steps",
-             [](const Simulation& s) {
-                 return copy_of(s.lost_steps(), {static_cast<py::ssize_t>(s.lost_steps().size())});
-             })
-        .def_property_readonly("time", &Simulation::time)
-        .def_property_readonly("step", &Simulation::step_count)
-        .def_property_readonly("zeta", &Simulation::zeta)
-        .def_property_readonly("box", &Simulation::box)
-        .def_property_readonly("model", &Simulation::model)
-        .def_property_readonly("multicontact", &Simulation::multicontact)
-        .def("set_box", &Simulation::set_box)
-        .def("set_model", &Simulation::set_model)
-        .def("set_time", &Simulation::set_time)
-        .def(
-            "set_radii",
-            [](Simulation& s, const CArray& r) {
-                if (r.size() != s.particles().size()) throw InputError("radii: wrong length");
-                s.set_radii(r.data());
-            },
-            py::arg("radii").noconvert())
-        .def("mark_moved", &Simulation::mark_moved)
-        .def(
-            "set_masses",
-            [](Simulation& s, const CArray& m) {
-                if (m.size() != s.particles().size()) throw InputError("masses: wrong length");
-                s.set_masses(m.data());
-            },
-            py::arg("masses").noconvert())
-        .def_property("background_damping", &Simulation::background_damping,
-                      &Simulation::set_background_damping)
-        .def_property_readonly("forces_valid", &Simulation::forces_valid)
-        .def("run", &Simulation::run, py::call_guard<py::gil_scoped_release>())
+// running, and what a run gives: observables, contacts, diagnostics, stage timers
+void bind_run_and_results(py::class_<Simulation>& sim) {
+    sim.def("run", &Simulation::run, py::call_guard<py::gil_scoped_release>())
         .def("evaluate_forces", &Simulation::evaluate_forces,
              py::call_guard<py::gil_scoped_release>())
         .def("wall_forces",
              [](const Simulation& s) {
                  return copy_of(s.wall_forces(), {static_cast<py::ssize_t>(s.walls().size()), 3});
-             })
-        // zero-copy views (base = the Simulation object)
-        .def("view",
-             [](py::object self, const std::string& name) -> py::array {
-                 Simulation& s = self.cast<Simulation&>();
-                 Particles& p = s.particles();
-                 const py::ssize_t n = p.size();
-                 if (name == "positions") return view(p.x, {n, 3}, self, false);
-                 if (name == "velocities") return view(p.v, {n, 3}, self, true);
-                 if (name == "angular_velocities") return view(p.omega, {n, 3}, self, true);
-                 if (name == "forces") return view(p.f, {n, 3}, self, false);
-                 if (name == "torques") return view(p.torque, {n, 3}, self, false);
-                 if (name == "radii") return view(p.radius, {n}, self, false);
-                 if (name == "masses") return view(p.mass, {n}, self, false);
-                 if (name == "ids") return view(p.id, {n}, self, false);
-                 if (name == "material_index") return view(p.material, {n}, self, false);
-                 if (name == "positions_writeable") return view(p.x, {n, 3}, self, true);
-                 throw InputError("unknown state array '" + name + "'");
              })
         .def("observables",
              [](const Simulation& s) {
@@ -388,93 +332,140 @@ class SimulationError(RuntimeError):
         .def_property("spatial_sort", &Simulation::spatial_sort, &Simulation::set_spatial_sort)
         .def_property(
             "stage_timing", [](const Simulation& s) { return s.stage_timers().enabled; },
-            &Simulation::set_stage_timing)
-        // checkpoint support (checkpoint.hpp): the RestartState as a dict of arrays and scalars
-        .def("restart_state",
+            &Simulation::set_stage_timing);
+}
+
+void bind_checkpoint(py::class_<Simulation>& sim) {
+    // checkpoint support (checkpoint.hpp): the RestartState as a dict of arrays and scalars,
+    // one entry per field of visit_restart_fields (the kernel cache's only while valid)
+    sim.def("restart_state", [](const Simulation& s) {
+        const RestartState r = capture_restart(s);
+        py::dict d;
+        auto put = [&](const char* name, const auto& field, int columns, bool) {
+            d[name] = to_python(field, columns);
+        };
+        visit_restart_fields(r, put);
+        if (r.mc_kernel_cache.valid) visit_kernel_cache_fields(r.mc_kernel_cache, put);
+        return d;
+    });
+    sim.def("set_restart_state", [](Simulation& s, const py::dict& d) {
+        RestartState r;
+        auto get = [&](const char* name, auto& field, int, bool optional) {
+            if (d.contains(name)) from_python(d[name], field);
+            else if (!optional) throw InputError(std::string("restart state: no field ") + name);
+        };
+        visit_restart_fields(r, get);
+        RestartState::KernelCache& K = r.mc_kernel_cache;
+        K.valid = d.contains("mc_kcache_m");
+        if (K.valid) visit_kernel_cache_fields(K, get);
+        restore_restart(s, r);
+    });
+    // (name, is_array) of every field: a file stores arrays as datasets, scalars as attributes
+    sim.def_static("restart_fields", [] {
+        py::list fields;
+        RestartState r;
+        auto add = [&](const char* name, const auto& field, int, bool) {
+            fields.append(py::make_tuple(name, is_vector<std::decay_t<decltype(field)>>::value));
+        };
+        visit_restart_fields(r, add);
+        visit_kernel_cache_fields(r.mc_kernel_cache, add);
+        return fields;
+    });
+}
+
+void bind_state_views(py::class_<Simulation>& sim) {
+    // the particle state (engine/state.py): read-only except velocities, angular velocities
+    // and the positions of the edit context (the engine is told by mark_moved)
+    bind_view(sim, "positions", &Particles::x, true, false);
+    bind_view(sim, "positions_writeable", &Particles::x, true, true);
+    bind_view(sim, "velocities", &Particles::v, true, true);
+    bind_view(sim, "angular_velocities", &Particles::omega, true, true);
+    bind_view(sim, "forces", &Particles::f, true, false);
+    bind_view(sim, "torques", &Particles::torque, true, false);
+    bind_view(sim, "radii", &Particles::radius, false, false);
+    bind_view(sim, "masses", &Particles::mass, false, false);
+    bind_view(sim, "ids", &Particles::id, false, false);
+    bind_view(sim, "material_index", &Particles::material, false, false);
+}
+
+void bind_simulation(py::module_& m) {
+    py::class_<Simulation> sim(m, "Simulation");
+    sim.def(py::init<const Box&, const ContactModelParams&, const MultiContactParams&, double>())
+        .def("add_material", &Simulation::add_material)
+        .def("add_particles", &add_particles, py::arg("positions").noconvert(),
+             py::arg("radii").noconvert(), py::arg("velocities") = py::none(),
+             py::arg("angular_velocities") = py::none(), py::arg("densities") = py::none(),
+             py::arg("material") = 0, py::arg("ids") = py::none())
+        .def("add_wall", [](Simulation& s, std::array<double, 3> p, std::array<double, 3> n,
+                            std::array<double, 3> v,
+                            int mat) { return s.add_wall(vec3(p), vec3(n), vec3(v), mat); })
+        .def("set_wall_velocity",
+             [](Simulation& s, int w, std::array<double, 3> v) { s.set_wall_velocity(w, vec3(v)); })
+        .def("set_wall_point",
+             [](Simulation& s, int w, std::array<double, 3> p) { s.set_wall_point(w, vec3(p)); })
+        .def("wall_point", [](const Simulation& s, int w) { return arr3(s.walls().at(w).point); })
+        .def("wall_normal", [](const Simulation& s, int w) { return arr3(s.walls().at(w).normal); })
+        .def("wall_velocity",
+             [](const Simulation& s, int w) { return arr3(s.walls().at(w).velocity); })
+        .def("wall_material", [](const Simulation& s, int w) { return s.walls().at(w).material; })
+        .def_property_readonly("n_walls", [](const Simulation& s) { return s.walls().size(); })
+        .def_property_readonly("n_particles",
+                               [](const Simulation& s) { return s.particles().size(); })
+        .def_property(
+            "gravity", [](const Simulation& s) { return arr3(s.gravity()); },
+            [](Simulation& s, std::array<double, 3> g) { s.set_gravity(vec3(g)); })
+        .def_property("dt", &Simulation::dt, &Simulation::set_dt)
+        .def_property("skin", &Simulation::skin, &Simulation::set_skin)
+        .def_property("max_overlap_ratio", &Simulation::max_overlap_ratio,
+                      &Simulation::set_max_overlap_ratio)
+        .def_property("lost_policy", &Simulation::lost_policy, &Simulation::set_lost_policy)
+        .def("remove_particles", &Simulation::remove_particles)
+        .def("lost_ids",
              [](const Simulation& s) {
-                 const RestartState r = capture_restart(s);
-                 auto flat = [](const auto& v) {
-                     return copy_of(v, {static_cast<py::ssize_t>(v.size())});
-                 };
-                 auto rows3 = [](const std::vector<double>& v) {
-                     return copy_of(v, {static_cast<py::ssize_t>(v.size() / 3), 3});
-                 };
-                 py::dict d;
-                 d["order"] = flat(r.order);
-                 d["forces"] = rows3(r.forces);
-                 d["torques"] = rows3(r.torques);
-                 d["nl_offsets"] = flat(r.nl_offsets);
-                 d["nl_j"] = flat(r.nl_j);
-                 d["nl_disp"] = flat(r.nl_disp);
-                 d["nl_time_since_build"] = r.nl_time_since_build;
-                 d["nl_r_cut_max"] = r.nl_r_cut_max;
-                 d["nl_max_disp2"] = r.nl_max_disp2;
-                 d["nl_dirty"] = r.nl_dirty;
-                 d["nl_n_builds"] = r.nl_n_builds;
-                 d["pair_fn"] = flat(r.pair_fn);
-                 d["pair_history"] = flat(r.pair_history);
-                 d["wall_fn"] = flat(r.wall_fn);
-                 d["wall_history"] = flat(r.wall_history);
-                 d["pair_force"] = rows3(r.pair_force);
-                 d["wall_force"] = rows3(r.wall_force);
-                 d["pair_correction"] = flat(r.pair_correction);
-                 d["wall_correction"] = flat(r.wall_correction);
-                 d["shear_offset"] = r.shear_offset;
-                 d["forces_valid"] = r.forces_valid;
-                 const RestartState::KernelCache& K = r.mc_kernel_cache;
-                 if (K.valid) {
-                     d["mc_kcache_sig"] = flat(std::vector<std::int64_t>{
-                         K.n_builds, K.n, K.n_pairs, K.n_walls, K.contact_points});
-                     d["mc_kcache_gamma"] = flat(std::vector<double>{K.gamma});
-                     d["mc_kcache_m"] = flat(K.m);
-                     d["mc_kcache_f"] = flat(K.f);
-                     d["mc_kcache_k"] = flat(K.k);
-                 }
-                 return d;
+                 return copy_of(s.lost_ids(), {static_cast<py::ssize_t>(s.lost_ids().size())});
              })
-        .def("set_restart_state", [](Simulation& s, py::dict d) {
-            RestartState r;
-            // absent in checkpoints written before the engine sorted: the identity
-            if (d.contains("order")) r.order = vector_of<Index>(d["order"]);
-            r.forces = vector_of<double>(d["forces"]);
-            r.torques = vector_of<double>(d["torques"]);
-            r.nl_offsets = vector_of<Index>(d["nl_offsets"]);
-            r.nl_j = vector_of<Index>(d["nl_j"]);
-            r.nl_disp = vector_of<double>(d["nl_disp"]);
-            r.nl_time_since_build = d["nl_time_since_build"].cast<double>();
-            r.nl_r_cut_max = d["nl_r_cut_max"].cast<double>();
-            // absent in checkpoints written before these fields: recompute / assume clean
-            r.nl_max_disp2 = d.contains("nl_max_disp2") ? d["nl_max_disp2"].cast<double>() : -1.0;
-            r.nl_dirty = d.contains("nl_dirty") ? d["nl_dirty"].cast<bool>() : false;
-            r.nl_n_builds = d["nl_n_builds"].cast<std::int64_t>();
-            r.pair_fn = vector_of<double>(d["pair_fn"]);
-            r.pair_history = vector_of<double>(d["pair_history"]);
-            r.wall_fn = vector_of<double>(d["wall_fn"]);
-            r.wall_history = vector_of<double>(d["wall_history"]);
-            r.pair_force = vector_of<double>(d["pair_force"]);
-            r.wall_force = vector_of<double>(d["wall_force"]);
-            r.pair_correction = vector_of<double>(d["pair_correction"]);
-            r.wall_correction = vector_of<double>(d["wall_correction"]);
-            r.shear_offset = d["shear_offset"].cast<double>();
-            r.forces_valid = d["forces_valid"].cast<bool>();
-            if (d.contains("mc_kcache_sig")) {
-                RestartState::KernelCache& K = r.mc_kernel_cache;
-                const std::vector<std::int64_t> sig = vector_of<std::int64_t>(d["mc_kcache_sig"]);
-                const std::vector<double> gamma = vector_of<double>(d["mc_kcache_gamma"]);
-                if (sig.size() != 5 || gamma.size() != 1)
-                    throw InputError("restart state: mc_kcache_sig needs 5 values (n_builds, n, "
-                                     "n_pairs, n_walls, contact_points) and mc_kcache_gamma 1");
-                K.valid = true;
-                K.n_builds = sig[0];
-                K.n = sig[1];
-                K.n_pairs = sig[2];
-                K.n_walls = sig[3];
-                K.contact_points = static_cast<int>(sig[4]);
-                K.gamma = gamma[0];
-                K.m = vector_of<std::int64_t>(d["mc_kcache_m"]);
-                K.f = vector_of<std::int64_t>(d["mc_kcache_f"]);
-                K.k = vector_of<double>(d["mc_kcache_k"]);
-            }
-            restore_restart(s, r);
-        });
+        .def("lost_steps",
+             [](const Simulation& s) {
+                 return copy_of(s.lost_steps(), {static_cast<py::ssize_t>(s.lost_steps().size())});
+             })
+        .def_property_readonly("time", &Simulation::time)
+        .def_property_readonly("step", &Simulation::step_count)
+        .def_property_readonly("zeta", &Simulation::zeta)
+        .def_property_readonly("box", &Simulation::box)
+        .def_property_readonly("model", &Simulation::model)
+        .def_property_readonly("multicontact", &Simulation::multicontact)
+        .def("set_box", &Simulation::set_box)
+        .def("set_model", &Simulation::set_model)
+        .def("set_time", &Simulation::set_time)
+        .def(
+            "set_radii",
+            [](Simulation& s, const CArray& r) {
+                if (r.size() != s.particles().size()) throw InputError("radii: wrong length");
+                s.set_radii(r.data());
+            },
+            py::arg("radii").noconvert())
+        .def("mark_moved", &Simulation::mark_moved)
+        .def(
+            "set_masses",
+            [](Simulation& s, const CArray& m) {
+                if (m.size() != s.particles().size()) throw InputError("masses: wrong length");
+                s.set_masses(m.data());
+            },
+            py::arg("masses").noconvert())
+        .def_property("background_damping", &Simulation::background_damping,
+                      &Simulation::set_background_damping)
+        .def_property_readonly("forces_valid", &Simulation::forces_valid);
+    bind_run_and_results(sim);
+    bind_state_views(sim);
+    bind_checkpoint(sim);
+}
+
+}  // namespace
+
+PYBIND11_MODULE(_core, m) {
+    m.doc() = "mcdem compiled engine (internal; use the mcdem package)";
+    bind_errors(m);
+    bind_enums(m);
+    bind_parameters(m);
+    bind_simulation(m);
 }

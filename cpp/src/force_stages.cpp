@@ -13,6 +13,13 @@
 
 namespace mcdem {
 
+namespace {
+// row k of a (rows x 3) history array, or nullptr while it is empty (no friction)
+double* history_row(std::vector<double>& h, std::size_t k) {
+    return h.empty() ? nullptr : h.data() + 3 * k;
+}
+}  // namespace
+
 void Simulation::evaluate(bool update_history) {
     const Index n = p_.size();
     if (n == 0) return;
@@ -141,19 +148,12 @@ void Simulation::pair_row(const Law& law, Index i, bool update_history, parallel
         const double mj = P.mass[j];
         cs.m_eff = mi * mj / (mi + mj);
         cs.mat = pair_mat_[P.material[i] * materials_.size() + P.material[j]];
-        Vec3 xi_h;
-        Vec3* hist = nullptr;
-        if constexpr (Friction) {
-            xi_h = row3(pair_history_.data(), q);
-            hist = &xi_h;
-        }
-        const ContactResult r = contact_force<Law, Friction>(
-            law, cs, zeta_, model_.friction, model_.kt_ratio, model_.tangential_damping, hist, dt_);
+        const ContactResult r =
+            history_contact<Law, Friction>(law, cs, history_row(pair_history_, q), update_history);
         row3(pair_force_.data(), q) = r.force;
         fi += r.force;
         pair_fn_[q] = r.fn;
         if constexpr (Friction) {
-            if (update_history) row3(pair_history_.data(), q) = xi_h;
             const Vec3 nxf = cs.n.cross(r.force);
             ti += -li * nxf;
             row3(pair_torque_.data(), q) = -lj * nxf;
@@ -163,6 +163,25 @@ void Simulation::pair_row(const Law& law, Index i, bool update_history, parallel
     }
     row3(P.f.data(), i) = fi;
     row3(P.torque.data(), i) = ti;
+}
+
+// The contact kernel on one contact with the model's constants; with friction its tangential
+// spring is read from history (3 values) and written back when update_history (a step; an
+// evaluation between steps leaves it).
+template <class Law, bool Friction>
+ContactResult Simulation::history_contact(const Law& law, const ContactState& cs, double* history,
+                                          bool update_history) const {
+    Vec3 xi_h;
+    Vec3* hist = nullptr;
+    if constexpr (Friction) {
+        xi_h = row3(history, 0);
+        hist = &xi_h;
+    }
+    const ContactResult r = contact_force<Law, Friction>(
+        law, cs, zeta_, model_.friction, model_.kt_ratio, model_.tangential_damping, hist, dt_);
+    if constexpr (Friction)
+        if (update_history) row3(history, 0) = xi_h;
+    return r;
 }
 
 // An open pair: no force, no torque, history reset.
@@ -248,19 +267,12 @@ void Simulation::wall_contacts(const Law& law, Index k, bool update_history, Vec
         cs.r_eff = rk;
         cs.m_eff = P.mass[k];
         cs.mat = wall_mat_[P.material[k] * nw + w];
-        Vec3 xi_h;
-        Vec3* hist = nullptr;
-        if constexpr (Friction) {
-            xi_h = row3(wall_history_.data(), s);
-            hist = &xi_h;
-        }
-        const ContactResult r = contact_force<Law, Friction>(
-            law, cs, zeta_, model_.friction, model_.kt_ratio, model_.tangential_damping, hist, dt_);
+        const ContactResult r =
+            history_contact<Law, Friction>(law, cs, history_row(wall_history_, s), update_history);
         row3(wall_force_.data(), s) = r.force;
         wall_fn_[s] = r.fn;
         f += r.force;
         if constexpr (Friction) {
-            if (update_history) row3(wall_history_.data(), s) = xi_h;
             t += -h * cs.n.cross(r.force);
         }
         ov.offer(delta / rk, k, -(w + 1));

@@ -51,23 +51,11 @@ namespace {
 void gather_particles(const Particles& from, const std::vector<Index>& src, Particles& to) {
     const Index n = static_cast<Index>(src.size());
     to.resize(n);
+    Particles::visit_fields(from, to, [&](const auto& in, auto& out, int width) {
 #pragma omp parallel for schedule(static) if (n >= parallel::kParallelMin)
-    for (Index m = 0; m < n; ++m) {
-        const Index k = src[m];
-        for (int c = 0; c < 3; ++c) {
-            to.x[3 * m + c] = from.x[3 * k + c];
-            to.v[3 * m + c] = from.v[3 * k + c];
-            to.omega[3 * m + c] = from.omega[3 * k + c];
-            to.f[3 * m + c] = from.f[3 * k + c];
-            to.torque[3 * m + c] = from.torque[3 * k + c];
-        }
-        to.radius[m] = from.radius[k];
-        to.mass[m] = from.mass[k];
-        to.inv_mass[m] = from.inv_mass[k];
-        to.inv_inertia[m] = from.inv_inertia[k];
-        to.material[m] = from.material[k];
-        to.id[m] = from.id[k];
-    }
+        for (Index m = 0; m < n; ++m)
+            for (int c = 0; c < width; ++c) out[width * m + c] = in[width * src[m] + c];
+    });
 }
 
 // rows of a (N x width) array: b[m] = a[src[m]]

@@ -117,9 +117,7 @@ void Simulation::add_particles(Index n, const double* x, const double* r, const 
         }
         const double rho = density ? density[k] : materials_[material].density;
         p_.radius[q] = r[k];
-        p_.mass[q] = rho * (4.0 / 3.0) * M_PI * r[k] * r[k] * r[k];
-        p_.inv_mass[q] = 1.0 / p_.mass[q];
-        p_.inv_inertia[q] = 1.0 / (0.4 * p_.mass[q] * r[k] * r[k]);
+        p_.set_mass(q, sphere_mass(rho, r[k]));
         p_.material[q] = material;
         p_.id[q] = ids ? ids[k] : q;
         box_.wrap(&p_.x[3 * q], &p_.v[3 * q]);
@@ -195,9 +193,7 @@ void Simulation::set_radii(const double* r) {
     for (Index k = 0; k < p_.size(); ++k) {
         const double rho = p_.mass[k] / ((4.0 / 3.0) * M_PI * std::pow(p_.radius[k], 3));
         p_.radius[k] = r[k];
-        p_.mass[k] = rho * (4.0 / 3.0) * M_PI * r[k] * r[k] * r[k];
-        p_.inv_mass[k] = 1.0 / p_.mass[k];
-        p_.inv_inertia[k] = 1.0 / (0.4 * p_.mass[k] * r[k] * r[k]);
+        p_.set_mass(k, sphere_mass(rho, r[k]));
     }
     copy_statics();
     nl_.dirty = true;
@@ -208,11 +204,7 @@ void Simulation::set_masses(const double* m) {
     for (Index k = 0; k < p_.size(); ++k)
         if (!(m[k] > 0.0) || !std::isfinite(m[k]))
             throw InputError("particle " + std::to_string(k) + ": mass must be finite and > 0");
-    for (Index k = 0; k < p_.size(); ++k) {
-        p_.mass[k] = m[k];
-        p_.inv_mass[k] = 1.0 / m[k];
-        p_.inv_inertia[k] = 1.0 / (0.4 * m[k] * p_.radius[k] * p_.radius[k]);
-    }
+    for (Index k = 0; k < p_.size(); ++k) p_.set_mass(k, m[k]);
     copy_statics();
 }
 

@@ -1,7 +1,7 @@
 // C++ checkpoint tests (checkpoint.hpp): run a scene k steps, capture, run on to n; rebuild
-// the scene from its particles and walls at step k (as python/mcdem/simulation.py load does),
-// restore, run the remaining steps: the state must equal the uninterrupted run byte for byte,
-// across neighbour rebuilds. The scene has friction, a moving wall, Lees–Edwards shear and
+// the scene from its particles and walls at step k (as python/mcdem/engine/checkpoint.py load
+// does), restore, run the remaining steps: the state must equal the uninterrupted run byte for
+// byte, across neighbour rebuilds. The scene has friction, a moving wall, Lees–Edwards shear and
 // the multi-contact model (explicit with kernel_refresh > 1, and implicit). A restore with
 // a wrong-sized or malformed field must throw InputError naming it and change nothing.
 #include "check.hpp"

@@ -6,11 +6,6 @@ import numpy as np
 
 class InputError(ValueError): ...
 
-class SimulationError(RuntimeError):
-    step: int
-    particles: tuple[int, ...]
-    kind: str
-
 class NormalLaw:
     hooke: NormalLaw
     hertz: NormalLaw
@@ -133,7 +128,17 @@ class Simulation:
     def run(self, n_steps: int) -> None: ...
     def evaluate_forces(self) -> None: ...
     def wall_forces(self) -> np.ndarray: ...
-    def view(self, name: str) -> np.ndarray: ...
+    # zero-copy views of the particle state (base: the Simulation)
+    positions: np.ndarray
+    positions_writeable: np.ndarray
+    velocities: np.ndarray
+    angular_velocities: np.ndarray
+    forces: np.ndarray
+    torques: np.ndarray
+    radii: np.ndarray
+    masses: np.ndarray
+    ids: np.ndarray
+    material_index: np.ndarray
     def observables(self) -> dict[str, Any]: ...
     def contacts(self) -> dict[str, np.ndarray]: ...
     def diagnostics(self) -> dict[str, Any]: ...

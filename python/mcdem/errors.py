@@ -12,9 +12,27 @@
 
 from __future__ import annotations
 
-from ._core import InputError, SimulationError
+from ._core import InputError
 
 __all__ = ["InputError", "InputTypeError", "SimulationError", "TimestepWarning"]
+
+
+class SimulationError(RuntimeError):
+    """A numerical failure during a run (NaN, overlap past the guard, multi-contact runaway,
+    a lost particle). Raised by the engine (its C++ ``SimulationError`` is translated into
+    this class).
+
+    Attributes:
+        step: the step at which it happened (-1 when not known).
+        particles: the particle indices involved (user order); a wall ``w`` is ``-(w + 1)``.
+        kind: ``"nan"``, ``"overlap"``, ``"multicontact"`` or ``"lost"``.
+    """
+
+    def __init__(self, message: str, step: int = -1, particles=(), kind: str = ""):
+        super().__init__(message)
+        self.step = step
+        self.particles = tuple(particles)
+        self.kind = kind
 
 
 class InputTypeError(InputError, TypeError):

@@ -161,6 +161,48 @@ def test_restart_bit_identical(tmp_path):
     assert np.array_equal(a.contacts()["correction"], b.contacts()["correction"])
 
 
+def test_checkpoint_with_the_packed_cache_signature_loads(tmp_path):
+    """Files written before the kernel cache's fields had names store its signature packed
+    (mc_kcache_sig = n_builds, n, n_pairs, n_walls, contact_points; mc_kcache_gamma as a
+    1-element array): they load and continue bit for bit, and a wrong-length signature is
+    an InputError naming the field."""
+    import h5py
+
+    from mcdem.engine.checkpoint import _digest
+
+    a = dense_sim(mcdem.MultiContact(kernel_refresh=5))
+    a.run(13)
+    new, old = tmp_path / "new.h5", tmp_path / "old.h5"
+    a.save(new)
+    a.run(24)
+    names = ("n_builds", "n", "n_pairs", "n_walls", "contact_points")
+
+    def rewrite(sig):
+        with h5py.File(new, "r") as src, h5py.File(old, "w") as f:  # unframed, like old files
+            for name in src:
+                src.copy(src[name], f, name=name)
+            for k, v in src.attrs.items():
+                f.attrs[k] = v
+            r = f["restart"]
+            assert all(f"mc_kcache_{k}" in r.attrs for k in names)
+            r["mc_kcache_sig"] = sig(r)
+            r["mc_kcache_gamma_array"] = [r.attrs["mc_kcache_gamma"]]
+            for k in names + ("gamma",):
+                del r.attrs[f"mc_kcache_{k}"]
+            r.move("mc_kcache_gamma_array", "mc_kcache_gamma")
+            r.attrs["mc_kcache_sig"] = r.attrs["mc_kcache_gamma"] = 0  # the old placeholders
+            f.attrs["digest"] = _digest(f)
+
+    rewrite(lambda r: np.array([r.attrs[f"mc_kcache_{k}"] for k in names], dtype=np.int64))
+    b = mcdem.Simulation.load(old)
+    b.run(24)
+    assert np.array_equal(a.state.positions, b.state.positions)
+    assert np.array_equal(a.contacts()["correction"], b.contacts()["correction"])
+    rewrite(lambda r: np.zeros(4, dtype=np.int64))
+    with pytest.raises(mcdem.InputError, match="mc_kcache_sig"):
+        mcdem.Simulation.load(old)
+
+
 @pytest.mark.parametrize(
     "mc",
     [

@@ -48,7 +48,7 @@ def test_save_load_round_trip(tmp_path):
     assert back._core.max_overlap_ratio == 0.3
     for k, a in sim.state.snapshot().items():
         assert np.array_equal(a, getattr(back.state, k)), k
-    assert np.array_equal(back._core.view("material_index"), [1, 1, 0])
+    assert np.array_equal(back._core.material_index, [1, 1, 0])
 
 
 def test_load_rejects_foreign_file(tmp_path):

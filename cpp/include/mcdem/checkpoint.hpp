@@ -7,7 +7,7 @@
 // walls (current points and velocities) and particles (positions, velocities, spins, radii,
 // exact masses via set_masses, ids), sets time and step (set_time), then calls
 // restore_restart with the state captured from the original: the continued run equals the
-// uninterrupted one bit for bit (python/mcdem/simulation.py save/load; ctest checkpoint).
+// uninterrupted one bit for bit (python/mcdem/engine/checkpoint.py save/load; ctest checkpoint).
 //
 // Shapes: N particles, W walls, P pairs of the neighbour list (P = nl_j.size()); per
 // (particle, wall) arrays are indexed k*W + w. Arrays are flat and row-major. Every particle
@@ -67,6 +67,50 @@ struct RestartState {
                                       //   row c, zero diagonal [m/N]
     } mc_kernel_cache;
 };
+
+// Every field of RestartState once, by name, for serialisers (the bindings, and through them
+// the checkpoint file): visit(name, field, columns, optional) with columns 3 for (rows x 3)
+// arrays (else 1) and optional = absent in files written before the field (the default above
+// then stands). R is RestartState or const RestartState. The kernel cache's fields are
+// visited only by visit_kernel_cache_fields (they exist only while it is valid).
+template <class R, class Visit>
+void visit_restart_fields(R& r, Visit&& visit) {
+    visit("order", r.order, 1, true);
+    visit("forces", r.forces, 3, false);
+    visit("torques", r.torques, 3, false);
+    visit("nl_offsets", r.nl_offsets, 1, false);
+    visit("nl_j", r.nl_j, 1, false);
+    visit("nl_disp", r.nl_disp, 1, false);
+    visit("nl_time_since_build", r.nl_time_since_build, 1, false);
+    visit("nl_r_cut_max", r.nl_r_cut_max, 1, false);
+    visit("nl_n_builds", r.nl_n_builds, 1, false);
+    visit("nl_max_disp2", r.nl_max_disp2, 1, true);
+    visit("nl_dirty", r.nl_dirty, 1, true);
+    visit("pair_fn", r.pair_fn, 1, false);
+    visit("pair_history", r.pair_history, 1, false);
+    visit("wall_fn", r.wall_fn, 1, false);
+    visit("wall_history", r.wall_history, 1, false);
+    visit("pair_force", r.pair_force, 3, false);
+    visit("wall_force", r.wall_force, 3, false);
+    visit("pair_correction", r.pair_correction, 1, false);
+    visit("wall_correction", r.wall_correction, 1, false);
+    visit("shear_offset", r.shear_offset, 1, false);
+    visit("forces_valid", r.forces_valid, 1, false);
+}
+
+// The kernel cache's fields (RestartState::KernelCache), all present when it is valid.
+template <class K, class Visit>
+void visit_kernel_cache_fields(K& k, Visit&& visit) {
+    visit("mc_kcache_n_builds", k.n_builds, 1, false);
+    visit("mc_kcache_n", k.n, 1, false);
+    visit("mc_kcache_n_pairs", k.n_pairs, 1, false);
+    visit("mc_kcache_n_walls", k.n_walls, 1, false);
+    visit("mc_kcache_contact_points", k.contact_points, 1, false);
+    visit("mc_kcache_gamma", k.gamma, 1, false);
+    visit("mc_kcache_m", k.m, 1, false);
+    visit("mc_kcache_f", k.f, 1, false);
+    visit("mc_kcache_k", k.k, 1, false);
+}
 
 RestartState capture_restart(const Simulation& sim);
 

@@ -9,6 +9,7 @@
 
 #include "mcdem/types.hpp"
 
+#include <cmath>
 #include <cstdint>
 #include <vector>
 
@@ -33,19 +34,38 @@ struct Particles {
     Index size() const { return static_cast<Index>(radius.size()); }
 
     void resize(Index n) {
-        x.resize(3 * n, 0.0);
-        v.resize(3 * n, 0.0);
-        omega.resize(3 * n, 0.0);
-        f.resize(3 * n, 0.0);
-        torque.resize(3 * n, 0.0);
-        radius.resize(n, 0.0);
-        mass.resize(n, 0.0);
-        inv_mass.resize(n, 0.0);
-        inv_inertia.resize(n, 0.0);
-        material.resize(n, 0);
-        id.resize(n, 0);
+        visit_fields(*this, *this,
+                     [n](auto& field, auto&, int width) { field.resize(width * n, 0); });
+    }
+
+    // mass m of particle k (radius set): 1/m and 1/I of a solid sphere, I = (2/5) m r^2
+    void set_mass(Index k, double m) {
+        mass[k] = m;
+        inv_mass[k] = 1.0 / m;
+        inv_inertia[k] = 1.0 / (0.4 * m * radius[k] * radius[k]);
+    }
+
+    // Every field once, for the code that treats them alike (resizing, permuting):
+    // visit(field of a, same field of b, width), width 3 for the (N x 3) arrays; A and B are
+    // Particles or const Particles.
+    template <class A, class B, class Visit>
+    static void visit_fields(A& a, B& b, Visit&& visit) {
+        visit(a.x, b.x, 3);
+        visit(a.v, b.v, 3);
+        visit(a.omega, b.omega, 3);
+        visit(a.f, b.f, 3);
+        visit(a.torque, b.torque, 3);
+        visit(a.radius, b.radius, 1);
+        visit(a.mass, b.mass, 1);
+        visit(a.inv_mass, b.inv_mass, 1);
+        visit(a.inv_inertia, b.inv_inertia, 1);
+        visit(a.material, b.material, 1);
+        visit(a.id, b.id, 1);
     }
 };
+
+// mass of a solid sphere of density rho and radius r [kg]: rho (4/3) pi r^3
+inline double sphere_mass(double rho, double r) { return rho * (4.0 / 3.0) * M_PI * r * r * r; }
 
 // A planar wall / platen: the half-space (x - point)·normal < 0 is solid. It is a contact
 // partner of infinite mass and radius and goes through the same contact kernel as a particle.

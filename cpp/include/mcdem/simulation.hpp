@@ -227,6 +227,9 @@ private:
                                    double rsum) const;
     template <bool Friction>
     void clear_pair(Index q, bool update_history);
+    template <class Law, bool Friction>
+    ContactResult history_contact(const Law& law, const ContactState& cs, double* history,
+                                  bool update_history) const;
     template <class Law, bool Friction, bool MC>
     void gather_stage(const Law& law, bool update_history);
     template <class Law, bool Friction, bool MC>

@@ -35,6 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import _core
 from .._arrays import as_float_array
 from ..errors import InputError
 from ..io.files import atomic_path
@@ -80,7 +81,7 @@ def write_checkpoint(sim, path) -> None:
             g = f.create_group("particles")
             for name in ("positions", "velocities", "angular_velocities", "radii", "masses", "ids"):
                 g[name] = np.array(getattr(sim.state, name))
-            g["material_index"] = np.array(sim._core.view("material_index"))
+            g["material_index"] = np.array(sim._core.material_index)
             w = f.create_group("walls")
             nw = sim.n_walls
             w["point"] = np.array([sim._core.wall_point(k) for k in range(nw)]).reshape(-1, 3)
@@ -103,6 +104,20 @@ def write_checkpoint(sim, path) -> None:
 _FRAME = 512
 _MAGIC = b"mcdem-checkpoint sha256 "
 _HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
+
+
+def _upgrade_kernel_cache(d: dict) -> None:
+    """Files written before the kernel cache's fields had names packed its signature as
+    ``mc_kcache_sig`` = (n_builds, n, n_pairs, n_walls, contact_points) and ``mc_kcache_gamma``
+    as a one-element array: unpack them into the named fields."""
+    if "mc_kcache_sig" not in d:
+        return
+    sig = np.asarray(d.pop("mc_kcache_sig")).ravel()
+    if sig.size != 5:
+        raise InputError(f"restart/mc_kcache_sig: needs 5 values, got {sig.size}")
+    for name, value in zip(("n_builds", "n", "n_pairs", "n_walls", "contact_points"), sig):
+        d[f"mc_kcache_{name}"] = int(value)
+    d["mc_kcache_gamma"] = float(np.asarray(d["mc_kcache_gamma"]).ravel()[0])
 
 
 def _seal(path: Path) -> None:
@@ -281,18 +296,11 @@ def _read(sim_class, f, path):
     for k, a in d.items():
         if a.dtype.kind == "f" and not np.all(np.isfinite(a)):
             raise InputError(f"restart/{k}: non-finite values")
-    for k in ("nl_time_since_build", "nl_r_cut_max", "nl_n_builds", "shear_offset", "forces_valid"):
-        d[k] = rs.attrs[k]
-    for k in ("nl_max_disp2", "nl_dirty"):  # absent in files written before them
-        if k in rs.attrs:
+    # the engine's field table: arrays are datasets, scalars attributes (a file also holds a
+    # placeholder attribute per array, which is not read)
+    _upgrade_kernel_cache(d)
+    for k, is_array in _core.Simulation.restart_fields():
+        if not is_array and k not in d and k in rs.attrs:
             d[k] = rs.attrs[k]
-    if "nl_dirty" in d:
-        d["nl_dirty"] = bool(d["nl_dirty"])
-    d["nl_n_builds"] = int(d["nl_n_builds"])
-    d["forces_valid"] = bool(d["forces_valid"])
-    d["nl_offsets"] = d["nl_offsets"].astype(np.int32)
-    d["nl_j"] = d["nl_j"].astype(np.int32)
-    if "order" in d:
-        d["order"] = d["order"].astype(np.int32)
     sim._core.set_restart_state(d)
     return sim

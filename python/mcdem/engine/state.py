@@ -36,7 +36,7 @@ class State:
         self._sim = sim
 
     def _view(self, name: str) -> np.ndarray:
-        return self._sim._core.view(name)
+        return getattr(self._sim._core, name)
 
     @property
     def n(self) -> int:
