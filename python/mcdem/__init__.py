@@ -26,6 +26,7 @@ from .engine import (
     MultiContact,
     Simulation,
     State,
+    calibrated,
     calibrated_multicontact,
     calibrated_parameters,
     effective_modulus,
@@ -64,6 +65,7 @@ __all__ = [
     "rayleigh_time",
     "parallel",
     "calibrated_parameters",
+    "calibrated",
     "calibrated_multicontact",
     "load_calibration",
 ]

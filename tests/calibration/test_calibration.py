@@ -43,8 +43,8 @@ def test_halfspace_reference_is_the_dem_at_its_own_modulus(tiny):
     _, _, res = tiny
     assert res["kernel"] == "halfspace"
     for row in res["per_nu"]:
-        assert row["n_points"]["amc_calibrated"] == 3
-        assert set(row["nrmse"]) == {"hertz", "mc", "amc", "amc_calibrated"}
+        assert row["n_points"]["amc_cal"] == 3
+        assert set(row["nrmse"]) == {"hertz", "mc", "amc", "amc_cal"}
         assert abs(row["e_scale"] - 1.0) < 0.05
 
 
@@ -136,7 +136,7 @@ def test_quick_json_schema_via_cli(tmp_path, capsys, tiny, tiny_kw):
     )
     assert rc == 0
     d = json.loads(capsys.readouterr().out)
-    assert set(d["nrmse"]) >= {"hertz", "mc", "amc", "amc_calibrated"}
+    assert set(d["nrmse"]) >= {"hertz", "mc", "amc", "amc_cal"}
     assert all(isinstance(v, float) for v in d["nrmse"].values())
     for key in ("gamma_fit", "E_fit"):
         assert isinstance(d[key]["slope"], float) and isinstance(d[key]["intercept"], float)

@@ -93,7 +93,7 @@ def test_recovers_a_synthetic_reference(tmp_path):
     # the uncalibrated model by far
     assert row["chosen"] == "optimum"
     assert row["gamma"] == pytest.approx(GAMMA, abs=0.03)
-    assert row["nrmse"]["amc_calibrated"] < 0.1 * row["nrmse"]["amc"]
+    assert row["nrmse"]["amc_cal"] < 0.1 * row["nrmse"]["amc"]
 
 
 #: the validation run's truth and grid: the default test's, off the nodes (gamma 0.1 from the
@@ -193,7 +193,7 @@ def test_stored_table_is_the_best_grid_point_of_the_stored_evaluations():
             assert t["e_scale"] == pytest.approx(s, rel=REFIT_REL)
             from_curves += 1
         # calibrated beats Hertz in sample at every nu
-        assert r["nrmse"]["amc_calibrated"] < r["nrmse"]["hertz"]
+        assert r["nrmse"]["amc_cal"] < r["nrmse"]["hertz"]
     assert from_curves >= 1
 
 
@@ -297,6 +297,6 @@ def test_stored_fit_reproduces_its_nrmse_on_hydrogel514(tmp_path, hydrogel_path,
         "NRMSE on hydrogel514 (nu 0.5)",
         err,
         "<=",
-        row["nrmse"]["amc_calibrated"] + 3 * floor + 0.01,
+        row["nrmse"]["amc_cal"] + 3 * floor + 0.01,
     )
-    assert err <= row["nrmse"]["amc_calibrated"] + 3 * floor + 0.01
+    assert err <= row["nrmse"]["amc_cal"] + 3 * floor + 0.01

@@ -147,9 +147,9 @@ def test_tiny_ensemble_through_the_workflow(tmp_path):
         for p in f["parameters"]:
             assert p["e_scale"] == pytest.approx(1.0, abs=0.05)
     for r in v["per_nu"]:
-        out = r["nrmse_packings"]["amc_calibrated_out_of_sample"]
+        out = r["nrmse_packings"]["amc_cal_out_of_sample"]
         assert len(out) == 3 and all(np.isfinite(out))
-        assert r["nrmse"]["amc_calibrated_out_of_sample"] < 3 * r["nrmse"]["amc_calibrated"] + 0.01
+        assert r["nrmse"]["amc_cal_out_of_sample"] < 3 * r["nrmse"]["amc_cal"] + 0.01
     assert len(res["per_nu"][0]["packings"]) == 3
     assert (tmp_path / "nrmse_validation.png").is_file()
     # both parametrisations measured out of sample; the stored one is the better of the two

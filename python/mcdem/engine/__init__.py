@@ -24,6 +24,14 @@ from .contact import (
     calibrated_multicontact,
 )
 from .materials import Material, effective_modulus, effective_shear_modulus
+from .presets import (
+    DEFAULT_MPR,
+    PRESETS,
+    calibrated,
+    preset_model,
+    preset_multicontact,
+    preset_name,
+)
 from .simulation import Simulation, coordination_without_rattlers
 from .state import State
 from .timestep import contact_half_period, hertz_collision_time, hertz_dt, rayleigh_time
@@ -45,6 +53,12 @@ __all__ = [
     "MprSign",
     "MultiContact",
     "calibrated_multicontact",
+    "calibrated",
+    "DEFAULT_MPR",
+    "PRESETS",
+    "preset_model",
+    "preset_multicontact",
+    "preset_name",
     "Material",
     "effective_modulus",
     "effective_shear_modulus",

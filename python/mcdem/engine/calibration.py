@@ -48,7 +48,22 @@ def load_calibration(path: str | Path | None = None) -> dict:
     d = json.loads(p.read_text())
     if d.get("schema") != SCHEMA:
         raise InputError(f"{p}: unknown calibration schema {d.get('schema')!r}")
-    return d
+    return _current_names(d)
+
+
+def _current_names(obj):
+    """Files written before the model presets had one spelling name the calibrated model
+    ``amc_calibrated`` (and ``amc_calibrated_out_of_sample``): read them as ``amc_cal...``."""
+    if isinstance(obj, dict):
+        return {
+            ("amc_cal" + k[len("amc_calibrated") :] if k.startswith("amc_calibrated") else k): (
+                _current_names(v)
+            )
+            for k, v in obj.items()
+        }
+    if isinstance(obj, list):
+        return [_current_names(v) for v in obj]
+    return obj
 
 
 def parameters_from_fits(d: dict, nu: float) -> dict:

@@ -279,10 +279,21 @@ class MultiContact:
         cls, poisson_ratio: float, mode: MCMode | str = MCMode.EXPLICIT, path=None
     ) -> MultiContact:
         """The advanced model with gamma(nu) and MPR(nu) of the stored calibration
-        (``mcdem calibrate``; ``mcdem/data/calibration.json`` unless ``path``). The fitted
-        particle-modulus scale E_fit/E comes with :func:`calibrated_multicontact`, which
-        returns ``(model, e_scale)``."""
-        return calibrated_multicontact(poisson_ratio, mode=mode, path=path)[0]
+        (``mcdem calibrate``; ``mcdem/data/calibration.json`` unless ``path``).
+
+        Warns: the calibration also scales the particles' Young's modulus (E_fit/E), which
+        this model alone does not carry; :func:`mcdem.calibrated
+        <mcdem.engine.presets.calibrated>` returns the scaled material with the contact
+        model, :func:`calibrated_multicontact` the factor."""
+        mc, e_scale = calibrated_multicontact(poisson_ratio, mode=mode, path=path)
+        if e_scale != 1.0:
+            warnings.warn(
+                f"MultiContact.calibrated: the calibration at nu = {poisson_ratio} also scales "
+                f"the particles' Young's modulus by {e_scale:.4g}, which this model does not "
+                "carry; use mcdem.calibrated(material, ...) for the material and the model",
+                stacklevel=2,
+            )
+        return mc
 
     def _to_core(self) -> _core.MultiContactParams:
         p = _core.MultiContactParams()

@@ -9,15 +9,8 @@ import json
 import math
 from dataclasses import dataclass
 
-from ...engine import (
-    ContactModel,
-    Hertz,
-    Hooke,
-    Material,
-    MultiContact,
-    calibrated_parameters,
-    effective_modulus,
-)
+from ...engine import ContactModel, Material, calibrated_parameters, effective_modulus
+from ...engine.presets import preset_model
 from ...engine.timestep import contact_half_period
 from ...errors import InputError
 
@@ -35,7 +28,7 @@ __all__ = [
 ]
 
 #: the contact models of the campaign
-MODELS = ("hertz", "mc", "amc", "amc_cal", "hooke")
+MODELS = ("hertz", "mc", "amc", "amc_cal", "hooke")  # presets (mcdem.engine.presets)
 #: preparation protocols of the packing (:mod:`mcdem.scenes.shear.preparation`)
 PREPARATIONS = ("grow", "compress")
 #: jamming fraction used only by the time-step rule
@@ -69,7 +62,9 @@ class ShearParams:
             the protocol phases (module docstring).
         samples_per_strain: recorded samples per unit strain.
         steady_rtol: relative agreement the two last windows also need [-].
-        dt_fraction: dt = t_c / dt_fraction.
+        dt_fraction: dt = t_c / dt_fraction, t_c the contact's HALF period: the default 50
+            is 100 steps per oscillation period, twice as fine as the compression rule
+            (:func:`~mcdem.engine.timestep.hertz_dt`: 50 steps per full period).
     """
 
     phi: float
@@ -170,19 +165,21 @@ def material_for(params: ShearParams) -> Material:
 
 
 def make_model(params: ShearParams) -> ContactModel:
-    """hertz / mc / amc / amc_cal / hooke as documented on :class:`ShearParams`."""
-    mc = None
-    normal: Hertz | Hooke = Hertz()
-    gamma = 1.0 if params.gamma is None else params.gamma
-    if params.model == "mc":
-        mc = MultiContact(gamma=gamma)
-    elif params.model in ("amc", "amc_cal"):
-        mc = MultiContact(gamma=gamma, mpr=0.1 if params.mpr is None else params.mpr)
-    elif params.model == "hooke":
-        normal = Hooke(stiffness=1.0)
-    return ContactModel(
-        normal=normal, restitution=params.restitution, friction=params.friction, multicontact=mc
+    """hertz / mc / amc / amc_cal / hooke as documented on :class:`ShearParams` (the presets of
+    :mod:`mcdem.engine.presets`, Hooke with k = 1 in reduced units). For ``amc_cal`` the
+    params already hold the calibration's gamma and MPR (and e_scale, which
+    :func:`material_for` applies): :meth:`ShearParams.calibrated` resolved them, so a stored
+    run keeps its values whatever the calibration file says later."""
+    name = "amc" if params.model == "amc_cal" else params.model
+    model, _ = preset_model(
+        name,
+        restitution=params.restitution,
+        friction=params.friction,
+        hooke_stiffness=1.0,
+        gamma=params.gamma,
+        mpr=params.mpr,
     )
+    return model
 
 
 def expected_overlap(params: ShearParams) -> float:

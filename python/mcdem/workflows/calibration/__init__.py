@@ -23,7 +23,7 @@ The fit (per nu) of the advanced model: gamma, an effective E = e_scale * E and 
   depends on F/E only, so F -> sF, E -> sE leaves delta_eff, and the MPR switch, unchanged).
   The NRMSE-optimal scale of one run is therefore the least-squares factor
   s = sum(sigma sigma_ref) / sum(sigma^2), and every DEM evaluation fits E for free. The
-  result is checked by an actual run with the fitted E (``amc_calibrated``), which is what
+  result is checked by an actual run with the fitted E (``amc_cal``), which is what
   the table reports (inertia and damping break the scaling slightly at finite speed).
 * **gamma and MPR** by a response surface (default): a grid of (gamma, MPR) runs, a
   quadratic surface fitted to NRMSE^2 (which is smooth: the residual is nearly linear in the

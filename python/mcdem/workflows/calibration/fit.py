@@ -248,11 +248,11 @@ def calibrate_nu(
         n_evaluations=len(evals) + len(cands),
     )
     wr: EnsembleResult = win["result"]
-    row["curves"]["amc_calibrated"] = wr.curves[0]
+    row["curves"]["amc_cal"] = wr.curves[0]
     row["nrmse_floor"] = wr.floor()
-    row["nrmse"]["amc_calibrated"] = win["nrmse"]
-    row["n_points"]["amc_calibrated"] = wr.n_points()
-    row["failure"]["amc_calibrated"] = win["failure"]
+    row["nrmse"]["amc_cal"] = win["nrmse"]
+    row["n_points"]["amc_cal"] = wr.n_points()
+    row["failure"]["amc_cal"] = win["failure"]
     # sensitivity of the fitted E to the model: hertz scaled as well (for the report)
     row["e_scale_hertz"] = base["hertz"].scaled()[0]
     if len(P) > 1:
@@ -263,10 +263,8 @@ def calibrate_nu(
                 "phi": np.asarray(p["phi"], float).tolist(),
                 "reference": srefs[i].tolist(),
                 "reference_lost": ref_res[i].get("lost"),
-                "curves": {k: r.curves[i] for k, r in (*base.items(), ("amc_calibrated", wr))},
-                "nrmse": {
-                    k: r.nrmse_per_packing()[i] for k, r in (*base.items(), ("amc_calibrated", wr))
-                },
+                "curves": {k: r.curves[i] for k, r in (*base.items(), ("amc_cal", wr))},
+                "nrmse": {k: r.nrmse_per_packing()[i] for k, r in (*base.items(), ("amc_cal", wr))},
             }
             for i, p in enumerate(P)
         ]

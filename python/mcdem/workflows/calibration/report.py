@@ -15,7 +15,7 @@ def table_rows(result: dict) -> list[dict]:
     return [
         {
             "poisson": r["poisson"],
-            **{f"nrmse_{k}": r["nrmse"].get(k) for k in ("hertz", "mc", "amc", "amc_calibrated")},
+            **{f"nrmse_{k}": r["nrmse"].get(k) for k in ("hertz", "mc", "amc", "amc_cal")},
             "gamma": r["gamma"],
             "e_scale": r["e_scale"],
             "mpr": r["mpr"],
@@ -43,7 +43,7 @@ def format_table(result: dict) -> str:
     for t, r in zip(table_rows(result), result["per_nu"]):
         lines.append(
             f"{t['poisson']:5.3f} {f(t['nrmse_hertz'])} {f(t['nrmse_mc'])} "
-            f"{f(t['nrmse_amc'])} {f(t['nrmse_amc_calibrated'])} {f(t['nrmse_floor'], 7)} "
+            f"{f(t['nrmse_amc'])} {f(t['nrmse_amc_cal'])} {f(t['nrmse_floor'], 7)} "
             f"{f(t['gamma_opt'] if t['gamma_opt'] is not None else t['gamma'], 7, 3)} "
             f"{f(t['gamma_se'], 6, 3)} "
             f"{f(t['e_scale_opt'] if t['e_scale_opt'] is not None else t['e_scale'], 7, 3)} "
@@ -72,8 +72,8 @@ VALIDATION_COLUMNS = (
     ("hertz", "Hertz"),
     ("mc", "MC"),
     ("amc", "AMC"),
-    ("amc_calibrated", "lines in"),
-    ("amc_calibrated_out_of_sample", "lines out"),
+    ("amc_cal", "lines in"),
+    ("amc_cal_out_of_sample", "lines out"),
     ("amc_table", "table in"),
     ("amc_table_out_of_sample", "table out"),
 )
@@ -129,7 +129,7 @@ def make_plots(result: dict, out: Path) -> list[Path]:
         ("hertz", "Hertz"),
         ("mc", "standard MC"),
         ("amc", "advanced MC"),
-        ("amc_calibrated", "advanced MC, calibrated"),
+        ("amc_cal", "advanced MC, calibrated"),
     ]
     paths = []
     fig, ax = plt.subplots(figsize=(6, 4))
@@ -165,7 +165,7 @@ def make_plots(result: dict, out: Path) -> list[Path]:
             ax.plot(
                 phi,
                 np.array(r["curves"][k], float),
-                "o--" if k == "amc_calibrated" else ".-",
+                "o--" if k == "amc_cal" else ".-",
                 ms=4,
                 label=f"{lab} ({_fmt(r['nrmse'][k])})",
             )
@@ -226,8 +226,8 @@ def _plot_validation(plt, v: dict, out: Path) -> Path:
         "hertz": "Hertz",
         "mc": "standard MC",
         "amc": "advanced MC (gamma 1, MPR 0.1)",
-        "amc_calibrated": "calibrated AMC, lines in nu, in sample",
-        "amc_calibrated_out_of_sample": "calibrated AMC, lines in nu, out of sample (LOPO)",
+        "amc_cal": "calibrated AMC, lines in nu, in sample",
+        "amc_cal_out_of_sample": "calibrated AMC, lines in nu, out of sample (LOPO)",
         "amc_table": "calibrated AMC, per-nu table, in sample",
         "amc_table_out_of_sample": "calibrated AMC, per-nu table, out of sample (LOPO)",
     }
@@ -242,7 +242,7 @@ def _plot_validation(plt, v: dict, out: Path) -> Path:
             marker="os^DPvX"[j],
             capsize=3,
             label=lab,
-            ls="--" if k in ("amc_calibrated", "amc_table") else "-",
+            ls="--" if k in ("amc_cal", "amc_table") else "-",
         )
     ax.set_xlabel(r"Poisson ratio $\nu$")
     ax.set_ylabel("NRMSE vs nonlocal reference (RMS over packings)")
@@ -255,7 +255,7 @@ def _plot_validation(plt, v: dict, out: Path) -> Path:
 
 
 def summary(result: dict) -> dict:
-    keys = ("hertz", "mc", "amc", "amc_calibrated")
+    keys = ("hertz", "mc", "amc", "amc_cal")
     out = {
         "nrmse": {k: result["nrmse"].get(k) for k in keys},
         "nrmse_nu": result["nrmse_nu"],

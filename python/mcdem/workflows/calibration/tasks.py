@@ -14,6 +14,7 @@ import numpy as np
 
 from ... import _core, reference
 from ...engine import ContactModel, Material, MultiContact, parallel
+from ...engine.presets import DEFAULT_ACTION, preset_multicontact
 from ...errors import InputError
 from ...io.files import write_json
 from ...reference import ReferenceBox, compress_packing
@@ -95,7 +96,7 @@ def dem_task(
 #: accuracy atlas varies them); a key is present in ``params`` only when it differs from this
 #: default, so the keys of evaluations that do not set it (every calibration) are unchanged
 MC_OPTION_DEFAULTS = {
-    "action": "fallback",
+    "action": DEFAULT_ACTION,
     "contact_points": "lens",
     "kernel_refresh": 1,
     "tolerance": 1e-10,
@@ -104,22 +105,26 @@ MC_OPTION_DEFAULTS = {
 
 def multicontact_of(p: dict) -> MultiContact | None:
     """The multi-contact model of evaluation parameters ``p`` (``model`` hertz | mc | amc,
-    ``gamma``, ``mpr``, ``mode`` and the optional :data:`MC_OPTION_DEFAULTS` keys)."""
+    ``gamma``, ``mpr``, ``mode`` and the optional :data:`MC_OPTION_DEFAULTS` keys): the
+    preset (:mod:`mcdem.engine.presets`) with these values."""
+    if p["model"] not in ("hertz", "mc", "amc"):
+        raise InputError(f"unknown model {p['model']!r}")
     if p["model"] == "hertz":
         return None
-    if p["model"] not in ("mc", "amc"):
-        raise InputError(f"unknown model {p['model']!r}")
+    if p["model"] == "amc" and p["mpr"] is None:
+        raise InputError("model 'amc' needs an mpr")
     opt = {k: p.get(k, v) for k, v in MC_OPTION_DEFAULTS.items()}
-    kw = dict(
+    mc, _ = preset_multicontact(
+        p["model"],
         gamma=p["gamma"],
         mode=p["mode"],
+        mpr=p["mpr"] if p["model"] == "amc" else None,
+        action=opt["action"],
         contact_points=opt["contact_points"],
         kernel_refresh=int(opt["kernel_refresh"]),
         tolerance=float(opt["tolerance"]),
     )
-    if p["model"] == "amc":
-        kw.update(mpr=p["mpr"], action=opt["action"])
-    return MultiContact(**kw)
+    return mc
 
 
 def _dem_run(params: dict, packing: dict, phi_grid, cache_file: str, code) -> dict:

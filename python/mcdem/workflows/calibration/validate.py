@@ -166,10 +166,10 @@ def validate(spec, ctx: dict, rows: list[dict], works: list[dict], fits: dict, e
     for j, (nu, w) in enumerate(zip(nus, works)):
         srefs = w["srefs"]
         per = {m: w["base"][m].nrmse_per_packing() for m in MODELS}
-        per["amc_calibrated"] = [
+        per["amc_cal"] = [
             EnsembleResult([in_futs[(i, nu)].result()], [srefs[i]]).nrmse() for i in range(n_pk)
         ]
-        per["amc_calibrated_out_of_sample"] = [
+        per["amc_cal_out_of_sample"] = [
             EnsembleResult([out_futs[(i, nu)].result()], [srefs[i]]).nrmse()
             if (i, nu) in out_futs
             else float("nan")
@@ -197,8 +197,8 @@ def validate(spec, ctx: dict, rows: list[dict], works: list[dict], fits: dict, e
                 "nrmse_se": {m: a[1] for m, a in agg.items()},
                 "nrmse_packings": per,
                 "ratio_out_in": (
-                    agg["amc_calibrated_out_of_sample"][0] / agg["amc_calibrated"][0]
-                    if agg["amc_calibrated"][0]
+                    agg["amc_cal_out_of_sample"][0] / agg["amc_cal"][0]
+                    if agg["amc_cal"][0]
                     else None
                 ),
                 **(
@@ -236,7 +236,7 @@ def validate(spec, ctx: dict, rows: list[dict], works: list[dict], fits: dict, e
             }
         )
     summary = {
-        **_summary(per_nu, "amc_calibrated_out_of_sample", ""),
+        **_summary(per_nu, "amc_cal_out_of_sample", ""),
         **(_summary(per_nu, "amc_table_out_of_sample", "table_") if table else {}),
     }
     # the parametrisation that transfers better: the lower out-of-sample NRMSE over every nu

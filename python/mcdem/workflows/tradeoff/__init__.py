@@ -20,7 +20,7 @@ Scenes, references and knobs (values of the full run; ``--quick`` keeps at least
   reference task and NRMSE); each setting the mean of ``replicas`` runs from positions
   jittered by 1e-6 radii (the curve is chaotic at the 2-4 % level: see ARCHITECTURE.md,
   "Calibration compares ensembles"; the s.e. of the mean is the error noise, ``error_se``).
-  Knobs: ``model`` (hertz, mc, amc, amc_calibrated), ``mode`` (explicit, implicit tol 1e-4,
+  Knobs: ``model`` (hertz, mc, amc, amc_cal), ``mode`` (explicit, implicit tol 1e-4,
   implicit tol 1e-10), ``kernel_refresh`` (1, 2, 5, 10, 20), ``mpr`` (0.03, 0.06, 0.11,
   0.2, 0.3), ``mpr_action`` (fallback, cap, off = no switch), ``contact_points`` (lens,
   surface: the only two), ``piston_speed`` (0.5 ... 16 mm/s), ``dt_over_tc`` (0.012 ... 0.2).

@@ -53,7 +53,7 @@ def engine_model(setting: dict) -> tuple[str, float | None, float | None]:
     m = setting["model"]
     if m == "hertz":
         return "hertz", None, None
-    if m == "amc_calibrated":
+    if m == "amc_cal":
         m = "mc" if setting["action"] == "off" else "amc"
     return m, float(setting["gamma"]), float(setting["mpr"]) if m == "amc" else None
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from ...engine.presets import DEFAULT_GAMMA, DEFAULT_MPR
 from ...errors import InputError
 from .spec import COMPRESS_DEFAULTS, TradeoffSpec, default_dt_over_tc
 
@@ -233,7 +234,7 @@ def default_settings(spec: TradeoffSpec) -> dict:
     cal = spec.calibrated()
     dt0 = default_dt_over_tc()
     dem = {
-        "model": "amc_calibrated",
+        "model": "amc_cal",
         "gamma": cal["gamma"],
         "e_scale": cal["e_scale"],
         "mpr": cal["mpr"],
@@ -291,12 +292,12 @@ def apply(knob: Knob, setting: dict, value) -> dict:
             s["kernel_refresh"] = 1
     elif knob.name == "implicit_tolerance":
         s["mode"], s["tolerance"], s["kernel_refresh"] = "implicit", float(value), 1
-    elif knob.name == "model" and value != "amc_calibrated":
+    elif knob.name == "model" and value != "amc_cal":
         s["model"] = value
         s.update(
-            gamma=1.0,
+            gamma=DEFAULT_GAMMA,
             e_scale=1.0,
-            mpr=0.1 if value == "amc" else None,
+            mpr=DEFAULT_MPR if value == "amc" else None,
             action=COMPRESS_DEFAULTS["action"],
         )
     else:

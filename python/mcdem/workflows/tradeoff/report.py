@@ -10,12 +10,6 @@ __all__ = ["format_table", "contract", "recommend", "stability_limits", "TARGETS
 #: the error targets of the recommendations (docs/tradeoff.rst, "Choosing settings")
 TARGETS = (0.01, 0.03, 0.10)
 
-#: the keys of ``--json`` that are a contract (issue #15)
-CONTRACT = {
-    "points": ("knob", "value", "cost_ratio", "error", "reference"),
-    "stability": ("model", "nu", "dt_over_tc", "phi_reached", "stop_kind"),
-}
-
 
 def contract(result: dict) -> dict:
     """``result`` as printed by ``mcdem tradeoff --json``: everything in ``tradeoff.json``

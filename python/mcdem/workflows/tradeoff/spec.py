@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 
 from ...engine import Material
 from ...engine.calibration import calibrated_parameters
+from ...engine.presets import DEFAULT_ACTION
 from ...engine.timestep import contact_time, hertz_dt
 from ...errors import InputError
 from ...scenes import hydrogel514
@@ -26,7 +27,7 @@ COMPRESS_DEFAULTS = {
     "mode": "explicit",
     "contact_points": "lens",
     "kernel_refresh": 1,
-    "action": "fallback",
+    "action": DEFAULT_ACTION,
     "tolerance": 1e-10,
 }
 

@@ -33,7 +33,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ...engine import Box, ContactModel, Material, MultiContact, Simulation, parallel
+from ...engine import Box, ContactModel, Material, Simulation, parallel
+from ...engine.presets import preset_multicontact
 from ...engine.timestep import contact_time
 from ...errors import SimulationError
 from ...io.files import write_json
@@ -51,10 +52,10 @@ __all__ = [
 #: the stability map's models: name -> (multi-contact model or None, legend label)
 MODELS = {
     "hertz": (None, "Hertz"),
-    "mc_explicit": (MultiContact(gamma=1.0), "standard MC, explicit"),
-    "mc_implicit": (MultiContact(gamma=1.0, mode="implicit"), "standard MC, implicit"),
-    "amc_fallback": (MultiContact(gamma=1.0, mpr=0.1), "advanced MC, fallback"),
-    "amc_cap": (MultiContact(gamma=1.0, mpr=0.1, action="cap"), "advanced MC, cap"),
+    "mc_explicit": (preset_multicontact("mc")[0], "standard MC, explicit"),
+    "mc_implicit": (preset_multicontact("mc", mode="implicit")[0], "standard MC, implicit"),
+    "amc_fallback": (preset_multicontact("amc")[0], "advanced MC, fallback"),
+    "amc_cap": (preset_multicontact("amc", action="cap")[0], "advanced MC, cap"),
 }
 
 
