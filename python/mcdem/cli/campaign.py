@@ -16,13 +16,10 @@ from __future__ import annotations
 import json
 import math
 import sys
-import time
 from pathlib import Path
 
-from ..engine import parallel
-from ..scenes.shear import ShearParams, build_simulation, load_packing
 from ..workflows.campaign import analyze, estimate_cost, load_spec, run_campaign
-from ..workflows.campaign.spec import packaged_specs
+from ..workflows.campaign.spec import measure_throughput, packaged_specs
 from ._help import HelpFormatter
 
 
@@ -75,27 +72,10 @@ def add_parser(subparsers) -> None:
     a.set_defaults(func=lambda a_: (a.print_help(), 2)[1])
 
 
-def _measure_rates(models) -> dict:
-    """Single-thread atom-steps/s of a short sheared run per model (N = 2000, phi = 0.70,
-    nu = 0.5, mu = 0.3, gamma_dot* = 1e-3), cached packing in ~/.cache/mcdem."""
-    rates = {}
-    for model in sorted(set(models) | {"hertz"}):
-        kw = dict(phi=0.70, shear_rate_star=1e-3, n=2000, poisson=0.5, model=model)
-        p = ShearParams.calibrated(**kw) if model == "amc_cal" else ShearParams(**kw)
-        with parallel.num_threads(1):
-            x, r, L = load_packing(p, Path.home() / ".cache" / "mcdem")
-            sim = build_simulation(p, x, r, L)
-            sim.run(100)
-            t = time.perf_counter()
-            sim.run(400)
-            rates[model] = 2000 * 400 / (time.perf_counter() - t)
-    return rates
-
-
 def _campaign(args) -> int:
     spec = load_spec(args.spec)
     if args.estimate:
-        rates = _measure_rates({p.model for p in spec.runs()})
+        rates = measure_throughput({p.model for p in spec.runs()})
         est = estimate_cost(spec, rates, args.workers or spec.cluster.get("n_workers", 2))
         est["measured_atom_steps_per_s_1thread"] = rates
         print(json.dumps(est, indent=1))

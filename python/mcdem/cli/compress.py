@@ -20,14 +20,15 @@ from pathlib import Path
 
 import numpy as np
 
-from .._plot import pyplot, save_figure
-from ..engine import (
-    ContactModel,
-    Hertz,
-    Material,
-    MultiContact,
-    Simulation,
-    calibrated_multicontact,
+from ..engine import ContactModel, Material, Simulation
+from ..engine.presets import (
+    ALIASES,
+    DEFAULT_ACTION,
+    DEFAULT_GAMMA,
+    DEFAULT_MPR,
+    PRESETS,
+    preset_model,
+    preset_name,
 )
 from ..engine.timestep import hertz_dt
 from ..errors import InputError
@@ -35,7 +36,13 @@ from ..io import datasets
 from ..io.files import to_jsonable
 from ..io.lammps import read_lammps_data
 from ..io.trajectory import FORMATS, TrajectoryWriter
-from ..scenes.compression import compression_scene, uniaxial_compression
+from ..scenes.compression import (
+    CompressionSetup,
+    check_piston_speed,
+    compression_scene,
+    plot_compression,
+    uniaxial_compression,
+)
 from ..scenes.hydrogel514 import (
     BOX_XY,
     DENSITY,
@@ -44,6 +51,7 @@ from ..scenes.hydrogel514 import (
     PUBLISHED,
     STD_DIAMETER,
     YOUNGS_MODULUS,
+    published_setup,
 )
 from ..scenes.packing import box_packing, cached_arrays
 from ._help import HelpFormatter
@@ -60,7 +68,7 @@ def add_parser(sub) -> None:
         "--model",
         default="hertz",
         help="comma-separated list of hertz, mc (standard multi-contact), amc "
-        "(advanced); all go on one plot",
+        "(advanced), amc_cal (advanced, calibrated); all go on one plot",
     )
     p.add_argument(
         "--mode",
@@ -68,13 +76,15 @@ def add_parser(sub) -> None:
         choices=("explicit", "implicit"),
         help="multi-contact force lag (mc, amc)",
     )
-    p.add_argument("--gamma", type=float, default=1.0, help="multi-contact prefactor gamma [-]")
     p.add_argument(
-        "--mpr", type=float, default=0.1, help="MPR = delta_max / r of the amc model [-]"
+        "--gamma", type=float, default=DEFAULT_GAMMA, help="multi-contact prefactor gamma [-]"
+    )
+    p.add_argument(
+        "--mpr", type=float, default=DEFAULT_MPR, help="MPR = delta_max / r of the amc model [-]"
     )
     p.add_argument(
         "--mpr-action",
-        default="fallback",
+        default=DEFAULT_ACTION,
         choices=("fallback", "cap"),
         help="amc: past delta_max fall back to the pairwise law (the paper's switch, "
         "default) or clip the correction at delta_max (smoother; reaches phi = 0.9, "
@@ -83,7 +93,8 @@ def add_parser(sub) -> None:
     p.add_argument(
         "--calibrated",
         action="store_true",
-        help="amc: gamma, E and MPR from the stored calibration (mcdem calibrate)",
+        help="amc: gamma, E and MPR from the stored calibration (mcdem calibrate): the "
+        "same as --model amc_cal",
     )
     p.add_argument("--friction", type=float, default=0.0, help="Coulomb friction mu [-]")
     p.add_argument(
@@ -175,25 +186,33 @@ def add_parser(sub) -> None:
 
 
 def model_for(name: str, args) -> tuple[ContactModel, Material | None]:
-    """The contact model of a --model name (and a replacement particle material, if any)."""
-    mat = None
-    if name == "hertz":
-        mc = None
-    elif name == "mc":
-        mc = MultiContact(gamma=args.gamma, mode=args.mode)
-    elif name == "amc":
-        if args.calibrated:
-            mc, e_scale = calibrated_multicontact(args.poisson, mode=args.mode)
-            mat = Material(args.youngs_modulus * e_scale, args.poisson, args.density)
-        else:
-            mc = MultiContact(
-                gamma=args.gamma, mode=args.mode, mpr=args.mpr, action=args.mpr_action
-            )
-    else:
-        raise InputError(f"--model: unknown model {name!r} (hertz, mc, amc)")
-    return ContactModel(
-        normal=Hertz(), restitution=args.restitution, friction=args.friction, multicontact=mc
-    ), mat
+    """The contact model of a --model name (a preset, mcdem.engine.presets) and a
+    replacement particle material, if the preset scales its modulus (amc_cal)."""
+    name = model_name(name, args)
+    if name not in ("hertz", "mc", "amc", "amc_cal"):
+        raise InputError(f"--model: unknown model {name!r} (hertz, mc, amc, amc_cal)")
+    calibrated = PRESETS[name].calibrated
+    model, e_scale = preset_model(
+        name,
+        restitution=args.restitution,
+        friction=args.friction,
+        mode=args.mode,
+        poisson_ratio=args.poisson,
+        # the calibrated preset carries its own gamma and MPR
+        gamma=None if calibrated else args.gamma,
+        mpr=None if calibrated else args.mpr,
+        action=None if calibrated else args.mpr_action,
+    )
+    mat = (
+        Material(args.youngs_modulus * e_scale, args.poisson, args.density) if calibrated else None
+    )
+    return model, mat
+
+
+def model_name(name: str, args) -> str:
+    """The preset name of a --model entry: ``amc --calibrated`` is ``amc_cal``."""
+    name = preset_name(name) if name in ALIASES else name
+    return "amc_cal" if name == "amc" and args.calibrated else name
 
 
 def load_packing(args, progress: bool):
@@ -267,15 +286,15 @@ def _check_args(args) -> None:
         )
 
 
-def _check_speed(args, speed, dt, r_min, mat) -> None:
-    """The piston may move at most 2 % of the smallest radius per step and 5 % of the wave
-    speed sqrt(E/rho) (beyond, the bed is compressed faster than it can respond)."""
-    limit = min(0.02 * r_min / dt, 0.05 * math.sqrt(mat.youngs_modulus / mat.density))
-    if speed > limit and not args.force:
-        raise InputError(
-            f"--speed {speed:g} m/s exceeds the stability estimate {limit:.3g} m/s "
-            f"(dt = {dt:.3g} s, smallest radius {r_min:.3g} m); lower it or pass --force"
-        )
+def _own_setup(args, mat: Material, radii, densities) -> CompressionSetup:
+    """The set-up of the command's options: --dt or 50 steps per contact period at 15 %
+    overlap of the smallest (lightest) particle, --speed, no gravity, walls of the particles'
+    material."""
+    rho_ref = float(np.min(densities)) if densities is not None else mat.density
+    dt = args.dt or hertz_dt(float(np.min(radii)), rho_ref, mat)
+    return CompressionSetup(
+        dt=dt, speed=args.speed, restitution=args.restitution, friction=args.friction
+    )
 
 
 def _continued_or_fresh(scene, **kw):
@@ -309,27 +328,22 @@ def _same_physics(ckpt: Path, sim, name: str) -> None:
 def run(args) -> int:
     _check_args(args)
     progress = not args.no_progress and not args.json
-    names = [m.strip() for m in args.model.split(",") if m.strip()]
+    names = [model_name(m.strip(), args) for m in args.model.split(",") if m.strip()]
     if not names:
-        raise InputError("--model: give at least one of hertz, mc, amc")
+        raise InputError("--model: give at least one of hertz, mc, amc, amc_cal")
     args.out.mkdir(parents=True, exist_ok=True)
+    published = published_setup()
     x, r, rho, lxy, h0 = load_packing(args, progress)
     pub = args.published_setup
-    restitution = PUBLISHED["restitution"] if pub else args.restitution
-    friction = PUBLISHED["friction"] if pub else args.friction
-    args.restitution, args.friction = restitution, friction
+    if pub:
+        args.restitution, args.friction = published.restitution, published.friction
     results = []
     for name in names:
         model, mat_override = model_for(name, args)
         mat = mat_override or Material(args.youngs_modulus, args.poisson, args.density)
-        rho_ref = float(np.min(rho)) if rho is not None else mat.density
-        dt = PUBLISHED["dt"] if pub else (args.dt or hertz_dt(float(np.min(r)), rho_ref, mat))
-        wall_mat = (
-            Material(PUBLISHED["wall_modulus"], PUBLISHED["wall_poisson"], 1000.0) if pub else None
-        )
-        gravity = (0.0, 0.0, -PUBLISHED["gravity"]) if pub else (0.0, 0.0, 0.0)
-        speed = PUBLISHED["speed"] if pub else args.speed
-        _check_speed(args, speed, dt, float(np.min(r)), mat)
+        setup = published if pub else _own_setup(args, mat, r, rho)
+        dt, speed, end_h = setup.dt, setup.speed, setup.end_height
+        check_piston_speed(speed, dt, float(np.min(r)), mat, force=args.force)
         ckpt = args.out / f"checkpoint_{name}.h5"
         if ckpt.exists() and args.fresh:
             print(f"mcdem compress: {ckpt}: starting afresh (--fresh)", file=sys.stderr)
@@ -342,13 +356,12 @@ def run(args) -> int:
             model,
             dt,
             densities=rho,
-            gravity=gravity,
-            wall_material=wall_mat,
+            gravity=setup.gravity,
+            wall_material=setup.wall_material,
             force_dt=args.force,
         )
         if ckpt.exists() and not args.fresh:
             _same_physics(ckpt, scene.sim, name)
-        end_h = PUBLISHED["piston_end"] if pub else None
         writer = None
         if args.dump:
             d = Path(args.dump)
@@ -380,7 +393,7 @@ def run(args) -> int:
         res.to_hdf5(args.out / "compress.h5", group=name)
         results.append(res)
     plot_path = args.out / "compress.png"
-    plot_curves(results, plot_path)
+    plot_compression(results, plot_path)
     if args.json:
         print(
             json.dumps(
@@ -431,29 +444,3 @@ def print_table(results) -> None:
         if "failure" in r.info:
             f = r.info["failure"]
             print(f"{r.model}: STOPPED at phi = {f['phi']:.4f} ({f['kind']}): {f['message']}")
-
-
-def plot_curves(results, path: Path, reference=None) -> None:
-    plt = pyplot()
-
-    fig, ax = plt.subplots(figsize=(6, 4.2))
-    styles = ("-", "--", ":", "-.")
-    for k, r in enumerate(results):  # distinct dashes: identical curves stay visible
-        (line,) = ax.plot(r.phi, r.stress, styles[k % len(styles)], label=r.model, lw=1.8)
-        if "failure" in r.info:
-            ax.plot(
-                r.phi[-1],
-                r.stress[-1],
-                "x",
-                color=line.get_color(),
-                ms=9,
-                label=f"{r.model}: {r.info['failure']['kind']} stop",
-            )
-    if reference is not None:
-        ax.plot(reference[0], reference[1], "k--", label="nonlocal reference")
-    ax.set_xlabel(r"solid fraction $\phi$")
-    ax.set_ylabel(r"piston stress $\sigma_{zz}$ [Pa]")
-    ax.set_title(f"uniaxial compression, N = {results[0].info['n']}")
-    ax.grid(alpha=0.3)
-    ax.legend()
-    save_figure(fig, path)

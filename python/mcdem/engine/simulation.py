@@ -559,6 +559,12 @@ class Simulation:
             "volume": vol,
         }
 
+    def kinetic_energy(self) -> float:
+        """Translational kinetic energy ``sum m |v'|^2 / 2`` [J], v' relative to the
+        Lees–Edwards stream: the cheap test of a settling loop (:meth:`observables` also
+        builds the contact table)."""
+        return float(self._core.observables()["kinetic_energy"])
+
     def enclosed_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """(lower, upper) [m] of the region the periodic axes and the walls enclose now: per
         axis, a periodic axis spans the box; an open one runs from the innermost wall facing

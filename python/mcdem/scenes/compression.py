@@ -24,9 +24,88 @@ import numpy as np
 
 from ..engine import Box, ContactModel, Material, Simulation
 from ..errors import InputError, SimulationError
-from ..io.files import atomic_write_text, package_version, to_jsonable, write_csv
+from ..io.files import package_version, to_jsonable, write_csv
+from .resume import ResumableRun
 
-__all__ = ["CompressionScene", "CompressionCurve", "compression_scene", "uniaxial_compression"]
+__all__ = [
+    "CompressionScene",
+    "CompressionCurve",
+    "CompressionSetup",
+    "compression_scene",
+    "uniaxial_compression",
+    "piston_speed_limit",
+    "check_piston_speed",
+    "plot_compression",
+]
+
+
+@dataclass(frozen=True)
+class CompressionSetup:
+    """How a compression is run beyond the particles and the contact model.
+
+    Attributes:
+        dt: time step [s].
+        speed: piston speed [m/s].
+        gravity: (3,) [m/s^2].
+        wall_material: the box walls' material (``None``: the particles').
+        end_height: final piston height [m] (``None``: given by an end solid fraction).
+        restitution, friction: of the contact model [-].
+    """
+
+    dt: float
+    speed: float
+    gravity: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    wall_material: Material | None = None
+    end_height: float | None = None
+    restitution: float = 0.5
+    friction: float = 0.0
+
+
+def piston_speed_limit(dt: float, r_min: float, material: Material) -> float:
+    """The fastest piston the bed can follow [m/s]: 2 % of the smallest radius per step and
+    5 % of the wave speed sqrt(E/rho) (beyond, it is compressed faster than it responds)."""
+    return min(0.02 * r_min / dt, 0.05 * math.sqrt(material.youngs_modulus / material.density))
+
+
+def check_piston_speed(
+    speed: float, dt: float, r_min: float, material: Material, *, force: bool = False
+) -> None:
+    """InputError when ``speed`` exceeds :func:`piston_speed_limit` (unless ``force``)."""
+    limit = piston_speed_limit(dt, r_min, material)
+    if speed > limit and not force:
+        raise InputError(
+            f"--speed {speed:g} m/s exceeds the stability estimate {limit:.3g} m/s "
+            f"(dt = {dt:.3g} s, smallest radius {r_min:.3g} m); lower it or pass --force"
+        )
+
+
+def plot_compression(results, path: Path, reference=None) -> Path:
+    """Stress against solid fraction of one or more :class:`CompressionCurve` (a stopped run
+    ends with a cross naming the stop), optionally with a reference curve (phi, sigma)."""
+    from .._plot import pyplot, save_figure
+
+    plt = pyplot()
+    fig, ax = plt.subplots(figsize=(6, 4.2))
+    styles = ("-", "--", ":", "-.")
+    for k, r in enumerate(results):  # distinct dashes: identical curves stay visible
+        (line,) = ax.plot(r.phi, r.stress, styles[k % len(styles)], label=r.model, lw=1.8)
+        if "failure" in r.info:
+            ax.plot(
+                r.phi[-1],
+                r.stress[-1],
+                "x",
+                color=line.get_color(),
+                ms=9,
+                label=f"{r.model}: {r.info['failure']['kind']} stop",
+            )
+    if reference is not None:
+        ax.plot(reference[0], reference[1], "k--", label="nonlocal reference")
+    ax.set_xlabel(r"solid fraction $\phi$")
+    ax.set_ylabel(r"piston stress $\sigma_{zz}$ [Pa]")
+    ax.set_title(f"uniaxial compression, N = {results[0].info['n']}")
+    ax.grid(alpha=0.3)
+    ax.legend()
+    return save_figure(fig, path)
 
 
 @dataclass
@@ -185,6 +264,16 @@ def _sample(scene: CompressionScene) -> dict:
     }
 
 
+def _legacy_progress(old: dict, plan: dict) -> dict | None:
+    """A ``<checkpoint>.progress.json`` written before the one resume protocol (its plan
+    under ``plan``, the step under ``sim_step``): the current format, if it is this plan's."""
+    if to_jsonable(old.get("plan")) != to_jsonable(plan):
+        return None
+    return {k: v for k, v in old.items() if k not in ("plan", "sim_step")} | {
+        "step": old["sim_step"]
+    }
+
+
 def uniaxial_compression(
     scene: CompressionScene,
     end_phi: float | None = None,
@@ -287,26 +376,21 @@ def uniaxial_compression(
     }
     if sample_heights is not None:
         plan["sample_heights"] = hs.tolist()
-    progress_file = None if checkpoint is None else Path(str(checkpoint) + ".progress.json")
+    run = None
+    if checkpoint is not None:
+        run = ResumableRun(
+            checkpoint,
+            Path(str(checkpoint) + ".progress.json"),
+            plan,
+            mismatch="{checkpoint} belongs to a different compression "
+            "(saved plan {saved}, requested {requested})",
+            prefix="resume: ",
+            legacy=lambda old: _legacy_progress(old, plan),
+        )
     wall_before = 0.0
-    if (
-        resume
-        and progress_file is not None
-        and progress_file.exists()
-        and Path(checkpoint).exists()
-    ):
-        saved = json.loads(progress_file.read_text())
-        if saved["plan"] != plan:
-            raise InputError(
-                f"resume: {checkpoint} belongs to a different compression "
-                f"(saved plan {saved['plan']}, requested {plan})"
-            )
-        sim = Simulation.load(checkpoint)
-        if sim.step != saved["sim_step"]:
-            raise InputError(
-                f"resume: {checkpoint} (step {sim.step}) and {progress_file} (step "
-                f"{saved['sim_step']}) are out of step; rerun without resume"
-            )
+    continued = run.load() if resume and run is not None else None
+    if continued is not None:
+        sim, saved = continued
         scene.sim = sim
         rows, done, step0, wall_before = (
             saved["rows"],
@@ -379,23 +463,16 @@ def uniaxial_compression(
         if bar is not None:
             bar.update(k + hold_steps)
             bar.set_postfix(phi=f"{rows[-1]['phi']:.4f}", stress=f"{rows[-1]['stress']:.3g} Pa")
-        if checkpoint is not None:
-            sim.save(checkpoint)
-            atomic_write_text(
-                progress_file,
-                json.dumps(
-                    to_jsonable(
-                        {
-                            "plan": plan,
-                            "done": done,
-                            "rows": rows,
-                            "step0": step0,
-                            "sim_step": sim.step,
-                            "wall_time_s": wall_before + time.perf_counter() - t0,
-                            "trajectory": None if trajectory is None else trajectory.resume_state(),
-                        }
-                    )
-                ),
+        if run is not None:
+            run.save(
+                sim,
+                {
+                    "done": done,
+                    "rows": rows,
+                    "step0": step0,
+                    "wall_time_s": wall_before + time.perf_counter() - t0,
+                    "trajectory": None if trajectory is None else trajectory.resume_state(),
+                },
             )
     if bar is not None:
         bar.close()

@@ -20,10 +20,12 @@ from pathlib import Path
 
 import numpy as np
 
+from ..engine import Material
 from ..errors import InputError
 from ..io import datasets
 from ..io.lammps import read_lammps_data
 from ..reference import ReferenceBox, compress_packing
+from .compression import CompressionSetup
 
 __all__ = [
     "BOX_XY",
@@ -35,6 +37,7 @@ __all__ = [
     "MEAN_DIAMETER",
     "STD_DIAMETER",
     "PUBLISHED",
+    "published_setup",
     "find_data",
     "data_path",
     "load",
@@ -68,6 +71,21 @@ PUBLISHED = {
     "wall_poisson": 0.5,
     "gravity": 9.81,
 }
+
+
+def published_setup() -> CompressionSetup:
+    """The hydrogel experiment's published compression set-up (:data:`PUBLISHED`): dt, the
+    piston speed and end height, gravity, the walls' material (E = 50 MPa), restitution and
+    friction. The particles keep their own (buoyancy-reduced) densities from the data file."""
+    return CompressionSetup(
+        dt=PUBLISHED["dt"],
+        speed=PUBLISHED["speed"],
+        gravity=(0.0, 0.0, -PUBLISHED["gravity"]),
+        wall_material=Material(PUBLISHED["wall_modulus"], PUBLISHED["wall_poisson"], 1000.0),
+        end_height=PUBLISHED["piston_end"],
+        restitution=PUBLISHED["restitution"],
+        friction=PUBLISHED["friction"],
+    )
 
 
 def find_data(path: str | os.PathLike | None = None) -> Path | None:

@@ -161,12 +161,6 @@ def _wrap(x, lo, L, per):
     return np.where(per, y - lo, y)
 
 
-def _dist(a, b, L, per):
-    d = b - a
-    d[:, per] -= L[per] * np.round(d[:, per] / L[per])
-    return np.linalg.norm(d, axis=1)
-
-
 def _max_overlap(x, r, lower, upper, periodic) -> float:
     lo, hi = np.asarray(lower, float), np.asarray(upper, float)
     per = np.asarray(periodic, bool)
@@ -243,8 +237,7 @@ def grow_packing(
         done += 500
         if bar:
             bar.update(500)
-        o = sim._core.observables()
-        if o["kinetic_energy"] < 1e-10 * sim.state.n:
+        if sim.kinetic_energy() < 1e-10 * sim.state.n:
             break
     if bar:
         bar.close()
@@ -339,7 +332,7 @@ def compressed_packing(
         done += 500
         if bar:
             bar.update(500)
-        if sim._core.observables()["kinetic_energy"] < 1e-10 * sim.state.n:
+        if sim.kinetic_energy() < 1e-10 * sim.state.n:
             break
     if bar:
         bar.close()

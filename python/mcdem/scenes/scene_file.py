@@ -88,10 +88,11 @@ import tomllib
 from .._plot import pyplot, save_figure
 from ..engine import Box, ContactModel, Hertz, Hooke, Material, MultiContact, Simulation
 from ..errors import InputError
-from ..io.files import check_output_dir, stable_hash, to_jsonable, write_csv, write_json
+from ..io.files import check_output_dir, stable_hash, to_jsonable, write_csv
 from ..io.lammps import read_lammps_data
 from ..io.trajectory import TrajectoryWriter
 from .packing import box_packing, periodic_packing
+from .resume import ResumableRun
 
 __all__ = [
     "Scene",
@@ -546,10 +547,12 @@ def run_scene(
 
     Resuming: every ``checkpoint_every`` steps (``[output] checkpoint_every``, default a
     tenth of the run) and at the end the directory gets ``checkpoint.h5`` (the simulation,
-    contact history included) and ``run_state.json`` (the observables so far and the
-    trajectory's length). Running the same scene into the same directory again continues
-    from there, bit-identically to an uninterrupted run, and frames an interrupted run wrote
-    after its last checkpoint are dropped; a larger ``steps`` extends a finished run.
+    contact history included) and ``run_state.json`` (the state file of
+    :class:`mcdem.scenes.resume.ResumableRun`: the scene's digest, the step, the observables
+    so far and the trajectory's length). Running the same scene into the same directory
+    again continues from there, bit-identically to an uninterrupted run, and frames an
+    interrupted run wrote after its last checkpoint are dropped; a larger ``steps`` extends
+    a finished run.
     ``force=True`` starts afresh; a directory holding a run of a different scene (other
     physics, see :func:`scene_digest`) is an :class:`~mcdem.InputError` unless forced."""
     sc = scene if isinstance(scene, Scene) else load_scene(scene)
@@ -565,16 +568,19 @@ def run_scene(
         int(dump_every or o.get("dump_every", max(1, n // 20) if n else 1)) if dump else None
     )
     digest = scene_digest(sc)
-    ck, state_path = d / CHECKPOINT_FILE, d / RUN_STATE_FILE
+    run = ResumableRun(
+        d / CHECKPOINT_FILE,
+        d / RUN_STATE_FILE,
+        {"scene_digest": digest},
+        mismatch="{dir} holds a run of another scene (other physics: saved {saved}, "
+        "requested {requested}); use another --out",
+        fresh_hint="rerun with --force to start afresh",
+        legacy=lambda old: old if old.get("scene_digest") == digest else None,
+    )
     writer = TrajectoryWriter(d / dump) if dump else None
-    prev = None if force else _previous_run(state_path, ck, digest, sc)
-    if prev is not None:
-        sim = Simulation.load(ck)
-        if sim.step != prev["step"]:
-            raise InputError(
-                f"{d}: {CHECKPOINT_FILE} is at step {sim.step} but {RUN_STATE_FILE} "
-                f"at step {prev['step']} (a save was interrupted); rerun with --force"
-            )
+    continued = None if force else run.load()
+    if continued is not None:
+        sim, prev = continued
         if sim.step > n:
             raise InputError(
                 f"{d}: the run there is already at step {sim.step} > steps = {n}; "
@@ -590,8 +596,7 @@ def run_scene(
                 )
             writer.resume(tr)
     else:
-        for f in (ck, state_path):
-            f.unlink(missing_ok=True)
+        run.clear()
         sim = build_simulation(sc)
         rows = [_observables_row(sim)]
         if writer is not None:
@@ -603,13 +608,10 @@ def run_scene(
     hooks.setdefault(every, []).append(lambda s: rows.append(_observables_row(s)))
 
     def save(s):
-        s.save(ck)
-        write_json(
-            state_path,
+        run.save(
+            s,
             {
                 "scene": sc.name,
-                "scene_digest": digest,
-                "step": s.step,
                 "rows": rows,
                 "trajectory": None
                 if writer is None
@@ -662,26 +664,8 @@ def run_scene(
         "dt": sim.dt,
         "final": rows[-1],
         "files": files,
-        "resumed_from": start if prev is not None else None,
+        "resumed_from": start if continued is not None else None,
     }
-
-
-def _previous_run(state_path: Path, ck: Path, digest: str, sc: Scene) -> dict | None:
-    """The run_state.json of a run of this scene in the directory, or None if there is none."""
-    if not state_path.is_file():
-        return None
-    try:
-        prev = json.loads(state_path.read_text())
-    except (OSError, json.JSONDecodeError) as exc:
-        raise InputError(f"{state_path}: unreadable ({exc}); rerun with --force") from None
-    if prev.get("scene_digest") != digest:
-        raise InputError(
-            f"{state_path.parent} holds a run of another scene "
-            f"({prev.get('scene')!r}, other physics); use another --out or --force"
-        )
-    if not ck.is_file():
-        raise InputError(f"{state_path.parent}: {CHECKPOINT_FILE} is missing; rerun with --force")
-    return prev
 
 
 def _plot(rows, path: Path, name: str, n: int) -> Path:

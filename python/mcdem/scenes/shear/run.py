@@ -14,9 +14,9 @@ from pathlib import Path
 import numpy as np
 
 from ...analysis.stats import block_mean
-from ...engine import Simulation
 from ...errors import InputError, SimulationError
 from ...io.files import to_jsonable, write_json
+from ..resume import ResumableRun
 from .params import ShearParams
 from .preparation import build_simulation, load_packing
 from .series import PHASES, SERIES, read_series, sample_observables, summarize, write_series
@@ -49,6 +49,19 @@ class _Progress:
         return cls(**{k: (math.nan if v is None else v) for k, v in d.items()})
 
 
+_PROGRESS_FIELDS = tuple(f.name for f in dataclasses.fields(_Progress))
+
+
+def _legacy_progress(out: Path, old: dict, params: ShearParams) -> dict | None:
+    """A ``progress.json`` written before the one resume protocol (the parameters in
+    ``params.json`` beside it, no step recorded): the current format, if it is this run's."""
+    try:
+        saved = ShearParams.from_dict(json.loads((out / "params.json").read_text()))
+    except (OSError, json.JSONDecodeError, TypeError):
+        return None
+    return {**old, "step": None} if saved.key() == params.key() else None
+
+
 def run_shear(
     params: ShearParams,
     out_dir: str | Path | None = None,
@@ -61,8 +74,10 @@ def run_shear(
     """Run (or resume) one shear run and return its summary dict.
 
     With ``out_dir``: ``checkpoint.h5`` (:meth:`Simulation.save`), ``series.h5`` (the time
-    series, consistent with the checkpoint), ``progress.json`` and, at the end,
-    ``summary.json`` are written there; a second call with the same directory resumes from
+    series, consistent with the checkpoint), ``progress.json`` (the state file of
+    :class:`mcdem.scenes.resume.ResumableRun`: the parameters' key, the step, the phase),
+    ``params.json`` (the parameters, for people) and, at the end, ``summary.json`` are
+    written there; a second call with the same directory resumes from
     the checkpoint (or returns the summary of a finished run). Parameters must match.
 
     ``trajectory``: a :class:`mcdem.io.TrajectoryWriter` with ``every`` set; it gets the first
@@ -73,37 +88,31 @@ def run_shear(
         raise InputError("run_shear: the trajectory writer needs every=K (steps between frames)")
     t_start = time.perf_counter()
     out = Path(out_dir) if out_dir is not None else None
+    run = None
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
-        pfile = out / "params.json"
-        if pfile.exists():
-            try:
-                old = ShearParams.from_dict(json.loads(pfile.read_text()))
-            except (json.JSONDecodeError, TypeError) as exc:
-                raise InputError(
-                    f"{pfile}: unreadable run parameters ({exc}); remove the "
-                    "directory or use another --out"
-                ) from None
-            if old.key() != params.key():
-                raise InputError(
-                    f"{out}: holds a run with other parameters "
-                    f"(key {old.key()} != {params.key()}); "
-                    "use another --out directory"
-                )
-        else:
-            write_json(pfile, params.to_dict())
+        run = ResumableRun(
+            out / "checkpoint.h5",
+            out / "progress.json",
+            {"key": params.key()},
+            mismatch="{dir}: holds a run with other parameters (saved {saved}, requested "
+            "{requested}); use another --out directory",
+            legacy=lambda old: _legacy_progress(out, old, params),
+        )
+        run.saved(need_checkpoint=False)  # refuses a run of other parameters first
         if (out / "summary.json").exists():
             return json.loads((out / "summary.json").read_text())
+        write_json(out / "params.json", params.to_dict())  # for people: what this run is
     g = params.shear_rate_star
-    ckpt = out / "checkpoint.h5" if out is not None else None
     prog = _Progress()
     series: dict = {k: [] for k in SERIES}
     resumed = False
     t_pack = 0.0
-    if ckpt is not None and ckpt.exists():
-        sim = Simulation.load(ckpt)
+    continued = run.load() if run is not None else None
+    if continued is not None:
+        sim, state = continued
         try:
-            prog = _Progress.from_json(json.loads((out / "progress.json").read_text()))
+            prog = _Progress.from_json({k: state[k] for k in _PROGRESS_FIELDS if k in state})
             series = read_series(out / "series.h5", sim.time * g)
         except (OSError, json.JSONDecodeError, KeyError, TypeError, ValueError) as exc:
             raise InputError(
@@ -129,6 +138,7 @@ def run_shear(
         sim.evaluate_forces()
         if trajectory is not None:
             trajectory.write(sim)
+    checkpoint_step = sim.step if continued is not None else None
     wall_before = prog.wall_time
     hook = {} if trajectory is None else {"every": trajectory.every, "callback": trajectory}
     dt = sim.dt
@@ -141,22 +151,22 @@ def run_shear(
         return sim.time * g
 
     def save() -> None:
+        nonlocal checkpoint_step
         if out is None:
             return
         prog.wall_time = wall_before + (time.perf_counter() - t_start)
         if trajectory is not None:
             prog.trajectory = trajectory.resume_state()
-        write_series(
-            out / "series.h5",
-            series,
-            {
-                "key": params.key(),
-                "params": json.dumps(params.to_dict()),
-                "physics": json.dumps(to_jsonable(sim.provenance())),
-            },
-        )
-        sim.save(ckpt)
-        write_json(out / "progress.json", dataclasses.asdict(prog), indent=None)
+        write_series(out / "series.h5", series, series_attrs())
+        run.save(sim, dataclasses.asdict(prog))
+        checkpoint_step = sim.step
+
+    def series_attrs() -> dict:
+        return {
+            "key": params.key(),
+            "params": json.dumps(params.to_dict()),
+            "physics": json.dumps(to_jsonable(sim.provenance())),
+        }
 
     # the least strain the run takes (pre-shear, two steady windows, sampling); the bar's total
     # grows if the transient takes longer
@@ -296,15 +306,8 @@ def run_shear(
             stacklevel=2,
         )
     if out is not None:
-        write_series(
-            out / "series.h5",
-            series,
-            {
-                "key": params.key(),
-                "params": json.dumps(params.to_dict()),
-                "physics": json.dumps(to_jsonable(sim.provenance())),
-            },
-        )
-        write_json(out / "progress.json", dataclasses.asdict(prog), indent=None)
+        # the series and the state of the end; the checkpoint stays the last good one
+        write_series(out / "series.h5", series, series_attrs())
+        run.write_state(checkpoint_step, dataclasses.asdict(prog))
         write_json(out / "summary.json", summary)
     return to_jsonable(summary)

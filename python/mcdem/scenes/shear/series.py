@@ -22,6 +22,7 @@ __all__ = [
     "read_series",
     "summarize",
     "sample_halves",
+    "plot_series",
 ]
 
 SERIES = (
@@ -177,3 +178,33 @@ def sample_halves(series: dict, key: str = "p") -> dict:
     if m == 0.0:
         return {"drift": math.nan, "err_halves": math.nan}
     return {"drift": (m2 - m1) / abs(m), "err_halves": abs(m2 - m1) / 2.0 / abs(m)}
+
+
+def plot_series(out: Path, params) -> Path:
+    """p*, tau*, Z against strain of a run directory's series.h5 (the sampled, steady window
+    shaded), written as ``out/series.png``."""
+    import h5py
+
+    from ..._plot import pyplot, save_figure
+
+    plt = pyplot()
+    with h5py.File(out / "series.h5", "r") as f:
+        s = {k: np.asarray(f[k]) for k in ("strain", "phase", "p", "tau", "Z", "p_k")}
+    fig, axs = plt.subplots(3, 1, figsize=(6.2, 7), sharex=True)
+    for ax, (k, lab) in zip(axs, (("p", "p* = p d / k"), ("tau", "tau* = tau d / k"), ("Z", "Z"))):
+        ax.plot(s["strain"], s[k], lw=0.8)
+        if k == "p":
+            ax.plot(s["strain"], s["p_k"], lw=0.8, label="kinetic p_k*")
+            ax.legend(fontsize=7)
+        sample = s["phase"] == 2
+        if sample.any():
+            ax.axvspan(s["strain"][sample][0], s["strain"][sample][-1], color="0.9", zorder=0)
+        ax.set_ylabel(lab)
+        ax.grid(alpha=0.3)
+    axs[-1].set_xlabel("strain (shaded: sampled, steady window)")
+    axs[0].set_title(
+        f"{params.model}, phi={params.phi:g}, rate*={params.shear_rate_star:g}, "
+        f"mu={params.friction:g}, nu={params.poisson:g}, N={params.n}",
+        fontsize=9,
+    )
+    return save_figure(fig, out / "series.png", 120)

@@ -32,7 +32,7 @@ a run that raises is reported and retried once.
 
 from .analysis import analyze, quasistatic_branch
 from .runner import run_campaign
-from .spec import FULL_N, MATRIX_KEYS, CampaignSpec, estimate_cost, load_spec
+from .spec import FULL_N, CampaignSpec, estimate_cost, load_spec
 from .table import TABLE_COLUMNS, gather_table, read_table
 
 __all__ = [
@@ -45,6 +45,5 @@ __all__ = [
     "quasistatic_branch",
     "gather_table",
     "TABLE_COLUMNS",
-    "MATRIX_KEYS",
     "FULL_N",
 ]

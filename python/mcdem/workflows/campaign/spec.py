@@ -11,15 +11,22 @@ are part of their keys.
 from __future__ import annotations
 
 import itertools
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from ...engine import parallel
 from ...errors import InputError
-from ...scenes.shear import ShearParams, shear_timestep
+from ...scenes.shear import ShearParams, build_simulation, load_packing, shear_timestep
 
-__all__ = ["CampaignSpec", "load_spec", "estimate_cost", "MATRIX_KEYS", "FULL_N"]
+__all__ = [
+    "CampaignSpec",
+    "load_spec",
+    "estimate_cost",
+    "measure_throughput",
+    "FULL_N",
+]
 
-MATRIX_KEYS = ("phi", "shear_rate_star", "model", "friction", "poisson")
 FULL_N = 20000
 
 
@@ -127,6 +134,26 @@ def load_spec(path: str | Path) -> CampaignSpec:
     except InputError as exc:
         raise InputError(f"{p}: {exc}") from None
     return spec
+
+
+def measure_throughput(models, cache_dir: Path | None = None) -> dict:
+    """Single-thread atom-steps/s of a short sheared run per model (and Hertz): N = 2000,
+    phi = 0.70, nu = 0.5, mu = 0.3, gamma_dot* = 1e-3, 100 steps of warm-up then 400 timed;
+    the packing cached in ``cache_dir`` (default ``~/.cache/mcdem``). The rates
+    :func:`estimate_cost` takes."""
+    cache = Path(cache_dir) if cache_dir is not None else Path.home() / ".cache" / "mcdem"
+    rates = {}
+    for model in sorted(set(models) | {"hertz"}):
+        kw = dict(phi=0.70, shear_rate_star=1e-3, n=2000, poisson=0.5, model=model)
+        p = ShearParams.calibrated(**kw) if model == "amc_cal" else ShearParams(**kw)
+        with parallel.num_threads(1):
+            x, r, L = load_packing(p, cache)
+            sim = build_simulation(p, x, r, L)
+            sim.run(100)
+            t = time.perf_counter()
+            sim.run(400)
+            rates[model] = 2000 * 400 / (time.perf_counter() - t)
+    return rates
 
 
 def estimate_cost(spec: CampaignSpec, atom_steps_per_s, n_workers: int = 2) -> dict:
