@@ -76,6 +76,7 @@ naming the key (``box.upper``, ``walls[2].normal``) or, for a TOML syntax error,
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import math
@@ -86,7 +87,7 @@ import numpy as np
 import tomllib
 
 from .._plot import pyplot, save_figure
-from ..engine import Box, ContactModel, Hertz, Hooke, Material, MultiContact, Simulation
+from ..engine import NORMAL_LAWS, Box, ContactModel, Material, MultiContact, Simulation
 from ..errors import InputError
 from ..io.files import check_output_dir, stable_hash, to_jsonable, write_csv
 from ..io.lammps import read_lammps_data
@@ -337,23 +338,30 @@ def _material(d: dict) -> Material:
         raise _err("material", str(exc)) from None
 
 
+def _normal_law(normal):
+    """A law of the registry (:data:`mcdem.engine.contact.NORMAL_LAWS`): its name, or a
+    table ``{law = NAME, <the law's parameters>}``; every parameter is a number, the ones
+    without a default are required."""
+    spec = {"law": normal} if isinstance(normal, str) else normal
+    if not isinstance(spec, dict) or spec.get("law") not in NORMAL_LAWS:
+        names = ", ".join(f'"{k}"' for k in NORMAL_LAWS)
+        raise _err(
+            "contact.normal", f"expected one of {names} or {{law = NAME, ...}}, got {normal!r}"
+        )
+    cls = NORMAL_LAWS[spec["law"]]
+    fields = dataclasses.fields(cls)
+    _known(spec, {"law", *(f.name for f in fields)}, "contact.normal")
+    kw = {}
+    for f in fields:
+        default = None if f.default is dataclasses.MISSING else f.default
+        kw[f.name] = _number(spec, f.name, "contact.normal", default=default)
+    return cls(**kw)
+
+
 def _model(d: dict) -> ContactModel:
     c = d.get("contact", {})
-    normal = c.get("normal", "hertz")
     try:
-        if normal == "hertz" or normal == {"law": "hertz"}:
-            law = Hertz()
-        elif isinstance(normal, dict) and normal.get("law") == "hooke":
-            _known(normal, {"law", "stiffness", "tangential_ratio"}, "contact.normal")
-            law = Hooke(
-                _number(normal, "stiffness", "contact.normal"),
-                _number(normal, "tangential_ratio", "contact.normal", default=2.0 / 7.0),
-            )
-        else:
-            raise _err(
-                "contact.normal",
-                f'expected "hertz" or {{law = "hooke", stiffness = ...}}, got {normal!r}',
-            )
+        law = _normal_law(c.get("normal", "hertz"))
         mc = None
         if "multicontact" in c:
             try:
