@@ -490,11 +490,18 @@ class Simulation:
         return self._core.wall_forces()
 
     def contacts(self) -> dict[str, np.ndarray]:
-        """Active contacts (copies): ``i``, ``j`` (a wall w is ``-(w+1)``), ``force`` on i
-        (C, 3) [N], ``branch`` (C, 3) [m] (x_i - x_j, or centre minus contact point for a
-        wall), ``normal`` (C, 3), ``overlap`` (C,) [m], ``correction`` (C,) [m]."""
+        """Active contacts (copies), one row per contact: ``kind`` (C,) ``"pair"`` or
+        ``"wall"``; ``i`` the particle; ``j`` the other particle of a pair (for a wall w the
+        older encoding ``-(w+1)``, kept for existing code); ``wall`` the wall's own index
+        (-1 for a pair); ``force`` on i (C, 3) [N], ``branch`` (C, 3) [m] (x_i - x_j, or
+        centre minus contact point for a wall), ``normal`` (C, 3), ``overlap`` (C,) [m],
+        ``correction`` (C,) [m]."""
         self._ensure_forces()
-        return self._core.contacts()
+        c = self._core.contacts()
+        is_wall = c["j"] < 0
+        c["kind"] = np.where(is_wall, "wall", "pair")
+        c["wall"] = np.where(is_wall, -c["j"] - 1, -1)
+        return c
 
     def observables(
         self, volume: float | None = None, rattler_min_contacts: int | None = None
