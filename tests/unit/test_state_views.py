@@ -120,9 +120,7 @@ def test_observables_before_first_step_count_initial_contacts():
 def test_contacts_name_each_row_pair_or_wall_with_the_wall_index():
     """contacts(): ``kind`` says pair or wall, ``wall`` is the wall's own index (-1 for a
     pair); ``j`` keeps its older -(w+1) encoding for walls."""
-    s = mcdem.Simulation(
-        mcdem.Box(lower=(0, 0, 0), upper=(1, 1, 1)), mcdem.ContactModel(), dt=1e-6
-    )
+    s = mcdem.Simulation(mcdem.Box(lower=(0, 0, 0), upper=(1, 1, 1)), mcdem.ContactModel(), dt=1e-6)
     s.add_wall(point=(0, 0, 0), normal=(0, 0, 1))  # wall 0: floor
     s.add_wall(point=(0, 0, 1), normal=(0, 0, -1))  # wall 1: lid
     s.add_wall(point=(0.0, 0, 0), normal=(1, 0, 0))  # wall 2: the x = 0 face
