@@ -159,6 +159,22 @@ def morton_order(x, lo, hi, cell: float) -> np.ndarray:
 # ---- measurement (worker process) ---------------------------------------------------------
 
 
+def periodic_simulation(x, r, lo, hi, v, model, dt: float, shear_rate: float = 0.0):
+    """The benchmarks' scene as a Simulation: the fully periodic box [lo, hi) (Lees–Edwards
+    at ``shear_rate``), the default skin, the particles of ``material()`` with velocities
+    ``v``."""
+    from mcdem import Box, Simulation
+
+    sim = Simulation(
+        Box(lower=tuple(lo), upper=tuple(hi), periodic=(True, True, True), shear_rate=shear_rate),
+        model,
+        dt,
+        skin=default_skin(r),
+    )
+    sim.add_particles(x, r, material(), velocities=v)
+    return sim
+
+
 def _proc_status_kb(key: str) -> int:
     with open("/proc/self/status") as f:
         for line in f:
@@ -178,7 +194,7 @@ def worker(
     order: str = "random",
 ) -> dict:
     import mcdem
-    from mcdem import Box, ContactModel, Hertz, Simulation
+    from mcdem import ContactModel, Hertz
     from mcdem.engine.parallel import num_threads
 
     x, r, lo, hi = get_packing(n, seed, log=lambda s: print(s, file=sys.stderr))
@@ -191,13 +207,7 @@ def worker(
     model = ContactModel(normal=Hertz(), restitution=RESTITUTION, friction=FRICTION)
     rss0 = _proc_status_kb("VmRSS")
     hwm0 = _proc_status_kb("VmHWM")
-    sim = Simulation(
-        Box(lower=tuple(lo), upper=tuple(hi), periodic=(True, True, True), shear_rate=g),
-        model,
-        dt,
-        skin=default_skin(r),
-    )
-    sim.add_particles(x, r, material(), velocities=v)
+    sim = periodic_simulation(x, r, lo, hi, v, model, dt, shear_rate=g)
     del v
     with num_threads(max(threads)):
         sim.run(warmup)

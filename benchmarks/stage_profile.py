@@ -55,7 +55,7 @@ def worker(
     case: str, n: int, threads: int, steps: int, warmup: int, repeats: int, seed: int
 ) -> dict:
     import mcdem
-    from mcdem import Box, ContactModel, Hertz, Simulation
+    from mcdem import ContactModel, Hertz
     from mcdem.engine.parallel import num_threads
 
     mc, sheared, *fr = CASES[case]
@@ -71,13 +71,7 @@ def worker(
         friction=friction,
         multicontact=None if mc is None else mcdem.MultiContact(**mc),
     )
-    sim = Simulation(
-        Box(lower=tuple(lo), upper=tuple(hi), periodic=(True, True, True), shear_rate=g),
-        model,
-        dt,
-        skin=eb.default_skin(r),
-    )
-    sim.add_particles(x, r, eb.material(), velocities=v)
+    sim = eb.periodic_simulation(x, r, lo, hi, v, model, dt, shear_rate=g)
     with num_threads(threads):
         sim.run(warmup)
         per_rep, totals = [], []

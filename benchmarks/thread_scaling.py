@@ -37,7 +37,7 @@ CASES = {"pairwise": None, "mc_explicit": {}}
 
 def worker(case: str, n: int, threads: int, steps: int, repeats: int, seed: int) -> dict:
     import mcdem
-    from mcdem import Box, ContactModel, Hertz, Simulation
+    from mcdem import ContactModel, Hertz
     from mcdem.engine.parallel import num_threads
 
     x, r, lo, hi = eb.get_packing(n, seed, log=lambda s: print(s, file=sys.stderr))
@@ -50,13 +50,7 @@ def worker(case: str, n: int, threads: int, steps: int, repeats: int, seed: int)
         friction=eb.FRICTION,
         multicontact=None if mc is None else mcdem.MultiContact(**mc),
     )
-    sim = Simulation(
-        Box(lower=tuple(lo), upper=tuple(hi), periodic=(True, True, True)),
-        model,
-        dt,
-        skin=eb.default_skin(r),
-    )
-    sim.add_particles(x, r, eb.material(), velocities=v)
+    sim = eb.periodic_simulation(x, r, lo, hi, v, model, dt)
     totals, stages = [], []
     with num_threads(threads):
         for _ in range(repeats):
