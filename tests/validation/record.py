@@ -38,7 +38,11 @@ _NONLOCAL = [
     "reference/data/sphere_kernel.npz",
 ]
 _CALIBRATION = ["python/mcdem/workflows/calibration/*.py", "python/mcdem/data/calibration.json"]
-_SCENES = ["python/mcdem/scenes/compression.py", "python/mcdem/scenes/packing.py"]
+_SCENES = [
+    "python/mcdem/scenes/compression.py",
+    "python/mcdem/scenes/packing.py",
+    "python/mcdem/scenes/resume.py",  # the compression protocol resumes through it
+]
 _HYDROGEL = ["python/mcdem/scenes/hydrogel514.py", "python/mcdem/io/lammps.py"]
 
 #: validation test (file::function) -> the files whose behaviour it checks (globs from the root)
