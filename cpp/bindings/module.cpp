@@ -138,7 +138,8 @@ void add_particles(Simulation& s, const CArray& x, const CArray& r, py::object v
 }
 
 // C++ errors as Python exceptions: InputError (a ValueError) is registered here;
-// SimulationError is the class of mcdem/errors.py, built with its step, particles and kind.
+// SimulationError is the class of mcdem/errors.py, built with its step, particles, kind and
+// wall.
 void bind_errors(py::module_& m) {
     static py::exception<InputError> input_error(m, "InputError", PyExc_ValueError);
     py::register_exception_translator([](std::exception_ptr p) {
@@ -147,8 +148,11 @@ void bind_errors(py::module_& m) {
         } catch (const SimulationError& e) {
             // the Python class lives in mcdem/errors.py (imported with the package)
             const py::object type = py::module_::import("mcdem.errors").attr("SimulationError");
-            const py::object inst =
-                type(e.what(), e.step, py::make_tuple(e.particle_a, e.particle_b), e.kind);
+            py::list particles;  // the particles involved, -1 (none) left out
+            for (const Index k : {e.particle_a, e.particle_b})
+                if (k >= 0) particles.append(k);
+            const py::object wall = e.wall >= 0 ? py::object(py::int_(e.wall)) : py::none();
+            const py::object inst = type(e.what(), e.step, particles, e.kind, wall);
             PyErr_SetObject(type.ptr(), inst.ptr());
         } catch (const InputError& e) {
             PyErr_SetString(input_error.ptr(), e.what());
@@ -193,7 +197,7 @@ void bind_parameters(py::module_& m) {
         .def(py::init<>())
         .def_readwrite("normal", &ContactModelParams::normal)
         .def_readwrite("hooke_stiffness", &ContactModelParams::hooke_stiffness)
-        .def_readwrite("kt_ratio", &ContactModelParams::kt_ratio)
+        .def_readwrite("tangential_ratio", &ContactModelParams::tangential_ratio)
         .def_readwrite("restitution", &ContactModelParams::restitution)
         .def_readwrite("friction", &ContactModelParams::friction)
         .def_readwrite("tangential_damping", &ContactModelParams::tangential_damping);

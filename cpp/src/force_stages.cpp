@@ -177,8 +177,9 @@ ContactResult Simulation::history_contact(const Law& law, const ContactState& cs
         xi_h = row3(history, 0);
         hist = &xi_h;
     }
-    const ContactResult r = contact_force<Law, Friction>(
-        law, cs, zeta_, model_.friction, model_.kt_ratio, model_.tangential_damping, hist, dt_);
+    const ContactResult r =
+        contact_force<Law, Friction>(law, cs, zeta_, model_.friction, model_.tangential_ratio,
+                                     model_.tangential_damping, hist, dt_);
     if constexpr (Friction)
         if (update_history) row3(history, 0) = xi_h;
     return r;

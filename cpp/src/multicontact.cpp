@@ -25,7 +25,7 @@ struct Row {
     std::vector<double> src;         // -gamma (1+nu) F / (2 pi E) as a source (0: no force) [m]
     std::vector<double> w;           // accumulated correction as a target [m]
     std::vector<double> tf;          // scratch: the terms of one target
-    std::vector<std::int64_t> f;     // force index (pair q, or P + wall slot)
+    std::vector<std::int64_t> f;     // the contacts (ContactNumbering)
     std::vector<double*> slot;       // where this side's correction goes
     std::vector<char> pos;           // geometric overlap > 0
     void grow() {
@@ -98,6 +98,10 @@ bool row_kernels(Row& R, double k1, double k2, double* __restrict kmat) {
 
 Index user_index(const McContext& ctx, Index k) { return ctx.order.empty() ? k : ctx.order[k]; }
 
+ContactNumbering numbering(const McContext& ctx) {
+    return {ctx.nl.n_pairs(), static_cast<std::int64_t>(ctx.walls.size())};
+}
+
 // The MPR switch of the advanced model (Ghods et al. 2022): a correction w that exceeds
 // delta_max = MPR r_i (w > delta_max, or |w| > delta_max with MprSign::absolute) falls back to
 // the pairwise law (MprAction::fallback: w -> 0) or is capped (MprAction::cap: w ->
@@ -141,12 +145,12 @@ struct Tally {
     std::int64_t switched = 0;
 };
 
-// The source force F of a force index (q < P: pair q, P + k*W + w: wall slot).
+// The source force F of a contact (ContactNumbering).
 struct Sources {
     const double* pair;
     const double* wall;
-    Index np;
-    double operator()(std::int64_t f) const { return f < np ? pair[f] : wall[f - np]; }
+    ContactNumbering num;
+    double operator()(std::int64_t f) const { return num.is_wall(f) ? wall[num.slot(f)] : pair[f]; }
     // src[c] = max(F_c, 0): only compressive contacts load the surface
     void load(const std::int64_t* f, std::size_t m, double* __restrict src) const {
         for (std::size_t c = 0; c < m; ++c) {
@@ -214,14 +218,14 @@ struct Aggregation {
             const double* nq = &geo.normal[3 * q];
             const double dq = geo.overlap[q], rj = P.radius[ctx.nl.j[q]];
             add(nq[0], nq[1], nq[2], rk - 0.5 * lens * dq, dq, F.pair[q], rk * rj / (rk + rj),
-                &pair_corr[2 * q], q);
+                &pair_corr[2 * q], F.num.pair(q));
         }
         for (Index s = ctx.nl.t_offsets[k]; s < ctx.nl.t_offsets[k + 1]; ++s) {
             const Index q = ctx.nl.t_pairs[s];
             const double* nq = &geo.normal[3 * q];
             const double dq = geo.overlap[q], ri = P.radius[ctx.nl.i[q]];
             add(-nq[0], -nq[1], -nq[2], rk - 0.5 * lens * dq, dq, F.pair[q], rk * ri / (rk + ri),
-                &pair_corr[2 * q + 1], q);
+                &pair_corr[2 * q + 1], F.num.pair(q));
         }
         const Vec3 xk = row3(P.x.data(), k);
         const int nw = static_cast<int>(ctx.walls.size());
@@ -230,7 +234,7 @@ struct Aggregation {
             const Wall& wl = ctx.walls[w];
             const double delta = rk - (xk - wl.point).dot(wl.normal);
             add(wl.normal[0], wl.normal[1], wl.normal[2], rk - lens * delta, delta, F.wall[s], rk,
-                &wall_corr[s], F.np + static_cast<std::int64_t>(s));
+                &wall_corr[s], F.num.wall_slot(s));
         }
     }
 
@@ -394,7 +398,7 @@ Aggregation aggregation(const McContext& ctx, const McPairGeometry& geo,
                         std::vector<double>& pair_corr, std::vector<double>& wall_corr) {
     return {ctx,
             geo,
-            Sources{fn_pair, fn_wall, ctx.nl.n_pairs()},
+            Sources{fn_pair, fn_wall, numbering(ctx)},
             MprSwitch(mc),
             mc.gamma,
             mc.contact_points == MCContactPoints::lens ? 1.0 : 0.0,
@@ -507,30 +511,30 @@ void MultiContactStage::implicit_fixed_point(const Law& law, const McContext& ct
 
 void MultiContactStage::fixed_point_failure(const McContext& ctx, double res, int it, Index worst,
                                             double omega) const {
-    const Index np = ctx.nl.n_pairs();
+    const ContactNumbering num = numbering(ctx);
     std::ostringstream s;
     s << "implicit multi-contact fixed point did not converge at step " << ctx.step << " after "
       << it << " iterations (relative residual " << res << " > tolerance " << params_.tolerance
       << "): the multi-contact law has no equilibrium here (runaway). Largest change at pair "
       << worst;
     Index a = -1, b = -1;
-    if (worst >= 0 && worst < np) {
+    int wall = -1;
+    if (worst >= 0 && !num.is_wall(worst)) {
         a = ctx.nl.i[worst];
         b = ctx.nl.j[worst];
         s << " = particles " << user_index(ctx, a) << " (id " << ctx.p.id[a] << ") and "
           << user_index(ctx, b) << " (id " << ctx.p.id[b] << ")";
-    } else if (worst >= np) {
-        const Index nw = static_cast<Index>(ctx.walls.size());
-        a = (worst - np) / nw;
-        b = -((worst - np) % nw + 1);
+    } else if (worst >= 0) {
+        a = num.particle(worst);
+        wall = num.wall(worst);
         s << " = particle " << user_index(ctx, a) << " (id " << ctx.p.id[a] << ") and wall "
-          << (-b - 1);
+          << wall;
     }
     if (omega < params_.relaxation) s << " (relaxation reduced to " << omega << " on stalling)";
     s << ". Use the advanced model (MultiContact(mpr=...)), a smaller load step, or "
          "relaxation < 1.";
-    throw SimulationError(s.str(), ctx.step, a >= 0 ? user_index(ctx, a) : a,
-                          b >= 0 ? user_index(ctx, b) : b, "multicontact");
+    throw SimulationError(s.str(), ctx.step, a >= 0 ? user_index(ctx, a) : -1,
+                          b >= 0 ? user_index(ctx, b) : -1, "multicontact", wall);
 }
 
 // F = f(delta + w) - c_n v_n of every contact: the one contact kernel (contact/model.hpp)
@@ -580,17 +584,18 @@ double MultiContactStage::normal_forces(const Law& law, const McContext& ctx, do
             fmax = std::max(fmax, std::abs(f));
         }
     }
-    // worst changer (diagnosis only; serial argmax is deterministic)
+    // worst changer, in the iterate's numbering (ContactNumbering; diagnosis only, a serial
+    // argmax is deterministic)
+    const ContactNumbering num = numbering(ctx);
     worst = -1;
     double best = -1.0;
     const double* f_it = iterate_.data();
-    for (std::size_t q = 0; q < static_cast<std::size_t>(np) + static_cast<std::size_t>(n) * nw;
-         ++q) {
-        const double d =
-            std::abs((q < static_cast<std::size_t>(np) ? fn_pair[q] : fn_wall[q - np]) - f_it[q]);
+    const std::int64_t n_contacts = num.wall_slot(static_cast<std::size_t>(n) * nw);
+    for (std::int64_t f = 0; f < n_contacts; ++f) {
+        const double d = std::abs((num.is_wall(f) ? fn_wall[num.slot(f)] : fn_pair[f]) - f_it[f]);
         if (d > best) {
             best = d;
-            worst = static_cast<Index>(q);
+            worst = static_cast<Index>(f);
         }
     }
     return fmax;

@@ -40,7 +40,7 @@ void pair_sums(const Simulation& s, const Law& law, double* acc) {
     const NeighborList& nl = s.neighbors();
     const Index np = nl.n_pairs();
     const bool fr = s.model().has_friction(), mc = s.multicontact().enabled;
-    const double ktr = s.model().kt_ratio;
+    const double ktr = s.model().tangential_ratio;
     const std::vector<double>& pf = s.pair_force();
     const std::vector<double>& corr = s.pair_correction();
     parallel::block_sum<kPairSlots>(
@@ -75,7 +75,7 @@ void particle_sums(const Simulation& s, const Law& law, double* acc) {
     const Particles& p = s.particles();  // the user's order (current velocities)
     const Box& box = s.box();
     const bool fr = s.model().has_friction(), mc = s.multicontact().enabled;
-    const double ktr = s.model().kt_ratio;
+    const double ktr = s.model().tangential_ratio;
     const int nw = static_cast<int>(s.walls().size());
     const std::vector<double>& wf = s.wall_contact_force();
     const std::vector<double>& wc = s.wall_correction();

@@ -494,7 +494,8 @@ void Simulation::check_guards(Index bad) {
                                   " exceeds the guard " + fmt(max_overlap_ratio_) + " between " +
                                   describe(a) + " and " + other + " at step " +
                                   std::to_string(step_),
-                              step_, to_user(a), b >= 0 ? to_user(b) : b, "overlap");
+                              step_, to_user(a), b >= 0 ? to_user(b) : -1, "overlap",
+                              b >= 0 ? -1 : static_cast<int>(-b - 1));
     }
 }
 

@@ -38,7 +38,7 @@ class Material:
 class ContactModelParams:
     normal: NormalLaw
     hooke_stiffness: float
-    kt_ratio: float
+    tangential_ratio: float
     restitution: float
     friction: float
     tangential_damping: float

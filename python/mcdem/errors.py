@@ -5,7 +5,7 @@
 * :class:`InputTypeError` (an ``InputError`` and a ``TypeError``): wrong array dtype.
 * :class:`SimulationError` (a ``RuntimeError``): a numerical failure during a run — a
   non-finite state, an overlap past the guard, a multi-contact runaway. It carries ``step``,
-  ``particles`` (indices; a wall ``w`` appears as ``-(w + 1)``) and ``kind``.
+  ``particles`` (user indices), ``wall`` (a wall index, or ``None``) and ``kind``.
 * :class:`TimestepWarning`: the time step resolves a contact with fewer than ~20 steps per
   oscillation period.
 """
@@ -24,15 +24,20 @@ class SimulationError(RuntimeError):
 
     Attributes:
         step: the step at which it happened (-1 when not known).
-        particles: the particle indices involved (user order); a wall ``w`` is ``-(w + 1)``.
+        particles: the particles involved (user indices, each >= 0): one for a failure at a
+            particle or a particle–wall contact, two for a pair, none when not known.
         kind: ``"nan"``, ``"overlap"``, ``"multicontact"`` or ``"lost"``.
+        wall: the wall of a particle–wall failure (its index), else ``None``.
     """
 
-    def __init__(self, message: str, step: int = -1, particles=(), kind: str = ""):
+    def __init__(
+        self, message: str, step: int = -1, particles=(), kind: str = "", wall: int | None = None
+    ):
         super().__init__(message)
         self.step = step
         self.particles = tuple(particles)
         self.kind = kind
+        self.wall = wall
 
 
 class InputTypeError(InputError, TypeError):

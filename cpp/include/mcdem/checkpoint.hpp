@@ -61,8 +61,8 @@ struct RestartState {
         int contact_points = -1;      // MCContactPoints it was built with
         double gamma = 0.0;           // prefactor it was built with [-]
         std::vector<std::int64_t> m;  // (n) cached contacts per particle (0: none)
-        std::vector<std::int64_t> f;  // (sum m) force indices: q < n_pairs pair,
-                                      //   n_pairs + k*n_walls + w wall
+        std::vector<std::int64_t> f;  // (sum m) contacts (ContactNumbering, multicontact.hpp:
+                                      //   q pair, n_pairs + k*n_walls + w wall)
         std::vector<double> k;        // (sum m^2) per particle its m x m matrix K(s -> c),
                                       //   row c, zero diagonal [m/N]
     } mc_kernel_cache;

@@ -127,12 +127,30 @@ struct MultiContactParams {
 
 constexpr double kMinDenominator = 0.5;
 
+// The stage's contact numbering, one int64 per contact over [pair forces (P) | wall forces
+// (N*W)]: pair q of the neighbour list is q, the contact of particle k with wall w (slot
+// s = k*W + w) is P + s. The implicit iterate, the step kernels and the checkpointed kernel
+// cache (checkpoint.hpp) hold contacts in this numbering; only this type encodes or decodes it.
+struct ContactNumbering {
+    std::int64_t n_pairs = 0;  // P
+    std::int64_t n_walls = 0;  // W
+
+    std::int64_t pair(Index q) const { return q; }
+    std::int64_t wall_slot(std::size_t s) const { return n_pairs + static_cast<std::int64_t>(s); }
+    bool is_wall(std::int64_t f) const { return f >= n_pairs; }
+    std::int64_t slot(std::int64_t f) const { return f - n_pairs; }  // wall contact: k*W + w
+    Index particle(std::int64_t f) const {                           // wall contact: its particle k
+        return static_cast<Index>(slot(f) / n_walls);
+    }
+    int wall(std::int64_t f) const { return static_cast<int>(slot(f) % n_walls); }  // its wall w
+};
+
 // Explicit-mode kernel cache across steps (MultiContactParams::kernel_refresh > 1), per
-// particle: the force indices of its real contacts when the matrix was built (q < P: pair,
-// P + k*W + w: wall) and the matrix K(s -> c) per unit source force, row c, m x m, zero
-// diagonal [m/N]. Valid only for the neighbour list, sizes and kernel parameters of `sig`
-// (a rebuild renumbers the pairs); part of the checkpoint (RestartState, checkpoint.hpp) so that a
-// restarted run refreshes at the same steps with the same matrices.
+// particle: its real contacts when the matrix was built (ContactNumbering) and the matrix K(s -> c)
+// per unit source force, row c, m x m, zero diagonal [m/N]. Valid only for the neighbour list,
+// sizes and kernel parameters of `sig` (a rebuild renumbers the pairs); part of the checkpoint
+// (RestartState, checkpoint.hpp) so that a restarted run refreshes at the same steps with the same
+// matrices.
 struct MCKernelCache {
     bool valid = false;
     std::int64_t n_builds = -1, n = -1, n_pairs = -1, n_walls = -1;
@@ -147,7 +165,7 @@ struct MCKernelCache {
 struct MCStepKernels {
     std::vector<std::int64_t> row_offset;     // (N + 1) into force / slot / overlapping
     std::vector<std::int64_t> matrix_offset;  // (N + 1) into kernel
-    std::vector<std::int64_t> force;          // force index: q < P pair, P + k*W + w wall
+    std::vector<std::int64_t> force;          // contacts (ContactNumbering)
     std::vector<double*> slot;                // where this side's correction goes
     std::vector<char> overlapping;            // geometric overlap > 0
     std::vector<double> kernel;               // row c of particle k: K(s -> c) [m/N]

@@ -39,16 +39,18 @@ struct InputError : std::invalid_argument {
 // multi-contact correction). Bound to Python as mcdem.SimulationError (a RuntimeError).
 struct SimulationError : std::runtime_error {
     SimulationError(const std::string& what, std::int64_t step_, Index particle_a_,
-                    Index particle_b_, std::string kind_)
+                    Index particle_b_, std::string kind_, int wall_ = -1)
         : std::runtime_error(what),
           step(step_),
           particle_a(particle_a_),
           particle_b(particle_b_),
+          wall(wall_),
           kind(std::move(kind_)) {}
     std::int64_t step;  // step at which the failure was detected
-    Index particle_a;   // first offending particle index (-1 if none)
-    Index particle_b;   // second offending particle or -(wall+1) for a wall, -1 if none
-    std::string kind;   // "nan", "overlap", "multicontact"
+    Index particle_a;   // first offending particle (user index), -1 if none
+    Index particle_b;   // second offending particle (user index), -1 if none
+    int wall;           // offending wall (a particle–wall contact), -1 if none
+    std::string kind;   // "nan", "overlap", "multicontact", "lost"
 };
 
 }  // namespace mcdem

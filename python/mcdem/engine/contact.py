@@ -91,7 +91,7 @@ class Hooke:
     def _fill_core(self, p: _core.ContactModelParams) -> None:
         p.normal = _core.NormalLaw.hooke
         p.hooke_stiffness = self.stiffness
-        p.kt_ratio = self.tangential_ratio
+        p.tangential_ratio = self.tangential_ratio
 
     def to_dict(self) -> dict:
         return {
@@ -214,8 +214,8 @@ class MultiContact:
         kernel_refresh: explicit mode: recompute each particle's kernel matrix every this
             many steps (and at once when its contact set changes or the neighbour list is
             rebuilt); in between the cached matrix is applied to the current forces. 1 (the
-            default) = every step, exact; larger is faster and approximate (see
-            ``benchmarks/README_mc.md`` for the measured cost and error per value).
+            default) = every step, exact; larger is faster and approximate (measured cost per
+            value: ``benchmarks/README_mc.md``; error per value: docs/tradeoff.rst).
 
     Example:
         >>> MultiContact(gamma=1.0, mpr=0.1).advanced

@@ -288,8 +288,9 @@ class Simulation:
     def spatial_sort(self) -> bool:
         """Whether the engine re-sorts its working copy of the particles along a Morton curve
         of the neighbour cells at every neighbour rebuild, so that particles close in space
-        are close in memory (the force loops then hit the cache: 1.4x faster at 20,000
-        particles handed in random order, 2.8x at 200,000; benchmarks/README.md).
+        are close in memory (the force loops then hit the cache: 1.32x faster at 20,000
+        particles handed in random order, 2.36x at 200,000; benchmarks/README.md, "Internal
+        spatial sort").
 
         The user's order holds at the API whatever the engine does inside: ``state`` arrays,
         :meth:`contacts`, wall forces, :meth:`diagnostics`, errors, checkpoints and dumps

@@ -4,7 +4,7 @@
 //
 // Capability rules (checked once, in validate()):
 //   * friction mu > 0 needs a tangential stiffness: Hertz uses Mindlin k_t = 8 G* sqrt(R* d),
-//     Hooke uses k_t = kt_ratio * k.
+//     Hooke uses k_t = tangential_ratio * k.
 //   * friction == 0: no tangential history is allocated or computed, no torques.
 #pragma once
 
@@ -20,11 +20,11 @@ namespace mcdem {
 
 struct ContactModelParams {
     NormalLawKind normal = NormalLawKind::hertz;
-    double hooke_stiffness = 0.0;     // k [N/m] (Hooke only)
-    double kt_ratio = 2.0 / 7.0;      // k_t / k (Hooke only) [-]
-    double restitution = 1.0;         // head-on coefficient of restitution e in (0, 1] [-]
-    double friction = 0.0;            // Coulomb coefficient mu >= 0 [-]
-    double tangential_damping = 1.0;  // multiplier of c_t relative to the normal form [-]
+    double hooke_stiffness = 0.0;         // k [N/m] (Hooke only)
+    double tangential_ratio = 2.0 / 7.0;  // k_t / k (Hooke only) [-]
+    double restitution = 1.0;             // head-on coefficient of restitution e in (0, 1] [-]
+    double friction = 0.0;                // Coulomb coefficient mu >= 0 [-]
+    double tangential_damping = 1.0;      // multiplier of c_t relative to the normal form [-]
 
     bool has_friction() const { return friction > 0.0; }
 
@@ -38,7 +38,8 @@ struct ContactModelParams {
         if (normal == NormalLawKind::hooke && !(hooke_stiffness > 0.0))
             throw InputError("contact model: Hooke stiffness must be > 0, got " +
                              std::to_string(hooke_stiffness));
-        if (!(kt_ratio >= 0.0)) throw InputError("contact model: kt_ratio must be >= 0");
+        if (!(tangential_ratio >= 0.0))
+            throw InputError("contact model: tangential_ratio must be >= 0");
         if (!(tangential_damping >= 0.0))
             throw InputError("contact model: tangential_damping must be >= 0");
     }
@@ -64,14 +65,14 @@ struct ContactResult {
 // `xi` is the tangential history (ignored when Friction is false).
 template <class Law, bool Friction>
 inline ContactResult contact_force(const Law& law, const ContactState& c, double zeta, double mu,
-                                   double kt_ratio, double tdamp, Vec3* xi, double dt) {
+                                   double tangential_ratio, double tdamp, Vec3* xi, double dt) {
     const double s_n = law.stiffness(c.mat, c.r_eff, c.delta);
     const double c_n = zeta * std::sqrt(c.m_eff * s_n);
     const double v_n = c.v_rel.dot(c.n);
     const double fn = law.force(c.mat, c.r_eff, c.delta) - c_n * v_n;
     ContactResult out{fn * c.n, fn, s_n};
     if constexpr (Friction) {
-        const double k_t = law.tangential_stiffness(c.mat, c.r_eff, c.delta, kt_ratio);
+        const double k_t = law.tangential_stiffness(c.mat, c.r_eff, c.delta, tangential_ratio);
         const double c_t = tdamp * zeta * std::sqrt(c.m_eff * k_t);
         const Vec3 v_t = c.v_rel - v_n * c.n;
         out.force += tangential_force(*xi, c.n, v_t, k_t, c_t, mu, std::abs(fn), dt).force;

@@ -43,7 +43,7 @@ struct HertzLaw {
     }
     // Mindlin (1949) no-slip tangential stiffness k_t = 8 G* sqrt(R* delta).
     static double tangential_stiffness(const PairMaterial& m, double r_eff, double delta,
-                                       double /*kt_ratio*/) {
+                                       double /*tangential_ratio*/) {
         return 8.0 * m.g_eff * std::sqrt(r_eff * delta);
     }
     // In units delta0 = (m* v0^2 / K)^(2/5), T = delta0/v0, K = (4/3)E* sqrt(R*), the damped
@@ -55,7 +55,7 @@ struct HertzLaw {
 };
 
 // Linear spring (Hooke): F = k delta with a constant spring constant k [N/m].
-// Tangential spring k_t = kt_ratio * k (2/7 by default: equal normal and tangential
+// Tangential spring k_t = tangential_ratio * k (2/7 by default: equal normal and tangential
 // oscillation periods for a solid sphere, Shäfer, Dippel & Wolf, J. Phys. I 6 (1996) 5).
 struct HookeLaw {
     double k = 0.0;  // [N/m]
@@ -68,8 +68,9 @@ struct HookeLaw {
         return 0.5 * k * delta * delta;
     }
     double stiffness(const PairMaterial&, double, double) const { return k; }
-    double tangential_stiffness(const PairMaterial&, double, double, double kt_ratio) const {
-        return kt_ratio * k;
+    double tangential_stiffness(const PairMaterial&, double, double,
+                                double tangential_ratio) const {
+        return tangential_ratio * k;
     }
     // The linear damped oscillator (closed forms): zeta = 2|ln e| / sqrt(ln^2 e + pi^2) and
     // e = exp(-pi xi / sqrt(1 - xi^2)), xi = zeta/2 (e = 0 when overdamped, xi >= 1).

@@ -90,6 +90,37 @@ def test_overlap_guard_raises_simulation_error():
     assert (0.02 - d) / 0.01 > 0.05
 
 
+@pytest.mark.parametrize("n_walls", [1, 2])
+def test_overlap_guard_names_the_wall_by_its_own_index(n_walls):
+    """A particle driven into a wall: the error names the particle alone and the wall in
+    ``wall`` (wall 0 included: it is not confused with "no second particle")."""
+    sim = mcdem.Simulation(
+        mcdem.Box(lower=(-1, -1, -1), upper=(1, 1, 1)),
+        mcdem.ContactModel(restitution=0.9),
+        dt=2e-6,
+        max_overlap_ratio=0.05,
+    )
+    if n_walls == 2:  # wall 0 far away, the struck wall is wall 1
+        sim.add_wall(point=(0, 0, 0.9), normal=(0, 0, -1))
+    sim.add_wall(point=(0, 0, -0.5), normal=(0, 0, 1))
+    sim.add_particles(
+        [[0.3, 0, 0], [0, 0, -0.4895]], [0.01, 0.01], MAT, velocities=[[0, 0, 0], [0, 0, -6.0]]
+    )
+    with pytest.raises(mcdem.SimulationError) as info:
+        sim.run(5000)
+    err = info.value
+    assert err.kind == "overlap"
+    assert err.particles == (1,)
+    assert err.wall == n_walls - 1
+    assert f"wall {n_walls - 1}" in str(err)
+
+
+def test_pair_failure_has_no_wall():
+    with pytest.raises(mcdem.SimulationError) as info:
+        crash_scene().run(5000)
+    assert info.value.wall is None
+
+
 def test_failed_run_leaves_last_good_checkpoint(tmp_path):
     path = tmp_path / "ck.h5"
     sim = crash_scene()
