@@ -40,8 +40,8 @@ class NonlocalSolver:
     def __init__(
         self,
         radii,
-        youngs_modulus=23.3e3,
-        poisson_ratio=0.5,
+        youngs_modulus,
+        poisson_ratio,
         kernel=None,
         *,
         wall_youngs_modulus=None,

@@ -161,11 +161,15 @@ def test_nonlocal_stiffer_than_hertz_in_compression():
 
 def test_bad_input():
     with pytest.raises(ValueError, match="radius"):
-        NonlocalSolver([0.01, -1.0])
+        NonlocalSolver([0.01, -1.0], 23.3e3, 0.5)
     with pytest.raises(ValueError, match="Poisson"):
-        NonlocalSolver([0.01], poisson_ratio=0.7)
+        NonlocalSolver([0.01], 23.3e3, poisson_ratio=0.7)
+    with pytest.raises(ValueError, match="Young"):
+        NonlocalSolver([0.01], 0.0, 0.5)
     with pytest.raises(ValueError, match="finite"):
-        NonlocalSolver([0.01]).solve(np.array([[np.nan, 0, 0]]), Box([-1, -1, -1], [1, 1, 1]))
+        NonlocalSolver([0.01], 23.3e3, 0.5).solve(
+            np.array([[np.nan, 0, 0]]), Box([-1, -1, -1], [1, 1, 1])
+        )
     with pytest.raises(ValueError, match="upper z"):
         Box([0, 0, 1.0], [1, 1, 0.5])
 
