@@ -10,9 +10,11 @@ study's table, so that a user can calibrate their own DEM parameters against it.
 
 Units: p* = p d / k with k = E d (E the particles' Young's modulus, d the diameter);
 gamma_dot* = gamma_dot sqrt(rho d^3 / k). Models: ``"hertz"`` (pairwise Hertz–Mindlin),
-``"mc"`` (standard multi-contact, gamma = 1), ``"amc"`` (advanced multi-contact with the stored
-calibration gamma(nu), E(nu), MPR(nu): the particles' modulus is E_fit = e_scale E, p* stays
-relative to the nominal E).
+``"mc"`` (standard multi-contact, gamma = 1), ``"amc_cal"`` (advanced multi-contact with the
+stored calibration gamma(nu), E(nu), MPR(nu): the particles' modulus is E_fit = e_scale E, p*
+stays relative to the nominal E) -- the names of :mod:`mcdem.engine.presets`. Files of schema
+``mcdem.rheology/1`` called the calibrated model ``"amc"``: :func:`load_study` renames it, and
+``model="amc"`` is read as ``"amc_cal"`` with a ``FutureWarning``.
 
 Example:
     >>> import mcdem.rheology as rh
@@ -22,6 +24,7 @@ Example:
 from __future__ import annotations
 
 import json
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -32,7 +35,9 @@ from .errors import InputError
 __all__ = ["pressure", "load_study", "DATA_PATH", "SCHEMA"]
 
 DATA_PATH = Path(__file__).resolve().parent / "data" / "rheology.json"
-SCHEMA = "mcdem.rheology/1"
+SCHEMA = "mcdem.rheology/2"
+#: schema 1 named the calibrated advanced model "amc" (the name of the uncalibrated preset)
+_LEGACY_NAMES = {"mcdem.rheology/1": {"amc": "amc_cal"}}
 _CACHE: dict = {}
 
 
@@ -53,13 +58,26 @@ def load_study(path: str | Path | None = None) -> dict:
                 "mcdem analyze shear DIR --store)"
             )
         d = json.loads(p.read_text())
+        if d.get("schema") in _LEGACY_NAMES:
+            d = _renamed(d, _LEGACY_NAMES[d["schema"]])
         if d.get("schema") != SCHEMA:
             raise InputError(f"{p}: unknown rheology schema {d.get('schema')!r}")
         _CACHE[key] = d
     return _CACHE[key]
 
 
-def pressure(phi, shear_rate_star, friction, poisson_ratio, model: str = "amc", path=None):
+def _renamed(d: dict, names: dict) -> dict:
+    """A study document of an older schema with its model names brought up to date."""
+    d = dict(d, schema=SCHEMA)
+    d["points"] = [dict(p, model=names.get(p["model"], p["model"])) for p in d.get("points", [])]
+    d["fit"] = {names.get(k, k): v for k, v in d.get("fit", {}).items()}
+    if isinstance(d.get("findings"), dict) and "models" in d["findings"]:
+        models = d["findings"]["models"]
+        d["findings"] = dict(d["findings"], models={names.get(k, k): v for k, v in models.items()})
+    return d
+
+
+def pressure(phi, shear_rate_star, friction, poisson_ratio, model: str = "amc_cal", path=None):
     """p* of the fitted surface at (phi, gamma_dot*, mu, nu) for ``model`` (module docstring);
     scalars or arrays (broadcast; a scalar in, a float out).
 
@@ -67,6 +85,14 @@ def pressure(phi, shear_rate_star, friction, poisson_ratio, model: str = "amc", 
     domain (the ranges of phi, gamma_dot*, mu and nu the study covered), naming the variable."""
     study = load_study(path)
     fits = study["fit"]
+    if model == "amc" and "amc" not in fits:
+        warnings.warn(
+            'rheology.pressure: the calibrated advanced model is now called "amc_cal" ("amc" is '
+            "the uncalibrated preset, which the study did not run)",
+            FutureWarning,
+            stacklevel=2,
+        )
+        model = "amc_cal"
     if model not in fits:
         raise InputError(f"rheology.pressure: unknown model {model!r} (fitted: {', '.join(fits)})")
     f = fits[model]

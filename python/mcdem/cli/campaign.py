@@ -68,6 +68,12 @@ def add_parser(subparsers) -> None:
         help="also write the study table and response surface into the package "
         "(mcdem/data/rheology.json, read by mcdem.rheology)",
     )
+    q.add_argument(
+        "--group-figures",
+        action="store_true",
+        help="one figure per quantity for every (model, mu, nu) group, also where an overview "
+        "shows it",
+    )
     q.set_defaults(func=_analyze)
     a.set_defaults(func=lambda a_: (a.print_help(), 2)[1])
 
@@ -108,7 +114,7 @@ def value_pm(v, err, fmt: str) -> str:
 
 
 def _analyze(args) -> int:
-    res = analyze(args.dir, args.out, store=args.store)
+    res = analyze(args.dir, args.out, store=args.store, group_figures=args.group_figures)
     for g in res["groups"]:
         f = g["fit"]
         head = f"{g['model']:7s} mu={g['friction']:g} nu={g['poisson']:g}:"

@@ -18,15 +18,17 @@ from __future__ import annotations
 
 import math
 import time
+from pathlib import Path
 
 import numpy as np
 
-from ..._plot import save_figure
-from ...analysis.rheology import PARAMS, fit_surface, rms_relative_error, surface
-from ...errors import InputError
+from ...analysis.rheology import PARAMS, fit_surface, rms_relative_error
+from ...engine.presets import PRESETS
+from ...rheology import SCHEMA as RHEOLOGY_SCHEMA
 
 __all__ = [
-    "MODEL_LABELS",
+    "STUDY_MODELS",
+    "model_label",
     "p_star_error",
     "findings",
     "format_findings",
@@ -35,8 +37,8 @@ __all__ = [
     "preparation_spread",
     "fit_rheology",
     "study_points",
-    "plot_qs_parameters",
-    "plot_surface",
+    "usable_runs",
+    "run_arrays",
     "HELD_OUT_RATE",
     "HELD_OUT_NU",
     "SPREAD_PHI",
@@ -44,8 +46,9 @@ __all__ = [
     "qs_errors",
 ]
 
-#: campaign model -> the study's (and mcdem.rheology's) model name
-MODEL_LABELS = {"hertz": "hertz", "mc": "mc", "amc_cal": "amc"}
+#: the study's models, by their preset names (mcdem.engine.presets), which are also their
+#: names in the campaign table and in mcdem.rheology's data
+STUDY_MODELS = ("hertz", "mc", "amc_cal")
 HELD_OUT_RATE = 3e-3
 HELD_OUT_NU = 0.45
 #: the preparation spread enters the errors from this phi on
@@ -170,7 +173,13 @@ def p_star_error(r: dict) -> float:
     return max(es) if es else math.nan
 
 
-def _usable(rows):
+def model_label(model: str) -> str:
+    """How figures and tables name a model (its preset label)."""
+    return PRESETS[model].label if model in PRESETS else model
+
+
+def usable_runs(rows):
+    """The runs that enter the response surface (module docstring)."""
     return [
         r
         for r in rows
@@ -178,11 +187,12 @@ def _usable(rows):
         and r.get("steady") is True
         and r.get("preparation", "grow") == "grow"
         and r["p_star"] > 0
-        and r["model"] in MODEL_LABELS
+        and r["model"] in STUDY_MODELS
     ]
 
 
-def _arrays(rs, spread):
+def run_arrays(rs, spread):
+    """phi, gamma_dot*, mu, nu, p* and the error of p* (with the preparation spread) of runs."""
     phi = np.array([r["phi"] for r in rs])
     rate = np.array([r["shear_rate_star"] for r in rs])
     mu = np.array([r["friction"] for r in rs])
@@ -197,11 +207,11 @@ def fit_rheology(rows: list[dict], spread: float) -> dict:
     """Per study model: the surface fitted on the usable runs, its RMS relative error over
     them, and the RMS relative error on the held-out runs of a fit made without them."""
     fits = {}
-    for model, label in MODEL_LABELS.items():
-        rs = [r for r in _usable(rows) if r["model"] == model]
+    for model in STUDY_MODELS:
+        rs = [r for r in usable_runs(rows) if r["model"] == model]
         if len(rs) < len(PARAMS) + 5:
             continue
-        phi, rate, mu, nu, p, err = _arrays(rs, spread)
+        phi, rate, mu, nu, p, err = run_arrays(rs, spread)
         held = np.isclose(rate, HELD_OUT_RATE) | np.isclose(nu, HELD_OUT_NU)
         quality = {"n_fitted": int((~held).sum()), "n_held_out": int(held.sum())}
         if held.any() and (~held).sum() > len(PARAMS) + 5:
@@ -215,7 +225,7 @@ def fit_rheology(rows: list[dict], spread: float) -> dict:
         full = fit_surface(phi, rate, mu, nu, p, err)
         quality["rms_relative_error_all"] = full["rms_relative_error"]
         quality["chi2_red"] = full["chi2_red"]
-        fits[label] = {
+        fits[model] = {
             "coefficients": full["coefficients"],
             "errors": full["errors"],
             "covariance": full["covariance"],
@@ -238,11 +248,11 @@ def study_points(rows: list[dict]) -> list[dict]:
     """The study's table as :func:`mcdem.rheology.load_study` returns it."""
     out = []
     for r in rows:
-        if r["model"] not in MODEL_LABELS or r["status"] == "missing":
+        if r["model"] not in STUDY_MODELS or r["status"] == "missing":
             continue
         out.append(
             {
-                "model": MODEL_LABELS[r["model"]],
+                "model": r["model"],
                 "phi": r["phi"],
                 "shear_rate_star": r["shear_rate_star"],
                 "friction": r["friction"],
@@ -307,7 +317,7 @@ def findings(
         "models": {},
         "preparation_spread": spread.get("relative"),
     }
-    for model, label in MODEL_LABELS.items():
+    for model in STUDY_MODELS:
         mrows = [r for r in rows if r["model"] == model and r.get("preparation", "grow") == "grow"]
         if not mrows:
             continue
@@ -376,7 +386,7 @@ def findings(
             for g in groups
             if g["model"] == model and g["fit"].get("ok")
         ]
-        out["models"][label] = m
+        out["models"][model] = m
     return out
 
 
@@ -450,13 +460,13 @@ def format_findings(f: dict) -> str:
 def store_document(points, fits, qs, spread, tag, directory) -> dict:
     """The package data of :mod:`mcdem.rheology`."""
     return {
-        "schema": "mcdem.rheology/1",
+        "schema": RHEOLOGY_SCHEMA,
         "description": "Dense simple shear (Lees-Edwards) of monodisperse soft spheres: the "
         "study table and the response surface p*(phi, gamma_dot*, mu, nu) per "
         "model (mcdem.analysis.rheology).",
         "provenance": {
             "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-            "campaign": str(directory),
+            "campaign": Path(directory).resolve().name,  # its name, not a path of this machine
             "size": tag.strip(" ()"),
             "units": "p* = p d / k, k = E d (nominal E); gamma_dot* = gamma_dot sqrt(rho d^3 / k)",
         },
@@ -465,143 +475,3 @@ def store_document(points, fits, qs, spread, tag, directory) -> dict:
         "quasistatic": qs,
         "preparation_spread": spread,
     }
-
-
-def plot_qs_parameters(plt, qs: list[dict], path, tag: str):
-    """alpha_QS and beta against nu (one line per model and mu), phi_C against mu."""
-    fig, axs = plt.subplots(1, 3, figsize=(13, 4))
-    marks = {"hertz": "o", "mc": "s", "amc_cal": "^"}
-    for model in sorted({r["model"] for r in qs}):
-        for mu in sorted({r["friction"] for r in qs if r["model"] == model}):
-            rs = sorted(
-                (r for r in qs if r["model"] == model and r["friction"] == mu and r["ok"]),
-                key=lambda r: r["poisson"],
-            )
-            if not rs:
-                continue
-            nu = [r["poisson"] for r in rs]
-            lab = f"{MODEL_LABELS.get(model, model)}, mu={mu:g}"
-            for ax, k in ((axs[0], "alpha_qs"), (axs[1], "beta")):
-                ax.errorbar(
-                    nu,
-                    [r[k] for r in rs],
-                    yerr=[r[k + "_err"] or 0 for r in rs],
-                    marker=marks.get(model, "o"),
-                    capsize=3,
-                    label=lab,
-                )
-    for model in sorted({r["model"] for r in qs}):
-        for nu in sorted({r["poisson"] for r in qs if r["model"] == model}):
-            rs = sorted(
-                (r for r in qs if r["model"] == model and r["poisson"] == nu and r["ok"]),
-                key=lambda r: r["friction"],
-            )
-            if len(rs) > 1:
-                axs[2].errorbar(
-                    [r["friction"] for r in rs],
-                    [r["phi_c"] for r in rs],
-                    yerr=[r["phi_c_err"] or 0 for r in rs],
-                    marker=marks.get(model, "o"),
-                    capsize=3,
-                    label=f"{MODEL_LABELS.get(model, model)}, nu={nu:g}",
-                )
-    axs[0].set_ylabel(r"$\alpha_{QS}$")
-    axs[0].set_yscale("log")
-    axs[1].set_ylabel(r"$\beta$")
-    for ax in axs[:2]:
-        ax.set_xlabel(r"$\nu$")
-    axs[2].set_xlabel(r"$\mu$")
-    axs[2].set_ylabel(r"$\phi_C$")
-    for ax in axs:
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=6)
-    fig.suptitle(r"quasi-static law $p_{QS}/k = \alpha_{QS}|\phi-\phi_C|^\beta$" + tag, fontsize=10)
-    return save_figure(fig, path, 120)
-
-
-def plot_surface(
-    plt, rows: list[dict], fits: dict, path, tag: str, mu: float = 0.3, nu: float = 0.5
-):
-    """p* against gamma_dot* at (mu, nu), data and surface, one panel per model, plus a
-    parity panel of every usable run (held-out runs marked)."""
-    models = [m for m in MODEL_LABELS if MODEL_LABELS[m] in fits]
-    if not models:
-        raise InputError("plot_surface: no fitted model")
-    fig, axs = plt.subplots(1, len(models) + 1, figsize=(4.4 * (len(models) + 1), 4))
-    cmap = plt.get_cmap("viridis")
-    for ax, model in zip(axs, models):
-        f = fits[MODEL_LABELS[model]]
-        theta = [f["coefficients"][k] for k in PARAMS]
-        rs = [
-            r
-            for r in rows
-            if r["model"] == model
-            and r["friction"] == mu
-            and r["poisson"] == nu
-            and r.get("preparation", "grow") == "grow"
-            and r["status"] == "done"
-        ]
-        phis = sorted({r["phi"] for r in rs})
-        for k, phi in enumerate(phis):
-            c = cmap(k / max(1, len(phis) - 1))
-            sel = sorted((r for r in rs if r["phi"] == phi), key=lambda r: r["shear_rate_star"])
-            steady = [r for r in sel if r.get("steady")]
-            ax.errorbar(
-                [r["shear_rate_star"] for r in steady],
-                [r["p_star"] for r in steady],
-                yerr=[r["p_star_err"] for r in steady],
-                fmt="o",
-                ms=4,
-                color=c,
-                capsize=2,
-                label=f"phi={phi:g}",
-            )
-            un = [r for r in sel if not r.get("steady")]
-            ax.plot(
-                [r["shear_rate_star"] for r in un],
-                [r["p_star"] for r in un],
-                "o",
-                mfc="none",
-                color=c,
-                ms=5,
-            )
-            xx = np.logspace(
-                np.log10(f["domain"]["shear_rate_star"][0]),
-                np.log10(f["domain"]["shear_rate_star"][1]),
-                60,
-            )
-            ax.plot(xx, surface(theta, phi, xx, mu, nu), "-", color=c, lw=1)
-        ax.set_xscale("log")
-        ax.set_yscale("log")
-        ax.set_xlabel(r"$\dot\gamma^*$")
-        ax.set_ylabel(r"$p^* = p d / k$")
-        q = f["quality"]
-        ax.set_title(
-            f"{MODEL_LABELS[model]}, mu={mu:g}, nu={nu:g}: RMS rel. err "
-            f"{q.get('rms_relative_error_all', float('nan')):.2f}",
-            fontsize=8,
-        )
-        ax.legend(fontsize=6)
-        ax.grid(alpha=0.3)
-    ax = axs[-1]
-    for model in models:
-        f = fits[MODEL_LABELS[model]]
-        theta = [f["coefficients"][k] for k in PARAMS]
-        rs = [r for r in _usable(rows) if r["model"] == model]
-        phi, rate, mu_, nu_, p, _ = _arrays(rs, 0.0)
-        held = np.isclose(rate, HELD_OUT_RATE) | np.isclose(nu_, HELD_OUT_NU)
-        pred = surface(theta, phi, rate, mu_, nu_)
-        line = ax.plot(p[~held], pred[~held], ".", ms=3, label=MODEL_LABELS[model])[0]
-        ax.plot(p[held], pred[held], "x", ms=4, color=line.get_color())
-    lim = [min(ax.get_xlim()[0], ax.get_ylim()[0]), max(ax.get_xlim()[1], ax.get_ylim()[1])]
-    ax.plot(lim, lim, "k-", lw=0.8)
-    ax.set_xscale("log")
-    ax.set_yscale("log")
-    ax.set_xlabel("p* measured")
-    ax.set_ylabel("p* surface")
-    ax.set_title("all runs (x: held out)", fontsize=8)
-    ax.legend(fontsize=7)
-    fig.suptitle(
-        "response surface p*(phi, gamma_dot*, mu, nu)" + tag + "; open: not steady", fontsize=10
-    )
-    return save_figure(fig, path, 120)

@@ -81,7 +81,7 @@ def campaign(tmp_path_factory):
 
 def test_surface_quality_and_spread(campaign):
     d, res = campaign
-    assert set(res["rheology"]) == {"hertz", "mc", "amc"}
+    assert set(res["rheology"]) == {"hertz", "mc", "amc_cal"}
     for m, f in res["rheology"].items():
         q = f["quality"]
         assert q["rms_relative_error_all"] < 0.05 and q["rms_relative_error_held_out"] < 0.06, m
@@ -100,8 +100,8 @@ def test_findings_report_the_nu_effect_and_the_runaways(campaign):
     Hertz's E* ratio, and the runaways are the standard-MC points made to stop."""
     d, res = campaign
     f = res["findings"]
-    for model, label in (("hertz", "hertz"), ("amc_cal", "amc")):
-        e = f["models"][label]["nu_effect"]
+    for model in ("hertz", "amc_cal"):
+        e = f["models"][model]["nu_effect"]
         want = float(
             surface(THETA[model], 0.85, 1e-4, 0.3, 0.5)
             / surface(THETA[model], 0.85, 1e-4, 0.3, 0.3)
@@ -109,14 +109,14 @@ def test_findings_report_the_nu_effect_and_the_runaways(campaign):
         assert e["ratio"] == pytest.approx(want, rel=0.05), model
         assert e["modulus_ratio"] == pytest.approx((1 - 0.09) / (1 - 0.25), rel=1e-12)
         assert e["ratio_beyond_modulus"] == pytest.approx(e["ratio"] / e["modulus_ratio"])
-        by_phi = {float(k): v for k, v in f["models"][label]["nu_ratio_by_phi"].items()}
+        by_phi = {float(k): v for k, v in f["models"][model]["nu_ratio_by_phi"].items()}
         assert by_phi[0.85] == pytest.approx(e["ratio"], rel=1e-12) and len(by_phi) >= 4
         want = float(
             surface(THETA[model], 0.75, 1e-4, 0.3, 0.5)
             / surface(THETA[model], 0.75, 1e-4, 0.3, 0.3)
         )
         assert by_phi[0.75] == pytest.approx(want, rel=0.05), model
-        assert f["models"][label]["runaways"]["n_stopped"] == 0
+        assert f["models"][model]["runaways"]["n_stopped"] == 0
     r = f["models"]["mc"]["runaways"]
     assert r["n_stopped"] == 2 * 3 * 7 and r["kinds"] == ["multicontact"]
     assert r["lowest_phi_stopped"] == 0.85 and r["phis_all_ran"] == [0.625, 0.65, 0.7, 0.75, 0.8]
@@ -129,7 +129,7 @@ def test_rheology_module_reads_the_document(campaign):
     d, _ = campaign
     path = d / "analysis" / "rheology.json"
     study = load_study(path)
-    assert {p["model"] for p in study["points"]} == {"hertz", "mc", "amc"}
+    assert {p["model"] for p in study["points"]} == {"hertz", "mc", "amc_cal"}
     need = {
         "model",
         "phi",
@@ -144,7 +144,7 @@ def test_rheology_module_reads_the_document(campaign):
         "steady",
     }
     assert need <= set(study["points"][0])
-    f = study["fit"]["amc"]
+    f = study["fit"]["amc_cal"]
     theta = [f["coefficients"][k] for k in PARAMS]
     phi, rate = np.array([0.7, 0.8, 0.9]), np.array([1e-3, 3e-4, 1e-2])
     np.testing.assert_allclose(

@@ -10,7 +10,7 @@ import pytest
 
 import mcdem
 from mcdem.rheology import DATA_PATH, load_study, pressure
-from mcdem.workflows.campaign.study import MODEL_LABELS
+from mcdem.workflows.campaign.study import STUDY_MODELS
 
 NEED = {
     "model",
@@ -30,10 +30,10 @@ NEED = {
 def test_the_package_ships_the_paper_study():
     assert DATA_PATH.is_file(), "mcdem/data/rheology.json is package data of this repository"
     s = load_study()
-    assert s["schema"] == "mcdem.rheology/1"
+    assert s["schema"] == "mcdem.rheology/2"
     pts = s["points"]
     assert len(pts) >= 844 and all(NEED <= set(p) for p in pts)
-    assert {p["model"] for p in pts} == set(MODEL_LABELS.values())
+    assert {p["model"] for p in pts} == set(STUDY_MODELS)
     assert {p["poisson_ratio"] for p in pts} >= {0.3, 0.4, 0.45, 0.5}
     assert {p["friction"] for p in pts} >= {0.0, 0.3, 1.0}
     # a run that ran away is a result, kept with its kind and strain
@@ -42,7 +42,7 @@ def test_the_package_ships_the_paper_study():
     assert {p["failure"] for p in stopped if p["model"] == "mc"} == {"multicontact"}
 
 
-@pytest.mark.parametrize("model", sorted(set(MODEL_LABELS.values())))
+@pytest.mark.parametrize("model", sorted(set(STUDY_MODELS)))
 def test_pressure_reproduces_the_recorded_quality(model):
     s = load_study()
     f = s["fit"][model]
@@ -74,3 +74,25 @@ def test_pressure_reproduces_the_recorded_quality(model):
         pressure(hi + 0.02, 3e-4, 0.3, 0.5, model=model)
     with pytest.raises(mcdem.InputError, match="phi"):
         pressure(lo - 0.02, 3e-4, 0.3, 0.5, model=model)
+
+
+def test_schema_1_files_read_with_the_current_model_names(tmp_path):
+    """Schema 1 called the calibrated advanced model "amc" (the uncalibrated preset's name):
+    such a file is read with it renamed, and ``model="amc"`` still answers, with a warning."""
+    import json
+
+    doc = json.loads(DATA_PATH.read_text())
+    names = {"amc_cal": "amc"}
+    doc["schema"] = "mcdem.rheology/1"
+    doc["points"] = [dict(p, model=names.get(p["model"], p["model"])) for p in doc["points"]]
+    doc["fit"] = {names.get(k, k): v for k, v in doc["fit"].items()}
+    doc["findings"]["models"] = {names.get(k, k): v for k, v in doc["findings"]["models"].items()}
+    old = tmp_path / "rheology_v1.json"
+    old.write_text(json.dumps(doc))
+    s = load_study(old)
+    assert s["schema"] == "mcdem.rheology/2" and set(s["fit"]) == set(STUDY_MODELS)
+    assert {p["model"] for p in s["points"]} == set(STUDY_MODELS)
+    assert set(s["findings"]["models"]) <= set(STUDY_MODELS)
+    want = pressure(0.8, 1e-3, 0.3, 0.5, model="amc_cal")
+    with pytest.warns(FutureWarning, match="amc_cal"):
+        assert pressure(0.8, 1e-3, 0.3, 0.5, model="amc", path=old) == want
