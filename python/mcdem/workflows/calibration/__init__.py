@@ -73,10 +73,12 @@ stored fit is read by :mod:`mcdem.engine.calibration`.
 """
 
 from ...engine.calibration import DATA_PATH, SCHEMA, calibrated_parameters, load_calibration
-from .evaluator import Evaluator
+from .evaluator import Evaluator, dem_params, ref_params
 from .report import format_table, make_plots, summary, table_rows
 from .runner import run_calibration
-from .spec import CalibrationSpec, load_packing, make_kernel
+from .spec import CalibrationSpec, dem_dt, load_packing, make_kernel
+from .surface import curve_nrmse
+from .tasks import MC_OPTION_DEFAULTS, code_hash, code_kind, dem_task, hash_sources, multicontact_of
 
 __all__ = [
     "CalibrationSpec",
@@ -92,4 +94,16 @@ __all__ = [
     "SCHEMA",
     "calibrated_parameters",
     "load_calibration",
+    # the scene, reference, error and task cache that the settings atlas
+    # (mcdem.workflows.tradeoff) shares with the calibration: its interface to this package
+    "dem_params",
+    "ref_params",
+    "dem_dt",
+    "curve_nrmse",
+    "MC_OPTION_DEFAULTS",
+    "multicontact_of",
+    "dem_task",
+    "code_hash",
+    "code_kind",
+    "hash_sources",
 ]

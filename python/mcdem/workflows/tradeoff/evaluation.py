@@ -17,9 +17,7 @@ import numpy as np
 
 from ...engine.timestep import contact_time, hertz_dt
 from ...scenes import hydrogel514
-from ..calibration.evaluator import dem_params, ref_params
-from ..calibration.surface import curve_nrmse
-from ..calibration.tasks import MC_OPTION_DEFAULTS
+from ..calibration import MC_OPTION_DEFAULTS, curve_nrmse, dem_params, ref_params
 from .spec import COMPRESS_DEFAULTS, TradeoffSpec, default_dt_over_tc
 from .tasks import FIXED_POINT_TOLERANCE
 

@@ -16,8 +16,7 @@ from ...engine.timestep import contact_time
 from ...errors import InputError
 from ...io.files import source_commit, stable_hash, to_jsonable, write_json
 from ...scenes.packing import cached_arrays
-from ..calibration import Evaluator, load_packing
-from ..calibration.spec import dem_dt
+from ..calibration import Evaluator, dem_dt, load_packing
 from ..cluster import close_client, make_client
 from . import evaluation as ev_
 from .knobs import KNOBS, SCENES, apply, default_settings, knob_names, knob_values

@@ -18,8 +18,9 @@ __all__ = ["TradeoffSpec", "SIZES", "COMPRESS_DEFAULTS", "default_dt_over_tc"]
 #: the sizes of an atlas run (:meth:`TradeoffSpec.of_size`)
 SIZES = ("full", "quick", "test")
 
-#: the settings ``mcdem compress`` uses (its option defaults; tests/workflows/test_tradeoff.py
-#: checks they still agree with the command line): the default setting of the atlas
+#: the settings ``mcdem compress`` uses (its option defaults;
+#: tests/workflows/tradeoff/test_tradeoff.py checks they still agree with the command line): the
+#: default setting of the atlas
 COMPRESS_DEFAULTS = {
     "restitution": 0.5,
     "speed": 0.002,

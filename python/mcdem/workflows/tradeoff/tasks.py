@@ -29,7 +29,7 @@ from ...reference import compression as fem_compression
 from ...reference import forms as fem_forms
 from ...reference import mesh as fem_mesh
 from ...reference import sphere_compression
-from ..calibration.tasks import code_hash, code_kind, dem_task, hash_sources, multicontact_of
+from ..calibration import code_hash, code_kind, dem_task, hash_sources, multicontact_of
 from . import stability as _stability
 
 __all__ = ["sphere_task", "fem_task", "dem_task_quiet", "code_of", "FIXED_POINT_TOLERANCE"]

@@ -1,5 +1,7 @@
-"""``mcdem tradeoff --quick`` (issue #15: the quick run belongs in the default suite; about
-215 s of CPU, ~2-3 min on 2 cores), through the command line on the default LocalCluster:
+"""``mcdem tradeoff`` through the command line on the default LocalCluster, at the ``test``
+size in the default suite (~1 min on 2 cores) and at the ``--quick`` size on the measured
+packing in the validation tier (6.2 min; it was in the default suite until the suite passed
+its 15-minute budget):
 the JSON contract is complete and finite, the Pareto front is the non-dominated subset, the
 cost ratios are ordered as the work (bounds with ~2x margins), the figures exist, a rerun
 computes nothing, an interrupted run resumes, bad options are one line with exit status 2.
@@ -24,27 +26,48 @@ from mcdem.workflows.tradeoff.stability import MODELS, UncaughtNonFinite, compre
 pytest.importorskip("mcdem.reference")
 
 STOP_KINDS = {"none", "overlap", "multicontact", "nan"}
-SIZE = "quick"  # the --quick atlas; "test" (a 32-sphere block) runs the same checks in ~1 min
+SIZE = "test"  # the default tier's atlas (a 32-sphere block, ~1 min); --quick: validation
 
 
-@pytest.fixture(scope="module")
-def atlas(tmp_path_factory):
-    from tests.conftest import require_dataset
-
-    require_dataset("hydrogel514")  # the --quick atlas compresses the measured packing
-    out = tmp_path_factory.mktemp("tradeoff")
+def run_atlas(size: str, out) -> dict:
+    """``mcdem tradeoff --size SIZE --json`` into ``out``: the printed JSON document."""
     import io
     from contextlib import redirect_stdout
 
     buf = io.StringIO()
     with redirect_stdout(buf):
-        rc = main(["tradeoff", "--size", SIZE, "--json", "--no-progress", "--out", str(out)])
+        rc = main(["tradeoff", "--size", size, "--json", "--no-progress", "--out", str(out)])
     assert rc == 0
-    return out, json.loads(buf.getvalue())
+    return json.loads(buf.getvalue())
 
 
-def test_contract_keys_and_finite_numbers(atlas):
-    _, d = atlas
+@pytest.fixture(scope="module")
+def atlas(tmp_path_factory):
+    out = tmp_path_factory.mktemp("tradeoff")
+    return out, run_atlas(SIZE, out)
+
+
+@pytest.mark.validate
+def test_quick_atlas_on_the_measured_packing(tmp_path, validation):
+    """The ``--quick`` atlas (hydrogel514 to phi = 0.66, FEM levels 1-3 against 4, a
+    200-sphere stability map; 6.2 min on 2 idle cores, 2026-12-21, most of it the nonlocal
+    reference of the compression): every check of the default tier's test-size atlas, the
+    cost ratios with the campaigns' bounds."""
+    from tests.conftest import require_dataset
+
+    require_dataset("hydrogel514")  # the quick atlas compresses the measured packing
+    d = run_atlas("quick", tmp_path)
+    validation.value("bugs + errors", len(d["bugs"]) + len(d["errors"]), "<=", 0)
+    validation.value("failed settings", len(d["failed"]), "<=", 0)
+    check_contract_keys_and_finite_numbers(d)
+    check_recommendations_are_the_cheapest_within_each_target(d)
+    check_every_knob_has_three_settings(d)
+    check_stability_map_covers_models_nu_and_dt(d)
+    check_pareto_front_is_the_non_dominated_subset(d)
+    check_cost_ratios_follow_the_work(d, nonlocal_margin=0.5)
+
+
+def check_contract_keys_and_finite_numbers(d):
     assert {"points", "pareto", "stability"} <= set(d)
     assert d["bugs"] == [] and d["errors"] == []
     assert "process_time" in d["cost_measure"]
@@ -60,8 +83,11 @@ def test_contract_keys_and_finite_numbers(atlas):
         assert (r["stop_kind"] == "none") == (r["phi_reached"] > 0.9 - 1e-9)
 
 
-def test_recommendations_are_the_cheapest_within_each_target(atlas):
-    _, d = atlas
+def test_contract_keys_and_finite_numbers(atlas):
+    check_contract_keys_and_finite_numbers(atlas[1])
+
+
+def check_recommendations_are_the_cheapest_within_each_target(d):
     for r in d["recommended"]:
         pts = [p for p in d["points"] if p["scene"] == r["scene"] and p["error"] <= r["target"]]
         if r["knob"] is None:
@@ -71,8 +97,11 @@ def test_recommendations_are_the_cheapest_within_each_target(atlas):
             assert r["cost_ratio"] == min(p["cost_ratio"] for p in pts)
 
 
-def test_every_knob_has_three_settings(atlas):
-    _, d = atlas
+def test_recommendations_are_the_cheapest_within_each_target(atlas):
+    check_recommendations_are_the_cheapest_within_each_target(atlas[1])
+
+
+def check_every_knob_has_three_settings(d):
     for k in KNOBS:
         n = sum(1 for p in d["points"] if p["knob"] == k.name and p["scene"] == k.scene)
         n_failed = sum(1 for f in d["failed"] if f["knob"] == k.name and f["scene"] == k.scene)
@@ -82,8 +111,11 @@ def test_every_knob_has_three_settings(atlas):
     assert not d["failed"]  # the quick settings all finish
 
 
-def test_stability_map_covers_models_nu_and_dt(atlas):
-    _, d = atlas
+def test_every_knob_has_three_settings(atlas):
+    check_every_knob_has_three_settings(atlas[1])
+
+
+def check_stability_map_covers_models_nu_and_dt(d):
     rows = d["stability"]
     nus = {r["nu"] for r in rows}
     dts = {r["dt_over_tc"] for r in rows}
@@ -93,8 +125,11 @@ def test_stability_map_covers_models_nu_and_dt(atlas):
     assert len(rows) == len(nus) * len(dts) * len(models)
 
 
-def test_pareto_front_is_the_non_dominated_subset(atlas):
-    _, d = atlas
+def test_stability_map_covers_models_nu_and_dt(atlas):
+    check_stability_map_covers_models_nu_and_dt(atlas[1])
+
+
+def check_pareto_front_is_the_non_dominated_subset(d):
     pts, front = d["points"], d["pareto"]
     assert front and all(p in pts for p in front)
     for p in front:
@@ -115,14 +150,17 @@ def test_pareto_front_is_the_non_dominated_subset(atlas):
             ), q
 
 
-def test_cost_ratios_follow_the_work(atlas):
+def test_pareto_front_is_the_non_dominated_subset(atlas):
+    check_pareto_front_is_the_non_dominated_subset(atlas[1])
+
+
+def check_cost_ratios_follow_the_work(d, nonlocal_margin: float = 0.5):
     """The cost axis against work known without a clock: fewer steps, no multi-contact stage,
     a coarser mesh, no nonlocal coupling cost less. (It replaces a check that the default
     costs 1 within its noise, which no timing can fail: the default point is repeat 0 over
     the mean of its 3 repeats, so |r - 1| <= 2/sqrt(3) rel_sd always, and the FEM default is
     its own base.) The bounds leave ~2x of the ratios observed in two campaigns (quoted) for
     CPU-time noise: on 2 cores at load ~12 the same work was timed up to 35 % apart."""
-    _, d = atlas
     cost = {}
     for p in d["points"]:
         cost.setdefault((p["scene"], p["knob"]), {})[p["value"]] = p["cost_ratio"]
@@ -146,7 +184,15 @@ def test_cost_ratios_follow_the_work(atlas):
     assert len(levels) >= 3 and all(fem[a] < fem[b] for a, b in zip(levels, levels[1:]))
     # nonlocal: plain Hertz (no coupling) against the cheaper kernel (0.16, 0.19)
     nl = cost[("nonlocal", "reference_kernel")]
-    assert nl["none"] < 0.5 * min(nl["halfspace"], nl["sphere"])
+    assert nl["none"] < nonlocal_margin * min(nl["halfspace"], nl["sphere"])
+
+
+def test_cost_ratios_follow_the_work(atlas):
+    """:func:`check_cost_ratios_follow_the_work` on the test-size atlas: its 32-sphere block's
+    nonlocal reference has less coupling to save (plain Hertz took 0.57 of the half-space
+    kernel's time, measured 2026-12-21), so the margin there is 0.8; the quick atlas keeps
+    0.5."""
+    check_cost_ratios_follow_the_work(atlas[1], nonlocal_margin=0.8)
 
 
 def test_figures_exist(atlas):
