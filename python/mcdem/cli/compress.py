@@ -185,12 +185,16 @@ def add_parser(sub) -> None:
     )
 
 
+#: the presets this command compresses with (mcdem.engine.presets)
+MODELS = ("hertz", "mc", "amc", "amc_cal")
+
+
 def model_for(name: str, args) -> tuple[ContactModel, Material | None]:
     """The contact model of a --model name (a preset, mcdem.engine.presets) and a
     replacement particle material, if the preset scales its modulus (amc_cal)."""
     name = model_name(name, args)
-    if name not in ("hertz", "mc", "amc", "amc_cal"):
-        raise InputError(f"--model: unknown model {name!r} (hertz, mc, amc, amc_cal)")
+    if name not in MODELS:
+        raise InputError(f"--model: unknown model {name!r} ({', '.join(MODELS)})")
     calibrated = PRESETS[name].calibrated
     model, e_scale = preset_model(
         name,
@@ -331,6 +335,9 @@ def run(args) -> int:
     names = [model_name(m.strip(), args) for m in args.model.split(",") if m.strip()]
     if not names:
         raise InputError("--model: give at least one of hertz, mc, amc, amc_cal")
+    for name in names:  # every name checked before the first model runs
+        if name not in MODELS:
+            raise InputError(f"--model: unknown model {name!r} ({', '.join(MODELS)})")
     args.out.mkdir(parents=True, exist_ok=True)
     published = published_setup()
     x, r, rho, lxy, h0 = load_packing(args, progress)
@@ -343,7 +350,8 @@ def run(args) -> int:
         mat = mat_override or Material(args.youngs_modulus, args.poisson, args.density)
         setup = published if pub else _own_setup(args, mat, r, rho)
         dt, speed, end_h = setup.dt, setup.speed, setup.end_height
-        check_piston_speed(speed, dt, float(np.min(r)), mat, force=args.force)
+        r_min = float(np.min(r))
+        check_piston_speed(speed, dt, r_min, mat, force=args.force, names=("--speed", "--force"))
         ckpt = args.out / f"checkpoint_{name}.h5"
         if ckpt.exists() and args.fresh:
             print(f"mcdem compress: {ckpt}: starting afresh (--fresh)", file=sys.stderr)

@@ -68,14 +68,22 @@ def piston_speed_limit(dt: float, r_min: float, material: Material) -> float:
 
 
 def check_piston_speed(
-    speed: float, dt: float, r_min: float, material: Material, *, force: bool = False
+    speed: float,
+    dt: float,
+    r_min: float,
+    material: Material,
+    *,
+    force: bool = False,
+    names: tuple[str, str] = ("speed", "force=True"),
 ) -> None:
-    """InputError when ``speed`` exceeds :func:`piston_speed_limit` (unless ``force``)."""
+    """InputError when ``speed`` exceeds :func:`piston_speed_limit` (unless ``force``). The
+    message names the speed and the override by ``names`` (a command line passes its own
+    options, e.g. ``("--speed", "--force")``)."""
     limit = piston_speed_limit(dt, r_min, material)
     if speed > limit and not force:
         raise InputError(
-            f"--speed {speed:g} m/s exceeds the stability estimate {limit:.3g} m/s "
-            f"(dt = {dt:.3g} s, smallest radius {r_min:.3g} m); lower it or pass --force"
+            f"{names[0]} {speed:g} m/s exceeds the stability estimate {limit:.3g} m/s "
+            f"(dt = {dt:.3g} s, smallest radius {r_min:.3g} m); lower it or pass {names[1]}"
         )
 
 

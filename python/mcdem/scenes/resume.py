@@ -99,13 +99,17 @@ class ResumableRun:
             self._refuse(f"{self.state_file}: its checkpoint {self.checkpoint.name} is missing")
         return state
 
-    def load(self) -> tuple[Simulation, dict] | None:
+    def load(self, state: dict | None = None) -> tuple[Simulation, dict] | None:
         """``(simulation at the checkpoint, saved state)`` to continue, or ``None`` to start
         afresh; refuses (see :meth:`saved`) and refuses a checkpoint and state file out of
-        step (a save that was interrupted between the two)."""
-        state = self.saved()
+        step (a save that was interrupted between the two). ``state``: what :meth:`saved`
+        already returned (the state file is then not read again)."""
+        if state is None:
+            state = self.saved()
         if state is None:
             return None
+        if not self.checkpoint.is_file():
+            self._refuse(f"{self.state_file}: its checkpoint {self.checkpoint.name} is missing")
         sim = Simulation.load(self.checkpoint)
         if state.get("step") is not None and sim.step != state["step"]:
             self._refuse(

@@ -88,7 +88,7 @@ def run_shear(
         raise InputError("run_shear: the trajectory writer needs every=K (steps between frames)")
     t_start = time.perf_counter()
     out = Path(out_dir) if out_dir is not None else None
-    run = None
+    run = saved = None
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
         run = ResumableRun(
@@ -99,7 +99,7 @@ def run_shear(
             "{requested}); use another --out directory",
             legacy=lambda old: _legacy_progress(out, old, params),
         )
-        run.saved(need_checkpoint=False)  # refuses a run of other parameters first
+        saved = run.saved(need_checkpoint=False)  # refuses a run of other parameters first
         if (out / "summary.json").exists():
             return json.loads((out / "summary.json").read_text())
         write_json(out / "params.json", params.to_dict())  # for people: what this run is
@@ -108,7 +108,7 @@ def run_shear(
     series: dict = {k: [] for k in SERIES}
     resumed = False
     t_pack = 0.0
-    continued = run.load() if run is not None else None
+    continued = run.load(saved) if saved is not None else None
     if continued is not None:
         sim, state = continued
         try:
