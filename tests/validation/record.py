@@ -51,20 +51,31 @@ COVERS: dict[str, list[str]] = {
     "tests/reference/test_fem_compression.py::test_default_refinement_within_one_percent": _FEM,
     "tests/reference/test_nonlocal_solver.py::test_hydrogel514_compression_halfspace": _NONLOCAL
     + _HYDROGEL,
-    "tests/verification/test_engine_vs_reference.py::"
+    "tests/workflows/test_verification.py::"
     "test_hydrogel514_mc_implicit_converges_to_reference": _ENGINE
     + _ENGINE_PY
     + _NONLOCAL
     + _SCENES
     + _HYDROGEL
     + ["python/mcdem/workflows/verification.py"],
-    "tests/calibration/test_recovery.py::"
+    "tests/workflows/calibration/test_recovery.py::"
     "test_recovers_a_synthetic_reference_within_its_bootstrap_errors": _ENGINE
     + _ENGINE_PY
     + _CALIBRATION
     + _SCENES
     + _NONLOCAL,
-    "tests/calibration/test_recovery.py::test_stored_fit_reproduces_its_nrmse_on_hydrogel514": (
+    "tests/workflows/tradeoff/test_tradeoff.py::test_quick_atlas_on_the_measured_packing": (
+        _ENGINE
+        + _ENGINE_PY
+        + _CALIBRATION
+        + _SCENES
+        + _NONLOCAL
+        + _FEM
+        + _HYDROGEL
+        + ["python/mcdem/workflows/tradeoff/*.py", "python/mcdem/workflows/cluster.py"]
+    ),
+    "tests/workflows/calibration/test_recovery.py::"
+    "test_stored_fit_reproduces_its_nrmse_on_hydrogel514": (
         _ENGINE + _ENGINE_PY + _CALIBRATION + _SCENES + _NONLOCAL + _HYDROGEL
     ),
 }

@@ -15,7 +15,7 @@ from tests.validation import record
 #: digest, but its outcome is expected to be "failed" (strict: a passing rerun fails this test
 #: until the entry is taken off this list)
 KNOWN_FAILING = {
-    "tests/calibration/test_recovery.py::"
+    "tests/workflows/calibration/test_recovery.py::"
     "test_recovers_a_synthetic_reference_within_its_bootstrap_errors": (
         "off the grid nodes (truth gamma 1.2, E x 0.9) the fit on one disordered 514-sphere "
         "packing runs along the gamma-E valley to the grid edge: gamma_opt 0.7, E x 0.998 "

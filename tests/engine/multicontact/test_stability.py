@@ -5,7 +5,7 @@ forces; standard MC has no solution at large compression and the engine stops wi
 SimulationError(kind="multicontact") before, never with a non-finite state. The protocol is
 the stability map's (mcdem.workflows.tradeoff.stability.compress_periodic: 200 spheres,
 nu = 0.5); the full map over nu, dt/t_c and models is ``mcdem tradeoff``
-(tests/workflows/test_tradeoff.py)."""
+(tests/workflows/tradeoff/test_tradeoff.py)."""
 
 import numpy as np
 import pytest

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = {"mcdem": ROOT / "python" / "mcdem", "mcdem.reference": ROOT / "reference"}
 LEAVES = {
     "mcdem._core",

@@ -1,7 +1,7 @@
 """MultiContact(kernel_refresh=K): kernel matrices kept across steps (explicit mode).
 
 K = 1 must be today's behaviour bit for bit (stored runs made with the code before the option,
-commit 8516df5: ``python tests/multicontact/test_refresh.py --write`` regenerates them, only
+commit 8516df5: ``python tests/engine/multicontact/test_refresh.py --write`` regenerates them, only
 on purpose); K > 1 stays within a stated tolerance of K = 1; a contact that appears between
 refresh steps is in the correction at once; restart and 1 vs 2 threads are bit-identical."""
 

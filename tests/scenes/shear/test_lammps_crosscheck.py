@@ -131,7 +131,7 @@ from mcdem.scenes.shear import (
 )
 from mcdem.scenes.shear.preparation import packing_path
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 SCRIPT = ROOT / "benchmarks" / "lammps_shear.py"
 DATA = Path(__file__).resolve().parent / "data"
 
@@ -147,7 +147,7 @@ QUANTITIES = ("p", "tau", "mu_eff", "Z")
 
 def lammps_python() -> str | None:
     """A python that can run ``benchmarks/lammps_shear.py`` with LAMMPS, or None."""
-    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
+    sys.path.insert(0, str(Path(__file__).resolve().parents[3] / "benchmarks"))
     from lammps_granular import find_lammps_python
 
     return find_lammps_python(include_current=True)
@@ -413,7 +413,7 @@ def mcdem_provenance() -> dict:
         "python": platform.python_version(),
         "mcdem_threads": 1,
         "generated_by": "MCDEM_UPDATE_LAMMPS_REFERENCE=1 pytest -m lammps "
-        "tests/shear/test_lammps_crosscheck.py::test_steady_shear_matches_live_lammps",
+        "tests/scenes/shear/test_lammps_crosscheck.py::test_steady_shear_matches_live_lammps",
     }
 
 
@@ -439,7 +439,8 @@ def test_steady_shear_matches_stored_lammps_run(point, tmp_path):
     now = lammps_inputs(point.params, length)
     assert now == pytest.approx(ref["inputs"], rel=1e-12), (
         "the shear protocol changed what LAMMPS would be given: regenerate the stored run "
-        "(MCDEM_UPDATE_LAMMPS_REFERENCE=1 pytest -m lammps tests/shear/test_lammps_crosscheck.py)"
+        "(MCDEM_UPDATE_LAMMPS_REFERENCE=1 pytest -m lammps "
+        "tests/scenes/shear/test_lammps_crosscheck.py)"
     )
     assert ref["series"]["n"] == point.params.n and ref["lammps_version"]
     prov = ref["provenance"]
@@ -496,9 +497,9 @@ def test_steady_shear_matches_live_lammps(point, tmp_path):
         point.reference.write_text(
             json.dumps(
                 {
-                    "what": f"LAMMPS side of tests/shear/test_lammps_crosscheck.py, state point "
-                    f"{point.name!r} (regression data: compared with a fresh mcdem run in the "
-                    "default suite)",
+                    "what": "LAMMPS side of tests/scenes/shear/test_lammps_crosscheck.py, "
+                    f"state point {point.name!r} (regression data: compared with a fresh "
+                    "mcdem run in the default suite)",
                     "lammps_version": version,
                     "generated_by": "benchmarks/lammps_shear.py",
                     "provenance": {
