@@ -34,10 +34,9 @@ import time
 from pathlib import Path
 
 import numpy as np
+from lammps_granular import find_lammps_python
 
 HERE = Path(__file__).resolve().parent
-sys.path.insert(0, str(HERE))
-from lammps_granular import find_lammps_python  # noqa: E402
 
 CACHE = HERE / ".cache"
 

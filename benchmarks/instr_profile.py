@@ -36,10 +36,10 @@ import sys
 import tempfile
 from pathlib import Path
 
+import engine_bench as eb
+import stage_profile as sp
+
 HERE = Path(__file__).resolve().parent
-sys.path.insert(0, str(HERE))
-import engine_bench as eb  # noqa: E402
-import stage_profile as sp  # noqa: E402
 
 #: stage -> regular expression of the function (inclusive count, its OpenMP body included)
 STAGES = {

@@ -1,5 +1,5 @@
 #!/usr/bin/env python
-"""LAMMPS side of ``tests/shear/test_lammps_crosscheck.py``: simple shear of a periodic
+"""LAMMPS side of ``tests/scenes/shear/test_lammps_crosscheck.py``: simple shear of a periodic
 frictional Hertz packing in a deforming triclinic box.
 
 Runs under the python of a separate venv holding the PyPI ``lammps`` wheel (never a project
@@ -44,8 +44,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from lammps_granular import lammps_paths, run_lammps  # noqa: E402
+from lammps_granular import lammps_paths, run_lammps
 
 INPUT = """\
 units           si

@@ -33,9 +33,7 @@ import sys
 import time
 from pathlib import Path
 
-HERE = Path(__file__).resolve().parent
-sys.path.insert(0, str(HERE))
-import engine_bench as eb  # noqa: E402
+import engine_bench as eb
 
 
 def _wait_for(path: Path, timeout: float | None = None) -> None:

@@ -31,9 +31,7 @@ import sys
 import time
 from pathlib import Path
 
-HERE = Path(__file__).resolve().parent
-sys.path.insert(0, str(HERE))
-import engine_bench as eb  # noqa: E402
+import engine_bench as eb
 
 #: case -> (multi-contact settings or None, sheared[, friction])
 CASES = {
@@ -45,7 +43,7 @@ CASES = {
     "amc_explicit": ({"mpr": 0.1, "action": "cap"}, False),
     "mc_implicit": ({"mode": "implicit", "tolerance": 1e-6}, False),
     "amc_explicit_le": ({"mpr": 0.1, "action": "cap"}, True),
-    # the speed knob of README "Choosing settings": kernel matrices kept for 10 steps
+    # the speed knob of docs/tradeoff.rst "Choosing settings": kernel matrices kept for 10 steps
     "mc_explicit_refresh10": ({"kernel_refresh": 10}, False),
     "amc_explicit_refresh10": ({"mpr": 0.1, "action": "cap", "kernel_refresh": 10}, False),
 }

@@ -28,9 +28,7 @@ import sys
 import time
 from pathlib import Path
 
-HERE = Path(__file__).resolve().parent
-sys.path.insert(0, str(HERE))
-import engine_bench as eb  # noqa: E402
+import engine_bench as eb
 
 CASES = {"pairwise": None, "mc_explicit": {}}
 
