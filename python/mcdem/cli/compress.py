@@ -93,8 +93,8 @@ def add_parser(sub) -> None:
     p.add_argument(
         "--calibrated",
         action="store_true",
-        help="amc: gamma, E and MPR from the stored calibration (mcdem calibrate): the "
-        "same as --model amc_cal",
+        help="deprecated spelling of --model amc_cal (amc with gamma, E and MPR from the "
+        "stored calibration); say --model amc_cal",
     )
     p.add_argument("--friction", type=float, default=0.0, help="Coulomb friction mu [-]")
     p.add_argument(
@@ -216,7 +216,13 @@ def model_for(name: str, args) -> tuple[ContactModel, Material | None]:
 def model_name(name: str, args) -> str:
     """The preset name of a --model entry: ``amc --calibrated`` is ``amc_cal``."""
     name = preset_name(name) if name in ALIASES else name
-    return "amc_cal" if name == "amc" and args.calibrated else name
+    if name == "amc" and args.calibrated:
+        print(
+            "mcdem compress: --model amc --calibrated is spelled --model amc_cal now",
+            file=sys.stderr,
+        )
+        return "amc_cal"
+    return name
 
 
 def load_packing(args, progress: bool):

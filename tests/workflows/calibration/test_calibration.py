@@ -265,8 +265,9 @@ def test_replicas_are_distinct_runs_and_give_an_uncertainty(tiny):
 
 
 def test_compress_calibrated_uses_the_stored_fit(tmp_path, capsys):
-    """``mcdem compress --model amc --calibrated`` runs the advanced model with gamma(nu),
-    MPR(nu) and E(nu) of the package fit: the same curve as passing them by hand."""
+    """``mcdem compress --model amc --calibrated`` (the older spelling of ``--model amc_cal``)
+    runs the advanced model with gamma(nu), MPR(nu) and E(nu) of the package fit: the same
+    curve as passing them by hand."""
     from mcdem.cli import main
 
     if not calibrate.DATA_PATH.is_file():

@@ -281,7 +281,7 @@ def test_bad_options_are_one_line_exit_2(tmp_path, capsys, argv, names):
 
 
 def test_defaults_are_those_of_mcdem_compress():
-    """The atlas's default setting is what ``mcdem compress --model amc --calibrated`` runs."""
+    """The atlas's default setting is what ``mcdem compress --model amc_cal`` runs."""
     sub = next(a for a in build_parser()._actions if a.dest == "command").choices["compress"]
     ns = sub.parse_args([])
     assert (
@@ -291,8 +291,8 @@ def test_defaults_are_those_of_mcdem_compress():
     assert ns.mode == COMPRESS_DEFAULTS["mode"] and ns.mpr_action == COMPRESS_DEFAULTS["action"]
     from mcdem.cli.compress import model_for
 
-    ns.model, ns.calibrated, ns.poisson = "amc", True, 0.5
-    model, mat = model_for("amc", ns)
+    ns.model, ns.poisson = "amc_cal", 0.5
+    model, mat = model_for("amc_cal", ns)
     spec = TradeoffSpec.of_size("test")
     dflt = default_settings(spec)["compression"]
     mc = model.multicontact

@@ -56,7 +56,7 @@ optima, weighted by their bootstrap standard errors). With two or more packings
 interpolated in nu) on held-out packings beside the lines, and the result names the one that
 transfers better (``"parametrisation"``: ``"table"`` or ``"lines"``). It is stored in
 ``calibration.json`` (package copy: ``mcdem/data/calibration.json``, used by
-:meth:`mcdem.MultiContact.calibrated` and ``mcdem compress --model amc --calibrated``).
+:func:`mcdem.calibrated <mcdem.engine.presets.calibrated>` and ``mcdem compress --model amc_cal``).
 
 Runs are tasks on dask.distributed (an embedded LocalCluster of 2 single-threaded workers
 with OMP_NUM_THREADS=1 by default, ``--scheduler ADDRESS`` for an existing one,

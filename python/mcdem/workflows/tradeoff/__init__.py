@@ -6,9 +6,9 @@ Every knob is varied one at a time around a **default setting** — the settings
 ``mcdem compress`` uses (piston 0.002 m/s, e = 0.5, frictionless, dt by the compression
 rule of 50 steps per period at 15 % overlap = dt/t_c 0.0242, explicit multi-contact, lens
 contact points, kernel_refresh 1) with the model users run at the scene's nu: the
-calibrated advanced MC (:meth:`mcdem.MultiContact.calibrated`, ``mcdem compress --model amc
---calibrated``; the stored per-nu table, at nu = 0.5 gamma 1.0, MPR 0.1, E x 0.878,
-fallback). t_c is :func:`mcdem.engine.timestep.contact_time` (two equal spheres at 1 %
+calibrated advanced MC (:func:`mcdem.calibrated <mcdem.engine.presets.calibrated>`, ``mcdem
+compress --model amc_cal``; the stored per-nu table, at nu = 0.5 gamma 1.0, MPR 0.1,
+E x 0.878, fallback). t_c is :func:`mcdem.engine.timestep.contact_time` (two equal spheres at 1 %
 overlap).
 
 Scenes, references and knobs (values of the full run; ``--quick`` keeps at least three):

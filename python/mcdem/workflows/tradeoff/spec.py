@@ -128,7 +128,8 @@ class TradeoffSpec:
           2026-12-15);
         * ``quick`` — hydrogel514 to phi = 0.66 (5 load steps), 1 replica, 3-4 values per
           knob, FEM levels 1-3 against 4, stability map of 200 spheres over nu = 0, 0.4, 0.5 and
-          dt/t_c = 0.02, 0.1, 0.3 (88 s wall on 2 idle cores, 81 evaluations);
+          dt/t_c = 0.02, 0.1, 0.3 (370 s wall on 2 idle cores, 81 evaluations, 2026-12-21;
+          378 s of its CPU time are the three nonlocal reference curves);
         * ``test`` — the quick values on small scenes (a 32-sphere fcc block, 3 load steps; a
           50-sphere stability box): the default test suite's size, seconds to a minute.
         """
@@ -163,8 +164,7 @@ class TradeoffSpec:
 
     def calibrated(self) -> dict:
         """The stored calibration at the scene's nu: ``{"gamma", "mpr", "e_scale", ...}``
-        (:func:`mcdem.calibrated_parameters`; what ``mcdem compress --model amc --calibrated``
-        runs)."""
+        (:func:`mcdem.calibrated_parameters`; what ``mcdem compress --model amc_cal`` runs)."""
         return calibrated_parameters(self.poisson)
 
     def calibration_spec(self) -> CalibrationSpec:
