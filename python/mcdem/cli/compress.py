@@ -193,8 +193,6 @@ def model_for(name: str, args) -> tuple[ContactModel, Material | None]:
     """The contact model of a --model name (a preset, mcdem.engine.presets) and a
     replacement particle material, if the preset scales its modulus (amc_cal)."""
     name = model_name(name, args)
-    if name not in MODELS:
-        raise InputError(f"--model: unknown model {name!r} ({', '.join(MODELS)})")
     calibrated = PRESETS[name].calibrated
     model, e_scale = preset_model(
         name,
@@ -214,7 +212,8 @@ def model_for(name: str, args) -> tuple[ContactModel, Material | None]:
 
 
 def model_name(name: str, args) -> str:
-    """The preset name of a --model entry: ``amc --calibrated`` is ``amc_cal``."""
+    """The preset name of a --model entry (``amc --calibrated`` is ``amc_cal``); InputError for a
+    name this command does not run. ``run`` resolves every entry before the first runs."""
     name = preset_name(name) if name in ALIASES else name
     if name == "amc" and args.calibrated:
         print(
@@ -222,6 +221,8 @@ def model_name(name: str, args) -> str:
             file=sys.stderr,
         )
         return "amc_cal"
+    if name not in MODELS:
+        raise InputError(f"--model: unknown model {name!r} ({', '.join(MODELS)})")
     return name
 
 
@@ -341,9 +342,6 @@ def run(args) -> int:
     names = [model_name(m.strip(), args) for m in args.model.split(",") if m.strip()]
     if not names:
         raise InputError("--model: give at least one of hertz, mc, amc, amc_cal")
-    for name in names:  # every name checked before the first model runs
-        if name not in MODELS:
-            raise InputError(f"--model: unknown model {name!r} ({', '.join(MODELS)})")
     args.out.mkdir(parents=True, exist_ok=True)
     published = published_setup()
     x, r, rho, lxy, h0 = load_packing(args, progress)
