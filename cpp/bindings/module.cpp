@@ -180,6 +180,9 @@ void bind_enums(py::module_& m) {
     py::enum_<LostPolicy>(m, "LostPolicy")
         .value("error", LostPolicy::error)
         .value("remove", LostPolicy::remove);
+    py::enum_<MCKernel>(m, "MCKernel")
+        .value("halfspace", MCKernel::halfspace)
+        .value("sphere_patch", MCKernel::sphere_patch);
     py::enum_<MCContactPoints>(m, "MCContactPoints")
         .value("lens", MCContactPoints::lens)
         .value("surface", MCContactPoints::surface);
@@ -213,6 +216,7 @@ void bind_parameters(py::module_& m) {
         .def_readwrite("sign", &MultiContactParams::sign)
         .def_readwrite("action", &MultiContactParams::action)
         .def_readwrite("contact_points", &MultiContactParams::contact_points)
+        .def_readwrite("kernel", &MultiContactParams::kernel)
         .def_readwrite("tolerance", &MultiContactParams::tolerance)
         .def_readwrite("max_iterations", &MultiContactParams::max_iterations)
         .def_readwrite("relaxation", &MultiContactParams::relaxation)
@@ -396,6 +400,26 @@ void bind_simulation(py::module_& m) {
     py::class_<Simulation> sim(m, "Simulation");
     sim.def(py::init<const Box&, const ContactModelParams&, const MultiContactParams&, double>())
         .def("add_material", &Simulation::add_material)
+        .def(
+            "set_patch_kernel",
+            [](Simulation& s, int material, py::array_t<double, py::array::c_style> coupling,
+               py::array_t<double, py::array::c_style> self_reg, double c_log, double dtheta,
+               double dalpha) {
+                if (coupling.ndim() != 2 || self_reg.ndim() != 1)
+                    throw InputError("set_patch_kernel: coupling (n_theta, n_alpha), self_reg "
+                                     "(n_alpha)");
+                PatchKernelTable t;
+                t.n_theta = static_cast<int>(coupling.shape(0));
+                t.n_alpha = static_cast<int>(coupling.shape(1));
+                t.dtheta = dtheta;
+                t.dalpha = dalpha;
+                t.c_log = c_log;
+                t.coupling.assign(coupling.data(), coupling.data() + coupling.size());
+                t.self_reg.assign(self_reg.data(), self_reg.data() + self_reg.size());
+                s.set_patch_kernel(material, t);
+            },
+            py::arg("material"), py::arg("coupling"), py::arg("self_reg"), py::arg("c_log"),
+            py::arg("dtheta"), py::arg("dalpha"))
         .def("add_particles", &add_particles, py::arg("positions").noconvert(),
              py::arg("radii").noconvert(), py::arg("velocities") = py::none(),
              py::arg("angular_velocities") = py::none(), py::arg("densities") = py::none(),

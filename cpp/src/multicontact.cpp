@@ -22,6 +22,7 @@ struct Row {
     std::vector<double> nx, ny, nz;  // inward unit normal
     std::vector<double> px, py, pz;  // contact point relative to the particle centre [m]
     std::vector<double> a, inva;     // contact patch radius (regularises d -> 0), 1/a [m, 1/m]
+    std::vector<double> al;          // sphere_patch: Hertz patch radius of the source / r_k [-]
     std::vector<double> src;         // -gamma (1+nu) F / (2 pi E) as a source (0: no force) [m]
     std::vector<double> w;           // accumulated correction as a target [m]
     std::vector<double> tf;          // scratch: the terms of one target
@@ -30,7 +31,8 @@ struct Row {
     std::vector<char> pos;           // geometric overlap > 0
     void grow() {
         cap = 2 * cap + 16;
-        for (auto* v : {&nx, &ny, &nz, &px, &py, &pz, &a, &inva, &src, &w, &tf}) v->resize(cap);
+        for (auto* v : {&nx, &ny, &nz, &px, &py, &pz, &a, &inva, &al, &src, &w, &tf})
+            v->resize(cap);
         f.resize(cap);
         slot.resize(cap);
         pos.resize(cap);
@@ -96,6 +98,35 @@ bool row_kernels(Row& R, double k1, double k2, double* __restrict kmat) {
     return d2min > 0.0;
 }
 
+// The sphere_patch kernel of one row (PatchKernelTable): symmetric pairs, K(s->c) = K(c->s) =
+// G(theta, alpha_eff) per unit prefactor, plus each contact's own-load term S(alpha_c) on the
+// diagonal. Store = false: w[c] = S(alpha_c) src[c] + sum_{s != c} G src[s]; Store = true: kmat[c*m
+// + s] = G src[s], kmat[c*m + c] = S src[c] (src: the prefactor per unit force).
+template <bool Store>
+void row_kernels_sphere(Row& R, const PatchKernelTable& T, double* __restrict kmat) {
+    const std::size_t m = R.m;
+    const double* al = R.al.data();
+    const double* src = R.src.data();
+    double* w = R.w.data();
+    for (std::size_t c = 0; c < m; ++c) {
+        const double own = T.self_at(al[c]) * src[c];
+        if constexpr (Store) kmat[c * m + c] = own;
+        else w[c] = own;
+    }
+    for (std::size_t c = 1; c < m; ++c)
+        for (std::size_t s = 0; s < c; ++s) {
+            const double cs = R.nx[s] * R.nx[c] + R.ny[s] * R.ny[c] + R.nz[s] * R.nz[c];
+            const double g = T.coupling_at(cs, std::sqrt(0.5 * (al[s] * al[s] + al[c] * al[c])));
+            if constexpr (Store) {
+                kmat[c * m + s] = g * src[s];
+                kmat[s * m + c] = g * src[c];
+            } else {
+                w[c] += g * src[s];
+                w[s] += g * src[c];
+            }
+        }
+}
+
 Index user_index(const McContext& ctx, Index k) { return ctx.order.empty() ? k : ctx.order[k]; }
 
 ContactNumbering numbering(const McContext& ctx) {
@@ -135,6 +166,7 @@ struct MprSwitch {
 // the switch threshold delta_max = MPR r_k [m].
 struct Target {
     double rk, E, nu, pre, k1, k2, dmax;
+    const PatchKernelTable* tab;  // sphere_patch (pre = gamma / (E r_k)); null: half-space
 };
 
 // What one thread counts over its particles: the largest w / r and where, the switched
@@ -170,6 +202,7 @@ struct Aggregation {
     MprSwitch sw;
     double gamma;
     double lens;  // depth of the contact point below the undeformed surface per unit overlap
+    bool sphere;  // MCKernel::sphere_patch
     double* pair_corr;
     double* wall_corr;
 
@@ -179,10 +212,11 @@ struct Aggregation {
         return {rk,
                 E,
                 nu,
-                -gamma * (1.0 + nu) / (2.0 * M_PI * E),
+                sphere ? gamma / (E * rk) : -gamma * (1.0 + nu) / (2.0 * M_PI * E),
                 3.0 - 4.0 * nu,
                 1.0 - 2.0 * nu,
-                sw.on ? sw.mpr * rk : 0.0};
+                sw.on ? sw.mpr * rk : 0.0,
+                sphere ? &ctx.patch_tables[ctx.p.material[k]] : nullptr};
     }
 
     // The real contacts of particle k into R: geometric overlap delta > 0 or a positive
@@ -193,8 +227,10 @@ struct Aggregation {
         const Particles& P = ctx.p;
         const double rk = P.radius[k];
         R.m = 0;
+        const std::size_t nm = ctx.materials.size();
+        const std::size_t mk = static_cast<std::size_t>(P.material[k]);
         auto add = [&](double nx, double ny, double nz, double depth, double delta, double f,
-                       double r_eff, double* slot, std::int64_t fi) {
+                       double r_eff, double* slot, std::int64_t fi, const PairMaterial* pm) {
             *slot = 0.0;
             if (!(delta > 0.0) && !(f > 0.0)) return;
             if (R.m == R.cap) R.grow();
@@ -208,6 +244,8 @@ struct Aggregation {
                 R.pz[c] = -depth * nz;
                 R.a[c] = std::sqrt(r_eff * std::max(delta, 0.0));
                 R.inva[c] = 1.0 / R.a[c];  // +inf for a point contact: min(1/d, 1/a) = 1/d
+                if (sphere)  // Hertz contact radius of the source force (sqrt(R* delta) without)
+                    R.al[c] = (f > 0.0 ? std::cbrt(0.75 * f * r_eff / pm->e_eff) : R.a[c]) / rk;
             }
             R.src[c] = f > 0.0 ? pre * f : 0.0;
             R.f[c] = fi;
@@ -218,14 +256,15 @@ struct Aggregation {
             const double* nq = &geo.normal[3 * q];
             const double dq = geo.overlap[q], rj = P.radius[ctx.nl.j[q]];
             add(nq[0], nq[1], nq[2], rk - 0.5 * lens * dq, dq, F.pair[q], rk * rj / (rk + rj),
-                &pair_corr[2 * q], F.num.pair(q));
+                &pair_corr[2 * q], F.num.pair(q), &ctx.pair_mat[mk * nm + P.material[ctx.nl.j[q]]]);
         }
         for (Index s = ctx.nl.t_offsets[k]; s < ctx.nl.t_offsets[k + 1]; ++s) {
             const Index q = ctx.nl.t_pairs[s];
             const double* nq = &geo.normal[3 * q];
             const double dq = geo.overlap[q], ri = P.radius[ctx.nl.i[q]];
             add(-nq[0], -nq[1], -nq[2], rk - 0.5 * lens * dq, dq, F.pair[q], rk * ri / (rk + ri),
-                &pair_corr[2 * q + 1], F.num.pair(q));
+                &pair_corr[2 * q + 1], F.num.pair(q),
+                &ctx.pair_mat[mk * nm + P.material[ctx.nl.i[q]]]);
         }
         const Vec3 xk = row3(P.x.data(), k);
         const int nw = static_cast<int>(ctx.walls.size());
@@ -234,7 +273,7 @@ struct Aggregation {
             const Wall& wl = ctx.walls[w];
             const double delta = rk - (xk - wl.point).dot(wl.normal);
             add(wl.normal[0], wl.normal[1], wl.normal[2], rk - lens * delta, delta, F.wall[s], rk,
-                &wall_corr[s], F.num.wall_slot(s));
+                &wall_corr[s], F.num.wall_slot(s), &ctx.wall_mat[mk * nw + w]);
         }
     }
 
@@ -253,6 +292,10 @@ struct Aggregation {
     void build_kernels(Row& R, const Target& t, double* K) const {
         const std::size_t m = R.m;
         for (std::size_t c = 0; c < m; ++c) R.src[c] = t.pre;  // sources per unit force
+        if (t.tab) {
+            row_kernels_sphere<true>(R, *t.tab, K);
+            return;
+        }
         const bool ok = t.k2 != 0.0 ? row_kernels<true, true>(R, t.k1, t.k2, K)
                                     : row_kernels<false, true>(R, t.k1, t.k2, K);
         if (!ok)
@@ -270,13 +313,16 @@ struct Aggregation {
         return term;
     }
 
-    // w_c = sum_{s != c} K(s -> c) F_s for one kernel row kr = K[c, :] (zero diagonal).
-    double row_dot(const double* kr, const double* src, std::size_t m, std::size_t c,
-                   const Target& t, Tally& tally) const {
+    // w_c = sum_s K(s -> c) F_s for one kernel row kr = K[c, :] (diagonal: zero, or the
+    // sphere_patch own-load term).
+    double row_dot(const double* kr, const double* src, std::size_t m, const Target& t,
+                   Tally& tally) const {
         double wc = 0.0;
         if (sw.per_term) {
+            // the diagonal is the own-load term (sphere_patch) or exactly 0 (half-space: the
+            // clipped term is 0 and adding it changes nothing)
             for (std::size_t s = 0; s < m; ++s)
-                if (s != c && src[s] != 0.0) wc += clip_term(kr[s] * src[s], t, tally);
+                if (src[s] != 0.0) wc += clip_term(kr[s] * src[s], t, tally);
         } else {
 #pragma omp simd reduction(+ : wc)
             for (std::size_t s = 0; s < m; ++s) wc += kr[s] * src[s];
@@ -288,6 +334,10 @@ struct Aggregation {
     // scalar path (per-term switch, or coincident contact points) in which target c receives
     // its terms in ascending source order.
     void direct_terms(Row& R, const Target& t, Tally& tally) const {
+        if (t.tab) {
+            sphere_terms(R, t, tally);
+            return;
+        }
         const bool ok = sw.per_term   ? false
                         : t.k2 != 0.0 ? row_kernels<true, false>(R, t.k1, t.k2, nullptr)
                                       : row_kernels<false, false>(R, t.k1, t.k2, nullptr);
@@ -301,6 +351,29 @@ struct Aggregation {
                     w[c] += clip_term(R.src[s] / t.pre * kernel(R, s, c, t), t, tally);
                 if (R.src[c] != 0.0)
                     w[s] += clip_term(R.src[c] / t.pre * kernel(R, c, s, t), t, tally);
+            }
+    }
+
+    // direct_terms of the sphere_patch kernel; the per-term switch sees the own-load term and each
+    // pair term (targets receive their terms in ascending source order, own load first).
+    void sphere_terms(Row& R, const Target& t, Tally& tally) const {
+        if (!sw.per_term) {
+            row_kernels_sphere<false>(R, *t.tab, nullptr);
+            return;
+        }
+        const std::size_t m = R.m;
+        const PatchKernelTable& T = *t.tab;
+        double* w = R.w.data();
+        const double* al = R.al.data();
+        for (std::size_t c = 0; c < m; ++c)
+            w[c] = R.src[c] != 0.0 ? clip_term(T.self_at(al[c]) * R.src[c], t, tally) : 0.0;
+        for (std::size_t c = 1; c < m; ++c)
+            for (std::size_t s = 0; s < c; ++s) {
+                const double cs = R.nx[s] * R.nx[c] + R.ny[s] * R.ny[c] + R.nz[s] * R.nz[c];
+                const double g =
+                    T.coupling_at(cs, std::sqrt(0.5 * (al[s] * al[s] + al[c] * al[c])));
+                if (R.src[s] != 0.0) w[c] += clip_term(g * R.src[s], t, tally);
+                if (R.src[c] != 0.0) w[s] += clip_term(g * R.src[c], t, tally);
             }
     }
 
@@ -343,8 +416,7 @@ struct Aggregation {
             build_kernels(R, t, ck.data());
         }
         F.load(R.f.data(), m, R.src.data());
-        for (std::size_t c = 0; c < m; ++c)
-            R.w[c] = row_dot(&ck[c * m], R.src.data(), m, c, t, tally);
+        for (std::size_t c = 0; c < m; ++c) R.w[c] = row_dot(&ck[c * m], R.src.data(), m, t, tally);
         store(k, m, R.w.data(), R.slot.data(), nullptr, t, tally);
     }
 
@@ -361,7 +433,7 @@ struct Aggregation {
         for (std::size_t c = 0; c < m; ++c) active[c] = S.overlapping[r0 + c] || R.src[c] > 0.0;
         const double* K = &S.kernel[S.matrix_offset[k]];
         for (std::size_t c = 0; c < m; ++c)
-            R.w[c] = active[c] ? row_dot(K + c * m, R.src.data(), m, c, t, tally) : 0.0;
+            R.w[c] = active[c] ? row_dot(K + c * m, R.src.data(), m, t, tally) : 0.0;
         for (std::size_t c = 0; c < m; ++c)
             if (!active[c]) *S.slot[r0 + c] = 0.0;
         store(k, m, R.w.data(), &S.slot[r0], active, t, tally);
@@ -385,7 +457,7 @@ struct Aggregation {
             build_kernels(R, t, K);
             F.load(R.f.data(), m, R.src.data());
             for (std::size_t c = 0; c < m; ++c)
-                R.w[c] = row_dot(K + c * m, R.src.data(), m, c, t, tally);
+                R.w[c] = row_dot(K + c * m, R.src.data(), m, t, tally);
         } else {
             direct_terms(R, t, tally);
         }
@@ -402,6 +474,7 @@ Aggregation aggregation(const McContext& ctx, const McPairGeometry& geo,
             MprSwitch(mc),
             mc.gamma,
             mc.contact_points == MCContactPoints::lens ? 1.0 : 0.0,
+            mc.kernel == MCKernel::sphere_patch,
             pair_corr.data(),
             wall_corr.data()};
 }
@@ -447,6 +520,12 @@ void MultiContactStage::compute_geometry(const McContext& ctx) {
 
 template <class Law>
 void MultiContactStage::run(const Law& law, const McContext& ctx, StageTimers& timers) {
+    if (params_.kernel == MCKernel::sphere_patch)
+        for (std::size_t k = 0; k < ctx.materials.size(); ++k)
+            if (k >= ctx.patch_tables.size() || ctx.patch_tables[k].empty())
+                throw InputError(
+                    "multicontact: the sphere_patch kernel has no table for material " +
+                    std::to_string(k) + " (Simulation.set_patch_kernel)");
     {
         StageClock clock(timers, Stage::mc_geometry);
         compute_geometry(ctx);
@@ -481,8 +560,11 @@ void MultiContactStage::implicit_fixed_point(const Law& law, const McContext& ct
     double res = 0.0, omega = params_.relaxation, best = std::numeric_limits<double>::infinity();
     Index worst = -1;
     int it = 0, stall = 0;
+    const bool rebuild = params_.kernel == MCKernel::sphere_patch;
     for (; it < params_.max_iterations; ++it) {
-        aggregate(ctx, f_it, f_it + np, it == 0 ? MCPass::build : MCPass::apply);
+        // sphere_patch: the kernels depend on the forces (patch radii), so they are rebuilt on
+        // every iterate and the fixed point is that of the force-dependent law
+        aggregate(ctx, f_it, f_it + np, it == 0 || rebuild ? MCPass::build : MCPass::apply);
         const double fmax = normal_forces(law, ctx, f_new, f_new + np, worst);
         double dmax = 0.0;
         for (std::size_t q = 0; q < np + nwc; ++q)

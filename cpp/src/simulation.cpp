@@ -60,6 +60,15 @@ void Simulation::set_model(const ContactModelParams& m, const MultiContactParams
     forces_valid_ = false;
 }
 
+void Simulation::set_patch_kernel(int material, const PatchKernelTable& table) {
+    if (material < 0 || material >= static_cast<int>(materials_.size()))
+        throw InputError("set_patch_kernel: no material " + std::to_string(material));
+    table.validate("set_patch_kernel(material " + std::to_string(material) + ")");
+    if (patch_tables_.size() < materials_.size()) patch_tables_.resize(materials_.size());
+    patch_tables_[material] = table;
+    forces_valid_ = false;
+}
+
 int Simulation::add_material(const Material& m) {
     m.validate("material " + std::to_string(materials_.size()));
     materials_.push_back(m);
@@ -238,9 +247,19 @@ void Simulation::mark_moved() {
 
 McContext Simulation::mc_context() const {
     static const std::vector<Index> identity;  // empty: internal = user order
-    return McContext{work(),     nl_,       box_,      walls_,
-                     materials_, pair_mat_, wall_mat_, pair_fn_,
-                     wall_fn_,   zeta_,     step_,     sorted_ ? order_ : identity};
+    return McContext{work(),
+                     nl_,
+                     box_,
+                     walls_,
+                     materials_,
+                     pair_mat_,
+                     wall_mat_,
+                     patch_tables_,
+                     pair_fn_,
+                     wall_fn_,
+                     zeta_,
+                     step_,
+                     sorted_ ? order_ : identity};
 }
 
 std::vector<PairField> Simulation::pair_fields() {

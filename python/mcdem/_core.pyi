@@ -30,6 +30,14 @@ class MprAction:
     fallback: MprAction
     cap: MprAction
 
+class MCContactPoints:
+    lens: MCContactPoints
+    surface: MCContactPoints
+
+class MCKernel:
+    halfspace: MCKernel
+    sphere_patch: MCKernel
+
 class Material:
     youngs_modulus: float
     poisson_ratio: float
@@ -52,6 +60,8 @@ class MultiContactParams:
     side: MprSide
     sign: MprSign
     action: MprAction
+    contact_points: MCContactPoints
+    kernel: MCKernel
     tolerance: float
     max_iterations: int
     relaxation: float
@@ -102,6 +112,15 @@ class Simulation:
         self, box: Box, model: ContactModelParams, mc: MultiContactParams, dt: float
     ) -> None: ...
     def add_material(self, m: Material) -> int: ...
+    def set_patch_kernel(
+        self,
+        material: int,
+        coupling: np.ndarray,
+        self_reg: np.ndarray,
+        c_log: float,
+        dtheta: float,
+        dalpha: float,
+    ) -> None: ...
     def add_particles(
         self,
         positions: np.ndarray,

@@ -48,7 +48,8 @@
 //      directions; each particle writes only its own side's correction slots (pair_corr(q, 0)
 //      on the i side, (q, 1) on the j side, wall_corr(k*W + w)), so no atomics;
 //   3. implicit mode: a Jacobi fixed point F <- f(delta + K F) over the whole system, the
-//      kernel matrices cached for the step (the geometry is fixed), each iteration a
+//      kernel matrices cached for the step (the geometry is fixed; the sphere_patch kernel,
+//      which depends on the forces, rebuilds them on every iterate), each iteration a
 //      per-particle mat-vec plus one pass over the pairs for the normal forces.
 // Cost of 2: per particle with m real contacts, m(m-1)/2 kernel geometries (d, u, n_k.n_c are
 // shared by k->c and c->k), one sqrt and one to three divisions each, no allocation.
@@ -72,12 +73,13 @@
 
 namespace mcdem {
 
-enum class MCMode { explicit_lag, implicit };   // F_k from the last step, or a fixed point
-enum class MprScope { sum, term };              // test the summed correction, or each term
-enum class MprSide { per_side, combined };      // each particle's side, or both sides together
-enum class MprSign { signed_value, absolute };  // compare w, or |w|, with delta_max
-enum class MprAction { fallback, cap };         // drop the correction, or clip it at delta_max
-enum class MCContactPoints { lens, surface };   // deformed (lens middle / wall) or undeformed
+enum class MCMode { explicit_lag, implicit };     // F_k from the last step, or a fixed point
+enum class MprScope { sum, term };                // test the summed correction, or each term
+enum class MprSide { per_side, combined };        // each particle's side, or both sides together
+enum class MprSign { signed_value, absolute };    // compare w, or |w|, with delta_max
+enum class MprAction { fallback, cap };           // drop the correction, or clip it at delta_max
+enum class MCContactPoints { lens, surface };     // deformed (lens middle / wall) or undeformed
+enum class MCKernel { halfspace, sphere_patch };  // Boussinesq point load, or PatchKernelTable
 // One aggregation pass: evaluate the kernels (direct), also cache them for the step (build,
 // implicit mode: the geometry is fixed over the Jacobi iterations), or use the cache (apply).
 enum class MCPass { direct, build, apply };
@@ -93,6 +95,7 @@ struct MultiContactParams {
     MprSign sign = MprSign::signed_value;
     MprAction action = MprAction::fallback;
     MCContactPoints contact_points = MCContactPoints::lens;
+    MCKernel kernel = MCKernel::halfspace;
     double tolerance = 1e-10;     // implicit: max |dF| / max F [-]
     int max_iterations = 200;     // implicit: Jacobi iterations per step
     double relaxation = 1.0;      // implicit: under-relaxation of the Jacobi update
@@ -119,6 +122,9 @@ struct MultiContactParams {
         if (kernel_refresh < 1)
             throw InputError("multicontact: kernel_refresh must be >= 1, got " +
                              std::to_string(kernel_refresh));
+        if (kernel_refresh > 1 && kernel == MCKernel::sphere_patch)
+            throw InputError("multicontact: kernel_refresh > 1 is not available with the "
+                             "sphere_patch kernel (its kernels depend on the contact forces)");
         if (kernel_refresh > 1 && mode != MCMode::explicit_lag)
             throw InputError("multicontact: kernel_refresh > 1 needs the explicit mode (the "
                              "implicit mode builds its kernel cache once per step)");
@@ -126,6 +132,68 @@ struct MultiContactParams {
 };
 
 constexpr double kMinDenominator = 0.5;
+
+// The patch-averaged finite-sphere kernel of one material (MCKernel::sphere_patch), E = R =
+// gamma = 1 (mcdem/data/patch_kernel.npz, reference/lattice.py for the derivation):
+//
+//   delta_{k->c} = gamma F_k / (E r) * G(theta_kc, alpha_eff),   alpha_eff^2 = (alpha_k^2 +
+//   alpha_c^2) / 2,   own load: delta_{c->c} = gamma F_c / (E r) * S(alpha_c),
+//
+//   G(theta, alpha)  the double Hertz-pressure-weighted mean, over two contact patches of chord
+//                    radius alpha r whose axes make the angle theta, of the finite-sphere
+//                    point-load kernel g = Boussinesq on the sphere + the FEM's finite-size
+//                    remainder (sphere_kernel.npz) [-]
+//   S(alpha)         the same mean of the remainder over one patch (the half-space part of a
+//                    contact's own load is the Hertz law itself) [-]
+//   alpha = a / r    a = (3 F R* / (4 E*))^(1/3), the Hertz contact radius of the source force
+//                    (a contact without force: sqrt(R* delta)) [-]
+//
+// The point-load superposition of the half-space and of the finite sphere loses its fixed point
+// once a / r ~ 0.3-0.45 (phi 0.72-0.88 in a simple-cubic lattice); the patch mean stays within
+// 1-4 % of the lattice FEM to phi 0.95 (docs/dense.rst). The tables are set per material by the
+// Python layer (Simulation.set_patch_kernel). Uniform grids from 0: theta every dtheta [rad],
+// alpha every dalpha; bilinear, theta clamped to [max(kMinTheta, alpha_eff), pi] (closer
+// contacts overlap their patches: a regularisation, like d = max(d, a) of the half-space
+// kernel), alpha to the grid.
+struct PatchKernelTable {
+    static constexpr double kMinTheta = 2.0 * M_PI / 180.0;
+    int n_theta = 0, n_alpha = 0;
+    double dtheta = 0.0, dalpha = 0.0;
+    double c_log = 0.0;            // S = self_reg(alpha) + c_log ln(max(alpha, 1e-4))
+    std::vector<double> coupling;  // (n_theta x n_alpha) G
+    std::vector<double> self_reg;  // (n_alpha)
+
+    bool empty() const { return coupling.empty(); }
+    double coupling_at(double cos_theta, double alpha) const {
+        const double th = std::acos(std::min(1.0, std::max(-1.0, cos_theta)));
+        const double t = std::max(th, std::max(kMinTheta, alpha)) / dtheta;
+        const double u = std::min(std::max(alpha, 0.0) / dalpha, n_alpha - 1.0);
+        const int it = std::min(static_cast<int>(t), n_theta - 2);
+        const int ia = std::min(static_cast<int>(u), n_alpha - 2);
+        const double ft = std::min(t - it, 1.0), fa = u - ia;
+        const double* g0 = &coupling[static_cast<std::size_t>(it) * n_alpha + ia];
+        const double* g1 = g0 + n_alpha;
+        return (1.0 - ft) * ((1.0 - fa) * g0[0] + fa * g0[1]) +
+               ft * ((1.0 - fa) * g1[0] + fa * g1[1]);
+    }
+    double self_at(double alpha) const {
+        const double u = std::min(std::max(alpha, 0.0) / dalpha, n_alpha - 1.0);
+        const int ia = std::min(static_cast<int>(u), n_alpha - 2);
+        const double fa = u - ia;
+        return (1.0 - fa) * self_reg[ia] + fa * self_reg[ia + 1] +
+               c_log * std::log(std::max(alpha, 1e-4));
+    }
+    void validate(const std::string& who) const {
+        if (n_theta < 2 || n_alpha < 2 || !(dtheta > 0.0) || !(dalpha > 0.0) ||
+            coupling.size() != static_cast<std::size_t>(n_theta) * n_alpha ||
+            self_reg.size() != static_cast<std::size_t>(n_alpha))
+            throw InputError(who + ": malformed patch kernel table");
+        if ((n_theta - 1) * dtheta < M_PI * (1.0 - 1e-12))
+            throw InputError(who + ": patch kernel table must cover theta in [0, pi]");
+        for (double v : coupling)
+            if (!std::isfinite(v)) throw InputError(who + ": non-finite patch kernel value");
+    }
+};
 
 // The stage's contact numbering, one int64 per contact over [pair forces (P) | wall forces
 // (N*W)]: pair q of the neighbour list is q, the contact of particle k with wall w (slot
@@ -207,13 +275,14 @@ struct McContext {
     const Box& box;
     const std::vector<Wall>& walls;
     const std::vector<Material>& materials;
-    const std::vector<PairMaterial>& pair_mat;  // (M x M) mixed constants
-    const std::vector<PairMaterial>& wall_mat;  // (M x W)
-    const std::vector<double>& pair_fn;         // (P) normal force of each pair at the last
-                                                //   evaluation [N]: the explicit mode's (lagged)
-                                                //   sources, the implicit mode's start
-    const std::vector<double>& wall_fn;         // (N*W) the same for the wall contacts [N]
-    double zeta;                                // damping ratio of the normal law [-]
+    const std::vector<PairMaterial>& pair_mat;          // (M x M) mixed constants
+    const std::vector<PairMaterial>& wall_mat;          // (M x W)
+    const std::vector<PatchKernelTable>& patch_tables;  // (M) MCKernel::sphere_patch
+    const std::vector<double>& pair_fn;                 // (P) normal force of each pair at the last
+                                         //   evaluation [N]: the explicit mode's (lagged)
+                                         //   sources, the implicit mode's start
+    const std::vector<double>& wall_fn;  // (N*W) the same for the wall contacts [N]
+    double zeta;                         // damping ratio of the normal law [-]
     std::int64_t step;
     const std::vector<Index>& order;  // internal -> user index (empty: identity), for
                                       //   the particles an error names

@@ -75,6 +75,9 @@ public:
     void set_skin(double skin);
     void set_box(const Box& b);  // invalidates the neighbour list
     void set_model(const ContactModelParams& m, const MultiContactParams& mc);
+    // The patch-averaged finite-sphere kernel of material k (MCKernel::sphere_patch; it
+    // depends on the material's nu, so the Python layer builds it: mcdem/engine/patch_kernel.py).
+    void set_patch_kernel(int material, const PatchKernelTable& table);
     void set_radii(const double* r);   // radius growth; masses follow the material
     void set_masses(const double* m);  // exact masses (checkpoint restore)
     // Viscous background drag F = -m eta v, T = -I eta omega (packing preparation) [1/s].
@@ -262,6 +265,7 @@ private:
     ContactModelParams model_;
     MultiContactStage mc_;  // the multi-contact stage and its arrays (multicontact.hpp)
     std::vector<Material> materials_;
+    std::vector<PatchKernelTable> patch_tables_;  // (M) or empty: MCKernel::sphere_patch
     std::vector<Wall> walls_;
     NeighborList nl_;
     Diagnostics diag_;

@@ -37,6 +37,7 @@ __all__ = [
     "MprSign",
     "MprAction",
     "MCContactPoints",
+    "MCKernel",
     "MultiContact",
     "ContactModel",
     "NORMAL_LAWS",
@@ -175,6 +176,13 @@ class MCContactPoints(enum.Enum):
     SURFACE = "surface"  #: on the undeformed sphere surface (closed-form / reference targets)
 
 
+class MCKernel(enum.Enum):
+    """The influence kernel of the multi-contact correction (see ``multicontact.hpp``)."""
+
+    HALFSPACE = "halfspace"  #: Boussinesq point load on a half-space (Brodu et al.; default)
+    SPHERE_PATCH = "sphere_patch"  #: finite-sphere kernel averaged over the Hertz patches
+
+
 def _enum(cls, value, name):
     if isinstance(value, cls):
         return value
@@ -200,6 +208,14 @@ class MultiContact:
         mpr: MPR = delta_max / r_i [-]; ``None`` = standard MC (no switch).
         scope, side, sign, action: how the switch is applied (see the enums); defaults:
             on the signed sum, per particle side, falling back to the pairwise law.
+        kernel: ``"halfspace"`` (Boussinesq's point load on a half-space, the model of Brodu et
+            al. and LIGGGHTS; default) or ``"sphere_patch"``: the finite-sphere kernel of the
+            reference FEM averaged over the contacts' Hertz pressure patches, plus each
+            contact's own finite-size term. The point-load kernels lose their fixed point in
+            the dense regime (a simple-cubic lattice: phi ~ 0.88 at nu 0.49); the patch kernel
+            follows the lattice FEM within 1-4 % to phi 0.95 (docs/dense.rst). Its cost is one
+            acos and one table lookup per kernel pair; ``contact_points`` does not apply (it
+            uses the angle between the contact normals); ``kernel_refresh`` must be 1.
         contact_points: ``"lens"`` (deformed surface: lens middle, wall plane; default) or
             ``"surface"`` (undeformed sphere surface), or :class:`MCContactPoints`.
         tolerance: implicit mode: ``max |dF| / max F`` at convergence [-].
@@ -230,6 +246,7 @@ class MultiContact:
     sign: MprSign | str = MprSign.SIGNED
     action: MprAction | str = MprAction.FALLBACK
     contact_points: MCContactPoints | str = MCContactPoints.LENS
+    kernel: MCKernel | str = MCKernel.HALFSPACE
     tolerance: float = 1e-10
     max_iterations: int = 200
     relaxation: float = 1.0
@@ -245,6 +262,7 @@ class MultiContact:
         object.__setattr__(
             self, "contact_points", _enum(MCContactPoints, self.contact_points, "contact_points")
         )
+        object.__setattr__(self, "kernel", _enum(MCKernel, self.kernel, "kernel"))
         if not (math.isfinite(self.gamma) and self.gamma >= 0):
             raise InputError(f"MultiContact.gamma must be finite and >= 0, got {self.gamma}")
         if self.mpr is not None and not (math.isfinite(self.mpr) and self.mpr > 0):
@@ -263,6 +281,11 @@ class MultiContact:
         if isinstance(kr, bool) or not isinstance(kr, numbers.Integral) or kr < 1:
             raise InputError(f"MultiContact.kernel_refresh must be an integer >= 1, got {kr!r}")
         object.__setattr__(self, "kernel_refresh", int(kr))
+        if self.kernel_refresh > 1 and self.kernel is MCKernel.SPHERE_PATCH:
+            raise InputError(
+                "MultiContact.kernel_refresh > 1 is not available with kernel='sphere_patch' "
+                "(its kernels depend on the contact forces through the patch radii)"
+            )
         if self.kernel_refresh > 1 and self.mode is not MCMode.EXPLICIT:
             raise InputError(
                 "MultiContact.kernel_refresh > 1 needs mode='explicit' (the implicit "
@@ -306,6 +329,7 @@ class MultiContact:
         p.sign = getattr(_core.MprSign, self.sign.value)
         p.action = getattr(_core.MprAction, self.action.value)
         p.contact_points = getattr(_core.MCContactPoints, self.contact_points.value)
+        p.kernel = getattr(_core.MCKernel, self.kernel.value)
         p.tolerance = self.tolerance
         p.max_iterations = int(self.max_iterations)
         p.relaxation = self.relaxation
@@ -390,6 +414,7 @@ class ContactModel:
                 "sign": mc.sign.value,
                 "action": mc.action.value,
                 "contact_points": mc.contact_points.value,
+                "kernel": mc.kernel.value,
                 "tolerance": mc.tolerance,
                 "max_iterations": int(mc.max_iterations),
                 "relaxation": mc.relaxation,

@@ -18,8 +18,9 @@ from ..errors import InputError, TimestepWarning
 from ..io.files import package_version, source_commit
 from .box import Box
 from .checkpoint import read_checkpoint, write_checkpoint
-from .contact import ContactModel
+from .contact import ContactModel, MCKernel
 from .materials import Material
+from .patch_kernel import patch_table
 from .state import State
 
 __all__ = ["Simulation", "coordination_without_rattlers"]
@@ -92,7 +93,19 @@ class Simulation:
             if m == material:
                 return k
         self._materials.append(material)
-        return self._core.add_material(_to_core_material(material))
+        k = self._core.add_material(_to_core_material(material))
+        self._push_patch_kernels(self.model, [k])
+        return k
+
+    def _push_patch_kernels(self, model: ContactModel, materials=None) -> None:
+        """Hand the engine the sphere_patch kernel table of each material (it depends on nu),
+        when ``model`` uses that kernel."""
+        mc = model.multicontact
+        if mc is None or mc.kernel is not MCKernel.SPHERE_PATCH:
+            return
+        for k in range(len(self._materials)) if materials is None else materials:
+            t = patch_table(self._materials[k].poisson_ratio)
+            self._core.set_patch_kernel(k, t.coupling, t.self_reg, t.c_log, t.dtheta, t.dalpha)
 
     def add_particles(
         self,
@@ -337,6 +350,7 @@ class Simulation:
         """Swap the contact model (history of kept contacts survives)."""
         cm, mc = model._to_core()
         self._core.set_model(cm, mc)
+        self._push_patch_kernels(model)
         self.model = model
 
     # ---- running -----------------------------------------------------------------------

@@ -135,6 +135,7 @@ _MULTICONTACT = {
     "sign",
     "action",
     "contact_points",
+    "kernel",
     "tolerance",
     "max_iterations",
     "relaxation",
