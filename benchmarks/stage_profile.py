@@ -46,6 +46,9 @@ CASES = {
     # the speed knob of docs/tradeoff.rst "Choosing settings": kernel matrices kept for 10 steps
     "mc_explicit_refresh10": ({"kernel_refresh": 10}, False),
     "amc_explicit_refresh10": ({"mpr": 0.1, "action": "cap", "kernel_refresh": 10}, False),
+    # the finite-sphere patch kernel (MultiContact(kernel="sphere_patch"), docs/dense.rst)
+    "mcpatch_explicit": ({"kernel": "sphere_patch"}, False),
+    "amcpatch_explicit": ({"kernel": "sphere_patch", "mpr": 0.1, "action": "cap"}, False),
 }
 
 

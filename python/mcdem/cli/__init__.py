@@ -10,6 +10,7 @@ registers the sub-command and sets ``func`` on the parser); this module holds no
 * ``mcdem campaign shear``      the shear matrix on dask.distributed (:mod:`.campaign`)
 * ``mcdem analyze shear``       figures and the quasi-static fit (:mod:`.campaign`)
 * ``mcdem reference compress``  the nonlocal quasi-static reference (:mod:`.reference`)
+* ``mcdem reference lattice``   engine models against the FEM on a dense lattice (:mod:`.lattice`)
 * ``mcdem calibrate``           gamma(nu), E(nu) against the reference (:mod:`.calibrate`)
 * ``mcdem tradeoff``            the speed/accuracy atlas and stability map (:mod:`.tradeoff`)
 * ``mcdem data``                fetch and list the input data not shipped (:mod:`.data`)
@@ -25,7 +26,7 @@ from pathlib import Path
 from .. import __version__
 from ..errors import InputError, SimulationError
 from ..io.files import check_output_dir
-from . import calibrate, campaign, compress, data, reference, run, shear, tradeoff
+from . import calibrate, campaign, compress, data, lattice, reference, run, shear, tradeoff
 
 __all__ = ["build_parser", "main"]
 
@@ -37,7 +38,9 @@ def build_parser() -> argparse.ArgumentParser:
     for mod in (run, compress, shear, campaign, calibrate, tradeoff, data):
         mod.add_parser(sub)
     rp = sub.add_parser("reference", help="nonlocal quasi-static reference solvers")
-    reference.add_parser(rp.add_subparsers(dest="reference_command", metavar="COMMAND"))
+    rsub = rp.add_subparsers(dest="reference_command", metavar="COMMAND")
+    reference.add_parser(rsub)
+    lattice.add_parser(rsub)
     return parser
 
 

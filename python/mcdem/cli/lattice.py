@@ -1,0 +1,149 @@
+"""``mcdem reference lattice``: every engine model and every lattice closure against the FEM of a
+sphere in a simple-cubic lattice under isotropic compression (:mod:`mcdem.workflows.lattice`).
+
+The FEM forces come from the stored table (``reference/data/lattice_sc.json``) unless
+``--recompute-fem`` (~2-3 s per nu). Writes ``lattice.json`` (every run: status, force, range,
+period, MPR switches; the FEM and the closures), ``lattice.csv`` (force / FEM per model and
+state) and ``lattice.png`` into ``--out``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+
+from ..io.files import write_csv, write_json
+from ..reference.lattice import CLOSURES, load_sc_table
+from ..workflows.lattice import LATTICE_MODELS, plot_sc_lattice, sc_lattice_table
+from ._help import HelpFormatter
+
+__all__ = ["add_parser", "main", "CSV_COLUMNS"]
+
+#: lattice.csv: (column, unit); forces are F / (E R^2)
+CSV_COLUMNS = (
+    ("model", ""),
+    ("nu", "-"),
+    ("d", "-"),
+    ("phi", "-"),
+    ("status", ""),
+    ("force", "-"),
+    ("force_over_fem", "-"),
+    ("range_over_fem", "-"),
+    ("period", "steps"),
+    ("switched", "-"),
+)
+
+
+def add_parser(subparsers) -> argparse.ArgumentParser:
+    p = subparsers.add_parser(
+        "lattice",
+        help="engine models and closures against the FEM on a dense simple-cubic lattice",
+        description=__doc__,
+        formatter_class=HelpFormatter,
+    )
+    p.add_argument(
+        "--poisson",
+        type=float,
+        nargs="+",
+        default=None,
+        help="Poisson ratios (default: those of the stored FEM table)",
+    )
+    p.add_argument(
+        "--models",
+        nargs="+",
+        choices=sorted(LATTICE_MODELS),
+        default=list(LATTICE_MODELS),
+        help="engine models",
+    )
+    p.add_argument(
+        "--recompute-fem",
+        action="store_true",
+        help="solve the FEM instead of reading the stored table",
+    )
+    p.add_argument("--out", type=Path, required=True, help="directory for JSON, CSV, PNG")
+    p.add_argument("--no-progress", action="store_true")
+    p.set_defaults(func=main)
+    return p
+
+
+def main(args) -> int:
+    d, stored, doc = load_sc_table()
+    nus = tuple(args.poisson) if args.poisson else tuple(sorted(stored))
+    missing = [nu for nu in nus if nu not in stored]
+    fem = None if (args.recompute_fem or missing) else stored
+    if missing and not args.recompute_fem:
+        print(f"mcdem reference lattice: no stored FEM at nu = {missing}; solving it")
+    total = len(nus) * len(args.models) * len(d)
+    bar = None
+    if not args.no_progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=total, unit="run", desc="lattice")
+    table = sc_lattice_table(
+        nus, d, tuple(args.models), CLOSURES, fem=fem, progress=bar.update if bar else None
+    )
+    if bar:
+        bar.close()
+    args.out.mkdir(parents=True, exist_ok=True)
+    rows = []
+    for r in table["runs"]:
+        f_ref = table["fem"][r.poisson_ratio][int(np.argmin(np.abs(d - r.d)))]
+        rows.append(
+            {
+                "model": r.model,
+                "nu": r.poisson_ratio,
+                "d": r.d,
+                "phi": r.phi,
+                "status": r.status,
+                "force": r.force,
+                "force_over_fem": r.force / f_ref,
+                "range_over_fem": (r.force_max - r.force_min) / f_ref,
+                "period": r.period,
+                "switched": r.switched,
+            }
+        )
+    for (cl, nu), f in table["closures"].items():
+        for x, fx, fr in zip(d, f, table["fem"][nu]):
+            rows.append(
+                {
+                    "model": f"closure:{cl}",
+                    "nu": nu,
+                    "d": float(x),
+                    "phi": float(np.pi / 6 / (1 - x) ** 3),
+                    "status": "closure",
+                    "force": float(fx),
+                    "force_over_fem": float(fx / fr),
+                    "range_over_fem": 0.0,
+                    "period": 0,
+                    "switched": 0.0,
+                }
+            )
+    write_csv(
+        args.out / "lattice.csv",
+        CSV_COLUMNS,
+        rows,
+        meta=("forces F / (E R^2); d = pair overlap / 2R; simple-cubic lattice",),
+    )
+    write_json(
+        args.out / "lattice.json",
+        {
+            "runs": [vars(r) for r in table["runs"]],
+            "fem": {str(k): v for k, v in table["fem"].items()},
+            "closures": {f"{k[0]}/nu{k[1]:g}": v for k, v in table["closures"].items()},
+            "d": d,
+            "fem_source": "recomputed" if fem is None else f"stored table of {doc['created']}",
+        },
+    )
+    plot_sc_lattice(table, args.out / "lattice.png")
+    summary = {}
+    for r in rows:
+        if r["status"] in ("cycling", "runaway"):
+            summary.setdefault(r["status"], []).append(
+                f"{r['model']}@nu{r['nu']:g},phi{r['phi']:.2f}"
+            )
+    print(json.dumps({k: len(v) for k, v in summary.items()}))
+    print(f"wrote {args.out / 'lattice.csv'}, lattice.json, lattice.png")
+    return 0
