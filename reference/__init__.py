@@ -9,7 +9,9 @@
   ``mcdem compress`` (same phi definition and piston stress).
 * :mod:`.geometry` — :class:`ReferenceBox` and test packings.
 * the single-sphere scikit-fem FEM (:mod:`.compression`, :mod:`.mesh`, :mod:`.forms`) and the
-  finite-sphere kernel (:mod:`.influence`, :mod:`.sphere_kernel`).
+  finite-sphere kernel (:mod:`.influence`, :mod:`.sphere_kernel`), the same kernel averaged
+  over the contact patches (:mod:`.patch_kernel`) and the simple-cubic lattice FEM and
+  closures (:mod:`.lattice`).
 
 Layer rule: pure Python on numpy, scipy and scikit-fem; imports nothing of mcdem above the
 leaves (``mcdem.io``, ``mcdem.analysis``, ``mcdem.errors``). Named set-ups (the measured
@@ -34,6 +36,7 @@ from .nonlocal_solver import (
     SolverOptions,
     wall_code,
 )
+from .patch_kernel import PatchSphereKernel
 from .sphere_kernel import SphereKernel
 
 __all__ = [
@@ -59,4 +62,5 @@ __all__ = [
     "SolverOptions",
     "wall_code",
     "SphereKernel",
+    "PatchSphereKernel",
 ]

@@ -101,6 +101,7 @@ class Contacts:
         self.rmin[:npair] = np.minimum(r[i], r[j])
         self.khertz = (4.0 / 3.0) / inv * np.sqrt(Rs)
         # kernel pairs: ordered pairs of distinct sides of the same particle
+        self.patch = bool(getattr(s.kernel, "force_dependent", False))
         if s.kernel is not None:
             sp_ = self.side_particle
             order = np.argsort(sp_, kind="stable")
@@ -115,19 +116,25 @@ class Contacts:
             keep = pk != pc
             self.pair_k, self.pair_c = pk[keep], pc[keep]
             self.self_K = np.zeros(m)
-            st = np.asarray(s.kernel.self_term(r[sp_], E[sp_], nu[sp_]), dtype=float)
-            np.add.at(self.self_K, self.side_contact, st)
-            # log-singular part of the own-load term (finite-sphere kernel, nu < 1/2):
-            # self(a) = self_K + sum_sides clog_side ln(a / 2 r_side), a the contact radius
-            try:
-                st_e = s.kernel.self_term(
-                    r[sp_], E[sp_], nu[sp_], contact_radius=2.0 * np.e * r[sp_]
-                )
-                clog = np.asarray(st_e, dtype=float) - st
-            except TypeError:  # kernels without a contact-radius dependence (half-space)
-                clog = np.zeros(sp_.size)
-            self.self_clog = clog if np.any(clog) else None
-            self.self_lnr = np.log(2.0 * r[sp_])
+            self.self_clog = None
+            if self.patch:  # the own-load term follows the current radius (self_terms)
+                self.kernel = s.kernel
+                self.r_side, self.E_side, self.nu_side = r[sp_], E[sp_], nu[sp_]
+            else:
+                st = np.asarray(s.kernel.self_term(r[sp_], E[sp_], nu[sp_]), dtype=float)
+                np.add.at(self.self_K, self.side_contact, st)
+                # log-singular part of the own-load term (finite-sphere kernel, nu < 1/2):
+                # self(a) = self_K + sum_sides clog_side ln(a / 2 r_side), a the contact
+                # radius
+                try:
+                    st_e = s.kernel.self_term(
+                        r[sp_], E[sp_], nu[sp_], contact_radius=2.0 * np.e * r[sp_]
+                    )
+                    clog = np.asarray(st_e, dtype=float) - st
+                except TypeError:  # kernels without a contact-radius dependence (half-space)
+                    clog = np.zeros(sp_.size)
+                self.self_clog = clog if np.any(clog) else None
+                self.self_lnr = np.log(2.0 * r[sp_])
         else:
             self.pair_k = self.pair_c = np.zeros(0, dtype=np.int64)
             self.self_K = np.zeros(m)
@@ -154,7 +161,18 @@ class Contacts:
         n[npair + np.arange(self.n_wall), a] = sgn
         return delta, n, dist, wdist
 
-    def kernel_values(self, s, delta, n, wdist):
+    def contact_radius(self, F):
+        """Hertz contact radius ``a = sqrt(R*) (F / k_H)^(1/3)`` of each contact's force,
+        floored at 1e-4 of the smaller radius (where a term times F vanishes anyway), and
+        whether it is above the floor."""
+        a_min = 1e-4 * self.rmin
+        a = np.sqrt(self.rstar) * np.cbrt(np.maximum(F, 0.0) / self.khertz)
+        live = a > a_min
+        return np.where(live, a, a_min), live
+
+    def kernel_values(self, s, delta, n, wdist, F=None):
+        """K(k -> c) of every kernel pair at this geometry (and, for a force-dependent kernel,
+        the patch radii of the forces ``F``)."""
         if s.kernel is None or self.pair_k.size == 0:
             return np.zeros(0)
         npair = self.n_pair
@@ -171,25 +189,42 @@ class Contacts:
         pts = -nside * depth[:, None]
         pk, pc = self.pair_k, self.pair_c
         pp = sp_[pc]
-        return s.kernel(nside[pk], nside[pc], pts[pk], pts[pc], s.radii[pp], s.E[pp], s.nu[pp])
+        args = (nside[pk], nside[pc], pts[pk], pts[pc], s.radii[pp], s.E[pp], s.nu[pp])
+        if not self.patch:
+            return s.kernel(*args)
+        if F is None:
+            raise ValueError(f"{s.kernel!r} depends on the forces: kernel_values needs F")
+        alpha = self.contact_radius(F)[0][sc] / r  # per side: a / r of its particle
+        return s.kernel(*args, alpha_k=alpha[pk], alpha_c=alpha[pc])
 
     def self_terms(self, F):
         """``(S, dS/dF)`` of the own-load term ``S(F) F`` per contact: constant, plus (when the
         kernel has one) the log term ``clog ln(a / 2r)`` with the Hertz contact radius
         ``a = sqrt(R*) (F / k_H)^(1/3)`` of the current force (floored at 1e-4 of the smaller
-        radius, where the term times F vanishes anyway)."""
+        radius, where the term times F vanishes anyway); a patch kernel's own-load term is a
+        function of a / r on each side (``kernel.self_term``)."""
+        if self.patch:
+            return self._patch_self_terms(F)
         if self.self_clog is None:
             return self.self_K, None
-        a_min = 1e-4 * self.rmin
-        a = np.sqrt(self.rstar) * np.cbrt(np.maximum(F, 0.0) / self.khertz)
-        live = a > a_min
-        a = np.where(live, a, a_min)
+        a, live = self.contact_radius(F)
         sc = self.side_contact
         S = self.self_K + np.bincount(
             sc, weights=self.self_clog * (np.log(a[sc]) - self.self_lnr), minlength=self.m
         )
         csum = np.bincount(sc, weights=self.self_clog, minlength=self.m)
         dS = np.where(live, csum / (3.0 * np.maximum(F, 1e-300)), 0.0)  # d ln a / dF = 1/(3F)
+        return S, dS
+
+    def _patch_self_terms(self, F):
+        a, live = self.contact_radius(F)
+        sc = self.side_contact
+        st, dst = self.kernel.self_term(
+            self.r_side, self.E_side, self.nu_side, a[sc], derivative=True
+        )
+        S = np.bincount(sc, weights=st, minlength=self.m)
+        dSda = np.bincount(sc, weights=dst, minlength=self.m)
+        dS = np.where(live, dSda * a / (3.0 * np.maximum(F, 1e-300)), 0.0)  # da/dF = a/(3F)
         return S, dS
 
     def w(self, kv, F):
@@ -224,7 +259,7 @@ def residual(s, C: Contacts, x0, z, full=False):
     x = x0 + s.ell * z[: 3 * n].reshape(n, 3)
     F = s.fscale * z[3 * n :]
     delta, nrm, dist, wdist = C.geometry(s, x)
-    kv = C.kernel_values(s, delta, nrm, wdist)
+    kv = C.kernel_values(s, delta, nrm, wdist, F)
     deff = delta + C.w(kv, F)
     pos = np.maximum(deff, 0.0)
     RF = F - C.khertz * pos**1.5
@@ -285,6 +320,6 @@ def jacobian0(s, C: Contacts, g):
         A = sp.csr_matrix((3 * n, 3 * n))
     # D = J_FF = I - diag(f') K
     D = sp.identity(m, format="csr")
-    if g["kv"].size or np.any(C.self_K) or C.self_clog is not None:
+    if g["kv"].size or np.any(C.self_K) or C.self_clog is not None or C.patch:
         D = (D - sp.diags(fp) @ C.kmatrix(g["kv"], F)).tocsr()
     return A, B, Cb, D

@@ -38,7 +38,7 @@ def fire(s, x, box, prev, step, fire_rtol):
         # the kernel depends on the geometry only through the contact directions, which
         # move little in a few relaxation steps; Newton, which follows, uses exact values
         if C is not kv_list or k % o.fire_kernel_refresh == 0:
-            kv, kv_list = C.kernel_values(s, delta, nrm, wdist), C
+            kv, kv_list = C.kernel_values(s, delta, nrm, wdist, F), C
         for _ in range(o.fire_sweeps):
             deff = delta + C.w(kv, F)
             F = C.khertz * np.maximum(deff, 0.0) ** 1.5

@@ -1,12 +1,16 @@
-"""CLI smoke test of ``mcdem reference compress`` (generated packing, plain Hertz)."""
+"""CLI smoke test of ``mcdem reference compress`` (generated packing, plain Hertz and the
+patch kernel)."""
 
 import argparse
 import json
 
+import pytest
+
 from mcdem.cli import reference as cli
 
 
-def test_cli_compress_generated(tmp_path, capsys):
+@pytest.mark.parametrize("kernel", ["none", "sphere_patch"])
+def test_cli_compress_generated(tmp_path, capsys, kernel):
     parser = argparse.ArgumentParser()
     sub = parser.add_subparsers(dest="command")
     cli.add_parser(sub)
@@ -16,7 +20,7 @@ def test_cli_compress_generated(tmp_path, capsys):
             "--generate",
             "32",
             "--kernel",
-            "none",
+            kernel,
             "--steps",
             "2",
             "--out",

@@ -26,6 +26,7 @@ from ..io.files import to_jsonable, write_csv, write_json
 from ..io.lammps import read_lammps_data
 from ..reference import (
     HalfSpaceKernel,
+    PatchSphereKernel,
     SphereKernel,
     compress_packing,
     heights_for_phi,
@@ -66,10 +67,12 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--kernel",
-        choices=["sphere", "halfspace", "none"],
+        choices=["sphere", "sphere_patch", "halfspace", "none"],
         default="sphere",
-        help="influence kernel: sphere (finite sphere, the calibration's default), halfspace "
-        "(Boussinesq) or none (plain Hertz)",
+        help="influence kernel: sphere (finite sphere, point loads: the calibration's default), "
+        "sphere_patch (the finite-sphere kernel averaged over the contact patches: the "
+        "closure that holds in the dense regime, docs/dense.rst), halfspace (Boussinesq) or "
+        "none (plain Hertz)",
     )
     p.add_argument(
         "--poisson", type=float, default=hydrogel514.POISSON_RATIO, help="particle Poisson ratio"
@@ -109,6 +112,8 @@ def _kernel(args):
         return None
     if args.kernel == "halfspace":
         return HalfSpaceKernel(args.gamma)
+    if args.kernel == "sphere_patch":
+        return PatchSphereKernel(args.gamma)
     return SphereKernel(args.gamma)  # nu comes from the packing's material at each contact
 
 
