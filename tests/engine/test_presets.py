@@ -29,14 +29,16 @@ def test_every_preset_builds_its_model():
         kinds[name] = (
             type(model.normal).__name__,
             None if mc is None else ("advanced" if mc.advanced else "standard"),
+            None if mc is None else mc.kernel.value,
         )
         assert (e_scale != 1.0) == p.calibrated or e_scale == pytest.approx(1.0)
     assert kinds == {
-        "hertz": ("Hertz", None),
-        "hooke": ("Hooke", None),
-        "mc": ("Hertz", "standard"),
-        "amc": ("Hertz", "advanced"),
-        "amc_cal": ("Hertz", "advanced"),
+        "hertz": ("Hertz", None, None),
+        "hooke": ("Hooke", None, None),
+        "mc": ("Hertz", "standard", "halfspace"),
+        "amc": ("Hertz", "advanced", "halfspace"),
+        "amc_cal": ("Hertz", "advanced", "halfspace"),
+        "mc_patch": ("Hertz", "standard", "sphere_patch"),
     }
     assert preset_multicontact("amc")[0].mpr == DEFAULT_MPR == 0.1
     assert preset_multicontact("amc", mpr=0.2, action="cap")[0].action.value == "cap"
@@ -68,7 +70,7 @@ def test_multicontact_calibrated_warns_that_e_is_scaled():
 
 def test_names_old_spelling_and_unknown():
     assert preset_name("amc_calibrated") == "amc_cal"
-    with pytest.raises(mcdem.InputError, match="known: hertz, hooke, mc, amc, amc_cal"):
+    with pytest.raises(mcdem.InputError, match="known: hertz, hooke, mc, amc, amc_cal, mc_patch"):
         preset_name("amc2")
 
 

@@ -14,6 +14,10 @@ way in files, JSON and figures:
 ``amc_cal``  the advanced model with the stored calibration
              (``mcdem/data/calibration.json``): gamma(nu), MPR(nu), and the particles'
              Young's modulus scaled by E_fit(nu)/E
+``mc_patch`` multi-contact with the finite-sphere kernel averaged over the contact
+             patches (``MultiContact(kernel="sphere_patch")``), gamma =
+             :data:`DEFAULT_GAMMA`, no switch: the closure that holds in the dense regime
+             (docs/dense.rst); not calibrated
 ===========  ====================================================================
 
 Names written by older versions (:data:`ALIASES`: ``amc_calibrated``) are read as their
@@ -62,7 +66,8 @@ class Preset:
     Attributes:
         name: the one spelling (files, JSON, figures, command line).
         label: how figures and tables name it.
-        multicontact: ``None``, ``"standard"`` or ``"advanced"``.
+        multicontact: ``None``, ``"standard"``, ``"advanced"`` or ``"patch"`` (the
+            ``sphere_patch`` kernel, no switch).
         calibrated: gamma, MPR and the E scale come from the stored calibration.
         normal: ``"hertz"`` or ``"hooke"``.
     """
@@ -82,6 +87,7 @@ PRESETS: dict[str, Preset] = {
         Preset("mc", "standard MC", "standard"),
         Preset("amc", "advanced MC", "advanced"),
         Preset("amc_cal", "advanced MC, calibrated", "advanced", calibrated=True),
+        Preset("mc_patch", "patch MC", "patch"),
     )
 }
 
@@ -128,6 +134,8 @@ def preset_multicontact(
         mc = replace(mc, **{k: v for k, v in changes.items() if v is not None}, **options)
         return mc, e_scale
     kw = dict(gamma=DEFAULT_GAMMA if gamma is None else gamma, mode=mode, **options)
+    if p.multicontact == "patch":
+        kw.setdefault("kernel", "sphere_patch")
     if p.multicontact == "advanced":
         kw.update(
             mpr=DEFAULT_MPR if mpr is None else mpr,

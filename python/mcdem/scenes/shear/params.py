@@ -28,7 +28,7 @@ __all__ = [
 ]
 
 #: the contact models of the campaign
-MODELS = ("hertz", "mc", "amc", "amc_cal", "hooke")  # presets (mcdem.engine.presets)
+MODELS = ("hertz", "mc", "amc", "amc_cal", "hooke", "mc_patch")  # presets (mcdem.engine.presets)
 #: preparation protocols of the packing (:mod:`mcdem.scenes.shear.preparation`)
 PREPARATIONS = ("grow", "compress")
 #: jamming fraction used only by the time-step rule
@@ -46,8 +46,9 @@ class ShearParams:
             multi-contact, gamma = 1), ``"amc"`` (advanced MC, gamma = 1, MPR = 0.1),
             ``"amc_cal"`` (advanced MC with the stored calibration: gamma, MPR and the
             particle modulus scale E_fit/E of :func:`mcdem.calibrated_parameters` at
-            ``poisson``, filled in by :meth:`calibrated` and part of the key) or ``"hooke"``
-            (linear spring, k = 1).
+            ``poisson``, filled in by :meth:`calibrated` and part of the key), ``"hooke"``
+            (linear spring, k = 1) or ``"mc_patch"`` (multi-contact with the patch-averaged
+            finite-sphere kernel, gamma = 1, no switch; docs/dense.rst).
         gamma, mpr: multi-contact prefactor and MPR switch overriding the model's defaults
             (``None``: gamma 1, MPR 0.1 for ``amc``).
         e_scale: particle Young's modulus over the nominal one (E_fit/E of a calibrated
@@ -165,8 +166,8 @@ def material_for(params: ShearParams) -> Material:
 
 
 def make_model(params: ShearParams) -> ContactModel:
-    """hertz / mc / amc / amc_cal / hooke as documented on :class:`ShearParams` (the presets of
-    :mod:`mcdem.engine.presets`, Hooke with k = 1 in reduced units). For ``amc_cal`` the
+    """hertz / mc / amc / amc_cal / hooke / mc_patch as documented on :class:`ShearParams` (the
+    presets of :mod:`mcdem.engine.presets`, Hooke with k = 1 in reduced units). For ``amc_cal`` the
     params already hold the calibration's gamma and MPR (and e_scale, which
     :func:`material_for` applies): :meth:`ShearParams.calibrated` resolved them, so a stored
     run keeps its values whatever the calibration file says later."""
