@@ -9,7 +9,7 @@ axes make the angle theta, S the same mean of its finite-size remainder over one
 (:func:`~.lattice.patch_coupling`, :func:`~.lattice.patch_self_term`; why: docs/dense.rst).
 The kernel depends on the contact forces through the Hertz contact radii a, so it is
 ``force_dependent``: the solver passes the radii of the current forces (``alpha_k``,
-``alpha_c``) and asks :meth:`self_term` with the contact radius.
+``alpha_c``) and asks :meth:`PatchSphereKernel.self_term` with the contact radius.
 
 The tables are the engine's (``mcdem/data/patch_kernel.npz``, written from this package's
 quadrature by ``reference/data/make_patch_kernel.py``), read here without importing the

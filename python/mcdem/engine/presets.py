@@ -4,21 +4,21 @@ Every workflow that names a model (the command line, the scenes, the shear campa
 calibration and the accuracy atlas) resolves the name here, so a model is written the same
 way in files, JSON and figures:
 
-===========  ====================================================================
-``hertz``    Hertz, no multi-contact correction
-``hooke``    linear spring (the shear study's reduced units), no multi-contact
-``mc``       standard multi-contact (Brodu et al. 2015), gamma = :data:`DEFAULT_GAMMA`
-``amc``      advanced multi-contact with the MPR switch (Ghods et al. 2022), gamma =
-             :data:`DEFAULT_GAMMA`, MPR = :data:`DEFAULT_MPR`, action
-             :data:`DEFAULT_ACTION`
-``amc_cal``  the advanced model with the stored calibration
-             (``mcdem/data/calibration.json``): gamma(nu), MPR(nu), and the particles'
-             Young's modulus scaled by E_fit(nu)/E
-``mc_patch`` multi-contact with the finite-sphere kernel averaged over the contact
-             patches (``MultiContact(kernel="sphere_patch")``), gamma =
-             :data:`DEFAULT_GAMMA`, no switch: the closure that holds in the dense regime
-             (docs/dense.rst); not calibrated
-===========  ====================================================================
+============  ===================================================================
+``hertz``     Hertz, no multi-contact correction
+``hooke``     linear spring (the shear study's reduced units), no multi-contact
+``mc``        standard multi-contact (Brodu et al. 2015), gamma = :data:`DEFAULT_GAMMA`
+``amc``       advanced multi-contact with the MPR switch (Ghods et al. 2022), gamma =
+              :data:`DEFAULT_GAMMA`, MPR = :data:`DEFAULT_MPR`, action
+              :data:`DEFAULT_ACTION`
+``amc_cal``   the advanced model with the stored calibration
+              (``mcdem/data/calibration.json``): gamma(nu), MPR(nu), and the particles'
+              Young's modulus scaled by E_fit(nu)/E
+``mc_patch``  multi-contact with the finite-sphere kernel averaged over the contact
+              patches (``MultiContact(kernel="sphere_patch")``), gamma =
+              :data:`DEFAULT_GAMMA`, no switch: the closure that holds in the dense regime
+              (docs/dense.rst); not calibrated
+============  ===================================================================
 
 Names written by older versions (:data:`ALIASES`: ``amc_calibrated``) are read as their
 current name.
