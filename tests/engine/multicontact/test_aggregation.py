@@ -185,10 +185,11 @@ def dense():
     return jittered_fcc(2, 0.74)
 
 
-def _run_dense(pk, mc, threads):
-    box = mcdem.Box(pk.lower, pk.upper, pk.periodic)
+def dense_simulation(pk, mc, poisson_ratio=0.5):
+    """The periodic block ``pk`` with friction 0.3, restitution 0.5 and the multi-contact model
+    ``mc``, small random velocities (seed 0)."""
     sim = mcdem.Simulation(
-        box,
+        mcdem.Box(pk.lower, pk.upper, pk.periodic),
         mcdem.ContactModel(restitution=0.5, friction=0.3, multicontact=mc),
         dt=0.02,
         force_dt=True,
@@ -196,9 +197,14 @@ def _run_dense(pk, mc, threads):
     sim.add_particles(
         pk.positions,
         pk.radii,
-        mcdem.Material(1.0, 0.5, 1.0),
+        mcdem.Material(1.0, poisson_ratio, 1.0),
         velocities=np.random.default_rng(0).normal(scale=1e-3, size=(pk.n, 3)),
     )
+    return sim
+
+
+def _run_dense(pk, mc, threads):
+    sim = dense_simulation(pk, mc)
     with mcdem.parallel.num_threads(threads):
         sim.run(30)
     return sim.state.positions.copy(), sim.contacts()["correction"].copy(), sim.diagnostics()

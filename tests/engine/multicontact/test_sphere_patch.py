@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 import pytest
-from test_aggregation import jittered_fcc
+from test_aggregation import dense_simulation, jittered_fcc
 
 import mcdem
 from mcdem.engine.patch_kernel import load_patch_data, patch_table
@@ -92,21 +92,7 @@ def test_halfspace_is_the_default_and_differs():
 def _dense_run(threads, steps=20, path=None, start=None):
     pk = jittered_fcc(8, 0.74)  # 2,048 particles: the engine's loops go parallel
     mc = mcdem.MultiContact(kernel="sphere_patch", mpr=0.1, action="cap")
-    if start is None:
-        sim = mcdem.Simulation(
-            mcdem.Box(pk.lower, pk.upper, pk.periodic),
-            mcdem.ContactModel(restitution=0.5, friction=0.3, multicontact=mc),
-            dt=0.02,
-            force_dt=True,
-        )
-        sim.add_particles(
-            pk.positions,
-            pk.radii,
-            mcdem.Material(1.0, 0.45, 1.0),
-            velocities=np.random.default_rng(0).normal(scale=1e-3, size=(pk.n, 3)),
-        )
-    else:
-        sim = mcdem.Simulation.load(start)
+    sim = dense_simulation(pk, mc, 0.45) if start is None else mcdem.Simulation.load(start)
     with mcdem.parallel.num_threads(threads):
         sim.run(steps)
         if path is not None:
