@@ -74,6 +74,14 @@ COVERS: dict[str, list[str]] = {
         + _HYDROGEL
         + ["python/mcdem/workflows/tradeoff/*.py", "python/mcdem/workflows/cluster.py"]
     ),
+    "tests/workflows/test_dense_verification.py::"
+    "test_hydrogel514_mc_patch_follows_the_patch_reference_to_phi_085": _ENGINE
+    + _ENGINE_PY
+    + _NONLOCAL
+    + ["reference/patch_kernel.py", "python/mcdem/data/patch_kernel.npz"]
+    + _SCENES
+    + _HYDROGEL
+    + ["python/mcdem/workflows/verification.py"],
     "tests/workflows/calibration/test_recovery.py::"
     "test_stored_fit_reproduces_its_nrmse_on_hydrogel514": (
         _ENGINE + _ENGINE_PY + _CALIBRATION + _SCENES + _NONLOCAL + _HYDROGEL
