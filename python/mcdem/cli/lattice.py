@@ -11,12 +11,13 @@ from __future__ import annotations
 
 import argparse
 import json
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
 
 from ..io.files import write_csv, write_json
-from ..reference.lattice import CLOSURES, load_sc_table
+from ..reference.lattice import CLOSURES, load_sc_table, sc_phi
 from ..workflows.lattice import LATTICE_MODELS, plot_sc_lattice, sc_lattice_table
 from ._help import HelpFormatter
 
@@ -112,7 +113,7 @@ def main(args) -> int:
                     "model": f"closure:{cl}",
                     "nu": nu,
                     "d": float(x),
-                    "phi": float(np.pi / 6 / (1 - x) ** 3),
+                    "phi": float(sc_phi(x)),
                     "status": "closure",
                     "force": float(fx),
                     "force_over_fem": float(fx / fr),
@@ -138,12 +139,6 @@ def main(args) -> int:
         },
     )
     plot_sc_lattice(table, args.out / "lattice.png")
-    summary = {}
-    for r in rows:
-        if r["status"] in ("cycling", "runaway"):
-            summary.setdefault(r["status"], []).append(
-                f"{r['model']}@nu{r['nu']:g},phi{r['phi']:.2f}"
-            )
-    print(json.dumps({k: len(v) for k, v in summary.items()}))
+    print(json.dumps(Counter(r["status"] for r in rows if r["status"] in ("cycling", "runaway"))))
     print(f"wrote {args.out / 'lattice.csv'}, lattice.json, lattice.png")
     return 0

@@ -132,11 +132,10 @@ def sc_lattice_run(
     # so that they move by ~1/HEAVY of that in the same number of steps; the force iteration
     # (explicit lag, MPR switch, implicit fixed point) does not depend on the mass.
     heavy = Material(mat.youngs_modulus, mat.poisson_ratio, mat.density * HEAVY)
-    sim = Simulation(box, cm, dt=1.0, force_dt=True)
     r = np.full(len(pos), RADIUS)
     dt = 0.1 * cm.normal.stable_dt(r, np.full(len(pos), mat.density), mat)
+    sim = Simulation(box, cm, dt=dt, force_dt=True)
     sim.add_particles(pos, r, heavy)
-    sim.dt = dt
     scale = YOUNGS * RADIUS**2
     forces, switched = [], []
     try:
@@ -222,12 +221,12 @@ def plot_sc_lattice(table: dict, path, poisson_ratios=None, models=None):
                     lw=1.2,
                     label=f"closure: {cl}",
                 )
+        fem_at = {float(d): f for d, f in zip(ds, fem)}
         for k, m in enumerate(models):
             rows = [r for r in table["runs"] if r.model == m and r.poisson_ratio == nu]
             ok = [r for r in rows if r.status != "runaway"]
             if not ok:
                 continue
-            fem_at = {float(d): f for d, f in zip(ds, fem)}
             x = np.array([r.phi for r in ok])
             y = np.array([r.force / fem_at[r.d] for r in ok])
             lo = np.array([r.force_min / fem_at[r.d] for r in ok])
