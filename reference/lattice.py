@@ -56,6 +56,7 @@ from scipy.special import roots_jacobi
 
 from .compression import sphere_compression
 from .influence import boussinesq_sphere
+from .lattice_fem import equivalent_force
 from .sphere_kernel import SphereKernel
 
 __all__ = [
@@ -68,16 +69,38 @@ __all__ = [
     "sc_closure_force",
     "sc_fem_force",
     "load_sc_table",
+    "load_lattice_table",
     "SC_TABLE",
+    "BCC_TABLE",
+    "SC_UNIAXIAL_TABLE",
 ]
 
 #: the stored FEM table (``reference/data/make_lattice.py`` recomputes it)
 SC_TABLE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "data", "lattice_sc.json")
 
+#: the stored body-centred-cubic and uniaxial simple-cubic FEM tables
+#: (``reference/data/make_lattice_fem.py``)
+BCC_TABLE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "data", "lattice_bcc.json")
+SC_UNIAXIAL_TABLE = os.path.join(
+    os.path.dirname(os.path.abspath(__file__)), "data", "lattice_sc_uniaxial.json"
+)
+
 CLOSURES = ("hertz", "halfspace", "sphere", "sphere_patch")
 
 #: the five other contacts of a simple-cubic sphere seen from one: angle and count
 SC_NEIGHBOURS = ((math.pi, 1), (0.5 * math.pi, 4))
+
+#: the seven other <111> contacts of a body-centred-cubic sphere seen from one (its <100>
+#: neighbours are at 2/sqrt 3 of the distance: a DEM sphere never overlaps them below phi 1.05)
+BCC_NEIGHBOURS = ((math.pi, 1), (math.acos(1.0 / 3.0), 3), (math.acos(-1.0 / 3.0), 3))
+
+#: the other loaded contacts seen from one, per lattice and loading (uniaxial sc: only the
+#: opposite axial contact; the lateral neighbours just touch and carry no DEM force)
+NEIGHBOURS = {
+    ("sc", "isotropic"): SC_NEIGHBOURS,
+    ("bcc", "isotropic"): BCC_NEIGHBOURS,
+    ("sc", "uniaxial"): ((math.pi, 1),),
+}
 
 
 def sc_phi(d):
@@ -146,33 +169,40 @@ def patch_self_term(alpha, poisson_ratio, kernel=None, n_r=8, n_phi=24):
 
 @dataclass(frozen=True)
 class LatticeClosure:
-    """One closure on the simple-cubic lattice at one nu (see the module docstring): the
-    coupling sum G(alpha) = sum_neighbours count * g + S as a smooth function of the Hertz
-    patch radius alpha = a / R, tabulated once on ``alpha_grid``."""
+    """One closure on a cubic lattice (``"sc"``, or ``"bcc"`` with its 8 nearest contacts) at
+    one nu (see the module docstring): the coupling sum G(alpha) = sum_neighbours count * g + S
+    as a smooth function of the Hertz patch radius alpha = a / R, tabulated once."""
 
     closure: str
     poisson_ratio: float
     gamma: float = 1.0
+    lattice: str = "sc"
+    loading: str = "isotropic"
 
     def __post_init__(self):
         if self.closure not in CLOSURES:
             raise ValueError(f"closure must be one of {CLOSURES}, got {self.closure!r}")
         if not (0.0 <= self.poisson_ratio <= 0.5):
             raise ValueError(f"poisson_ratio must be in [0, 0.5], got {self.poisson_ratio!r}")
+        if (self.lattice, self.loading) not in NEIGHBOURS:
+            raise ValueError(
+                f"(lattice, loading) must be one of {sorted(NEIGHBOURS)}, got "
+                f"{(self.lattice, self.loading)!r}"
+            )
         nu = self.poisson_ratio
         k = SphereKernel()
+        nb = NEIGHBOURS[(self.lattice, self.loading)]
         if self.closure == "halfspace":
-            g = sum(n * float(boussinesq_sphere(t, nu)) for t, n in SC_NEIGHBOURS)
+            g = sum(n * float(boussinesq_sphere(t, nu)) for t, n in nb)
             object.__setattr__(self, "_const", g)
         elif self.closure == "sphere":
-            g = sum(n * float(k.dimensionless(np.array([t]), nu)[0]) for t, n in SC_NEIGHBOURS)
+            g = sum(n * float(k.dimensionless(np.array([t]), nu)[0]) for t, n in nb)
             object.__setattr__(self, "_const", g)
             object.__setattr__(self, "_self", (float(k._at_nu(nu)[2]), float(k._clog_nu(nu))))
         elif self.closure == "sphere_patch":
             grid = np.linspace(0.02, 0.70, 35)
             vals = [
-                sum(n * patch_coupling(t, a, nu, k) for t, n in SC_NEIGHBOURS)
-                + patch_self_term(a, nu, k)
+                sum(n * patch_coupling(t, a, nu, k) for t, n in nb) + patch_self_term(a, nu, k)
                 for a in grid
             ]
             object.__setattr__(self, "_spline", CubicSpline(grid, vals))
@@ -211,9 +241,10 @@ class LatticeClosure:
         return kh * x**1.5
 
 
-def sc_closure_force(closure, poisson_ratio, d, gamma=1.0):
-    """Forces F / (E R^2) of ``closure`` on the simple-cubic lattice at displacements ``d``."""
-    c = LatticeClosure(closure, poisson_ratio, gamma)
+def sc_closure_force(closure, poisson_ratio, d, gamma=1.0, lattice="sc", loading="isotropic"):
+    """Forces F / (E R^2) of ``closure`` on the simple-cubic (or ``lattice``) lattice under
+    ``loading`` at nearest-contact displacements ``d``."""
+    c = LatticeClosure(closure, poisson_ratio, gamma, lattice, loading)
     return np.array([c.force(float(x)) for x in np.atleast_1d(d)])
 
 
@@ -234,6 +265,35 @@ def load_sc_table(path=SC_TABLE, level=None):
     pre = f"level{level}/nu"
     forces = {
         float(k[len(pre) :]): np.asarray(v) for k, v in doc["force"].items() if k.startswith(pre)
+    }
+    if not forces:
+        raise KeyError(f"{path}: no forces at mesh level {level}")
+    return np.asarray(doc["d"]), forces, doc
+
+
+def load_lattice_table(lattice="sc", level=None, loading="isotropic"):
+    """The stored FEM of a sphere in ``lattice`` (``"sc"`` or ``"bcc"``) under ``loading``
+    (``"isotropic"``; ``"uniaxial"`` for sc): ``(d, {nu: F_eq}, doc)`` with d the load
+    parameter and F_eq / (E R^2) the force the DEM's nearest contacts are compared with.
+    Isotropic: the nearest-contact force that gives the FEM's mean stress with the nearest
+    contacts alone, F_eq = F_near + (count_2 h_2 / (count_1 h_1)) F_2 (equal to F_near while
+    the second kind is open; a DEM sphere overlaps only its nearest neighbours in these
+    lattices). Uniaxial: the axial contact force (the lateral ones are in ``doc``). ``level``:
+    mesh level (default: the table's reference level); ``doc``: the document itself."""
+    if lattice == "sc" and loading == "isotropic":
+        return load_sc_table(level=level)
+    tables = {("bcc", "isotropic"): BCC_TABLE, ("sc", "uniaxial"): SC_UNIAXIAL_TABLE}
+    if (lattice, loading) not in tables:
+        raise ValueError(f"no stored FEM table for lattice {lattice!r}, loading {loading!r}")
+    path = tables[(lattice, loading)]
+    with open(path) as fh:
+        doc = json.load(fh)
+    level = doc["reference_level"] if level is None else level
+    pre = f"level{level}/nu"
+    forces = {
+        float(k[len(pre) :]): equivalent_force(lattice, v, loading)
+        for k, v in doc["force"].items()
+        if k.startswith(pre)
     }
     if not forces:
         raise KeyError(f"{path}: no forces at mesh level {level}")

@@ -9,7 +9,7 @@ import pytest
 
 from mcdem.reference import NonlocalSolver, PatchSphereKernel, ReferenceBox, SphereKernel
 from mcdem.reference.lattice import load_sc_table, sc_closure_force
-from mcdem.workflows.lattice import RADIUS, YOUNGS, sc_lattice_run
+from mcdem.workflows.lattice import RADIUS, YOUNGS, lattice_run
 
 
 def lattice_force(kernel, nu, d, n=3):
@@ -26,7 +26,7 @@ def lattice_force(kernel, nu, d, n=3):
 @pytest.mark.parametrize("nu, d", [(0.3, 0.10), (0.49, 0.16)])
 def test_nonlocal_patch_equals_the_engine_and_the_fem(nu, d):
     ref = lattice_force(PatchSphereKernel(1.0), nu, d)
-    dem = sc_lattice_run("mc_patch", nu, d).force
+    dem = lattice_run("mc_patch", nu, d).force
     assert dem == pytest.approx(ref, rel=1e-7)  # same law, same tables: solver tolerance
     # the closure (8 x 24-node quadrature): the table's resolution
     assert ref == pytest.approx(sc_closure_force("sphere_patch", nu, [d])[0], rel=2e-3)

@@ -1,10 +1,12 @@
 """``mcdem reference lattice``: every engine model and every lattice closure against the FEM of a
-sphere in a simple-cubic lattice under isotropic compression (:mod:`mcdem.workflows.lattice`).
+sphere in a simple-cubic or body-centred-cubic lattice under isotropic compression
+(:mod:`mcdem.workflows.lattice`).
 
-The FEM forces come from the stored table (``reference/data/lattice_sc.json``) unless
-``--recompute-fem`` (~2-3 s per nu). Writes ``lattice.json`` (every run: status, force, range,
-period, MPR switches; the FEM and the closures), ``lattice.csv`` (force / FEM per model and
-state) and ``lattice.png`` into ``--out``.
+The FEM forces come from the stored tables (``reference/data/lattice_sc.json``,
+``lattice_bcc.json``) unless ``--recompute-fem`` (~2-3 s per nu for sc, ~10 s for bcc). Writes
+``lattice.json`` (every run: status, force, range, period, MPR switches; the FEM and the
+closures), ``lattice.csv`` (force / FEM per model and state) and ``lattice.png`` into ``--out``
+(``lattice_bcc.*`` for ``--lattice bcc``; there the comparison is on the mean stress).
 """
 
 from __future__ import annotations
@@ -16,9 +18,11 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import InputError
 from ..io.files import write_csv, write_json
-from ..reference.lattice import CLOSURES, load_sc_table, sc_phi
-from ..workflows.lattice import LATTICE_MODELS, plot_sc_lattice, sc_lattice_table
+from ..reference.lattice import CLOSURES, load_lattice_table
+from ..reference.lattice_fem import LOADINGS, lattice_phi
+from ..workflows.lattice import LATTICE_KINDS, LATTICE_MODELS, lattice_table, plot_lattice
 from ._help import HelpFormatter
 
 __all__ = ["add_parser", "main", "CSV_COLUMNS"]
@@ -41,7 +45,7 @@ CSV_COLUMNS = (
 def add_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser(
         "lattice",
-        help="engine models and closures against the FEM on a dense simple-cubic lattice",
+        help="engine models and closures against the FEM on a dense cubic lattice",
         description=__doc__,
         formatter_class=HelpFormatter,
     )
@@ -59,6 +63,13 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         default=list(LATTICE_MODELS),
         help="engine models",
     )
+    p.add_argument("--lattice", choices=LATTICE_KINDS, default="sc", help="the lattice (sc or bcc)")
+    p.add_argument(
+        "--loading",
+        choices=LOADINGS,
+        default="isotropic",
+        help="isotropic, or uniaxial (sc only: compressed along x, the lateral planes held)",
+    )
     p.add_argument(
         "--recompute-fem",
         action="store_true",
@@ -71,7 +82,13 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 
 def main(args) -> int:
-    d, stored, doc = load_sc_table()
+    kind, loading = args.lattice, args.loading
+    try:
+        d, stored, doc = load_lattice_table(kind, loading=loading)
+    except ValueError as e:
+        raise InputError(f"mcdem reference lattice: {e}") from None
+    stem = "lattice" + ("" if kind == "sc" else f"_{kind}")
+    stem += "" if loading == "isotropic" else f"_{loading}"
     nus = tuple(args.poisson) if args.poisson else tuple(sorted(stored))
     missing = [nu for nu in nus if nu not in stored]
     fem = None if (args.recompute_fem or missing) else stored
@@ -83,8 +100,15 @@ def main(args) -> int:
         from tqdm import tqdm
 
         bar = tqdm(total=total, unit="run", desc="lattice")
-    table = sc_lattice_table(
-        nus, d, tuple(args.models), CLOSURES, fem=fem, progress=bar.update if bar else None
+    table = lattice_table(
+        nus,
+        d,
+        tuple(args.models),
+        CLOSURES,
+        fem=fem,
+        progress=bar.update if bar else None,
+        lattice=kind,
+        loading=loading,
     )
     if bar:
         bar.close()
@@ -113,7 +137,7 @@ def main(args) -> int:
                     "model": f"closure:{cl}",
                     "nu": nu,
                     "d": float(x),
-                    "phi": float(sc_phi(x)),
+                    "phi": float(lattice_phi(kind, x, loading)),
                     "status": "closure",
                     "force": float(fx),
                     "force_over_fem": float(fx / fr),
@@ -122,15 +146,22 @@ def main(args) -> int:
                     "switched": 0.0,
                 }
             )
+    what = {
+        ("sc", "isotropic"): "simple-cubic lattice",
+        ("bcc", "isotropic"): "body-centred-cubic lattice, FEM as F_eq (stress-equivalent)",
+        ("sc", "uniaxial"): "simple-cubic lattice, uniaxial along x: axial contact force",
+    }[(kind, loading)]
     write_csv(
-        args.out / "lattice.csv",
+        args.out / f"{stem}.csv",
         CSV_COLUMNS,
         rows,
-        meta=("forces F / (E R^2); d = pair overlap / 2R; simple-cubic lattice",),
+        meta=(f"forces F / (E R^2); d = pair overlap / 2R; {what}",),
     )
     write_json(
-        args.out / "lattice.json",
+        args.out / f"{stem}.json",
         {
+            "lattice": kind,
+            "loading": loading,
             "runs": [vars(r) for r in table["runs"]],
             "fem": {str(k): v for k, v in table["fem"].items()},
             "closures": {f"{k[0]}/nu{k[1]:g}": v for k, v in table["closures"].items()},
@@ -138,7 +169,7 @@ def main(args) -> int:
             "fem_source": "recomputed" if fem is None else f"stored table of {doc['created']}",
         },
     )
-    plot_sc_lattice(table, args.out / "lattice.png")
+    plot_lattice(table, args.out / f"{stem}.png")
     print(json.dumps(Counter(r["status"] for r in rows if r["status"] in ("cycling", "runaway"))))
-    print(f"wrote {args.out / 'lattice.csv'}, lattice.json, lattice.png")
+    print(f"wrote {args.out / stem}.csv, {stem}.json, {stem}.png")
     return 0

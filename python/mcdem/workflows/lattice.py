@@ -1,11 +1,16 @@
-"""The engine on a dense lattice whose exact answer is known.
+"""The engine on dense lattices whose exact answer is known.
 
-A periodic simple-cubic lattice of n^3 equal spheres (radius R, spacing 2 R (1 - d)) is
-isotropically compressed: by symmetry every contact is a rigid frictionless plane and every
-sphere sits still, so the contact force of each engine model can be set beside the FEM of one
-sphere between six platens (:func:`mcdem.reference.lattice.sc_fem_force`) and beside the
-closures written on the same lattice (:mod:`mcdem.reference.lattice`). The lattice is static,
-so a force that keeps changing is the model's own iteration (the explicit lag, the MPR switch),
+A periodic simple-cubic (n^3 spheres, spacing 2 R (1 - d)) or body-centred-cubic (2 n^3
+spheres, cube side 4 R (1 - d) / sqrt 3, 8 nearest contacts along <111>) lattice of equal
+spheres is isotropically compressed: by symmetry every contact is a rigid frictionless plane
+and every sphere sits still, so the contact force of each engine model can be set beside the
+FEM of one sphere between its contact planes (:mod:`mcdem.reference.lattice_fem`, the stored
+tables of :func:`mcdem.reference.lattice.load_lattice_table`) and beside the closures written
+on the same lattice (:mod:`mcdem.reference.lattice`). In the body-centred lattice the FEM
+sphere also touches its 6 second neighbours (<100>) at high nu and phi, by bulging; a DEM
+sphere cannot (no overlap there below phi 1.05), so the comparison is made on the mean stress,
+as the nearest-contact force that gives the FEM's stress (``F_eq``). The lattice is static, so
+a force that keeps changing is the model's own iteration (the explicit lag, the MPR switch),
 not motion: each run is classified
 
 * ``settled``: over the last ``window`` steps the mean contact force varies by less than
@@ -30,16 +35,23 @@ import numpy as np
 from ..engine import Box, ContactModel, Hertz, Material, MultiContact, Simulation
 from ..engine.presets import calibrated
 from ..errors import SimulationError
-from ..reference.lattice import CLOSURES, sc_closure_force, sc_fem_force, sc_phi
+from ..reference.lattice import CLOSURES, sc_closure_force, sc_fem_force
+from ..reference.lattice_fem import equivalent_force, lattice_fem, lattice_phi
 
 __all__ = [
     "LATTICE_MODELS",
     "LatticeRun",
+    "LATTICE_KINDS",
     "lattice_model",
-    "sc_lattice_run",
-    "sc_lattice_table",
-    "plot_sc_lattice",
+    "lattice_positions",
+    "lattice_run",
+    "lattice_table",
+    "plot_lattice",
 ]
+
+#: the lattices of :func:`lattice_run`
+LATTICE_KINDS = ("sc", "bcc")
+_LATTICE_NAMES = {"sc": "simple cubic", "bcc": "body-centred cubic"}
 
 #: the engine models of the lattice table: name -> (multicontact options or None, calibrated)
 LATTICE_MODELS: dict[str, tuple[dict | None, bool]] = {
@@ -58,7 +70,7 @@ LATTICE_MODELS: dict[str, tuple[dict | None, bool]] = {
 RADIUS = 1.0e-3  # [m]
 YOUNGS = 1.0e6  # [Pa]
 DENSITY = 1000.0  # [kg/m^3]
-HEAVY = 1.0e12  # mass factor that holds the lattice still (sc_lattice_run)
+HEAVY = 1.0e12  # mass factor that holds the lattice still (lattice_run)
 
 
 def lattice_model(name: str, poisson_ratio: float) -> tuple[Material, ContactModel]:
@@ -90,10 +102,13 @@ class LatticeRun:
     period: int  # steps of the cycle (0 when settled or runaway)
     switched: float  # mean contact sides switched by the MPR per step over the window
     message: str = ""
+    lattice: str = "sc"
+    loading: str = "isotropic"
+    lateral_force: float = 0.0  # uniaxial: mean force of the lateral contacts (0: none)
 
     @property
     def phi(self) -> float:
-        return float(sc_phi(self.d))
+        return float(lattice_phi(self.lattice, self.d, self.loading))
 
 
 def _period(series: np.ndarray) -> int:
@@ -106,48 +121,79 @@ def _period(series: np.ndarray) -> int:
     return int(lags[keep][np.argmax(ac[keep])])
 
 
-def sc_lattice_run(
+def lattice_positions(
+    lattice: str, d: float, n_cells: int, radius: float = RADIUS, loading: str = "isotropic"
+):
+    """``(positions (N, 3), box sides (3,))`` of the periodic ``lattice`` of n_cells^3 cubic
+    cells whose nearest neighbours overlap by 2 d ``radius`` (``loading="uniaxial"``, sc only:
+    along x only; the lateral neighbours just touch)."""
+    if lattice not in LATTICE_KINDS:
+        raise ValueError(f"lattice must be one of {LATTICE_KINDS}, got {lattice!r}")
+    if loading not in ("isotropic", "uniaxial") or (loading == "uniaxial" and lattice != "sc"):
+        raise ValueError(f"loading must be 'isotropic' (or 'uniaxial' for sc), got {loading!r}")
+    if lattice == "sc":
+        a = np.full(3, 2.0 * radius)
+        a[0 if loading == "uniaxial" else slice(None)] *= 1.0 - d
+        basis = np.full((1, 3), 0.25)
+    else:
+        a = np.full(3, 4.0 * radius * (1.0 - d) / math.sqrt(3.0))
+        basis = np.array([[0.0, 0.0, 0.0], [0.5, 0.5, 0.5]])
+    g = np.arange(n_cells, dtype=float)
+    cells = np.stack(np.meshgrid(g, g, g, indexing="ij"), axis=-1).reshape(-1, 1, 3)
+    pos = ((cells + basis[None] + 0.25) * a).reshape(-1, 3)  # sc: (k + 1/2) a
+    return pos, n_cells * a
+
+
+def lattice_run(
     model: str,
     poisson_ratio: float,
     d: float,
+    lattice: str = "sc",
     n_cells: int = 3,
     steps: int = 300,
+    loading: str = "isotropic",
     window: int = 100,
     settle_tol: float = 1e-6,
 ) -> LatticeRun:
-    """Run ``model`` on the n^3 simple-cubic lattice at platen displacement ``d`` (pair overlap
-    2 d R) for ``steps`` steps from rest and classify the force series of the last ``window``."""
+    """Run ``model`` on the periodic ``lattice`` (``"sc"`` or ``"bcc"``, n_cells^3 cubic cells)
+    at nearest-contact displacement ``d`` (pair overlap 2 d R) for ``steps`` steps from rest and
+    classify the force series of the last ``window``."""
     if not (0.0 < d < 0.3):
         raise ValueError(f"d must be in (0, 0.3), got {d!r}")
     if window > steps:
         raise ValueError(f"window ({window}) must not exceed steps ({steps})")
     mat, cm = lattice_model(model, poisson_ratio)
-    a = 2.0 * RADIUS * (1.0 - d)
-    g = (np.arange(n_cells) + 0.5) * a
-    pos = np.stack(np.meshgrid(g, g, g, indexing="ij"), axis=-1).reshape(-1, 3)
-    box = Box(lower=(0, 0, 0), upper=(n_cells * a,) * 3, periodic=(True, True, True))
-    # The exact problem is static, but a simple-cubic lattice of frictionless spheres has no
-    # shear stiffness: round-off grows into a collapse within ~10^3 steps. The spheres are
-    # therefore made HEAVY times heavier than the material at the time step of the real one,
-    # so that they move by ~1/HEAVY of that in the same number of steps; the force iteration
-    # (explicit lag, MPR switch, implicit fixed point) does not depend on the mass.
+    pos, sides = lattice_positions(lattice, d, n_cells, loading=loading)
+    box = Box(lower=(0, 0, 0), upper=tuple(sides), periodic=(True, True, True))
+    # The exact problem is static, but a lattice of frictionless spheres is not held by its
+    # contacts alone (simple cubic: no shear stiffness at all): round-off grows into a collapse
+    # within ~10^3 steps. The spheres are therefore made HEAVY times heavier than the material
+    # at the time step of the real one, so that they move by ~1/HEAVY of that in the same
+    # number of steps; the force iteration (explicit lag, MPR switch, implicit fixed point)
+    # does not depend on the mass.
     heavy = Material(mat.youngs_modulus, mat.poisson_ratio, mat.density * HEAVY)
     r = np.full(len(pos), RADIUS)
     dt = 0.1 * cm.normal.stable_dt(r, np.full(len(pos), mat.density), mat)
     sim = Simulation(box, cm, dt=dt, force_dt=True)
     sim.add_particles(pos, r, heavy)
     scale = YOUNGS * RADIUS**2
-    forces, switched = [], []
+    forces, lateral, switched = [], [], []
     try:
         for _ in range(steps):
             sim.run(1)
             c = sim.contacts()
             fn = np.abs(np.einsum("ij,ij->i", c["force"], c["normal"]))
+            if loading == "uniaxial":  # axial contacts (normal along x) and the lateral rest
+                ax = np.abs(c["normal"][:, 0]) > 0.5
+                lateral.append(fn[~ax].mean() / scale if np.any(~ax) else 0.0)
+                fn = fn[ax]
             forces.append(fn.mean() / scale)
             switched.append(sim.diagnostics()["n_switched"])
     except SimulationError as e:
         nan = math.nan
-        return LatticeRun(model, poisson_ratio, d, "runaway", nan, nan, nan, 0, nan, str(e))
+        return LatticeRun(
+            model, poisson_ratio, d, "runaway", nan, nan, nan, 0, nan, str(e), lattice, loading
+        )
     f = np.asarray(forces[-window:])
     spread = (f.max() - f.min()) / f.mean()
     status = "settled" if spread < settle_tol else "cycling"
@@ -161,35 +207,53 @@ def sc_lattice_run(
         float(f.max()),
         0 if status == "settled" else _period(f),
         float(np.mean(switched[-window:])),
+        "",
+        lattice,
+        loading,
+        float(np.mean(lateral[-window:])) if lateral else 0.0,
     )
 
 
-def sc_lattice_table(
+def lattice_table(
     poisson_ratios=(0.3, 0.4, 0.45, 0.49, 0.4999),
     ds=(0.02, 0.04, 0.06, 0.08, 0.10, 0.12, 0.14, 0.16, 0.18),
     models=tuple(LATTICE_MODELS),
     closures=CLOSURES,
     fem=None,
     progress=None,
+    lattice="sc",
+    loading="isotropic",
 ) -> dict:
     """Engine runs, lattice closures and the FEM on one grid: ``{"runs": [LatticeRun ...],
-    "fem": {nu: array}, "closures": {(closure, nu): array}, "d": array}``. ``fem``: a dict
-    nu -> FEM forces on ``ds`` to reuse (e.g. the stored table), else computed."""
+    "fem": {nu: array}, "closures": {(closure, nu): array}, "d": array, "lattice": str}``.
+    ``fem``: a dict nu -> FEM forces F_eq on ``ds`` to reuse (e.g. the stored table,
+    :func:`~mcdem.reference.lattice.load_lattice_table`), else computed."""
     ds = np.asarray(ds, dtype=float)
-    out = {"d": ds, "runs": [], "fem": {}, "closures": {}}
+    out = {"d": ds, "runs": [], "fem": {}, "closures": {}, "lattice": lattice, "loading": loading}
     for nu in poisson_ratios:
-        out["fem"][nu] = np.asarray(fem[nu]) if fem is not None else sc_fem_force(nu, ds)
+        out["fem"][nu] = (
+            np.asarray(fem[nu]) if fem is not None else _fem_equivalent(lattice, loading, nu, ds)
+        )
         for cl in closures:
-            out["closures"][(cl, nu)] = sc_closure_force(cl, nu, ds)
+            out["closures"][(cl, nu)] = sc_closure_force(
+                cl, nu, ds, lattice=lattice, loading=loading
+            )
         for m in models:
             for d in ds:
-                out["runs"].append(sc_lattice_run(m, nu, float(d)))
+                out["runs"].append(lattice_run(m, nu, float(d), lattice=lattice, loading=loading))
                 if progress is not None:
                     progress()
     return out
 
 
-def plot_sc_lattice(table: dict, path, poisson_ratios=None, models=None):
+def _fem_equivalent(lattice, loading, nu, ds):
+    """The FEM force the nearest DEM contacts are compared with (``equivalent_force``)."""
+    if lattice == "sc" and loading == "isotropic":
+        return sc_fem_force(nu, ds)
+    return equivalent_force(lattice, lattice_fem(lattice, nu, ds, loading=loading).force, loading)
+
+
+def plot_lattice(table: dict, path, poisson_ratios=None, models=None):
     """Force / FEM force against phi, one panel per nu: engine models (markers; open for a
     cycling run, with its range as a bar; none for a runaway) and the lattice closures
     (lines)."""
@@ -206,8 +270,23 @@ def plot_sc_lattice(table: dict, path, poisson_ratios=None, models=None):
     for ax in flat[len(nus) + 1 :]:
         ax.set_axis_off()
     ds = table["d"]
-    phi = sc_phi(ds)
+    lattice = table.get("lattice", "sc")
+    loading = table.get("loading", "isotropic")
+    phi = lattice_phi(lattice, ds, loading)
     marks = "os^vD<>px"
+    # one y range for all panels: the data's, within 0.3 ... 2.0 (beyond: off the scale)
+    ratios = [
+        r.force / table["fem"][r.poisson_ratio][int(np.argmin(np.abs(ds - r.d)))]
+        for r in table["runs"]
+        if r.status != "runaway"
+    ]
+    ratios += [v for (cl, nu), f in table["closures"].items() for v in f / table["fem"][nu]]
+    ratios = np.asarray([v for v in ratios if np.isfinite(v)] or [1.0])
+    span = max(0.1, float(np.ptp(ratios)))
+    ylim = (
+        max(0.3, float(ratios.min()) - 0.08 * span),
+        min(2.0, float(ratios.max()) + 0.08 * span),
+    )
     for ax, nu in zip(axes, nus):
         fem = table["fem"][nu]
         for cl, ls in zip(CLOSURES, ("-", "--", ":", "-.")):
@@ -246,12 +325,20 @@ def plot_sc_lattice(table: dict, path, poisson_ratios=None, models=None):
                     lw=0.8,
                 )
         ax.axhline(1.0, color="k", lw=0.6)
-        ax.set_xlabel("solid fraction φ (simple cubic)")
+        ax.set_xlabel(
+            f"solid fraction φ ({_LATTICE_NAMES[lattice]}"
+            + ("" if loading == "isotropic" else f", {loading}")
+            + ")"
+        )
         ax.set_title(f"ν = {nu:g}")
-        ax.set_ylim(0.3, 2.0)
+        ax.set_ylim(*ylim)
         ax.grid(alpha=0.3)
     for ax in grid[:, 0]:
-        ax.set_ylabel("contact force / FEM")
+        ax.set_ylabel(
+            {"sc": "contact force / FEM", "bcc": "mean stress / FEM"}[lattice]
+            if loading == "isotropic"
+            else "axial contact force / FEM"
+        )
     handles, labels = axes[0].get_legend_handles_labels()
     for ax in axes[1:]:
         for h, lab in zip(*ax.get_legend_handles_labels()):
@@ -270,7 +357,9 @@ def plot_sc_lattice(table: dict, path, poisson_ratios=None, models=None):
         title_fontsize=8,
     )
     fig.suptitle(
-        "Sphere in a simple-cubic lattice, isotropic compression: contact force against the FEM",
+        f"Sphere in a {_LATTICE_NAMES[lattice]} lattice, {loading} compression: "
+        + ("mean stress" if lattice == "bcc" else "contact force")
+        + " against the FEM",
         fontsize=10,
     )
     fig.tight_layout()
