@@ -96,3 +96,71 @@ def test_schema_1_files_read_with_the_current_model_names(tmp_path):
     want = pressure(0.8, 1e-3, 0.3, 0.5, model="amc_cal")
     with pytest.warns(FutureWarning, match="amc_cal"):
         assert pressure(0.8, 1e-3, 0.3, 0.5, model="amc", path=old) == want
+
+
+@pytest.mark.parametrize("model", sorted(set(STUDY_MODELS)))
+def test_pressure_std_combines_fit_and_misfit(model):
+    """std is at least the misfit the runs show at that phi, more than the fit's own part alone
+    where the misfit is small, broadcast like p*, and the misfit per phi is what the runs give
+    (RMS of ln(p_fit / p) less their measured variance)."""
+    from mcdem.rheology import model_error
+
+    phi = np.array([0.7, 0.8, 0.9])
+    p, sd = pressure(phi, 1e-3, 0.3, 0.5, model=model, return_std=True)
+    assert p.shape == sd.shape == (3,)
+    np.testing.assert_array_less(p * model_error(phi, model) * (1 - 1e-12), sd)
+    assert np.all(sd < 0.5 * p)
+    p1, sd1 = pressure(0.8, 1e-3, 0.3, 0.5, model=model, return_std=True)
+    assert isinstance(sd1, float) and p1 == pytest.approx(p[1])
+    s = load_study()
+    f = s["fit"][model]
+    theta = [f["coefficients"][k] for k in mcdem.analysis.rheology.PARAMS]
+    pts = [
+        q
+        for q in s["points"]
+        if q["model"] == model
+        and q["status"] == "done"
+        and q["steady"] is True
+        and q.get("preparation", "grow") == "grow"
+        and q["p_star"] > 0
+        and q["phi"] == 0.85
+    ]
+    col = lambda k: np.array([q[k] for q in pts])  # noqa: E731
+    fit = mcdem.analysis.rheology.surface(
+        theta, col("phi"), col("shear_rate_star"), col("friction"), col("poisson_ratio")
+    )
+    r2 = np.mean(np.log(fit / col("p_star")) ** 2)
+    s2 = np.mean((col("p_star_err") / col("p_star")) ** 2)
+    assert model_error(0.85, model) == pytest.approx(np.sqrt(max(0.0, r2 - s2)), rel=1e-12)
+
+
+@pytest.mark.parametrize("model", ["amc", "hertz", "mc"])
+@pytest.mark.parametrize("phi,rate,mu,nu", [(0.75, 1e-3, 0.3, 0.3), (0.85, 3e-4, 0.6, 0.5)])
+def test_inverse_round_trips(model, phi, rate, mu, nu):
+    """solve_friction and solve_phi invert pressure, and their std is the surface's std carried
+    through the slope: moving p* by its std moves the solution by about the std."""
+    from mcdem.rheology import solve_friction, solve_phi
+
+    m = "amc_cal" if model == "amc" else model
+    p, sd = pressure(phi, rate, mu, nu, model=m, return_std=True)
+    mu_s, sd_mu = solve_friction(p, phi, rate, nu, model=model)
+    assert mu_s == pytest.approx(mu, abs=1e-9) and 0 < sd_mu < np.inf
+    phi_s, sd_phi = solve_phi(p, rate, mu, nu, model=model)
+    assert phi_s == pytest.approx(phi, abs=1e-9) and 0 < sd_phi < 0.1
+    shifted, _ = solve_phi(p + 0.1 * sd, rate, mu, nu, model=model)
+    assert shifted - phi_s == pytest.approx(0.1 * sd_phi, rel=0.05)
+
+
+def test_inverse_errors_name_the_variable():
+    from mcdem.rheology import solve_friction, solve_phi
+
+    with pytest.raises(mcdem.InputError, match="no friction .* gives p_star"):
+        solve_friction(1.0, 0.8, 1e-3, 0.5)
+    with pytest.raises(mcdem.InputError, match="no phi .* gives p_star"):
+        solve_phi(10.0, 1e-3, 0.3, 0.5)
+    with pytest.raises(mcdem.InputError, match="p_star must be"):
+        solve_phi(-1.0, 1e-3, 0.3, 0.5)
+    with pytest.raises(mcdem.InputError, match="shear_rate_star"):
+        solve_friction(0.03, 0.8, 1.0, 0.5)
+    with pytest.raises(mcdem.InputError, match="unknown model"):
+        solve_phi(0.03, 1e-3, 0.3, 0.5, model="dem")
