@@ -56,7 +56,7 @@ from scipy.special import roots_jacobi
 
 from .compression import sphere_compression
 from .influence import boussinesq_sphere
-from .lattice_fem import equivalent_force
+from .lattice_fem import equivalent_force, lattice_phi
 from .sphere_kernel import SphereKernel
 
 __all__ = [
@@ -70,6 +70,7 @@ __all__ = [
     "sc_fem_force",
     "load_sc_table",
     "load_lattice_table",
+    "fit_closure",
     "SC_TABLE",
     "BCC_TABLE",
     "SC_UNIAXIAL_TABLE",
@@ -239,6 +240,96 @@ class LatticeClosure:
             return math.nan
         x = brentq(resid, xs[hit[0]], xs[hit[0] + 1], xtol=1e-14, rtol=1e-13)
         return kh * x**1.5
+
+    def forces(self, d, gamma=None):
+        """Vectorised :meth:`force` at displacements ``d`` (the same smallest root, NaN beyond
+        the fold), with ``gamma`` in place of the closure's own if given: the branch
+        x -> d(x) = x - gamma G(sqrt x) k_H x^(3/2) is explicit, so it is tabulated on a fine x
+        grid up to its first maximum (the fold) and inverted by interpolation (within 1e-6
+        of :meth:`force`)."""
+        g = self.gamma if gamma is None else float(gamma)
+        d = np.atleast_1d(np.asarray(d, dtype=float))
+        nu = self.poisson_ratio
+        kh = (4.0 / 3.0) / (1.0 - nu * nu)
+        x = np.geomspace(max(1e-4, 0.5 * d.min()), 0.49, 4000)
+        coup = np.array([self.coupling(a) for a in np.sqrt(x)]) if self._scalar else None
+        if coup is None:
+            a = np.clip(np.sqrt(x), self._grid[0], self._grid[-1])
+            coup = self._spline(a)
+        dx = x - g * coup * kh * x**1.5
+        rising = np.nonzero(np.diff(dx) <= 0.0)[0]
+        end = rising[0] + 1 if rising.size else x.size
+        out = np.interp(d, dx[:end], kh * x[:end] ** 1.5, left=np.nan, right=np.nan)
+        return out
+
+    @property
+    def _scalar(self):
+        return self.closure != "sphere_patch"
+
+
+def fit_closure(
+    closure,
+    poisson_ratio,
+    cases=(("sc", "isotropic"), ("bcc", "isotropic"), ("sc", "uniaxial")),
+    phi_max=0.935,
+    gammas=None,
+    n_boot=1000,
+    seed=0,
+):
+    """gamma and the Young's-modulus factor s of ``closure`` fitted to the stored lattice FEM
+    tables ``cases`` at one nu (the relative force error F_model s / F_FEM - 1 in the least
+    squares sense; for a given gamma s is in closed form, since the closure's force scales with
+    E at fixed gamma), gamma on ``gammas`` (default 0.5 ... 1.5 step 0.005) refined by a
+    parabola. Points up to ``phi_max`` (beyond it the bcc FEM's <100> contacts, which
+    no DEM sphere overlaps, carry load). A gamma where any point has no fixed point is
+    excluded. The interval: the 2.5-97.5 % range of the refits over ``n_boot`` bootstrap
+    resamples of the points (a measure of how consistently the points ask for one gamma; the
+    FEM is deterministic). Returns ``{"gamma", "e_scale", "rms", "gamma_ci", "e_scale_ci",
+    "rms_at_1", "n_points"}``, ``rms_at_1`` the RMS at gamma = 1, s = 1."""
+    nu = float(poisson_ratio)
+    gammas = np.linspace(0.5, 1.5, 201) if gammas is None else np.asarray(gammas, dtype=float)
+    rows = []
+    for lattice, loading in cases:
+        d, fem, _ = load_lattice_table(lattice, loading=loading)
+        if nu not in fem:
+            raise KeyError(f"no stored FEM at nu = {nu} for {lattice} {loading}")
+        keep = lattice_phi(lattice, d, loading) <= phi_max
+        c = LatticeClosure(closure, nu, 1.0, lattice, loading)
+        # model / FEM at every gamma of the grid: (n_gamma, n_points)
+        rows.append(np.array([c.forces(d[keep], g) for g in gammas]) / fem[nu][keep])
+    r = np.concatenate(rows, axis=1)
+
+    def fit(cols):
+        rr = r[:, cols]
+        ok = np.all(np.isfinite(rr), axis=1)
+        s = np.where(ok, np.sum(rr, axis=1) / np.sum(rr**2, axis=1), np.nan)
+        err = np.sqrt(np.mean((s[:, None] * rr - 1.0) ** 2, axis=1))
+        err = np.where(ok, err, np.inf)
+        k = int(np.argmin(err))
+        if 0 < k < len(gammas) - 1 and np.all(np.isfinite(err[k - 1 : k + 2])):
+            # parabola through the three grid points around the minimum
+            y0, y1, y2 = err[k - 1 : k + 2]
+            den = y0 - 2.0 * y1 + y2
+            shift = 0.5 * (y0 - y2) / den if den > 0 else 0.0
+        else:
+            shift = 0.0
+        step = gammas[1] - gammas[0]
+        return gammas[k] + shift * step, s[k], err[k]
+
+    n = r.shape[1]
+    g, s, e = fit(np.arange(n))
+    rng = np.random.default_rng(seed)
+    boot = np.array([fit(rng.integers(0, n, n))[:2] for _ in range(n_boot)])
+    i1 = int(np.argmin(np.abs(gammas - 1.0)))
+    return {
+        "gamma": float(g),
+        "e_scale": float(s),
+        "rms": float(e),
+        "gamma_ci": [float(v) for v in np.percentile(boot[:, 0], [2.5, 97.5])],
+        "e_scale_ci": [float(v) for v in np.percentile(boot[:, 1], [2.5, 97.5])],
+        "rms_at_1": float(np.sqrt(np.mean((r[i1] - 1.0) ** 2))),
+        "n_points": int(n),
+    }
 
 
 def sc_closure_force(closure, poisson_ratio, d, gamma=1.0, lattice="sc", loading="isotropic"):

@@ -1,14 +1,17 @@
-"""A sphere in a cubic lattice under isotropic compression, with several kinds of contact:
-the FEM ground truth for the body-centred-cubic lattice (and, through the same code, the
-simple-cubic one as a cross-check of :func:`~.compression.sphere_compression`).
+"""A sphere in a cubic lattice with several kinds of contact: the FEM ground truth for the
+body-centred-cubic lattice under isotropic compression and for the simple-cubic one under
+uniaxial compression (and, through the same code, the isotropic simple-cubic one as a
+cross-check of :func:`mcdem.reference.compression.sphere_compression`).
 
-Dimensionless: E = R = 1, forces in E R^2. In a lattice whose point group is the full cubic
-group (simple, body-centred and face-centred cubic all are), every neighbour sits on the
-other side of a plane that is a mirror of the pair, so each contact is a rigid frictionless
-plane and one sphere between those planes is the exact problem. The solution has the 48
-symmetries of the cube, so only the wedge x >= y >= z >= 0 is modelled
-(:func:`~.mesh.graded_ball_wedge`, mirror conditions as in :mod:`.compression`); its corners
-on the sphere are the <100>, <110> and <111> directions.
+Dimensionless: E = R = 1, forces in E R^2. In a lattice whose point group contains the
+mirror of every pair (simple and body-centred cubic do, compressed isotropically or along a
+cube axis), each neighbour sits on the other side of a plane that is a mirror of the pair, so
+each contact is a rigid frictionless plane and one sphere between those planes is the exact
+problem. Isotropic: the solution has the 48 symmetries of the cube and only the wedge
+x >= y >= z >= 0 is modelled (``mesh.graded_ball_wedge``; its corners on the sphere are the
+<100>, <110> and <111> directions). Uniaxial along x: the symmetry is a square prism's, and
+the octant x, y, z >= 0 is modelled (``mesh.graded_ball_cell``). Mirror conditions, forms and
+the contact solve are those of :mod:`mcdem.reference.compression`, reused unchanged.
 
 Body-centred cubic, cube side L: 8 nearest neighbours along <111> (distance L sqrt(3)/2) and 6
 second neighbours along <100> (distance L). The contact planes sit at half distance,
@@ -18,14 +21,16 @@ second neighbours along <100> (distance L). The contact planes sit at half dista
 with d = h_111 overlap per sphere (the DEM pair overlap is 2 d R), solid fraction
 phi = (pi sqrt 3 / 8) / (1 - d)^3 (0.680 at contact, 0.95 at d = 0.105). A rigid sphere never
 reaches the <100> planes below phi = 1.047 (h_100 < 1 needs d > 0.134); an elastic one
-bulges into the holes between its 8 contacts and can touch them earlier. Both are unilateral
-candidates here: the <111> plane n.x = h_111 on the nodes around n = (1, 1, 1)/sqrt 3 (a
-platen shared by 6 wedges) and the <100> plane x = h_100 around e_x (shared by 8). The gap of
-a surface node at distance r from the contact axis with displacement u is
-g = h - sqrt(1 - r^2) - n.u >= 0 (measured from the exact sphere); the
-problem is the linear complementarity problem of :mod:`.compression` (condensed onto the
-candidates, Lawson-Hanson NNLS, exact), so the load steps are independent solves sharing one
-factorisation.
+bulges into the holes between its 8 contacts and touches them earlier. Both are unilateral
+candidates: the <111> plane n.x = h_111 on the nodes around n = (1, 1, 1)/sqrt 3 (a platen
+shared by 6 wedges) and the <100> plane x = h_100 around e_x (shared by 8). Uniaxial simple
+cubic: the planes x = +-(1 - d) move, y, z = +-1 are held (the lateral neighbours just touch);
+each platen is shared by 4 octants.
+
+The gap of a surface node at distance r from its contact axis with displacement u is
+g = h - sqrt(1 - r^2) - n.u >= 0 (from the exact sphere). The bulk is condensed onto the
+candidates and the complementarity problem solved exactly (Lawson-Hanson NNLS), so the load
+steps are independent solves that share one factorisation.
 
 Small-strain linear elasticity only (finite strain is not modelled): the force at large d is
 the linear-elastic answer, which is what the DEM closures approximate.
@@ -39,9 +44,15 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 from scipy.linalg import cholesky, solve_triangular
-from scipy.sparse.linalg import splu
 
-from .compression import _HYDRO_KAPPA0, _PERMC, _lcp, _symmetry_reduction, _target_size
+from .compression import (
+    _HYDRO_KAPPA0,
+    _contact_radius,
+    _lcp,
+    _Model,
+    _symmetry_reduction,
+    _target_size,
+)
 from .forms import mixed_bases, mixed_matrix
 from .mesh import graded_ball_cell, graded_ball_wedge, sphere_facets
 
@@ -264,26 +275,8 @@ class _LatticeModel:
         h = np.array([p.height(d) for p in self.platens])
         return self.g_shape + (h[self.group] - 1.0)
 
-    def compliance(self, chunk=256):
-        """C = G K^-1 G^T (as in :mod:`.compression`)."""
-        lu = splu(self.K, permc_spec=_PERMC)
-        Gt = self.G.T.tocsc()
-        n = self.G.shape[0]
-        C = np.empty((n, n))
-        for j in range(0, n, chunk):
-            cols = slice(j, min(n, j + chunk))
-            C[:, cols] = self.G @ lu.solve(Gt[:, cols].toarray())
-        return 0.5 * (C + C.T)
-
-
-def _radius(model, active, k):
-    sel = model.group == k
-    if not np.any(active & sel):
-        return 0.0
-    r_act = model.rho[active & sel].max()
-    r_in = model.rho[~active & sel]
-    r_in = r_in[r_in > r_act]
-    return 0.5 * (r_act + r_in.min()) if r_in.size else r_act
+    #: C = G K^-1 G^T, the six-platen model's own (it reads only K and G)
+    compliance = _Model.compliance
 
 
 def lattice_fem(
@@ -324,7 +317,7 @@ def lattice_fem(
             sel = model.group == k
             f = p.share * float(lam[sel].sum())
             force[p.name].append(f)
-            radius[p.name].append(_radius(model, active, k))
+            radius[p.name].append(_contact_radius(model, active, k))
             sig += np.asarray(p.weights) * f * float(p.height(di))
             if np.any(active & sel) and model.rho[active & sel].max() >= model.rho[sel].max():
                 raise RuntimeError(

@@ -47,6 +47,14 @@ _HYDROGEL = ["python/mcdem/scenes/hydrogel514.py", "python/mcdem/io/lammps.py"]
 
 #: validation test (file::function) -> the files whose behaviour it checks (globs from the root)
 COVERS: dict[str, list[str]] = {
+    "tests/reference/test_lattice_fem.py::test_octant_cell_against_the_wedge": _FEM
+    + ["reference/lattice_fem.py", "reference/lattice.py", "reference/data/lattice_sc.json"],
+    "tests/reference/test_lattice_fem.py::test_uniaxial_table": _FEM
+    + [
+        "reference/lattice_fem.py",
+        "reference/lattice.py",
+        "reference/data/lattice_sc_uniaxial.json",
+    ],
     "tests/reference/test_fem_compression.py::test_hydrostatic_wedge_equals_octant": _FEM,
     "tests/reference/test_fem_compression.py::test_default_refinement_within_one_percent": _FEM,
     "tests/reference/test_nonlocal_solver.py::test_hydrogel514_compression_halfspace": _NONLOCAL

@@ -1,40 +1,79 @@
-"""The engine on the periodic simple-cubic lattice (mcdem.workflows.lattice): exact Hertz,
-the standard MC's fixed point, and the classification of the MPR switch's behaviour."""
+"""The engine on the periodic simple-cubic and body-centred-cubic lattices
+(mcdem.workflows.lattice): exact Hertz, the standard MC's fixed point, the classification of the
+MPR switch's behaviour, and the patch closure against the bcc FEM."""
+
+import math
 
 import numpy as np
 import pytest
 
 from mcdem.cli import main
-from mcdem.workflows.lattice import LATTICE_MODELS, lattice_model, sc_lattice_run
+from mcdem.reference.lattice import load_lattice_table
+from mcdem.workflows.lattice import LATTICE_MODELS, lattice_model, lattice_positions, lattice_run
 
 
 def test_hertz_on_the_lattice_is_exact():
     nu, d = 0.3, 0.08
-    r = sc_lattice_run("hertz", nu, d, steps=20, window=10)
+    r = lattice_run("hertz", nu, d, steps=20, window=10)
     assert r.status == "settled"
     assert r.force == pytest.approx((4 / 3) / (1 - nu**2) * d**1.5, rel=1e-12)
 
 
+def test_bcc_positions_and_hertz():
+    """Every bcc sphere has 8 nearest neighbours at 2 R (1 - d) (overlap 2 d R) across the
+    periodic box, and the 6 second ones at 4 R (1 - d) / sqrt 3 (apart); Hertz is exact."""
+    d, n = 0.05, 3
+    pos, side = lattice_positions("bcc", d, n, radius=1.0)
+    side = side[0]
+    assert pos.shape == (2 * n**3, 3)
+    diff = pos[:, None] - pos[None]
+    diff -= side * np.round(diff / side)
+    dist = np.sort(np.linalg.norm(diff, axis=-1), axis=1)[:, 1:]
+    np.testing.assert_allclose(dist[:, :8], 2 * (1 - d), rtol=1e-12)
+    np.testing.assert_allclose(dist[:, 8:14], 4 * (1 - d) / math.sqrt(3), rtol=1e-12)
+    nu = 0.45
+    r = lattice_run("hertz", nu, d, lattice="bcc", steps=20, window=10)
+    assert r.status == "settled" and r.lattice == "bcc"
+    assert r.force == pytest.approx((4 / 3) / (1 - nu**2) * d**1.5, rel=1e-12)
+    assert r.phi == pytest.approx(math.pi * math.sqrt(3) / 8 / (1 - d) ** 3)
+
+
+def test_patch_closure_follows_the_bcc_fem():
+    """On the bcc lattice the engine's mc_patch is within 5 % of the FEM's stress and settles
+    up to phi 0.93 (nu 0.49: 8 contacts at 70.5 / 109.5 / 180 degrees, not the sc geometry it
+    was first checked on); the standard MC overshoots there and the calibrated advanced MC
+    does not settle at phi 0.93."""
+    d, fem, _ = load_lattice_table("bcc")
+    nu = 0.49
+    for i in (1, 5, 9):  # phi 0.72, 0.82, 0.93
+        r = lattice_run("mc_patch", nu, float(d[i]), lattice="bcc")
+        assert r.status == "settled"
+        assert r.force / fem[nu][i] == pytest.approx(1.0, abs=0.05)
+    mc = lattice_run("mc", nu, float(d[9]), lattice="bcc")
+    assert mc.status == "runaway" or mc.force / fem[nu][9] > 1.2
+    assert lattice_run("amc_cal", nu, float(d[9]), lattice="bcc").status != "settled"
+
+
 def test_explicit_and_implicit_mc_share_the_fixed_point():
-    a = sc_lattice_run("mc", 0.45, 0.04, steps=200)
-    b = sc_lattice_run("mc_implicit", 0.45, 0.04, steps=20, window=10)
+    a = lattice_run("mc", 0.45, 0.04, steps=200)
+    b = lattice_run("mc_implicit", 0.45, 0.04, steps=20, window=10)
     assert a.status == b.status == "settled"
     assert a.force == pytest.approx(b.force, rel=1e-8)
-    assert a.force > sc_lattice_run("hertz", 0.45, 0.04, steps=20, window=10).force
+    assert a.force > lattice_run("hertz", 0.45, 0.04, steps=20, window=10).force
 
 
 def test_the_switch_cycles_and_the_runaway_stops():
     """Known misbehaviour on the static lattice (docs/dense.rst): the standard MC has no fixed
     point at nu 0.49, d 0.16 (the run stops, naming the particle), the fallback switch cycles
     between Hertz and the corrected force, the cap settles."""
-    mc = sc_lattice_run("mc", 0.49, 0.16)
+    mc = lattice_run("mc", 0.49, 0.16)
     assert mc.status == "runaway" and "particle" in mc.message
-    fb = sc_lattice_run("amc_fallback", 0.49, 0.16)
-    hertz = sc_lattice_run("hertz", 0.49, 0.16, steps=20, window=10).force
+    fb = lattice_run("amc_fallback", 0.49, 0.16)
+    hertz = lattice_run("hertz", 0.49, 0.16, steps=20, window=10).force
     assert fb.status == "cycling" and fb.period >= 2
     assert fb.force_min == pytest.approx(hertz, rel=1e-9)
     assert fb.force_max > 1.5 * hertz
-    cap = sc_lattice_run("amc_cap", 0.49, 0.16)
+    cap = lattice_run("amc_cap", 0.49, 0.16)
     assert cap.status == "settled" and cap.switched > 0
 
 
@@ -45,7 +84,9 @@ def test_models_and_input_checks():
     with pytest.raises(ValueError, match="unknown lattice model"):
         lattice_model("nope", 0.3)
     with pytest.raises(ValueError, match="d must be"):
-        sc_lattice_run("hertz", 0.3, 0.5)
+        lattice_run("hertz", 0.3, 0.5)
+    with pytest.raises(ValueError, match="lattice must be"):
+        lattice_run("hertz", 0.3, 0.05, lattice="fcc")
 
 
 def test_cli_writes_table_and_figure(tmp_path, capsys):
@@ -75,3 +116,24 @@ def test_cli_writes_table_and_figure(tmp_path, capsys):
         comments="#",
     )
     assert {"hertz", "amc_fallback", "closure:sphere_patch"} <= set(rows["model"])
+
+
+def test_cli_bcc_and_uniaxial(tmp_path):
+    """--lattice bcc and --loading uniaxial write their own files; a pair without a stored
+    table is refused naming it (exit 2)."""
+    common = ["--poisson", "0.49", "--models", "mc_patch", "--no-progress"]
+    assert main(["reference", "lattice", "--lattice", "bcc", "--out", str(tmp_path)] + common) == 0
+    assert (
+        main(["reference", "lattice", "--loading", "uniaxial", "--out", str(tmp_path)] + common)
+        == 0
+    )
+    for stem in ("lattice_bcc", "lattice_uniaxial"):
+        rows = np.genfromtxt(
+            tmp_path / f"{stem}.csv", delimiter=",", names=True, dtype=None, encoding="utf-8"
+        )
+        patch = rows[rows["model"] == "mc_patch"]
+        assert np.all(patch["status"] == "settled")
+        keep = patch["phi"] < 0.935
+        np.testing.assert_array_less(np.abs(patch["force_over_fem"][keep] - 1.0), 0.05)
+    bad = ["reference", "lattice", "--lattice", "bcc", "--loading", "uniaxial"]
+    assert main(bad + ["--out", str(tmp_path)] + common) == 2
