@@ -42,19 +42,24 @@ def test_the_package_ships_the_paper_study():
     assert {p["failure"] for p in stopped if p["model"] == "mc"} == {"multicontact"}
 
 
-@pytest.mark.parametrize("model", sorted(set(STUDY_MODELS)))
-def test_pressure_reproduces_the_recorded_quality(model):
-    s = load_study()
-    f = s["fit"][model]
-    used = [
+def fitted_runs(study, model):
+    """The runs of ``model`` that entered its surface (workflows.campaign.study.usable_runs)."""
+    return [
         p
-        for p in s["points"]
+        for p in study["points"]
         if p["model"] == model
         and p["status"] == "done"
         and p["steady"] is True
         and p.get("preparation", "grow") == "grow"
         and p["p_star"] > 0
     ]
+
+
+@pytest.mark.parametrize("model", sorted(set(STUDY_MODELS)))
+def test_pressure_reproduces_the_recorded_quality(model):
+    s = load_study()
+    f = s["fit"][model]
+    used = fitted_runs(s, model)
     assert len(used) == f["n"]
     cols = {
         k: np.array([p[k] for p in used])
@@ -115,16 +120,7 @@ def test_pressure_std_combines_fit_and_misfit(model):
     s = load_study()
     f = s["fit"][model]
     theta = [f["coefficients"][k] for k in mcdem.analysis.rheology.PARAMS]
-    pts = [
-        q
-        for q in s["points"]
-        if q["model"] == model
-        and q["status"] == "done"
-        and q["steady"] is True
-        and q.get("preparation", "grow") == "grow"
-        and q["p_star"] > 0
-        and q["phi"] == 0.85
-    ]
+    pts = [q for q in fitted_runs(s, model) if q["phi"] == 0.85]
     col = lambda k: np.array([q[k] for q in pts])  # noqa: E731
     fit = mcdem.analysis.rheology.surface(
         theta, col("phi"), col("shear_rate_star"), col("friction"), col("poisson_ratio")

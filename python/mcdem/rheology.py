@@ -254,12 +254,12 @@ def _solve(who, name, p_star, fixed: dict, model, path, n_grid=401):
 
 def solve_friction(p_star, phi, shear_rate_star, poisson_ratio, model="amc", path=None):
     """The friction coefficient mu for which the surface of ``model`` gives ``p_star`` at
-    (phi, gamma_dot*, nu): ``(friction, std)``, std the standard deviation that the surface's
-    uncertainty at the solution gives (std(p*) / |dp*/dmu|; the uncertainty of a measured
-    p_star adds in the same way). ``model="amc"`` is the study's calibrated advanced model
-    (``"amc_cal"``). :class:`~mcdem.InputError` naming ``p_star`` when no mu in the fitted
-    domain gives it (with the range the surface spans there), or naming the input outside the
-    domain."""
+    (phi, gamma_dot*, nu): ``(friction, std)``, std the standard deviation that the
+    surface's uncertainty at the solution gives (std(p*) divided by the slope of p* in mu;
+    the uncertainty of a measured p_star adds in the same way). ``model="amc"`` is the
+    study's calibrated advanced model (``"amc_cal"``). :class:`~mcdem.InputError` naming
+    ``p_star`` when no mu in the fitted domain gives it (with the range the surface spans
+    there), or naming the input outside the domain."""
     fixed = dict(phi=phi, shear_rate_star=shear_rate_star, poisson_ratio=poisson_ratio)
     return _solve("solve_friction", "friction", p_star, fixed, model, path)
 
