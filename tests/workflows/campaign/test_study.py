@@ -166,3 +166,47 @@ def test_rheology_module_reads_the_document(campaign):
             pressure(**args, path=path)
     with pytest.raises(mcdem.InputError, match="unknown model"):
         pressure(0.8, 1e-3, 0.3, 0.5, model="hooke", path=path)
+
+
+def test_held_out_values_measure_interpolation_to_a_whole_value():
+    """Runs drawn from the surface itself (2 % noise): leaving out every run at mu = 0.3 or at
+    phi = 0.75, the refitted surface predicts them within 5 %. The same runs with those at
+    mu = 0.3 made 30 % stronger (a friction dependence the closed form cannot follow): the
+    held-out error at mu = 0.3 shows it (> 20 %) while the fit without them stays good."""
+    from mcdem.workflows.campaign.study import held_out_values
+
+    f = load_study()["fit"]["hertz"]
+    theta = [f["coefficients"][k] for k in PARAMS]
+    rng = np.random.default_rng(1)
+    grid_points = list(
+        itertools.product((0.65, 0.75, 0.85), (1e-4, 1e-3, 1e-2), (0.0, 0.3, 1.0), (0.3, 0.5))
+    )
+
+    def rows(bump):
+        out = []
+        for phi, rate, mu, nu in grid_points:
+            p = float(surface(theta, phi, rate, mu, nu)) * (1 + 0.02 * rng.standard_normal())
+            p *= bump if mu == 0.3 else 1.0
+            out.append(
+                dict(
+                    model="hertz",
+                    phi=phi,
+                    shear_rate_star=rate,
+                    friction=mu,
+                    poisson=nu,
+                    p_star=p,
+                    p_star_err=0.02 * p,
+                    status="done",
+                    steady=True,
+                )
+            )
+        return out
+
+    leave = (("friction", 0.3), ("phi", 0.75))
+    res = {r["variable"]: r for r in held_out_values(rows(1.0), None, leave=leave)}
+    assert res["friction"]["n_held_out"] == res["phi"]["n_held_out"] == 18
+    assert res["friction"]["n_fitted"] == 36
+    for r in res.values():
+        assert r["rms_fitted"] < 0.03 and r["rms_held_out"] < 0.05
+    bumped = held_out_values(rows(1.3), None, leave=leave[:1])[0]
+    assert bumped["rms_held_out"] > 0.2 and bumped["rms_fitted"] < 0.03

@@ -39,6 +39,8 @@ __all__ = [
     "study_points",
     "usable_runs",
     "run_arrays",
+    "held_out_values",
+    "LEAVE_OUT",
     "HELD_OUT_RATE",
     "HELD_OUT_NU",
     "SPREAD_PHI",
@@ -242,6 +244,57 @@ def fit_rheology(rows: list[dict], spread: float) -> dict:
             "preparation_spread": spread,
         }
     return fits
+
+
+#: the whole values held out one at a time by :func:`held_out_values`: an interior friction,
+#: an interior phi, two interior nu and one interior rate of the study's grid
+LEAVE_OUT = (
+    ("friction", 0.3),
+    ("phi", 0.75),
+    ("poisson", 0.4),
+    ("poisson", 0.45),
+    ("shear_rate_star", 3e-3),
+)
+
+
+def held_out_values(rows: list[dict], spread: dict | float | None, leave=LEAVE_OUT) -> list[dict]:
+    """Per study model and held-out (variable, value): the surface refitted without every
+    usable run at that value, and its RMS relative error on those runs (``rms_held_out``: what
+    the surface gives at a whole value it never saw, the way a user queries it) beside its RMS
+    on the runs it was fitted to (``rms_fitted``). ``rows``: campaign rows (or
+    :func:`mcdem.rheology.load_study` points with ``poisson`` added); ``spread``: the
+    preparation spread per model (a dict) or one for all."""
+    out = []
+    for model in STUDY_MODELS:
+        rs = [r for r in usable_runs(rows) if r["model"] == model]
+        if not rs:
+            continue
+        sp = spread.get(model) if isinstance(spread, dict) else spread
+        cols = dict(
+            zip(("phi", "shear_rate_star", "friction", "poisson", "p", "err"), run_arrays(rs, sp))
+        )
+        for var, value in leave:
+            held = np.isclose(cols[var], value)
+            if not held.any() or (~held).sum() < len(PARAMS) + 5:
+                continue
+            keep = ~held
+            args = [cols[k] for k in ("phi", "shear_rate_star", "friction", "poisson")]
+            part = fit_surface(*(a[keep] for a in args), cols["p"][keep], cols["err"][keep])
+            theta = [part["coefficients"][k] for k in PARAMS]
+            out.append(
+                {
+                    "model": model,
+                    "variable": var,
+                    "value": value,
+                    "n_held_out": int(held.sum()),
+                    "n_fitted": int(keep.sum()),
+                    "rms_fitted": part["rms_relative_error"],
+                    "rms_held_out": rms_relative_error(
+                        theta, *(a[held] for a in args), cols["p"][held]
+                    ),
+                }
+            )
+    return out
 
 
 def study_points(rows: list[dict]) -> list[dict]:
