@@ -35,8 +35,8 @@ import numpy as np
 from ..engine import Box, ContactModel, Hertz, Material, MultiContact, Simulation
 from ..engine.presets import calibrated
 from ..errors import SimulationError
-from ..reference.lattice import CLOSURES, sc_closure_force, sc_fem_force
-from ..reference.lattice_fem import equivalent_force, lattice_fem, lattice_phi
+from ..reference.lattice import CLOSURES, sc_closure_force
+from ..reference.lattice_fem import equivalent_force, lattice_fem, lattice_phi, lattice_platens
 
 __all__ = [
     "LATTICE_MODELS",
@@ -127,10 +127,7 @@ def lattice_positions(
     """``(positions (N, 3), box sides (3,))`` of the periodic ``lattice`` of n_cells^3 cubic
     cells whose nearest neighbours overlap by 2 d ``radius`` (``loading="uniaxial"``, sc only:
     along x only; the lateral neighbours just touch)."""
-    if lattice not in LATTICE_KINDS:
-        raise ValueError(f"lattice must be one of {LATTICE_KINDS}, got {lattice!r}")
-    if loading not in ("isotropic", "uniaxial") or (loading == "uniaxial" and lattice != "sc"):
-        raise ValueError(f"loading must be 'isotropic' (or 'uniaxial' for sc), got {loading!r}")
+    lattice_platens(lattice, loading)  # ValueError naming a lattice or loading it lacks
     if lattice == "sc":
         a = np.full(3, 2.0 * radius)
         a[0 if loading == "uniaxial" else slice(None)] *= 1.0 - d
@@ -248,8 +245,6 @@ def lattice_table(
 
 def _fem_equivalent(lattice, loading, nu, ds):
     """The FEM force the nearest DEM contacts are compared with (``equivalent_force``)."""
-    if lattice == "sc" and loading == "isotropic":
-        return sc_fem_force(nu, ds)
     return equivalent_force(lattice, lattice_fem(lattice, nu, ds, loading=loading).force, loading)
 
 
