@@ -7,6 +7,7 @@ add_library(mcdem_core STATIC
   src/multicontact.cpp
   src/restitution.cpp
   src/observables.cpp
+  src/energy.cpp
   src/checkpoint.cpp)
 target_include_directories(mcdem_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(mcdem_core PUBLIC Eigen3::Eigen OpenMP::OpenMP_CXX)

@@ -337,6 +337,30 @@ void bind_run_and_results(py::class_<Simulation>& sim) {
                  }
                  return d;
              })
+        .def_property(
+            "energy_tracking", [](const Simulation& s) { return s.energy_ledger().on; },
+            &Simulation::set_energy_tracking)
+        .def("energy_ledger",
+             [](const Simulation& s) {
+                 // the accumulated works (energy.hpp) and the energies at the start; None: off
+                 const EnergyLedger& L = s.energy_ledger();
+                 if (!L.on) return py::object(py::none());
+                 static const char* work[kLedgerTerms] = {
+                     "normal_elastic_work", "normal_damping_work",
+                     "tangential_work",     "shear_contact_work",
+                     "shear_kinetic_work",  "wall_work",
+                     "gravity_work",        "drag_work"};
+                 static const char* start[kLedgerEnergies] = {"kinetic_energy", "rotational_energy",
+                                                              "normal_energy", "tangential_energy",
+                                                              "gravity_energy"};
+                 py::dict d, s0;
+                 for (int t = 0; t < kLedgerTerms; ++t) d[work[t]] = L.work[t];
+                 for (int t = 0; t < kLedgerEnergies; ++t) s0[start[t]] = L.start[t];
+                 d["start"] = s0;
+                 d["start_time"] = L.start_time;
+                 d["start_step"] = L.start_step;
+                 return py::object(d);
+             })
         .def_property("spatial_sort", &Simulation::spatial_sort, &Simulation::set_spatial_sort)
         .def_property(
             "stage_timing", [](const Simulation& s) { return s.stage_timers().enabled; },

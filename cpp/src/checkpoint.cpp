@@ -45,6 +45,14 @@ RestartState capture_restart(const Simulation& s) {
     r.wall_correction = s.mc_.wall_corr();
     r.shear_offset = s.box_.shear_offset;
     r.forces_valid = s.forces_valid_;
+    if (s.ledger_.on) {
+        const EnergyLedger& L = s.ledger_;
+        r.energy_ledger.assign(L.work.begin(), L.work.end());
+        r.energy_ledger.insert(r.energy_ledger.end(), L.rate.begin(), L.rate.end());
+        r.energy_ledger.insert(r.energy_ledger.end(), L.start.begin(), L.start.end());
+        r.energy_ledger.push_back(L.start_time);
+        r.energy_ledger.push_back(static_cast<double>(L.start_step));
+    }
     const MCKernelCache& C = s.mc_.kernel_cache();
     if (C.valid) {
         RestartState::KernelCache& K = r.mc_kernel_cache;
@@ -148,6 +156,26 @@ void validate_kernel_cache(const RestartState::KernelCache& K) {
     check_size("mc_kernel_cache.k", K.k.size(), sk, "sum of m^2");
 }
 
+// the ledger: empty (off) or every accumulator, finite
+void validate_energy_ledger(const std::vector<double>& e) {
+    if (e.empty()) return;
+    check_size("energy_ledger", e.size(), EnergyLedger::kFlat, "work, rate, start, t0, step0");
+    for (double v : e) check_finite("energy_ledger", v);
+}
+
+EnergyLedger ledger_of(const std::vector<double>& e) {
+    EnergyLedger L;
+    if (e.empty()) return L;
+    L.on = true;
+    std::size_t o = 0;
+    for (double& v : L.work) v = e[o++];
+    for (double& v : L.rate) v = e[o++];
+    for (double& v : L.start) v = e[o++];
+    L.start_time = e[o++];
+    L.start_step = static_cast<std::int64_t>(e[o]);
+    return L;
+}
+
 void install_kernel_cache(MCKernelCache& C, const RestartState::KernelCache& K) {
     C = MCKernelCache{};
     if (!K.valid) return;
@@ -180,6 +208,7 @@ void restore_restart(Simulation& s, const RestartState& r) {
     validate_neighbor_list(r, n);
     validate_contact_arrays(r, nwc, s.model_.has_friction(), s.mc_.enabled());
     validate_kernel_cache(r.mc_kernel_cache);
+    validate_energy_ledger(r.energy_ledger);
 
     // ---- install
     s.adopt_order(r.order);
@@ -212,6 +241,7 @@ void restore_restart(Simulation& s, const RestartState& r) {
     s.mc_.wall_corr() = r.wall_correction;
     s.forces_valid_ = r.forces_valid;
     install_kernel_cache(s.mc_.kernel_cache(), r.mc_kernel_cache);
+    s.ledger_ = ledger_of(r.energy_ledger);
 }
 
 }  // namespace mcdem

@@ -410,6 +410,7 @@ void Simulation::step() {
         bad = kick_check();
     }
     check_guards(bad);
+    if (ledger_.on) accumulate_energy();
 }
 
 void Simulation::run(std::int64_t n_steps) {

@@ -1,6 +1,6 @@
 """Determinism of restarts (bit-identical state): run A for n steps, save, run m more; load
-the checkpoint, run m: every state array and the contact history are identical (friction,
-walls and a moving platen).
+the checkpoint, run m: every state array, the contact history and the energy ledger are
+identical (friction, walls and a moving platen).
 
 Thread-count determinism is tested in test_determinism_parallel.py, at and above the
 parallel threshold kParallelMin with the team size asserted: below it the engine runs
@@ -41,12 +41,17 @@ def _full(sim):
         d[k] = rs[k]
     d["wall_points"] = np.array([sim.wall_point(k) for k in range(sim.n_walls)])
     d["time"] = np.array(sim.time)
+    led = sim._core.energy_ledger()
+    if led is not None:  # the energy ledger continues through the checkpoint
+        led.update(led.pop("start"))
+        d["ledger"] = np.array([led[k] for k in sorted(led)])
     return d
 
 
 def test_restart_bit_identical(tmp_path):
     n, m = 300, 300
     a = platen_box()
+    a.energy_tracking = True
     a.run(n)
     path = tmp_path / "a.h5"
     a.save(path)
@@ -58,6 +63,7 @@ def test_restart_bit_identical(tmp_path):
     assert a.observables()["n_wall_contacts"] > 0 and np.abs(fa["wall_history"]).max() > 0
     assert np.abs(fa["pair_history"]).max() > 0
     assert np.linalg.norm(a.wall_forces()[1]) > 0  # the platen is pressing
+    assert "ledger" in fb and a.energy_balance()["wall_work"] != 0.0
     for k in fa:
         assert np.array_equal(fa[k], fb[k]), k
     assert a.step == b.step == n + m

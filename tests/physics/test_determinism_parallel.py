@@ -2,8 +2,9 @@
 only from ``kParallelMin`` = 2048 items on, so these scenes have 4,913 particles (and more
 pairs), the engine reports the OpenMP team that ran its gather (``diagnostics()["threads"]``),
 and the neighbour list is rebuilt during the run. 1 and 2 threads give bit-identical
-positions, velocities, spins, forces, torques and contact history, for pairwise friction,
-Lees–Edwards shear, walls with a moving platen, and explicit and implicit multi-contact.
+positions, velocities, spins, forces, torques, contact history and energy ledger, for pairwise
+friction, Lees–Edwards shear, walls with a moving platen, and explicit and implicit
+multi-contact.
 The ``shuffled_*`` scenes hand the particles in a random index order with sliding layers, so
 the engine's spatial sort (on by default) permutes them and re-sorts during the run
 (asserted).
@@ -69,6 +70,7 @@ def scene(kind: str, n: int | None = None) -> mcdem.Simulation:
 def final_state(kind: str, threads: int, steps: int, n: int | None = None) -> dict:
     with mcdem.parallel.num_threads(threads):
         sim = scene(kind, n)
+        sim.energy_tracking = True  # its two block sums run in parallel too
         builds0 = sim.diagnostics()["n_builds"]
         sim.run(steps)
         out = {k: np.array(v) for k, v in sim.state.snapshot().items()}
@@ -83,6 +85,8 @@ def final_state(kind: str, threads: int, steps: int, n: int | None = None) -> di
         )
         out["n_contacts"] = sim.observables()["n_contacts"]
         out["max_mc"] = d["max_mc_ratio"]
+        led = sim._core.energy_ledger()
+        out["ledger"] = np.array([v for k, v in sorted(led.items()) if k != "start"])
     return out
 
 
@@ -114,7 +118,8 @@ def test_one_vs_two_threads_bit_identical_above_the_threshold(kind, steps):
         assert a["max_mc"] > 0 and np.abs(a["pair_correction"]).max() > 0
     if kind.endswith("walls"):
         assert np.abs(a["wall_history"]).max() > 0
-    for k in (*FIELDS, "pair_history", "pair_fn", "pair_correction", "wall_history"):
+    assert np.count_nonzero(a["ledger"]) >= 3
+    for k in (*FIELDS, "pair_history", "pair_fn", "pair_correction", "wall_history", "ledger"):
         assert a[k].shape == b[k].shape and a[k].tobytes() == b[k].tobytes(), k
 
 

@@ -52,6 +52,8 @@ struct RestartState {
     std::vector<double> wall_correction;  // (N*W) MC correction [m]; MC only
     double shear_offset = 0.0;            // Lees–Edwards image offset [m]
     bool forces_valid = false;            // forces/torques belong to the current positions
+    std::vector<double> energy_ledger;    // (EnergyLedger::kFlat) the ledger (energy.hpp): work,
+                                          //   rate, start, start_time, start_step; empty: off
 
     // The explicit-MC kernel cache (MCKernelCache, multicontact.hpp), flattened over particles.
     struct KernelCache {
@@ -96,6 +98,7 @@ void visit_restart_fields(R& r, Visit&& visit) {
     visit("wall_correction", r.wall_correction, 1, false);
     visit("shear_offset", r.shear_offset, 1, false);
     visit("forces_valid", r.forces_valid, 1, false);
+    visit("energy_ledger", r.energy_ledger, 1, true);
 }
 
 // The kernel cache's fields (RestartState::KernelCache), all present when it is valid.

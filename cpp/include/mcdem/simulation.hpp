@@ -18,6 +18,7 @@
 
 #include "mcdem/box.hpp"
 #include "mcdem/contact/model.hpp"
+#include "mcdem/energy.hpp"
 #include "mcdem/materials.hpp"
 #include "mcdem/multicontact.hpp"
 #include "mcdem/neighbor.hpp"
@@ -104,6 +105,11 @@ public:
     // by observers); run() calls it itself when needed.
     void evaluate_forces();
     void invalidate_forces() { forces_valid_ = false; }
+    // Energy ledger (energy.hpp): on starts a fresh one at the current state (evaluating the
+    // forces first when they are stale), off drops it. While on, every step adds its works
+    // (one extra pass over the contacts and particles; off: no cost).
+    void set_energy_tracking(bool on);
+    const EnergyLedger& energy_ledger() const { return ledger_; }
 
     // ---- particle order -----------------------------------------------------------------
     // On (default): at every neighbour rebuild the working copy is re-sorted along a Morton
@@ -193,6 +199,7 @@ public:
 private:
     void step();
     void evaluate(bool update_history);
+    void accumulate_energy();  // the step's works into ledger_ (energy.cpp)
     // Rebuild the neighbour list now (re-sorting the working copy first when spatial_sort is
     // on), carrying the persistent per-pair fields.
     void rebuild_neighbors();
@@ -280,6 +287,7 @@ private:
     std::vector<std::int64_t> lost_ids_, lost_steps_;
     double drag_ = 0.0;
     bool forces_valid_ = false;
+    EnergyLedger ledger_;
 
     std::vector<PairMaterial> pair_mat_;  // (M x M)
     std::vector<PairMaterial> wall_mat_;  // (M x W)

@@ -500,6 +500,102 @@ class Simulation:
     def stage_timing(self, on: bool) -> None:
         self._core.stage_timing = bool(on)
 
+    @property
+    def energy_tracking(self) -> bool:
+        """The energy ledger (off by default). Setting it on starts a fresh ledger at the
+        current state (forces are evaluated first when stale); while on, every step adds the
+        work of each force (one extra pass over contacts and particles, ~10-30 % of a
+        pairwise step); off drops it. The ledger is part of the checkpoint. Read it with
+        :meth:`energy_balance`."""
+        return self._core.energy_tracking
+
+    @energy_tracking.setter
+    def energy_tracking(self, on: bool) -> None:
+        self._core.energy_tracking = bool(on)
+
+    def energy_balance(self) -> dict:
+        """Where the energy went since :attr:`energy_tracking` was turned on [J].
+
+        The works (trapezoid integrals of the rates on each step's synchronous state;
+        derivation and references in ``cpp/include/mcdem/energy.hpp``), peculiar velocities
+        v' relative to the Lees–Edwards stream:
+
+        * ``shear_work`` = ``shear_contact_work`` + ``shear_kinetic_work``: what the
+          Lees–Edwards boundary puts in, the integral of -shear_rate V P_xy (full pressure
+          tensor, compression positive);
+        * ``wall_work`` (moving walls on the particles), ``gravity_work``, ``drag_work``
+          (background damping, <= 0);
+        * contact works on the contact points' relative motion: ``normal_elastic_work``,
+          ``normal_damping_work`` (<= 0), ``tangential_work``;
+
+        the changes ``delta_kinetic`` (K'), ``delta_rotational``, ``delta_normal_energy``
+        (U_n), ``delta_tangential_energy`` (U_t) since the start, and what they mean:
+
+        * ``input`` = shear + wall + gravity work;
+        * ``dissipation`` = -(normal damping + drag) - (tangential work + delta U_t): the
+          restitution damping, the drag, Coulomb slip and tangential damping;
+        * ``mc_work`` = normal elastic work + delta U_n: zero (to O(dt^2)) for a conservative
+          normal law (Hertz, Hooke); for a multi-contact model the work its correction does
+          (a lagged, cycling or switching closure heats the flow when it is > 0);
+        * ``residual`` = delta K' + delta K_rot - (sum of all works): the ledger's own check
+          (velocity Verlet's end term O(dt^2 F^2 / m) and round-off), so that
+          ``input + mc_work = dissipation + delta K' + delta K_rot + delta U_n + delta U_t
+          + residual``;
+        * ``imbalance`` = (dissipation + all deltas - input) / input = (mc_work + residual)
+          / input: the share of the dissipated and stored energy that no boundary put in (the
+          closure's heating; ~0 for Hertz and Hooke; NaN without input);
+        * ``time``, ``steps``: the span covered.
+
+        Editing the state from outside (positions, velocities, radii, removing particles)
+        changes energies without work; the balance then does not close across the edit.
+
+        Raises:
+            InputError: when :attr:`energy_tracking` is off.
+        """
+        led = self._core.energy_ledger()
+        if led is None:
+            raise InputError("energy_balance: energy tracking is off (sim.energy_tracking = True)")
+        self._ensure_forces()
+        o = self._core.observables()
+        s0 = led.pop("start")
+        out = dict(led)
+        out["shear_work"] = led["shear_contact_work"] + led["shear_kinetic_work"]
+        for k in ("kinetic", "rotational", "normal", "tangential"):
+            key = "kinetic_energy" if k == "kinetic" else f"{k}_energy"
+            name = f"delta_{k}" if k in ("kinetic", "rotational") else f"delta_{k}_energy"
+            out[name] = o[key] - s0[key]
+        works = sum(
+            led[k]
+            for k in (
+                "normal_elastic_work",
+                "normal_damping_work",
+                "tangential_work",
+                "shear_contact_work",
+                "shear_kinetic_work",
+                "wall_work",
+                "gravity_work",
+                "drag_work",
+            )
+        )
+        out["input"] = out["shear_work"] + led["wall_work"] + led["gravity_work"]
+        out["dissipation"] = -(led["normal_damping_work"] + led["drag_work"]) - (
+            led["tangential_work"] + out["delta_tangential_energy"]
+        )
+        out["mc_work"] = led["normal_elastic_work"] + out["delta_normal_energy"]
+        out["residual"] = out["delta_kinetic"] + out["delta_rotational"] - works
+        deltas = (
+            out["delta_kinetic"]
+            + out["delta_rotational"]
+            + out["delta_normal_energy"]
+            + out["delta_tangential_energy"]
+        )
+        gap = out["dissipation"] + deltas - out["input"]
+        out["imbalance"] = gap / out["input"] if out["input"] != 0 else float("nan")
+        out["time"] = self.time - led["start_time"]
+        out["steps"] = self.step - int(led["start_step"])
+        del out["start_time"], out["start_step"]
+        return out
+
     def wall_forces(self) -> np.ndarray:
         """(n_walls, 3) force of the particles on each wall [N], creation order."""
         return self._core.wall_forces()
