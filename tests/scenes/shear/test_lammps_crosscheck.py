@@ -435,7 +435,7 @@ def test_steady_shear_matches_stored_lammps_run(point, tmp_path):
     with np.load(point.packing) as z:
         x, r, length = z["positions"], z["radii"], float(z["length"])
     assert packing_sha(x, r) == ref["packing_sha256"]
-    assert ref["params"] == point.params.to_dict()
+    assert ShearParams.from_dict(ref["params"]) == point.params  # fields added since: defaults
     now = lammps_inputs(point.params, length)
     assert now == pytest.approx(ref["inputs"], rel=1e-12), (
         "the shear protocol changed what LAMMPS would be given: regenerate the stored run "

@@ -167,3 +167,30 @@ def test_other_models_run(model):
     assert s["p_star"] > 0 and s["Z"] > 4
     if model in ("mc", "amc"):
         assert s["p_star"] > h["p_star"]  # the MC correction stiffens crowded particles
+
+
+def test_energy_ledger_of_the_sampling_phase():
+    """``energy=True``: the summary's shear work per unit strain and volume is the window's
+    mean shear stress (the ledger integrates the same stress every step; the series samples
+    it), Hertz closes its balance, and the option is part of the key only when on."""
+    base = dict(TINY, pre_strain=0.1, window_strain=0.05, max_transient_strain=0.1)
+    assert ShearParams(**base).key() == ShearParams(**base, energy=False).key()
+    p = ShearParams(**base, energy=True)
+    assert p.key() != ShearParams(**base).key()
+    s = run_shear(p)
+    e = s["energy"]
+    assert e["strain"] == pytest.approx(p.sample_strain, rel=0.05)
+    assert e["shear_work"] > 0
+    assert e["shear_work"] == pytest.approx(s["tau_star"], rel=0.05)
+    assert abs(e["mc_work_ratio"]) < 2e-3 and abs(e["imbalance"]) < 2e-3
+    assert abs(e["residual_ratio"]) < 1e-4
+    # a short run is not steady: part of the input is still being stored
+    assert e["dissipation"] > 0
+    assert e["dissipation"] + e["delta_energy"] == pytest.approx(e["input"], rel=2e-3)
+    plain = run_shear(ShearParams(**base))
+    assert "energy" not in plain
+    # every finished run records its bond order at the sampling's start and end
+    for r in (s, plain):
+        assert r["order_start"]["n"] == r["order"]["n"] == 200
+        assert 0.1 < r["q6"] < 0.35 and r["ordered"] is False
+        assert r["crystalline_fraction"] >= r["order"]["crystalline_fraction"]

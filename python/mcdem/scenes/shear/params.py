@@ -66,6 +66,10 @@ class ShearParams:
         dt_fraction: dt = t_c / dt_fraction, t_c the contact's HALF period: the default 50
             is 100 steps per oscillation period, twice as fine as the compression rule
             (:func:`~mcdem.engine.timestep.hertz_dt`: 50 steps per full period).
+        energy: keep the energy ledger over the sampling phase
+            (:attr:`mcdem.Simulation.energy_tracking`; one extra pass per step) and put its
+            balance in the summary (``energy``: shear work, dissipation, the multi-contact
+            closure's own work, each per unit strain and volume in k/d, and their ratios).
     """
 
     phi: float
@@ -88,10 +92,11 @@ class ShearParams:
     mpr: float | None = None
     e_scale: float = 1.0
     preparation: str = "grow"
+    energy: bool = False
 
     #: fields added after the first campaigns, left out of the key at their defaults so that
     #: runs made before keep their keys (and are not recomputed)
-    _LATE = {"gamma": None, "mpr": None, "e_scale": 1.0, "preparation": "grow"}
+    _LATE = {"gamma": None, "mpr": None, "e_scale": 1.0, "preparation": "grow", "energy": False}
 
     def __post_init__(self) -> None:
         if self.model not in MODELS:

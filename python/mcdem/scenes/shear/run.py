@@ -13,13 +13,22 @@ from pathlib import Path
 
 import numpy as np
 
+from ...analysis.order import simulation_bond_order
 from ...analysis.stats import block_mean
 from ...errors import InputError, SimulationError
 from ...io.files import to_jsonable, write_json
 from ..resume import ResumableRun
 from .params import ShearParams
 from .preparation import build_simulation, load_packing
-from .series import PHASES, SERIES, read_series, sample_observables, summarize, write_series
+from .series import (
+    PHASES,
+    SERIES,
+    energy_summary,
+    read_series,
+    sample_observables,
+    summarize,
+    write_series,
+)
 
 __all__ = ["run_shear", "steady_state_reached"]
 
@@ -42,11 +51,14 @@ class _Progress:
     windows: list = field(default_factory=list)
     wall_time: float = 0.0
     trajectory: dict | None = None  # TrajectoryWriter.resume_state() at the checkpoint
+    order_start: dict | None = None  # bond order when sampling began (analysis.order)
 
     @classmethod
     def from_json(cls, d: dict) -> _Progress:
-        """Read back ``progress.json`` (``null`` is the not-yet-known NaN)."""
-        return cls(**{k: (math.nan if v is None else v) for k, v in d.items()})
+        """Read back ``progress.json`` (``null`` is the not-yet-known NaN of a float field;
+        the dict fields keep their ``None``)."""
+        floats = {f.name for f in dataclasses.fields(cls) if f.type in ("float", float)}
+        return cls(**{k: (math.nan if v is None and k in floats else v) for k, v in d.items()})
 
 
 _PROGRESS_FIELDS = tuple(f.name for f in dataclasses.fields(_Progress))
@@ -190,6 +202,10 @@ def run_shear(
     failure = None
     try:
         while prog.phase != "done":
+            if prog.phase == "sample" and prog.order_start is None:
+                prog.order_start = simulation_bond_order(sim)
+            if params.energy and prog.phase == "sample" and not sim.energy_tracking:
+                sim.energy_tracking = True  # the ledger covers the sampling phase
             t0 = time.perf_counter()
             try:
                 sim.run(steps_per_sample, **hook)
@@ -288,6 +304,11 @@ def run_shear(
         "status": "done" if failure is None else "stopped",
         "failure": failure,
     }
+    if failure is None and prog.phase == "done":
+        extra["order_start"] = prog.order_start
+        extra["order"] = simulation_bond_order(sim)
+    if params.energy and sim.energy_tracking:
+        extra["energy"] = energy_summary(sim.energy_balance(), sim.box.volume, g)
     summary = summarize(params, series, prog, extra)
     if failure is not None:
         warnings.warn(

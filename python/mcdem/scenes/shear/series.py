@@ -22,6 +22,7 @@ __all__ = [
     "read_series",
     "summarize",
     "sample_halves",
+    "energy_summary",
     "plot_series",
 ]
 
@@ -137,6 +138,14 @@ def summarize(params: ShearParams, series: dict, prog, extra: dict) -> dict:
     }
     if not sel.any():
         return out
+    order = extra.get("order") or {}
+    if order:  # the flags a study filters on (analysis.order): the end state's, or the start's
+        start = extra.get("order_start") or {}
+        out["q6"] = order["q6"]
+        out["crystalline_fraction"] = max(
+            order["crystalline_fraction"], start.get("crystalline_fraction", 0.0)
+        )
+        out["ordered"] = bool(order["ordered"] or start.get("ordered", False))
     col = {k: np.asarray(series[k], float)[sel] for k in SERIES}
     k, d, rho, g = stiffness_scale(params.model), 1.0, 1.0, params.shear_rate_star
     for name, arr, scale in (
@@ -159,6 +168,38 @@ def summarize(params: ShearParams, series: dict, prog, extra: dict) -> dict:
     out["shear_rate_star"] = g
     out["max_overlap_ratio"] = float(np.max(col["max_overlap"]))
     return out
+
+
+def energy_summary(balance: dict, volume: float, shear_rate: float) -> dict:
+    """The energy ledger of the sampling phase (:meth:`mcdem.Simulation.energy_balance`) per
+    unit strain and volume (k/d in reduced units: a stress): ``shear_work`` (= the mean of
+    -sigma_xy over the window for a steady run), ``dissipation``, ``mc_work`` (the work of the
+    multi-contact closure itself; 0 for Hertz up to the integration error), ``delta_energy``
+    (kinetic, rotational and elastic change), their ratios to the shear work
+    ``dissipation_ratio``, ``mc_work_ratio``, ``imbalance`` ((dissipation + delta - input) /
+    input), ``residual_ratio`` (the ledger's own error) and the strain covered."""
+    strain = balance["time"] * shear_rate
+    if not (strain > 0 and balance["input"] != 0):
+        return {"strain": strain}
+    per = 1.0 / (strain * volume)
+    delta = (
+        balance["delta_kinetic"]
+        + balance["delta_rotational"]
+        + balance["delta_normal_energy"]
+        + balance["delta_tangential_energy"]
+    )
+    return {
+        "strain": strain,
+        "shear_work": balance["shear_work"] * per,
+        "input": balance["input"] * per,
+        "dissipation": balance["dissipation"] * per,
+        "mc_work": balance["mc_work"] * per,
+        "delta_energy": delta * per,
+        "dissipation_ratio": balance["dissipation"] / balance["input"],
+        "mc_work_ratio": balance["mc_work"] / balance["input"],
+        "imbalance": balance["imbalance"],
+        "residual_ratio": balance["residual"] / balance["input"],
+    }
 
 
 def sample_halves(series: dict, key: str = "p") -> dict:

@@ -6,7 +6,9 @@ package data of :mod:`mcdem.rheology` (``--store``).
 
 Which runs enter the surface: finished (``status = done``), steady (the sampled interval's
 halves agree within steady_rtol, :func:`~mcdem.workflows.campaign.table.gather_table`), the
-study's preparation (``grow``), p* > 0. Their weights: the error of p* (:func:`p_star_error`:
+study's preparation (``grow``), p* > 0, not crystallised (``ordered``: the bond order of
+:mod:`mcdem.analysis.order`, recorded by runs made since; an ordered flow is another
+material). Their weights: the error of p* (:func:`p_star_error`:
 the larger of the blocking and the two-batch error) and, at phi >= ``SPREAD_PHI``, the
 measured relative preparation spread in quadrature (the dense steady state remembers the
 preparation: docs/results_shear.rst). Held out from the fit that measures the quality: every run at
@@ -190,6 +192,7 @@ def usable_runs(rows):
         and r.get("preparation", "grow") == "grow"
         and r["p_star"] > 0
         and r["model"] in STUDY_MODELS
+        and r.get("ordered") is not True  # crystallised: another material (analysis.order)
     ]
 
 

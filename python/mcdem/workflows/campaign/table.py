@@ -62,6 +62,13 @@ COLUMNS = (
     ("wall_time_s", "s"),
     ("wall_per_unit_strain_s", "s"),
     ("atom_steps_per_s", "1/s"),
+    ("q6", "-"),
+    ("crystalline_fraction", "-"),
+    ("ordered", ""),
+    ("energy", ""),
+    ("energy_dissipation_ratio", "-"),
+    ("energy_mc_work_ratio", "-"),
+    ("energy_imbalance", "-"),
 )
 TABLE_COLUMNS = tuple(c for c, _ in COLUMNS)
 TEXT_COLUMNS = ("key", "model", "status", "preparation", "failure_kind")
@@ -81,7 +88,12 @@ def gather_table(directory: Path, runs: list[ShearParams]) -> list[dict]:
     its purpose where the pressure fluctuates slowly, because the blocking error of a
     0.2-strain window is then too small. ``p_star_err`` is the blocking error and
     ``p_star_err_halves`` the two-batch error (absolute, p* units) that carries the slow
-    fluctuations."""
+    fluctuations. ``q6``, ``crystalline_fraction`` and ``ordered``: the bond order of the
+    sampled flow (:mod:`mcdem.analysis.order`; the larger crystalline fraction of the
+    sampling's first and last state; empty for runs made before it). Runs with ``energy``
+    on add their ledger's ratios to the shear work: ``energy_dissipation_ratio``,
+    ``energy_mc_work_ratio`` (the multi-contact closure's own work) and
+    ``energy_imbalance`` (:func:`mcdem.scenes.shear.series.energy_summary`)."""
     rows = []
     for p in runs:
         sp = directory / "runs" / p.key() / "summary.json"
@@ -94,6 +106,9 @@ def gather_table(directory: Path, runs: list[ShearParams]) -> list[dict]:
             row["failure_kind"] = fail.get("kind", "")
             row["failure_strain"] = fail.get("strain", "")
             row["steady_transient"] = bool(s.get("steady"))
+            for k, v in (s.get("energy") or {}).items():  # the ledger (ShearParams.energy)
+                if k in ("dissipation_ratio", "mc_work_ratio", "imbalance"):
+                    row["energy_" + k] = v
             row.update(_stationarity(directory / "runs" / p.key() / "series.h5", p, row))
         else:
             row["status"] = "missing"
