@@ -1,6 +1,7 @@
 """The shear study on a synthetic campaign table (rows made from a known surface on the
-study's cross design of mu and nu, 2 % noise, standard MC stopped at dense slow points): analyze
-fits every model, reports the preparation spread and the runaways, writes the package-data
+study's cross design of mu and nu, 2 % noise, standard MC stopped at dense slow points, four
+slow frictionless Hertz runs crystallised with half the pressure): analyze fits every model,
+leaves the ordered runs out, reports the preparation spread and the runaways, writes the package-data
 document, and mcdem.rheology evaluates it (domain enforced)."""
 
 from __future__ import annotations
@@ -61,6 +62,9 @@ def campaign(tmp_path_factory):
             failure_kind="multicontact" if stopped else "",
             failure_strain=0.2 if stopped else "",
         )
+        if model == "hertz" and mu == 0.0 and phi == 0.75 and rate <= 3e-4:
+            # crystallised (monodisperse, frictionless, slow): another material, p halved
+            row.update(p_star=0.5 * p, ordered=True, q6=0.45, crystalline_fraction=0.6)
         rows.append(row)
     for phi, model in itertools.product([0.85, 0.9], ["hertz", "amc_cal"]):  # second protocol
         g = next(
@@ -166,6 +170,22 @@ def test_rheology_module_reads_the_document(campaign):
             pressure(**args, path=path)
     with pytest.raises(mcdem.InputError, match="unknown model"):
         pressure(0.8, 1e-3, 0.3, 0.5, model="hooke", path=path)
+
+
+def test_ordered_runs_are_counted_and_left_out(campaign):
+    from mcdem.workflows.campaign.study import usable_runs
+    from mcdem.workflows.campaign.table import read_table
+
+    d, res = campaign
+    assert res["runs"]["ordered"] == 4
+    assert {(r["phi"], r["friction"]) for r in res["ordered"]} == {(0.75, 0.0)}
+    assert all(r["crystalline_fraction"] == 0.6 for r in res["ordered"])
+    rows = read_table(d)
+    keys = {r["key"] for r in res["ordered"]}
+    assert keys and not keys & {r["key"] for r in usable_runs(rows)}
+    # their halved pressure would show in the fit if they entered it: 4 of the ~290 Hertz
+    # runs 50 % off put the rms error above the 5 % test_surface_quality_and_spread allows
+    assert res["rheology"]["hertz"]["quality"]["rms_relative_error_all"] < 0.05
 
 
 def test_held_out_values_measure_interpolation_to_a_whole_value():

@@ -101,7 +101,9 @@ def analyze(
     The error of p* is :func:`~.study.p_star_error` (the larger of the blocking and the
     two-batch error). Only the runs of the default preparation (``grow``) enter the groups
     and fits; runs whose sampled interval drifts by more than steady_rtol are drawn hollow
-    and counted; runs that stopped on a
+    and counted; crystallised runs (``ordered``, :mod:`mcdem.analysis.order`) are drawn as
+    stars, counted, listed and left out of the quasi-static branch and the surface; runs
+    that stopped on a
     numerical failure (a standard-MC runaway) are listed with their kind and strain and drawn
     on the runaway map."""
     plt = pyplot()
@@ -141,7 +143,25 @@ def analyze(
             "stopped": len(stopped),
             "missing": len([r for r in all_rows if r["status"] == "missing"]),
             "not_steady": len([r for r in rows if r.get("steady") is not True]),
+            "ordered": len([r for r in rows if r.get("ordered") is True]),
         },
+        "ordered": [
+            {
+                k: r.get(k)
+                for k in (
+                    "key",
+                    "model",
+                    "phi",
+                    "shear_rate_star",
+                    "friction",
+                    "poisson",
+                    "q6",
+                    "crystalline_fraction",
+                )
+            }
+            for r in rows
+            if r.get("ordered") is True
+        ],
         "stopped": [
             {
                 k: r.get(k)
@@ -168,10 +188,10 @@ def analyze(
         label = f"{model}, mu={mu:g}, nu={nu:g}"
         slug = f"{model}_mu{mu:g}_nu{nu:g}"
         for qty, ylab, _ in figures.QUANTITIES if group_figures or gk[:2] not in overviews else ():
-            title = label + tag + "; hollow: not steady"
+            title = label + tag + "; hollow: not steady; star: ordered"
             path = o / f"{qty}_vs_rate_{slug}.png"
             result["figures"].append(str(figures.plot_vs_rate(plt, rs, qty, ylab, title, path)))
-        qs = quasistatic_branch(rs)
+        qs = quasistatic_branch([r for r in rs if r.get("ordered") is not True])
         fit = (
             fit_quasistatic(
                 [q["phi"] for q in qs],

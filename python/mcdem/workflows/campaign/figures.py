@@ -50,7 +50,8 @@ def phi_colors(rows, cmap) -> dict:
 
 
 def draw_vs_rate(ax, rs, qty, colors: dict) -> None:
-    """``qty`` against gamma_dot*, one line per phi (hollow: not steady; Z: dashed Z_nr)."""
+    """``qty`` against gamma_dot*, one line per phi (hollow: not steady; star: ordered,
+    :mod:`mcdem.analysis.order`; Z: dashed Z_nr)."""
     for phi in sorted({r["phi"] for r in rs}):
         sel = sorted((r for r in rs if r["phi"] == phi), key=lambda r: r["shear_rate_star"])
         x = [r["shear_rate_star"] for r in sel]
@@ -75,6 +76,9 @@ def draw_vs_rate(ax, rs, qty, colors: dict) -> None:
                 mec=c,
                 ms=6,
             )
+        od = [r for r in sel if r.get("ordered") is True]
+        if od:  # crystallised: a star (left out of the fits)
+            ax.plot([r["shear_rate_star"] for r in od], [r[qty] for r in od], "*", color=c, ms=10)
         if qty == "Z":
             ax.plot(x, [r["Z_nr"] for r in sel], ls="--", color=c)
     ax.set_xscale("log")
