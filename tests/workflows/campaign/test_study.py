@@ -1,8 +1,8 @@
 """The shear study on a synthetic campaign table (rows made from a known surface on the
 study's cross design of mu and nu, 2 % noise, standard MC stopped at dense slow points, four
 slow frictionless Hertz runs crystallised with half the pressure): analyze fits every model,
-leaves the ordered runs out, reports the preparation spread and the runaways, writes the package-data
-document, and mcdem.rheology evaluates it (domain enforced)."""
+leaves the ordered runs out, reports the preparation spread and the runaways, writes the
+package-data document, and mcdem.rheology evaluates it (domain enforced)."""
 
 from __future__ import annotations
 
