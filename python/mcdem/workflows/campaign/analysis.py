@@ -244,6 +244,26 @@ def _study(plt, result, all_rows, rows, stopped, o, d, tag, store) -> None:
     spread = result["preparation_spread"]  # the one the QS fits used
     result["findings"] = findings(result["groups"], all_rows, spread)
     atomic_write_text(o / "findings.md", format_findings(result["findings"]) + "\n")
+    if any(isinstance(r.get("energy_mc_work_ratio"), float) for r in rows):
+        result["energy"] = [
+            {
+                k: r.get(k)
+                for k in (
+                    "model",
+                    "phi",
+                    "shear_rate_star",
+                    "friction",
+                    "poisson",
+                    "energy_dissipation_ratio",
+                    "energy_mc_work_ratio",
+                    "energy_imbalance",
+                )
+            }
+            for r in rows
+            if isinstance(r.get("energy_mc_work_ratio"), float)
+        ]
+        path = o / "energy_balance.png"
+        result["figures"].append(str(figures.plot_energy_balance(plt, rows, path, tag)))
     if stopped or any(r["model"] in ("mc", "amc_cal", "amc") for r in rows):
         path = o / "runaway_map.png"
         result["figures"].append(str(figures.plot_runaway_map(plt, all_rows, path, tag)))

@@ -6,6 +6,8 @@ the pyplot module (``plt``) and returns the path it wrote."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from ..._plot import save_figure
@@ -391,4 +393,45 @@ def plot_runaway_map(plt, all_rows, path, tag):
         ax.grid(alpha=0.3)
     axs[0, 0].legend(fontsize=5, ncol=2, title="dot: ran, red x: stopped", title_fontsize=6)
     fig.suptitle("runs that ran away (strain at the stop)" + tag, fontsize=9)
+    return save_figure(fig, path, 130)
+
+
+def plot_energy_balance(plt, rows, path, tag):
+    """The energy ledger of the runs that kept one (``ShearParams.energy``): per model the
+    multi-contact closure's own work and the dissipation as shares of the shear work against
+    phi, one line per (nu, gamma_dot*). Hertz's closure work is the integration error."""
+    rs = [r for r in rows if isinstance(r.get("energy_mc_work_ratio"), float)]
+    rs = [r for r in rs if math.isfinite(r["energy_mc_work_ratio"])]
+    models = [m for m in ("hertz", "mc", "amc_cal", "mc_patch") if any(r["model"] == m for r in rs)]
+    models += sorted({r["model"] for r in rs} - set(models))
+    cmap = plt.get_cmap("tab10")
+    fig, axs = plt.subplots(1, 2, figsize=(10, 4.0))
+    variants = sorted({(r["poisson"], r["shear_rate_star"]) for r in rs})
+    styles = ["-", "--", ":", "-."]
+    for k, model in enumerate(models):
+        for v, (nu, rate) in enumerate(variants):
+            sel = sorted(
+                (
+                    r
+                    for r in rs
+                    if r["model"] == model and (r["poisson"], r["shear_rate_star"]) == (nu, rate)
+                ),
+                key=lambda r: r["phi"],
+            )
+            if not sel:
+                continue
+            phi = [r["phi"] for r in sel]
+            kw = dict(color=cmap(k % 10), ls=styles[v % len(styles)], marker="o", ms=4)
+            label = f"{model_label(model)}, nu={nu:g}, rate*={rate:g}"
+            axs[0].plot(phi, [100 * r["energy_mc_work_ratio"] for r in sel], label=label, **kw)
+            axs[1].plot(phi, [r["energy_dissipation_ratio"] for r in sel], **kw)
+    axs[0].axhline(0, color="k", lw=0.6)
+    axs[0].set_ylabel("closure's own work / shear work [%]")
+    axs[1].axhline(1, color="k", lw=0.6)
+    axs[1].set_ylabel("dissipation / shear work")
+    for ax in axs:
+        ax.set_xlabel(r"$\phi$")
+        ax.grid(alpha=0.3)
+    axs[0].legend(fontsize=6)
+    fig.suptitle("energy balance of the sampled steady shear" + tag, fontsize=9)
     return save_figure(fig, path, 130)

@@ -93,7 +93,7 @@ def gather_table(directory: Path, runs: list[ShearParams]) -> list[dict]:
     sampling's first and last state; empty for runs made before it). Runs with ``energy``
     on add their ledger's ratios to the shear work: ``energy_dissipation_ratio``,
     ``energy_mc_work_ratio`` (the multi-contact closure's own work) and
-    ``energy_imbalance`` (:func:`mcdem.scenes.shear.series.energy_summary`)."""
+    ``energy_imbalance`` (``mcdem.scenes.shear.series.energy_summary``)."""
     rows = []
     for p in runs:
         sp = directory / "runs" / p.key() / "summary.json"
