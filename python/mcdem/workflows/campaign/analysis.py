@@ -81,6 +81,14 @@ def _group_key(r) -> tuple:
     return (r["model"], r["friction"], r["poisson"])
 
 
+#: what names a run in the lists of the analysis (stopped, ordered, energy)
+RUN_ID = ("key", "model", "phi", "shear_rate_star", "friction", "poisson")
+
+
+def _run_id(r: dict, *extra: str) -> dict:
+    return {k: r.get(k) for k in (*RUN_ID, *extra)}
+
+
 def analyze(
     directory: str | Path,
     out: str | Path | None = None,
@@ -146,38 +154,9 @@ def analyze(
             "ordered": len([r for r in rows if r.get("ordered") is True]),
         },
         "ordered": [
-            {
-                k: r.get(k)
-                for k in (
-                    "key",
-                    "model",
-                    "phi",
-                    "shear_rate_star",
-                    "friction",
-                    "poisson",
-                    "q6",
-                    "crystalline_fraction",
-                )
-            }
-            for r in rows
-            if r.get("ordered") is True
+            _run_id(r, "q6", "crystalline_fraction") for r in rows if r.get("ordered") is True
         ],
-        "stopped": [
-            {
-                k: r.get(k)
-                for k in (
-                    "key",
-                    "model",
-                    "phi",
-                    "shear_rate_star",
-                    "friction",
-                    "poisson",
-                    "failure_kind",
-                    "failure_strain",
-                )
-            }
-            for r in stopped
-        ],
+        "stopped": [_run_id(r, "failure_kind", "failure_strain") for r in stopped],
     }
     spread = result["preparation_spread"] = preparation_spread(all_rows)
     overviews = sorted(
@@ -246,19 +225,7 @@ def _study(plt, result, all_rows, rows, stopped, o, d, tag, store) -> None:
     atomic_write_text(o / "findings.md", format_findings(result["findings"]) + "\n")
     if any(isinstance(r.get("energy_mc_work_ratio"), float) for r in rows):
         result["energy"] = [
-            {
-                k: r.get(k)
-                for k in (
-                    "model",
-                    "phi",
-                    "shear_rate_star",
-                    "friction",
-                    "poisson",
-                    "energy_dissipation_ratio",
-                    "energy_mc_work_ratio",
-                    "energy_imbalance",
-                )
-            }
+            _run_id(r, "energy_dissipation_ratio", "energy_mc_work_ratio", "energy_imbalance")
             for r in rows
             if isinstance(r.get("energy_mc_work_ratio"), float)
         ]
