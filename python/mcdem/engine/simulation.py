@@ -506,8 +506,8 @@ class Simulation:
         current state (forces are evaluated first when stale); while on, every step adds the
         work of each force (one extra pass over contacts and particles: +40 % on a pairwise
         Hertz–Mindlin step, +29 % on a patch multi-contact step, N 2,000 at phi 0.85 on one
-        thread, ``benchmarks/energy_ledger_bench.py``); off drops it. The ledger is part of the checkpoint. Read it with
-        :meth:`energy_balance`."""
+        thread, ``benchmarks/energy_ledger_bench.py``); off drops it. The ledger is part of
+        the checkpoint. Read it with :meth:`energy_balance`."""
         return self._core.energy_tracking
 
     @energy_tracking.setter
