@@ -336,12 +336,17 @@ def plot_surface(
     return save_figure(fig, path, 120)
 
 
+def models_in(rows) -> list[str]:
+    """The models of ``rows`` in panel order: the study's first, then the others sorted."""
+    models = [m for m in STUDY_MODELS if any(r["model"] == m for r in rows)]
+    return models + sorted({r["model"] for r in rows} - set(models))
+
+
 def plot_runaway_map(plt, all_rows, path, tag):
     """Per model, every run on the (gamma_dot*, phi) plane: the (mu, nu) variants of one
     point side by side (offset in rate, one colour each); grey dot: ran to the end, red
     cross: stopped (the strain at the stop written beside it)."""
-    models = [m for m in STUDY_MODELS if any(r["model"] == m for r in all_rows)]
-    models += sorted({r["model"] for r in all_rows} - set(models))
+    models = models_in(all_rows)
     variants = sorted({(r["friction"], r["poisson"]) for r in all_rows})
     cmap = plt.get_cmap("tab10")
     shift = {v: 10 ** (0.07 * (k - (len(variants) - 1) / 2)) for k, v in enumerate(variants)}
@@ -402,8 +407,7 @@ def plot_energy_balance(plt, rows, path, tag):
     phi, one line per (nu, gamma_dot*). Hertz's closure work is the integration error."""
     rs = [r for r in rows if isinstance(r.get("energy_mc_work_ratio"), float)]
     rs = [r for r in rs if math.isfinite(r["energy_mc_work_ratio"])]
-    models = [m for m in ("hertz", "mc", "amc_cal", "mc_patch") if any(r["model"] == m for r in rs)]
-    models += sorted({r["model"] for r in rs} - set(models))
+    models = models_in(rs)
     cmap = plt.get_cmap("tab10")
     fig, axs = plt.subplots(1, 2, figsize=(10, 4.0))
     variants = sorted({(r["poisson"], r["shear_rate_star"]) for r in rs})
