@@ -52,6 +52,21 @@ void Simulation::evaluate(bool update_history) {
         }
     };
     with_normal_law(model_, run_law);
+    // the stages offered S_n / m* (offer_guards); dt sqrt(.) is monotone, so the maximum is
+    // the same as offering dt sqrt(S_n / m*) per contact
+    diag_.max_omega_dt = dt_ * std::sqrt(diag_.max_omega_dt);
+}
+
+// One contact's guard candidates: the overlap ratio delta / r_min and the stiffness S_n / m*
+// (the square of omega dt / dt, see evaluate). A candidate that cannot reach the thread's
+// current maximum is not divided: fl(a / b) >= v implies a >= b v (1 - 2^-53), which the test
+// a > b v (1 - 1e-9) admits, so the maxima and their pairs are those of dividing every contact.
+MCDEM_ALWAYS_INLINE void Simulation::offer_guards(parallel::ArgMax& ov, parallel::ArgMax& st,
+                                                  double delta, double r_min, double s_n,
+                                                  double m_eff, Index a, Index b) {
+    constexpr double kSlack = 1.0 - 1e-9;
+    if (!(delta <= ov.value * r_min * kSlack)) ov.offer(delta / r_min, a, b);
+    if (!(s_n <= st.value * m_eff * kSlack)) st.offer(s_n / m_eff, a, b);
 }
 
 // The guards' candidates of every thread, merged in thread order into the step's diagnostics
@@ -96,8 +111,9 @@ void Simulation::pair_stage(const Law& law, bool update_history) {
 // Geometry of pair q = (i, j) for the pair stage: from the multi-contact stage when it ran
 // (same state, same arithmetic), else the minimum image with a quick reject on |d|^2.
 template <bool MC>
-Simulation::PairGeometry Simulation::pair_geometry_for(Index q, Index j, const Vec3& xi,
-                                                       const Vec3& vi, double rsum) const {
+MCDEM_ALWAYS_INLINE Simulation::PairGeometry Simulation::pair_geometry_for(
+    Index q, const Vec3& xj, const Vec3& vj, const Vec3& xi, const Vec3& vi, double rsum,
+    const Box::Image& im) const {
     PairGeometry g;
     if constexpr (MC) {
         g.corr = mc_.pair_correction(q);
@@ -105,10 +121,9 @@ Simulation::PairGeometry Simulation::pair_geometry_for(Index q, Index j, const V
         g.open = !(rsum - g.dist > 0.0) && !(g.corr > 0.0);
         if (!g.open) g.dv = row3(mc_.geometry().rel_velocity.data(), q);
     } else {
-        const Particles& P = work();
-        g.d = xi - row3(P.x.data(), j);
-        g.dv = vi - row3(P.v.data(), j);
-        box_.minimum_image(g.d, g.dv);
+        g.d = xi - xj;
+        g.dv = vi - vj;
+        im.apply(g.d, g.dv);
         const double dist2 = g.d.squaredNorm();
         g.open = dist2 >= rsum * rsum;  // quick reject: no geometric contact
         g.dist = g.open ? 0.0 : std::sqrt(dist2);
@@ -116,20 +131,37 @@ Simulation::PairGeometry Simulation::pair_geometry_for(Index q, Index j, const V
     return g;
 }
 
+// The row of particle i. Everything the loop reads that is not per pair (box, model
+// constants, the guards' running maxima, i's own state) is copied into locals first: the
+// compiler must otherwise assume that each store of a pair's force could have changed them
+// and reload them for every pair. The arithmetic is the same as evaluating them in place.
 template <class Law, bool Friction, bool MC>
-void Simulation::pair_row(const Law& law, Index i, bool update_history, parallel::ArgMax& ov,
-                          parallel::ArgMax& st) {
+void Simulation::pair_row(const Law& law_in, Index i, bool update_history, parallel::ArgMax& ov_io,
+                          parallel::ArgMax& st_io) {
     Particles& P = work();
-    const double ri = P.radius[i], mi = P.mass[i];
-    const Vec3 xi = row3(P.x.data(), i), vi = row3(P.v.data(), i), wi = row3(P.omega.data(), i);
+    const Law law = law_in;
+    const KernelConsts kc = kernel_consts();
+    const Box::Image im = box_.image();
+    parallel::ArgMax ov = ov_io, st = st_io;
+    const double* __restrict x = P.x.data();
+    const double* __restrict v = P.v.data();
+    const double* __restrict omega = P.omega.data();
+    const double* __restrict radius = P.radius.data();
+    const double* __restrict mass = P.mass.data();
+    const auto* __restrict material = P.material.data();
+    const Index* __restrict nj = nl_.j.data();
+    const PairMaterial* __restrict mat_row = pair_mat_.data() + material[i] * materials_.size();
+    const double ri = radius[i], mi = mass[i];
+    const Vec3 xi = row3(x, i), vi = row3(v, i), wi = row3(omega, i);
     // i's own side of its row, summed here in row order (the gather adds the rest)
     Vec3 fi = mi * gravity_;
     Vec3 ti = Vec3::Zero();
-    for (Index q = nl_.offsets[i]; q < nl_.offsets[i + 1]; ++q) {
-        const Index j = nl_.j[q];
-        const double rj = P.radius[j];
+    const Index q1 = nl_.offsets[i + 1];
+    for (Index q = nl_.offsets[i]; q < q1; ++q) {
+        const Index j = nj[q];
+        const double rj = radius[j];
         const double rsum = ri + rj;
-        const PairGeometry g = pair_geometry_for<MC>(q, j, xi, vi, rsum);
+        const PairGeometry g = pair_geometry_for<MC>(q, row3(x, j), row3(v, j), xi, vi, rsum, im);
         const double delta = rsum - g.dist;
         const double delta_law = delta + g.corr;
         if (g.open || !(delta_law > 0.0) || !(g.dist > 0.0)) {
@@ -143,13 +175,13 @@ void Simulation::pair_row(const Law& law, Index i, bool update_history, parallel
         cs.delta = delta_law;
         const double li = ri - 0.5 * delta, lj = rj - 0.5 * delta;
         cs.v_rel = g.dv;
-        if constexpr (Friction) cs.v_rel -= (li * wi + lj * row3(P.omega.data(), j)).cross(cs.n);
+        if constexpr (Friction) cs.v_rel -= (li * wi + lj * row3(omega, j)).cross(cs.n);
         cs.r_eff = ri * rj / rsum;
-        const double mj = P.mass[j];
+        const double mj = mass[j];
         cs.m_eff = mi * mj / (mi + mj);
-        cs.mat = pair_mat_[P.material[i] * materials_.size() + P.material[j]];
-        const ContactResult r =
-            history_contact<Law, Friction>(law, cs, history_row(pair_history_, q), update_history);
+        cs.mat = mat_row[material[j]];
+        const ContactResult r = history_contact<Law, Friction>(
+            law, kc, cs, history_row(pair_history_, q), update_history);
         row3(pair_force_.data(), q) = r.force;
         fi += r.force;
         pair_fn_[q] = r.fn;
@@ -158,28 +190,31 @@ void Simulation::pair_row(const Law& law, Index i, bool update_history, parallel
             ti += -li * nxf;
             row3(pair_torque_.data(), q) = -lj * nxf;
         }
-        ov.offer(delta / std::min(ri, rj), i, j);
-        st.offer(dt_ * std::sqrt(r.stiffness / cs.m_eff), i, j);
+        offer_guards(ov, st, delta, std::min(ri, rj), r.stiffness, cs.m_eff, i, j);
     }
     row3(P.f.data(), i) = fi;
     row3(P.torque.data(), i) = ti;
+    ov_io = ov;
+    st_io = st;
 }
 
 // The contact kernel on one contact with the model's constants; with friction its tangential
 // spring is read from history (3 values) and written back when update_history (a step; an
 // evaluation between steps leaves it).
 template <class Law, bool Friction>
-ContactResult Simulation::history_contact(const Law& law, const ContactState& cs, double* history,
-                                          bool update_history) const {
+MCDEM_ALWAYS_INLINE ContactResult Simulation::history_contact(const Law& law,
+                                                              const KernelConsts& kc,
+                                                              const ContactState& cs,
+                                                              double* history,
+                                                              bool update_history) {
     Vec3 xi_h;
     Vec3* hist = nullptr;
     if constexpr (Friction) {
         xi_h = row3(history, 0);
         hist = &xi_h;
     }
-    const ContactResult r =
-        contact_force<Law, Friction>(law, cs, zeta_, model_.friction, model_.tangential_ratio,
-                                     model_.tangential_damping, hist, dt_);
+    const ContactResult r = contact_force<Law, Friction>(
+        law, cs, kc.zeta, kc.mu, kc.tangential_ratio, kc.tangential_damping, hist, kc.dt);
     if constexpr (Friction)
         if (update_history) row3(history, 0) = xi_h;
     return r;
@@ -268,16 +303,15 @@ void Simulation::wall_contacts(const Law& law, Index k, bool update_history, Vec
         cs.r_eff = rk;
         cs.m_eff = P.mass[k];
         cs.mat = wall_mat_[P.material[k] * nw + w];
-        const ContactResult r =
-            history_contact<Law, Friction>(law, cs, history_row(wall_history_, s), update_history);
+        const ContactResult r = history_contact<Law, Friction>(
+            law, kernel_consts(), cs, history_row(wall_history_, s), update_history);
         row3(wall_force_.data(), s) = r.force;
         wall_fn_[s] = r.fn;
         f += r.force;
         if constexpr (Friction) {
             t += -h * cs.n.cross(r.force);
         }
-        ov.offer(delta / rk, k, -(w + 1));
-        st.offer(dt_ * std::sqrt(r.stiffness / cs.m_eff), k, -(w + 1));
+        offer_guards(ov, st, delta, rk, r.stiffness, cs.m_eff, k, -(w + 1));
     }
 }
 

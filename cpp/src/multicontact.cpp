@@ -498,19 +498,23 @@ void MultiContactStage::compute_geometry(const McContext& ctx) {
     McPairGeometry& G = geo_;
     const double* X = P.x.data();
     const double* V = P.v.data();
+    const double* R = P.radius.data();
+    const Index* J = ctx.nl.j.data();
+    const Index* off = ctx.nl.offsets.data();
+    const Box::Image im = ctx.box.image();  // in registers (box.hpp)
 #pragma omp parallel for schedule(static) if (n >= parallel::kParallelMin)
     for (Index i = 0; i < n; ++i) {
         const Vec3 xi = row3(X, i), vi = row3(V, i);
-        const double ri = P.radius[i];
-        for (Index q = ctx.nl.offsets[i]; q < ctx.nl.offsets[i + 1]; ++q) {
-            const Index j = ctx.nl.j[q];
+        const double ri = R[i];
+        for (Index q = off[i]; q < off[i + 1]; ++q) {
+            const Index j = J[q];
             Vec3 d = xi - row3(X, j);
             Vec3 dv = vi - row3(V, j);
-            ctx.box.minimum_image(d, dv);
+            im.apply(d, dv);
             const double dist = d.norm();
             const Vec3 nn = dist > 0.0 ? Vec3(d / dist) : Vec3(Vec3::UnitZ());
             row3(G.normal.data(), q) = nn;
-            G.overlap[q] = ri + P.radius[j] - dist;
+            G.overlap[q] = ri + R[j] - dist;
             G.normal_velocity[q] = dv.dot(nn);
             row3(G.rel_velocity.data(), q) = dv;
             G.distance[q] = dist;

@@ -203,6 +203,7 @@ void NeighborList::build(const Particles& p, const Box& box, const std::vector<P
     const int n_threads = parallel::max_threads();
     std::vector<std::vector<Index>> js(n_threads);
     const bool le = box.periodic[1] && box.sheared();
+    const Box::Image im = box.image();
 
 #pragma omp parallel num_threads(n_threads) if (n >= parallel::kParallelMin)
     {
@@ -224,7 +225,7 @@ void NeighborList::build(const Particles& p, const Box& box, const std::vector<P
                     const Index jj = bins.members[q];
                     if (jj <= i) continue;
                     Vec3 d = xi - row3(p.x.data(), jj);
-                    box.minimum_image(d);
+                    im.apply(d);
                     const double rc = ri + p.radius[jj] + skin;
                     if (d.squaredNorm() < rc * rc) row.push_back(jj);
                 }

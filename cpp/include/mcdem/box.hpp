@@ -40,28 +40,8 @@ struct Box {
 
     // Minimum image of d = x_i - x_j (in place); dv (relative velocity v_i - v_j) receives
     // the LE image velocity. Valid for |d| < L/2 in each periodic dimension.
-    void minimum_image(Vec3& d, Vec3& dv) const {
-        if (periodic[1]) {
-            const double ly = upper[1] - lower[1];
-            // the common case |d| <= L/2 needs no rounding call (nearbyint is a libm call
-            // without SSE4.1; ~3 per pair per step)
-            const double ky = std::abs(d[1]) > 0.5 * ly ? std::nearbyint(d[1] / ly) : 0.0;
-            if (ky != 0.0) {
-                d[1] -= ky * ly;
-                d[0] -= ky * shear_offset;
-                dv[0] -= ky * shear_rate * ly;
-            }
-        }
-        for (int a : {0, 2}) {
-            if (!periodic[a]) continue;
-            const double l = upper[a] - lower[a];
-            if (std::abs(d[a]) > 0.5 * l) d[a] -= l * std::nearbyint(d[a] / l);
-        }
-    }
-    void minimum_image(Vec3& d) const {
-        Vec3 dv = Vec3::Zero();
-        minimum_image(d, dv);
-    }
+    void minimum_image(Vec3& d, Vec3& dv) const { image().apply(d, dv); }
+    void minimum_image(Vec3& d) const { image().apply(d); }
 
     // Wrap a position into the primary cell (periodic axes); LE crossings also shift x and
     // change v_x. Returns nothing; open axes are left untouched.
@@ -85,6 +65,37 @@ struct Box {
                 if (x[a] >= upper[a]) x[a] = lower[a];
             }
         }
+    }
+
+    // The box's minimum-image constants as values (Image): a force loop copies them once, so
+    // they stay in registers instead of being reloaded from the box after every store of a
+    // double (which the compiler must assume could alias them). Same arithmetic as always.
+    struct Image {
+        bool px, py, pz;
+        double lx, ly, lz, half_lx, half_ly, half_lz, offset, rate;
+        void apply(Vec3& d, Vec3& dv) const {
+            if (py) {
+                // the common case |d| <= L/2 needs no rounding call (nearbyint is a libm call
+                // without SSE4.1; ~3 per pair per step)
+                const double ky = std::abs(d[1]) > half_ly ? std::nearbyint(d[1] / ly) : 0.0;
+                if (ky != 0.0) {
+                    d[1] -= ky * ly;
+                    d[0] -= ky * offset;
+                    dv[0] -= ky * rate * ly;
+                }
+            }
+            if (px && std::abs(d[0]) > half_lx) d[0] -= lx * std::nearbyint(d[0] / lx);
+            if (pz && std::abs(d[2]) > half_lz) d[2] -= lz * std::nearbyint(d[2] / lz);
+        }
+        void apply(Vec3& d) const {
+            Vec3 dv = Vec3::Zero();
+            apply(d, dv);
+        }
+    };
+    Image image() const {
+        const double lx = upper[0] - lower[0], ly = upper[1] - lower[1], lz = upper[2] - lower[2];
+        return {periodic[0], periodic[1], periodic[2], lx,           ly,        lz,
+                0.5 * lx,    0.5 * ly,    0.5 * lz,    shear_offset, shear_rate};
     }
 
     // Streaming (affine) velocity of the imposed shear flow at height y [m/s] along x.

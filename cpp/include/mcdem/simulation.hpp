@@ -233,13 +233,21 @@ private:
         bool open = true;        // no geometric contact and no correction holding it
     };
     template <bool MC>
-    PairGeometry pair_geometry_for(Index q, Index j, const Vec3& xi, const Vec3& vi,
-                                   double rsum) const;
+    PairGeometry pair_geometry_for(Index q, const Vec3& xj, const Vec3& vj, const Vec3& xi,
+                                   const Vec3& vi, double rsum, const Box::Image& im) const;
+    // the contact kernel's constants of the model and step, as values (history_contact)
+    struct KernelConsts {
+        double zeta, mu, tangential_ratio, tangential_damping, dt;
+    };
+    KernelConsts kernel_consts() const {
+        return {zeta_, model_.friction, model_.tangential_ratio, model_.tangential_damping, dt_};
+    }
     template <bool Friction>
     void clear_pair(Index q, bool update_history);
     template <class Law, bool Friction>
-    ContactResult history_contact(const Law& law, const ContactState& cs, double* history,
-                                  bool update_history) const;
+    static ContactResult history_contact(const Law& law, const KernelConsts& kc,
+                                         const ContactState& cs, double* history,
+                                         bool update_history);
     template <class Law, bool Friction, bool MC>
     void gather_stage(const Law& law, bool update_history);
     template <class Law, bool Friction, bool MC>
@@ -247,6 +255,8 @@ private:
                        parallel::ArgMax& ov, parallel::ArgMax& st);
     void merge_guards(const std::vector<parallel::ArgMax>& ov,
                       const std::vector<parallel::ArgMax>& st);
+    static void offer_guards(parallel::ArgMax& ov, parallel::ArgMax& st, double delta, double r_min,
+                             double s_n, double m_eff, Index a, Index b);
     // particles outside the box on an open axis after the drift: count, first internal index
     struct LostCount {
         Index n, first;

@@ -16,6 +16,14 @@
 #include <stdexcept>
 #include <string>
 
+// Forces inlining of a small function that a hot loop calls (the compiler otherwise keeps some
+// out of line, passing their results through memory).
+#if defined(__GNUC__) || defined(__clang__)
+#define MCDEM_ALWAYS_INLINE inline __attribute__((always_inline))
+#else
+#define MCDEM_ALWAYS_INLINE inline
+#endif
+
 namespace mcdem {
 
 using Real = double;
