@@ -191,6 +191,7 @@ def worker(
     shear: float,
     seed: int,
     order: str = "random",
+    multicontact: bool = False,
 ) -> dict:
     import mcdem
     from mcdem import ContactModel, Hertz
@@ -203,7 +204,12 @@ def worker(
     if order == "morton":
         perm = morton_order(x, lo, hi, 2.0 * DIAMETER)
         x, r, v = x[perm], r[perm], v[perm]
-    model = ContactModel(normal=Hertz(), restitution=RESTITUTION, friction=FRICTION)
+    model = ContactModel(
+        normal=Hertz(),
+        restitution=RESTITUTION,
+        friction=FRICTION,
+        multicontact=mcdem.MultiContact() if multicontact else None,  # explicit standard MC
+    )
     rss0 = _proc_status_kb("VmRSS")
     hwm0 = _proc_status_kb("VmHWM")
     sim = periodic_simulation(x, r, lo, hi, v, model, dt, shear_rate=g)
@@ -231,6 +237,7 @@ def worker(
         "engine": "mcdem",
         "n": n,
         "order": order,
+        "multicontact": multicontact,
         "shear_rate": g,
         "shear_strain_per_step": shear,
         "dt": dt,
@@ -382,8 +389,21 @@ def main(argv=None) -> int:
         help="python of a venv with the PyPI `lammps` package (default: this python if it "
         "imports lammps, else $MCDEM_LAMMPS_PYTHON)",
     )
+    ap.add_argument(
+        "--mc",
+        action="store_true",
+        help="also run the explicit standard multi-contact step (MultiContact()) on the same scene",
+    )
+    ap.add_argument(
+        "--rounds",
+        type=int,
+        default=1,
+        help="repeat the whole comparison (mcdem and LAMMPS alternating first) this many times "
+        "and report per-round ratios and their median (default: %(default)s)",
+    )
     ap.add_argument("--json", default=None, help="write all results to this JSON file")
     ap.add_argument("--worker", type=int, default=None, help=argparse.SUPPRESS)
+    ap.add_argument("--worker-mc", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--worker-shear", type=float, default=0.0, help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
     threads = [int(t) for t in a.threads.split(",")]
@@ -393,7 +413,9 @@ def main(argv=None) -> int:
     if a.worker is not None:
         steps = a.steps or default_steps(a.worker, a.work)
         warm = a.warmup if a.warmup is not None else max(50, steps // 4)
-        res = worker(a.worker, threads, a.repeats, steps, warm, a.worker_shear, a.seed, a.order)
+        res = worker(
+            a.worker, threads, a.repeats, steps, warm, a.worker_shear, a.seed, a.order, a.worker_mc
+        )
         print(json.dumps(res))
         return 0
 
@@ -412,13 +434,37 @@ def main(argv=None) -> int:
     # Generate packings in this process first (worker logs would be hidden otherwise).
     for n in sizes:
         get_packing(n, a.seed)
-    results = []
     orders = ["random", "morton"] if a.order == "both" else [a.order]
-    variants = [(0.0, o) for o in orders] + ([(a.shear, orders[0])] if a.shear is not None else [])
-    for n in sizes:
-        steps = a.steps or default_steps(n, a.work)
-        warm = a.warmup if a.warmup is not None else max(50, steps // 4)
-        for sh, order in variants:
+    # (shear strain per step, order, multi-contact)
+    variants = [(0.0, o, False) for o in orders]
+    variants += [(a.shear, orders[0], False)] if a.shear is not None else []
+    variants += [(0.0, orders[0], True)] if a.mc else []
+    results = []
+    for rnd in range(a.rounds):
+        if a.rounds > 1:
+            print(f"--- round {rnd + 1} / {a.rounds}", flush=True)
+        for n in sizes:
+            results += _one_size(a, n, variants, orders, threads, lmp_py, rnd)
+    if a.rounds > 1:
+        _print_rounds(results, threads, orders[0])
+    else:
+        _print_table(results, threads)
+    if a.json:
+        Path(a.json).write_text(
+            json.dumps({"load_average": load, "cpus": os.cpu_count(), "results": results}, indent=1)
+        )
+    return 0
+
+
+def _one_size(a, n: int, variants, orders, threads, lmp_py, rnd: int) -> list[dict]:
+    """One round at one N: every mcdem variant in its fresh worker, then each LAMMPS style (the
+    order of the two engines alternates between rounds, so a drift of the machine hits both)."""
+    steps = a.steps or default_steps(n, a.work)
+    warm = a.warmup if a.warmup is not None else max(50, steps // 4)
+    out: list[dict] = []
+
+    def run_mcdem():
+        for sh, order, mc in variants:
             cmd = [
                 sys.executable,
                 __file__,
@@ -438,38 +484,129 @@ def main(argv=None) -> int:
                 str(warm),
                 "--seed",
                 str(a.seed),
-            ]
+            ] + (["--worker-mc"] if mc else [])
             res = subprocess.run(cmd, capture_output=True, text=True)
             if res.returncode != 0:
                 print(res.stderr, file=sys.stderr)
                 raise SystemExit(f"worker N = {n} failed")
             r = json.loads(res.stdout.strip().splitlines()[-1])
-            results.append(r)
+            r["round"] = rnd
+            out.append(r)
             _print_mcdem(r, threads)
+
+    def run_peer():
         for style in LAMMPS_STYLES if lmp_py else ():
             lr = run_lammps(
                 lmp_py, n, threads, a.repeats, steps, warm, a.seed, timeout=3600, style=style
             )
-            r = {"engine": "lammps", "style": style, "n": n, "by_ranks": lr}
-            results.append(r)
-            _print_lammps(
-                r,
-                [
-                    x
-                    for x in results
-                    if x["engine"] == "mcdem"
-                    and x["n"] == n
-                    and x["shear_rate"] == 0.0
-                    and x["order"] == orders[0]
-                ][0],
-                threads,
-            )
-    _print_table(results, threads)
-    if a.json:
-        Path(a.json).write_text(
-            json.dumps({"load_average": load, "cpus": os.cpu_count(), "results": results}, indent=1)
+            out.append({"engine": "lammps", "style": style, "n": n, "by_ranks": lr, "round": rnd})
+
+    for part in (run_mcdem, run_peer) if rnd % 2 == 0 else (run_peer, run_mcdem):
+        part()
+    base = _pick(out, n, rnd, orders[0], False)
+    for r in out:
+        if r["engine"] == "lammps" and base is not None:
+            _print_lammps(r, base, threads)
+    return out
+
+
+def _pick(results, n: int, rnd: int, order: str, mc: bool):
+    """The static mcdem result of (N, round, order, multi-contact), or None."""
+    for r in results:
+        if (
+            r["engine"] == "mcdem"
+            and r["n"] == n
+            and r.get("round", 0) == rnd
+            and r["order"] == order
+            and not r["shear_rate"]
+            and r.get("multicontact", False) == mc
+        ):
+            return r
+    return None
+
+
+def _print_rounds(results, threads, order: str) -> None:
+    """Summary of several rounds: per round the ratios of rates measured in that round (each
+    the median of its repeats), then the median over rounds, with the rounds' values."""
+    rounds = sorted({r["round"] for r in results})
+    sizes = sorted({r["n"] for r in results})
+    t1, tk = str(threads[0]), str(threads[-1])
+
+    def med(vals):
+        vals = [v for v in vals if v is not None]
+        return (statistics.median(vals), vals) if vals else (float("nan"), [])
+
+    def show(label, vals):
+        m, v = med(vals)
+        print(f"  {label}: {m:.2f}  (rounds: {', '.join(f'{x:.2f}' for x in v)})")
+
+    print(f"\nSummary over {len(rounds)} rounds (ratios within a round; median of rounds):")
+    for n in sizes:
+        print(f"N = {n}")
+        pw = [_pick(results, n, k, order, False) for k in rounds]
+        mc = [_pick(results, n, k, order, True) for k in rounds]
+        rate = [p["median"][t1] for p in pw if p]
+        print(
+            f"  mcdem pairwise {t1} thread: {_fmt(statistics.median(rate))} atom-steps/s "
+            f"(rounds: {', '.join(_fmt(x) for x in rate)})"
         )
-    return 0
+        if len(threads) > 1:
+            show(
+                f"mcdem pairwise {tk}/{t1} threads",
+                [p["median"][tk] / p["median"][t1] for p in pw if p],
+            )
+        if any(mc):
+            for t in (t1, tk) if len(threads) > 1 else (t1,):
+                show(
+                    f"explicit MC step / pairwise step, {t} thread(s)",
+                    [p["median"][t] / m["median"][t] for p, m in zip(pw, mc) if p and m],
+                )
+        for st in LAMMPS_STYLES:
+            lm = {
+                r["round"]: r["by_ranks"]
+                for r in results
+                if r["engine"] == "lammps" and r["n"] == n and r["style"] == st
+            }
+            if not lm:
+                continue
+            ok = lambda b, t: "median" in b.get(t, {})  # noqa: E731
+            for t in (t1, tk) if len(threads) > 1 else (t1,):
+                show(
+                    f"mcdem / LAMMPS {st}, {t} thread(s) / rank(s)",
+                    [
+                        p["median"][t] / lm[p["round"]][t]["median"]
+                        for p in pw
+                        if p and p["round"] in lm and ok(lm[p["round"]], t)
+                    ],
+                )
+            if len(threads) > 1:
+                show(
+                    f"LAMMPS {st} {tk}/{t1} ranks",
+                    [
+                        b[tk]["median"] / b[t1]["median"]
+                        for b in lm.values()
+                        if ok(b, t1) and ok(b, tk)
+                    ],
+                )
+        peak = [p["peak_bytes_per_particle"] for p in pw if p]
+        print(f"  peak memory, pairwise: {statistics.median(peak):.0f} B/particle")
+        if any(mc):
+            peak = [m["peak_bytes_per_particle"] for m in mc if m]
+            print(f"  peak memory, explicit MC: {statistics.median(peak):.0f} B/particle")
+    if len(sizes) > 1:
+        lo, hi = sizes[0], sizes[-1]
+        for mcv in (False, True):
+            vals = []
+            for k in rounds:
+                a_, b_ = _pick(results, lo, k, order, mcv), _pick(results, hi, k, order, mcv)
+                if a_ and b_:
+                    vals.append(a_["median"][t1] / b_["median"][t1])
+            if vals:
+                show(
+                    f"per-particle cost N = {hi} / N = {lo}, {'explicit MC' if mcv else 'pairwise'}"
+                    f", {t1} thread",
+                    vals,
+                )
 
 
 def _fmt(x: float) -> str:
@@ -478,7 +615,7 @@ def _fmt(x: float) -> str:
 
 def _print_mcdem(r: dict, threads) -> None:
     kind = f"sheared (g dt = {r['shear_strain_per_step']:g})" if r["shear_rate"] else "static"
-    kind += f", {r['order']} order"
+    kind += f", {r['order']} order" + (", explicit MC" if r.get("multicontact") else "")
     t1 = str(threads[0])
     line = [
         f"mcdem N = {r['n']:>7d} {kind}: steps {r['steps']} x {r['repeats']}, "
@@ -540,7 +677,9 @@ def _print_table(results, threads) -> None:
             continue
         s = [str(t) for t in threads]
         row = (
-            f"| {r['n']} | {'shear' if r['shear_rate'] else 'static'}, {r['order']} | "
+            f"| {r['n']} | {'shear' if r['shear_rate'] else 'static'}, {r['order']}"
+            + (", explicit MC" if r.get("multicontact") else "")
+            + " | "
             + " | ".join(_fmt(r["median"][t]) for t in s)
         )
         row += (
@@ -553,7 +692,12 @@ def _print_table(results, threads) -> None:
                 for x in results
                 if x["engine"] == "lammps" and x["n"] == r["n"] and x.get("style") == st
             ]
-            if lm and not r["shear_rate"] and r["order"] == results[0].get("order"):
+            if (
+                lm
+                and not r["shear_rate"]
+                and not r.get("multicontact")
+                and r["order"] == results[0].get("order")
+            ):
                 b = lm[0]["by_ranks"]
                 row += " " + " | ".join(
                     _fmt(b[t]["median"]) if "median" in b.get(t, {}) else "-" for t in s
