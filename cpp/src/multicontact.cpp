@@ -226,55 +226,78 @@ struct Aggregation {
     void gather(Index k, double pre, Row& R, bool kgeom = true) const {
         const Particles& P = ctx.p;
         const double rk = P.radius[k];
-        R.m = 0;
         const std::size_t nm = ctx.materials.size();
         const std::size_t mk = static_cast<std::size_t>(P.material[k]);
+        const Index q0 = ctx.nl.offsets[k], q1 = ctx.nl.offsets[k + 1];
+        const Index s0 = ctx.nl.t_offsets[k], s1 = ctx.nl.t_offsets[k + 1];
+        const int nw = static_cast<int>(ctx.walls.size());
+        // room for every candidate first, so the loop below writes through raw pointers with
+        // no capacity test; the per-contact values are copied into locals (a store of a
+        // double could otherwise alias them)
+        const std::size_t most = static_cast<std::size_t>(q1 - q0) + (s1 - s0) + nw;
+        while (R.cap < most) R.grow();
+        double* __restrict Rnx = R.nx.data(), * __restrict Rny = R.ny.data(), * __restrict Rnz = R.nz.data();
+        double* __restrict Rpx = R.px.data(), * __restrict Rpy = R.py.data(), * __restrict Rpz = R.pz.data();
+        double *__restrict Ra = R.a.data(), *__restrict Rinva = R.inva.data(),
+                           *__restrict Ral = R.al.data(), *__restrict Rsrc = R.src.data();
+        std::int64_t* __restrict Rf = R.f.data();
+        double** __restrict Rslot = R.slot.data();
+        char* __restrict Rpos = R.pos.data();
+        const bool sph = sphere;
+        const double half_lens = 0.5 * lens, full_lens = lens;
+        const double* __restrict normal = geo.normal.data();
+        const double* __restrict overlap = geo.overlap.data();
+        const double* __restrict fpair = F.pair;
+        const double* __restrict radius = P.radius.data();
+        const auto* __restrict material = P.material.data();
+        const PairMaterial* __restrict pm_row = ctx.pair_mat.data() + mk * nm;
+        std::size_t m = 0;
         auto add = [&](double nx, double ny, double nz, double depth, double delta, double f,
                        double r_eff, double* slot, std::int64_t fi, const PairMaterial* pm) {
             *slot = 0.0;
             if (!(delta > 0.0) && !(f > 0.0)) return;
-            if (R.m == R.cap) R.grow();
-            const std::size_t c = R.m++;
+            const std::size_t c = m++;
             if (kgeom) {
-                R.nx[c] = nx;
-                R.ny[c] = ny;
-                R.nz[c] = nz;
-                R.px[c] = -depth * nx;
-                R.py[c] = -depth * ny;
-                R.pz[c] = -depth * nz;
-                R.a[c] = std::sqrt(r_eff * std::max(delta, 0.0));
-                R.inva[c] = 1.0 / R.a[c];  // +inf for a point contact: min(1/d, 1/a) = 1/d
-                if (sphere)  // Hertz contact radius of the source force (sqrt(R* delta) without)
-                    R.al[c] = (f > 0.0 ? std::cbrt(0.75 * f * r_eff / pm->e_eff) : R.a[c]) / rk;
+                Rnx[c] = nx;
+                Rny[c] = ny;
+                Rnz[c] = nz;
+                Rpx[c] = -depth * nx;
+                Rpy[c] = -depth * ny;
+                Rpz[c] = -depth * nz;
+                Ra[c] = std::sqrt(r_eff * std::max(delta, 0.0));
+                Rinva[c] = 1.0 / Ra[c];  // +inf for a point contact: min(1/d, 1/a) = 1/d
+                if (sph)  // Hertz contact radius of the source force (sqrt(R* delta) without)
+                    Ral[c] = (f > 0.0 ? std::cbrt(0.75 * f * r_eff / pm->e_eff) : Ra[c]) / rk;
             }
-            R.src[c] = f > 0.0 ? pre * f : 0.0;
-            R.f[c] = fi;
-            R.slot[c] = slot;
-            R.pos[c] = delta > 0.0;
+            Rsrc[c] = f > 0.0 ? pre * f : 0.0;
+            Rf[c] = fi;
+            Rslot[c] = slot;
+            Rpos[c] = delta > 0.0;
         };
-        for (Index q = ctx.nl.offsets[k]; q < ctx.nl.offsets[k + 1]; ++q) {
-            const double* nq = &geo.normal[3 * q];
-            const double dq = geo.overlap[q], rj = P.radius[ctx.nl.j[q]];
-            add(nq[0], nq[1], nq[2], rk - 0.5 * lens * dq, dq, F.pair[q], rk * rj / (rk + rj),
-                &pair_corr[2 * q], F.num.pair(q), &ctx.pair_mat[mk * nm + P.material[ctx.nl.j[q]]]);
+        for (Index q = q0; q < q1; ++q) {
+            const double* nq = &normal[3 * q];
+            const Index j = ctx.nl.j[q];
+            const double dq = overlap[q], rj = radius[j];
+            add(nq[0], nq[1], nq[2], rk - half_lens * dq, dq, fpair[q], rk * rj / (rk + rj),
+                &pair_corr[2 * q], F.num.pair(q), &pm_row[material[j]]);
         }
-        for (Index s = ctx.nl.t_offsets[k]; s < ctx.nl.t_offsets[k + 1]; ++s) {
+        for (Index s = s0; s < s1; ++s) {
             const Index q = ctx.nl.t_pairs[s];
-            const double* nq = &geo.normal[3 * q];
-            const double dq = geo.overlap[q], ri = P.radius[ctx.nl.i[q]];
-            add(-nq[0], -nq[1], -nq[2], rk - 0.5 * lens * dq, dq, F.pair[q], rk * ri / (rk + ri),
-                &pair_corr[2 * q + 1], F.num.pair(q),
-                &ctx.pair_mat[mk * nm + P.material[ctx.nl.i[q]]]);
+            const double* nq = &normal[3 * q];
+            const Index i = ctx.nl.i[q];
+            const double dq = overlap[q], ri = radius[i];
+            add(-nq[0], -nq[1], -nq[2], rk - half_lens * dq, dq, fpair[q], rk * ri / (rk + ri),
+                &pair_corr[2 * q + 1], F.num.pair(q), &pm_row[material[i]]);
         }
         const Vec3 xk = row3(P.x.data(), k);
-        const int nw = static_cast<int>(ctx.walls.size());
         for (int w = 0; w < nw; ++w) {
             const std::size_t s = static_cast<std::size_t>(k) * nw + w;
             const Wall& wl = ctx.walls[w];
             const double delta = rk - (xk - wl.point).dot(wl.normal);
-            add(wl.normal[0], wl.normal[1], wl.normal[2], rk - lens * delta, delta, F.wall[s], rk,
-                &wall_corr[s], F.num.wall_slot(s), &ctx.wall_mat[mk * nw + w]);
+            add(wl.normal[0], wl.normal[1], wl.normal[2], rk - full_lens * delta, delta, F.wall[s],
+                rk, &wall_corr[s], F.num.wall_slot(s), &ctx.wall_mat[mk * nw + w]);
         }
+        R.m = m;
     }
 
     // K(s -> c) per unit source force, one pair of contacts (scalar; coincident points take
