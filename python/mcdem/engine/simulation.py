@@ -530,7 +530,8 @@ class Simulation:
           ``normal_damping_work`` (<= 0), ``tangential_work``;
 
         the changes ``delta_kinetic`` (K'), ``delta_rotational``, ``delta_normal_energy``
-        (U_n), ``delta_tangential_energy`` (U_t) since the start, and what they mean:
+        (U_n), ``delta_tangential_energy`` (U_t) since the start and their sum
+        ``delta_energy``, and what they mean:
 
         * ``input`` = shear + wall + gravity work;
         * ``dissipation`` = -(normal damping + drag) - (tangential work + delta U_t): the
@@ -565,32 +566,21 @@ class Simulation:
             key = "kinetic_energy" if k == "kinetic" else f"{k}_energy"
             name = f"delta_{k}" if k in ("kinetic", "rotational") else f"delta_{k}_energy"
             out[name] = o[key] - s0[key]
-        works = sum(
-            led[k]
-            for k in (
-                "normal_elastic_work",
-                "normal_damping_work",
-                "tangential_work",
-                "shear_contact_work",
-                "shear_kinetic_work",
-                "wall_work",
-                "gravity_work",
-                "drag_work",
-            )
-        )
+        # every work term of the ledger (the binding's names end in "_work")
+        works = sum(v for k, v in led.items() if k.endswith("_work"))
         out["input"] = out["shear_work"] + led["wall_work"] + led["gravity_work"]
         out["dissipation"] = -(led["normal_damping_work"] + led["drag_work"]) - (
             led["tangential_work"] + out["delta_tangential_energy"]
         )
         out["mc_work"] = led["normal_elastic_work"] + out["delta_normal_energy"]
         out["residual"] = out["delta_kinetic"] + out["delta_rotational"] - works
-        deltas = (
+        out["delta_energy"] = (
             out["delta_kinetic"]
             + out["delta_rotational"]
             + out["delta_normal_energy"]
             + out["delta_tangential_energy"]
         )
-        gap = out["dissipation"] + deltas - out["input"]
+        gap = out["dissipation"] + out["delta_energy"] - out["input"]
         out["imbalance"] = gap / out["input"] if out["input"] != 0 else float("nan")
         out["time"] = self.time - led["start_time"]
         out["steps"] = self.step - int(led["start_step"])

@@ -182,19 +182,13 @@ def energy_summary(balance: dict, volume: float, shear_rate: float) -> dict:
     if not (strain > 0 and balance["input"] != 0):
         return {"strain": strain}
     per = 1.0 / (strain * volume)
-    delta = (
-        balance["delta_kinetic"]
-        + balance["delta_rotational"]
-        + balance["delta_normal_energy"]
-        + balance["delta_tangential_energy"]
-    )
     return {
         "strain": strain,
         "shear_work": balance["shear_work"] * per,
         "input": balance["input"] * per,
         "dissipation": balance["dissipation"] * per,
         "mc_work": balance["mc_work"] * per,
-        "delta_energy": delta * per,
+        "delta_energy": balance["delta_energy"] * per,
         "dissipation_ratio": balance["dissipation"] / balance["input"],
         "mc_work_ratio": balance["mc_work"] / balance["input"],
         "imbalance": balance["imbalance"],
