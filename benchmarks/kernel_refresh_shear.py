@@ -97,7 +97,7 @@ def one_point(a, phi: float, nu: float, cache: Path, log=print) -> dict:
                 f"{res[k]['wall_per_strain']:.0f} s per strain"
             )
     ref = res[a.refresh[0]]
-    for k, v in res.items():
+    for v in res.values():
         err = (v["p_err"] ** 2 + ref["p_err"] ** 2) ** 0.5
         v["dp_rel"] = v["p"] / ref["p"] - 1.0
         v["dp_sigma"] = (v["p"] - ref["p"]) / err if err > 0 else float("nan")
