@@ -74,6 +74,7 @@ __all__ = [
     "SC_TABLE",
     "BCC_TABLE",
     "SC_UNIAXIAL_TABLE",
+    "FINITE_TABLES",
 ]
 
 #: the stored FEM table (``reference/data/make_lattice.py`` recomputes it)
@@ -85,6 +86,15 @@ BCC_TABLE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "data", "la
 SC_UNIAXIAL_TABLE = os.path.join(
     os.path.dirname(os.path.abspath(__file__)), "data", "lattice_sc_uniaxial.json"
 )
+
+#: the stored finite-strain (neo-Hookean) FEM tables of the isotropic lattices, with the
+#: small-strain forces on the same mesh (``reference/data/make_lattice_fem.py``)
+FINITE_TABLES = {
+    lat: os.path.join(
+        os.path.dirname(os.path.abspath(__file__)), "data", f"lattice_{lat}_finite.json"
+    )
+    for lat in ("sc", "bcc")
+}
 
 CLOSURES = ("hertz", "halfspace", "sphere", "sphere_patch")
 
@@ -362,7 +372,7 @@ def load_sc_table(path=SC_TABLE, level=None):
     return np.asarray(doc["d"]), forces, doc
 
 
-def load_lattice_table(lattice="sc", level=None, loading="isotropic"):
+def load_lattice_table(lattice="sc", level=None, loading="isotropic", strain="small"):
     """The stored FEM of a sphere in ``lattice`` (``"sc"`` or ``"bcc"``) under ``loading``
     (``"isotropic"``; ``"uniaxial"`` for sc): ``(d, {nu: F_eq}, doc)`` with d the load
     parameter and F_eq / (E R^2) the force the DEM's nearest contacts are compared with.
@@ -370,13 +380,22 @@ def load_lattice_table(lattice="sc", level=None, loading="isotropic"):
     contacts alone, F_eq = F_near + (count_2 h_2 / (count_1 h_1)) F_2 (equal to F_near while
     the second kind is open; a DEM sphere overlaps only its nearest neighbours in these
     lattices). Uniaxial: the axial contact force (the lateral ones are in ``doc``). ``level``:
-    mesh level (default: the table's reference level); ``doc``: the document itself."""
-    if lattice == "sc" and loading == "isotropic":
+    mesh level (default: the table's reference level); ``strain``: ``"small"`` (linear
+    elasticity) or ``"finite"`` (the neo-Hookean sphere, isotropic loading; ``doc`` then also
+    holds ``force_small``, the small-strain forces on the same mesh); ``doc``: the document."""
+    if strain == "finite":
+        if loading != "isotropic" or lattice not in FINITE_TABLES:
+            raise ValueError(f"no stored finite-strain table for {lattice!r}, {loading!r}")
+        path = FINITE_TABLES[lattice]
+    elif strain != "small":
+        raise ValueError(f"strain must be 'small' or 'finite', got {strain!r}")
+    elif lattice == "sc" and loading == "isotropic":
         return load_sc_table(level=level)
-    tables = {("bcc", "isotropic"): BCC_TABLE, ("sc", "uniaxial"): SC_UNIAXIAL_TABLE}
-    if (lattice, loading) not in tables:
-        raise ValueError(f"no stored FEM table for lattice {lattice!r}, loading {loading!r}")
-    path = tables[(lattice, loading)]
+    else:
+        tables = {("bcc", "isotropic"): BCC_TABLE, ("sc", "uniaxial"): SC_UNIAXIAL_TABLE}
+        if (lattice, loading) not in tables:
+            raise ValueError(f"no stored FEM table for lattice {lattice!r}, loading {loading!r}")
+        path = tables[(lattice, loading)]
     with open(path) as fh:
         doc = json.load(fh)
     level = doc["reference_level"] if level is None else level

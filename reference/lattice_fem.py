@@ -44,9 +44,11 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 from scipy.linalg import cholesky, solve_triangular
+from scipy.sparse.linalg import splu
 
 from .compression import (
     _HYDRO_KAPPA0,
+    _PERMC,
     _contact_radius,
     _lcp,
     _Model,
@@ -54,6 +56,7 @@ from .compression import (
     _target_size,
 )
 from .forms import mixed_bases, mixed_matrix
+from .hyperelastic import NeoHookean
 from .mesh import graded_ball_cell, graded_ball_wedge, sphere_facets
 
 __all__ = [
@@ -66,6 +69,7 @@ __all__ = [
     "lattice_fem",
     "equivalent_force",
     "LOADINGS",
+    "STRAINS",
 ]
 
 _N111 = np.ones(3) / math.sqrt(3.0)
@@ -207,6 +211,8 @@ class LatticeFEMResult:
     refinement: int
     n_dofs: int
     n_candidates: int
+    strain: str = "small"
+    iterations: np.ndarray | None = None
 
 
 def _wedge_nodes(ub):
@@ -241,6 +247,7 @@ class _LatticeModel:
         K = mixed_matrix(ub, pb, nu, False)
         T = _symmetry_reduction(ub, pb.N, planes)
         self.K = (T.T @ K @ T).tocsc()
+        self.nu, self.ub, self.pb, self.T = nu, ub, pb, T.tocsc()
         nodes = _wedge_nodes(ub)
         surf = np.isin(nodes[0], ub.get_dofs(facets=sphere_facets(mesh, planes)).all())
         X = ub.doflocs[:, nodes[0]]
@@ -279,16 +286,122 @@ class _LatticeModel:
     compliance = _Model.compliance
 
 
+def _small_strain(model, d):
+    """Per load d: (reaction lambda, energy of the sphere, 0 iterations); one factorisation."""
+    L = cholesky(model.compliance(), lower=True)
+    for di in d:
+        g0 = model.gap0(di)
+        lam = _lcp(L, solve_triangular(L, g0, lower=True))
+        # the cells' 1/2 l.C.l, and l.C.l = -g0.l at the solution of the LCP
+        yield lam, -0.5 * model.n_cells * float(g0 @ lam), 0
+
+
+class _NoConvergence(Exception):
+    pass
+
+
+#: the augmentation rho of the finite-strain step, in units of the tangent's largest diagonal
+#: entry (:func:`_newton`; 0 gives the plain condensation, where that exists)
+_AUGMENT = 10.0
+
+
+def _newton(model, z, active, d, tol, max_iter):
+    """Equilibrium of the finite-strain cell at load d from the state z (reduced dofs), by
+    sequential quadratic programming: each iteration linearises the residual (exact tangent),
+    condenses it onto the contact candidates and solves that step's complementarity problem
+    exactly (the same NNLS as the small-strain solve), so the active set is exact at every
+    iterate.
+
+    The condensation needs a tangent that is positive definite by itself, and a compressed
+    nearly incompressible sphere loses that under its contact forces held as dead loads (at
+    nu 0.49 from d ~ 0.07 on the simple-cubic lattice) while it stays stable against the
+    rigid planes. So the step is taken on the augmented tangent K + rho G_a^T G_a with the
+    shifted residual R - rho G_a^T g_a (a: the candidates in contact at the last iterate,
+    g_a their gaps): a spring of stiffness rho that pulls each onto its plane and does
+    nothing there, so that a converged state with every candidate of ``a`` on its plane
+    solves the unaugmented problem exactly. Returns (z, lambda, active, iterations)."""
+    T, G, solid = model.T, model.G, model.solid
+    Gt = G.T.toarray()
+    for it in range(1, max_iter + 1):
+        K, R = solid.assemble(T @ z)
+        if not np.all(np.isfinite(R)):
+            raise _NoConvergence(f"an element inverted (J <= 0) at iteration {it}")
+        Kr, r = T.T @ K @ T, T.T @ R
+        gap = model.gap0(d) - G @ z
+        Ga = G[active]
+        rho = _AUGMENT * float(np.abs(Kr.diagonal()).max())
+        lu = splu((Kr + rho * (Ga.T @ Ga)).tocsc(), permc_spec=_PERMC)
+        s = lu.solve(r - rho * (Ga.T @ gap[active]))
+        W = lu.solve(Gt)
+        C = G @ W
+        try:
+            L = cholesky(0.5 * (C + C.T), lower=True)
+        except np.linalg.LinAlgError as e:
+            raise _NoConvergence(f"the contact compliance lost definiteness ({e})") from e
+        lam = _lcp(L, solve_triangular(L, gap + G @ s, lower=True))
+        dz = -s - W @ lam
+        z = z + dz
+        scale = tol * max(1.0, np.max(np.abs(z)))
+        on_plane = np.all(np.abs(model.gap0(d) - G @ z)[active] <= scale)
+        active = lam > 1e-12 * max(lam.max(), 1e-300)
+        if np.max(np.abs(dz)) <= scale and on_plane:
+            return z, lam, active, it
+    raise _NoConvergence(
+        f"no convergence in {max_iter} iterations (last |dz| {np.abs(dz).max():.2e})"
+    )
+
+
+def _finite_strain(model, d, tol=1e-9, max_iter=30, max_step=0.02, min_step=1e-4):
+    """Per load d: (lambda, energy, Newton iterations) of the neo-Hookean cell, loaded from the
+    undeformed state in increments of at most ``max_step`` (halved where Newton does not
+    converge, down to ``min_step``; a finite-strain problem is solved along its load path)."""
+    model.solid = NeoHookean(model.ub, model.pb, model.nu)
+    z = np.zeros(model.n_dofs)
+    active = np.zeros(model.G.shape[0], dtype=bool)
+    done, step = 0.0, max_step
+    for target in d:
+        iters = 0
+        while done < target:
+            trial = target if target - done <= step * (1.0 + 1e-9) else done + step
+            try:
+                z_new, lam, act, it = _newton(model, z, active, trial, tol, max_iter)
+            except _NoConvergence as e:
+                step *= 0.5
+                if step < min_step:
+                    raise RuntimeError(
+                        f"lattice_fem (finite strain): no equilibrium found beyond d/R = {done:g} "
+                        f"towards {target:g}: {e}"
+                    ) from e
+                continue
+            z, active, done, iters = z_new, act, trial, iters + it
+            step = min(max_step, 2.0 * step)
+        yield lam, model.n_cells * model.solid.energy(model.T @ z), iters
+
+
+#: the constitutive choices of :func:`lattice_fem`
+STRAINS = ("small", "finite")
+
+
 def lattice_fem(
-    lattice, poisson_ratio, displacements, refinement=0, loading="isotropic", cell=None
+    lattice,
+    poisson_ratio,
+    displacements,
+    refinement=0,
+    loading="isotropic",
+    cell=None,
+    strain="small",
 ):
     """FEM contact forces of a sphere in ``lattice`` (``"sc"`` or ``"bcc"``) under ``loading``
     (``"isotropic"``, or ``"uniaxial"`` for sc: compressed along x, the lateral planes held) at
     displacements ``displacements`` (d / R per sphere, strictly increasing, in (0, 0.3)).
-    ``cell="octant"`` solves the isotropic simple-cubic problem on the octant (the uniaxial
-    cell) instead of the wedge, as a cross-check of that cell. Raises ``RuntimeError`` naming
-    d where a contact reaches its candidate cap (the contact regions of two kinds would meet
-    there)."""
+    ``strain``: ``"small"`` (linear elasticity, :mod:`.forms`) or ``"finite"`` (neo-Hookean
+    with the same E and nu at small strain, :mod:`.hyperelastic`: exact large deformation of
+    the sphere against the same rigid frictionless planes; the node-to-plane gap
+    h - n.(X + u) is linear in u in both, so only the bulk differs). ``cell="octant"`` solves
+    the isotropic simple-cubic problem on the octant (the uniaxial cell) instead of the wedge,
+    as a cross-check of that cell. Raises ``RuntimeError`` naming d where a contact reaches
+    its candidate cap (the contact regions of two kinds would meet there) or, at finite
+    strain, where no equilibrium is found along the load path."""
     _check(lattice, loading)
     nu = float(poisson_ratio)
     if not (math.isfinite(nu) and 0.0 <= nu <= 0.5):
@@ -300,17 +413,17 @@ def lattice_fem(
         raise ValueError("displacements must be strictly increasing")
     if isinstance(refinement, bool) or int(refinement) != refinement or refinement < 0:
         raise ValueError(f"refinement must be a non-negative integer, got {refinement!r}")
+    if strain not in STRAINS:
+        raise ValueError(f"strain must be one of {STRAINS}, got {strain!r}")
     model = _LatticeModel(lattice, loading, nu, int(refinement), d[0], d[-1], cell=cell)
-    L = cholesky(model.compliance(), lower=True)
     plat = model.platens
     force = {p.name: [] for p in plat}
     radius = {p.name: [] for p in plat}
-    stress, energy = [], []
-    for di in d:
-        g0 = model.gap0(di)
-        lam = _lcp(L, solve_triangular(L, g0, lower=True))
-        # the cells' 1/2 l.C.l, and l.C.l = -g0.l at the solution of the LCP
-        energy.append(-0.5 * model.n_cells * float(g0 @ lam))
+    stress, energies, iterations = [], [], []
+    states = (_small_strain if strain == "small" else _finite_strain)(model, d)
+    for di, (lam, u_el, iters) in zip(d, states):
+        energies.append(u_el)
+        iterations.append(iters)
         active = lam > 1e-12 * max(lam.max(), 1e-300)
         sig = np.zeros(3)
         for k, p in enumerate(plat):
@@ -335,8 +448,10 @@ def lattice_fem(
         {k: np.asarray(v, dtype=float) for k, v in radius.items()},
         stress,
         stress.mean(axis=1),
-        np.asarray(energy),
+        np.asarray(energies),
         int(refinement),
         model.n_dofs,
         int(model.G.shape[0]),
+        strain,
+        np.asarray(iterations, dtype=int),
     )

@@ -55,6 +55,13 @@ COVERS: dict[str, list[str]] = {
         "reference/lattice.py",
         "reference/data/lattice_sc_uniaxial.json",
     ],
+    "tests/reference/test_hyperelastic.py::test_finite_strain_table_recomputes": _FEM
+    + [
+        "reference/hyperelastic.py",
+        "reference/lattice_fem.py",
+        "reference/lattice.py",
+        "reference/data/lattice_sc_finite.json",
+    ],
     "tests/reference/test_fem_compression.py::test_hydrostatic_wedge_equals_octant": _FEM,
     "tests/reference/test_fem_compression.py::test_default_refinement_within_one_percent": _FEM,
     "tests/reference/test_nonlocal_solver.py::test_hydrogel514_compression_halfspace": _NONLOCAL

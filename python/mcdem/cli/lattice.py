@@ -6,7 +6,11 @@ The FEM forces come from the stored tables (``reference/data/lattice_sc.json``,
 ``lattice_bcc.json``) unless ``--recompute-fem`` (~2-3 s per nu for sc, ~10 s for bcc). Writes
 ``lattice.json`` (every run: status, force, range, period, MPR switches; the FEM and the
 closures), ``lattice.csv`` (force / FEM per model and state) and ``lattice.png`` into ``--out``
-(``lattice_bcc.*`` for ``--lattice bcc``; there the comparison is on the mean stress).
+(``lattice_bcc.*`` for ``--lattice bcc``; there the comparison is on the mean stress). "FEM" is
+the small-strain (linear-elastic) solve; the isotropic lattices also carry the finite-strain
+(neo-Hookean) FEM of ``lattice_sc_finite.json`` / ``lattice_bcc_finite.json`` as rows
+``fem:finite_strain`` and a thick grey line: where it leaves 1, linear elasticity is no longer
+the answer.
 """
 
 from __future__ import annotations
@@ -146,6 +150,23 @@ def main(args) -> int:
                     "switched": 0.0,
                 }
             )
+    for nu, ratio in table["finite_strain"].items():
+        for x, r, fr in zip(d, ratio, table["fem"][nu]):
+            if np.isfinite(r):
+                rows.append(
+                    {
+                        "model": "fem:finite_strain",
+                        "nu": nu,
+                        "d": float(x),
+                        "phi": float(lattice_phi(kind, x, loading)),
+                        "status": "reference",
+                        "force": float(r * fr),
+                        "force_over_fem": float(r),
+                        "range_over_fem": 0.0,
+                        "period": 0,
+                        "switched": 0.0,
+                    }
+                )
     what = {
         ("sc", "isotropic"): "simple-cubic lattice",
         ("bcc", "isotropic"): "body-centred-cubic lattice, FEM as F_eq (stress-equivalent)",
@@ -165,6 +186,7 @@ def main(args) -> int:
             "runs": [vars(r) for r in table["runs"]],
             "fem": {str(k): v for k, v in table["fem"].items()},
             "closures": {f"{k[0]}/nu{k[1]:g}": v for k, v in table["closures"].items()},
+            "finite_strain_over_fem": {str(k): v for k, v in table["finite_strain"].items()},
             "d": d,
             "fem_source": "recomputed" if fem is None else f"stored table of {doc['created']}",
         },

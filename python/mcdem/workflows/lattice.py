@@ -35,7 +35,7 @@ import numpy as np
 from ..engine import Box, ContactModel, Hertz, Material, MultiContact, Simulation
 from ..engine.presets import calibrated
 from ..errors import SimulationError
-from ..reference.lattice import CLOSURES, sc_closure_force
+from ..reference.lattice import CLOSURES, FINITE_TABLES, load_lattice_table, sc_closure_force
 from ..reference.lattice_fem import equivalent_force, lattice_fem, lattice_phi, lattice_platens
 
 __all__ = [
@@ -46,6 +46,7 @@ __all__ = [
     "lattice_positions",
     "lattice_run",
     "lattice_table",
+    "finite_strain_ratio",
     "plot_lattice",
 ]
 
@@ -222,11 +223,15 @@ def lattice_table(
     loading="isotropic",
 ) -> dict:
     """Engine runs, lattice closures and the FEM on one grid: ``{"runs": [LatticeRun ...],
-    "fem": {nu: array}, "closures": {(closure, nu): array}, "d": array, "lattice": str}``.
+    "fem": {nu: array}, "closures": {(closure, nu): array}, "d": array, "lattice": str,
+    "finite_strain": {nu: array}}`` (the last: :func:`finite_strain_ratio` on the grid).
     ``fem``: a dict nu -> FEM forces F_eq on ``ds`` to reuse (e.g. the stored table,
     :func:`~mcdem.reference.lattice.load_lattice_table`), else computed."""
     ds = np.asarray(ds, dtype=float)
     out = {"d": ds, "runs": [], "fem": {}, "closures": {}, "lattice": lattice, "loading": loading}
+    out["finite_strain"] = {
+        nu: r for nu, r in finite_strain_ratio(lattice, ds, loading).items() if nu in poisson_ratios
+    }
     for nu in poisson_ratios:
         out["fem"][nu] = (
             np.asarray(fem[nu]) if fem is not None else _fem_equivalent(lattice, loading, nu, ds)
@@ -240,6 +245,24 @@ def lattice_table(
                 out["runs"].append(lattice_run(m, nu, float(d), lattice=lattice, loading=loading))
                 if progress is not None:
                     progress()
+    return out
+
+
+def finite_strain_ratio(lattice: str, ds, loading: str = "isotropic") -> dict:
+    """``{nu: ratio}``: the finite-strain (neo-Hookean) FEM force over the small-strain one on
+    the same mesh (``F_eq`` of both; the stored tables of
+    :func:`~mcdem.reference.lattice.load_lattice_table` with ``strain="finite"``), linearly
+    interpolated onto ``ds`` (NaN outside the stored range; empty for a loading or lattice
+    without a finite-strain table). Multiplied by the small-strain reference it is the
+    finite-strain reference: where it leaves 1, linear elasticity is no longer the answer."""
+    if loading != "isotropic" or lattice not in FINITE_TABLES:
+        return {}
+    d_fin, finite, doc = load_lattice_table(lattice, strain="finite")
+    level = doc["reference_level"]
+    out = {}
+    for nu, f in finite.items():
+        small = equivalent_force(lattice, doc["force_small"][f"level{level}/nu{nu:g}"], loading)
+        out[nu] = np.interp(ds, d_fin, f / small, left=np.nan, right=np.nan)
     return out
 
 
@@ -276,6 +299,7 @@ def plot_lattice(table: dict, path, poisson_ratios=None, models=None):
         if r.status != "runaway"
     ]
     ratios += [v for (cl, nu), f in table["closures"].items() for v in f / table["fem"][nu]]
+    ratios += [v for f in table.get("finite_strain", {}).values() for v in f]
     ratios = np.asarray([v for v in ratios if np.isfinite(v)] or [1.0])
     span = max(0.1, float(np.ptp(ratios)))
     ylim = (
@@ -295,6 +319,16 @@ def plot_lattice(table: dict, path, poisson_ratios=None, models=None):
                     lw=1.2,
                     label=f"closure: {cl}",
                 )
+        if nu in table.get("finite_strain", {}):
+            ax.plot(
+                phi,
+                table["finite_strain"][nu],
+                "-",
+                color="k",
+                lw=2.2,
+                alpha=0.35,
+                label="FEM, finite strain (neo-Hookean)",
+            )
         fem_at = {float(d): f for d, f in zip(ds, fem)}
         for k, m in enumerate(models):
             rows = [r for r in table["runs"] if r.model == m and r.poisson_ratio == nu]
@@ -347,14 +381,14 @@ def plot_lattice(table: dict, path, poisson_ratios=None, models=None):
         loc="center",
         fontsize=8,
         ncol=2,
-        title="lines: closures on the lattice\nmarkers: engine runs\nopen + bar: "
-        "cycling (range)\nmissing: runaway stop",
+        title="thin lines: closures on the lattice\nthick grey: finite-strain FEM\n"
+        "markers: engine runs\nopen + bar: cycling (range)\nmissing: runaway stop",
         title_fontsize=8,
     )
     fig.suptitle(
         f"Sphere in a {_LATTICE_NAMES[lattice]} lattice, {loading} compression: "
         + ("mean stress" if lattice == "bcc" else "contact force")
-        + " against the FEM",
+        + " against the small-strain FEM",
         fontsize=10,
     )
     fig.tight_layout()
