@@ -1,5 +1,5 @@
 """Mixed u-p (Taylor-Hood P2-P1) finite-strain neo-Hookean elasticity: the geometrically and
-materially nonlinear counterpart of :mod:`mcdem.reference.forms`, free of locking as nu -> 1/2.
+materially nonlinear counterpart of ``mcdem.reference.forms``, free of locking as nu -> 1/2.
 
 Deformation gradient F = I + grad u (reference configuration X, E = 1), J = det F,
 I_1 = tr(F^T F). The decoupled compressible neo-Hookean solid with an independent pressure p
@@ -16,11 +16,11 @@ nu = 1/2 the constraint J = 1). The first Piola-Kirchhoff stress is
 
     P = mu J^(-2/3) F - (mu / 3) I_1 J^(-5/3) cof F + p cof F,        cof F = J F^-T,
 
-and at infinitesimal strain Pi is the linear-elastic functional of :mod:`.forms` with the same
-E and nu (sigma = 2 mu dev eps + p I, p = kappa tr eps), so the two references agree as the
-load goes to zero (``tests/reference/test_hyperelastic.py``).
+and at infinitesimal strain Pi is the linear-elastic functional of ``mcdem.reference.forms``
+with the same E and nu (sigma = 2 mu dev eps + p I, p = kappa tr eps), so the two references
+agree as the load goes to zero (``tests/reference/test_hyperelastic.py``).
 
-Residual and tangent (rows u then p, the layout of :func:`mcdem.reference.forms.mixed_matrix`):
+Residual and tangent (rows u then p, the layout of ``mcdem.reference.forms.mixed_matrix``):
 
     R_u(v) = int P : grad v,          R_p(q) = int q (J - 1 - p / kappa),
     K = [[A, B^T], [B, -M / kappa]],  A = dP/dF (with p fixed),  B(u, q) = int q cof F : grad u.
@@ -154,7 +154,7 @@ class NeoHookean:
         return float(asm(_energy, self.pb, mu=self.mu, i1=i1, J=J, pr=pr, inv_kappa=self.inv_kappa))
 
     def assemble(self, x):
-        """Tangent K (CSR, the saddle-point layout of :func:`.forms.mixed_matrix`) and residual
+        """Tangent K (CSR, the saddle-point layout of ``forms.mixed_matrix``) and residual
         R = dPi/dx at the state ``x`` = [u (ub.N); p (pb.N)]."""
         F, pr = self._fields(x)
         cof, J = cofactor(F)

@@ -32,8 +32,11 @@ g = h - sqrt(1 - r^2) - n.u >= 0 (from the exact sphere). The bulk is condensed 
 candidates and the complementarity problem solved exactly (Lawson-Hanson NNLS), so the load
 steps are independent solves that share one factorisation.
 
-Small-strain linear elasticity only (finite strain is not modelled): the force at large d is
-the linear-elastic answer, which is what the DEM closures approximate.
+``strain="small"`` (the default) is linear elasticity: the force at large d is the
+linear-elastic answer, which is what the DEM closures approximate. ``strain="finite"`` solves
+the same cell with a neo-Hookean sphere (:mod:`mcdem.reference.hyperelastic`) along the load
+path by Newton-SQP (:func:`_newton`), which shows where linear elasticity stops being the
+physical answer (``docs/dense.rst``, "Finite strain").
 """
 
 from __future__ import annotations
@@ -394,9 +397,9 @@ def lattice_fem(
     """FEM contact forces of a sphere in ``lattice`` (``"sc"`` or ``"bcc"``) under ``loading``
     (``"isotropic"``, or ``"uniaxial"`` for sc: compressed along x, the lateral planes held) at
     displacements ``displacements`` (d / R per sphere, strictly increasing, in (0, 0.3)).
-    ``strain``: ``"small"`` (linear elasticity, :mod:`.forms`) or ``"finite"`` (neo-Hookean
-    with the same E and nu at small strain, :mod:`.hyperelastic`: exact large deformation of
-    the sphere against the same rigid frictionless planes; the node-to-plane gap
+    ``strain``: ``"small"`` (linear elasticity, ``mcdem.reference.forms``) or ``"finite"``
+    (neo-Hookean with the same E and nu at small strain, :mod:`.hyperelastic`: exact large
+    deformation of the sphere against the same rigid frictionless planes; the node-to-plane gap
     h - n.(X + u) is linear in u in both, so only the bulk differs). ``cell="octant"`` solves
     the isotropic simple-cubic problem on the octant (the uniaxial cell) instead of the wedge,
     as a cross-check of that cell. Raises ``RuntimeError`` naming d where a contact reaches
