@@ -35,7 +35,7 @@ steps are independent solves that share one factorisation.
 ``strain="small"`` (the default) is linear elasticity: the force at large d is the
 linear-elastic answer, which is what the DEM closures approximate. ``strain="finite"`` solves
 the same cell with a neo-Hookean sphere (:mod:`mcdem.reference.hyperelastic`) along the load
-path by Newton-SQP (:func:`_newton`), which shows where linear elasticity stops being the
+path by Newton-SQP (``_newton``), which shows where linear elasticity stops being the
 physical answer (``docs/dense.rst``, "Finite strain").
 """
 
