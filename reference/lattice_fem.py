@@ -4,10 +4,13 @@ uniaxial compression (and, through the same code, the isotropic simple-cubic one
 cross-check of :func:`mcdem.reference.compression.sphere_compression`).
 
 Dimensionless: E = R = 1, forces in E R^2. In a lattice whose point group contains the
-mirror of every pair (simple and body-centred cubic do, compressed isotropically or along a
-cube axis), each neighbour sits on the other side of a plane that is a mirror of the pair, so
-each contact is a rigid frictionless plane and one sphere between those planes is the exact
-problem. Isotropic: the solution has the 48 symmetries of the cube and only the wedge
+mirror of every pair (simple cubic compressed isotropically or along a cube axis, body-centred
+cubic compressed isotropically), each neighbour sits on the other side of a plane that is a
+mirror of the pair, so each contact is a rigid frictionless plane and one sphere between those
+planes is the exact problem. (A body-centred lattice compressed along a cube axis is not of
+this kind: the bisector plane of a <111> pair, normal to (a_x, a, a), is then no mirror of the
+tetragonal lattice, only the inversion through the pair's midpoint swaps the two spheres, and
+the contact surface need not be plane.) Isotropic: the solution has the 48 symmetries of the cube and only the wedge
 x >= y >= z >= 0 is modelled (``mesh.graded_ball_wedge``; its corners on the sphere are the
 <100>, <110> and <111> directions). Uniaxial along x: the symmetry is a square prism's, and
 the octant x, y, z >= 0 is modelled (``mesh.graded_ball_cell``). Mirror conditions, forms and
