@@ -10,9 +10,9 @@ mirror of the pair, so each contact is a rigid frictionless plane and one sphere
 planes is the exact problem. (A body-centred lattice compressed along a cube axis is not of
 this kind: the bisector plane of a <111> pair, normal to (a_x, a, a), is then no mirror of the
 tetragonal lattice, only the inversion through the pair's midpoint swaps the two spheres, and
-the contact surface need not be plane.) Isotropic: the solution has the 48 symmetries of the cube and only the wedge
-x >= y >= z >= 0 is modelled (``mesh.graded_ball_wedge``; its corners on the sphere are the
-<100>, <110> and <111> directions). Uniaxial along x: the symmetry is a square prism's, and
+the contact surface need not be plane.) Isotropic: the solution has the 48 symmetries of the
+cube and only the wedge x >= y >= z >= 0 is modelled (``mesh.graded_ball_wedge``; its corners
+on the sphere are the <100>, <110> and <111> directions). Uniaxial along x: the symmetry is a square prism's, and
 the octant x, y, z >= 0 is modelled (``mesh.graded_ball_cell``). Mirror conditions, forms and
 the contact solve are those of :mod:`mcdem.reference.compression`, reused unchanged.
 
