@@ -12,9 +12,10 @@ this kind: the bisector plane of a <111> pair, normal to (a_x, a, a), is then no
 tetragonal lattice, only the inversion through the pair's midpoint swaps the two spheres, and
 the contact surface need not be plane.) Isotropic: the solution has the 48 symmetries of the
 cube and only the wedge x >= y >= z >= 0 is modelled (``mesh.graded_ball_wedge``; its corners
-on the sphere are the <100>, <110> and <111> directions). Uniaxial along x: the symmetry is a square prism's, and
-the octant x, y, z >= 0 is modelled (``mesh.graded_ball_cell``). Mirror conditions, forms and
-the contact solve are those of :mod:`mcdem.reference.compression`, reused unchanged.
+on the sphere are the <100>, <110> and <111> directions). Uniaxial along x: the symmetry is a
+square prism's, and the octant x, y, z >= 0 is modelled (``mesh.graded_ball_cell``). Mirror
+conditions, forms and the contact solve are those of :mod:`mcdem.reference.compression`,
+reused unchanged.
 
 Body-centred cubic, cube side L: 8 nearest neighbours along <111> (distance L sqrt(3)/2) and 6
 second neighbours along <100> (distance L). The contact planes sit at half distance,
