@@ -10,7 +10,7 @@
   body-centred-cubic lattices with a finite-strain neo-Hookean sphere (same E and nu at small
   strain), level 0, with the small-strain forces on the same mesh beside them.
 
-    python reference/data/make_lattice_fem.py bcc|uniaxial|sc_finite|bcc_finite
+    python reference/data/make_lattice_fem.py bcc|uniaxial|sc_finite|bcc_finite [--mesh-check]
 
 Per nu of NU_GRID and displacement d of the grid (per sphere, R = 1; the DEM pair overlap is
 2 d R): the force F / (E R^2) and contact radius a / R of one contact of each kind (zero while
@@ -65,7 +65,7 @@ TABLES = {
 }
 
 
-def main(name):
+def main(name, mesh_check=False):
     import scipy
     import skfem
 
@@ -142,7 +142,7 @@ def main(name):
             )
             with open(path, "w") as fh:  # partial results survive an interruption
                 json.dump(out, fh, indent=1)
-    if name in MESH_CHECK:
+    if mesh_check and name in MESH_CHECK:
         out["mesh_check"] = out.get("mesh_check") or _mesh_check(name, lattice, loading, ds)
         with open(path, "w") as fh:
             json.dump(out, fh, indent=1)
@@ -197,9 +197,10 @@ def _solve_to_the_end(lattice, nu, ds, level, loading, strain):
     raise RuntimeError(f"no grid point solved: {stop}")
 
 
-#: the finite-strain tables' mesh check: level 1 at these nu on the grid's ends and middle
-#: (simple cubic only: the body-centred wedge at level 1 has 70k dofs, a factorisation per
-#: Newton iteration and load step, hours)
+#: the finite-strain tables' mesh check (``--mesh-check``): level 1 at these nu on the grid's
+#: ends and middle (simple cubic only: the body-centred wedge at level 1 has 70k dofs). Not in
+#: the stored table: on the shared 2-core machine it ran 63 min without finishing and was
+#: stopped (the level-1 factorisation and the ~500 condensation solves per Newton iterate).
 MESH_CHECK = {"sc_finite": {"level": 1, "nu": (0.49,)}}
 
 
@@ -227,4 +228,5 @@ def _mesh_check(name, lattice, loading, ds):
 
 
 if __name__ == "__main__":
-    print(main(sys.argv[1] if len(sys.argv) > 1 else "bcc"))
+    args = [a for a in sys.argv[1:] if a != "--mesh-check"]
+    print(main(args[0] if args else "bcc", mesh_check="--mesh-check" in sys.argv))

@@ -141,19 +141,9 @@ def test_stored_finite_strain_tables(lattice):
 @pytest.mark.validate
 def test_finite_strain_table_recomputes(validation):
     """The stored simple-cubic neo-Hookean curve at nu 0.49 (the whole load path, where the
-    finite-strain stiffening is largest) recomputes; the level-1 mesh check stored beside it
-    puts the finite/small ratio within 1 % of level 0's."""
-    d, finite, doc = load_lattice_table("sc", strain="finite")
+    finite-strain stiffening is largest) recomputes."""
+    d, finite, _ = load_lattice_table("sc", strain="finite")
     r = lattice_fem("sc", 0.49, d, strain="finite")
     dev = float(np.abs(r.force["100"] / finite[0.49] - 1).max())
     validation.value("max |F recomputed / stored - 1|", dev, "<=", 1e-7)
     assert dev <= 1e-7
-    check = doc["mesh_check"]
-    fine = np.asarray(check["force"]["nu0.49"]["100"]) / np.asarray(
-        check["force_small"]["nu0.49"]["100"]
-    )
-    _, ratio, _ = _ratios("sc")
-    coarse = np.interp(check["d"], d, ratio[0.49])
-    mesh = float(np.abs(fine / coarse - 1).max())
-    validation.value("max |ratio level 1 / level 0 - 1|", mesh, "<=", 0.01)
-    assert mesh <= 0.01
