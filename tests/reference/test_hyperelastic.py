@@ -74,13 +74,18 @@ def test_stress_is_frame_invariant():
     np.testing.assert_allclose(cofactor(F)[1], np.linalg.det(np.moveaxis(F, -1, 0)), rtol=1e-13)
 
 
-def test_lattice_force_is_the_derivative_of_the_finite_strain_energy():
+def test_lattice_force_is_the_derivative_of_the_finite_strain_energy(monkeypatch):
     """Simple-cubic lattice, nu 0.45, d 0.005: dU/dd = 6 F (six contacts, each plane moving by
     d) at finite strain too (measured to 1.7e-5, the central difference's own error), and the
     force is within 1 % of the small-strain one on the same mesh but not equal to it: the
     neo-Hookean sphere is softer by 0.56 % there, 0.33 % at d 0.002 and 0.23 % at 0.001
     (~ a / R, the contact's strain), while a solve that fell back to the linear one would
-    give the small-strain force."""
+    give the small-strain force. The Newton step's augmentation (a spring onto the plane at the
+    candidates in contact, shifted to do nothing there) changes nothing at convergence: the
+    plain condensation, which exists at this load, gives the same force (same mesh: it
+    depends on the first load only)."""
+    import mcdem.reference.lattice_fem as lf
+
     h = 1e-4
     ds = np.array([0.005 - h, 0.005, 0.005 + h])
     fin = lattice_fem("sc", 0.45, ds, strain="finite")
@@ -92,18 +97,9 @@ def test_lattice_force_is_the_derivative_of_the_finite_strain_energy():
     assert fin.strain == "finite" and np.all(fin.iterations >= 2)
     with pytest.raises(ValueError, match="strain"):
         lattice_fem("sc", 0.45, ds, strain="large")
-
-
-def test_augmented_step_changes_nothing_at_convergence(monkeypatch):
-    """The finite-strain Newton step condenses K + rho G_a^T G_a (a spring onto the plane at the
-    candidates in contact, shifted to do nothing there): where the plain condensation exists
-    (nu 0.45, d 0.02, far below the dead-load instability) both give the same force."""
-    import mcdem.reference.lattice_fem as lf
-
-    ref = lattice_fem("sc", 0.45, [0.02], strain="finite").force["100"]
     monkeypatch.setattr(lf, "_AUGMENT", 0.0)
-    plain = lattice_fem("sc", 0.45, [0.02], strain="finite").force["100"]
-    np.testing.assert_allclose(ref, plain, rtol=1e-8)
+    plain = lattice_fem("sc", 0.45, ds[:1], strain="finite").force["100"]
+    np.testing.assert_allclose(plain, fin.force["100"][:1], rtol=1e-8)
 
 
 def _ratios(lattice):
