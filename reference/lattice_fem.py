@@ -312,7 +312,7 @@ class _NoConvergence(Exception):
 _AUGMENT = 10.0
 
 
-def _newton(model, z, active, d, tol, max_iter):
+def _newton(model, solid, Gt, z, active, d, tol, max_iter):
     """Equilibrium of the finite-strain cell at load d from the state z (reduced dofs), by
     sequential quadratic programming: each iteration linearises the residual (exact tangent),
     condenses it onto the contact candidates and solves that step's complementarity problem
@@ -326,15 +326,17 @@ def _newton(model, z, active, d, tol, max_iter):
     shifted residual R - rho G_a^T g_a (a: the candidates in contact at the last iterate,
     g_a their gaps): a spring of stiffness rho that pulls each onto its plane and does
     nothing there, so that a converged state with every candidate of ``a`` on its plane
-    solves the unaugmented problem exactly. Returns (z, lambda, active, iterations)."""
-    T, G, solid = model.T, model.G, model.solid
-    Gt = G.T.toarray()
+    solves the unaugmented problem exactly. ``solid``: the cell's
+    :class:`~.hyperelastic.NeoHookean`; ``Gt``: ``model.G.T`` as a dense array (both built
+    once per load path). Returns (z, lambda, active, iterations)."""
+    T, G = model.T, model.G
+    g0 = model.gap0(d)
     for it in range(1, max_iter + 1):
         K, R = solid.assemble(T @ z)
         if not np.all(np.isfinite(R)):
             raise _NoConvergence(f"an element inverted (J <= 0) at iteration {it}")
         Kr, r = T.T @ K @ T, T.T @ R
-        gap = model.gap0(d) - G @ z
+        gap = g0 - G @ z
         Ga = G[active]
         rho = _AUGMENT * float(np.abs(Kr.diagonal()).max())
         lu = splu((Kr + rho * (Ga.T @ Ga)).tocsc(), permc_spec=_PERMC)
@@ -349,7 +351,7 @@ def _newton(model, z, active, d, tol, max_iter):
         dz = -s - W @ lam
         z = z + dz
         scale = tol * max(1.0, np.max(np.abs(z)))
-        on_plane = np.all(np.abs(model.gap0(d) - G @ z)[active] <= scale)
+        on_plane = np.all(np.abs(g0 - G @ z)[active] <= scale)
         active = lam > 1e-12 * max(lam.max(), 1e-300)
         if np.max(np.abs(dz)) <= scale and on_plane:
             return z, lam, active, it
@@ -362,7 +364,8 @@ def _finite_strain(model, d, tol=1e-9, max_iter=30, max_step=0.02, min_step=1e-4
     """Per load d: (lambda, energy, Newton iterations) of the neo-Hookean cell, loaded from the
     undeformed state in increments of at most ``max_step`` (halved where Newton does not
     converge, down to ``min_step``; a finite-strain problem is solved along its load path)."""
-    model.solid = NeoHookean(model.ub, model.pb, model.nu)
+    solid = NeoHookean(model.ub, model.pb, model.nu)
+    Gt = model.G.T.toarray()
     z = np.zeros(model.n_dofs)
     active = np.zeros(model.G.shape[0], dtype=bool)
     done, step = 0.0, max_step
@@ -371,7 +374,7 @@ def _finite_strain(model, d, tol=1e-9, max_iter=30, max_step=0.02, min_step=1e-4
         while done < target:
             trial = target if target - done <= step * (1.0 + 1e-9) else done + step
             try:
-                z_new, lam, act, it = _newton(model, z, active, trial, tol, max_iter)
+                z_new, lam, act, it = _newton(model, solid, Gt, z, active, trial, tol, max_iter)
             except _NoConvergence as e:
                 step *= 0.5
                 if step < min_step:
@@ -382,7 +385,7 @@ def _finite_strain(model, d, tol=1e-9, max_iter=30, max_step=0.02, min_step=1e-4
                 continue
             z, active, done, iters = z_new, act, trial, iters + it
             step = min(max_step, 2.0 * step)
-        yield lam, model.n_cells * model.solid.energy(model.T @ z), iters
+        yield lam, model.n_cells * solid.energy(model.T @ z), iters
 
 
 #: the constitutive choices of :func:`lattice_fem`

@@ -220,8 +220,8 @@ def _mesh_check(name, lattice, loading, ds):
         fin = lattice_fem(lattice, nu, sub, strain="finite", **kw)
         small = lattice_fem(lattice, nu, sub, **kw)
         key = f"nu{nu:g}"
-        check["force"][key] = {k: [float(x) for x in v] for k, v in fin.force.items()}
-        check["force_small"][key] = {k: [float(x) for x in v] for k, v in small.force.items()}
+        check["force"][key] = _padded(fin.force, 0)
+        check["force_small"][key] = _padded(small.force, 0)
         check["seconds"][key] = round(time.perf_counter() - t, 1)
         print("mesh check", key, check["seconds"][key], "s", flush=True)
     return check

@@ -134,39 +134,29 @@ def main(args) -> int:
                 "switched": r.switched,
             }
         )
+
+    def static_row(model, status, nu, x, force, fem_force):
+        # a closure or reference curve: a static force, no range, period or switch
+        return {
+            "model": model,
+            "nu": nu,
+            "d": float(x),
+            "phi": float(lattice_phi(kind, x, loading)),
+            "status": status,
+            "force": float(force),
+            "force_over_fem": float(force / fem_force),
+            "range_over_fem": 0.0,
+            "period": 0,
+            "switched": 0.0,
+        }
+
     for (cl, nu), f in table["closures"].items():
         for x, fx, fr in zip(d, f, table["fem"][nu]):
-            rows.append(
-                {
-                    "model": f"closure:{cl}",
-                    "nu": nu,
-                    "d": float(x),
-                    "phi": float(lattice_phi(kind, x, loading)),
-                    "status": "closure",
-                    "force": float(fx),
-                    "force_over_fem": float(fx / fr),
-                    "range_over_fem": 0.0,
-                    "period": 0,
-                    "switched": 0.0,
-                }
-            )
+            rows.append(static_row(f"closure:{cl}", "closure", nu, x, fx, fr))
     for nu, ratio in table["finite_strain"].items():
         for x, r, fr in zip(d, ratio, table["fem"][nu]):
             if np.isfinite(r):
-                rows.append(
-                    {
-                        "model": "fem:finite_strain",
-                        "nu": nu,
-                        "d": float(x),
-                        "phi": float(lattice_phi(kind, x, loading)),
-                        "status": "reference",
-                        "force": float(r * fr),
-                        "force_over_fem": float(r),
-                        "range_over_fem": 0.0,
-                        "period": 0,
-                        "switched": 0.0,
-                    }
-                )
+                rows.append(static_row("fem:finite_strain", "reference", nu, x, r * fr, fr))
     what = {
         ("sc", "isotropic"): "simple-cubic lattice",
         ("bcc", "isotropic"): "body-centred-cubic lattice, FEM as F_eq (stress-equivalent)",
