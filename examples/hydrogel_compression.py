@@ -3,9 +3,10 @@
 What it shows: the paper's calibration scene built from the library (not the CLI) — a
 514-sphere hydrogel packing (the measured one, downloaded into the data cache on first use;
 ``--quick``: a generated one of 120 spheres of the same statistics) in the rigid container,
-compressed by the piston with pairwise Hertz, standard multi-contact (Brodu 2015) and the
-calibrated advanced multi-contact model (Ghods 2022). Multi-contact stiffens the dense
-packing: the piston stress at phi = 0.70 is several times the pairwise one. Writes
+compressed by the piston with pairwise Hertz, standard multi-contact (Brodu 2015), the
+calibrated advanced multi-contact model (Ghods 2022) and the calibrated patch closure that
+``mcdem.calibrated`` returns (the set-up a user starts from). Multi-contact stiffens the
+dense packing: the piston stress at phi = 0.70 is several times the pairwise one. Writes
 ``hydrogel_compression.png``.
 
     python examples/hydrogel_compression.py            # ~1 min on one core
@@ -56,11 +57,15 @@ def main(quick: bool = False, out: Path = Path(".")) -> dict:
             1.0,
         ),
     }
-    mc, e_scale = mcdem.calibrated_multicontact(nu)
+    mc, e_scale = mcdem.calibrated_multicontact(nu, closure="advanced")
     models["calibrated advanced MC"] = (
         mcdem.ContactModel(restitution=0.3, multicontact=mc),
         e_scale,
     )
+    # the calibrated set-up in one call: the material with E scaled and the contact model
+    gel = mcdem.Material(hydrogel514.YOUNGS_MODULUS, nu, hydrogel514.DENSITY)
+    mat, model = mcdem.calibrated(gel, restitution=0.3)
+    models["calibrated patch MC"] = (model, mat.youngs_modulus / gel.youngs_modulus)
     curves = {}
     for name, (model, scale) in models.items():
         mat = mcdem.Material(hydrogel514.YOUNGS_MODULUS * scale, nu, hydrogel514.DENSITY)

@@ -132,7 +132,7 @@ def _compression(model_kw: str):
 
     mat = mcdem.Material(23.3e3, 0.5, 1000.0)
     if model_kw == "amc_cal":
-        mc, e_scale = mcdem.calibrated_multicontact(0.5)
+        mc, e_scale = mcdem.calibrated_multicontact(0.5, closure="advanced")
         mat = mcdem.Material(23.3e3 * e_scale, 0.5, 1000.0)
     else:
         mc = {"hertz": None, "mc": MC(), "amc": MC(mpr=0.1)}[model_kw]

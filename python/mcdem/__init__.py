@@ -34,6 +34,7 @@ from .engine import (
     effective_shear_modulus,
     hertz_collision_time,
     load_calibration,
+    load_closure_calibration,
     parallel,
     rayleigh_time,
 )
@@ -70,4 +71,5 @@ __all__ = [
     "calibrated",
     "calibrated_multicontact",
     "load_calibration",
+    "load_closure_calibration",
 ]

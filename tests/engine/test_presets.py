@@ -39,6 +39,7 @@ def test_every_preset_builds_its_model():
         "amc": ("Hertz", "advanced", "halfspace"),
         "amc_cal": ("Hertz", "advanced", "halfspace"),
         "mc_patch": ("Hertz", "standard", "sphere_patch"),
+        "mc_patch_cal": ("Hertz", "standard", "sphere_patch"),
     }
     assert preset_multicontact("amc")[0].mpr == DEFAULT_MPR == 0.1
     assert preset_multicontact("amc", mpr=0.2, action="cap")[0].action.value == "cap"
@@ -48,7 +49,7 @@ def test_every_preset_builds_its_model():
 def test_the_calibrated_preset_is_the_stored_fit():
     nu = 0.45
     mc, e_scale = preset_multicontact("amc_cal", poisson_ratio=nu)
-    want, want_scale = mcdem.calibrated_multicontact(nu)
+    want, want_scale = mcdem.calibrated_multicontact(nu, closure="advanced")
     assert mc == want and e_scale == want_scale
     with pytest.raises(mcdem.InputError, match="Poisson ratio"):
         preset_multicontact("amc_cal")
@@ -57,6 +58,7 @@ def test_the_calibrated_preset_is_the_stored_fit():
 def test_calibrated_returns_the_scaled_material_and_the_model():
     mat, model = mcdem.calibrated(GEL, restitution=0.4, friction=0.2)
     mc, e_scale = mcdem.calibrated_multicontact(0.5)
+    assert mc.kernel is mcdem.MCKernel.SPHERE_PATCH
     assert model.multicontact == mc and model.restitution == 0.4 and model.friction == 0.2
     assert mat.youngs_modulus == GEL.youngs_modulus * e_scale and e_scale != 1.0
     assert (mat.poisson_ratio, mat.density) == (GEL.poisson_ratio, GEL.density)
@@ -70,7 +72,9 @@ def test_multicontact_calibrated_warns_that_e_is_scaled():
 
 def test_names_old_spelling_and_unknown():
     assert preset_name("amc_calibrated") == "amc_cal"
-    with pytest.raises(mcdem.InputError, match="known: hertz, hooke, mc, amc, amc_cal, mc_patch"):
+    with pytest.raises(
+        mcdem.InputError, match="known: hertz, hooke, mc, amc, amc_cal, mc_patch, mc_patch_cal"
+    ):
         preset_name("amc2")
 
 

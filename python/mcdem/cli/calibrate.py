@@ -7,9 +7,17 @@ import json
 import warnings
 from pathlib import Path
 
-from ..engine.calibration import DATA_PATH
+from ..engine.calibration import DATA_PATH, PATCH_DATA_PATH
+from ..errors import InputError
 from ..workflows import calibration
-from ..workflows.calibration import CalibrationSpec, format_table, run_calibration, summary
+from ..workflows.calibration import (
+    CalibrationSpec,
+    format_closure,
+    format_table,
+    run_calibration,
+    run_closure_calibration,
+    summary,
+)
 from ._help import HelpFormatter
 
 __all__ = ["add_parser"]
@@ -36,6 +44,14 @@ def add_parser(sub) -> None:
         "--paper",
         action="store_true",
         help="the paper's set-up: hydrogel514 only, 8 replicas (no out-of-sample error)",
+    )
+    p.add_argument(
+        "--closure",
+        choices=("advanced", "sphere_patch"),
+        default="advanced",
+        help="advanced (default): the half-space advanced model, gamma, E and MPR fitted to "
+        "the compression ensemble; sphere_patch: the patch closure, gamma and E fitted to the "
+        "lattice FEM, checked out of sample on the ensemble at --poisson",
     )
     p.add_argument(
         "--kernel",
@@ -103,8 +119,8 @@ def add_parser(sub) -> None:
     p.add_argument(
         "--store",
         action="store_true",
-        help=f"also write the fit to the package ({DATA_PATH.name}, "
-        "used by MultiContact.calibrated)",
+        help=f"also write the fit to the package ({DATA_PATH.name}, or {PATCH_DATA_PATH.name} "
+        "with --closure sphere_patch; read by mcdem.calibrated)",
     )
     p.add_argument(
         "--recompute-stale",
@@ -161,7 +177,36 @@ def _split_packings(s: str) -> list[str]:
     return [p for p in out if p.strip()]
 
 
+def _run_closure(args) -> int:
+    if args.quick or args.paper or args.optimizer or args.gamma_grid or args.mpr_grid:
+        raise InputError(
+            "--closure sphere_patch fits on the lattice FEM: --quick, --paper, --optimizer, "
+            "--gamma-grid and --mpr-grid do not apply"
+        )
+    spec = spec_from_args(args)
+    result = run_closure_calibration(
+        spec,
+        args.out,
+        n_boot=1000,
+        scheduler=args.scheduler,
+        n_workers=args.workers,
+        progress=not (args.no_progress or args.json),
+        recompute_stale=args.recompute_stale,
+    )
+    src = Path(args.out) / "calibration_patch.json"
+    if args.store:
+        PATCH_DATA_PATH.write_text(src.read_text())
+    if args.json:
+        print(json.dumps(result["packings"]["per_nu"], indent=1, default=str))
+    else:
+        print(format_closure(result))
+        print(f"\nwrote {src}" + (f"; stored {PATCH_DATA_PATH}" if args.store else ""))
+    return 0
+
+
 def run(args) -> int:
+    if args.closure == "sphere_patch":
+        return _run_closure(args)
     spec = spec_from_args(args)
     with warnings.catch_warnings():
         if args.json:

@@ -68,7 +68,8 @@ def add_parser(sub) -> None:
         "--model",
         default="hertz",
         help="comma-separated list of hertz, mc (standard multi-contact), amc "
-        "(advanced), amc_cal (advanced, calibrated); all go on one plot",
+        "(advanced), amc_cal (advanced, calibrated), mc_patch (patch closure), mc_patch_cal "
+        "(patch closure, calibrated: mcdem.calibrated); all go on one plot",
     )
     p.add_argument(
         "--mode",
@@ -186,12 +187,12 @@ def add_parser(sub) -> None:
 
 
 #: the presets this command compresses with (mcdem.engine.presets)
-MODELS = ("hertz", "mc", "amc", "amc_cal")
+MODELS = ("hertz", "mc", "amc", "amc_cal", "mc_patch", "mc_patch_cal")
 
 
 def model_for(name: str, args) -> tuple[ContactModel, Material | None]:
     """The contact model of a --model name (a preset, mcdem.engine.presets) and a
-    replacement particle material, if the preset scales its modulus (amc_cal)."""
+    replacement particle material, if the preset scales its modulus (amc_cal, mc_patch_cal)."""
     name = model_name(name, args)
     calibrated = PRESETS[name].calibrated
     model, e_scale = preset_model(
@@ -200,7 +201,7 @@ def model_for(name: str, args) -> tuple[ContactModel, Material | None]:
         friction=args.friction,
         mode=args.mode,
         poisson_ratio=args.poisson,
-        # the calibrated preset carries its own gamma and MPR
+        # a calibrated preset carries its own gamma (and MPR)
         gamma=None if calibrated else args.gamma,
         mpr=None if calibrated else args.mpr,
         action=None if calibrated else args.mpr_action,
@@ -341,7 +342,7 @@ def run(args) -> int:
     progress = not args.no_progress and not args.json
     names = [model_name(m.strip(), args) for m in args.model.split(",") if m.strip()]
     if not names:
-        raise InputError("--model: give at least one of hertz, mc, amc, amc_cal")
+        raise InputError(f"--model: give at least one of {', '.join(MODELS)}")
     args.out.mkdir(parents=True, exist_ok=True)
     published = published_setup()
     x, r, rho, lxy, h0 = load_packing(args, progress)

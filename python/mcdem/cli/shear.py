@@ -19,7 +19,7 @@ from pathlib import Path
 from ..engine import parallel
 from ..errors import InputError
 from ..io.trajectory import FORMATS, TrajectoryWriter
-from ..scenes.shear import MODELS, ShearParams, run_shear, shear_timestep
+from ..scenes.shear import CALIBRATED, MODELS, ShearParams, run_shear, shear_timestep
 from ..scenes.shear.series import plot_series
 from ._help import HelpFormatter
 
@@ -51,7 +51,8 @@ def add_parser(subparsers) -> None:
         default="hertz",
         help="contact model: hertz (pairwise), mc (standard multi-contact, gamma 1), amc "
         "(advanced, gamma 1, MPR 0.1), amc_cal (advanced with the stored "
-        "calibration at --poisson), hooke (linear spring)",
+        "calibration at --poisson), hooke (linear spring), mc_patch (patch closure, gamma 1), "
+        "mc_patch_cal (patch closure with its stored calibration: mcdem.calibrated)",
     )
     p.add_argument("--friction", type=float, default=0.3, help="Coulomb friction mu [-]")
     p.add_argument("--poisson", type=float, default=0.3, help="Poisson ratio nu [-]")
@@ -173,7 +174,11 @@ def _main(args) -> int:
         samples_per_strain=args.samples_per_strain,
         preparation=args.preparation,
     )
-    params = ShearParams.calibrated(**kw) if args.model == "amc_cal" else ShearParams(**kw)
+    params = (
+        ShearParams.calibrated(model=args.model, **kw)
+        if args.model in CALIBRATED
+        else ShearParams(**kw)
+    )
     if args.threads:
         parallel.set_num_threads(args.threads)
     if args.fresh:

@@ -8,7 +8,7 @@ Layer rule: imports only the compiled core and the leaves (``mcdem.errors``,
 
 from . import parallel
 from .box import Box
-from .calibration import calibrated_parameters, load_calibration
+from .calibration import calibrated_parameters, load_calibration, load_closure_calibration
 from .contact import (
     NORMAL_LAWS,
     ContactModel,
@@ -42,6 +42,7 @@ __all__ = [
     "Box",
     "calibrated_parameters",
     "load_calibration",
+    "load_closure_calibration",
     "NORMAL_LAWS",
     "ContactModel",
     "Hertz",

@@ -299,16 +299,24 @@ class MultiContact:
 
     @classmethod
     def calibrated(
-        cls, poisson_ratio: float, mode: MCMode | str = MCMode.EXPLICIT, path=None
+        cls,
+        poisson_ratio: float,
+        mode: MCMode | str = MCMode.EXPLICIT,
+        path=None,
+        closure: str = "sphere_patch",
     ) -> MultiContact:
-        """The advanced model with gamma(nu) and MPR(nu) of the stored calibration
-        (``mcdem calibrate``; ``mcdem/data/calibration.json`` unless ``path``).
+        """The multi-contact model of the stored calibration of ``closure`` at
+        ``poisson_ratio`` (:func:`mcdem.calibrated_parameters`): by default the patch closure
+        fitted to the lattice FEM (``kernel="sphere_patch"``, gamma(nu), no switch;
+        ``mcdem/data/calibration_patch.json``), with ``closure="advanced"`` the half-space
+        advanced model with gamma(nu) and MPR(nu) of ``mcdem/data/calibration.json`` (the
+        shear study's ``amc_cal``); ``path``: another file of that closure.
 
         Warns: the calibration also scales the particles' Young's modulus (E_fit/E), which
         this model alone does not carry; :func:`mcdem.calibrated
         <mcdem.engine.presets.calibrated>` returns the scaled material with the contact
         model, :func:`calibrated_multicontact` the factor."""
-        mc, e_scale = calibrated_multicontact(poisson_ratio, mode=mode, path=path)
+        mc, e_scale = calibrated_multicontact(poisson_ratio, mode=mode, path=path, closure=closure)
         if e_scale != 1.0:
             warnings.warn(
                 f"MultiContact.calibrated: the calibration at nu = {poisson_ratio} also scales "
@@ -437,15 +445,20 @@ class ContactModel:
 
 
 def calibrated_multicontact(
-    poisson_ratio: float, mode: MCMode | str = "explicit", path=None
+    poisson_ratio: float, mode: MCMode | str = "explicit", path=None, closure: str = "sphere_patch"
 ) -> tuple[MultiContact, float]:
-    """``(MultiContact, e_scale)``: the advanced model with gamma(nu) and MPR(nu) of the stored
-    fit (:func:`mcdem.calibrated_parameters`), and the factor by which the particle E must be
-    multiplied (E_fit(nu)/E)."""
-    p = calibrated_parameters(poisson_ratio, path)
-    if MCMode(getattr(mode, "value", mode)).value != p["mode"]:
+    """``(MultiContact, e_scale)``: the multi-contact model of the stored calibration of
+    ``closure`` (:func:`mcdem.calibrated_parameters`: ``"sphere_patch"``, the patch closure
+    with gamma(nu) and no switch, or ``"advanced"``, the half-space model with gamma(nu) and
+    MPR(nu)), and the factor by which the particle E must be multiplied (E_fit(nu)/E)."""
+    p = calibrated_parameters(poisson_ratio, path, closure=closure)
+    # the patch closure's fit is of its equilibrium on the lattices, where the explicit and
+    # the implicit mode give the same force (to 1e-4): only the advanced fit depends on it
+    if p["mpr"] is not None and MCMode(getattr(mode, "value", mode)).value != p["mode"]:
         warnings.warn(
             f"calibrated: the stored fit was made in {p['mode']} mode, used in {mode} mode",
             stacklevel=2,
         )
+    if p["mpr"] is None:
+        return MultiContact(gamma=p["gamma"], mode=mode, kernel=p["kernel"]), p["e_scale"]
     return MultiContact(gamma=p["gamma"], mode=mode, mpr=p["mpr"]), p["e_scale"]

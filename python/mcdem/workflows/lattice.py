@@ -54,18 +54,20 @@ __all__ = [
 LATTICE_KINDS = ("sc", "bcc")
 _LATTICE_NAMES = {"sc": "simple cubic", "bcc": "body-centred cubic"}
 
-#: the engine models of the lattice table: name -> (multicontact options or None, calibrated)
-LATTICE_MODELS: dict[str, tuple[dict | None, bool]] = {
-    "hertz": (None, False),
-    "mc": (dict(gamma=1.0), False),
-    "mc_implicit": (dict(gamma=1.0, mode="implicit"), False),
-    "amc_fallback": (dict(gamma=1.0, mpr=0.1, action="fallback"), False),
-    "amc_cap": (dict(gamma=1.0, mpr=0.1, action="cap"), False),
-    "amc_fallback_implicit": (dict(gamma=1.0, mpr=0.1, action="fallback", mode="implicit"), False),
-    "amc_cap_implicit": (dict(gamma=1.0, mpr=0.1, action="cap", mode="implicit"), False),
-    "amc_cal": (None, True),
-    "mc_patch": (dict(gamma=1.0, kernel="sphere_patch"), False),
-    "mc_patch_implicit": (dict(gamma=1.0, kernel="sphere_patch", mode="implicit"), False),
+#: the engine models of the lattice table: name -> (multicontact options or None, the
+#: closure of :func:`mcdem.calibrated` for a calibrated model, else None)
+LATTICE_MODELS: dict[str, tuple[dict | None, str | None]] = {
+    "hertz": (None, None),
+    "mc": (dict(gamma=1.0), None),
+    "mc_implicit": (dict(gamma=1.0, mode="implicit"), None),
+    "amc_fallback": (dict(gamma=1.0, mpr=0.1, action="fallback"), None),
+    "amc_cap": (dict(gamma=1.0, mpr=0.1, action="cap"), None),
+    "amc_fallback_implicit": (dict(gamma=1.0, mpr=0.1, action="fallback", mode="implicit"), None),
+    "amc_cap_implicit": (dict(gamma=1.0, mpr=0.1, action="cap", mode="implicit"), None),
+    "amc_cal": (None, "advanced"),
+    "mc_patch": (dict(gamma=1.0, kernel="sphere_patch"), None),
+    "mc_patch_implicit": (dict(gamma=1.0, kernel="sphere_patch", mode="implicit"), None),
+    "mc_patch_cal": (None, "sphere_patch"),
 }
 
 RADIUS = 1.0e-3  # [m]
@@ -76,13 +78,14 @@ HEAVY = 1.0e12  # mass factor that holds the lattice still (lattice_run)
 
 def lattice_model(name: str, poisson_ratio: float) -> tuple[Material, ContactModel]:
     """The material and contact model of ``name`` (:data:`LATTICE_MODELS`) at ``poisson_ratio``:
-    frictionless Hertz, restitution 0.5; ``amc_cal`` is :func:`mcdem.calibrated` (E scaled)."""
+    frictionless Hertz, restitution 0.5; the calibrated models (``amc_cal``, ``mc_patch_cal``)
+    are :func:`mcdem.calibrated` with their closure (E scaled)."""
     if name not in LATTICE_MODELS:
         raise ValueError(f"unknown lattice model {name!r}; known: {sorted(LATTICE_MODELS)}")
     mat = Material(youngs_modulus=YOUNGS, poisson_ratio=poisson_ratio, density=DENSITY)
-    mc, cal = LATTICE_MODELS[name]
-    if cal:
-        return calibrated(mat, restitution=0.5, friction=0.0)
+    mc, closure = LATTICE_MODELS[name]
+    if closure is not None:
+        return calibrated(mat, restitution=0.5, friction=0.0, closure=closure)
     multicontact = MultiContact(**mc) if mc is not None else None
     return mat, ContactModel(
         normal=Hertz(), restitution=0.5, friction=0.0, multicontact=multicontact

@@ -163,15 +163,15 @@ def _fake_calibration(path):
 def test_multicontact_calibrated_returns_stored_values(tmp_path):
     f = tmp_path / "cal.json"
     _fake_calibration(f)
-    mc = mcdem.MultiContact.calibrated(0.4, path=f)
+    mc = mcdem.MultiContact.calibrated(0.4, path=f, closure="advanced")
     assert isinstance(mc, mcdem.MultiContact) and mc.advanced
     assert mc.gamma == pytest.approx(1.1) and mc.mpr == pytest.approx(0.08)
-    model, e_scale = mcdem.calibrated_multicontact(0.4, mode="explicit", path=f)
+    model, e_scale = mcdem.calibrated_multicontact(0.4, mode="explicit", path=f, closure="advanced")
     assert model == mc and e_scale == pytest.approx(0.9)
     with pytest.warns(UserWarning, match="outside the calibrated range"):
-        mcdem.MultiContact.calibrated(0.1, path=f)
+        mcdem.MultiContact.calibrated(0.1, path=f, closure="advanced")
     with pytest.raises(mcdem.InputError):
-        mcdem.MultiContact.calibrated(0.6, path=f)
+        mcdem.MultiContact.calibrated(0.6, path=f, closure="advanced")
 
 
 def test_extrapolation_to_an_invalid_model_names_nu_and_the_range():
@@ -179,12 +179,14 @@ def test_extrapolation_to_an_invalid_model_names_nu_and_the_range():
     first segment gives -0.2): the error names the poisson ratio the user gave and the
     calibrated range, not a MultiContact parameter the user never set."""
     with pytest.raises(mcdem.InputError) as err:
-        mcdem.MultiContact.calibrated(0.2)
+        mcdem.MultiContact.calibrated(0.2, closure="advanced")
     msg = str(err.value)
     assert "poisson_ratio 0.2 is outside the calibrated range [0.3, 0.5]" in msg
     assert "gamma = -0.2" in msg and "MultiContact.gamma" not in msg
     with pytest.warns(UserWarning, match="outside the calibrated range"):
-        assert mcdem.calibrated_parameters(0.25)["gamma"] > 0  # still a valid model: a warning
+        assert (
+            mcdem.calibrated_parameters(0.25, closure="advanced")["gamma"] > 0
+        )  # still a valid model: a warning
 
 
 def test_package_calibration_is_consistent():
@@ -197,7 +199,7 @@ def test_package_calibration_is_consistent():
     table = {r["poisson"]: r for r in d.get("table") or []}
     for row in d["per_nu"]:
         nu = row["poisson"]
-        mc, e = mcdem.calibrated_multicontact(nu, mode=d["mode"])
+        mc, e = mcdem.calibrated_multicontact(nu, mode=d["mode"], closure="advanced")
         if d.get("parametrisation") == "table":
             t = table[nu]
             assert (mc.gamma, e, mc.mpr) == pytest.approx((t["gamma"], t["e_scale"], t["mpr"]))
@@ -273,7 +275,7 @@ def test_compress_calibrated_uses_the_stored_fit(tmp_path, capsys):
     if not calibrate.DATA_PATH.is_file():
         pytest.skip("no stored calibration")
     nu = 0.4
-    p = calibrate.calibrated_parameters(nu)
+    p = calibrate.calibrated_parameters(nu, closure="advanced")
     common = [
         "compress",
         "--model",

@@ -235,7 +235,7 @@ def test_calibrated_parameters_are_the_stored_table_interpolated():
     y = {k: np.array([r[k] for r in t], float) for k in keys}
 
     def check(nu, want, extrapolated=False):
-        p = mcdem.calibrated_parameters(nu)
+        p = mcdem.calibrated_parameters(nu, closure="advanced")
         assert p["mode"] == d["mode"] and p["extrapolated"] is extrapolated
         for k in keys:
             assert p[k] == pytest.approx(want[k], rel=1e-12, abs=1e-12), (nu, k)

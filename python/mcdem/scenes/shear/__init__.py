@@ -63,6 +63,7 @@ Example:
 """
 
 from .params import (
+    CALIBRATED,
     MODELS,
     PHI_J,
     ShearParams,
@@ -78,6 +79,7 @@ from .run import run_shear, steady_state_reached
 from .series import PHASES, SERIES, sample_observables, summarize
 
 __all__ = [
+    "CALIBRATED",
     "ShearParams",
     "run_shear",
     "make_model",

@@ -28,7 +28,10 @@ __all__ = [
 ]
 
 #: the contact models of the campaign
-MODELS = ("hertz", "mc", "amc", "amc_cal", "hooke", "mc_patch")  # presets (mcdem.engine.presets)
+MODELS = ("hertz", "mc", "amc", "amc_cal", "hooke", "mc_patch", "mc_patch_cal")  # presets
+#: the calibrated models: name -> (the closure of their stored calibration, the preset that
+#: runs them with the stored values held in the params)
+CALIBRATED = {"amc_cal": ("advanced", "amc"), "mc_patch_cal": ("sphere_patch", "mc_patch")}
 #: preparation protocols of the packing (:mod:`mcdem.scenes.shear.preparation`)
 PREPARATIONS = ("grow", "compress")
 #: jamming fraction used only by the time-step rule
@@ -47,8 +50,11 @@ class ShearParams:
             ``"amc_cal"`` (advanced MC with the stored calibration: gamma, MPR and the
             particle modulus scale E_fit/E of :func:`mcdem.calibrated_parameters` at
             ``poisson``, filled in by :meth:`calibrated` and part of the key), ``"hooke"``
-            (linear spring, k = 1) or ``"mc_patch"`` (multi-contact with the patch-averaged
-            finite-sphere kernel, gamma = 1, no switch; docs/dense.rst).
+            (linear spring, k = 1), ``"mc_patch"`` (multi-contact with the patch-averaged
+            finite-sphere kernel, gamma = 1, no switch; docs/dense.rst) or
+            ``"mc_patch_cal"`` (the patch closure with its stored calibration, what
+            :func:`mcdem.calibrated` returns: gamma and e_scale filled in by
+            :meth:`calibrated`).
         gamma, mpr: multi-contact prefactor and MPR switch overriding the model's defaults
             (``None``: gamma 1, MPR 0.1 for ``amc``).
         e_scale: particle Young's modulus over the nominal one (E_fit/E of a calibrated
@@ -129,6 +135,11 @@ class ShearParams:
                 "ShearParams(model='amc_cal') needs gamma, mpr and e_scale: use "
                 "ShearParams.calibrated(...) or give them"
             )
+        if self.model == "mc_patch_cal" and self.gamma is None:
+            raise InputError(
+                "ShearParams(model='mc_patch_cal') needs gamma and e_scale: use "
+                "ShearParams.calibrated(model='mc_patch_cal', ...) or give them"
+            )
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -151,12 +162,20 @@ class ShearParams:
 
     @classmethod
     def calibrated(cls, **kw) -> ShearParams:
-        """``model="amc_cal"`` with gamma, MPR and e_scale from the stored calibration at
-        ``poisson`` (explicit values in ``kw`` win)."""
-        p = calibrated_parameters(kw.get("poisson", 0.3))
-        base = {"gamma": p["gamma"], "mpr": p["mpr"], "e_scale": p["e_scale"]}
+        """A calibrated model (``kw["model"]``: ``"amc_cal"``, the default, or
+        ``"mc_patch_cal"``) with gamma, e_scale (and MPR for ``amc_cal``) from its stored
+        calibration at ``poisson`` (explicit values in ``kw`` win)."""
+        model = kw.pop("model", "amc_cal")
+        if model not in CALIBRATED:
+            raise InputError(
+                f"ShearParams.calibrated: model must be one of {sorted(CALIBRATED)}, got {model!r}"
+            )
+        p = calibrated_parameters(kw.get("poisson", 0.3), closure=CALIBRATED[model][0])
+        base = {"gamma": p["gamma"], "e_scale": p["e_scale"]}
+        if p["mpr"] is not None:
+            base["mpr"] = p["mpr"]
         base.update(kw)
-        base["model"] = "amc_cal"
+        base["model"] = model
         return cls(**base)
 
 
@@ -171,12 +190,13 @@ def material_for(params: ShearParams) -> Material:
 
 
 def make_model(params: ShearParams) -> ContactModel:
-    """hertz / mc / amc / amc_cal / hooke / mc_patch as documented on :class:`ShearParams` (the
-    presets of :mod:`mcdem.engine.presets`, Hooke with k = 1 in reduced units). For ``amc_cal`` the
-    params already hold the calibration's gamma and MPR (and e_scale, which
-    :func:`material_for` applies): :meth:`ShearParams.calibrated` resolved them, so a stored
-    run keeps its values whatever the calibration file says later."""
-    name = "amc" if params.model == "amc_cal" else params.model
+    """hertz / mc / amc / amc_cal / hooke / mc_patch / mc_patch_cal as documented on
+    :class:`ShearParams` (the presets of :mod:`mcdem.engine.presets`, Hooke with k = 1 in
+    reduced units). For the calibrated models the params already hold the calibration's gamma
+    (and MPR; e_scale, which :func:`material_for` applies): :meth:`ShearParams.calibrated`
+    resolved them, so a stored run keeps its values whatever the calibration file says
+    later."""
+    name = CALIBRATED[params.model][1] if params.model in CALIBRATED else params.model
     model, _ = preset_model(
         name,
         restitution=params.restitution,

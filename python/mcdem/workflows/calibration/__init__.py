@@ -68,11 +68,14 @@ Modules: :mod:`.spec` (the spec, kernel, packing, dt), :mod:`.tasks` (the refere
 tasks, code hashes), :mod:`.evaluator` (submission, cache, replica ensembles), :mod:`.surface`
 (response surface, bootstrap), :mod:`.fit` (the fit of one nu), :mod:`.validate` (leave one
 packing out, lines and table), :mod:`.runner` (the whole calibration and its linear fits),
-:mod:`.report` (table, summary, figures). The command line is :mod:`mcdem.cli.calibrate`; the
+:mod:`.report` (table, summary, figures), :mod:`.closure` (the patch closure: fitted to the
+lattice FEM, checked out of sample on the compression ensemble; ``mcdem calibrate --closure
+sphere_patch``). The command line is :mod:`mcdem.cli.calibrate`; the
 stored fit is read by :mod:`mcdem.engine.calibration`.
 """
 
 from ...engine.calibration import DATA_PATH, SCHEMA, calibrated_parameters, load_calibration
+from .closure import format_closure, run_closure_calibration
 from .evaluator import Evaluator, dem_params, ref_params
 from .report import format_table, make_plots, summary, table_rows
 from .runner import run_calibration
@@ -83,6 +86,8 @@ from .tasks import MC_OPTION_DEFAULTS, code_hash, code_kind, dem_task, hash_sour
 __all__ = [
     "CalibrationSpec",
     "run_calibration",
+    "run_closure_calibration",
+    "format_closure",
     "Evaluator",
     "load_packing",
     "make_kernel",

@@ -104,10 +104,10 @@ MC_OPTION_DEFAULTS = {
 
 
 def multicontact_of(p: dict) -> MultiContact | None:
-    """The multi-contact model of evaluation parameters ``p`` (``model`` hertz | mc | amc,
-    ``gamma``, ``mpr``, ``mode`` and the optional :data:`MC_OPTION_DEFAULTS` keys): the
-    preset (:mod:`mcdem.engine.presets`) with these values."""
-    if p["model"] not in ("hertz", "mc", "amc"):
+    """The multi-contact model of evaluation parameters ``p`` (``model`` hertz | mc | amc |
+    mc_patch, ``gamma``, ``mpr``, ``mode`` and the optional :data:`MC_OPTION_DEFAULTS` keys):
+    the preset (:mod:`mcdem.engine.presets`) with these values."""
+    if p["model"] not in ("hertz", "mc", "amc", "mc_patch"):
         raise InputError(f"unknown model {p['model']!r}")
     if p["model"] == "hertz":
         return None

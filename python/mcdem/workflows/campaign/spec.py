@@ -17,7 +17,13 @@ from pathlib import Path
 
 from ...engine import parallel
 from ...errors import InputError
-from ...scenes.shear import ShearParams, build_simulation, load_packing, shear_timestep
+from ...scenes.shear import (
+    CALIBRATED,
+    ShearParams,
+    build_simulation,
+    load_packing,
+    shear_timestep,
+)
 
 __all__ = [
     "CampaignSpec",
@@ -51,7 +57,7 @@ class CampaignSpec:
                 try:
                     p = (
                         ShearParams.calibrated(**d)
-                        if d.get("model") == "amc_cal"
+                        if d.get("model") in CALIBRATED
                         else ShearParams.from_dict(d)
                     )
                 except (TypeError, ValueError) as exc:
@@ -145,7 +151,7 @@ def measure_throughput(models, cache_dir: Path | None = None) -> dict:
     rates = {}
     for model in sorted(set(models) | {"hertz"}):
         kw = dict(phi=0.70, shear_rate_star=1e-3, n=2000, poisson=0.5, model=model)
-        p = ShearParams.calibrated(**kw) if model == "amc_cal" else ShearParams(**kw)
+        p = ShearParams.calibrated(**kw) if model in CALIBRATED else ShearParams(**kw)
         with parallel.num_threads(1):
             x, r, L = load_packing(p, cache)
             sim = build_simulation(p, x, r, L)

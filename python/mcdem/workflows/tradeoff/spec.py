@@ -165,7 +165,7 @@ class TradeoffSpec:
     def calibrated(self) -> dict:
         """The stored calibration at the scene's nu: ``{"gamma", "mpr", "e_scale", ...}``
         (:func:`mcdem.calibrated_parameters`; what ``mcdem compress --model amc_cal`` runs)."""
-        return calibrated_parameters(self.poisson)
+        return calibrated_parameters(self.poisson, closure="advanced")
 
     def calibration_spec(self) -> CalibrationSpec:
         """The compression scene as a calibration spec (one packing, one nu): its packing,
