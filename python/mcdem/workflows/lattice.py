@@ -274,6 +274,10 @@ def _fem_equivalent(lattice, loading, nu, ds):
     return equivalent_force(lattice, lattice_fem(lattice, nu, ds, loading=loading).force, loading)
 
 
+#: models drawn apart from the marker cycle: the calibrated set-up (:func:`mcdem.calibrated`)
+_MODEL_STYLES = {"mc_patch_cal": {"marker": "*", "ms": 8, "color": "k", "zorder": 5}}
+
+
 def plot_lattice(table: dict, path, poisson_ratios=None, models=None):
     """Force / FEM force against phi, one panel per nu: engine models (markers; open for a
     cycling run, with its range as a bar; none for a runaway) and the lattice closures
@@ -343,13 +347,14 @@ def plot_lattice(table: dict, path, poisson_ratios=None, models=None):
             lo = np.array([r.force_min / fem_at[r.d] for r in ok])
             hi = np.array([r.force_max / fem_at[r.d] for r in ok])
             cyc = np.array([r.status == "cycling" for r in ok])
-            line = ax.plot(x[~cyc], y[~cyc], marks[k % len(marks)], ms=4, label=m)[0]
+            style = _MODEL_STYLES.get(m, {"marker": marks[k % len(marks)], "ms": 4})
+            line = ax.plot(x[~cyc], y[~cyc], ls="none", label=m, **style)[0]
             if cyc.any():
                 ax.errorbar(
                     x[cyc],
                     y[cyc],
                     yerr=[y[cyc] - lo[cyc], hi[cyc] - y[cyc]],
-                    fmt=marks[k % len(marks)],
+                    fmt=style["marker"],
                     mfc="none",
                     ms=5,
                     color=line.get_color(),
