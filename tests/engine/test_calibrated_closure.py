@@ -168,3 +168,25 @@ def test_shear_params_carry_the_calibration():
         ShearParams(phi=0.8, shear_rate_star=1e-3, model="mc_patch_cal")
     with pytest.raises(mcdem.InputError, match="model must be one of"):
         ShearParams.calibrated(model="mc_patch", phi=0.8, shear_rate_star=1e-3)
+
+
+def test_compress_runs_the_patch_presets(tmp_path):
+    """``mcdem compress --model mc_patch,mc_patch_cal`` (the docs name both; the command's
+    list stopped at amc_cal before): both run, the calibrated one with its E scale."""
+    from types import SimpleNamespace
+
+    from mcdem.cli import main
+    from mcdem.cli.compress import model_for
+
+    args = ["compress", "--n", "60", "--end-phi", "0.62", "--samples", "3", "--no-progress"]
+    assert main([*args, "--model", "mc_patch,mc_patch_cal", "--out", str(tmp_path)]) == 0
+    ns = SimpleNamespace(
+        calibrated=False, restitution=0.3, friction=0.0, mode="explicit", poisson=0.45,
+        gamma=1.3, mpr=None, mpr_action="fallback", youngs_modulus=1e4, density=1000.0,
+    )  # fmt: skip
+    model, mat = model_for("mc_patch_cal", ns)
+    want = mcdem.calibrated_parameters(0.45)
+    assert model.multicontact.gamma == want["gamma"]  # the preset's gamma, not --gamma
+    assert mat.youngs_modulus == pytest.approx(1e4 * want["e_scale"])
+    model, mat = model_for("mc_patch", ns)
+    assert model.multicontact.gamma == 1.3 and mat is None
