@@ -75,6 +75,7 @@ __all__ = [
     "BCC_TABLE",
     "SC_UNIAXIAL_TABLE",
     "FINITE_TABLES",
+    "SMALL_STRAIN_TABLES",
 ]
 
 #: the stored FEM table (``reference/data/make_lattice.py`` recomputes it)
@@ -86,6 +87,13 @@ BCC_TABLE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "data", "la
 SC_UNIAXIAL_TABLE = os.path.join(
     os.path.dirname(os.path.abspath(__file__)), "data", "lattice_sc_uniaxial.json"
 )
+
+#: the stored small-strain FEM tables: (lattice, loading) -> file
+SMALL_STRAIN_TABLES = {
+    ("sc", "isotropic"): SC_TABLE,
+    ("bcc", "isotropic"): BCC_TABLE,
+    ("sc", "uniaxial"): SC_UNIAXIAL_TABLE,
+}
 
 #: the stored finite-strain (neo-Hookean) FEM tables of the isotropic lattices, with the
 #: small-strain forces on the same mesh (``reference/data/make_lattice_fem.py``)
@@ -391,11 +399,10 @@ def load_lattice_table(lattice="sc", level=None, loading="isotropic", strain="sm
         raise ValueError(f"strain must be 'small' or 'finite', got {strain!r}")
     elif lattice == "sc" and loading == "isotropic":
         return load_sc_table(level=level)
+    elif (lattice, loading) not in SMALL_STRAIN_TABLES:
+        raise ValueError(f"no stored FEM table for lattice {lattice!r}, loading {loading!r}")
     else:
-        tables = {("bcc", "isotropic"): BCC_TABLE, ("sc", "uniaxial"): SC_UNIAXIAL_TABLE}
-        if (lattice, loading) not in tables:
-            raise ValueError(f"no stored FEM table for lattice {lattice!r}, loading {loading!r}")
-        path = tables[(lattice, loading)]
+        path = SMALL_STRAIN_TABLES[(lattice, loading)]
     with open(path) as fh:
         doc = json.load(fh)
     level = doc["reference_level"] if level is None else level

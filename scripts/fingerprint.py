@@ -164,7 +164,7 @@ def _shear(model: str):
 
     kw = dict(phi=0.7, shear_rate_star=0.02, n=200, pre_strain=0.2, window_strain=0.1)
     kw.update(max_transient_strain=0.2, sample_strain=0.2, samples_per_strain=50, model=model)
-    p = ShearParams.calibrated(**kw) if model == "amc_cal" else ShearParams(**kw)
+    p = ShearParams.resolve(**kw)
 
     class Stop(Exception):
         pass

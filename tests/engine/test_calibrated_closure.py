@@ -55,6 +55,20 @@ def test_the_preset_and_the_readers_agree():
     _, adv = mcdem.calibrated(GEL, closure="advanced")
     assert adv == preset_model("amc_cal", restitution=0.5, poisson_ratio=0.45)[0]
     assert adv.multicontact.advanced and adv.multicontact.kernel is not mc.kernel
+    # one table names every calibrated closure: its preset, the preset it runs on, its kernel
+    from mcdem.engine.presets import CALIBRATED_PRESETS, PRESETS
+    from mcdem.scenes.shear import CALIBRATED
+
+    assert set(CALIBRATED_PRESETS) == {p.name for p in PRESETS.values() if p.calibrated}
+    for name, c in calibration.CLOSURES.items():
+        got = preset_model(c.preset, restitution=0.5, poisson_ratio=0.45)[0].multicontact
+        assert (
+            got.kernel.value
+            == c.kernel
+            == mcdem.calibrated_parameters(0.45, closure=name)["kernel"]
+        )
+        assert PRESETS[c.base].multicontact == PRESETS[c.preset].multicontact
+        assert CALIBRATED[c.preset] == (name, c.base)
 
 
 def test_range_and_errors():
@@ -97,9 +111,10 @@ def test_stored_table_is_the_lattice_fit_recomputed(stored):
         assert lo < row["e_scale"] < hi and hi - lo < 0.02
         assert row["rms"] < 0.01 and row["rms"] <= row["rms_at_1"]
     tables = stored["lattice"]["tables"]
-    from mcdem.workflows.calibration import closure
+    from mcdem.reference.lattice import SMALL_STRAIN_TABLES
 
-    for (lat, load), path in closure._TABLE_FILES.items():
+    assert len(tables) == len(SMALL_STRAIN_TABLES)
+    for (lat, load), path in SMALL_STRAIN_TABLES.items():
         assert tables[f"{lat}_{load}"]["sha"] == hash_sources([path])
     assert stored["closure"] == "sphere_patch" and stored["action"] == "none"
 
@@ -168,6 +183,12 @@ def test_shear_params_carry_the_calibration():
         ShearParams(phi=0.8, shear_rate_star=1e-3, model="mc_patch_cal")
     with pytest.raises(mcdem.InputError, match="model must be one of"):
         ShearParams.calibrated(model="mc_patch", phi=0.8, shear_rate_star=1e-3)
+    # resolve: a calibrated model filled in, any other as given, unknown names refused
+    kw = dict(phi=0.8, shear_rate_star=1e-3, poisson=0.5)
+    assert ShearParams.resolve(model="mc_patch_cal", **kw) == p
+    assert ShearParams.resolve(model="mc_patch", **kw) == ShearParams(model="mc_patch", **kw)
+    with pytest.raises(mcdem.InputError, match="unknown shear parameters"):
+        ShearParams.resolve(model="mc_patch_cal", speed=1.0, **kw)
 
 
 def test_compress_runs_the_patch_presets(tmp_path):

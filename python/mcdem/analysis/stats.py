@@ -10,7 +10,15 @@ import numpy as np
 
 from ..errors import InputError
 
-__all__ = ["linear_fit", "optimal_scale", "nrmse", "blocking_error", "block_mean", "ratio_mean"]
+__all__ = [
+    "linear_fit",
+    "optimal_scale",
+    "nrmse",
+    "blocking_error",
+    "block_mean",
+    "ratio_mean",
+    "bootstrap_rms",
+]
 
 
 def linear_fit(x, y, sigma=None) -> dict:
@@ -131,3 +139,19 @@ def ratio_mean(num, den) -> tuple[float, float]:
     num, den = np.asarray(num, float), np.asarray(den, float)
     r = float(np.mean(num) / np.mean(den))
     return r, blocking_error(num - r * den)[0] / abs(float(np.mean(den)))
+
+
+def bootstrap_rms(values, rng, n: int = 1000) -> tuple[float | None, float | None]:
+    """(RMS, bootstrap standard error over the entries) of ``values`` (e.g. per-packing
+    errors; non-finite entries dropped): ``n`` resamples with replacement drawn from ``rng``
+    (a :class:`numpy.random.Generator`). ``(None, None)`` for no finite entry, ``(value,
+    None)`` for one."""
+    v = np.asarray(values, float)
+    v = v[np.isfinite(v)]
+    if v.size == 0:
+        return None, None
+    if v.size == 1:
+        return float(v[0]), None
+    draws = rng.integers(0, v.size, (n, v.size))
+    boots = np.sqrt(np.mean(v[draws] ** 2, axis=1))
+    return float(np.sqrt(np.mean(v**2))), float(np.std(boots, ddof=1))

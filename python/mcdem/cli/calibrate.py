@@ -187,7 +187,6 @@ def _run_closure(args) -> int:
     result = run_closure_calibration(
         spec,
         args.out,
-        n_boot=1000,
         scheduler=args.scheduler,
         n_workers=args.workers,
         progress=not (args.no_progress or args.json),

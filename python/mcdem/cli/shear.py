@@ -19,7 +19,7 @@ from pathlib import Path
 from ..engine import parallel
 from ..errors import InputError
 from ..io.trajectory import FORMATS, TrajectoryWriter
-from ..scenes.shear import CALIBRATED, MODELS, ShearParams, run_shear, shear_timestep
+from ..scenes.shear import MODELS, ShearParams, run_shear, shear_timestep
 from ..scenes.shear.series import plot_series
 from ._help import HelpFormatter
 
@@ -174,11 +174,7 @@ def _main(args) -> int:
         samples_per_strain=args.samples_per_strain,
         preparation=args.preparation,
     )
-    params = (
-        ShearParams.calibrated(model=args.model, **kw)
-        if args.model in CALIBRATED
-        else ShearParams(**kw)
-    )
+    params = ShearParams.resolve(**kw)
     if args.threads:
         parallel.set_num_threads(args.threads)
     if args.fresh:

@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import json
 import warnings
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -40,6 +41,7 @@ from ..errors import InputError
 
 __all__ = [
     "CLOSURES",
+    "Closure",
     "DATA_PATH",
     "PATCH_DATA_PATH",
     "PATCH_SCHEMA",
@@ -59,8 +61,25 @@ SCHEMA = "mcdem.calibration/1"
 PATCH_DATA_PATH = Path(__file__).resolve().parents[1] / "data" / "calibration_patch.json"
 #: the schema tag of closure calibration files (the patch closure)
 PATCH_SCHEMA = "mcdem.closure_calibration/1"
-#: the calibrated closures: name -> (the kernel of its MultiContact, stored file)
-CLOSURES = {"sphere_patch": ("sphere_patch", PATCH_DATA_PATH), "advanced": ("halfspace", DATA_PATH)}
+
+
+@dataclass(frozen=True)
+class Closure:
+    """A calibrated closure: ``kernel`` of its :class:`~mcdem.MultiContact`, ``path`` of its
+    stored calibration, ``preset`` the calibrated preset that runs it (:mod:`mcdem.engine.presets`)
+    and ``base`` the preset that runs it with the calibrated values given explicitly."""
+
+    kernel: str
+    path: Path
+    preset: str
+    base: str
+
+
+#: the calibrated closures by name (``closure=`` of the readers and of :func:`mcdem.calibrated`)
+CLOSURES = {
+    "sphere_patch": Closure("sphere_patch", PATCH_DATA_PATH, "mc_patch_cal", "mc_patch"),
+    "advanced": Closure("halfspace", DATA_PATH, "amc_cal", "amc"),
+}
 
 
 def load_calibration(path: str | Path | None = None) -> dict:

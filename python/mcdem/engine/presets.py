@@ -41,6 +41,7 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 
 from ..errors import InputError
+from .calibration import CLOSURES
 from .contact import ContactModel, Hertz, Hooke, MCMode, MultiContact, calibrated_multicontact
 from .materials import Material
 
@@ -100,6 +101,9 @@ PRESETS: dict[str, Preset] = {
     )
 }
 
+#: the calibrated presets: name -> their closure (:data:`mcdem.engine.calibration.CLOSURES`)
+CALIBRATED_PRESETS = {c.preset: name for name, c in CLOSURES.items()}
+
 #: spellings of older versions -> the current name
 ALIASES = {"amc_calibrated": "amc_cal"}
 
@@ -139,7 +143,7 @@ def preset_multicontact(
     if p.calibrated:
         if poisson_ratio is None:
             raise InputError(f"model {p.name!r}: the calibration needs the Poisson ratio")
-        closure = "sphere_patch" if p.multicontact == "patch" else "advanced"
+        closure = CALIBRATED_PRESETS[p.name]
         mc, e_scale = calibrated_multicontact(
             poisson_ratio, mode=mode, path=calibration_path, closure=closure
         )
@@ -200,10 +204,10 @@ def calibrated(
     ``"advanced"`` (preset ``amc_cal``) the half-space advanced model with gamma(nu), MPR(nu)
     and E_fit(nu) fitted to the compression ensemble to phi 0.70, the model the shipped shear
     study ran."""
-    if closure not in ("sphere_patch", "advanced"):
-        raise InputError(f"calibrated: unknown closure {closure!r} (known: sphere_patch, advanced)")
+    if closure not in CLOSURES:
+        raise InputError(f"calibrated: unknown closure {closure!r} (known: {', '.join(CLOSURES)})")
     model, e_scale = preset_model(
-        "mc_patch_cal" if closure == "sphere_patch" else "amc_cal",
+        CLOSURES[closure].preset,
         restitution=restitution,
         friction=friction,
         poisson_ratio=material.poisson_ratio,

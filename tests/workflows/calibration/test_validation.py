@@ -8,13 +8,12 @@ import numpy as np
 import pytest
 from scipy.optimize import minimize_scalar
 
-from mcdem.analysis.stats import linear_fit
+from mcdem.analysis.stats import bootstrap_rms, linear_fit
 from mcdem.engine.calibration import parameters_from_fits
 from mcdem.workflows.calibration import CalibrationSpec, run_calibration
 from mcdem.workflows.calibration.fit import EnsembleResult
 from mcdem.workflows.calibration.surface import curve_nrmse, ensemble_scaled
 from mcdem.workflows.calibration.validate import (
-    _boot_rms,
     fit_lines,
     fold_optimum,
     table_from_optima,
@@ -119,12 +118,12 @@ def test_fit_lines_weights_and_mpr_rule():
     assert lines["mpr_fit"] == linear_fit(nus, [0.05, 0.1, 0.1])
 
 
-def test_boot_rms():
+def test_bootstrap_rms():
     rng = np.random.default_rng(0)
-    v, se = _boot_rms([0.1, 0.2, np.nan, 0.3], rng)
+    v, se = bootstrap_rms([0.1, 0.2, np.nan, 0.3], rng)
     assert v == pytest.approx(np.sqrt((0.01 + 0.04 + 0.09) / 3))
     assert 0 < se < v
-    assert _boot_rms([0.2], rng) == (0.2, None)
+    assert bootstrap_rms([0.2], rng) == (0.2, None)
 
 
 def test_tiny_ensemble_through_the_workflow(tmp_path):

@@ -10,6 +10,7 @@ import math
 from dataclasses import dataclass
 
 from ...engine import ContactModel, Material, calibrated_parameters, effective_modulus
+from ...engine.calibration import CLOSURES
 from ...engine.presets import preset_model
 from ...engine.timestep import contact_half_period
 from ...errors import InputError
@@ -31,7 +32,7 @@ __all__ = [
 MODELS = ("hertz", "mc", "amc", "amc_cal", "hooke", "mc_patch", "mc_patch_cal")  # presets
 #: the calibrated models: name -> (the closure of their stored calibration, the preset that
 #: runs them with the stored values held in the params)
-CALIBRATED = {"amc_cal": ("advanced", "amc"), "mc_patch_cal": ("sphere_patch", "mc_patch")}
+CALIBRATED = {c.preset: (name, c.base) for name, c in CLOSURES.items()}
 #: preparation protocols of the packing (:mod:`mcdem.scenes.shear.preparation`)
 PREPARATIONS = ("grow", "compress")
 #: jamming fraction used only by the time-step rule
@@ -176,7 +177,14 @@ class ShearParams:
             base["mpr"] = p["mpr"]
         base.update(kw)
         base["model"] = model
-        return cls(**base)
+        return cls.from_dict(base)
+
+    @classmethod
+    def resolve(cls, **kw) -> ShearParams:
+        """The parameters ``kw``, a calibrated model's (:data:`CALIBRATED`) with its stored
+        values filled in as :meth:`calibrated` does, any other model's as given;
+        :class:`~mcdem.InputError` naming unknown parameters."""
+        return cls.calibrated(**kw) if kw.get("model") in CALIBRATED else cls.from_dict(kw)
 
 
 def stiffness_scale(model: str) -> float:

@@ -38,6 +38,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ...analysis.stats import bootstrap_rms
 from ...engine.calibration import (
     DATA_PATH,
     PATCH_SCHEMA,
@@ -46,13 +47,12 @@ from ...engine.calibration import (
 )
 from ...errors import InputError
 from ...io.files import source_commit, to_jsonable, write_json
-from ...reference.lattice import BCC_TABLE, SC_TABLE, SC_UNIAXIAL_TABLE, fit_closure
+from ...reference.lattice import SMALL_STRAIN_TABLES, fit_closure
 from ..cluster import close_client, make_client
 from .evaluator import Evaluator, dem_params, ref_params
 from .spec import CalibrationSpec, dem_dt, load_packing
 from .surface import curve_nrmse, ensemble_scaled
 from .tasks import code_hash, code_kind, hash_sources
-from .validate import _boot_rms
 
 __all__ = [
     "LATTICE_CASES",
@@ -66,12 +66,6 @@ __all__ = [
 LATTICE_POISSON = (0.3, 0.4, 0.45, 0.49, 0.4999)
 #: the lattice references of the fit: (lattice, loading)
 LATTICE_CASES = (("sc", "isotropic"), ("bcc", "isotropic"), ("sc", "uniaxial"))
-#: the stored table of each lattice case
-_TABLE_FILES = {
-    ("sc", "isotropic"): SC_TABLE,
-    ("bcc", "isotropic"): BCC_TABLE,
-    ("sc", "uniaxial"): SC_UNIAXIAL_TABLE,
-}
 
 
 def lattice_fit(
@@ -184,7 +178,7 @@ def run_closure_calibration(
                     "dem_cpu_s": dem.get("cpu_time_s"),
                 }
             )
-        rms, se = _boot_rms([r["nrmse"] for r in rows], rng)
+        rms, se = bootstrap_rms([r["nrmse"] for r in rows], rng)
         s_pk, e_pk, _ = ensemble_scaled(curves, refs)
         check.append(
             {
@@ -214,8 +208,8 @@ def run_closure_calibration(
             "per_nu": lattice,
             "tables": {
                 f"{lat}_{load}": {
-                    "file": Path(_TABLE_FILES[(lat, load)]).name,
-                    "sha": hash_sources([_TABLE_FILES[(lat, load)]]),
+                    "file": Path(SMALL_STRAIN_TABLES[(lat, load)]).name,
+                    "sha": hash_sources([SMALL_STRAIN_TABLES[(lat, load)]]),
                 }
                 for lat, load in LATTICE_CASES
             },

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ...analysis.stats import linear_fit
+from ...analysis.stats import bootstrap_rms, linear_fit
 from ...engine.calibration import parameters_from_fits
 from .evaluator import dem_params
 from .fit import EnsembleResult
@@ -84,19 +84,6 @@ def fit_lines(nus, optima: list[dict], mpr_active: list[bool], mpr0: float) -> d
         ),
         "mpr_fit": linear_fit(nus, mpr),
     }
-
-
-def _boot_rms(values, rng, n=1000):
-    """(RMS, bootstrap s.e. over the entries) of per-packing errors."""
-    v = np.asarray(values, float)
-    v = v[np.isfinite(v)]
-    if v.size == 0:
-        return None, None
-    if v.size == 1:
-        return float(v[0]), None
-    draws = rng.integers(0, v.size, (n, v.size))
-    boots = np.sqrt(np.mean(v[draws] ** 2, axis=1))
-    return float(np.sqrt(np.mean(v**2))), float(np.std(boots, ddof=1))
 
 
 def validate(spec, ctx: dict, rows: list[dict], works: list[dict], fits: dict, ev, nus) -> dict:
@@ -185,7 +172,7 @@ def validate(spec, ctx: dict, rows: list[dict], works: list[dict], fits: dict, e
                 else float("nan")
                 for i in range(n_pk)
             ]
-        agg = {m: _boot_rms(v, rng) for m, v in per.items()}
+        agg = {m: bootstrap_rms(v, rng) for m, v in per.items()}
         # the best parameters of each packing alone, against their bootstrap errors
         own = [fold_optimum(spec, nu, w["evals"], w["ensembles"], [i]) for i in range(n_pk)]
         ref = np.asarray(srefs, float)

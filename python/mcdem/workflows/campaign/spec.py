@@ -18,7 +18,6 @@ from pathlib import Path
 from ...engine import parallel
 from ...errors import InputError
 from ...scenes.shear import (
-    CALIBRATED,
     ShearParams,
     build_simulation,
     load_packing,
@@ -55,16 +54,8 @@ class CampaignSpec:
             for combo in itertools.product(*(block[k] for k in keys)):
                 d = {**self.base, **dict(zip(keys, combo))}
                 try:
-                    p = (
-                        ShearParams.calibrated(**d)
-                        if d.get("model") in CALIBRATED
-                        else ShearParams.from_dict(d)
-                    )
-                except (TypeError, ValueError) as exc:
-                    raise InputError(
-                        f"matrix block {b}, run {dict(zip(keys, combo))}: {exc}"
-                    ) from None
-                except InputError as exc:
+                    p = ShearParams.resolve(**d)
+                except (TypeError, ValueError, InputError) as exc:
                     raise InputError(
                         f"matrix block {b}, run {dict(zip(keys, combo))}: {exc}"
                     ) from None
@@ -151,7 +142,7 @@ def measure_throughput(models, cache_dir: Path | None = None) -> dict:
     rates = {}
     for model in sorted(set(models) | {"hertz"}):
         kw = dict(phi=0.70, shear_rate_star=1e-3, n=2000, poisson=0.5, model=model)
-        p = ShearParams.calibrated(**kw) if model in CALIBRATED else ShearParams(**kw)
+        p = ShearParams.resolve(**kw)
         with parallel.num_threads(1):
             x, r, L = load_packing(p, cache)
             sim = build_simulation(p, x, r, L)
