@@ -48,8 +48,11 @@ __all__ = [
     "solve_phi",
     "model_error",
     "load_study",
+    "load_dense",
     "DATA_PATH",
     "SCHEMA",
+    "DENSE_PATH",
+    "DENSE_SCHEMA",
 ]
 
 DATA_PATH = Path(__file__).resolve().parent / "data" / "rheology.json"
@@ -57,6 +60,10 @@ SCHEMA = "mcdem.rheology/2"
 #: schema 1 named the calibrated advanced model "amc" (the name of the uncalibrated preset)
 _LEGACY_NAMES = {"mcdem.rheology/1": {"amc": "amc_cal"}}
 _CACHE: dict = {}
+#: the study's dense points rerun with the calibrated set-up (mcdem.calibrated: the patch
+#: closure), issue #24; written by ``mcdem analyze dense DIR --store``
+DENSE_PATH = Path(__file__).resolve().parent / "data" / "rheology_dense.json"
+DENSE_SCHEMA = "mcdem.rheology_dense/1"
 
 
 def load_study(path: str | Path | None = None) -> dict:
@@ -82,6 +89,28 @@ def load_study(path: str | Path | None = None) -> dict:
             raise InputError(f"{p}: unknown rheology schema {d.get('schema')!r}")
         _CACHE[key] = d
     return _CACHE[key]
+
+
+def load_dense(path: str | Path | None = None) -> dict:
+    """The study's points at phi >= 0.8 rerun with the calibrated set-up
+    (:func:`mcdem.calibrated`: ``mc_patch_cal``, the patch closure fitted to the lattice FEM),
+    beside the shipped study's ``amc_cal`` and ``hertz`` runs of the same states
+    (:mod:`mcdem.workflows.campaign.dense`): ``points`` (the rerun's runs, as
+    :func:`load_study`'s), ``states`` (p*, p_k*, Z of each model per state and p* over
+    ``amc_cal``'s), ``kinetic`` (p_k*(3e-4) / p_k*(3e-3) per phi, mu, nu and model),
+    ``nu_effect`` (p_QS(nu) / p_QS(0.3) per model and phi, and beyond the contact modulus),
+    ``cost``. The surface of :func:`pressure` is not refitted on it (the rerun covers
+    phi >= 0.8 only)."""
+    p = Path(path) if path is not None else DENSE_PATH
+    if not p.is_file():
+        raise InputError(
+            f"no dense rerun at {p} (run: mcdem campaign shear dense, then "
+            "mcdem analyze dense DIR --store)"
+        )
+    d = json.loads(p.read_text())
+    if d.get("schema") != DENSE_SCHEMA:
+        raise InputError(f"{p}: unknown schema {d.get('schema')!r} (expected {DENSE_SCHEMA})")
+    return d
 
 
 def _renamed(d: dict, names: dict) -> dict:

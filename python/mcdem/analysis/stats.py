@@ -144,7 +144,7 @@ def ratio_mean(num, den) -> tuple[float, float]:
 def bootstrap_rms(values, rng, n: int = 1000) -> tuple[float | None, float | None]:
     """(RMS, bootstrap standard error over the entries) of ``values`` (e.g. per-packing
     errors; non-finite entries dropped): ``n`` resamples with replacement drawn from ``rng``
-    (a :class:`numpy.random.Generator`). ``(None, None)`` for no finite entry, ``(value,
+    (a ``numpy.random.Generator``). ``(None, None)`` for no finite entry, ``(value,
     None)`` for one."""
     v = np.asarray(values, float)
     v = v[np.isfinite(v)]

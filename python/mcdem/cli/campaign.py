@@ -1,4 +1,4 @@
-"""``mcdem campaign shear SPEC`` and ``mcdem analyze shear DIR``
+"""``mcdem campaign shear SPEC``, ``mcdem analyze shear DIR`` and ``mcdem analyze dense DIR``
 (see :mod:`mcdem.workflows.campaign`).
 
 Examples::
@@ -9,6 +9,8 @@ Examples::
     mcdem campaign shear full --jobqueue slurm                   # dask-jobqueue on Slurm
     mcdem campaign shear full --estimate                         # cost only, runs nothing
     mcdem analyze shear runs/shear_default
+    mcdem campaign shear dense --dir runs/shear_dense            # phi >= 0.8, mcdem.calibrated
+    mcdem analyze dense runs/shear_dense --store                 # against the shipped study
 """
 
 from __future__ import annotations
@@ -19,6 +21,8 @@ import sys
 from pathlib import Path
 
 from ..workflows.campaign import analyze, estimate_cost, load_spec, run_campaign
+from ..workflows.campaign.dense import __doc__ as dense_doc
+from ..workflows.campaign.dense import dense_rerun, format_dense, store_dense
 from ..workflows.campaign.spec import measure_throughput, packaged_specs
 from ._help import HelpFormatter
 
@@ -75,6 +79,21 @@ def add_parser(subparsers) -> None:
         "shows it",
     )
     q.set_defaults(func=_analyze)
+    dn = asub.add_parser(
+        "dense",
+        help="the dense rerun (spec dense) against the shipped study",
+        description=dense_doc,
+        formatter_class=HelpFormatter,
+    )
+    dn.add_argument("dir", help="campaign directory of mcdem campaign shear dense")
+    dn.add_argument("--out", default=None, help="output directory (default DIR/analysis)")
+    dn.add_argument(
+        "--store",
+        action="store_true",
+        help="also write it into the package (mcdem/data/rheology_dense.json, read by "
+        "mcdem.rheology.load_dense)",
+    )
+    dn.set_defaults(func=_analyze_dense)
     a.set_defaults(func=lambda a_: (a.print_help(), 2)[1])
 
 
@@ -111,6 +130,14 @@ def value_pm(v, err, fmt: str) -> str:
     if err is None or not math.isfinite(err):
         return f"{v:{fmt}} (no error estimate)"
     return f"{v:{fmt}} +- {err:.2g}"
+
+
+def _analyze_dense(args) -> int:
+    doc = dense_rerun(args.dir)
+    paths = store_dense(doc, args.out or Path(args.dir) / "analysis", store=args.store)
+    print(format_dense(doc))
+    print("\n".join(f"{k}: {v}" for k, v in paths.items()))
+    return 0
 
 
 def _analyze(args) -> int:

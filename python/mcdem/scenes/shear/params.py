@@ -181,7 +181,7 @@ class ShearParams:
 
     @classmethod
     def resolve(cls, **kw) -> ShearParams:
-        """The parameters ``kw``, a calibrated model's (:data:`CALIBRATED`) with its stored
+        """The parameters ``kw``, a calibrated model's (``CALIBRATED``) with its stored
         values filled in as :meth:`calibrated` does, any other model's as given;
         :class:`~mcdem.InputError` naming unknown parameters."""
         return cls.calibrated(**kw) if kw.get("model") in CALIBRATED else cls.from_dict(kw)

@@ -300,11 +300,12 @@ def held_out_values(rows: list[dict], spread: dict | float | None, leave=LEAVE_O
     return out
 
 
-def study_points(rows: list[dict]) -> list[dict]:
-    """The study's table as :func:`mcdem.rheology.load_study` returns it."""
+def study_points(rows: list[dict], models=STUDY_MODELS) -> list[dict]:
+    """The study's table as :func:`mcdem.rheology.load_study` returns it (the runs of
+    ``models``)."""
     out = []
     for r in rows:
-        if r["model"] not in STUDY_MODELS or r["status"] == "missing":
+        if r["model"] not in models or r["status"] == "missing":
             continue
         out.append(
             {

@@ -1,0 +1,109 @@
+"""The dense rerun's comparison (mcdem.workflows.campaign.dense): identities on a rerun made
+from the shipped study's own runs, and the package reader."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+import mcdem
+from mcdem.rheology import load_dense, load_study
+from mcdem.workflows.campaign.dense import NEW_MODEL, compare_dense, format_dense
+
+SCALE_P, SCALE_PK = 1.1, 2.0
+
+
+def _times(a, x):
+    return None if x is None else a * x
+
+
+@pytest.fixture(scope="module")
+def fake():
+    """A 'rerun' that is the shipped amc_cal runs at phi >= 0.8 with p* x 1.1 and p_k* x 2."""
+    pts = load_study()["points"]
+    new = [
+        {
+            **p,
+            "model": NEW_MODEL,
+            "p_star": _times(SCALE_P, p["p_star"]),
+            "p_star_err": _times(SCALE_P, p["p_star_err"]),
+            "p_k_star": _times(SCALE_PK, p["p_k_star"]),
+            "p_k_star_err": _times(SCALE_PK, p["p_k_star_err"]),
+        }
+        for p in pts
+        if p["model"] == "amc_cal" and p["phi"] >= 0.8
+    ]
+    return new, pts, compare_dense(new, pts)
+
+
+def test_states_pair_the_same_run(fake):
+    new, pts, doc = fake
+    done = [s for s in doc["states"] if s["amc_cal"]["status"] == "done"]
+    assert len(doc["states"]) == len([p for p in new if p.get("preparation", "grow") == "grow"])
+    assert len(done) > 50
+    for s in done:
+        assert s["p_ratio_to_amc_cal"] == pytest.approx(SCALE_P, rel=1e-12)
+        assert s["hertz"]["p_star"] > 0 and s[NEW_MODEL]["z"] == s["amc_cal"]["z"]
+
+
+def test_kinetic_ratio_is_slow_over_fast(fake):
+    new, pts, doc = fake
+    assert doc["kinetic"]
+    for k in doc["kinetic"]:
+        if "amc_cal" not in k:
+            continue
+        # the scale cancels: the same ratio as the shipped model's
+        assert k[NEW_MODEL]["ratio"] == pytest.approx(k["amc_cal"]["ratio"], rel=1e-12)
+        # and it is the 3e-4 run over the 3e-3 run of that state, from the raw points
+        want = {
+            p["shear_rate_star"]: p["p_k_star"]
+            for p in pts
+            if p["model"] == "hertz"
+            and p.get("preparation", "grow") == "grow"
+            and (p["phi"], p["friction"], p["poisson_ratio"])
+            == (k["phi"], k["friction"], k["poisson_ratio"])
+        }
+        assert k["hertz"]["ratio"] == pytest.approx(want[3e-4] / want[3e-3], rel=1e-12)
+    # the shipped study's heating (issue #24): amc_cal at nu 0.5, mu 0.3, phi 0.85 far above
+    # Hertz's quasi-static ~0.01-0.02
+    k = next(
+        k
+        for k in doc["kinetic"]
+        if (k["phi"], k["friction"], k["poisson_ratio"]) == (0.85, 0.3, 0.5)
+    )
+    assert k["amc_cal"]["ratio"] > 0.2 and k["hertz"]["ratio"] < 0.05
+
+
+def test_nu_effect_matches_the_study_findings(fake):
+    new, pts, doc = fake
+    ne = doc["nu_effect"]
+    # the scale cancels in a ratio: the rerun's nu effect is amc_cal's
+    for phi, e in ne["amc_cal"].items():
+        for nu, v in e["nu"].items():
+            assert ne[NEW_MODEL][phi]["nu"][nu]["ratio"] == pytest.approx(v["ratio"], rel=1e-12)
+    # Hertz beyond its contact modulus: (1 - 0.3^2) / (1 - 0.5^2) divided out
+    h = ne["hertz"][0.85]["nu"][0.5]
+    assert h["modulus_ratio"] == pytest.approx(0.91 / 0.75, rel=1e-12)
+    assert h["ratio_beyond_modulus"] == pytest.approx(h["ratio"] / h["modulus_ratio"])
+    # the study's own headline at phi 0.85 (findings of rheology.json) is the same number
+    f = load_study()["findings"]["models"]["amc_cal"]["nu_effect"]
+    assert ne["amc_cal"][0.85]["nu"][0.5]["ratio"] == pytest.approx(f["ratio"], rel=1e-9)
+    assert "| 0.85 |" in format_dense(
+        {
+            "model": NEW_MODEL,
+            "baselines": ["amc_cal", "hertz"],
+            "kinetic_rates": [3e-4, 3e-3],
+            "cost": {"done": 1, "stopped": 0, "missing": 0, "n_runs": 1, "worker_seconds": 1.0},
+            **json.loads(json.dumps(doc, default=float)),
+        }
+    )
+
+
+def test_load_dense_errors(tmp_path):
+    with pytest.raises(mcdem.InputError, match="mcdem analyze dense"):
+        load_dense(tmp_path / "none.json")
+    f = tmp_path / "other.json"
+    f.write_text(json.dumps({"schema": "x"}))
+    with pytest.raises(mcdem.InputError, match="unknown schema"):
+        load_dense(f)
