@@ -7,6 +7,7 @@ Examples::
     mcdem campaign shear default --dir runs/shear_default        # packaged reduced-N spec
     mcdem campaign shear my.toml --scheduler tcp://host:8786     # an existing dask cluster
     mcdem campaign shear full --jobqueue slurm                   # dask-jobqueue on Slurm
+    mcdem campaign shear full --jobqueue slurm --dry-run         # its job script, submits nothing
     mcdem campaign shear full --estimate                         # cost only, runs nothing
     mcdem analyze shear runs/shear_default
     mcdem campaign shear dense --dir runs/shear_dense            # phi >= 0.8, mcdem.calibrated
@@ -20,7 +21,13 @@ import math
 import sys
 from pathlib import Path
 
-from ..workflows.campaign import analyze, estimate_cost, load_spec, run_campaign
+from ..workflows.campaign import (
+    analyze,
+    estimate_cost,
+    load_spec,
+    plan_campaign,
+    run_campaign,
+)
 from ..workflows.campaign.dense import __doc__ as dense_doc
 from ..workflows.campaign.dense import dense_rerun, format_dense, store_dense
 from ..workflows.campaign.spec import measure_throughput, packaged_specs
@@ -47,6 +54,12 @@ def add_parser(subparsers) -> None:
         "--estimate",
         action="store_true",
         help="print the estimated cost (a short measured run) and exit",
+    )
+    p.add_argument(
+        "--dry-run",
+        action="store_true",
+        help="print what would run (finished, resumable and new runs; with --jobqueue slurm "
+        "the job options and the batch script of one worker job) and submit nothing",
     )
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(
@@ -100,12 +113,20 @@ def add_parser(subparsers) -> None:
 def _campaign(args) -> int:
     spec = load_spec(args.spec)
     if args.estimate:
-        rates = measure_throughput({p.model for p in spec.runs()})
+        rates = measure_throughput({p.model for p in spec.runs()}, n=max(p.n for p in spec.runs()))
         est = estimate_cost(spec, rates, args.workers or spec.cluster.get("n_workers", 2))
         est["measured_atom_steps_per_s_1thread"] = rates
         print(json.dumps(est, indent=1))
         return 0
     d = Path(args.dir or f"campaign_{spec.name}")
+    if args.dry_run:
+        plan = plan_campaign(spec, d, jobqueue=args.jobqueue, n_workers=args.workers)
+        script = plan.pop("job_script", None)
+        print(json.dumps(plan, indent=1))
+        if script is not None:
+            print(f"# the batch script of each of the {plan['workers']} worker jobs:")
+            print(script)
+        return 0
     rep = run_campaign(
         spec,
         d,

@@ -7,7 +7,8 @@
 * ``"inline"`` — no cluster: tasks run in this process, one after the other (tests, debugging);
 * an address (``tcp://host:8786``) — an existing scheduler;
 * ``"slurm"`` — a dask-jobqueue ``SLURMCluster`` scaled to ``n_workers`` jobs of one core
-  (needs ``pip install 'mcdem[jobqueue]'``; ``slurm_options`` go to its constructor).
+  (needs ``pip install 'mcdem[jobqueue]'``; ``slurm``: the options of :func:`slurm_options`);
+  :func:`slurm_job_script` shows the batch script of one job without submitting it.
 """
 
 from __future__ import annotations
@@ -16,12 +17,49 @@ import logging
 
 from ..errors import InputError
 
-__all__ = ["make_client", "close_client"]
+__all__ = ["make_client", "close_client", "slurm_options", "slurm_job_script"]
 
 
-def make_client(
-    scheduler: str | None = None, n_workers: int = 2, slurm_options: dict | None = None
-):
+def slurm_options(options: dict | None = None) -> dict:
+    """The ``SLURMCluster`` keywords of one worker job: one core, one single-threaded worker
+    process, 4 GB, ``OMP_NUM_THREADS=1`` in the job's prologue; ``options`` (a spec's
+    ``[cluster.slurm]`` table: ``queue``, ``account``, ``walltime``, ``memory``,
+    ``job_extra_directives``, ...) override or add to them."""
+    return {
+        "cores": 1,
+        "processes": 1,
+        "memory": "4GB",
+        "job_script_prologue": ["export OMP_NUM_THREADS=1"],
+        **(options or {}),
+    }
+
+
+def _slurm_cluster(options: dict | None):
+    try:
+        from dask_jobqueue import SLURMCluster
+    except ImportError:
+        raise InputError(
+            "--jobqueue slurm needs dask-jobqueue (pip install 'mcdem[jobqueue]' "
+            "or pip install dask-jobqueue)"
+        ) from None
+    try:
+        return SLURMCluster(**slurm_options(options))
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"[cluster.slurm] options {options}: {exc}") from None
+
+
+def slurm_job_script(options: dict | None = None) -> str:
+    """The batch script dask-jobqueue would submit (``sbatch``) for each worker job with
+    these options (:func:`slurm_options`); submits nothing (the scheduler address in it is
+    the one of a scheduler started and closed for the purpose)."""
+    cluster = _slurm_cluster(options)
+    try:
+        return cluster.job_script()
+    finally:
+        cluster.close()
+
+
+def make_client(scheduler: str | None = None, n_workers: int = 2, slurm: dict | None = None):
     """``(client, cluster)`` for ``scheduler`` (module docstring); ``client`` is ``None`` for
     ``"inline"``, ``cluster`` is ``None`` unless this call started one. Close both when done."""
     if scheduler == "inline":
@@ -29,21 +67,7 @@ def make_client(
     from distributed import Client, LocalCluster
 
     if scheduler == "slurm":
-        try:
-            from dask_jobqueue import SLURMCluster
-        except ImportError:
-            raise InputError(
-                "--jobqueue slurm needs dask-jobqueue (pip install 'mcdem[jobqueue]' "
-                "or pip install dask-jobqueue)"
-            ) from None
-        kw = {
-            "cores": 1,
-            "processes": 1,
-            "memory": "4GB",
-            "job_script_prologue": ["export OMP_NUM_THREADS=1"],
-            **(slurm_options or {}),
-        }
-        cluster = SLURMCluster(**kw)
+        cluster = _slurm_cluster(slurm)
         cluster.scale(jobs=int(n_workers))
         return Client(cluster), cluster
     if scheduler:

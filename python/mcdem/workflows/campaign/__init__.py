@@ -31,7 +31,7 @@ a run that raises is reported and retried once.
 """
 
 from .analysis import analyze, quasistatic_branch
-from .runner import run_campaign
+from .runner import plan_campaign, run_campaign
 from .spec import FULL_N, CampaignSpec, estimate_cost, load_spec
 from .table import TABLE_COLUMNS, gather_table, read_table
 
@@ -39,6 +39,7 @@ __all__ = [
     "CampaignSpec",
     "load_spec",
     "run_campaign",
+    "plan_campaign",
     "read_table",
     "analyze",
     "estimate_cost",

@@ -12,11 +12,11 @@ from ...engine import parallel
 from ...errors import InputError
 from ...io.files import atomic_write_text, write_json
 from ...scenes.shear import ShearParams, load_packing, packing_path, run_shear
-from ..cluster import close_client, make_client
+from ..cluster import close_client, make_client, slurm_job_script, slurm_options
 from .spec import CampaignSpec
 from .table import gather_table
 
-__all__ = ["run_campaign"]
+__all__ = ["run_campaign", "plan_campaign"]
 
 
 def _packing_task(params: dict, packing_dir: str) -> str:
@@ -30,6 +30,50 @@ def _run_task(params: dict, run_dir: str, packing_dir: str, _packing: str | None
     os.environ["OMP_NUM_THREADS"] = "1"
     parallel.set_num_threads(1)
     return run_shear(ShearParams.from_dict(params), run_dir, packing_dir=packing_dir)
+
+
+def plan_campaign(
+    spec: CampaignSpec,
+    directory: str | Path,
+    jobqueue: str | None = None,
+    n_workers: int | None = None,
+) -> dict:
+    """What :func:`run_campaign` would do, doing none of it (``--dry-run``): the runs of
+    ``spec`` that ``directory`` has finished (``summary.json``), that would resume from a
+    checkpoint, and that would start; the workers; with ``jobqueue="slurm"`` the
+    ``SLURMCluster`` options (the spec's ``[cluster.slurm]`` over the defaults) and the batch
+    script of one worker job (:func:`~mcdem.workflows.cluster.slurm_job_script`)."""
+    d = Path(directory)
+    state: dict = {"done": [], "resume": [], "start": []}
+    for p in spec.runs():
+        rd = d / "runs" / p.key()
+        kind = (
+            "done"
+            if (rd / "summary.json").exists()
+            else "resume"
+            if (rd / "checkpoint.h5").exists()
+            else "start"
+        )
+        state[kind].append(p)
+    workers = int(n_workers or spec.cluster.get("n_workers", 2))
+    plan = {
+        "campaign": spec.name,
+        "directory": str(d),
+        "n_runs": sum(len(v) for v in state.values()),
+        **{k: len(v) for k, v in state.items()},
+        "by_model": {
+            m: sum(p.model == m for p in state["resume"] + state["start"])
+            for m in sorted({p.model for p in spec.runs()})
+        },
+        "workers": workers,
+        "cluster": "local" if jobqueue is None else jobqueue,
+    }
+    if jobqueue == "slurm":
+        plan["slurm_options"] = slurm_options(spec.cluster.get("slurm"))
+        plan["job_script"] = slurm_job_script(spec.cluster.get("slurm"))
+    elif jobqueue is not None:
+        raise InputError(f"--jobqueue: only 'slurm' is supported, got {jobqueue!r}")
+    return plan
 
 
 def run_campaign(
@@ -68,7 +112,7 @@ def run_campaign(
         client, cluster = make_client(
             "slurm" if jobqueue == "slurm" else scheduler,
             int(n_workers or spec.cluster.get("n_workers", 2)),
-            slurm_options=spec.cluster.get("slurm"),
+            slurm=spec.cluster.get("slurm"),
         )
         try:
             # one packing task per packing file: the file name carries everything the packing

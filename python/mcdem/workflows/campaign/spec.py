@@ -133,23 +133,25 @@ def load_spec(path: str | Path) -> CampaignSpec:
     return spec
 
 
-def measure_throughput(models, cache_dir: Path | None = None) -> dict:
-    """Single-thread atom-steps/s of a short sheared run per model (and Hertz): N = 2000,
-    phi = 0.70, nu = 0.5, mu = 0.3, gamma_dot* = 1e-3, 100 steps of warm-up then 400 timed;
-    the packing cached in ``cache_dir`` (default ``~/.cache/mcdem``). The rates
-    :func:`estimate_cost` takes."""
+def measure_throughput(models, cache_dir: Path | None = None, n: int = 2000) -> dict:
+    """Single-thread atom-steps/s of a short sheared run per model (and Hertz): ``n``
+    spheres (the spec's N: the per-particle cost depends on N through the caches), phi = 0.70,
+    nu = 0.5, mu = 0.3, gamma_dot* = 1e-3, warm-up then timed steps (100 and 400 at N = 2,000,
+    fewer at larger N, at least 20 and 50); the packing cached in ``cache_dir`` (default
+    ``~/.cache/mcdem``). The rates :func:`estimate_cost` takes."""
     cache = Path(cache_dir) if cache_dir is not None else Path.home() / ".cache" / "mcdem"
+    warm, timed = max(20, 200_000 // n), max(50, 800_000 // n)
     rates = {}
     for model in sorted(set(models) | {"hertz"}):
-        kw = dict(phi=0.70, shear_rate_star=1e-3, n=2000, poisson=0.5, model=model)
+        kw = dict(phi=0.70, shear_rate_star=1e-3, n=int(n), poisson=0.5, model=model)
         p = ShearParams.resolve(**kw)
         with parallel.num_threads(1):
             x, r, L = load_packing(p, cache)
             sim = build_simulation(p, x, r, L)
-            sim.run(100)
+            sim.run(warm)
             t = time.perf_counter()
-            sim.run(400)
-            rates[model] = 2000 * 400 / (time.perf_counter() - t)
+            sim.run(timed)
+            rates[model] = n * timed / (time.perf_counter() - t)
     return rates
 
 
@@ -161,6 +163,7 @@ def estimate_cost(spec: CampaignSpec, atom_steps_per_s, n_workers: int = 2) -> d
     steady costs up to pre + max_transient + sample)."""
     rates = atom_steps_per_s if isinstance(atom_steps_per_s, dict) else {"hertz": atom_steps_per_s}
     total = worst = seconds = worst_s = 0.0
+    per_run = []
     for p in spec.runs():
         rate = rates.get(p.model, rates["hertz"])
         steps = 1.0 / (p.shear_rate_star * shear_timestep(p))
@@ -174,11 +177,16 @@ def estimate_cost(spec: CampaignSpec, atom_steps_per_s, n_workers: int = 2) -> d
         worst += b
         seconds += a / rate
         worst_s += b / rate
+        per_run.append(a / rate)
+    per_run.sort()
     return {
         "runs": len(spec.runs()),
         "atom_steps": total,
         "worker_hours": seconds / 3600.0,
         "wall_hours": seconds / 3600.0 / n_workers,
         "wall_hours_worst": worst_s / 3600.0 / n_workers,
+        # one run on one worker (the minimum strain): what a batch job's wall clock must allow
+        "run_hours_median": per_run[len(per_run) // 2] / 3600.0 if per_run else 0.0,
+        "run_hours_longest": per_run[-1] / 3600.0 if per_run else 0.0,
         "rates": rates,
     }
