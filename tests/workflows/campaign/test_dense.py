@@ -77,27 +77,32 @@ def test_kinetic_ratio_is_slow_over_fast(fake):
 
 def test_nu_effect_matches_the_study_findings(fake):
     new, pts, doc = fake
-    ne = doc["nu_effect"]
-    # the scale cancels in a ratio: the rerun's nu effect is amc_cal's
-    for phi, e in ne["amc_cal"].items():
-        for nu, v in e["nu"].items():
-            assert ne[NEW_MODEL][phi]["nu"][nu]["ratio"] == pytest.approx(v["ratio"], rel=1e-12)
+    ne = {(v["model"], v["phi"], v["poisson_ratio"]): v for v in doc["nu_effect"]}
+    # the scale cancels in a ratio: the rerun's nu effect is amc_cal's, at every phi and nu
+    adv = [k for k in ne if k[0] == "amc_cal"]
+    assert {k[2] for k in adv} == {0.4, 0.45, 0.5} and {k[1] for k in adv} >= {0.8, 0.85}
+    for k in adv:
+        assert ne[(NEW_MODEL, *k[1:])]["ratio"] == pytest.approx(ne[k]["ratio"], rel=1e-12)
     # Hertz beyond its contact modulus: (1 - 0.3^2) / (1 - 0.5^2) divided out
-    h = ne["hertz"][0.85]["nu"][0.5]
+    h = ne[("hertz", 0.85, 0.5)]
     assert h["modulus_ratio"] == pytest.approx(0.91 / 0.75, rel=1e-12)
     assert h["ratio_beyond_modulus"] == pytest.approx(h["ratio"] / h["modulus_ratio"])
+    assert h["ratio"] == pytest.approx(h["p_qs"] / h["p_qs_ref"], rel=1e-12)
     # the study's own headline at phi 0.85 (findings of rheology.json) is the same number
     f = load_study()["findings"]["models"]["amc_cal"]["nu_effect"]
-    assert ne["amc_cal"][0.85]["nu"][0.5]["ratio"] == pytest.approx(f["ratio"], rel=1e-9)
-    assert "| 0.85 |" in format_dense(
+    assert ne[("amc_cal", 0.85, 0.5)]["ratio"] == pytest.approx(f["ratio"], rel=1e-9)
+    # the document survives JSON (flat rows, no float keys) and formats
+    doc = json.loads(json.dumps(doc))
+    md = format_dense(
         {
             "model": NEW_MODEL,
             "baselines": ["amc_cal", "hertz"],
             "kinetic_rates": [3e-4, 3e-3],
             "cost": {"done": 1, "stopped": 0, "missing": 0, "n_runs": 1, "worker_seconds": 1.0},
-            **json.loads(json.dumps(doc, default=float)),
+            **doc,
         }
     )
+    assert "| hertz | 0.85 | 0.5 |" in md and "| 0.85 | 0.0003 | 0.3 | 0.5 |" in md
 
 
 def test_load_dense_errors(tmp_path):

@@ -12,7 +12,7 @@ same state (:func:`mcdem.rheology.load_study`: the calibrated half-space advance
   model over ``amc_cal``'s;
 * ``kinetic``: the kinetic pressure's rate ratio p_k*(3e-4) / p_k*(3e-3) per (phi, mu, nu)
   and model (a quasi-static flow's p_k* ~ gamma_dot*^2 gives 0.01; the issue's bar is 0.05);
-* ``nu_effect``: per model and phi at mu = 0.3, p_QS(nu) / p_QS(0.3) for every nu run
+* ``nu_effect``: one row per model, phi and nu at mu = 0.3: p_QS(nu) / p_QS(0.3)
   (the low-rate plateau of :func:`mcdem.workflows.campaign.quasistatic_branch`, the study's
   definition), and the ratio left after dividing out the contact modulus
   E* = e_scale E / (2 (1 - nu^2));
@@ -178,33 +178,36 @@ def compare_dense(new: list[dict], study_points: list[dict]) -> dict:
         if NEW_MODEL in row:
             kinetic.append(row)
 
-    nu_effect: dict = {}
+    nu_effect = []
+    phis = sorted({k[0] for k in by_model[NEW_MODEL]})
     for m in (NEW_MODEL, *BASELINES):
-        pts = [p for p in (new if m == NEW_MODEL else base) if p["model"] == m]
+        pts = new if m == NEW_MODEL else [p for p in base if p["model"] == m]
         plat = _plateaus(pts, m, NU_FRICTION)
         rows_m = [{"poisson": p["poisson_ratio"], "e_scale": p.get("e_scale")} for p in pts]
         ref = plat.get(_NU_REF, {})
-        per_phi = {}
-        for phi in sorted({k[0] for k in by_model[NEW_MODEL]}):
-            if phi not in ref:
-                continue
-            a = ref[phi]
-            per_nu = {}
+        for phi in phis:
             for nu, qs in plat.items():
-                if nu == _NU_REF or phi not in qs:
+                if nu == _NU_REF or phi not in qs or phi not in ref:
                     continue
-                r, e = _ratio(qs[phi]["p_qs"], qs[phi]["p_qs_err"], a["p_qs"], a["p_qs_err"])
+                a, q = ref[phi], qs[phi]
+                r, e = _ratio(q["p_qs"], q["p_qs_err"], a["p_qs"], a["p_qs_err"])
                 mod = _estar_scale(rows_m, nu) / _estar_scale(rows_m, _NU_REF)
-                per_nu[nu] = {
-                    "ratio": r,
-                    "ratio_err": e,
-                    "modulus_ratio": mod,
-                    "ratio_beyond_modulus": r / mod,
-                    "ratio_beyond_modulus_err": None if e is None else e / mod,
-                }
-            if per_nu:
-                per_phi[phi] = {"p_qs_ref": a["p_qs"], "p_qs_ref_err": a["p_qs_err"], "nu": per_nu}
-        nu_effect[m] = per_phi
+                nu_effect.append(
+                    {
+                        "model": m,
+                        "phi": phi,
+                        "poisson_ratio": nu,
+                        "p_qs": q["p_qs"],
+                        "p_qs_err": q["p_qs_err"],
+                        "p_qs_ref": a["p_qs"],
+                        "p_qs_ref_err": a["p_qs_err"],
+                        "ratio": r,
+                        "ratio_err": e,
+                        "modulus_ratio": mod,
+                        "ratio_beyond_modulus": r / mod,
+                        "ratio_beyond_modulus_err": None if e is None else e / mod,
+                    }
+                )
     return {"states": states, "kinetic": kinetic, "nu_effect": nu_effect}
 
 
@@ -256,14 +259,14 @@ def format_dense(doc: dict) -> str:
             + " |"
         )
     out += ["", f"p_QS(nu) / p_QS({_NU_REF}) at mu {NU_FRICTION} (beyond the contact modulus):", ""]
-    for m in ms:
-        for phi, e in doc["nu_effect"].get(m, {}).items():
-            parts = [
-                f"nu {float(nu):g}: {_fmt(v['ratio'], v['ratio_err'], '.3f')} "
-                f"({_fmt(v['ratio_beyond_modulus'], v['ratio_beyond_modulus_err'], '.3f')})"
-                for nu, v in e["nu"].items()
-            ]
-            out.append(f"* {m}, phi {float(phi):g}: " + "; ".join(parts))
+    out += ["| model | phi | nu | p_QS(nu) / p_QS(0.3) | beyond the contact modulus |"]
+    out += ["|---|---|---|---|---|"]
+    for v in doc["nu_effect"]:
+        out.append(
+            f"| {v['model']} | {v['phi']:g} | {v['poisson_ratio']:g} | "
+            f"{_fmt(v['ratio'], v['ratio_err'], '.3f')} | "
+            f"{_fmt(v['ratio_beyond_modulus'], v['ratio_beyond_modulus_err'], '.3f')} |"
+        )
     return "\n".join(out) + "\n"
 
 
