@@ -98,7 +98,8 @@ def load_dense(path: str | Path | None = None) -> dict:
     (:mod:`mcdem.workflows.campaign.dense`): ``points`` (the rerun's runs, as
     :func:`load_study`'s), ``states`` (p*, p_k*, Z of each model per state and p* over
     ``amc_cal``'s), ``kinetic`` (p_k*(3e-4) / p_k*(3e-3) per phi, mu, nu and model),
-    ``nu_effect`` (p_QS(nu) / p_QS(0.3) per model and phi, and beyond the contact modulus),
+    ``nu_effect`` (rows of model, phi, nu: p_QS(nu) / p_QS(0.3), and beyond the contact
+    modulus),
     ``cost``. The surface of :func:`pressure` is not refitted on it (the rerun covers
     phi >= 0.8 only)."""
     p = Path(path) if path is not None else DENSE_PATH

@@ -50,6 +50,30 @@ def test_shear_fresh_removes_the_run_it_would_resume(tmp_path, capsys):
     assert '"marker"' not in capsys.readouterr().out  # computed again
 
 
+@pytest.mark.filterwarnings("ignore:shear run")
+@pytest.mark.parametrize("model", ["mc_patch_cal", "amc_cal"])
+def test_shear_runs_a_calibrated_model(tmp_path, capsys, model):
+    """``mcdem shear --model`` of a calibrated model fills in its stored calibration."""
+    import json
+
+    import mcdem
+
+    argv = ["shear", "--phi", "0.62", "--shear-rate-star", "0.02", "--n", "120", "--json"]
+    argv += ["--pre-strain", "0.05", "--window-strain", "0.05", "--max-transient-strain", "0.05"]
+    argv += ["--strain", "0.05", "--out", str(tmp_path), "--no-progress", "--model", model]
+    argv += ["--poisson", "0.45"]
+    assert main(argv) == 0
+    params = json.loads((tmp_path / "summary.json").read_text())["params"]
+    closure = "sphere_patch" if model == "mc_patch_cal" else "advanced"
+    want = mcdem.calibrated_parameters(0.45, closure=closure)
+    assert (params["model"], params["gamma"], params["e_scale"], params["mpr"]) == (
+        model,
+        want["gamma"],
+        want["e_scale"],
+        want["mpr"],
+    )
+
+
 def test_run_fresh_and_its_older_spelling(tmp_path, capsys):
     base = ["run", "bed", "--steps", "100", "--out", str(tmp_path), "--no-progress"]
     assert main(base) == 0

@@ -44,6 +44,7 @@ CASES = [
     (["campaign", "shear", "{d}/typed.toml"], "phi"),
     (["campaign", "shear", "{d}/missing.toml"], "missing.toml"),
     (["analyze", "shear", "{d}/no_such_campaign"], "no_such_campaign"),
+    (["analyze", "dense", "{d}/no_such_campaign"], "no_such_campaign"),
     (["shear", "--phi", "0.7", "--shear-rate-star", "5", "--out", "{d}/s5"], "--force"),
     (["shear", "--phi", "2", "--shear-rate-star", "1e-3", "--out", "{d}/s2"], "phi"),
     (

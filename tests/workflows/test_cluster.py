@@ -12,7 +12,7 @@ import pytest
 import mcdem
 from mcdem.cli import main
 from mcdem.workflows.campaign import load_spec, plan_campaign
-from mcdem.workflows.cluster import slurm_job_script, slurm_options
+from mcdem.workflows.cluster import slurm_job_script, slurm_options, walltime_seconds
 
 pytest.importorskip("dask_jobqueue", reason="the Slurm path needs dask-jobqueue ([test] extra)")
 
@@ -31,8 +31,18 @@ def test_job_script_of_one_worker():
     ):
         assert want in lines, want
     worker = next(ln for ln in lines if "dask_worker" in ln)
-    # this interpreter, one single-threaded worker process per job
+    # this interpreter, one single-threaded worker process per job, retiring 15 + 5 min
+    # before the wall clock ends (its run then resumes on a fresh job's worker)
     assert worker.startswith(sys.executable) and "--nthreads 1" in worker
+    assert worker.endswith("--lifetime 6000s --lifetime-stagger 300s")
+    assert walltime_seconds("1-02:03:04") == 93784 and walltime_seconds("90") == 5400
+    assert walltime_seconds("02:00:00") == walltime_seconds("120:00") == 7200
+    with pytest.raises(mcdem.InputError, match="walltime"):
+        walltime_seconds("two hours")
+    # the user's own worker arguments are kept as given
+    assert (
+        slurm_options({"walltime": "1:00:00", "worker_extra_args": []})["worker_extra_args"] == []
+    )
     # the user's options win over the defaults
     assert slurm_options({"memory": "2GB"})["memory"] == "2GB"
     assert "#SBATCH --mem=2G" in slurm_job_script({"memory": "2GB"}).splitlines()
@@ -53,8 +63,10 @@ def test_plan_of_the_full_spec(tmp_path):
     assert (plan["n_runs"], plan["done"], plan["resume"], plan["start"]) == (844, 1, 1, 842)
     assert sum(plan["by_model"].values()) == 843 and plan["workers"] == 64
     assert "#SBATCH -t 24:00:00" in plan["job_script"].splitlines()
+    assert "--lifetime 85200s" in plan["job_script"] and plan["cluster"] == "slurm"
+    local = plan_campaign(spec, d, scheduler="tcp://host:8786")
+    assert local["cluster"] == "tcp://host:8786" and "job_script" not in local
     assert not (d / "spec.toml").exists()  # a dry run writes nothing
-    assert "job_script" not in plan_campaign(spec, d)
     with pytest.raises(mcdem.InputError, match="only 'slurm'"):
         plan_campaign(spec, d, jobqueue="pbs")
 

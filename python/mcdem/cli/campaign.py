@@ -120,7 +120,9 @@ def _campaign(args) -> int:
         return 0
     d = Path(args.dir or f"campaign_{spec.name}")
     if args.dry_run:
-        plan = plan_campaign(spec, d, jobqueue=args.jobqueue, n_workers=args.workers)
+        plan = plan_campaign(
+            spec, d, scheduler=args.scheduler, jobqueue=args.jobqueue, n_workers=args.workers
+        )
         script = plan.pop("job_script", None)
         print(json.dumps(plan, indent=1))
         if script is not None:

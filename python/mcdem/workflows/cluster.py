@@ -6,7 +6,7 @@
   single-threaded worker processes with ``OMP_NUM_THREADS=1`` (one run per core);
 * ``"inline"`` — no cluster: tasks run in this process, one after the other (tests, debugging);
 * an address (``tcp://host:8786``) — an existing scheduler;
-* ``"slurm"`` — a dask-jobqueue ``SLURMCluster`` scaled to ``n_workers`` jobs of one core
+* ``"slurm"`` — a dask-jobqueue ``SLURMCluster`` held at ``n_workers`` jobs of one core
   (needs ``pip install 'mcdem[jobqueue]'``; ``slurm``: the options of :func:`slurm_options`);
   :func:`slurm_job_script` shows the batch script of one job without submitting it.
 """
@@ -17,21 +17,57 @@ import logging
 
 from ..errors import InputError
 
-__all__ = ["make_client", "close_client", "slurm_options", "slurm_job_script"]
+__all__ = ["make_client", "close_client", "slurm_options", "slurm_job_script", "walltime_seconds"]
+
+
+#: a worker retires this long before its job's wall clock ends (dask-jobqueue's advice for
+#: walltime-limited jobs), staggered so that the workers do not all retire at once [s]
+LIFETIME_MARGIN_S, LIFETIME_STAGGER_S = 900, 300
+
+
+def walltime_seconds(walltime: str) -> int:
+    """Seconds of a Slurm time limit: ``MM``, ``MM:SS``, ``HH:MM:SS``, ``D-HH``,
+    ``D-HH:MM`` or ``D-HH:MM:SS``; :class:`~mcdem.InputError` otherwise."""
+    try:
+        days, _, rest = str(walltime).rpartition("-")
+        parts = [int(x) for x in rest.split(":")]
+        if days:
+            h, m, sec = (parts + [0, 0])[:3]
+            return ((int(days) * 24 + h) * 60 + m) * 60 + sec
+        if len(parts) == 3:
+            return (parts[0] * 60 + parts[1]) * 60 + parts[2]
+        if len(parts) in (1, 2):
+            return parts[0] * 60 + (parts[1] if len(parts) == 2 else 0)
+    except ValueError:
+        pass
+    raise InputError(f"[cluster.slurm] walltime {walltime!r} is not a Slurm time limit")
 
 
 def slurm_options(options: dict | None = None) -> dict:
     """The ``SLURMCluster`` keywords of one worker job: one core, one single-threaded worker
     process, 4 GB, ``OMP_NUM_THREADS=1`` in the job's prologue; ``options`` (a spec's
     ``[cluster.slurm]`` table: ``queue``, ``account``, ``walltime``, ``memory``,
-    ``job_extra_directives``, ...) override or add to them."""
-    return {
+    ``job_extra_directives``, ...) override or add to them. With a ``walltime`` and no
+    ``worker_extra_args`` of the user's, the worker retires :data:`LIFETIME_MARGIN_S` before
+    the job ends (``--lifetime``, staggered): its run is rescheduled and resumes from its
+    checkpoint on a worker of a fresh job (:func:`make_client` keeps the job count)."""
+    kw = {
         "cores": 1,
         "processes": 1,
         "memory": "4GB",
         "job_script_prologue": ["export OMP_NUM_THREADS=1"],
         **(options or {}),
     }
+    if "walltime" in kw and "worker_extra_args" not in kw:
+        wall = walltime_seconds(kw["walltime"])
+        life = max(wall - LIFETIME_MARGIN_S - LIFETIME_STAGGER_S, wall // 2)
+        kw["worker_extra_args"] = [
+            "--lifetime",
+            f"{life}s",
+            "--lifetime-stagger",
+            f"{min(LIFETIME_STAGGER_S, wall // 10)}s",
+        ]
+    return kw
 
 
 def _slurm_cluster(options: dict | None):
@@ -68,7 +104,8 @@ def make_client(scheduler: str | None = None, n_workers: int = 2, slurm: dict | 
 
     if scheduler == "slurm":
         cluster = _slurm_cluster(slurm)
-        cluster.scale(jobs=int(n_workers))
+        # adaptive with a fixed job count: a job that ends (wall clock) is replaced
+        cluster.adapt(minimum_jobs=int(n_workers), maximum_jobs=int(n_workers))
         return Client(cluster), cluster
     if scheduler:
         return Client(scheduler), None

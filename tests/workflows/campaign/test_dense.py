@@ -30,6 +30,7 @@ def fake():
             "p_star_err": _times(SCALE_P, p["p_star_err"]),
             "p_k_star": _times(SCALE_PK, p["p_k_star"]),
             "p_k_star_err": _times(SCALE_PK, p["p_k_star_err"]),
+            "e_scale": 1.0 - 0.1 * p["poisson_ratio"],  # its own modulus scale per nu
         }
         for p in pts
         if p["model"] == "amc_cal" and p["phi"] >= 0.8
@@ -44,7 +45,16 @@ def test_states_pair_the_same_run(fake):
     assert len(done) > 50
     for s in done:
         assert s["p_ratio_to_amc_cal"] == pytest.approx(SCALE_P, rel=1e-12)
-        assert s["hertz"]["p_star"] > 0 and s[NEW_MODEL]["z"] == s["amc_cal"]["z"]
+        assert s[NEW_MODEL]["z"] == s["amc_cal"]["z"]
+        raw = next(
+            p
+            for p in pts
+            if p["model"] == "hertz"
+            and p.get("preparation", "grow") == "grow"
+            and (p["phi"], p["shear_rate_star"], p["friction"], p["poisson_ratio"])
+            == (s["phi"], s["shear_rate_star"], s["friction"], s["poisson_ratio"])
+        )
+        assert s["hertz"]["p_star"] == raw["p_star"] and s["hertz"]["z"] == raw["z"]
 
 
 def test_kinetic_ratio_is_slow_over_fast(fake):
@@ -82,7 +92,12 @@ def test_nu_effect_matches_the_study_findings(fake):
     adv = [k for k in ne if k[0] == "amc_cal"]
     assert {k[2] for k in adv} == {0.4, 0.45, 0.5} and {k[1] for k in adv} >= {0.8, 0.85}
     for k in adv:
-        assert ne[(NEW_MODEL, *k[1:])]["ratio"] == pytest.approx(ne[k]["ratio"], rel=1e-12)
+        mine = ne[(NEW_MODEL, *k[1:])]
+        assert mine["ratio"] == pytest.approx(ne[k]["ratio"], rel=1e-12)
+        # ... but divided by its own contact modulus (e_scale 1 - 0.1 nu of the fake)
+        nu = k[2]
+        want = (1 - 0.1 * nu) / (1 - nu**2) / ((1 - 0.03) / (1 - 0.09))
+        assert mine["modulus_ratio"] == pytest.approx(want, rel=1e-12)
     # Hertz beyond its contact modulus: (1 - 0.3^2) / (1 - 0.5^2) divided out
     h = ne[("hertz", 0.85, 0.5)]
     assert h["modulus_ratio"] == pytest.approx(0.91 / 0.75, rel=1e-12)
@@ -112,3 +127,21 @@ def test_load_dense_errors(tmp_path):
     f.write_text(json.dumps({"schema": "x"}))
     with pytest.raises(mcdem.InputError, match="unknown schema"):
         load_dense(f)
+
+
+def test_the_dense_spec_pairs_every_run_with_the_study():
+    """Every run of spec ``dense`` has an amc_cal and a Hertz run of the same state and
+    protocol in the shipped study."""
+    from mcdem.workflows.campaign import load_spec
+
+    runs = load_spec("dense").runs()
+    assert len(runs) == 120 and {p.model for p in runs} == {NEW_MODEL}
+    study = {
+        (p["model"], p["phi"], p["shear_rate_star"], p["friction"], p["poisson_ratio"], p["n"])
+        for p in load_study()["points"]
+        if p.get("preparation", "grow") == "grow"
+    }
+    for p in runs:
+        assert p.n == 2000 and p.preparation == "grow"
+        for m in ("amc_cal", "hertz"):
+            assert (m, p.phi, p.shear_rate_star, p.friction, p.poisson, 2000.0) in study

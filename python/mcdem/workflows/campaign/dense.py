@@ -101,6 +101,11 @@ def dense_rerun(directory: str | Path, study: dict | None = None) -> dict:
     new = [
         p for p in study_points(rows, models=(NEW_MODEL,)) if p.get("preparation", "grow") == "grow"
     ]
+    if not new:
+        raise InputError(
+            f"{d}: no finished {NEW_MODEL} run (the dense rerun is spec dense: "
+            "mcdem campaign shear dense --dir DIR)"
+        )
     study = load_study() if study is None else study
     walls = [r.get("wall_time_s") for r in rows if r["status"] in ("done", "stopped")]
     cost = {
@@ -175,7 +180,7 @@ def compare_dense(new: list[dict], study_points: list[dict]) -> dict:
             if a and b and a["status"] == b["status"] == "done":
                 r, e = _ratio(a["p_k_star"], a["p_k_star_err"], b["p_k_star"], b["p_k_star_err"])
                 row[m] = {"ratio": r, "ratio_err": e, "steady": bool(a["steady"] and b["steady"])}
-        if NEW_MODEL in row:
+        if any(m in row for m in (NEW_MODEL, *BASELINES)):
             kinetic.append(row)
 
     nu_effect = []
@@ -204,7 +209,7 @@ def compare_dense(new: list[dict], study_points: list[dict]) -> dict:
                         "ratio": r,
                         "ratio_err": e,
                         "modulus_ratio": mod,
-                        "ratio_beyond_modulus": r / mod,
+                        "ratio_beyond_modulus": None if r is None else r / mod,
                         "ratio_beyond_modulus_err": None if e is None else e / mod,
                     }
                 )

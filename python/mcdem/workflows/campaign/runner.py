@@ -35,6 +35,7 @@ def _run_task(params: dict, run_dir: str, packing_dir: str, _packing: str | None
 def plan_campaign(
     spec: CampaignSpec,
     directory: str | Path,
+    scheduler: str | None = None,
     jobqueue: str | None = None,
     n_workers: int | None = None,
 ) -> dict:
@@ -66,7 +67,7 @@ def plan_campaign(
             for m in sorted({p.model for p in spec.runs()})
         },
         "workers": workers,
-        "cluster": "local" if jobqueue is None else jobqueue,
+        "cluster": jobqueue or scheduler or "local",
     }
     if jobqueue == "slurm":
         plan["slurm_options"] = slurm_options(spec.cluster.get("slurm"))

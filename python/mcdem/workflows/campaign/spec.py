@@ -177,7 +177,7 @@ def estimate_cost(spec: CampaignSpec, atom_steps_per_s, n_workers: int = 2) -> d
         worst += b
         seconds += a / rate
         worst_s += b / rate
-        per_run.append(a / rate)
+        per_run.append(b / rate)
     per_run.sort()
     return {
         "runs": len(spec.runs()),
@@ -185,7 +185,8 @@ def estimate_cost(spec: CampaignSpec, atom_steps_per_s, n_workers: int = 2) -> d
         "worker_hours": seconds / 3600.0,
         "wall_hours": seconds / 3600.0 / n_workers,
         "wall_hours_worst": worst_s / 3600.0 / n_workers,
-        # one run on one worker (the minimum strain): what a batch job's wall clock must allow
+        # one run on one worker with its longest transient: what a batch job's wall clock
+        # should allow (a run cut short resumes from its checkpoint)
         "run_hours_median": per_run[len(per_run) // 2] / 3600.0 if per_run else 0.0,
         "run_hours_longest": per_run[-1] / 3600.0 if per_run else 0.0,
         "rates": rates,
