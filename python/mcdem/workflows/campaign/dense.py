@@ -276,17 +276,21 @@ def format_dense(doc: dict) -> str:
 
 
 def plot_dense(doc: dict, path: str | Path) -> Path:
-    """p* and p_k* against the rate at mu 0.3 per phi (columns) for each model (colour) and
-    nu (marker): the new closure beside the shipped study's."""
+    """p* (top) and p_k* (bottom) against the rate at mu 0.3, one column per phi, colour per
+    model, marker per nu: the new closure beside the shipped study's; a dotted slope-2 guide
+    on the kinetic panels (a quasi-static flow's p_k* ~ gamma_dot*^2)."""
+    from matplotlib.lines import Line2D
+    from matplotlib.ticker import NullFormatter
+
     plt = pyplot()
     ms = (doc["model"], *doc["baselines"])
     phis = sorted({s["phi"] for s in doc["states"] if s["friction"] == NU_FRICTION})
     nus = sorted({s["poisson_ratio"] for s in doc["states"]})
     colours = {doc["model"]: "k", "amc_cal": "C3", "hertz": "C0"}
     markers = dict(zip(nus, "os^Dv"))
-    fig, axs = plt.subplots(
-        2, max(len(phis), 1), figsize=(4 * max(len(phis), 1), 6.5), squeeze=False
-    )
+    nc = max(len(phis), 1)
+    fig, axs = plt.subplots(2, nc, figsize=(3.6 * nc, 6.4), squeeze=False, sharex=True)
+    rates = sorted({s["shear_rate_star"] for s in doc["states"]})
     for j, phi in enumerate(phis):
         for m in ms:
             for nu in nus:
@@ -303,19 +307,35 @@ def plot_dense(doc: dict, path: str | Path) -> Path:
                     continue
                 x = [r for r, _ in pts]
                 kw = dict(color=colours.get(m, "C2"), marker=markers[nu], ms=4, lw=1)
-                lab = f"{m}, ν {nu:g}" if j == 0 else None
-                axs[0, j].plot(x, [q["p_star"] for _, q in pts], label=lab, **kw)
+                axs[0, j].plot(x, [q["p_star"] for _, q in pts], **kw)
                 axs[1, j].plot(x, [q["p_k_star"] for _, q in pts], **kw)
-        axs[0, j].set_title(f"φ = {phi:g}, μ = {NU_FRICTION:g} (N = 2,000)")
+        ks = [
+            s[m]["p_k_star"]
+            for s in doc["states"]
+            for m in ms
+            if s["phi"] == phi and m in s and s[m]["status"] == "done" and s[m]["p_k_star"]
+        ]
+        if ks and rates:
+            x0, y0 = rates[0], min(ks)
+            axs[1, j].plot([x0, 10 * x0], [y0, 100 * y0], ":", color="0.5", lw=1, label="∝ γ̇*²")
+        axs[0, j].set_title(f"φ = {phi:g}, μ = {NU_FRICTION:g}")
         for ax in axs[:, j]:
             ax.set_xscale("log")
             ax.set_yscale("log")
-            ax.set_xlabel("γ̇*")
-        axs[0, j].set_ylabel("p*")
-        axs[1, j].set_ylabel("kinetic p_k*")
-    if phis:
-        axs[0, 0].legend(fontsize=6, ncol=2)
-    fig.tight_layout()
+            ax.xaxis.set_minor_formatter(NullFormatter())
+            if rates:
+                ax.set_xlim(0.6 * rates[0], 1.6 * rates[-1])
+        axs[1, j].set_xlabel("γ̇*")
+    axs[0, 0].set_ylabel("p*")
+    axs[1, 0].set_ylabel("kinetic p_k*")
+    handles = [Line2D([], [], color=colours.get(m, "C2"), lw=2, label=m) for m in ms]
+    handles += [
+        Line2D([], [], color="0.3", marker=markers[nu], lw=0, label=f"ν = {nu:g}") for nu in nus
+    ]
+    handles += [Line2D([], [], color="0.5", ls=":", label="∝ γ̇*²")]
+    fig.legend(handles=handles, loc="lower center", ncol=len(handles), fontsize=7, frameon=False)
+    fig.suptitle(f"{doc['model']} (φ ≥ 0.8 rerun) beside the shipped study, N = 2,000", fontsize=10)
+    fig.tight_layout(rect=(0, 0.05, 1, 0.97))
     path = Path(path)
     fig.savefig(path, dpi=110)
     plt.close(fig)
