@@ -310,14 +310,14 @@ def plot_dense(doc: dict, path: str | Path) -> Path:
                 axs[0, j].plot(x, [q["p_star"] for _, q in pts], **kw)
                 axs[1, j].plot(x, [q["p_k_star"] for _, q in pts], **kw)
         ks = [
-            s[m]["p_k_star"]
+            (s[m]["p_k_star"], s["shear_rate_star"])
             for s in doc["states"]
             for m in ms
             if s["phi"] == phi and m in s and s[m]["status"] == "done" and s[m]["p_k_star"]
         ]
-        if ks and rates:
-            x0, y0 = rates[0], min(ks)
-            axs[1, j].plot([x0, 10 * x0], [y0, 100 * y0], ":", color="0.5", lw=1, label="∝ γ̇*²")
+        if ks:  # the slope-2 guide through the lowest kinetic pressure, one decade up
+            y0, x0 = min(ks)
+            axs[1, j].plot([x0, 10 * x0], [y0, 100 * y0], ":", color="0.5", lw=1, zorder=0)
         axs[0, j].set_title(f"φ = {phi:g}, μ = {NU_FRICTION:g}")
         for ax in axs[:, j]:
             ax.set_xscale("log")
