@@ -71,18 +71,13 @@ def add_parser(subparsers) -> None:
 
     a = subparsers.add_parser("analyze", help="analysis of campaign results")
     asub = a.add_subparsers(dest="analyze_command", metavar="KIND")
-    q = asub.add_parser(
+    q = _analyze_parser(
+        asub,
         "shear",
-        help="figures + quasi-static fit of a shear campaign",
-        description=__doc__,
-        formatter_class=HelpFormatter,
-    )
-    q.add_argument("dir", help="campaign directory")
-    q.add_argument("--out", default=None, help="figure directory (default DIR/analysis)")
-    q.add_argument(
-        "--store",
-        action="store_true",
-        help="also write the study table and response surface into the package "
+        "figures + quasi-static fit of a shear campaign",
+        __doc__,
+        "figure directory (default DIR/analysis)",
+        "also write the study table and response surface into the package "
         "(mcdem/data/rheology.json, read by mcdem.rheology)",
     )
     q.add_argument(
@@ -92,22 +87,26 @@ def add_parser(subparsers) -> None:
         "shows it",
     )
     q.set_defaults(func=_analyze)
-    dn = asub.add_parser(
+    dn = _analyze_parser(
+        asub,
         "dense",
-        help="the dense rerun (spec dense) against the shipped study",
-        description=dense_doc,
-        formatter_class=HelpFormatter,
-    )
-    dn.add_argument("dir", help="campaign directory of mcdem campaign shear dense")
-    dn.add_argument("--out", default=None, help="output directory (default DIR/analysis)")
-    dn.add_argument(
-        "--store",
-        action="store_true",
-        help="also write it into the package (mcdem/data/rheology_dense.json, read by "
+        "the dense rerun (spec dense) against the shipped study",
+        dense_doc,
+        "output directory (default DIR/analysis)",
+        "also write it into the package (mcdem/data/rheology_dense.json, read by "
         "mcdem.rheology.load_dense)",
     )
     dn.set_defaults(func=_analyze_dense)
     a.set_defaults(func=lambda a_: (a.print_help(), 2)[1])
+
+
+def _analyze_parser(asub, name, help_, description, out_help, store_help):
+    """``mcdem analyze NAME DIR [--out OUT] [--store]``."""
+    q = asub.add_parser(name, help=help_, description=description, formatter_class=HelpFormatter)
+    q.add_argument("dir", help="campaign directory")
+    q.add_argument("--out", default=None, help=out_help)
+    q.add_argument("--store", action="store_true", help=store_help)
+    return q
 
 
 def _campaign(args) -> int:
