@@ -21,8 +21,10 @@ __all__ = ["make_client", "close_client", "slurm_options", "slurm_job_script", "
 
 
 #: a worker retires this long before its job's wall clock ends (dask-jobqueue's advice for
-#: walltime-limited jobs), staggered so that the workers do not all retire at once [s]
-LIFETIME_MARGIN_S, LIFETIME_STAGGER_S = 900, 300
+#: walltime-limited jobs), plus up to LIFETIME_STAGGER_S [s]
+LIFETIME_MARGIN_S = 900
+#: the spread of the workers' retirement times, so that they do not all retire at once [s]
+LIFETIME_STAGGER_S = 300
 
 
 def walltime_seconds(walltime: str) -> int:
@@ -48,7 +50,7 @@ def slurm_options(options: dict | None = None) -> dict:
     process, 4 GB, ``OMP_NUM_THREADS=1`` in the job's prologue; ``options`` (a spec's
     ``[cluster.slurm]`` table: ``queue``, ``account``, ``walltime``, ``memory``,
     ``job_extra_directives``, ...) override or add to them. With a ``walltime`` and no
-    ``worker_extra_args`` of the user's, the worker retires :data:`LIFETIME_MARGIN_S` before
+    ``worker_extra_args`` of the user's, the worker retires ``LIFETIME_MARGIN_S`` before
     the job ends (``--lifetime``, staggered): its run is rescheduled and resumes from its
     checkpoint on a worker of a fresh job (:func:`make_client` keeps the job count)."""
     kw = {

@@ -8,6 +8,7 @@ import json
 import pytest
 
 import mcdem
+from mcdem.io.files import to_jsonable
 from mcdem.rheology import load_dense, load_study
 from mcdem.workflows.campaign.dense import NEW_MODEL, compare_dense, format_dense
 
@@ -145,3 +146,25 @@ def test_the_dense_spec_pairs_every_run_with_the_study():
         assert p.n == 2000 and p.preparation == "grow"
         for m in ("amc_cal", "hertz"):
             assert (m, p.phi, p.shear_rate_star, p.friction, p.poisson, 2000.0) in study
+
+
+def test_the_shipped_rerun():
+    """The package's dense rerun (mcdem.rheology.load_dense): its comparison recomputes from
+    its own points and today's study, every finished run pairs with the study, and the
+    calibrated closure's kinetic pressure falls with the rate as a quasi-static flow's
+    (issue #24's bar: p_k*(3e-4) / p_k*(3e-3) <= 0.05 at mu 0.3, phi >= 0.8)."""
+    d = load_dense()
+    study = load_study()
+    assert d["model"] == NEW_MODEL and d["cost"]["done"] == len(
+        [p for p in d["points"] if p["status"] == "done"]
+    )
+    again = json.loads(json.dumps(to_jsonable(compare_dense(d["points"], study["points"]))))
+    for k in ("states", "kinetic", "nu_effect"):
+        assert again[k] == d[k], k
+    assert all("amc_cal" in s and "hertz" in s for s in d["states"])
+    rows = [k for k in d["kinetic"] if k["friction"] == 0.3 and NEW_MODEL in k]
+    assert rows
+    for k in rows:
+        assert k[NEW_MODEL]["ratio"] <= 0.05, k
+    # the shipped half-space model does not meet it at nu 0.5 where it was measured (heating)
+    assert any(k["amc_cal"]["ratio"] > 0.2 for k in rows if k["poisson_ratio"] == 0.5)
