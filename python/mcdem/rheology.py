@@ -41,6 +41,7 @@ from scipy.optimize import brentq
 
 from .analysis.rheology import PARAMS, surface
 from .errors import InputError
+from .io.files import read_document
 
 __all__ = [
     "pressure",
@@ -102,16 +103,13 @@ def load_dense(path: str | Path | None = None) -> dict:
     modulus),
     ``cost``. The surface of :func:`pressure` is not refitted on it (the rerun covers
     phi >= 0.8 only)."""
-    p = Path(path) if path is not None else DENSE_PATH
-    if not p.is_file():
-        raise InputError(
-            f"no dense rerun at {p} (run: mcdem campaign shear dense, then "
-            "mcdem analyze dense DIR --store)"
-        )
-    d = json.loads(p.read_text())
-    if d.get("schema") != DENSE_SCHEMA:
-        raise InputError(f"{p}: unknown schema {d.get('schema')!r} (expected {DENSE_SCHEMA})")
-    return d
+    return read_document(
+        DENSE_PATH if path is None else path,
+        DENSE_SCHEMA,
+        "dense rerun",
+        "mcdem campaign shear dense, then mcdem analyze dense DIR --store",
+        "schema",
+    )
 
 
 def _renamed(d: dict, names: dict) -> dict:

@@ -30,7 +30,6 @@ Example:
 
 from __future__ import annotations
 
-import json
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -38,6 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
+from ..io.files import read_document
 
 __all__ = [
     "CLOSURES",
@@ -87,12 +87,13 @@ def load_calibration(path: str | Path | None = None) -> dict:
     dict: ``per_nu`` (one row per calibrated nu, with ``nrmse`` per model in-sample),
     ``gamma_fit``, ``E_fit``, ``mpr_fit`` (lines in nu with standard errors), ``spec`` and
     ``provenance``. Raises :class:`~mcdem.InputError` for a missing file or another schema."""
-    p = Path(path) if path is not None else DATA_PATH
-    if not p.is_file():
-        raise InputError(f"no stored calibration at {p} (run: mcdem calibrate --store)")
-    d = json.loads(p.read_text())
-    if d.get("schema") != SCHEMA:
-        raise InputError(f"{p}: unknown calibration schema {d.get('schema')!r}")
+    d = read_document(
+        DATA_PATH if path is None else path,
+        SCHEMA,
+        "stored calibration",
+        "mcdem calibrate --store",
+        "calibration schema",
+    )
     return _current_names(d)
 
 
@@ -103,16 +104,13 @@ def load_closure_calibration(path: str | Path | None = None) -> dict:
     the lattice FEM per nu, with 95 % bootstrap intervals and RMS errors), ``packings`` (the
     out-of-sample check on the compression ensemble) and ``provenance``.
     :class:`~mcdem.InputError` for a missing file or another schema."""
-    p = Path(path) if path is not None else PATCH_DATA_PATH
-    if not p.is_file():
-        raise InputError(
-            f"no stored closure calibration at {p} (run: mcdem calibrate --closure sphere_patch "
-            "--store)"
-        )
-    d = json.loads(p.read_text())
-    if d.get("schema") != PATCH_SCHEMA:
-        raise InputError(f"{p}: unknown closure calibration schema {d.get('schema')!r}")
-    return d
+    return read_document(
+        PATCH_DATA_PATH if path is None else path,
+        PATCH_SCHEMA,
+        "stored closure calibration",
+        "mcdem calibrate --closure sphere_patch --store",
+        "closure calibration schema",
+    )
 
 
 def interpolate_table(table: list[dict], nu: float, keys) -> dict:
@@ -182,14 +180,15 @@ def calibrated_parameters(
         raise InputError(f"calibrated: poisson_ratio must lie in [0, 0.5], got {poisson_ratio}")
     if closure not in CLOSURES:
         raise InputError(f"calibrated: unknown closure {closure!r} (known: {', '.join(CLOSURES)})")
+    c = CLOSURES[closure]
     if closure == "sphere_patch":
-        d = load_closure_calibration(path)
+        d = load_closure_calibration(c.path if path is None else path)
         nus = [r["poisson"] for r in d["table"]]
         hi = 0.5 if max(nus) >= 0.4999 else max(nus)
         params = {**interpolate_table(d["table"], nu, ("gamma", "e_scale")), "mpr": None}
         extra = {"kernel": d["closure"], "action": d["action"], "mode": d["mode"]}
     else:
-        d = load_calibration(path)
+        d = load_calibration(c.path if path is None else path)
         nus = [r["poisson"] for r in d["per_nu"]]
         hi = max(nus)
         if "gamma_fit" not in d:
@@ -200,7 +199,7 @@ def calibrated_parameters(
             )
         params = parameters_from_fits(d, nu)
         action = d.get("spec", {}).get("action", "fallback")
-        extra = {"kernel": "halfspace", "action": action, "mode": d["mode"]}
+        extra = {"kernel": c.kernel, "action": action, "mode": d["mode"]}
     lo = min(nus)
     extrap = not (lo - 1e-12 <= nu <= hi + 1e-12)
     if extrap:

@@ -122,6 +122,19 @@ def write_json(path: str | Path, obj, indent: int | None = 1) -> None:
     atomic_write_text(path, json.dumps(to_jsonable(obj), indent=indent, allow_nan=False))
 
 
+def read_document(path: str | Path, schema: str, what: str, how: str, kind: str) -> dict:
+    """The JSON document at ``path`` if its ``schema`` tag is ``schema``.
+    :class:`~mcdem.InputError` ``"no WHAT at PATH (run: HOW)"`` for a missing file and
+    ``"PATH: unknown KIND 'found' (expected SCHEMA)"`` for another schema."""
+    p = Path(path)
+    if not p.is_file():
+        raise InputError(f"no {what} at {p} (run: {how})")
+    d = json.loads(p.read_text())
+    if d.get("schema") != schema:
+        raise InputError(f"{p}: unknown {kind} {d.get('schema')!r} (expected {schema})")
+    return d
+
+
 def stable_hash(obj) -> str:
     """A hash of a JSON-able object that does not depend on dict order or the session
     (floats by their repr, so 0.1 and 0.1000000001 differ)."""
