@@ -36,7 +36,7 @@ from ...io.files import atomic_write_text, source_commit, to_jsonable, write_jso
 from ...rheology import DENSE_PATH, DENSE_SCHEMA, load_study
 from .analysis import quasistatic_branch
 from .spec import load_spec
-from .study import _estar_scale, study_points
+from .study import estar_scale, study_points
 from .table import gather_table
 
 __all__ = [
@@ -96,8 +96,6 @@ def dense_rerun(directory: str | Path, study: dict | None = None) -> dict:
         )
     spec = load_spec(d / "spec.toml")
     rows = gather_table(d, spec.runs())
-    for r in rows:
-        r["p_star_err_blocking"] = r.get("p_star_err", math.nan)
     new = [
         p for p in study_points(rows, models=(NEW_MODEL,)) if p.get("preparation", "grow") == "grow"
     ]
@@ -196,7 +194,7 @@ def compare_dense(new: list[dict], study_points: list[dict]) -> dict:
                     continue
                 a, q = ref[phi], qs[phi]
                 r, e = _ratio(q["p_qs"], q["p_qs_err"], a["p_qs"], a["p_qs_err"])
-                mod = _estar_scale(rows_m, nu) / _estar_scale(rows_m, _NU_REF)
+                mod = estar_scale(rows_m, nu) / estar_scale(rows_m, _NU_REF)
                 nu_effect.append(
                     {
                         "model": m,

@@ -32,6 +32,11 @@ def _run_task(params: dict, run_dir: str, packing_dir: str, _packing: str | None
     return run_shear(ShearParams.from_dict(params), run_dir, packing_dir=packing_dir)
 
 
+def _check_jobqueue(jobqueue: str | None) -> None:
+    if jobqueue not in (None, "slurm"):
+        raise InputError(f"--jobqueue: only 'slurm' is supported, got {jobqueue!r}")
+
+
 def plan_campaign(
     spec: CampaignSpec,
     directory: str | Path,
@@ -44,9 +49,11 @@ def plan_campaign(
     checkpoint, and that would start; the workers; with ``jobqueue="slurm"`` the
     ``SLURMCluster`` options (the spec's ``[cluster.slurm]`` over the defaults) and the batch
     script of one worker job (:func:`~mcdem.workflows.cluster.slurm_job_script`)."""
+    _check_jobqueue(jobqueue)
     d = Path(directory)
+    runs = spec.runs()
     state: dict = {"done": [], "resume": [], "start": []}
-    for p in spec.runs():
+    for p in runs:
         rd = d / "runs" / p.key()
         kind = (
             "done"
@@ -64,7 +71,7 @@ def plan_campaign(
         **{k: len(v) for k, v in state.items()},
         "by_model": {
             m: sum(p.model == m for p in state["resume"] + state["start"])
-            for m in sorted({p.model for p in spec.runs()})
+            for m in sorted({p.model for p in runs})
         },
         "workers": workers,
         "cluster": jobqueue or scheduler or "local",
@@ -72,8 +79,6 @@ def plan_campaign(
     if jobqueue == "slurm":
         plan["slurm_options"] = slurm_options(spec.cluster.get("slurm"))
         plan["job_script"] = slurm_job_script(spec.cluster.get("slurm"))
-    elif jobqueue is not None:
-        raise InputError(f"--jobqueue: only 'slurm' is supported, got {jobqueue!r}")
     return plan
 
 
@@ -105,8 +110,7 @@ def run_campaign(
         else:
             todo.append(p)
     report = {"n_runs": len(runs), "computed": [], "skipped": skipped, "failed": {}, "retried": []}
-    if jobqueue not in (None, "slurm"):
-        raise InputError(f"--jobqueue: only 'slurm' is supported, got {jobqueue!r}")
+    _check_jobqueue(jobqueue)
     if todo:
         from distributed import as_completed
 

@@ -48,6 +48,7 @@ __all__ = [
     "SPREAD_PHI",
     "QS_REL_FLOOR",
     "qs_errors",
+    "estar_scale",
 ]
 
 #: the study's models, by their preset names (mcdem.engine.presets), which are also their
@@ -340,7 +341,7 @@ def study_points(rows: list[dict], models=STUDY_MODELS) -> list[dict]:
     return out
 
 
-def _estar_scale(model_rows: list[dict], nu: float) -> float:
+def estar_scale(model_rows: list[dict], nu: float) -> float:
     """E*/E of the runs at ``nu``: e_scale / (2 (1 - nu^2)) (e_scale: the calibrated E_fit/E
     of the advanced MC, 1 otherwise)."""
     es = [r.get("e_scale") for r in model_rows if r["poisson"] == nu]
@@ -384,7 +385,7 @@ def findings(
             for g in groups
             if g["model"] == model and g["friction"] == friction
         }
-        mod = _estar_scale(mrows, nu_pair[1]) / _estar_scale(mrows, nu_pair[0])
+        mod = estar_scale(mrows, nu_pair[1]) / estar_scale(mrows, nu_pair[0])
 
         def nu_effect(at, plateau=plateau, mod=mod):  # bound: only called in this iteration
             a, b = (plateau.get(nu, {}).get(at) for nu in nu_pair)
