@@ -93,6 +93,13 @@ def add_parser(subparsers) -> None:
         help="strain after which sampling starts even if not steady [-]",
     )
     p.add_argument("--strain", type=float, default=2.0, help="strain sampled once steady [-]")
+    p.add_argument(
+        "--max-sample-strain",
+        type=float,
+        default=0.0,
+        help="with a value > --strain, a sample whose halves disagree moves on until they "
+        "agree or this much was sampled (0: no extension) [-]",
+    )
     p.add_argument("--samples-per-strain", type=int, default=100, help="samples per unit strain")
     p.add_argument(
         "--checkpoint-strain", type=float, default=0.25, help="strain between checkpoints [-]"
@@ -171,6 +178,7 @@ def _main(args) -> int:
         window_strain=args.window_strain,
         max_transient_strain=args.max_transient_strain,
         sample_strain=args.strain,
+        max_sample_strain=args.max_sample_strain,
         samples_per_strain=args.samples_per_strain,
         preparation=args.preparation,
     )
@@ -211,9 +219,15 @@ def _main(args) -> int:
                 file=sys.stderr,
             )
         elif not s["steady"]:
+            where = (
+                f"the sample's halves still disagreed after --max-sample-strain "
+                f"{params.max_sample_strain:g}"
+                if s.get("sample_drift")
+                else f"no steady state within --max-transient-strain "
+                f"{params.max_transient_strain:g}"
+            )
             print(
-                f"warning: no steady state within --max-transient-strain "
-                f"{params.max_transient_strain:g}: the averages are over a drifting signal "
+                f"warning: {where}: the averages are over a drifting signal "
                 "(raise it, or the pre-strain)",
                 file=sys.stderr,
             )

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from mcdem.analysis.stats import blocking_error, ratio_mean
+from mcdem.errors import InputError
 from mcdem.scenes.shear import ShearParams, run_shear, shear_timestep, steady_state_reached
 from mcdem.scenes.shear.series import SERIES, SERIES_UNITS
 
@@ -105,8 +106,6 @@ def test_resume_from_checkpoint_is_bit_identical(tmp_path):
     # a finished run is not recomputed; other parameters in the same directory are refused
     again = run_shear(p, tmp_path / "a")
     assert again["p_star"] == ref["p_star"]
-    from mcdem.errors import InputError
-
     with pytest.raises(InputError, match="other parameters"):
         run_shear(ShearParams(**{**TINY, "phi": 0.75}), tmp_path / "a")
 
@@ -194,3 +193,64 @@ def test_energy_ledger_of_the_sampling_phase():
         assert r["order_start"]["n"] == r["order"]["n"] == 200
         assert 0.1 < r["q6"] < 0.35 and r["ordered"] is False
         assert r["crystalline_fraction"] >= r["order"]["crystalline_fraction"]
+
+
+def test_a_drifting_sample_moves_on_until_its_halves_agree(tmp_path):
+    """``max_sample_strain``: sampling from the start-up (no pre-shear, no transient) puts
+    the rising pressure in the sample; its halves disagree, so the sample moves on by
+    ``window_strain`` at fixed length until they agree; the averages are those of the
+    accepted interval only, a resumed run takes the same decisions, and the option is in the
+    key only when on."""
+    base = dict(TINY, pre_strain=0.0, max_transient_strain=0.0)
+    assert ShearParams(**base).key() == ShearParams(**base, max_sample_strain=0.0).key()
+    p = ShearParams(**base, max_sample_strain=1.2)
+    assert p.key() != ShearParams(**base).key()
+    with pytest.warns(RuntimeWarning, match="did not reach a steady state"):
+        plain = run_shear(ShearParams(**base))
+    assert plain["steady"] is False and "sample_drift" not in plain
+    s = run_shear(p, tmp_path / "a", checkpoint_strain=0.1)
+    tests = s["sample_drift"]
+    assert len(tests) >= 2 and not tests[0]["ok"] and tests[-1]["ok"] and s["steady"]
+    assert all(not t["ok"] for t in tests[:-1])
+    # the sample kept its length and moved on by whole windows from where sampling began
+    moved = s["sample_start_strain"] - s["sampling_began_strain"]
+    assert moved == pytest.approx((len(tests) - 1) * p.window_strain)
+    assert abs(s["n_samples"] - plain["n_samples"]) <= 1
+    assert s["total_strain"] == pytest.approx(tests[-1]["strain"])
+    # the start-up rise is out of the accepted mean: it is above the first sample's
+    assert s["p_star"] > 1.2 * plain["p_star"]
+    import h5py
+
+    with h5py.File(tmp_path / "a" / "series.h5") as f:
+        st, ph, pp = f["strain"][...], f["phase"][...], f["p"][...]
+    from mcdem.analysis.stats import block_mean
+    from mcdem.scenes.shear.series import PHASES
+
+    sel = ph == PHASES["sample"]
+    assert st[sel].min() > s["sample_start_strain"] and block_mean(pp[sel])[0] == s["p_star"]
+
+    class Stop(Exception):
+        pass
+
+    def stop(strain, phase, sample):
+        if strain > tests[0]["strain"] + 0.15:  # inside the extension
+            raise Stop
+
+    with pytest.raises(Stop):
+        run_shear(p, tmp_path / "b", checkpoint_strain=0.1, log=stop)
+    r = run_shear(p, tmp_path / "b", checkpoint_strain=0.1)
+    assert r["resumed"] and r["sample_drift"] == tests and r["p_star"] == s["p_star"]
+    with pytest.raises(InputError, match="max_sample_strain"):
+        ShearParams(**base, max_sample_strain=0.1)
+
+
+def test_a_sample_that_never_settles_is_flagged_at_the_limit():
+    """A limit one window beyond the sample: two halves tests on the start-up rise, both
+    failing, then the run stops flagged steady = False with a warning naming the limit."""
+    p = ShearParams(
+        **{**TINY, "pre_strain": 0.0, "max_transient_strain": 0.0}, max_sample_strain=0.4
+    )
+    with pytest.warns(RuntimeWarning, match="halves still disagreed after 0.4"):
+        s = run_shear(p)
+    assert s["steady"] is False and [t["ok"] for t in s["sample_drift"]] == [False, False]
+    assert s["total_strain"] - s["sampling_began_strain"] == pytest.approx(0.4, abs=0.03)

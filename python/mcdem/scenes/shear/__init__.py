@@ -44,7 +44,14 @@ Protocol
    0.2-strain window is too small where p fluctuates on strain scales of 0.1-0.5, so this
    on-line test gives up on runs whose sampled averages do not drift.)
 5. Sampling: ``sample_strain`` of strain, ``samples_per_strain`` samples per unit strain.
-   Means carry Flyvbjerg–Petersen blocking errors (:func:`blocking_error`).
+   Means carry Flyvbjerg–Petersen blocking errors (:func:`blocking_error`). With
+   ``max_sample_strain`` > ``sample_strain`` the sample must also be steady itself: its two
+   halves are tested with the criterion of step 4 and, where they disagree, the run goes on
+   and the sample moves on by ``window_strain`` (same length; the samples it leaves behind
+   count as transient) until they agree (``steady = True``) or ``max_sample_strain`` has
+   been sampled since sampling began (``steady = False``); every test is in the summary's
+   ``sample_drift``. A slow drift (a steady state that still remembers the preparation)
+   then costs strain instead of biasing the mean.
 
 Time step rule
 --------------

@@ -68,6 +68,14 @@ class ShearParams:
         seed: packing seed.
         pre_strain, window_strain, max_transient_strain, sample_strain: strains [-] of
             the protocol phases (module docstring).
+        max_sample_strain: the longest sampling phase [-] (0, the default: exactly
+            ``sample_strain``). When larger than ``sample_strain``, a sample whose two halves
+            disagree (:func:`~mcdem.scenes.shear.run.steady_state_reached` on them, the
+            transient's criterion) is not accepted: the run goes on, the sampled interval
+            moves on by ``window_strain`` and keeps its length ``sample_strain`` (what was
+            sampled before it becomes transient), until the halves agree or the strain
+            sampled since sampling began reaches ``max_sample_strain``, where the run stops
+            flagged ``steady = False`` (module docstring, step 5).
         samples_per_strain: recorded samples per unit strain.
         steady_rtol: relative agreement the two last windows also need [-].
         dt_fraction: dt = t_c / dt_fraction, t_c the contact's HALF period: the default 50
@@ -100,10 +108,18 @@ class ShearParams:
     e_scale: float = 1.0
     preparation: str = "grow"
     energy: bool = False
+    max_sample_strain: float = 0.0
 
     #: fields added after the first campaigns, left out of the key at their defaults so that
     #: runs made before keep their keys (and are not recomputed)
-    _LATE = {"gamma": None, "mpr": None, "e_scale": 1.0, "preparation": "grow", "energy": False}
+    _LATE = {
+        "gamma": None,
+        "mpr": None,
+        "e_scale": 1.0,
+        "preparation": "grow",
+        "energy": False,
+        "max_sample_strain": 0.0,
+    }
 
     def __post_init__(self) -> None:
         if self.model not in MODELS:
@@ -117,6 +133,21 @@ class ShearParams:
         for name in ("pre_strain", "window_strain", "max_transient_strain", "sample_strain"):
             if not getattr(self, name) >= 0:
                 raise InputError(f"ShearParams.{name} must be >= 0")
+        if not (math.isfinite(self.max_sample_strain) and self.max_sample_strain >= 0):
+            raise InputError(
+                f"ShearParams.max_sample_strain must be finite and >= 0, got "
+                f"{self.max_sample_strain}"
+            )
+        if 0 < self.max_sample_strain < self.sample_strain:
+            raise InputError(
+                f"ShearParams.max_sample_strain ({self.max_sample_strain}) must be 0 (no "
+                f"extension) or >= sample_strain ({self.sample_strain})"
+            )
+        if self.max_sample_strain > self.sample_strain and self.window_strain <= 0:
+            raise InputError(
+                "ShearParams.max_sample_strain > sample_strain moves the sample on by "
+                "window_strain, which must then be > 0"
+            )
         if self.sample_strain <= 0 or self.samples_per_strain < 1:
             raise InputError("ShearParams: sample_strain and samples_per_strain must be > 0")
         if not (0 <= self.poisson <= 0.5):

@@ -43,6 +43,31 @@ def steady_state_reached(p_window_a, p_window_b, rtol: float) -> tuple[bool, dic
     return ok, {"mean_a": ma, "err_a": ea, "mean_b": mb, "err_b": eb}
 
 
+def _end_of_sample(params: ShearParams, prog, series: dict, e: float, step: float) -> None:
+    """The sample's end (``e``): done, or with ``params.max_sample_strain`` > ``sample_strain``
+    and halves that disagree (:func:`steady_state_reached`), moved on by ``window_strain``
+    (the samples before the new start become transient) until the limit."""
+    if params.max_sample_strain <= params.sample_strain:
+        prog.phase = "done"
+        return
+    st, ph = np.asarray(series["strain"]), np.asarray(series["phase"])
+    x = np.asarray(series["p"], float)
+    inside = ph == PHASES["sample"]
+    half = prog.sample_start + 0.5 * params.sample_strain + 1e-12
+    ok, info = steady_state_reached(
+        x[inside & (st <= half)], x[inside & (st > half)], params.steady_rtol
+    )
+    info.update(strain=e, sample_start=prog.sample_start, ok=ok)
+    prog.drift.append(info)
+    if ok or e - prog.sampling_began >= params.max_sample_strain - 0.5 * step:
+        prog.steady = ok
+        prog.phase = "done"
+        return
+    prog.sample_start += params.window_strain
+    for i in np.flatnonzero(inside & (st <= prog.sample_start + 1e-12)):
+        series["phase"][i] = PHASES["transient"]
+
+
 @dataclass
 class _Progress:
     phase: str = "preshear"
@@ -52,6 +77,8 @@ class _Progress:
     wall_time: float = 0.0
     trajectory: dict | None = None  # TrajectoryWriter.resume_state() at the checkpoint
     order_start: dict | None = None  # bond order when sampling began (analysis.order)
+    sampling_began: float = math.nan  # strain where the first sample began
+    drift: list = field(default_factory=list)  # the halves tests of an extended sample
 
     @classmethod
     def from_json(cls, d: dict) -> _Progress:
@@ -259,7 +286,7 @@ def run_shear(
                         if ok or done_tr >= params.max_transient_strain - 0.5 * strain_per_sample:
                             prog.steady = ok
                             prog.phase = "sample"
-                            prog.sample_start = e
+                            prog.sample_start = prog.sampling_began = e
                             if bar is not None:
                                 bar.total = round(e + params.sample_strain, 6)
                                 bar.refresh()
@@ -269,11 +296,12 @@ def run_shear(
                     and done_tr >= params.max_transient_strain - 0.5 * strain_per_sample
                 ):
                     prog.phase, prog.sample_start, prog.steady = "sample", e, False
+                    prog.sampling_began = e
             elif (
                 prog.phase == "sample"
                 and e >= prog.sample_start + params.sample_strain - 0.5 * strain_per_sample
             ):
-                prog.phase = "done"
+                _end_of_sample(params, prog, series, e, strain_per_sample)
             n_since_ckpt += 1
             if n_since_ckpt >= ckpt_every and prog.phase != "done":
                 save()
@@ -318,10 +346,16 @@ def run_shear(
             stacklevel=2,
         )
     elif not summary["steady"]:
+        where = (
+            f"its sample's halves still disagreed after {params.max_sample_strain} of "
+            "sampled strain"
+            if prog.drift
+            else f"it did not reach a steady state within {params.max_transient_strain} of "
+            "transient strain"
+        )
         warnings.warn(
             f"shear run {params.key()} (phi = {params.phi}, rate* = "
-            f"{params.shear_rate_star:g}, {params.model}) did not reach a steady state "
-            f"within {params.max_transient_strain} of transient strain: its averages "
+            f"{params.shear_rate_star:g}, {params.model}): {where}; its averages "
             "are flagged steady = False",
             RuntimeWarning,
             stacklevel=2,

@@ -134,6 +134,11 @@ def summarize(params: ShearParams, series: dict, prog, extra: dict) -> dict:
         "sample_start_strain": prog.sample_start,
         "n_samples": int(sel.sum()),
         "windows": prog.windows,
+        **(
+            {"sample_drift": prog.drift, "sampling_began_strain": prog.sampling_began}
+            if prog.drift
+            else {}
+        ),
         **extra,
     }
     if not sel.any():

@@ -160,7 +160,7 @@ def estimate_cost(spec: CampaignSpec, atom_steps_per_s, n_workers: int = 2) -> d
     (gamma_dot* dt) / rate, with ``atom_steps_per_s`` a measured single-thread rate (a
     number, or a dict per model; models absent from the dict use its ``"hertz"`` rate); the
     expected strain is pre + 2 windows + sample (the minimum; a run that is slow to become
-    steady costs up to pre + max_transient + sample)."""
+    steady costs up to pre + max_transient + the longest sample)."""
     rates = atom_steps_per_s if isinstance(atom_steps_per_s, dict) else {"hertz": atom_steps_per_s}
     total = worst = seconds = worst_s = 0.0
     per_run = []
@@ -171,7 +171,11 @@ def estimate_cost(spec: CampaignSpec, atom_steps_per_s, n_workers: int = 2) -> d
         b = (
             p.n
             * steps
-            * (p.pre_strain + max(p.max_transient_strain, 2 * p.window_strain) + p.sample_strain)
+            * (
+                p.pre_strain
+                + max(p.max_transient_strain, 2 * p.window_strain)
+                + max(p.sample_strain, p.max_sample_strain)
+            )
         )
         total += a
         worst += b

@@ -35,6 +35,7 @@ COLUMNS = (
     ("steady", ""),
     ("steady_transient", ""),
     ("drift", "-"),
+    ("sample_moved_strain", "-"),
     ("failure_kind", ""),
     ("failure_strain", "-"),
     ("p_star", "-"),
@@ -84,7 +85,9 @@ def gather_table(directory: Path, runs: list[ShearParams]) -> list[dict]:
     of the mean pressure between its second and first half, and ``steady`` is True when
     ``|drift| <= steady_rtol`` (the run's relative tolerance, 5 % by default).
     ``steady_transient`` is the run's own on-line detection, which decided when sampling
-    began (two windows within two blocking errors *and* steady_rtol); it is stricter than
+    began (two windows within two blocking errors *and* steady_rtol) and, for runs with
+    ``max_sample_strain``, when it ended (the same test on the sample's halves;
+    ``sample_moved_strain`` is how far the sample moved on for it, 0 without); it is stricter than
     its purpose where the pressure fluctuates slowly, because the blocking error of a
     0.2-strain window is then too small. ``p_star_err`` is the blocking error and
     ``p_star_err_halves`` the two-batch error (absolute, p* units) that carries the slow
@@ -106,6 +109,11 @@ def gather_table(directory: Path, runs: list[ShearParams]) -> list[dict]:
             row["failure_kind"] = fail.get("kind", "")
             row["failure_strain"] = fail.get("strain", "")
             row["steady_transient"] = bool(s.get("steady"))
+            row["sample_moved_strain"] = (
+                s["sample_start_strain"] - s["sampling_began_strain"]
+                if s.get("sample_drift")
+                else 0.0
+            )
             for k, v in (s.get("energy") or {}).items():  # the ledger (ShearParams.energy)
                 if k in ("dissipation_ratio", "mc_work_ratio", "imbalance"):
                     row["energy_" + k] = v
