@@ -195,3 +195,40 @@ preparation = ["grow", "compress"]
             0.85, rel=1e-9
         )
     assert {r["preparation"] for r in read_table(d)} == {"grow", "compress"}
+
+
+def test_runs_go_in_the_spec_order(tmp_path):
+    """One worker, runs on two packings in the order packing A, B, A, B of the spec: each
+    run starts before anything later in the spec (its packing at the priority of its first
+    run), so the second packing is made after the first run has finished, not up front."""
+    spec_file = tmp_path / "order.toml"
+    spec_file.write_text("""[campaign]
+name = "order"
+[base]
+n = 60
+pre_strain = 0.02
+window_strain = 0.02
+max_transient_strain = 0.02
+sample_strain = 0.04
+samples_per_strain = 100
+[matrix]
+seed = [0, 1]
+shear_rate_star = [0.03, 0.05]
+phi = [0.7]
+model = ["hertz"]
+friction = [0.3]
+poisson = [0.3]
+[cluster]
+n_workers = 1
+""")
+    spec = load_spec(spec_file)
+    d = tmp_path / "camp"
+    rep = run_campaign(spec, d, progress=False, echo=lambda s: None)
+    assert not rep["failed"]
+    from mcdem.workflows.campaign.runner import packing_path
+
+    runs = spec.runs()
+    done = [(d / "runs" / p.key() / "summary.json").stat().st_mtime_ns for p in runs]
+    assert done == sorted(done)
+    second = packing_path(d / "packings", runs[2]).stat().st_mtime_ns
+    assert [p.seed for p in runs] == [0, 0, 1, 1] and second > done[0]

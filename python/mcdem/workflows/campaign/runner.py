@@ -6,6 +6,7 @@ from __future__ import annotations
 import os
 import time
 import traceback
+from collections import deque
 from pathlib import Path
 
 from ...engine import parallel
@@ -114,17 +115,27 @@ def run_campaign(
     if todo:
         from distributed import as_completed
 
+        workers = int(n_workers or spec.cluster.get("n_workers", 2))
         client, cluster = make_client(
-            "slurm" if jobqueue == "slurm" else scheduler,
-            int(n_workers or spec.cluster.get("n_workers", 2)),
-            slurm=spec.cluster.get("slurm"),
+            "slurm" if jobqueue == "slurm" else scheduler, workers, slurm=spec.cluster.get("slurm")
         )
         try:
-            # one packing task per packing file: the file name carries everything the packing
-            # depends on (n, phi, std, seed and, for the second protocol, its friction)
-            pack_of = [packing_path(d / "packings", p).name for p in todo]
-            packs = {}
-            for p, pk in zip(todo, pack_of):
+            # Runs go in the spec's order (its block order is a priority: a campaign cut
+            # short keeps the first blocks whole). Submitting everything at once does not
+            # keep it (dask sends ready tasks to busy workers ahead of time, and runs two ready
+            # tasks on one worker in either order), so one run per worker is in flight (the
+            # workers asked for, or those an existing scheduler has, if more) and the next
+            # one in order is submitted as one ends (a round trip of milliseconds against
+            # runs of minutes). One packing task per packing file (the file name carries
+            # everything the packing depends on: n, phi, std, seed and, for the second
+            # protocol, its friction), submitted with its first run.
+            queue = deque(todo)
+            packs, futs = {}, {}
+            ac = as_completed()
+
+            def submit_next() -> None:
+                p = queue.popleft()
+                pk = packing_path(d / "packings", p).name
                 if pk not in packs:
                     packs[pk] = client.submit(
                         _packing_task,
@@ -133,8 +144,6 @@ def run_campaign(
                         key=f"packing-{p.key()}",
                         pure=False,
                     )
-            futs = {}
-            for p, pk in zip(todo, pack_of):
                 f = client.submit(
                     _run_task,
                     p.to_dict(),
@@ -145,12 +154,19 @@ def run_campaign(
                     pure=False,
                 )
                 futs[f] = (p, 0)
+                ac.add(f)
+
+            def fill() -> None:
+                slots = max(workers, len(client.scheduler_info().get("workers", {})))
+                while queue and len(futs) < slots:
+                    submit_next()
+
+            fill()
             bar = None
             if progress:
                 from tqdm.auto import tqdm
 
                 bar = tqdm(total=len(todo), unit="run", desc=spec.name, dynamic_ncols=True)
-            ac = as_completed(list(futs))
             for f in ac:
                 p, attempt = futs.pop(f)
                 if f.status == "error":
@@ -177,6 +193,7 @@ def run_campaign(
                     report["failed"][p.key()] = tb
                 else:
                     report["computed"].append(p.key())
+                fill()
                 if bar is not None:
                     bar.update(1)
             if bar is not None:
