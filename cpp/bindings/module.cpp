@@ -221,7 +221,8 @@ void bind_parameters(py::module_& m) {
         .def_readwrite("max_iterations", &MultiContactParams::max_iterations)
         .def_readwrite("relaxation", &MultiContactParams::relaxation)
         .def_readwrite("runaway_ratio", &MultiContactParams::runaway_ratio)
-        .def_readwrite("kernel_refresh", &MultiContactParams::kernel_refresh);
+        .def_readwrite("kernel_refresh", &MultiContactParams::kernel_refresh)
+        .def_readwrite("conservative", &MultiContactParams::conservative);
 
     py::class_<Box>(m, "Box")
         .def(py::init<>())

@@ -34,11 +34,22 @@ std::array<double, kLedgerTerms> ledger_rates(const Simulation& s, const Law& la
     const std::vector<double>& pf = s.pair_force();
     const std::vector<double>& corr = s.pair_correction();
     const Index np = nl.n_pairs();
+    const bool cons = s.mc_conservative();
+    const double* cj = cons ? s.mc_conjugate().data() : nullptr;
     double pair[kLedgerTerms], part[kLedgerTerms];
     parallel::block_sum<kLedgerTerms>(
         np,
         [&](std::int64_t qq, double* a) {
             const Index q = static_cast<Index>(qq);
+            if (cons) {
+                // the conservative closure's three-body forces: F (neighbour) and -F (centre)
+                // per side, power F . (v_neighbour - v_centre), elastic; the shear term of the
+                // lever x_neighbour - x_centre = -+ d
+                const Simulation::PairGeom g = s.pair_geometry(q);
+                const Vec3 df = row3(cj, 2 * q + 1) - row3(cj, 2 * q);
+                a[kNormalElastic] += df.dot(g.dv);
+                a[kShearContact] -= box.shear_rate * df[0] * g.d[1];
+            }
             if (zero_row(pf, q) && s.pair_fn()[q] == 0.0) return;  // open (clear_pair)
             const Simulation::PairGeom g = s.pair_geometry(q);
             const Index i = nl.i[q], j = nl.j[q];

@@ -254,6 +254,8 @@ void Simulation::gather_stage(const Law& law, bool update_history) {
                 f -= row3(pair_force_.data(), q);
                 if constexpr (Friction) t += row3(pair_torque_.data(), q);
             }
+            if constexpr (MC)
+                if (mc_.conservative()) f += conjugate_force(k);
             wall_contacts<Law, Friction, MC>(law, k, update_history, f, t, my_ov, my_st);
             if (drag_ > 0.0) {
                 Vec3 vp = row3(P.v.data(), k);  // peculiar velocity (drag must not fight shear)
@@ -313,6 +315,21 @@ void Simulation::wall_contacts(const Law& law, Index k, bool update_history, Vec
         }
         offer_guards(ov, st, delta, rk, r.stiffness, cs.m_eff, k, -(w + 1));
     }
+}
+
+// The conservative closure's three-body force on particle k (MultiContactStage::conjugate):
+// minus what its own sides put on their neighbours, plus what the other sides of its pairs
+// put on it; row pairs, then transposed pairs, in list order.
+Vec3 Simulation::conjugate_force(Index k) const {
+    const double* cj = mc_.conjugate().data();
+    Vec3 f = Vec3::Zero();
+    for (Index q = nl_.offsets[k]; q < nl_.offsets[k + 1]; ++q)
+        f += row3(cj, 2 * q + 1) - row3(cj, 2 * q);
+    for (Index s = nl_.t_offsets[k]; s < nl_.t_offsets[k + 1]; ++s) {
+        const Index q = nl_.t_pairs[s];
+        f += row3(cj, 2 * q) - row3(cj, 2 * q + 1);
+    }
+    return f;
 }
 
 std::vector<double> Simulation::wall_forces() const {

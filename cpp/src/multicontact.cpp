@@ -127,6 +127,42 @@ void row_kernels_sphere(Row& R, const PatchKernelTable& T, double* __restrict km
         }
 }
 
+// The conservative closure's kernels (MultiContactParams::conservative): the correction of target c
+// is d W* / d F_c of the sphere's complementary energy W* = -pre [sum_c Phi(F_c) + sum_{s<c} F_s
+// F_c G(theta_sc, alpha_eff)], i.e. w[c] = S(alpha_c) src[c] + sum_s src[s] (G + dG/dalpha
+// alpha_c^2 / (6 alpha_eff)) (F_c d alpha_eff / d F_c = alpha_c^2 / (6 alpha_eff), alpha ~
+// F^(1/3)), with the smooth interpolant of G (coupling_smooth). Store = true: kmat[c*m + s]
+// per unit force as row_kernels_sphere.
+template <bool Store>
+void row_kernels_sphere_conservative(Row& R, const PatchKernelTable& T, double* __restrict kmat) {
+    const std::size_t m = R.m;
+    const double* al = R.al.data();
+    const double* src = R.src.data();
+    double* w = R.w.data();
+    for (std::size_t c = 0; c < m; ++c) {
+        const double own = T.self_at(al[c]) * src[c];
+        if constexpr (Store) kmat[c * m + c] = own;
+        else w[c] = own;
+    }
+    for (std::size_t c = 1; c < m; ++c)
+        for (std::size_t s = 0; s < c; ++s) {
+            const double cs = R.nx[s] * R.nx[c] + R.ny[s] * R.ny[c] + R.nz[s] * R.nz[c];
+            const double ae = std::sqrt(0.5 * (al[s] * al[s] + al[c] * al[c]));
+            double g_cos, g_a;
+            const double g = T.coupling_smooth(cs, ae, g_cos, g_a);
+            const double inv6a = ae > 0.0 ? g_a / (6.0 * ae) : 0.0;
+            const double k_sc = g + inv6a * al[c] * al[c];  // source s -> target c
+            const double k_cs = g + inv6a * al[s] * al[s];  // source c -> target s
+            if constexpr (Store) {
+                kmat[c * m + s] = k_sc * src[s];
+                kmat[s * m + c] = k_cs * src[c];
+            } else {
+                w[c] += k_sc * src[s];
+                w[s] += k_cs * src[c];
+            }
+        }
+}
+
 Index user_index(const McContext& ctx, Index k) { return ctx.order.empty() ? k : ctx.order[k]; }
 
 ContactNumbering numbering(const McContext& ctx) {
@@ -203,8 +239,15 @@ struct Aggregation {
     double gamma;
     double lens;  // depth of the contact point below the undeformed surface per unit overlap
     bool sphere;  // MCKernel::sphere_patch
+    bool cons;    // MultiContactParams::conservative (sphere_patch only)
     double* pair_corr;
     double* wall_corr;
+
+    // The fewest real contacts a particle needs for a correction: two (the other contacts'
+    // load; the sphere_patch own-load term then comes with them), or one for the conservative
+    // closure, whose own-load term is part of every contact's energy (so that a second
+    // contact arriving at zero force changes nothing).
+    std::size_t min_row() const { return cons ? 1 : 2; }
 
     Target target(Index k) const {
         const Material& mat = ctx.materials[ctx.p.material[k]];
@@ -223,7 +266,7 @@ struct Aggregation {
     // source force (a contact held open by the correction alone stays in); the slots of all
     // its neighbour pairs and walls are zeroed. Sources src = pre F. kgeom = false: the
     // kernel geometry (normals, points, patch radii) is not needed (a cached kernel matrix).
-    void gather(Index k, double pre, Row& R, bool kgeom = true) const {
+    void gather(Index k, double pre, Row& R, bool kgeom = true, bool zero_slots = true) const {
         const Particles& P = ctx.p;
         const double rk = P.radius[k];
         const std::size_t nm = ctx.materials.size();
@@ -254,7 +297,7 @@ struct Aggregation {
         std::size_t m = 0;
         auto add = [&](double nx, double ny, double nz, double depth, double delta, double f,
                        double r_eff, double* slot, std::int64_t fi, const PairMaterial* pm) {
-            *slot = 0.0;
+            if (zero_slots) *slot = 0.0;
             if (!(delta > 0.0) && !(f > 0.0)) return;
             const std::size_t c = m++;
             if (kgeom) {
@@ -266,8 +309,12 @@ struct Aggregation {
                 Rpz[c] = -depth * nz;
                 Ra[c] = std::sqrt(r_eff * std::max(delta, 0.0));
                 Rinva[c] = 1.0 / Ra[c];  // +inf for a point contact: min(1/d, 1/a) = 1/d
-                if (sph)  // Hertz contact radius of the source force (sqrt(R* delta) without)
-                    Ral[c] = (f > 0.0 ? std::cbrt(0.75 * f * r_eff / pm->e_eff) : Ra[c]) / rk;
+                if (sph)  // Hertz contact radius of the source force (sqrt(R* delta) without;
+                          // conservative: 0, alpha a function of the force alone)
+                    Ral[c] = (f > 0.0 ? std::cbrt(0.75 * f * r_eff / pm->e_eff)
+                              : cons  ? 0.0
+                                      : Ra[c]) /
+                             rk;
             }
             Rsrc[c] = f > 0.0 ? pre * f : 0.0;
             Rf[c] = fi;
@@ -316,7 +363,8 @@ struct Aggregation {
         const std::size_t m = R.m;
         for (std::size_t c = 0; c < m; ++c) R.src[c] = t.pre;  // sources per unit force
         if (t.tab) {
-            row_kernels_sphere<true>(R, *t.tab, K);
+            if (cons) row_kernels_sphere_conservative<true>(R, *t.tab, K);
+            else row_kernels_sphere<true>(R, *t.tab, K);
             return;
         }
         const bool ok = t.k2 != 0.0 ? row_kernels<true, true>(R, t.k1, t.k2, K)
@@ -381,7 +429,8 @@ struct Aggregation {
     // pair term (targets receive their terms in ascending source order, own load first).
     void sphere_terms(Row& R, const Target& t, Tally& tally) const {
         if (!sw.per_term) {
-            row_kernels_sphere<false>(R, *t.tab, nullptr);
+            if (cons) row_kernels_sphere_conservative<false>(R, *t.tab, nullptr);
+            else row_kernels_sphere<false>(R, *t.tab, nullptr);
             return;
         }
         const std::size_t m = R.m;
@@ -419,6 +468,62 @@ struct Aggregation {
         }
     }
 
+    // The conservative closure's forces conjugate to the angles between particle k's contacts
+    // and its share of the closure's energy, from the sources and the corrections this
+    // evaluation left in k's slots. For each pair (s, c) of k's contacts, with the inward
+    // normals n_s, n_c (n = (x_k - x_j) / r_kj) and P = pre F_s F_c dG/dcos(theta_sc):
+    //   force on neighbour j_s:  P / r_ks (n_c - cos n_s),  on j_c: P / r_kc (n_s - cos n_c),
+    // and minus their sum on k (a wall contact's normal does not move: only its partner's
+    // neighbour gets a force). conj (2P x 3): the force on the neighbour of side (q, side),
+    // written by the side's particle only. energy: U_k = sum_c [pre Phi(F_c) - F_c w_k(c)] +
+    // pre sum_{s<c} F_s F_c G (U = sum_c law.energy(delta_law) + sum_k U_k is the closure's
+    // elastic energy, the Legendre transform of W*).
+    double conjugate_row(Index k, const Target& t, Row& R, double* __restrict conj) const {
+        gather(k, t.pre, R, true, false);
+        const std::size_t m = R.m;
+        const PatchKernelTable& T = *t.tab;
+        double u = 0.0;
+        for (std::size_t c = 0; c < m; ++c) {
+            const double fc = R.src[c] / t.pre;
+            if (!(fc > 0.0)) continue;
+            const double ac = R.al[c];
+            const double phi = 3.0 * fc * fc * T.self_integral(ac) / std::pow(ac, 6);
+            u += t.pre * phi - fc * (*R.slot[c]);
+        }
+        auto side_of = [&](std::size_t c) -> std::ptrdiff_t {  // 2q + side, -1: a wall
+            const std::int64_t f = R.f[c];
+            if (F.num.is_wall(f)) return -1;
+            return 2 * f + (R.slot[c] == pair_corr + 2 * f ? 0 : 1);
+        };
+        for (std::size_t c = 1; c < m; ++c) {
+            if (!(R.src[c] > 0.0)) continue;
+            const Vec3 nc(R.nx[c], R.ny[c], R.nz[c]);
+            const std::ptrdiff_t sc = side_of(c);
+            for (std::size_t s = 0; s < c; ++s) {
+                if (!(R.src[s] > 0.0)) continue;
+                const Vec3 ns(R.nx[s], R.ny[s], R.nz[s]);
+                const double cs = ns.dot(nc);
+                const double ae = std::sqrt(0.5 * (R.al[s] * R.al[s] + R.al[c] * R.al[c]));
+                double g_cos, g_a;
+                const double g = T.coupling_smooth(cs, ae, g_cos, g_a);
+                const double pff = R.src[s] * R.src[c] / t.pre;  // pre F_s F_c
+                u += pff * g;
+                const double pc = pff * g_cos;
+                if (pc == 0.0) continue;
+                const std::ptrdiff_t ss = side_of(s);
+                if (ss >= 0) {
+                    const Vec3 f = (pc / geo.distance[ss / 2]) * (nc - cs * ns);
+                    for (int a = 0; a < 3; ++a) conj[3 * ss + a] += f[a];
+                }
+                if (sc >= 0) {
+                    const Vec3 f = (pc / geo.distance[sc / 2]) * (ns - cs * nc);
+                    for (int a = 0; a < 3; ++a) conj[3 * sc + a] += f[a];
+                }
+            }
+        }
+        return u;
+    }
+
     // Explicit mode with the kernel cache: rebuild particle k's matrix when due (refresh_all)
     // or when its contacts changed, then apply it to the current sources.
     void cached_row(Index k, const Target& t, bool refresh_all, MCKernelCache& C, Row& R,
@@ -449,7 +554,7 @@ struct Aggregation {
     void apply_row(Index k, const Target& t, MCStepKernels& S, Row& R, Tally& tally) const {
         const std::int64_t r0 = S.row_offset[k];
         const std::size_t m = static_cast<std::size_t>(S.row_offset[k + 1] - r0);
-        if (m < 2) return;
+        if (m < min_row()) return;
         while (R.cap < m) R.grow();
         F.load(&S.force[r0], m, R.src.data());
         char* active = R.pos.data();
@@ -467,7 +572,7 @@ struct Aggregation {
     void direct_row(Index k, const Target& t, MCStepKernels* keep, Row& R, Tally& tally) const {
         gather(k, t.pre, R);
         const std::size_t m = R.m;
-        if (m < 2) return;
+        if (m < min_row()) return;
         if (keep) {
             MCStepKernels& S = *keep;
             const std::int64_t r0 = S.row_offset[k];
@@ -498,6 +603,7 @@ Aggregation aggregation(const McContext& ctx, const McPairGeometry& geo,
             mc.gamma,
             mc.contact_points == MCContactPoints::lens ? 1.0 : 0.0,
             mc.kernel == MCKernel::sphere_patch,
+            mc.conservative,
             pair_corr.data(),
             wall_corr.data()};
 }
@@ -558,9 +664,35 @@ void MultiContactStage::run(const Law& law, const McContext& ctx, StageTimers& t
         compute_geometry(ctx);
     }
     StageClock clock(timers, Stage::mc_aggregate);
-    if (params_.mode == MCMode::explicit_lag)
+    if (params_.mode == MCMode::explicit_lag) {
         aggregate(ctx, ctx.pair_fn.data(), ctx.wall_fn.data());
-    else implicit_fixed_point(law, ctx);
+        if (params_.conservative) conjugate_pass(ctx, ctx.pair_fn.data(), ctx.wall_fn.data());
+    } else {
+        implicit_fixed_point(law, ctx);
+        if (params_.conservative) {
+            const double* f_it = iterate_.data();
+            conjugate_pass(ctx, f_it, f_it + ctx.nl.n_pairs());
+        }
+    }
+}
+
+// The conservative closure's conjugate forces (conj_, per neighbour-list side) and energy
+// (closure_energy_) from the sources of this evaluation; each particle writes its own sides.
+void MultiContactStage::conjugate_pass(const McContext& ctx, const double* fn_pair,
+                                       const double* fn_wall) {
+    const Index n = ctx.p.size();
+    conj_.assign(6 * static_cast<std::size_t>(ctx.nl.n_pairs()), 0.0);
+    energy_.assign(n, 0.0);
+    const Aggregation A = aggregation(ctx, geo_, params_, fn_pair, fn_wall, pair_corr_, wall_corr_);
+#pragma omp parallel if (n >= parallel::kParallelMin)
+    {
+        Row R;
+#pragma omp for schedule(dynamic, 64)
+        for (Index k = 0; k < n; ++k) energy_[k] = A.conjugate_row(k, A.target(k), R, conj_.data());
+    }
+    double u = 0.0;
+    for (Index k = 0; k < n; ++k) u += energy_[k];  // internal order: thread-independent
+    closure_energy_ = u;
 }
 
 // Jacobi fixed point F <- F + omega (f(delta + K F) - F), started from the last step's forces.
@@ -592,7 +724,8 @@ void MultiContactStage::implicit_fixed_point(const Law& law, const McContext& ct
         // sphere_patch: the kernels depend on the forces (patch radii), so they are rebuilt on
         // every iterate and the fixed point is that of the force-dependent law
         aggregate(ctx, f_it, f_it + np, it == 0 || rebuild ? MCPass::build : MCPass::apply);
-        const double fmax = normal_forces(law, ctx, f_new, f_new + np, worst);
+        const double fmax = normal_forces(law, ctx, f_new, f_new + np, worst,
+                                          params_.conservative ? 0.0 : ctx.zeta);
         double dmax = 0.0;
         for (std::size_t q = 0; q < np + nwc; ++q)
             dmax = std::max(dmax, std::abs(f_new[q] - f_it[q]));
@@ -650,12 +783,11 @@ void MultiContactStage::fixed_point_failure(const McContext& ctx, double res, in
 // without friction, on the stage's own geometry.
 template <class Law>
 double MultiContactStage::normal_forces(const Law& law, const McContext& ctx, double* fn_pair,
-                                        double* fn_wall, Index& worst) const {
+                                        double* fn_wall, Index& worst, double zeta) const {
     const Particles& P = ctx.p;
     const Index np = ctx.nl.n_pairs();
     const Index n = P.size();
     const int nw = static_cast<int>(ctx.walls.size());
-    const double zeta = ctx.zeta;
     double fmax = 0.0;
 #pragma omp parallel for schedule(static) reduction(max : fmax) if (np >= parallel::kParallelMin)
     for (Index q = 0; q < np; ++q) {
@@ -725,7 +857,7 @@ void MultiContactStage::plan_step_cache(const McContext& ctx, const double* fn_p
 #pragma omp for schedule(static)
         for (Index k = 0; k < n; ++k) {
             A.gather(k, 0.0, R);
-            S.row_offset[k + 1] = R.m >= 2 ? static_cast<std::int64_t>(R.m) : 0;
+            S.row_offset[k + 1] = R.m >= A.min_row() ? static_cast<std::int64_t>(R.m) : 0;
         }
     }
     for (Index k = 0; k < n; ++k) {

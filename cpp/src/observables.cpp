@@ -32,8 +32,9 @@ enum ParticleSlot : int {
     kParticleSlots
 };
 
-// The pair contacts: the branch vector d = x_i - x_j (minimum image) times the force on i, the
-// normal law's energy at the effective overlap, the tangential spring's energy.
+// The pair contacts: the branch vector d = x_i - x_j (minimum image) times the force on i (and,
+// conservative multi-contact closure, the lever of its three-body forces), the normal law's
+// energy at the effective overlap, the tangential spring's energy.
 template <class Law>
 void pair_sums(const Simulation& s, const Law& law, double* acc) {
     const Particles& w = s.working_particles();  // the pairs' (internal) numbering
@@ -43,11 +44,19 @@ void pair_sums(const Simulation& s, const Law& law, double* acc) {
     const double ktr = s.model().tangential_ratio;
     const std::vector<double>& pf = s.pair_force();
     const std::vector<double>& corr = s.pair_correction();
+    const bool cons = s.mc_conservative();
+    const double* cj = cons ? s.mc_conjugate().data() : nullptr;
     parallel::block_sum<kPairSlots>(
         np,
         [&](std::int64_t q, double* a) {
             if (q >= np || nl.offsets.empty()) return;
             const Simulation::PairGeom g = s.pair_geometry(static_cast<Index>(q));
+            if (cons) {  // the three-body forces: (x_neighbour - x_centre) (x) F per side
+                const Vec3 df =
+                    row3(cj, static_cast<Index>(2 * q + 1)) - row3(cj, static_cast<Index>(2 * q));
+                for (int r = 0; r < 3; ++r)
+                    for (int c = 0; c < 3; ++c) a[kPairVirial + 3 * r + c] += g.d[r] * df[c];
+            }
             const double dl = g.delta + (mc ? corr[2 * q] + corr[2 * q + 1] : 0.0);
             if (!(dl > 0.0)) return;
             const Vec3 f = row3(pf.data(), static_cast<Index>(q));
@@ -130,6 +139,7 @@ Observables observe(const Simulation& sim, const Law& law) {
             o.virial_contact(r, c) += accp[kWallVirial + 3 * r + c];
         }
     o.normal_energy = acc[kPairNormalEnergy] + accp[kWallNormalEnergy];
+    if (sim.mc_conservative()) o.normal_energy += sim.mc_closure_energy();
     o.tangential_energy = acc[kPairTangentialEnergy] + accp[kWallTangentialEnergy];
     o.n_pair_contacts = static_cast<std::int64_t>(acc[kPairCount]);
     o.kinetic_energy = accp[kKinetic];

@@ -357,4 +357,54 @@ TEST(boussinesq_degenerate_geometry) {
         boussinesq_influence(n, n, Vec3::Zero(), Vec3(0, 0, -1e-2), 0.0, 1.0, 0.3, 1.0)));
 }
 
+// The conservative closure's interpolant of a patch table (PatchKernelTable::coupling_smooth):
+// it passes through the grid values (where bilinear coupling_at does too), its derivatives are
+// those of its own values (central differences), and dG/dcos stays finite at theta = pi.
+TEST(patch_table_smooth_interpolant) {
+    PatchKernelTable T;
+    T.n_theta = 181;
+    T.n_alpha = 29;
+    T.dtheta = M_PI / 180.0;
+    T.dalpha = 0.025;
+    T.coupling.resize(T.n_theta * T.n_alpha);
+    T.self_reg.assign(T.n_alpha, 0.1);
+    for (int i = 0; i < T.n_theta; ++i)
+        for (int j = 0; j < T.n_alpha; ++j) {
+            const double th = i * T.dtheta, a = j * T.dalpha;  // smooth, even in theta - pi
+            T.coupling[i * T.n_alpha + j] = (0.1 + 0.05 * std::cos(th)) * (1.0 - 0.3 * a * a);
+        }
+    double gc, ga;
+    for (int i : {10, 45, 90, 133, 179})
+        for (int j : {0, 3, 12, 27}) {
+            const double c = std::cos(i * T.dtheta), a = j * T.dalpha;
+            if (i * T.dtheta < a) continue;  // theta held at alpha: not a grid node
+            CHECK_CLOSE(T.coupling_smooth(c, a, gc, ga), T.coupling_at(c, a), 1e-12);
+        }
+    for (double th : {0.3, 1.0, 1.9, 2.7, 3.1})
+        for (double a : {0.01, 0.13, 0.41}) {
+            const double c = std::cos(th), h = 1e-6;
+            T.coupling_smooth(c, a, gc, ga);
+            double d1, d2;
+            const double fc =
+                (T.coupling_smooth(c + h, a, d1, d2) - T.coupling_smooth(c - h, a, d1, d2)) /
+                (2 * h);
+            const double fa =
+                (T.coupling_smooth(c, a + h, d1, d2) - T.coupling_smooth(c, a - h, d1, d2)) /
+                (2 * h);
+            CHECK_CLOSE(gc, fc, 1e-5);
+            CHECK_CLOSE(ga, fa, 1e-5);
+            if (th > a)  // the function's own slope (held theta: none)
+                CHECK_CLOSE(gc, 0.05 * (1.0 - 0.3 * a * a), 2e-3);
+            else CHECK(gc == 0.0);
+        }
+    T.coupling_smooth(-1.0, 0.2, gc, ga);
+    CHECK(std::isfinite(gc) && std::abs(gc) < 1.0);
+    // I(alpha) = int_0^alpha x^5 S dx: S = 0.1 + c_log ln x in closed form
+    T.c_log = -0.02;
+    const double a = 0.3;
+    const double want =
+        0.1 * std::pow(a, 6) / 6 + T.c_log * std::pow(a, 6) * (std::log(a) / 6 - 1.0 / 36);
+    CHECK_CLOSE(T.self_integral(a), want, 1e-9);
+}
+
 int main() { return mcdem_test::run_all(); }

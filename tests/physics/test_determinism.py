@@ -9,19 +9,19 @@ serially whatever the thread setting, so a smaller system cannot test it."""
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 import mcdem
 
 MAT = mcdem.Material(youngs_modulus=1.0e6, poisson_ratio=0.3, density=1000.0)
 
 
-def platen_box() -> mcdem.Simulation:
+def platen_box(multicontact: mcdem.MultiContact | None = None) -> mcdem.Simulation:
     rng = np.random.default_rng(5)
     r0 = 0.005
     box = mcdem.Box(lower=(0, 0, 0), upper=(0.04, 0.04, 0.06), periodic=(True, True, False))
-    sim = mcdem.Simulation(
-        box, mcdem.ContactModel(restitution=0.6, friction=0.4), dt=2e-5, gravity=(0, 0, -9.81)
-    )
+    model = mcdem.ContactModel(restitution=0.6, friction=0.4, multicontact=multicontact)
+    sim = mcdem.Simulation(box, model, dt=2e-5, gravity=(0, 0, -9.81))
     sim.add_wall(point=(0, 0, 0), normal=(0, 0, 1))
     sim.add_wall(point=(0, 0, 0.0403), normal=(0, 0, -1), velocity=(0, 0, -0.15))  # moving platen
     g = (np.indices((4, 4, 4)).reshape(3, -1).T + 0.5) * 0.01
@@ -82,5 +82,27 @@ def test_restart_right_after_an_edit_rebuilds_like_the_original(tmp_path):
     b = mcdem.Simulation.load(path)
     b.run(200)
     fa, fb = _full(a), _full(b)
+    for k in fa:
+        assert np.array_equal(fa[k], fb[k]), k
+
+
+@pytest.mark.parametrize("mode", ["explicit", "implicit"])
+def test_restart_bit_identical_with_the_conservative_closure(tmp_path, mode):
+    """The conservative patch closure between walls and particles: its three-body forces and
+    energy come from the sources the checkpoint holds, so a restart continues bit-identically
+    (energy ledger included, whose stored energy carries the closure's)."""
+    mc = mcdem.MultiContact(kernel="sphere_patch", conservative=True, mode=mode)
+    a = platen_box(mc)
+    a.run(200)  # the platen reaches the bed
+    a.energy_tracking = True
+    a.run(100)
+    path = tmp_path / "a.h5"
+    a.save(path)
+    a.run(100)
+    b = mcdem.Simulation.load(path)
+    assert b.model == a.model
+    b.run(100)
+    fa, fb = _full(a), _full(b)
+    assert a.observables()["n_wall_contacts"] > 0
     for k in fa:
         assert np.array_equal(fa[k], fb[k]), k

@@ -4,7 +4,7 @@ pairs), the engine reports the OpenMP team that ran its gather (``diagnostics()[
 and the neighbour list is rebuilt during the run. 1 and 2 threads give bit-identical
 positions, velocities, spins, forces, torques, contact history and energy ledger, for pairwise
 friction, Lees–Edwards shear, walls with a moving platen, and explicit and implicit
-multi-contact.
+multi-contact (the conservative patch closure's three-body forces included).
 The ``shuffled_*`` scenes hand the particles in a random index order with sliding layers, so
 the engine's spatial sort (on by default) permutes them and re-sorts during the run
 (asserted).
@@ -51,6 +51,9 @@ def scene(kind: str, n: int | None = None) -> mcdem.Simulation:
         mc = mcdem.MultiContact(gamma=1.0)
     elif kind == "implicit_mc":
         mc = mcdem.MultiContact(gamma=1.0, mode="implicit", mpr=0.1)
+    elif kind.endswith("conservative_mc"):  # the three-body forces, gathered per particle
+        mode = "implicit" if kind.startswith("implicit") else "explicit"
+        mc = mcdem.MultiContact(gamma=1.0, mode=mode, kernel="sphere_patch", conservative=True)
     model = mcdem.ContactModel(restitution=0.5, friction=0.5, multicontact=mc)
     L = m * A
     if kind.endswith("walls"):
@@ -102,6 +105,8 @@ def final_state(kind: str, threads: int, steps: int, n: int | None = None) -> di
         ("shuffled_lees_edwards", 60),
         ("shuffled_walls", 60),
         ("shuffled_explicit_mc", 40),
+        ("shuffled_conservative_mc", 30),
+        ("implicit_conservative_mc", 12),
     ],
 )
 def test_one_vs_two_threads_bit_identical_above_the_threshold(kind, steps):

@@ -105,6 +105,15 @@ struct MultiContactParams {
     // real contacts changes, and after a neighbour-list rebuild; in between the stage is a
     // per-particle mat-vec with the cached matrix. 1 = recompute every step (exact).
     int kernel_refresh = 1;
+    // The sphere_patch closure derived from an energy (Row terms in multicontact.cpp): the
+    // correction is the gradient of each sphere's complementary energy (the patch coupling
+    // G(theta, alpha_eff) between its contacts, the own-load S(alpha)), which adds to the
+    // non-conservative closure the term of G's dependence on the patch radii, and the
+    // forces conjugate to its dependence on the angles between the contacts act on the
+    // sphere and its neighbours (three-body, momentum and angular momentum conserving). The
+    // field is then a gradient; exactly so in the implicit mode with elastic sources
+    // (the explicit mode's sources are a step old).
+    bool conservative = false;
 
     bool advanced() const { return std::isfinite(mpr); }
 
@@ -125,6 +134,13 @@ struct MultiContactParams {
         if (kernel_refresh > 1 && kernel == MCKernel::sphere_patch)
             throw InputError("multicontact: kernel_refresh > 1 is not available with the "
                              "sphere_patch kernel (its kernels depend on the contact forces)");
+        if (conservative && kernel != MCKernel::sphere_patch)
+            throw InputError("multicontact: conservative needs the sphere_patch kernel (the "
+                             "half-space kernel is not symmetric in its two contacts, so no "
+                             "energy has it as its gradient)");
+        if (conservative && advanced())
+            throw InputError("multicontact: conservative has no MPR switch (a switched "
+                             "closure is not a gradient)");
         if (kernel_refresh > 1 && mode != MCMode::explicit_lag)
             throw InputError("multicontact: kernel_refresh > 1 needs the explicit mode (the "
                              "implicit mode builds its kernel cache once per step)");
@@ -182,6 +198,102 @@ struct PatchKernelTable {
         const double fa = u - ia;
         return (1.0 - fa) * self_reg[ia] + fa * self_reg[ia + 1] +
                c_log * std::log(std::max(alpha, 1e-4));
+    }
+    // The conservative closure (MultiContactParams::conservative) needs G with continuous
+    // first derivatives (its correction is dW*/dF, which involves dG/dalpha, and its
+    // three-body forces dG/dtheta): bicubic Hermite with Catmull-Rom slopes, the grid
+    // mirrored at theta = 0 and pi and at alpha = 0 (G is even there), extrapolated linearly
+    // past the last alpha node for the slope; alpha held at the grid's end beyond it, theta at
+    // max(kMinTheta, alpha) below it, as coupling_at. Returns G and dG/dcos(theta),
+    // dG/dalpha; dG/dcos = -(dG/dtheta) / sin(theta) stays finite at theta -> pi (dG/dtheta
+    // -> 0 linearly there) and is 0 where theta is held.
+    double coupling_smooth(double cos_theta, double alpha, double& g_cos, double& g_alpha) const {
+        const double c = std::min(1.0, std::max(-1.0, cos_theta));
+        const double th = std::acos(c);
+        const double lo = std::max(kMinTheta, alpha);
+        const bool clamped = th < lo;
+        const double tq = (clamped ? lo : th) / dtheta;
+        double u = std::max(alpha, 0.0) / dalpha;
+        const bool a_in = u < n_alpha - 1.0;
+        u = std::min(u, n_alpha - 1.0);
+        const int it = std::min(static_cast<int>(tq), n_theta - 2);
+        const int ia = std::min(static_cast<int>(u), n_alpha - 2);
+        const double t = std::min(tq - it, 1.0), fa = u - ia;
+        auto node = [&](int row, int col) {  // the mirrored / extrapolated grid
+            if (row < 0) row = -row;
+            if (row > n_theta - 1) row = 2 * (n_theta - 1) - row;
+            if (col < 0) col = -col;
+            if (col > n_alpha - 1)
+                return 2.0 * coupling[static_cast<std::size_t>(row) * n_alpha + n_alpha - 1] -
+                       coupling[static_cast<std::size_t>(row) * n_alpha + n_alpha - 2];
+            return coupling[static_cast<std::size_t>(row) * n_alpha + col];
+        };
+        // Hermite weights of y(t) on [y1, y2] with slopes (y2 - y0)/2, (y3 - y1)/2 per cell,
+        // and of dy/dt
+        auto weights = [](double x, double* w, double* dw) {
+            const double x2 = x * x, x3 = x2 * x;
+            const double h00 = 2 * x3 - 3 * x2 + 1, h10 = x3 - 2 * x2 + x, h01 = -2 * x3 + 3 * x2,
+                         h11 = x3 - x2;
+            const double d00 = 6 * x2 - 6 * x, d10 = 3 * x2 - 4 * x + 1, d01 = -d00,
+                         d11 = 3 * x2 - 2 * x;
+            w[0] = -0.5 * h10;
+            w[1] = h00 - 0.5 * h11;
+            w[2] = h01 + 0.5 * h10;
+            w[3] = 0.5 * h11;
+            dw[0] = -0.5 * d10;
+            dw[1] = d00 - 0.5 * d11;
+            dw[2] = d01 + 0.5 * d10;
+            dw[3] = 0.5 * d11;
+        };
+        double wt[4], dwt[4], wa[4], dwa[4];
+        weights(t, wt, dwt);
+        weights(fa, wa, dwa);
+        double g = 0.0, g_t = 0.0, g_a = 0.0;
+        for (int r = 0; r < 4; ++r) {
+            double v = 0.0, va = 0.0;
+            for (int q = 0; q < 4; ++q) {
+                const double y = node(it - 1 + r, ia - 1 + q);
+                v += wa[q] * y;
+                va += dwa[q] * y;
+            }
+            g += wt[r] * v;
+            g_t += dwt[r] * v;
+            g_a += wt[r] * va;
+        }
+        const double g_th = g_t / dtheta;
+        g_alpha = a_in ? g_a / dalpha : 0.0;
+        if (clamped) {
+            // theta held at max(kMinTheta, alpha): no theta dependence; through alpha when
+            // alpha sets the clamp
+            g_cos = 0.0;
+            if (alpha > kMinTheta) g_alpha += g_th;
+        } else {
+            const double sn = std::sqrt(std::max(0.0, 1.0 - c * c));
+            g_cos = sn > 1e-12 ? -g_th / sn : 0.0;
+        }
+        return g;
+    }
+    // I(alpha) = int_0^alpha x^5 S(x) dx, exact for the piecewise-linear self_reg (held at its
+    // last value beyond the grid) plus c_log ln(max(x, 1e-4)): the conservative closure's
+    // own-load energy (the complementary energy of a force whose patch grows as F^(1/3)).
+    double self_integral(double alpha) const {
+        const double a = std::max(alpha, 0.0);
+        double acc = 0.0;
+        for (int i = 0; i + 1 < n_alpha; ++i) {
+            const double x0 = i * dalpha, x1 = std::min(a, (i + 1) * dalpha);
+            if (x1 <= x0) break;
+            const double b = (self_reg[i + 1] - self_reg[i]) / dalpha, a0 = self_reg[i] - b * x0;
+            acc += a0 * (std::pow(x1, 6) - std::pow(x0, 6)) / 6.0 +
+                   b * (std::pow(x1, 7) - std::pow(x0, 7)) / 7.0;
+        }
+        const double xe = (n_alpha - 1) * dalpha;
+        if (a > xe) acc += self_reg[n_alpha - 1] * (std::pow(a, 6) - std::pow(xe, 6)) / 6.0;
+        constexpr double kFloor = 1e-4;
+        auto log_part = [](double x) { return std::pow(x, 6) * (std::log(x) / 6.0 - 1.0 / 36.0); };
+        const double lf = std::log(kFloor);
+        if (a <= kFloor) acc += c_log * lf * std::pow(a, 6) / 6.0;
+        else acc += c_log * (lf * std::pow(kFloor, 6) / 6.0 + log_part(a) - log_part(kFloor));
+        return acc;
     }
     void validate(const std::string& who) const {
         if (n_theta < 2 || n_alpha < 2 || !(dtheta > 0.0) || !(dalpha > 0.0) ||
@@ -323,6 +435,13 @@ public:
     MCKernelCache& kernel_cache() { return kcache_; }
     const MCKernelCache& kernel_cache() const { return kcache_; }
     const McDiagnostics& diagnostics() const { return diag_; }
+    // Conservative closure (MultiContactParams::conservative), after run(): the force on the
+    // neighbour of side (q, side) from its particle's contact angles, row 2q + side [N]
+    // (the particle itself gets minus it), and the closure's energy beyond the normal law's
+    // energy at the effective overlaps, sum_k U_k [J]. Empty / 0 otherwise.
+    bool conservative() const { return params_.enabled && params_.conservative; }
+    const std::vector<double>& conjugate() const { return conj_; }
+    double closure_energy() const { return closure_energy_; }
 
 private:
     // 1. geometry: McPairGeometry of the current state (one pass over the pairs)
@@ -346,9 +465,13 @@ private:
     void implicit_fixed_point(const Law& law, const McContext& ctx);
     // Implicit mode: normal forces f(delta + corrections) of every pair and wall contact;
     // returns the largest |F| and the index with the largest change against the iterate.
+    // zeta: the damping ratio (0: the elastic law, the conservative closure's sources).
     template <class Law>
     double normal_forces(const Law& law, const McContext& ctx, double* fn_pair, double* fn_wall,
-                         Index& worst) const;
+                         Index& worst, double zeta) const;
+    // MultiContactParams::conservative: the forces conjugate to the angles between each
+    // particle's contacts (conj_) and the closure's energy, from these sources
+    void conjugate_pass(const McContext& ctx, const double* fn_pair, const double* fn_wall);
     [[noreturn]] void fixed_point_failure(const McContext& ctx, double residual, int iterations,
                                           Index worst, double omega) const;
 
@@ -359,6 +482,9 @@ private:
     MCStepKernels step_cache_;     // implicit mode, one step
     MCKernelCache kcache_;         // explicit mode, across steps
     McDiagnostics diag_;
+    std::vector<double> conj_;     // conservative: (2P x 3) force on each side's neighbour [N]
+    std::vector<double> energy_;   // conservative: (N) each particle's closure energy U_k [J]
+    double closure_energy_ = 0.0;  // conservative: sum_k U_k [J]
 };
 
 // delta_{k->c} / F_k [m/N]: Boussinesq kernel of the formula above. x_k, x_c are the contact

@@ -167,6 +167,11 @@ public:
     const std::vector<double>& pair_fn() const { return pair_fn_; }            // (P) [N]
     // multi-contact only (empty otherwise): correction of the i and j sides (P x 2) [m]
     const std::vector<double>& pair_correction() const { return mc_.pair_corr(); }
+    // the conservative closure's three-body forces per side (2P x 3) and energy beyond the
+    // normal law's (MultiContactStage::conjugate, closure_energy); empty / 0 unless on
+    bool mc_conservative() const { return mc_.conservative(); }
+    const std::vector<double>& mc_conjugate() const { return mc_.conjugate(); }
+    double mc_closure_energy() const { return mc_.closure_energy(); }
     // per (particle, wall) results, index k * n_walls + w (k internal)
     const std::vector<double>& wall_contact_force() const { return wall_force_; }   // (N*W x 3)
     const std::vector<double>& wall_history() const { return wall_history_; }       // (N*W x 3)
@@ -253,6 +258,7 @@ private:
     template <class Law, bool Friction, bool MC>
     void wall_contacts(const Law& law, Index k, bool update_history, Vec3& f, Vec3& t,
                        parallel::ArgMax& ov, parallel::ArgMax& st);
+    Vec3 conjugate_force(Index k) const;  // conservative multi-contact closure, particle k
     void merge_guards(const std::vector<parallel::ArgMax>& ov,
                       const std::vector<parallel::ArgMax>& st);
     static void offer_guards(parallel::ArgMax& ov, parallel::ArgMax& st, double delta, double r_min,

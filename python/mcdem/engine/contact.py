@@ -232,6 +232,18 @@ class MultiContact:
             rebuilt); in between the cached matrix is applied to the current forces. 1 (the
             default) = every step, exact; larger is faster and approximate (measured cost per
             value: ``benchmarks/README_mc.md``; error per value: docs/tradeoff.rst).
+        conservative: the patch closure derived from an energy (``kernel="sphere_patch"``,
+            no MPR switch): each sphere's complementary energy W* = sum_c S-term + sum over
+            pairs of its contacts F_s F_c G(theta_sc, alpha_eff) has the correction as its
+            gradient in the forces (adding the term of G's dependence on the patch sizes),
+            and the forces conjugate to its dependence on the angles between the contacts
+            act on the sphere and the two neighbours (three-body, summing to zero, no
+            torque). The force field is then a gradient: no work of its own over a closed
+            path and an energy ledger that closes (``Simulation.energy_balance()``; the
+            stored normal energy includes the closure's). Exact in the implicit mode (its
+            fixed point on the elastic forces); the explicit mode's sources are a step old.
+            Costs one more pass over each sphere's contact pairs (docs/dense.rst, "An energy
+            for the patch closure").
 
     Example:
         >>> MultiContact(gamma=1.0, mpr=0.1).advanced
@@ -252,6 +264,7 @@ class MultiContact:
     relaxation: float = 1.0
     runaway_ratio: float = 0.25
     kernel_refresh: int = 1
+    conservative: bool = False
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "mode", _enum(MCMode, self.mode, "mode"))
@@ -285,6 +298,20 @@ class MultiContact:
             raise InputError(
                 "MultiContact.kernel_refresh > 1 is not available with kernel='sphere_patch' "
                 "(its kernels depend on the contact forces through the patch radii)"
+            )
+        if not isinstance(self.conservative, bool):
+            raise InputError(
+                f"MultiContact.conservative must be True or False, got {self.conservative!r}"
+            )
+        if self.conservative and self.kernel is not MCKernel.SPHERE_PATCH:
+            raise InputError(
+                "MultiContact.conservative needs kernel='sphere_patch' (the half-space kernel "
+                "is not symmetric in its two contacts: no energy has it as its gradient)"
+            )
+        if self.conservative and self.mpr is not None:
+            raise InputError(
+                "MultiContact.conservative takes no MPR switch (mpr=None): a switched closure "
+                "is not a gradient"
             )
         if self.kernel_refresh > 1 and self.mode is not MCMode.EXPLICIT:
             raise InputError(
@@ -343,6 +370,8 @@ class MultiContact:
         p.relaxation = self.relaxation
         p.runaway_ratio = self.runaway_ratio
         p.kernel_refresh = int(self.kernel_refresh)
+        if self.conservative:
+            p.conservative = True
         return p
 
 
@@ -429,6 +458,8 @@ class ContactModel:
                 "runaway_ratio": mc.runaway_ratio,
                 "kernel_refresh": int(mc.kernel_refresh),
             }
+            if mc.conservative:  # absent when off: the records made before it read the same
+                d["multicontact"]["conservative"] = True
         return d
 
     @classmethod
