@@ -478,35 +478,44 @@ struct Aggregation {
     // written by the side's particle only. energy: U_k = sum_c [pre Phi(F_c) - F_c w_k(c)] +
     // pre sum_{s<c} F_s F_c G (U = sum_c law.energy(delta_law) + sum_k U_k is the closure's
     // elastic energy, the Legendre transform of W*).
-    double conjugate_row(Index k, const Target& t, Row& R, double* __restrict conj) const {
-        gather(k, t.pre, R, true, false);
+    // with_w: the explicit mode's one pass, which also computes the corrections from the same
+    // kernel values (slots zeroed by the gather, written through store); else the
+    // corrections are those the fixed point left in the slots (implicit mode).
+    template <bool WithW>
+    double conjugate_row(Index k, const Target& t, Row& R, double* __restrict conj,
+                         Tally* tally = nullptr) const {
+        gather(k, t.pre, R, true, WithW);
         const std::size_t m = R.m;
         const PatchKernelTable& T = *t.tab;
-        double u = 0.0;
-        for (std::size_t c = 0; c < m; ++c) {
-            const double fc = R.src[c] / t.pre;
-            if (!(fc > 0.0)) continue;
-            const double ac = R.al[c];
-            const double phi = 3.0 * fc * fc * T.self_integral(ac) / std::pow(ac, 6);
-            u += t.pre * phi - fc * (*R.slot[c]);
-        }
+        const double* al = R.al.data();
+        const double* src = R.src.data();
+        double* w = R.w.data();
+        if constexpr (WithW)
+            for (std::size_t c = 0; c < m; ++c) w[c] = T.self_at(al[c]) * src[c];
         auto side_of = [&](std::size_t c) -> std::ptrdiff_t {  // 2q + side, -1: a wall
             const std::int64_t f = R.f[c];
             if (F.num.is_wall(f)) return -1;
             return 2 * f + (R.slot[c] == pair_corr + 2 * f ? 0 : 1);
         };
+        double u = 0.0;
         for (std::size_t c = 1; c < m; ++c) {
-            if (!(R.src[c] > 0.0)) continue;
             const Vec3 nc(R.nx[c], R.ny[c], R.nz[c]);
             const std::ptrdiff_t sc = side_of(c);
             for (std::size_t s = 0; s < c; ++s) {
-                if (!(R.src[s] > 0.0)) continue;
+                if (!WithW && !(src[s] > 0.0 && src[c] > 0.0)) continue;
+                if (WithW && !(src[s] > 0.0) && !(src[c] > 0.0)) continue;
                 const Vec3 ns(R.nx[s], R.ny[s], R.nz[s]);
                 const double cs = ns.dot(nc);
-                const double ae = std::sqrt(0.5 * (R.al[s] * R.al[s] + R.al[c] * R.al[c]));
+                const double ae = std::sqrt(0.5 * (al[s] * al[s] + al[c] * al[c]));
                 double g_cos, g_a;
                 const double g = T.coupling_smooth(cs, ae, g_cos, g_a);
-                const double pff = R.src[s] * R.src[c] / t.pre;  // pre F_s F_c
+                if constexpr (WithW) {  // the terms of row_kernels_sphere_conservative
+                    const double inv6a = ae > 0.0 ? g_a / (6.0 * ae) : 0.0;
+                    w[c] += (g + inv6a * al[c] * al[c]) * src[s];
+                    w[s] += (g + inv6a * al[s] * al[s]) * src[c];
+                    if (!(src[s] > 0.0 && src[c] > 0.0)) continue;
+                }
+                const double pff = src[s] * src[c] / t.pre;  // pre F_s F_c
                 u += pff * g;
                 const double pc = pff * g_cos;
                 if (pc == 0.0) continue;
@@ -520,6 +529,15 @@ struct Aggregation {
                     for (int a = 0; a < 3; ++a) conj[3 * sc + a] += f[a];
                 }
             }
+        }
+        if constexpr (WithW)
+            if (m >= min_row()) store(k, m, w, R.slot.data(), nullptr, t, *tally);
+        for (std::size_t c = 0; c < m; ++c) {
+            const double fc = src[c] / t.pre;
+            if (!(fc > 0.0)) continue;
+            const double ac = al[c], a3 = ac * ac * ac;
+            const double phi = 3.0 * fc * fc * T.self_integral(ac) / (a3 * a3);
+            u += t.pre * phi - fc * (*R.slot[c]);
         }
         return u;
     }
@@ -665,8 +683,16 @@ void MultiContactStage::run(const Law& law, const McContext& ctx, StageTimers& t
     }
     StageClock clock(timers, Stage::mc_aggregate);
     if (params_.mode == MCMode::explicit_lag) {
+        if (params_.conservative) {  // corrections, three-body forces and energy in one pass
+            conj_.assign(6 * static_cast<std::size_t>(ctx.nl.n_pairs()), 0.0);
+            energy_.assign(ctx.p.size(), 0.0);
+        }
         aggregate(ctx, ctx.pair_fn.data(), ctx.wall_fn.data());
-        if (params_.conservative) conjugate_pass(ctx, ctx.pair_fn.data(), ctx.wall_fn.data());
+        if (params_.conservative) {
+            double u = 0.0;
+            for (double e : energy_) u += e;  // internal order: thread-independent
+            closure_energy_ = u;
+        }
     } else {
         implicit_fixed_point(law, ctx);
         if (params_.conservative) {
@@ -688,7 +714,8 @@ void MultiContactStage::conjugate_pass(const McContext& ctx, const double* fn_pa
     {
         Row R;
 #pragma omp for schedule(dynamic, 64)
-        for (Index k = 0; k < n; ++k) energy_[k] = A.conjugate_row(k, A.target(k), R, conj_.data());
+        for (Index k = 0; k < n; ++k)
+            energy_[k] = A.conjugate_row<false>(k, A.target(k), R, conj_.data());
     }
     double u = 0.0;
     for (Index k = 0; k < n; ++k) u += energy_[k];  // internal order: thread-independent
@@ -905,6 +932,8 @@ void MultiContactStage::aggregate(const McContext& ctx, const double* fn_pair,
     const bool cached =
         pass == MCPass::direct && mc.kernel_refresh > 1 && mc.mode == MCMode::explicit_lag;
     const bool refresh_all = cached && refresh_kernel_cache(ctx);
+    const bool one_pass =  // the explicit conservative closure (run)
+        pass == MCPass::direct && mc.conservative && mc.mode == MCMode::explicit_lag;
     const Aggregation A = aggregation(ctx, geo_, mc, fn_pair, fn_wall, pair_corr_, wall_corr_);
     MCStepKernels& S = step_cache_;
     const int nth = parallel::max_threads();
@@ -917,6 +946,7 @@ void MultiContactStage::aggregate(const McContext& ctx, const double* fn_pair,
         for (Index k = 0; k < n; ++k) {
             const Target t = A.target(k);
             if (cached) A.cached_row(k, t, refresh_all, kcache_, R, tally);
+            else if (one_pass) energy_[k] = A.conjugate_row<true>(k, t, R, conj_.data(), &tally);
             else if (pass == MCPass::apply) A.apply_row(k, t, S, R, tally);
             else A.direct_row(k, t, pass == MCPass::build ? &S : nullptr, R, tally);
         }

@@ -66,6 +66,7 @@ void Simulation::set_patch_kernel(int material, const PatchKernelTable& table) {
     table.validate("set_patch_kernel(material " + std::to_string(material) + ")");
     if (patch_tables_.size() < materials_.size()) patch_tables_.resize(materials_.size());
     patch_tables_[material] = table;
+    patch_tables_[material].prepare();
     forces_valid_ = false;
 }
 

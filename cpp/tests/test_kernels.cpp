@@ -401,10 +401,24 @@ TEST(patch_table_smooth_interpolant) {
     CHECK(std::isfinite(gc) && std::abs(gc) < 1.0);
     // I(alpha) = int_0^alpha x^5 S dx: S = 0.1 + c_log ln x in closed form
     T.c_log = -0.02;
+    T.prepare();
     const double a = 0.3;
     const double want =
         0.1 * std::pow(a, 6) / 6 + T.c_log * std::pow(a, 6) * (std::log(a) / 6 - 1.0 / 36);
     CHECK_CLOSE(T.self_integral(a), want, 1e-9);
+    for (int i = 1; i < 12; ++i) {  // a non-constant self_reg: the prefix sums against quadrature
+        T.self_reg[i] = 0.1 + 0.01 * i * i;
+    }
+    T.prepare();
+    for (double x : {0.013, 0.2, 0.4499, 0.71, 0.9}) {
+        double q = 0.0;
+        const int nq = 200000;
+        for (int k = 0; k < nq; ++k) {  // midpoint rule on x^5 S(x)
+            const double y = (k + 0.5) * x / nq;
+            q += std::pow(y, 5) * T.self_at(y) * x / nq;
+        }
+        CHECK_CLOSE(T.self_integral(x), q, 1e-6);
+    }
 }
 
 int main() { return mcdem_test::run_all(); }

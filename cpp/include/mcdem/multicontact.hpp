@@ -249,12 +249,22 @@ struct PatchKernelTable {
         weights(t, wt, dwt);
         weights(fa, wa, dwa);
         double g = 0.0, g_t = 0.0, g_a = 0.0;
+        const bool interior = it >= 1 && it + 2 <= n_theta - 1 && ia >= 1 && ia + 2 <= n_alpha - 1;
         for (int r = 0; r < 4; ++r) {
             double v = 0.0, va = 0.0;
-            for (int q = 0; q < 4; ++q) {
-                const double y = node(it - 1 + r, ia - 1 + q);
-                v += wa[q] * y;
-                va += dwa[q] * y;
+            if (interior) {  // no mirrored node: the row read straight
+                const double* y =
+                    &coupling[static_cast<std::size_t>(it - 1 + r) * n_alpha + ia - 1];
+                for (int q = 0; q < 4; ++q) {
+                    v += wa[q] * y[q];
+                    va += dwa[q] * y[q];
+                }
+            } else {
+                for (int q = 0; q < 4; ++q) {
+                    const double y = node(it - 1 + r, ia - 1 + q);
+                    v += wa[q] * y;
+                    va += dwa[q] * y;
+                }
             }
             g += wt[r] * v;
             g_t += dwt[r] * v;
@@ -276,24 +286,40 @@ struct PatchKernelTable {
     // I(alpha) = int_0^alpha x^5 S(x) dx, exact for the piecewise-linear self_reg (held at its
     // last value beyond the grid) plus c_log ln(max(x, 1e-4)): the conservative closure's
     // own-load energy (the complementary energy of a force whose patch grows as F^(1/3)).
+    // self_prefix (prepare()) holds the linear part at the nodes.
+    std::vector<double> self_prefix;  // (n_alpha) int_0^{alpha_i} x^5 S_lin dx
+
+    void prepare() {
+        self_prefix.assign(n_alpha, 0.0);
+        for (int i = 0; i + 1 < n_alpha; ++i)
+            self_prefix[i + 1] = self_prefix[i] + linear_part(i, i * dalpha, (i + 1) * dalpha);
+    }
     double self_integral(double alpha) const {
         const double a = std::max(alpha, 0.0);
-        double acc = 0.0;
-        for (int i = 0; i + 1 < n_alpha; ++i) {
-            const double x0 = i * dalpha, x1 = std::min(a, (i + 1) * dalpha);
-            if (x1 <= x0) break;
-            const double b = (self_reg[i + 1] - self_reg[i]) / dalpha, a0 = self_reg[i] - b * x0;
-            acc += a0 * (std::pow(x1, 6) - std::pow(x0, 6)) / 6.0 +
-                   b * (std::pow(x1, 7) - std::pow(x0, 7)) / 7.0;
-        }
         const double xe = (n_alpha - 1) * dalpha;
-        if (a > xe) acc += self_reg[n_alpha - 1] * (std::pow(a, 6) - std::pow(xe, 6)) / 6.0;
+        double acc;
+        if (a >= xe) {
+            acc = self_prefix[n_alpha - 1] + self_reg[n_alpha - 1] * (p6(a) - p6(xe)) / 6.0;
+        } else {
+            const int i = std::min(static_cast<int>(a / dalpha), n_alpha - 2);
+            acc = self_prefix[i] + linear_part(i, i * dalpha, a);
+        }
         constexpr double kFloor = 1e-4;
-        auto log_part = [](double x) { return std::pow(x, 6) * (std::log(x) / 6.0 - 1.0 / 36.0); };
         const double lf = std::log(kFloor);
-        if (a <= kFloor) acc += c_log * lf * std::pow(a, 6) / 6.0;
-        else acc += c_log * (lf * std::pow(kFloor, 6) / 6.0 + log_part(a) - log_part(kFloor));
+        auto log_part = [&](double x) { return p6(x) * (std::log(x) / 6.0 - 1.0 / 36.0); };
+        if (a <= kFloor) acc += c_log * lf * p6(a) / 6.0;
+        else acc += c_log * (lf * p6(kFloor) / 6.0 + log_part(a) - log_part(kFloor));
         return acc;
+    }
+    static double p6(double x) {
+        const double x3 = x * x * x;
+        return x3 * x3;
+    }
+    // int_x0^x1 x^5 (self_reg linear on cell i) dx
+    double linear_part(int i, double x0, double x1) const {
+        const double b = (self_reg[i + 1] - self_reg[i]) / dalpha,
+                     a0 = self_reg[i] - b * i * dalpha;
+        return a0 * (p6(x1) - p6(x0)) / 6.0 + b * (p6(x1) * x1 - p6(x0) * x0) / 7.0;
     }
     void validate(const std::string& who) const {
         if (n_theta < 2 || n_alpha < 2 || !(dtheta > 0.0) || !(dalpha > 0.0) ||

@@ -27,6 +27,7 @@ gives for the material it is meant to represent.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -55,7 +56,8 @@ LATTICE_KINDS = ("sc", "bcc")
 _LATTICE_NAMES = {"sc": "simple cubic", "bcc": "body-centred cubic"}
 
 #: the engine models of the lattice table: name -> (multicontact options or None, the
-#: closure of :func:`mcdem.calibrated` for a calibrated model, else None)
+#: closure of :func:`mcdem.calibrated` for a calibrated model, else None; with both, the
+#: options replace the calibrated closure's)
 LATTICE_MODELS: dict[str, tuple[dict | None, str | None]] = {
     "hertz": (None, None),
     "mc": (dict(gamma=1.0), None),
@@ -68,6 +70,9 @@ LATTICE_MODELS: dict[str, tuple[dict | None, str | None]] = {
     "mc_patch": (dict(gamma=1.0, kernel="sphere_patch"), None),
     "mc_patch_implicit": (dict(gamma=1.0, kernel="sphere_patch", mode="implicit"), None),
     "mc_patch_cal": (None, "sphere_patch"),
+    "mc_patch_conservative": (dict(gamma=1.0, kernel="sphere_patch", conservative=True), None),
+    # the calibrated patch closure (its stored gamma and E scale) made conservative
+    "mc_patch_cal_conservative": (dict(conservative=True), "sphere_patch"),
 }
 
 RADIUS = 1.0e-3  # [m]
@@ -85,7 +90,10 @@ def lattice_model(name: str, poisson_ratio: float) -> tuple[Material, ContactMod
     mat = Material(youngs_modulus=YOUNGS, poisson_ratio=poisson_ratio, density=DENSITY)
     mc, closure = LATTICE_MODELS[name]
     if closure is not None:
-        return calibrated(mat, restitution=0.5, friction=0.0, closure=closure)
+        mat, cm = calibrated(mat, restitution=0.5, friction=0.0, closure=closure)
+        if mc:  # options over the calibrated closure's
+            cm = dataclasses.replace(cm, multicontact=dataclasses.replace(cm.multicontact, **mc))
+        return mat, cm
     multicontact = MultiContact(**mc) if mc is not None else None
     return mat, ContactModel(
         normal=Hertz(), restitution=0.5, friction=0.0, multicontact=multicontact

@@ -254,3 +254,23 @@ def test_a_sample_that_never_settles_is_flagged_at_the_limit():
         s = run_shear(p)
     assert s["steady"] is False and [t["ok"] for t in s["sample_drift"]] == [False, False]
     assert s["total_strain"] - s["sampling_began_strain"] == pytest.approx(0.4, abs=0.03)
+
+
+def test_the_conservative_patch_closure_and_the_mode_reach_the_model():
+    """``conservative`` and ``mc_mode``: in the key only when set, carried to the engine's
+    multi-contact model, refused where they do not apply."""
+    from mcdem.scenes.shear.params import make_model
+
+    base = dict(TINY, model="mc_patch")
+    assert ShearParams(**base).key() == ShearParams(**base, conservative=False).key()
+    assert ShearParams(**base).key() != ShearParams(**base, conservative=True).key()
+    mc = make_model(ShearParams(**base, conservative=True, mc_mode="implicit")).multicontact
+    assert mc.conservative and mc.mode.value == "implicit" and mc.kernel.value == "sphere_patch"
+    cal = ShearParams.resolve(**{**base, "model": "mc_patch_cal"}, conservative=True)
+    assert make_model(cal).multicontact.conservative and cal.e_scale != 1.0
+    with pytest.raises(InputError, match="patch model"):
+        ShearParams(**TINY, model="mc", conservative=True)
+    with pytest.raises(InputError, match="multi-contact models"):
+        ShearParams(**TINY, mc_mode="implicit")
+    with pytest.raises(InputError, match="mc_mode"):
+        ShearParams(**base, mc_mode="lagged")

@@ -68,6 +68,11 @@ class ShearParams:
         seed: packing seed.
         pre_strain, window_strain, max_transient_strain, sample_strain: strains [-] of
             the protocol phases (module docstring).
+        conservative: the patch models (``mc_patch``, ``mc_patch_cal``) with the closure
+            derived from an energy (:class:`~mcdem.engine.contact.MultiContact`
+            ``conservative``; the calibrated one keeps its stored gamma and E scale).
+        mc_mode: ``"explicit"`` (default) or ``"implicit"``: the multi-contact models'
+            mode (the conservative closure is exactly conservative in the implicit one).
         max_sample_strain: the longest sampling phase [-] (0, the default: exactly
             ``sample_strain``). When larger than ``sample_strain``, a sample whose two halves
             disagree (:func:`~mcdem.scenes.shear.run.steady_state_reached` on them, the
@@ -109,6 +114,8 @@ class ShearParams:
     preparation: str = "grow"
     energy: bool = False
     max_sample_strain: float = 0.0
+    conservative: bool = False
+    mc_mode: str = "explicit"
 
     #: fields added after the first campaigns, left out of the key at their defaults so that
     #: runs made before keep their keys (and are not recomputed)
@@ -119,6 +126,8 @@ class ShearParams:
         "preparation": "grow",
         "energy": False,
         "max_sample_strain": 0.0,
+        "conservative": False,
+        "mc_mode": "explicit",
     }
 
     def __post_init__(self) -> None:
@@ -162,6 +171,19 @@ class ShearParams:
             v = getattr(self, name)
             if v is not None and not (math.isfinite(v) and v > 0):
                 raise InputError(f"ShearParams.{name} must be finite and > 0 (or None), got {v}")
+        if self.conservative and self.model not in ("mc_patch", "mc_patch_cal"):
+            raise InputError(
+                f"ShearParams.conservative needs a patch model (mc_patch, mc_patch_cal), got "
+                f"{self.model!r}"
+            )
+        if self.mc_mode not in ("explicit", "implicit"):
+            raise InputError(
+                f"ShearParams.mc_mode must be 'explicit' or 'implicit', got {self.mc_mode!r}"
+            )
+        if self.mc_mode != "explicit" and self.model in ("hertz", "hooke"):
+            raise InputError(
+                f"ShearParams.mc_mode applies to multi-contact models, not {self.model!r}"
+            )
         if self.model == "amc_cal" and (self.gamma is None or self.mpr is None):
             raise InputError(
                 "ShearParams(model='amc_cal') needs gamma, mpr and e_scale: use "
@@ -236,6 +258,7 @@ def make_model(params: ShearParams) -> ContactModel:
     resolved them, so a stored run keeps its values whatever the calibration file says
     later."""
     name = CALIBRATED[params.model][1] if params.model in CALIBRATED else params.model
+    options = {"conservative": True} if params.conservative else {}
     model, _ = preset_model(
         name,
         restitution=params.restitution,
@@ -243,6 +266,8 @@ def make_model(params: ShearParams) -> ContactModel:
         hooke_stiffness=1.0,
         gamma=params.gamma,
         mpr=params.mpr,
+        mode=params.mc_mode,
+        **options,
     )
     return model
 
