@@ -83,12 +83,22 @@ def _start(phi, rate, mu, nu, p) -> np.ndarray:
     return np.array([0.6, -0.05, 0.0, a0, 0.0, 0.0, 1.5, 0.0, i0, 0.0, 0.5, 0.0, 0.0])
 
 
-def fit_surface(phi, rate, mu, nu, p, p_err=None, rel_floor: float = 0.01, theta0=None) -> dict:
+def fit_surface(
+    phi, rate, mu, nu, p, p_err=None, rel_floor: float = 0.01, theta0=None, fixed=None
+) -> dict:
     """Fit the closed form to runs (arrays: phi, gamma_dot*, mu, nu, p*, p*_err) by weighted
-    least squares on ln p* (sigma = max(p_err / p, rel_floor)).
+    least squares on ln p* (sigma = max(p_err / p, rel_floor)). ``fixed``: coefficients held
+    at the given values ({name: value}, e.g. ``{"i1": 0.0}``: an intermediate branch that
+    does not depend on friction); their errors are 0 and they do not count as fitted.
 
     Returns ``{"ok", "coefficients" {name: value}, "errors" {name: s.e.}, "covariance",
-    "chi2_red", "n", "rms_relative_error", "message"}``."""
+    "chi2_red", "n", "n_free", "rms_relative_error", "message"}``."""
+    fixed = dict(fixed or {})
+    unknown = set(fixed) - set(PARAMS)
+    if unknown:
+        raise InputError(f"fit_surface: unknown fixed coefficients {sorted(unknown)}")
+    free = np.array([k not in fixed for k in PARAMS])
+    held = np.array([fixed.get(k, 0.0) for k in PARAMS], float)
     phi, rate, mu, nu, p = (np.asarray(v, float) for v in (phi, rate, mu, nu, p))
     ok = np.isfinite(p) & (p > 0) & np.isfinite(phi) & np.isfinite(rate) & (rate > 0)
     if p_err is None:
@@ -99,13 +109,19 @@ def fit_surface(phi, rate, mu, nu, p, p_err=None, rel_floor: float = 0.01, theta
             np.where(np.isfinite(e), e / np.where(p > 0, p, 1.0), rel_floor), rel_floor
         )
     phi, rate, mu, nu, p, sig = (v[ok] for v in (phi, rate, mu, nu, p, sig))
-    if p.size < len(PARAMS) + 2:
-        raise InputError(f"fit_surface: {p.size} usable runs for {len(PARAMS)} coefficients")
+    n_free = int(free.sum())
+    if p.size < n_free + 2:
+        raise InputError(f"fit_surface: {p.size} usable runs for {n_free} coefficients")
     lnp = np.log(p)
 
-    def resid(theta):
+    def full(x):
+        theta = held.copy()
+        theta[free] = x
+        return theta
+
+    def resid(x):
         with np.errstate(all="ignore"):
-            r = (np.log(surface(theta, phi, rate, mu, nu)) - lnp) / sig
+            r = (np.log(surface(full(x), phi, rate, mu, nu)) - lnp) / sig
         return np.where(np.isfinite(r), r, 1e3)
 
     lo = np.array([0.45, -0.5, -0.5, -20, -20, -20, 0.2, -10, -20, -20, 0.05, -30, -30])
@@ -117,38 +133,48 @@ def fit_surface(phi, rate, mu, nu, p, p_err=None, rel_floor: float = 0.01, theta
         starts = [np.concatenate([[c0], base[1:]]) for c0 in (0.56, 0.59, 0.62, 0.65, 0.68)]
     else:
         starts = [np.asarray(theta0, float)]
+    lo, hi = lo[free], hi[free]
     res = None
     for x0 in starts:
+        x0 = np.asarray(x0, float)[free]
         r = least_squares(
             resid, np.clip(x0, lo + 1e-9, hi - 1e-9), bounds=(lo, hi), method="trf", max_nfev=20000
         )  # x_scale="jac" crawls here: 20x the evaluations
         if res is None or r.cost < res.cost:
             res = r
-    dof = max(1, p.size - len(PARAMS))
+    dof = max(1, p.size - n_free)
     chi2_red = float(np.sum(res.fun**2) / dof)
     J = res.jac
     JTJ = J.T @ J
     rank = int(np.linalg.matrix_rank(JTJ))
-    cov = np.linalg.pinv(JTJ) * max(1.0, chi2_red)
-    err = np.sqrt(np.clip(np.diag(cov), 0, None))
-    if rank < len(PARAMS):  # some coefficient the data do not constrain (e.g. no run below phi_C)
+    cov_free = np.linalg.pinv(JTJ) * max(1.0, chi2_red)
+    err_free = np.sqrt(np.clip(np.diag(cov_free), 0, None))
+    if rank < n_free:  # some coefficient the data do not constrain (e.g. no run below phi_C)
         null = np.linalg.svd(JTJ)[2][rank:]
-        err[np.any(np.abs(null) > 1e-3, axis=0)] = np.inf
+        err_free[np.any(np.abs(null) > 1e-3, axis=0)] = np.inf
+    theta = full(res.x)
+    cov = np.zeros((len(PARAMS), len(PARAMS)))
+    cov[np.ix_(free, free)] = cov_free
+    err = np.zeros(len(PARAMS))
+    err[free] = err_free
+    names = [k for k, f in zip(PARAMS, free) if f]
     at_bound = [
-        PARAMS[k]
-        for k in range(len(PARAMS))
+        names[k]
+        for k in range(n_free)
         if math.isclose(res.x[k], lo[k], abs_tol=1e-6)
         or math.isclose(res.x[k], hi[k], abs_tol=1e-6)
     ]
     return {
         "ok": bool(res.success),
         "message": str(res.message),
-        "coefficients": dict(zip(PARAMS, map(float, res.x))),
+        "coefficients": dict(zip(PARAMS, map(float, theta))),
         "errors": dict(zip(PARAMS, map(float, err))),
         "covariance": cov.tolist(),
         "chi2_red": chi2_red,
+        "chi2": float(np.sum(res.fun**2)),
         "n": int(p.size),
+        "n_free": n_free,
         "at_bounds": at_bound,
         "rank": rank,
-        "rms_relative_error": rms_relative_error(res.x, phi, rate, mu, nu, p),
+        "rms_relative_error": rms_relative_error(theta, phi, rate, mu, nu, p),
     }

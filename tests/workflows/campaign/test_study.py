@@ -230,3 +230,47 @@ def test_held_out_values_measure_interpolation_to_a_whole_value():
         assert r["rms_fitted"] < 0.03 and r["rms_held_out"] < 0.05
     bumped = held_out_values(rows(1.3), None, leave=leave[:1])[0]
     assert bumped["rms_held_out"] > 0.2 and bumped["rms_fitted"] < 0.03
+
+
+def test_friction_independent_jamming_is_told_from_a_friction_dependent_one():
+    """Runs drawn from the Hertz surface (2 % noise) with the intermediate branch made
+    friction-independent (i1 = 0, Chialvo, Sun & Sundaresan's finding at phi_C) or not
+    (i1 = -0.5): the comparison finds i1 within its error of 0 and no gain from freeing it in
+    the first case, i1 many errors from 0 and a large likelihood-ratio statistic in the
+    second."""
+    from mcdem.workflows.campaign.study import friction_independent_jamming
+
+    f = load_study()["fit"]["hertz"]
+    grid_points = list(
+        itertools.product(
+            (0.6, 0.65, 0.75, 0.85), (1e-4, 1e-3, 1e-2, 1e-1), (0.0, 0.3, 1.0), (0.3, 0.5)
+        )
+    )
+
+    def rows(i1):
+        c = dict(f["coefficients"], i1=i1)
+        theta = [c[k] for k in PARAMS]
+        rng = np.random.default_rng(4)
+        out = []
+        for phi, rate, mu, nu in grid_points:
+            p = float(surface(theta, phi, rate, mu, nu)) * (1 + 0.02 * rng.standard_normal())
+            out.append(
+                dict(
+                    model="hertz",
+                    phi=phi,
+                    shear_rate_star=rate,
+                    friction=mu,
+                    poisson=nu,
+                    p_star=p,
+                    p_star_err=0.02 * p,
+                    status="done",
+                    steady=True,
+                )
+            )
+        return out
+
+    (flat,) = friction_independent_jamming(rows(0.0), None)
+    assert abs(flat["i1"]) < 3 * flat["i1_err"] and flat["dchi2_scaled"] < 9
+    (dep,) = friction_independent_jamming(rows(-0.5), None)
+    assert abs(dep["i1"] + 0.5) < 3 * dep["i1_err"] and dep["i1"] < -3 * dep["i1_err"]
+    assert dep["dchi2_scaled"] > 9 and dep["chi2_red_i1_0"] > dep["chi2_red"]

@@ -43,6 +43,7 @@ __all__ = [
     "run_arrays",
     "held_out_values",
     "LEAVE_OUT",
+    "friction_independent_jamming",
     "HELD_OUT_RATE",
     "HELD_OUT_NU",
     "SPREAD_PHI",
@@ -298,6 +299,38 @@ def held_out_values(rows: list[dict], spread: dict | float | None, leave=LEAVE_O
                     ),
                 }
             )
+    return out
+
+
+def friction_independent_jamming(rows: list[dict], spread: dict | float | None) -> list[dict]:
+    """Chialvo, Sun & Sundaresan (PRE 85 (2012) 021305) found the pressure at the jamming point
+    independent of friction for a given shear rate: in this closed form, whose pressure at
+    phi = phi_C is the intermediate branch a_int gamma_dot*^n, that is i1 = 0. Per study model:
+    the surface refitted with i1 held at 0 beside the full fit, the fitted i1 with its error,
+    the chi^2 of both and the likelihood-ratio statistic dchi2 = chi2(i1 = 0) - chi2(full) in
+    units of the full fit's chi2_red (one coefficient fewer: ~1 if the data cannot tell)."""
+    out = []
+    for model in STUDY_MODELS:
+        rs = [r for r in usable_runs(rows) if r["model"] == model]
+        if len(rs) < len(PARAMS) + 5:
+            continue
+        sp = spread.get(model) if isinstance(spread, dict) else spread
+        phi, rate, mu, nu, p, err = run_arrays(rs, sp)
+        full = fit_surface(phi, rate, mu, nu, p, err)
+        css = fit_surface(phi, rate, mu, nu, p, err, fixed={"i1": 0.0})
+        out.append(
+            {
+                "model": model,
+                "n": full["n"],
+                "i1": full["coefficients"]["i1"],
+                "i1_err": full["errors"]["i1"],
+                "chi2_red": full["chi2_red"],
+                "chi2_red_i1_0": css["chi2_red"],
+                "rms": full["rms_relative_error"],
+                "rms_i1_0": css["rms_relative_error"],
+                "dchi2_scaled": (css["chi2"] - full["chi2"]) / max(1.0, full["chi2_red"]),
+            }
+        )
     return out
 
 
