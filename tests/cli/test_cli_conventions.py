@@ -74,6 +74,19 @@ def test_shear_runs_a_calibrated_model(tmp_path, capsys, model):
     )
 
 
+def test_shear_runs_the_conservative_closure(tmp_path, capsys):
+    """``mcdem shear --conservative --mc-mode implicit`` reaches the run's parameters."""
+    import json
+
+    argv = ["shear", "--phi", "0.7", "--shear-rate-star", "0.02", "--n", "120", "--json"]
+    argv += ["--pre-strain", "0.05", "--window-strain", "0.05", "--max-transient-strain", "0.05"]
+    argv += ["--strain", "0.05", "--out", str(tmp_path), "--no-progress", "--model", "mc_patch"]
+    argv += ["--conservative", "--mc-mode", "implicit"]
+    assert main(argv) == 0
+    params = json.loads((tmp_path / "summary.json").read_text())["params"]
+    assert params["conservative"] is True and params["mc_mode"] == "implicit"
+
+
 def test_run_fresh_and_its_older_spelling(tmp_path, capsys):
     base = ["run", "bed", "--steps", "100", "--out", str(tmp_path), "--no-progress"]
     assert main(base) == 0

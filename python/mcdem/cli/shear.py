@@ -75,6 +75,17 @@ def add_parser(subparsers) -> None:
         "with the run's friction",
     )
     p.add_argument(
+        "--conservative",
+        action="store_true",
+        help="patch models: the closure derived from an energy (three-body forces; docs/dense.rst)",
+    )
+    p.add_argument(
+        "--mc-mode",
+        choices=("explicit", "implicit"),
+        default="explicit",
+        help="multi-contact mode: lagged sources, or the fixed point every step",
+    )
+    p.add_argument(
         "--pre-strain",
         type=float,
         default=1.0,
@@ -181,6 +192,8 @@ def _main(args) -> int:
         max_sample_strain=args.max_sample_strain,
         samples_per_strain=args.samples_per_strain,
         preparation=args.preparation,
+        conservative=args.conservative,
+        mc_mode=args.mc_mode,
     )
     params = ShearParams.resolve(**kw)
     if args.threads:
