@@ -137,3 +137,24 @@ def test_cli_bcc_and_uniaxial(tmp_path):
         np.testing.assert_array_less(np.abs(patch["force_over_fem"][keep] - 1.0), 0.05)
     bad = ["reference", "lattice", "--lattice", "bcc", "--loading", "uniaxial"]
     assert main(bad + ["--out", str(tmp_path)] + common) == 2
+
+
+def test_the_engine_fit_reproduces_the_stored_calibration_and_fits_the_conservative_closure():
+    """fit_gamma_on_lattices by engine runs: on the plain patch closure it lands on the stored
+    calibration (fitted on the lattice closed forms, which the engine equals to 1e-4) at
+    nu 0.45; the conservative closure, refitted the same way, is within 3.5 % of the FEM at
+    every lattice point to phi 0.935 at nu 0.49 (measured 3.1 %, gamma 1.011, E x 0.981)."""
+    from mcdem import calibrated_parameters
+    from mcdem.workflows.lattice import fit_gamma_on_lattices
+
+    want = calibrated_parameters(0.45)
+    plain = fit_gamma_on_lattices(
+        dict(kernel="sphere_patch"), 0.45, gammas=np.arange(0.97, 1.005, 0.01)
+    )
+    assert plain["n_points"] == 28
+    assert abs(plain["gamma"] - want["gamma"]) < 3e-3
+    assert abs(plain["e_scale"] - want["e_scale"]) < 2e-3
+    cons = fit_gamma_on_lattices(
+        dict(kernel="sphere_patch", conservative=True), 0.49, gammas=np.arange(0.99, 1.035, 0.01)
+    )
+    assert 1.0 < cons["gamma"] < 1.03 and cons["max_error"] < 0.035 and cons["rms"] < 0.015

@@ -47,6 +47,8 @@ __all__ = [
     "lattice_positions",
     "lattice_run",
     "lattice_table",
+    "FIT_CASES",
+    "fit_gamma_on_lattices",
     "finite_strain_ratio",
     "plot_lattice",
 ]
@@ -163,15 +165,24 @@ def lattice_run(
     loading: str = "isotropic",
     window: int = 100,
     settle_tol: float = 1e-6,
+    multicontact: dict | None = None,
 ) -> LatticeRun:
     """Run ``model`` on the periodic ``lattice`` (``"sc"`` or ``"bcc"``, n_cells^3 cubic cells)
     at nearest-contact displacement ``d`` (pair overlap 2 d R) for ``steps`` steps from rest and
-    classify the force series of the last ``window``."""
+    classify the force series of the last ``window``. ``multicontact``: options of a
+    :class:`~mcdem.MultiContact` run instead of the named model (``model`` is then its label;
+    frictionless Hertz, restitution 0.5, E unscaled)."""
     if not (0.0 < d < 0.3):
         raise ValueError(f"d must be in (0, 0.3), got {d!r}")
     if window > steps:
         raise ValueError(f"window ({window}) must not exceed steps ({steps})")
-    mat, cm = lattice_model(model, poisson_ratio)
+    if multicontact is None:
+        mat, cm = lattice_model(model, poisson_ratio)
+    else:
+        mat = Material(youngs_modulus=YOUNGS, poisson_ratio=poisson_ratio, density=DENSITY)
+        cm = ContactModel(
+            normal=Hertz(), restitution=0.5, multicontact=MultiContact(**multicontact)
+        )
     pos, sides = lattice_positions(lattice, d, n_cells, loading=loading)
     box = Box(lower=(0, 0, 0), upper=tuple(sides), periodic=(True, True, True))
     # The exact problem is static, but a lattice of frictionless spheres is not held by its
@@ -257,6 +268,70 @@ def lattice_table(
                 if progress is not None:
                     progress()
     return out
+
+
+#: the lattice references of a closure fit (those of ``mcdem calibrate --closure``)
+FIT_CASES = (("sc", "isotropic"), ("bcc", "isotropic"), ("sc", "uniaxial"))
+
+
+def fit_gamma_on_lattices(
+    multicontact: dict,
+    poisson_ratio: float,
+    gammas=None,
+    cases=FIT_CASES,
+    phi_max: float = 0.935,
+) -> dict:
+    """gamma and the Young's-modulus factor of the engine's multi-contact model
+    ``multicontact`` (options of :class:`~mcdem.MultiContact`, gamma replaced) fitted to the
+    stored small-strain lattice FEM of ``cases`` at points up to ``phi_max``, by engine runs
+    (:func:`lattice_run`): at each gamma of ``gammas`` (default 0.95 ... 1.10 step 0.01) the
+    factor s minimising the RMS of s F/F_FEM - 1 is closed form, and the gamma of least RMS is
+    refined by a parabola through its neighbours. For a closure whose lattice closed form
+    :mod:`mcdem.reference.lattice` does not carry (the conservative patch closure); on the
+    plain patch closure it reproduces that fit. Returns ``{"gamma", "e_scale", "rms",
+    "max_error", "n_points", "grid": [{gamma, e_scale, rms, max_error} ...]}`` (the values
+    at the refined gamma; a gamma where a run did not settle is left out of the grid)."""
+    gammas = np.arange(0.95, 1.1005, 0.01) if gammas is None else np.asarray(gammas, float)
+    nu = float(poisson_ratio)
+    pts = []
+    for lattice, loading in cases:
+        d, fem, _ = load_lattice_table(lattice, loading=loading)
+        keep = lattice_phi(lattice, d, loading) <= phi_max
+        pts += [(lattice, loading, float(x), float(f)) for x, f in zip(d[keep], fem[nu][keep])]
+
+    def evaluate(g):
+        opts = {**multicontact, "gamma": float(g)}
+        r = []
+        for lattice, loading, x, f in pts:
+            run = lattice_run("fit", nu, x, lattice=lattice, loading=loading, multicontact=opts)
+            r.append(run.force / f if run.status == "settled" else math.nan)
+        r = np.asarray(r)
+        if not np.all(np.isfinite(r)):
+            return None
+        s = float(np.sum(r) / np.sum(r**2))
+        e = s * r - 1.0
+        return {
+            "gamma": float(g),
+            "e_scale": s,
+            "rms": float(np.sqrt(np.mean(e**2))),
+            "max_error": float(np.abs(e).max()),
+        }
+
+    grid = [row for row in map(evaluate, gammas) if row is not None]
+    if not grid:
+        raise SimulationError("fit_gamma_on_lattices: no gamma of the grid settles everywhere")
+    k = int(np.argmin([row["rms"] for row in grid]))
+    best = grid[k]
+    if 0 < k < len(grid) - 1:
+        (g0, y0), (g1, y1), (g2, y2) = (
+            (grid[i]["gamma"], grid[i]["rms"]) for i in (k - 1, k, k + 1)
+        )
+        den = y0 - 2.0 * y1 + y2
+        if den > 0 and math.isclose(g2 - g1, g1 - g0, rel_tol=1e-6):
+            refined = evaluate(g1 + 0.5 * (y0 - y2) / den * (g1 - g0))
+            if refined is not None and refined["rms"] <= best["rms"]:
+                best = refined
+    return {**best, "n_points": len(pts), "grid": grid}
 
 
 def finite_strain_ratio(lattice: str, ds, loading: str = "isotropic") -> dict:
