@@ -102,7 +102,12 @@ bool row_kernels(Row& R, double k1, double k2, double* __restrict kmat) {
 // G(theta, alpha_eff) per unit prefactor, plus each contact's own-load term S(alpha_c) on the
 // diagonal. Store = false: w[c] = S(alpha_c) src[c] + sum_{s != c} G src[s]; Store = true: kmat[c*m
 // + s] = G src[s], kmat[c*m + c] = S src[c] (src: the prefactor per unit force).
-template <bool Store>
+// Cons: the conservative closure (MultiContactParams::conservative), whose correction of target c
+// is d W* / d F_c of the sphere's complementary energy W* = -pre [sum_c Phi(F_c) + sum_{s<c} F_s
+// F_c G(theta_sc, alpha_eff)]: K(s->c) = G + dG/dalpha alpha_c^2 / (6 alpha_eff) (F_c
+// d alpha_eff / d F_c = alpha_c^2 / (6 alpha_eff), alpha ~ F^(1/3)), with the smooth
+// interpolant of G (coupling_smooth).
+template <bool Store, bool Cons>
 void row_kernels_sphere(Row& R, const PatchKernelTable& T, double* __restrict kmat) {
     const std::size_t m = R.m;
     const double* al = R.al.data();
@@ -116,43 +121,17 @@ void row_kernels_sphere(Row& R, const PatchKernelTable& T, double* __restrict km
     for (std::size_t c = 1; c < m; ++c)
         for (std::size_t s = 0; s < c; ++s) {
             const double cs = R.nx[s] * R.nx[c] + R.ny[s] * R.ny[c] + R.nz[s] * R.nz[c];
-            const double g = T.coupling_at(cs, std::sqrt(0.5 * (al[s] * al[s] + al[c] * al[c])));
-            if constexpr (Store) {
-                kmat[c * m + s] = g * src[s];
-                kmat[s * m + c] = g * src[c];
-            } else {
-                w[c] += g * src[s];
-                w[s] += g * src[c];
-            }
-        }
-}
-
-// The conservative closure's kernels (MultiContactParams::conservative): the correction of target c
-// is d W* / d F_c of the sphere's complementary energy W* = -pre [sum_c Phi(F_c) + sum_{s<c} F_s
-// F_c G(theta_sc, alpha_eff)], i.e. w[c] = S(alpha_c) src[c] + sum_s src[s] (G + dG/dalpha
-// alpha_c^2 / (6 alpha_eff)) (F_c d alpha_eff / d F_c = alpha_c^2 / (6 alpha_eff), alpha ~
-// F^(1/3)), with the smooth interpolant of G (coupling_smooth). Store = true: kmat[c*m + s]
-// per unit force as row_kernels_sphere.
-template <bool Store>
-void row_kernels_sphere_conservative(Row& R, const PatchKernelTable& T, double* __restrict kmat) {
-    const std::size_t m = R.m;
-    const double* al = R.al.data();
-    const double* src = R.src.data();
-    double* w = R.w.data();
-    for (std::size_t c = 0; c < m; ++c) {
-        const double own = T.self_at(al[c]) * src[c];
-        if constexpr (Store) kmat[c * m + c] = own;
-        else w[c] = own;
-    }
-    for (std::size_t c = 1; c < m; ++c)
-        for (std::size_t s = 0; s < c; ++s) {
-            const double cs = R.nx[s] * R.nx[c] + R.ny[s] * R.ny[c] + R.nz[s] * R.nz[c];
             const double ae = std::sqrt(0.5 * (al[s] * al[s] + al[c] * al[c]));
-            double g_cos, g_a;
-            const double g = T.coupling_smooth(cs, ae, g_cos, g_a);
-            const double inv6a = ae > 0.0 ? g_a / (6.0 * ae) : 0.0;
-            const double k_sc = g + inv6a * al[c] * al[c];  // source s -> target c
-            const double k_cs = g + inv6a * al[s] * al[s];  // source c -> target s
+            double k_sc, k_cs;  // source s -> target c, source c -> target s
+            if constexpr (Cons) {
+                double g_cos, g_a;
+                const double g = T.coupling_smooth(cs, ae, g_cos, g_a);
+                const double inv6a = ae > 0.0 ? g_a / (6.0 * ae) : 0.0;
+                k_sc = g + inv6a * al[c] * al[c];
+                k_cs = g + inv6a * al[s] * al[s];
+            } else {
+                k_sc = k_cs = T.coupling_at(cs, ae);
+            }
             if constexpr (Store) {
                 kmat[c * m + s] = k_sc * src[s];
                 kmat[s * m + c] = k_cs * src[c];
@@ -363,8 +342,8 @@ struct Aggregation {
         const std::size_t m = R.m;
         for (std::size_t c = 0; c < m; ++c) R.src[c] = t.pre;  // sources per unit force
         if (t.tab) {
-            if (cons) row_kernels_sphere_conservative<true>(R, *t.tab, K);
-            else row_kernels_sphere<true>(R, *t.tab, K);
+            if (cons) row_kernels_sphere<true, true>(R, *t.tab, K);
+            else row_kernels_sphere<true, false>(R, *t.tab, K);
             return;
         }
         const bool ok = t.k2 != 0.0 ? row_kernels<true, true>(R, t.k1, t.k2, K)
@@ -429,8 +408,8 @@ struct Aggregation {
     // pair term (targets receive their terms in ascending source order, own load first).
     void sphere_terms(Row& R, const Target& t, Tally& tally) const {
         if (!sw.per_term) {
-            if (cons) row_kernels_sphere_conservative<false>(R, *t.tab, nullptr);
-            else row_kernels_sphere<false>(R, *t.tab, nullptr);
+            if (cons) row_kernels_sphere<false, true>(R, *t.tab, nullptr);
+            else row_kernels_sphere<false, false>(R, *t.tab, nullptr);
             return;
         }
         const std::size_t m = R.m;
@@ -509,7 +488,7 @@ struct Aggregation {
                 const double ae = std::sqrt(0.5 * (al[s] * al[s] + al[c] * al[c]));
                 double g_cos, g_a;
                 const double g = T.coupling_smooth(cs, ae, g_cos, g_a);
-                if constexpr (WithW) {  // the terms of row_kernels_sphere_conservative
+                if constexpr (WithW) {  // the terms of row_kernels_sphere<., true>
                     const double inv6a = ae > 0.0 ? g_a / (6.0 * ae) : 0.0;
                     w[c] += (g + inv6a * al[c] * al[c]) * src[s];
                     w[s] += (g + inv6a * al[s] * al[s]) * src[c];

@@ -129,19 +129,25 @@ def sheared_box(model: mcdem.ContactModel, n_side: int = 6, rate: float = 5.0):
     return sim
 
 
-def test_shear_work_is_the_stress_power_and_hertz_balances():
-    sim = sheared_box(mcdem.ContactModel(restitution=0.7, friction=0.3))
+def stress_work(sim, steps: int) -> float:
+    """Turn the ledger on and run ``steps`` steps; returns the integral (trapezoid) of the
+    stress power -gamma_dot V sigma_yx from the observables over them."""
     rate = sim.box.shear_rate
     sim.energy_tracking = True
     power = []
-    for _ in range(400):
+    for _ in range(steps):
         o = sim.observables(volume=sim.box.volume)
         power.append(-rate * o["volume"] * o["stress"][1, 0])
         sim.run(1)
     o = sim.observables(volume=sim.box.volume)
     power.append(-rate * o["volume"] * o["stress"][1, 0])
+    return sim.dt * (sum(power) - 0.5 * (power[0] + power[-1]))
+
+
+def test_shear_work_is_the_stress_power_and_hertz_balances():
+    sim = sheared_box(mcdem.ContactModel(restitution=0.7, friction=0.3))
+    from_stress = stress_work(sim, 400)
     b = sim.energy_balance()
-    from_stress = sim.dt * (sum(power) - 0.5 * (power[0] + power[-1]))
     assert b["shear_work"] > 0
     assert b["shear_work"] == pytest.approx(from_stress, rel=1e-9)
     assert abs(b["imbalance"]) <= 1e-3, b  # Hertz–Mindlin: conservative normal law

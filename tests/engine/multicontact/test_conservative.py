@@ -119,19 +119,11 @@ def test_the_stress_carries_the_three_body_forces():
     """The ledger's shear work (integrated from the contact and three-body forces' lever
     arms) equals the integral of -gamma_dot V sigma_yx from the observables' stress."""
     sys.path.insert(0, str(Path(__file__).parents[2] / "physics"))
-    from test_energy_ledger import sheared_box
+    from test_energy_ledger import sheared_box, stress_work
 
     sim = sheared_box(mcdem.ContactModel(restitution=0.7, friction=0.3, multicontact=patch()))
-    rate, power = sim.box.shear_rate, []
-    sim.energy_tracking = True
-    for _ in range(60):
-        o = sim.observables(volume=sim.box.volume)
-        power.append(-rate * o["volume"] * o["stress"][1, 0])
-        sim.run(1)
-    o = sim.observables(volume=sim.box.volume)
-    power.append(-rate * o["volume"] * o["stress"][1, 0])
-    stress_work = sim.dt * (sum(power) - 0.5 * (power[0] + power[-1]))
-    assert sim.energy_balance()["shear_work"] == pytest.approx(stress_work, rel=1e-9)
+    from_stress = stress_work(sim, 60)
+    assert sim.energy_balance()["shear_work"] == pytest.approx(from_stress, rel=1e-9)
 
 
 @pytest.mark.parametrize(

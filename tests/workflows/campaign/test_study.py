@@ -188,6 +188,29 @@ def test_ordered_runs_are_counted_and_left_out(campaign):
     assert res["rheology"]["hertz"]["quality"]["rms_relative_error_all"] < 0.05
 
 
+def surface_rows(theta, grid_points, rng, factor=None) -> list[dict]:
+    """Hertz runs drawn from the closed form at ``grid_points`` (phi, rate, mu, nu) with 2 %
+    noise (and 2 % errors), times ``factor(mu)`` if given."""
+    out = []
+    for phi, rate, mu, nu in grid_points:
+        p = float(surface(theta, phi, rate, mu, nu)) * (1 + 0.02 * rng.standard_normal())
+        p *= factor(mu) if factor is not None else 1.0
+        out.append(
+            dict(
+                model="hertz",
+                phi=phi,
+                shear_rate_star=rate,
+                friction=mu,
+                poisson=nu,
+                p_star=p,
+                p_star_err=0.02 * p,
+                status="done",
+                steady=True,
+            )
+        )
+    return out
+
+
 def test_held_out_values_measure_interpolation_to_a_whole_value():
     """Runs drawn from the surface itself (2 % noise): leaving out every run at mu = 0.3 or at
     phi = 0.75, the refitted surface predicts them within 5 %. The same runs with those at
@@ -203,24 +226,7 @@ def test_held_out_values_measure_interpolation_to_a_whole_value():
     )
 
     def rows(bump):
-        out = []
-        for phi, rate, mu, nu in grid_points:
-            p = float(surface(theta, phi, rate, mu, nu)) * (1 + 0.02 * rng.standard_normal())
-            p *= bump if mu == 0.3 else 1.0
-            out.append(
-                dict(
-                    model="hertz",
-                    phi=phi,
-                    shear_rate_star=rate,
-                    friction=mu,
-                    poisson=nu,
-                    p_star=p,
-                    p_star_err=0.02 * p,
-                    status="done",
-                    steady=True,
-                )
-            )
-        return out
+        return surface_rows(theta, grid_points, rng, lambda mu: bump if mu == 0.3 else 1.0)
 
     leave = (("friction", 0.3), ("phi", 0.75))
     res = {r["variable"]: r for r in held_out_values(rows(1.0), None, leave=leave)}
@@ -250,24 +256,7 @@ def test_friction_independent_jamming_is_told_from_a_friction_dependent_one():
     def rows(i1):
         c = dict(f["coefficients"], i1=i1)
         theta = [c[k] for k in PARAMS]
-        rng = np.random.default_rng(4)
-        out = []
-        for phi, rate, mu, nu in grid_points:
-            p = float(surface(theta, phi, rate, mu, nu)) * (1 + 0.02 * rng.standard_normal())
-            out.append(
-                dict(
-                    model="hertz",
-                    phi=phi,
-                    shear_rate_star=rate,
-                    friction=mu,
-                    poisson=nu,
-                    p_star=p,
-                    p_star_err=0.02 * p,
-                    status="done",
-                    steady=True,
-                )
-            )
-        return out
+        return surface_rows(theta, grid_points, np.random.default_rng(4))
 
     (flat,) = friction_independent_jamming(rows(0.0), None)
     assert abs(flat["i1"]) < 3 * flat["i1_err"] and flat["dchi2_scaled"] < 9
