@@ -34,16 +34,17 @@ PARAMS = ("c0", "c1", "c2", "a0", "a1", "a2", "b0", "b1", "i0", "i1", "n", "g0",
 _NU0 = 0.4
 
 
-def _mu(mu):
+def _mu(mu, mu_scale: float = 1.0):
     mu = np.asarray(mu, float)
-    return mu / (1.0 + mu)
+    return mu / (mu_scale + mu)
 
 
-def surface_terms(theta, phi, rate, mu, nu) -> dict:
-    """phi_C, a_QS, beta, p_QS, p_int, p_I of the closed form (arrays broadcast)."""
+def surface_terms(theta, phi, rate, mu, nu, mu_scale: float = 1.0) -> dict:
+    """phi_C, a_QS, beta, p_QS, p_int, p_I of the closed form (arrays broadcast);
+    ``mu_scale`` mu_s of the friction variable mu' = mu / (mu_s + mu) (1: the module's form)."""
     c0, c1, c2, a0, a1, a2, b0, b1, i0, i1, n, g0, g1 = (float(v) for v in theta)
     phi, rate = np.asarray(phi, float), np.asarray(rate, float)
-    m, dn = _mu(mu), np.asarray(nu, float) - _NU0
+    m, dn = _mu(mu, mu_scale), np.asarray(nu, float) - _NU0
     phi_c = c0 + c1 * m + c2 * dn
     a_qs = np.exp(a0 + a1 * m + a2 * dn)
     beta = b0 + b1 * dn
@@ -56,18 +57,18 @@ def surface_terms(theta, phi, rate, mu, nu) -> dict:
     return {"phi_c": phi_c, "a_qs": a_qs, "beta": beta, "p_qs": p_qs, "p_int": p_int, "p_i": p_i}
 
 
-def surface(theta, phi, rate, mu, nu) -> np.ndarray:
+def surface(theta, phi, rate, mu, nu, mu_scale: float = 1.0) -> np.ndarray:
     """p* of the closed form (module docstring) for coefficients ``theta`` (order PARAMS)."""
-    t = surface_terms(theta, phi, rate, mu, nu)
+    t = surface_terms(theta, phi, rate, mu, nu, mu_scale)
     above = np.asarray(phi, float) > t["phi_c"]
     with np.errstate(divide="ignore"):
         below = 1.0 / (1.0 / t["p_i"] + 1.0 / t["p_int"])
     return np.where(above, t["p_qs"] + t["p_int"], below)
 
 
-def rms_relative_error(theta, phi, rate, mu, nu, p) -> float:
+def rms_relative_error(theta, phi, rate, mu, nu, p, mu_scale: float = 1.0) -> float:
     """RMS of p_fit / p - 1 over the given runs."""
-    pred = surface(theta, phi, rate, mu, nu)
+    pred = surface(theta, phi, rate, mu, nu, mu_scale)
     return float(np.sqrt(np.mean((pred / np.asarray(p, float) - 1.0) ** 2)))
 
 
@@ -84,12 +85,23 @@ def _start(phi, rate, mu, nu, p) -> np.ndarray:
 
 
 def fit_surface(
-    phi, rate, mu, nu, p, p_err=None, rel_floor: float = 0.01, theta0=None, fixed=None
+    phi,
+    rate,
+    mu,
+    nu,
+    p,
+    p_err=None,
+    rel_floor: float = 0.01,
+    theta0=None,
+    fixed=None,
+    mu_scale: float = 1.0,
 ) -> dict:
     """Fit the closed form to runs (arrays: phi, gamma_dot*, mu, nu, p*, p*_err) by weighted
     least squares on ln p* (sigma = max(p_err / p, rel_floor)). ``fixed``: coefficients held
     at the given values ({name: value}, e.g. ``{"i1": 0.0}``: an intermediate branch that
     does not depend on friction); their errors are 0 and they do not count as fitted.
+    ``mu_scale``: mu_s of the friction variable mu / (mu_s + mu) (1: the module's form; a
+    smaller mu_s saturates at lower friction).
 
     Returns ``{"ok", "coefficients" {name: value}, "errors" {name: s.e.}, "covariance",
     "chi2_red", "n", "n_free", "rms_relative_error", "message"}``."""
@@ -121,7 +133,7 @@ def fit_surface(
 
     def resid(x):
         with np.errstate(all="ignore"):
-            r = (np.log(surface(full(x), phi, rate, mu, nu)) - lnp) / sig
+            r = (np.log(surface(full(x), phi, rate, mu, nu, mu_scale)) - lnp) / sig
         return np.where(np.isfinite(r), r, 1e3)
 
     lo = np.array([0.45, -0.5, -0.5, -20, -20, -20, 0.2, -10, -20, -20, 0.05, -30, -30])
@@ -176,5 +188,6 @@ def fit_surface(
         "n_free": n_free,
         "at_bounds": at_bound,
         "rank": rank,
-        "rms_relative_error": rms_relative_error(theta, phi, rate, mu, nu, p),
+        "rms_relative_error": rms_relative_error(theta, phi, rate, mu, nu, p, mu_scale),
+        "mu_scale": float(mu_scale),
     }

@@ -263,3 +263,38 @@ def test_friction_independent_jamming_is_told_from_a_friction_dependent_one():
     (dep,) = friction_independent_jamming(rows(-0.5), None)
     assert abs(dep["i1"] + 0.5) < 3 * dep["i1_err"] and dep["i1"] < -3 * dep["i1_err"]
     assert dep["dchi2_scaled"] > 9 and dep["chi2_red_i1_0"] > dep["chi2_red"]
+
+
+def test_friction_scale_profile_finds_a_saturating_friction_dependence():
+    """Runs drawn from the Hertz surface with the friction variable mu / (0.2 + mu) at six
+    friction values: the profile over mu_s has its least chi^2 near 0.2 and the shipped
+    mu / (1 + mu) fits them clearly worse."""
+    from mcdem.analysis.rheology import surface as surf
+    from mcdem.workflows.campaign.study import friction_scale_profile
+
+    f = load_study()["fit"]["hertz"]
+    theta = [f["coefficients"][k] for k in PARAMS]
+    rng = np.random.default_rng(5)
+    rows = []
+    for phi, rate, mu, nu in itertools.product(
+        (0.65, 0.75, 0.85), (1e-3, 1e-2), (0.0, 0.1, 0.2, 0.3, 0.5, 1.0), (0.3, 0.5)
+    ):
+        p = float(surf(theta, phi, rate, mu, nu, mu_scale=0.2)) * (1 + 0.01 * rng.normal())
+        rows.append(
+            dict(
+                model="hertz",
+                phi=phi,
+                shear_rate_star=rate,
+                friction=mu,
+                poisson=nu,
+                p_star=p,
+                p_star_err=0.01 * p,
+                status="done",
+                steady=True,
+            )
+        )
+    (res,) = friction_scale_profile(rows, None, scales=(0.1, 0.2, 0.3, 1.0), models=("hertz",))
+    assert res["frictions"] == [0.0, 0.1, 0.2, 0.3, 0.5, 1.0]
+    assert 0.12 < res["mu_scale_best"] < 0.3
+    chi2 = {q["mu_scale"]: q["chi2"] for q in res["profile"]}
+    assert chi2[1.0] > 3 * chi2[0.2]

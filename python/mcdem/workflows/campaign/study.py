@@ -44,6 +44,8 @@ __all__ = [
     "held_out_values",
     "LEAVE_OUT",
     "friction_independent_jamming",
+    "friction_scale_profile",
+    "MU_SCALES",
     "HELD_OUT_RATE",
     "HELD_OUT_NU",
     "SPREAD_PHI",
@@ -329,6 +331,49 @@ def friction_independent_jamming(rows: list[dict], spread: dict | float | None) 
                 "rms": full["rms_relative_error"],
                 "rms_i1_0": css["rms_relative_error"],
                 "dchi2_scaled": (css["chi2"] - full["chi2"]) / max(1.0, full["chi2_red"]),
+            }
+        )
+    return out
+
+
+#: the mu_s of :func:`friction_scale_profile` (1: the shipped form mu / (1 + mu))
+MU_SCALES = (0.05, 0.1, 0.2, 0.3, 0.5, 1.0, 2.0)
+
+
+def friction_scale_profile(rows: list[dict], spread, scales=MU_SCALES, models=STUDY_MODELS):
+    """Can the friction dependence saturate sooner than mu / (1 + mu)? Per model, the surface
+    refitted with the friction variable mu / (mu_s + mu) at each mu_s of ``scales`` (the 13
+    coefficients refitted each time): chi^2 and the RMS relative error per mu_s, and the
+    mu_s of least chi^2 (refined by a parabola in ln mu_s through its neighbours). A profile
+    that is flat says the runs' friction values cannot tell (three values, two of them at
+    the ends, fit any mu_s); the cross-code point of issue #25 (p saturating between mu 0.3
+    and 0.5) asks for mu_s well below 1."""
+    out = []
+    for model in models:
+        rs = [r for r in usable_runs(rows) if r["model"] == model]
+        if len(rs) < len(PARAMS) + 5:
+            continue
+        sp = spread.get(model) if isinstance(spread, dict) else spread
+        phi, rate, mu, nu, p, err = run_arrays(rs, sp)
+        prof = []
+        for ms in scales:
+            f = fit_surface(phi, rate, mu, nu, p, err, mu_scale=float(ms))
+            prof.append({"mu_scale": float(ms), "chi2": f["chi2"], "rms": f["rms_relative_error"]})
+        k = int(np.argmin([q["chi2"] for q in prof]))
+        best = prof[k]["mu_scale"]
+        if 0 < k < len(prof) - 1:
+            x = np.log([prof[i]["mu_scale"] for i in (k - 1, k, k + 1)])
+            y = np.array([prof[i]["chi2"] for i in (k - 1, k, k + 1)])
+            a, b, _ = np.polyfit(x, y, 2)
+            if a > 0:
+                best = float(np.exp(-b / (2 * a)))
+        out.append(
+            {
+                "model": model,
+                "n": len(rs),
+                "frictions": sorted({float(v) for v in mu}),
+                "profile": prof,
+                "mu_scale_best": best,
             }
         )
     return out
