@@ -183,6 +183,9 @@ void bind_enums(py::module_& m) {
     py::enum_<MCKernel>(m, "MCKernel")
         .value("halfspace", MCKernel::halfspace)
         .value("sphere_patch", MCKernel::sphere_patch);
+    py::enum_<MCOnset>(m, "MCOnset")
+        .value("geometric", MCOnset::geometric)
+        .value("deformed", MCOnset::deformed);
     py::enum_<MCContactPoints>(m, "MCContactPoints")
         .value("lens", MCContactPoints::lens)
         .value("surface", MCContactPoints::surface);
@@ -222,7 +225,8 @@ void bind_parameters(py::module_& m) {
         .def_readwrite("relaxation", &MultiContactParams::relaxation)
         .def_readwrite("runaway_ratio", &MultiContactParams::runaway_ratio)
         .def_readwrite("kernel_refresh", &MultiContactParams::kernel_refresh)
-        .def_readwrite("conservative", &MultiContactParams::conservative);
+        .def_readwrite("conservative", &MultiContactParams::conservative)
+        .def_readwrite("onset", &MultiContactParams::onset);
 
     py::class_<Box>(m, "Box")
         .def(py::init<>())

@@ -216,9 +216,10 @@ struct Aggregation {
     Sources F;
     MprSwitch sw;
     double gamma;
-    double lens;  // depth of the contact point below the undeformed surface per unit overlap
-    bool sphere;  // MCKernel::sphere_patch
-    bool cons;    // MultiContactParams::conservative (sphere_patch only)
+    double lens;       // depth of the contact point below the undeformed surface per unit overlap
+    bool sphere;       // MCKernel::sphere_patch
+    bool cons;         // MultiContactParams::conservative (sphere_patch only)
+    bool all_targets;  // MCOnset::deformed: every neighbour-list pair and wall is a target
     double* pair_corr;
     double* wall_corr;
 
@@ -277,7 +278,11 @@ struct Aggregation {
         auto add = [&](double nx, double ny, double nz, double depth, double delta, double f,
                        double r_eff, double* slot, std::int64_t fi, const PairMaterial* pm) {
             if (zero_slots) *slot = 0.0;
-            if (!(delta > 0.0) && !(f > 0.0)) return;
+            // MCOnset::deformed takes every neighbour-list pair and wall as a target: a
+            // contact then starts where the deformed surfaces meet (delta + w = 0, zero
+            // force) instead of at delta = 0 with the force of its correction already on (a
+            // jump in force and energy at every contact that closes)
+            if (!all_targets && !(delta > 0.0) && !(f > 0.0)) return;
             const std::size_t c = m++;
             if (kgeom) {
                 Rnx[c] = nx;
@@ -555,7 +560,8 @@ struct Aggregation {
         while (R.cap < m) R.grow();
         F.load(&S.force[r0], m, R.src.data());
         char* active = R.pos.data();
-        for (std::size_t c = 0; c < m; ++c) active[c] = S.overlapping[r0 + c] || R.src[c] > 0.0;
+        for (std::size_t c = 0; c < m; ++c)
+            active[c] = all_targets || S.overlapping[r0 + c] || R.src[c] > 0.0;
         const double* K = &S.kernel[S.matrix_offset[k]];
         for (std::size_t c = 0; c < m; ++c)
             R.w[c] = active[c] ? row_dot(K + c * m, R.src.data(), m, t, tally) : 0.0;
@@ -601,6 +607,7 @@ Aggregation aggregation(const McContext& ctx, const McPairGeometry& geo,
             mc.contact_points == MCContactPoints::lens ? 1.0 : 0.0,
             mc.kernel == MCKernel::sphere_patch,
             mc.conservative,
+            mc.onset == MCOnset::deformed,
             pair_corr.data(),
             wall_corr.data()};
 }

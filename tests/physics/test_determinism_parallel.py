@@ -53,7 +53,10 @@ def scene(kind: str, n: int | None = None) -> mcdem.Simulation:
         mc = mcdem.MultiContact(gamma=1.0, mode="implicit", mpr=0.1)
     elif kind.endswith("conservative_mc"):  # the three-body forces, gathered per particle
         mode = "implicit" if kind.startswith("implicit") else "explicit"
-        mc = mcdem.MultiContact(gamma=1.0, mode=mode, kernel="sphere_patch", conservative=True)
+        onset = "deformed" if mode == "explicit" else "geometric"  # both target sets
+        mc = mcdem.MultiContact(
+            gamma=1.0, mode=mode, kernel="sphere_patch", conservative=True, onset=onset
+        )
     model = mcdem.ContactModel(restitution=0.5, friction=0.5, multicontact=mc)
     L = m * A
     if kind.endswith("walls"):

@@ -80,6 +80,10 @@ enum class MprSign { signed_value, absolute };    // compare w, or |w|, with del
 enum class MprAction { fallback, cap };           // drop the correction, or clip it at delta_max
 enum class MCContactPoints { lens, surface };     // deformed (lens middle / wall) or undeformed
 enum class MCKernel { halfspace, sphere_patch };  // Boussinesq point load, or PatchKernelTable
+// Where a contact starts: where the undeformed spheres meet (delta = 0; the correction is
+// then already on, so the force jumps from 0 to F(w)), or where the deformed surfaces meet
+// (delta + w = 0: every neighbour-list pair and wall is a target, the force starts at 0).
+enum class MCOnset { geometric, deformed };
 // One aggregation pass: evaluate the kernels (direct), also cache them for the step (build,
 // implicit mode: the geometry is fixed over the Jacobi iterations), or use the cache (apply).
 enum class MCPass { direct, build, apply };
@@ -114,6 +118,9 @@ struct MultiContactParams {
     // field is then a gradient; exactly so in the implicit mode with elastic sources
     // (the explicit mode's sources are a step old).
     bool conservative = false;
+    // MCOnset::deformed: no jump at contact onset; with the conservative closure the only
+    // way to an energy-conserving dynamics (docs/dense.rst, "An energy for the patch closure")
+    MCOnset onset = MCOnset::geometric;
 
     bool advanced() const { return std::isfinite(mpr); }
 

@@ -86,6 +86,13 @@ def add_parser(subparsers) -> None:
         help="multi-contact mode: lagged sources, or the fixed point every step",
     )
     p.add_argument(
+        "--mc-onset",
+        choices=("geometric", "deformed"),
+        default="geometric",
+        help="where a multi-contact contact starts: undeformed spheres meet (force jumps), "
+        "or deformed surfaces meet (zero force)",
+    )
+    p.add_argument(
         "--pre-strain",
         type=float,
         default=1.0,
@@ -194,6 +201,7 @@ def _main(args) -> int:
         preparation=args.preparation,
         conservative=args.conservative,
         mc_mode=args.mc_mode,
+        mc_onset=args.mc_onset,
     )
     params = ShearParams.resolve(**kw)
     if args.threads:

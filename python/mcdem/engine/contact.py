@@ -183,6 +183,13 @@ class MCKernel(enum.Enum):
     SPHERE_PATCH = "sphere_patch"  #: finite-sphere kernel averaged over the Hertz patches
 
 
+class MCOnset(enum.Enum):
+    """Where a contact starts (see ``multicontact.hpp``)."""
+
+    GEOMETRIC = "geometric"  #: where the undeformed spheres meet (default; the force jumps)
+    DEFORMED = "deformed"  #: where the deformed surfaces meet (every near pair a target)
+
+
 def _enum(cls, value, name):
     if isinstance(value, cls):
         return value
@@ -244,6 +251,14 @@ class MultiContact:
             fixed point on the elastic forces); the explicit mode's sources are a step old.
             Costs one more pass over each sphere's contact pairs (docs/dense.rst, "An energy
             for the patch closure").
+        onset: ``"geometric"`` (default): a contact starts where the undeformed spheres
+            meet, with its correction from the other contacts already on (its force jumps
+            from 0 to F(w): energy that no force did work for, at every contact that
+            closes); ``"deformed"``: every neighbour-list pair and wall is a target, so a
+            contact starts where the deformed surfaces meet (delta + w = 0) at zero force.
+            With ``conservative`` the dynamics then conserve energy (an elastic box's energy
+            error O(dt^2), as Hertz's); costs the targets that are not yet in contact. The
+            neighbour-list skin must exceed the largest w_i + w_j for the onset to be seen.
 
     Example:
         >>> MultiContact(gamma=1.0, mpr=0.1).advanced
@@ -265,6 +280,7 @@ class MultiContact:
     runaway_ratio: float = 0.25
     kernel_refresh: int = 1
     conservative: bool = False
+    onset: MCOnset | str = MCOnset.GEOMETRIC
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "mode", _enum(MCMode, self.mode, "mode"))
@@ -276,6 +292,7 @@ class MultiContact:
             self, "contact_points", _enum(MCContactPoints, self.contact_points, "contact_points")
         )
         object.__setattr__(self, "kernel", _enum(MCKernel, self.kernel, "kernel"))
+        object.__setattr__(self, "onset", _enum(MCOnset, self.onset, "onset"))
         if not (math.isfinite(self.gamma) and self.gamma >= 0):
             raise InputError(f"MultiContact.gamma must be finite and >= 0, got {self.gamma}")
         if self.mpr is not None and not (math.isfinite(self.mpr) and self.mpr > 0):
@@ -372,6 +389,8 @@ class MultiContact:
         p.kernel_refresh = int(self.kernel_refresh)
         if self.conservative:
             p.conservative = True
+        if self.onset is not MCOnset.GEOMETRIC:
+            p.onset = getattr(_core.MCOnset, self.onset.value)
         return p
 
 
@@ -460,6 +479,8 @@ class ContactModel:
             }
             if mc.conservative:  # absent when off: the records made before it read the same
                 d["multicontact"]["conservative"] = True
+            if mc.onset is not MCOnset.GEOMETRIC:
+                d["multicontact"]["onset"] = mc.onset.value
         return d
 
     @classmethod

@@ -145,5 +145,40 @@ def test_off_by_default_and_out_of_the_records():
     assert mc.conservative is False
     d = mcdem.ContactModel(multicontact=mc).to_dict()["multicontact"]
     assert "conservative" not in d  # records made before the option read the same
-    on = mcdem.ContactModel(multicontact=patch())
+    assert mc.onset.value == "geometric" and "onset" not in d
+    on = mcdem.ContactModel(multicontact=patch(onset="deformed"))
     assert mcdem.ContactModel.from_dict(on.to_dict()) == on
+    with pytest.raises(mcdem.InputError, match="onset"):
+        mcdem.MultiContact(onset="early")
+
+
+def _nve_drift(onset: str, dt_factor: float, time_span: float = 4.0) -> float:
+    """(E_end - E_0) / K_0 of an elastic (e = 1, frictionless) dense periodic box, 150 spheres
+    at phi 0.85, nu 0.5, the conservative closure in the implicit mode, over ``time_span``."""
+    from mcdem.scenes.packing import periodic_packing
+
+    pk = periodic_packing(150, 0.85, seed=3)
+    box = mcdem.Box(tuple(pk.lower), tuple(pk.upper), (True,) * 3)
+    mat = mcdem.Material(youngs_modulus=1.0, poisson_ratio=0.5, density=1.0)
+    model = mcdem.ContactModel(restitution=1.0, multicontact=patch(onset=onset))
+    dt = 0.02 * dt_factor
+    sim = mcdem.Simulation(box, model, dt=dt, skin=0.25, force_dt=True)
+    rng = np.random.default_rng(1)
+    sim.add_particles(pk.positions, pk.radii, mat, velocities=rng.normal(0, 0.02, (150, 3)))
+    o = sim.observables(volume=box.volume)
+    e0, k0 = o["kinetic_energy"] + o["normal_energy"], o["kinetic_energy"]
+    sim.run(round(time_span / dt))
+    o = sim.observables(volume=box.volume)
+    return (o["kinetic_energy"] + o["normal_energy"] - e0) / k0
+
+
+def test_contacts_that_start_where_the_deformed_surfaces_meet_conserve_energy():
+    """With the default onset a contact starts at delta = 0 with its correction already on:
+    its force jumps, and the elastic box gains energy at every contact that closes, the same
+    at dt and dt/2 (measured +7.0 % of K_0 at both over 6 time units). With
+    onset="deformed" it starts at delta + w = 0 at zero force and the energy error is
+    velocity Verlet's O(dt^2) (measured 9.6e-5 and 2.4e-5 over 6 time units)."""
+    g1, g2 = _nve_drift("geometric", 1.0), _nve_drift("geometric", 0.5)
+    assert g1 > 0.02 and abs(g1 / g2 - 1.0) < 0.1  # a jump per event: no dt in it
+    d1, d2 = _nve_drift("deformed", 1.0), _nve_drift("deformed", 0.5)
+    assert abs(d1) < 1e-3 and 2.5 < d1 / d2 < 6.5  # O(dt^2)

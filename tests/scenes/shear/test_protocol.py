@@ -266,6 +266,9 @@ def test_the_conservative_patch_closure_and_the_mode_reach_the_model():
     assert ShearParams(**base).key() != ShearParams(**base, conservative=True).key()
     mc = make_model(ShearParams(**base, conservative=True, mc_mode="implicit")).multicontact
     assert mc.conservative and mc.mode.value == "implicit" and mc.kernel.value == "sphere_patch"
+    deformed = ShearParams(**base, conservative=True, mc_onset="deformed")
+    assert make_model(deformed).multicontact.onset.value == "deformed"
+    assert deformed.key() != ShearParams(**base, conservative=True).key()
     cal = ShearParams.resolve(**{**base, "model": "mc_patch_cal"}, conservative=True)
     assert make_model(cal).multicontact.conservative and cal.e_scale != 1.0
     with pytest.raises(InputError, match="patch model"):

@@ -73,6 +73,8 @@ class ShearParams:
             ``conservative``; the calibrated one keeps its stored gamma and E scale).
         mc_mode: ``"explicit"`` (default) or ``"implicit"``: the multi-contact models'
             mode (the conservative closure is exactly conservative in the implicit one).
+        mc_onset: ``"geometric"`` (default) or ``"deformed"``: where a multi-contact
+            contact starts (:class:`~mcdem.engine.contact.MultiContact` ``onset``).
         max_sample_strain: the longest sampling phase [-] (0, the default: exactly
             ``sample_strain``). When larger than ``sample_strain``, a sample whose two halves
             disagree (:func:`~mcdem.scenes.shear.run.steady_state_reached` on them, the
@@ -116,6 +118,7 @@ class ShearParams:
     max_sample_strain: float = 0.0
     conservative: bool = False
     mc_mode: str = "explicit"
+    mc_onset: str = "geometric"
 
     #: fields added after the first campaigns, left out of the key at their defaults so that
     #: runs made before keep their keys (and are not recomputed)
@@ -128,6 +131,7 @@ class ShearParams:
         "max_sample_strain": 0.0,
         "conservative": False,
         "mc_mode": "explicit",
+        "mc_onset": "geometric",
     }
 
     def __post_init__(self) -> None:
@@ -180,9 +184,17 @@ class ShearParams:
             raise InputError(
                 f"ShearParams.mc_mode must be 'explicit' or 'implicit', got {self.mc_mode!r}"
             )
-        if self.mc_mode != "explicit" and self.model in ("hertz", "hooke"):
+        if self.mc_onset not in ("geometric", "deformed"):
             raise InputError(
-                f"ShearParams.mc_mode applies to multi-contact models, not {self.model!r}"
+                f"ShearParams.mc_onset must be 'geometric' or 'deformed', got {self.mc_onset!r}"
+            )
+        if (self.mc_mode != "explicit" or self.mc_onset != "geometric") and self.model in (
+            "hertz",
+            "hooke",
+        ):
+            raise InputError(
+                f"ShearParams.mc_mode and mc_onset apply to multi-contact models, not "
+                f"{self.model!r}"
             )
         if self.model == "amc_cal" and (self.gamma is None or self.mpr is None):
             raise InputError(
@@ -259,6 +271,8 @@ def make_model(params: ShearParams) -> ContactModel:
     later."""
     name = CALIBRATED[params.model][1] if params.model in CALIBRATED else params.model
     options = {"conservative": True} if params.conservative else {}
+    if params.mc_onset != "geometric":
+        options["onset"] = params.mc_onset
     model, _ = preset_model(
         name,
         restitution=params.restitution,

@@ -69,7 +69,9 @@ def build_simulation(params: ShearParams, positions, radii, length: float):
         box,
         make_model(params),
         dt=shear_timestep(params),
-        skin=0.1,
+        # a contact that starts where the deformed surfaces meet must be in the list before:
+        # the skin covers the corrections of both sides (w_i + w_j up to ~0.15 d at phi 0.9)
+        skin=0.1 if params.mc_onset == "geometric" else 0.25,
         max_overlap_ratio=0.9,
         force_dt=True,
     )
