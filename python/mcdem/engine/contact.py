@@ -38,6 +38,7 @@ __all__ = [
     "MprAction",
     "MCContactPoints",
     "MCKernel",
+    "MCOnset",
     "MultiContact",
     "ContactModel",
     "NORMAL_LAWS",
