@@ -29,6 +29,9 @@ COLUMNS = (
     ("mpr", "-"),
     ("e_scale", "-"),
     ("preparation", ""),
+    ("conservative", ""),
+    ("mc_mode", ""),
+    ("mc_onset", ""),
     ("n", "-"),
     ("seed", "-"),
     ("status", ""),
@@ -72,7 +75,7 @@ COLUMNS = (
     ("energy_imbalance", "-"),
 )
 TABLE_COLUMNS = tuple(c for c, _ in COLUMNS)
-TEXT_COLUMNS = ("key", "model", "status", "preparation", "failure_kind")
+TEXT_COLUMNS = ("key", "model", "status", "preparation", "failure_kind", "mc_mode", "mc_onset")
 
 
 def gather_table(directory: Path, runs: list[ShearParams]) -> list[dict]:
