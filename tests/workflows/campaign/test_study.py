@@ -188,12 +188,14 @@ def test_ordered_runs_are_counted_and_left_out(campaign):
     assert res["rheology"]["hertz"]["quality"]["rms_relative_error_all"] < 0.05
 
 
-def surface_rows(theta, grid_points, rng, factor=None) -> list[dict]:
-    """Hertz runs drawn from the closed form at ``grid_points`` (phi, rate, mu, nu) with 2 %
-    noise (and 2 % errors), times ``factor(mu)`` if given."""
+def surface_rows(theta, grid_points, rng, factor=None, noise=0.02, mu_scale=1.0) -> list[dict]:
+    """Hertz runs drawn from the closed form (friction variable mu / (mu_scale + mu)) at
+    ``grid_points`` (phi, rate, mu, nu) with relative noise and errors ``noise``, times
+    ``factor(mu)`` if given."""
     out = []
     for phi, rate, mu, nu in grid_points:
-        p = float(surface(theta, phi, rate, mu, nu)) * (1 + 0.02 * rng.standard_normal())
+        p = float(surface(theta, phi, rate, mu, nu, mu_scale))
+        p *= 1 + noise * rng.standard_normal()
         p *= factor(mu) if factor is not None else 1.0
         out.append(
             dict(
@@ -203,7 +205,7 @@ def surface_rows(theta, grid_points, rng, factor=None) -> list[dict]:
                 friction=mu,
                 poisson=nu,
                 p_star=p,
-                p_star_err=0.02 * p,
+                p_star_err=noise * p,
                 status="done",
                 steady=True,
             )
@@ -269,30 +271,14 @@ def test_friction_scale_profile_finds_a_saturating_friction_dependence():
     """Runs drawn from the Hertz surface with the friction variable mu / (0.2 + mu) at six
     friction values: the profile over mu_s has its least chi^2 near 0.2 and the shipped
     mu / (1 + mu) fits them clearly worse."""
-    from mcdem.analysis.rheology import surface as surf
     from mcdem.workflows.campaign.study import friction_scale_profile
 
     f = load_study()["fit"]["hertz"]
     theta = [f["coefficients"][k] for k in PARAMS]
-    rng = np.random.default_rng(5)
-    rows = []
-    for phi, rate, mu, nu in itertools.product(
+    grid_points = itertools.product(
         (0.65, 0.75, 0.85), (1e-3, 1e-2), (0.0, 0.1, 0.2, 0.3, 0.5, 1.0), (0.3, 0.5)
-    ):
-        p = float(surf(theta, phi, rate, mu, nu, mu_scale=0.2)) * (1 + 0.01 * rng.normal())
-        rows.append(
-            dict(
-                model="hertz",
-                phi=phi,
-                shear_rate_star=rate,
-                friction=mu,
-                poisson=nu,
-                p_star=p,
-                p_star_err=0.01 * p,
-                status="done",
-                steady=True,
-            )
-        )
+    )
+    rows = surface_rows(theta, grid_points, np.random.default_rng(5), noise=0.01, mu_scale=0.2)
     (res,) = friction_scale_profile(rows, None, scales=(0.1, 0.2, 0.3, 1.0), models=("hertz",))
     assert res["frictions"] == [0.0, 0.1, 0.2, 0.3, 0.5, 1.0]
     assert 0.12 < res["mu_scale_best"] < 0.3

@@ -304,6 +304,18 @@ def held_out_values(rows: list[dict], spread: dict | float | None, leave=LEAVE_O
     return out
 
 
+def _model_arrays(rows: list[dict], spread, models=STUDY_MODELS):
+    """Per model with enough usable runs to fit the surface: ``(model, runs, arrays)``, the
+    arrays of :func:`run_arrays` with the model's preparation spread (``spread``: per model,
+    or one for all)."""
+    for model in models:
+        rs = [r for r in usable_runs(rows) if r["model"] == model]
+        if len(rs) < len(PARAMS) + 5:
+            continue
+        sp = spread.get(model) if isinstance(spread, dict) else spread
+        yield model, rs, run_arrays(rs, sp)
+
+
 def friction_independent_jamming(rows: list[dict], spread: dict | float | None) -> list[dict]:
     """Chialvo, Sun & Sundaresan (PRE 85 (2012) 021305) found the pressure at the jamming point
     independent of friction for a given shear rate: in this closed form, whose pressure at
@@ -312,12 +324,7 @@ def friction_independent_jamming(rows: list[dict], spread: dict | float | None) 
     the chi^2 of both and the likelihood-ratio statistic dchi2 = chi2(i1 = 0) - chi2(full) in
     units of the full fit's chi2_red (one coefficient fewer: ~1 if the data cannot tell)."""
     out = []
-    for model in STUDY_MODELS:
-        rs = [r for r in usable_runs(rows) if r["model"] == model]
-        if len(rs) < len(PARAMS) + 5:
-            continue
-        sp = spread.get(model) if isinstance(spread, dict) else spread
-        phi, rate, mu, nu, p, err = run_arrays(rs, sp)
+    for model, _, (phi, rate, mu, nu, p, err) in _model_arrays(rows, spread):
         full = fit_surface(phi, rate, mu, nu, p, err)
         css = fit_surface(phi, rate, mu, nu, p, err, fixed={"i1": 0.0})
         out.append(
@@ -349,12 +356,7 @@ def friction_scale_profile(rows: list[dict], spread, scales=MU_SCALES, models=ST
     the ends, fit any mu_s); the cross-code point of issue #25 (p saturating between mu 0.3
     and 0.5) asks for mu_s well below 1."""
     out = []
-    for model in models:
-        rs = [r for r in usable_runs(rows) if r["model"] == model]
-        if len(rs) < len(PARAMS) + 5:
-            continue
-        sp = spread.get(model) if isinstance(spread, dict) else spread
-        phi, rate, mu, nu, p, err = run_arrays(rs, sp)
+    for model, rs, (phi, rate, mu, nu, p, err) in _model_arrays(rows, spread, models):
         prof = []
         for ms in scales:
             f = fit_surface(phi, rate, mu, nu, p, err, mu_scale=float(ms))
